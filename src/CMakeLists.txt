@@ -1,0 +1,5 @@
+# Modules, bottom to top; a module never includes from one above it (docs/architecture.md).
+add_subdirectory(util)
+add_subdirectory(geo)
+add_subdirectory(io)
+add_subdirectory(splat)

@@ -1,0 +1,114 @@
+#pragma once
+// The differentiable 2DGS surfel rasterizer under an affine camera (CPU backend) and its dense reference.
+//
+// Forward: per-surfel projection (pair_math.h), binning into 16x16 tiles by the surfel's pixel AABB, per-tile
+// sort by centre depth d . p (under an affine camera the depth of a surfel is linear in the pixel, so two surfels
+// can swap order across a tile; sorting by centre depth is the standard 3DGS/2DGS choice and is what the dense
+// reference does too), then front-to-back blending per pixel with early stop and alpha skip.
+//
+// Outputs (each on request), for the blending weights w_i = alpha_i T_i of a pixel:
+//   features   sum w_i f_i                                  (C channels)
+//   depth      sum w_i z_i, z_i = value of surfel i at the pixel: depth d . P(u, v) or altitude P(u, v).z
+//              (RenderOptions::depth_measure); not divided by alpha, like 2DGS
+//   alpha      1 - T_final = sum w_i
+//   normal     sum w_i n_i (world normal, each flipped to face the camera)
+//   distortion sum_{i,j} w_i w_j (z_i - z_j)^2 = 2 (W0 W2 - W1^2), W_k = sum w_i z_i^k. 2DGS's distortion in
+//              its implemented (squared, order-free) form, on raw depth (metres^2; an affine camera has no
+//              near/far planes to normalise with)
+//   median     z of the last contributor whose transmittance before blending is > 0.5 (2DGS); 0 for no contributor
+// The value z of a surfel whose low-pass filter wins at a pixel is its centre value (the intersection of a
+// surfel seen edge-on is meaningless).
+//
+// Backward: back-to-front per pixel from the stored final transmittance and the count of contributors, as
+// 3DGS/2DGS; per-tile per-surfel partial sums, reduced in a fixed order in deterministic mode (the default) or
+// with atomic adds otherwise.
+
+#include <cstdint>
+#include <vector>
+
+#include "splat/pair_math.h"
+#include "splat/surfels.h"
+
+namespace satsplat::splat {
+
+enum class DepthMeasure {
+  kViewDepth,  // z = d . P(u, v): depth along the view direction (larger = further from the camera)
+  kAltitude,   // z = P(u, v).z: tile-frame altitude (what the sun camera and the main altitude map render)
+};
+
+struct RenderOptions {
+  bool features = true;
+  bool depth = false;
+  bool alpha = false;
+  bool normal = false;
+  bool distortion = false;
+  bool median = false;
+  DepthMeasure depth_measure = DepthMeasure::kViewDepth;
+  // Backward reduces per-tile partial gradients in a fixed order (bitwise reproducible for any thread count).
+  bool deterministic = true;
+};
+
+template <typename T>
+struct RenderOutputs {
+  Image<T> features;    // C x H x W
+  Image<T> depth;       // 1 x H x W
+  Image<T> alpha;       // 1 x H x W
+  Image<T> normal;      // 3 x H x W
+  Image<T> distortion;  // 1 x H x W
+  Image<T> median;      // 1 x H x W
+};
+// Gradients of a loss with respect to the outputs; empty images count as zero.
+template <typename T>
+using OutputGrads = RenderOutputs<T>;
+
+// Per-surfel statistics for densification, accumulated over backward calls.
+struct DensifyStats {
+  std::vector<double> grad2d_norm_sum;  // sum over views of |dL/dx0| (pixels)
+  std::vector<int> visible_count;       // number of views in which the surfel touched at least one tile
+  void Reset(int count);
+};
+
+// What the forward keeps for the backward (opaque to callers).
+template <typename T>
+struct RenderState {
+  int tiles_x = 0, tiles_y = 0;
+  PairCamera<T> camera{};
+  std::vector<ProjectedSurfel<T>> projected;
+  std::vector<int> tile_begin;      // tiles_x * tiles_y + 1 offsets into entries
+  std::vector<int> entries;         // surfel index per (tile, rank), depth-sorted within a tile
+  std::vector<T> final_transmittance;  // per pixel
+  std::vector<int> n_contrib;       // per pixel: entry rank (within its tile) of the last contributor + 1
+  std::vector<int> median_rank;     // per pixel: entry rank of the median contributor, -1 for none
+  std::vector<T> blended_depth;     // per pixel W1 (kept when distortion is requested)
+  std::vector<T> blended_depth2;    // per pixel W2 (kept when distortion is requested)
+  std::int64_t pairs_evaluated = 0;  // (surfel, pixel) pairs the forward evaluated
+};
+
+template <typename T>
+struct RenderGrads {
+  Surfels<T> surfels;
+  Eigen::Vector2d b = Eigen::Vector2d::Zero();
+};
+
+// Tiled forward. `state` may be null when no backward follows.
+template <typename T>
+RenderOutputs<T> Render(const Surfels<T>& surfels, const AffineCamera& camera, const RenderOptions& options,
+                        RenderState<T>* state = nullptr);
+
+// Backward of Render for the same inputs and state. Gradients are written (not accumulated) into `grads`;
+// `stats` (optional, sized to the surfel count) is accumulated.
+template <typename T>
+void RenderBackward(const Surfels<T>& surfels, const AffineCamera& camera, const RenderOptions& options,
+                    const RenderState<T>& state, const OutputGrads<T>& output_grads, RenderGrads<T>* grads,
+                    DensifyStats* stats = nullptr);
+
+// Dense double-precision reference: every pixel against every surfel, in one global front-to-back order
+// (centre depth, ties by index), with the same per-pair function. For tests and as a benchmark floor.
+RenderOutputs<double> RenderDense(const Surfels<double>& surfels, const AffineCamera& camera,
+                                  const RenderOptions& options);
+
+// The camera as the per-pair math sees it.
+template <typename T>
+PairCamera<T> MakePairCamera(const AffineCamera& camera, DepthMeasure measure);
+
+}  // namespace satsplat::splat

@@ -1,0 +1,29 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# Shared test main: seeds the test RNG per test from the test's name (reproducible, independent of order).
+add_library(satsplat_test_main STATIC test_main.cc)
+target_link_libraries(satsplat_test_main PUBLIC GTest::gtest GTest::gmock)
+target_include_directories(satsplat_test_main PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+satsplat_warnings(satsplat_test_main)
+
+set(SATSPLAT_TEST_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/data)
+
+# satsplat_add_test(<module> <name> SOURCES ... DEPS ... [LABELS extra labels])
+# Makes the binary <module>_<name>_test; ctest names are <module>/<Suite.Case>, labelled <module> + LABELS.
+function(satsplat_add_test module name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS;LABELS" ${ARGN})
+  set(target ${module}_${name}_test)
+  add_executable(${target} ${ARG_SOURCES})
+  target_link_libraries(${target} PRIVATE satsplat_test_main ${ARG_DEPS})
+  target_compile_definitions(${target} PRIVATE SATSPLAT_TEST_DATA_DIR="${SATSPLAT_TEST_DATA_DIR}"
+                                               SATSPLAT_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  satsplat_warnings(${target})
+  gtest_discover_tests(${target} TEST_PREFIX "${module}/" DISCOVERY_TIMEOUT 60
+                       PROPERTIES LABELS "${module};${ARG_LABELS}")
+endfunction()
+
+add_subdirectory(util)
+add_subdirectory(geo)
+add_subdirectory(io)
+add_subdirectory(splat)

@@ -1,0 +1,251 @@
+#include "splat/rasterizer.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <stdexcept>
+
+#include "splat/test_scenes.h"
+#include "test_main.h"
+
+namespace satsplat::splat {
+namespace {
+
+using testing::EdgeOnQuat;
+using testing::PointAtPixel;
+using testing::RandomScene;
+using testing::RelMaxError;
+using testing::SceneOptions;
+using testing::TestCamera;
+
+RenderOptions AllOutputs(DepthMeasure measure = DepthMeasure::kViewDepth) {
+  RenderOptions o;
+  o.features = o.depth = o.alpha = o.normal = o.distortion = o.median = true;
+  o.depth_measure = measure;
+  return o;
+}
+
+// Compares every requested output of a tiled render with the dense reference.
+template <typename T>
+void ExpectParity(const RenderOutputs<T>& tiled, const RenderOutputs<double>& dense, double tol) {
+  EXPECT_LT(RelMaxError(tiled.features.data, dense.features.data), tol) << "features";
+  EXPECT_LT(RelMaxError(tiled.depth.data, dense.depth.data), tol) << "depth";
+  EXPECT_LT(RelMaxError(tiled.alpha.data, dense.alpha.data), tol) << "alpha";
+  EXPECT_LT(RelMaxError(tiled.normal.data, dense.normal.data), tol) << "normal";
+  EXPECT_LT(RelMaxError(tiled.distortion.data, dense.distortion.data), tol) << "distortion";
+  EXPECT_LT(RelMaxError(tiled.median.data, dense.median.data), tol) << "median";
+}
+
+// A scene mixing every hard case: edge-on surfels, surfels partly outside the image, empty tiles (the right part
+// of the image has no surfel) and a deep stack of overlapping surfels.
+Surfels<double> HardScene(const AffineCamera& cam, std::uint64_t seed) {
+  SceneOptions so;
+  so.count = 150;
+  so.channels = 4;
+  Surfels<double> s = RandomScene(cam, so, seed);
+  // Keep the right third empty: pull surfels there back to the left.
+  for (int i = 0; i < s.size(); ++i) {
+    const Eigen::Vector3d p = s.means_in_tile.row(i).transpose();
+    const Eigen::Vector2d x = cam.W * p + cam.b;
+    if (x.x() > 0.6 * cam.width) {
+      s.means_in_tile.row(i) =
+          PointAtPixel(cam, x.x() - 0.5 * cam.width, x.y(), p.z()).transpose();
+    }
+  }
+  // Edge-on surfels.
+  for (int i = 0; i < 10; ++i) s.quats.row(i) = EdgeOnQuat(cam, 0.7 * i).transpose();
+  // Deep overlap: 30 large surfels stacked over one spot.
+  for (int i = 10; i < 40; ++i) {
+    s.means_in_tile.row(i) = PointAtPixel(cam, 12.0 + 0.1 * i, 14.0, 0.5 * i).transpose();
+    s.log_scales(i, 0) = 1.6;
+    s.log_scales(i, 1) = 1.4;
+    s.opacity_logits[i] = -0.5;
+  }
+  // Partly outside: centres on and beyond the borders.
+  for (int i = 40; i < 48; ++i) {
+    const bool left = i % 2 == 0;
+    const double col = left ? -2.0 : 2.5 * (i - 40);
+    const double row = left ? 3.0 * (i - 40) : (i % 4 == 1 ? -1.5 : cam.height + 2.0);
+    s.means_in_tile.row(i) = PointAtPixel(cam, col, row, 4.0).transpose();
+    s.log_scales(i, 0) = s.log_scales(i, 1) = 1.5;
+  }
+  return s;
+}
+
+TEST(RasterizerParity, TiledFloatMatchesDenseOnRandomScenes) {
+  // 45 x 37: not a multiple of 16, so the border tiles are partial.
+  const AffineCamera cam = TestCamera(45, 37);
+  for (int trial = 0; trial < 3; ++trial) {
+    const Surfels<double> s = RandomScene(cam, SceneOptions{}, satsplat::testing::TestSeed() + trial);
+    for (DepthMeasure m : {DepthMeasure::kViewDepth, DepthMeasure::kAltitude}) {
+      const RenderOutputs<double> dense = RenderDense(s, cam, AllOutputs(m));
+      const RenderOutputs<float> tiled = Render(s.Cast<float>(), cam, AllOutputs(m));
+      ExpectParity(tiled, dense, 1e-5);
+    }
+  }
+}
+
+TEST(RasterizerParity, TiledMatchesDenseOnHardCases) {
+  const AffineCamera cam = TestCamera(50, 34);
+  const Surfels<double> s = HardScene(cam, satsplat::testing::TestSeed());
+  const RenderOutputs<double> dense = RenderDense(s, cam, AllOutputs());
+  const RenderOutputs<double> tiled_d = Render(s, cam, AllOutputs());
+  ExpectParity(tiled_d, dense, 1e-12);
+  const RenderOutputs<float> tiled_f = Render(s.Cast<float>(), cam, AllOutputs());
+  ExpectParity(tiled_f, dense, 1e-5);
+  // The empty right part (the last tile column included) renders nothing; the deep stack saturates alpha.
+  for (int row = 0; row < cam.height; ++row)
+    for (int col = 44; col < cam.width; ++col) EXPECT_EQ(tiled_f.alpha.at(0, row, col), 0.0f);
+  EXPECT_GT(dense.alpha.at(0, 14, 13), 0.99);
+}
+
+TEST(RasterizerParity, EmptySceneRendersZero) {
+  const AffineCamera cam = TestCamera(20, 17);
+  const Surfels<float> s(0, 3);
+  const RenderOutputs<float> out = Render(s, cam, AllOutputs());
+  for (float v : out.alpha.data) EXPECT_EQ(v, 0.0f);
+  for (float v : out.features.data) EXPECT_EQ(v, 0.0f);
+}
+
+// An opaque square surfel facing a nadir camera covers the pixels of its area.
+TEST(RasterizerGeometry, OpaqueSquareCoversExpectedArea) {
+  AffineCamera cam;
+  cam.W << 2.0, 0.0, 0.0, 0.0, -2.0, 0.0;  // 0.5 m per pixel, nadir
+  cam.b = Eigen::Vector2d(32.0, 32.0);
+  cam.width = cam.height = 64;
+  // A wide flat Gaussian: with sigma = 4 m = 8 px and opacity ~1, alpha >= 0.5 where G >= 0.5,
+  // i.e. u^2 + v^2 <= 2 ln 2: a disc of radius 8 sqrt(2 ln 2) px.
+  Surfels<double> s(1, 1);
+  s.means_in_tile.row(0) << 0.0, 0.0, 5.0;
+  s.quats.row(0) << 1.0, 0.0, 0.0, 0.0;
+  s.log_scales.row(0) << std::log(4.0), std::log(4.0);
+  s.opacity_logits[0] = 12.0;
+  s.features(0, 0) = 1.0;
+  RenderOptions o;
+  o.alpha = true;
+  const RenderOutputs<float> out = Render(s.Cast<float>(), cam, o);
+  int covered = 0;
+  for (float a : out.alpha.data) covered += a >= 0.5f ? 1 : 0;
+  const double expected = M_PI * 64.0 * 2.0 * std::log(2.0);
+  EXPECT_NEAR(covered, expected, 0.05 * expected);
+  // Anisotropic: s_u = 4 m, s_v = 1 m gives an ellipse of 4x smaller area.
+  s.log_scales(0, 1) = std::log(1.0);
+  const RenderOutputs<float> out2 = Render(s.Cast<float>(), cam, o);
+  int covered2 = 0;
+  for (float a : out2.alpha.data) covered2 += a >= 0.5f ? 1 : 0;
+  EXPECT_NEAR(covered2, expected / 4.0, 0.08 * expected / 4.0);
+}
+
+TEST(RasterizerGeometry, EdgeOnSurfelCoversAlmostNothingAndHasFiniteGradients) {
+  const AffineCamera cam = TestCamera(32, 32);
+  Surfels<double> s(1, 3);
+  s.means_in_tile.row(0) = PointAtPixel(cam, 16.2, 15.7, 3.0).transpose();
+  s.quats.row(0) = EdgeOnQuat(cam, 0.4).transpose();
+  s.log_scales.row(0) << std::log(6.0), std::log(6.0);
+  s.opacity_logits[0] = 8.0;
+  s.features.row(0) << 0.2, 0.5, 0.9;
+  RenderOptions o = AllOutputs();
+  RenderState<double> st;
+  const RenderOutputs<double> out = Render(s, cam, o, &st);
+  int touched = 0;
+  for (double a : out.alpha.data) touched += a > 0.01 ? 1 : 0;
+  // A face-on surfel of this size would cover hundreds of pixels; edge-on only the low-pass footprint remains.
+  // The low-pass footprint with o ~ 1: exp(-|x - x0|^2 / (2 sigma^2)) > 0.01 within 2.15 px, about 14.5 px.
+  EXPECT_LE(touched, 16);
+  EXPECT_GE(touched, 1);
+  Surfels<double> face_on = s;
+  face_on.quats.row(0) << 1.0, 0.0, 0.0, 0.0;
+  int face_on_touched = 0;
+  for (double a : Render(face_on, cam, o).alpha.data) face_on_touched += a > 0.01 ? 1 : 0;
+  EXPECT_GT(face_on_touched, 500);
+  OutputGrads<double> og;
+  og.features = Image<double>(3, 32, 32, 1.0);
+  og.depth = Image<double>(1, 32, 32, 1.0);
+  og.alpha = Image<double>(1, 32, 32, 1.0);
+  og.normal = Image<double>(3, 32, 32, 1.0);
+  og.distortion = Image<double>(1, 32, 32, 1.0);
+  og.median = Image<double>(1, 32, 32, 1.0);
+  RenderGrads<double> g;
+  RenderBackward(s, cam, o, st, og, &g);
+  EXPECT_TRUE(g.surfels.means_in_tile.allFinite());
+  EXPECT_TRUE(g.surfels.quats.allFinite());
+  EXPECT_TRUE(g.surfels.log_scales.allFinite());
+  EXPECT_TRUE(g.surfels.opacity_logits.allFinite());
+  EXPECT_TRUE(g.b.allFinite());
+  EXPECT_GT(g.surfels.opacity_logits.cwiseAbs().sum(), 0.0);
+}
+
+TEST(RasterizerBackward, DeterministicModeIsReproducibleAndMatchesAtomicMode) {
+  const AffineCamera cam = TestCamera(40, 40);
+  SceneOptions so;
+  so.count = 300;
+  const Surfels<float> s = RandomScene(cam, so, satsplat::testing::TestSeed()).Cast<float>();
+  RenderOptions o = AllOutputs();
+  RenderState<float> st;
+  const RenderOutputs<float> out = Render(s, cam, o, &st);
+  OutputGrads<float> og;
+  og.features = out.features;
+  og.depth = out.depth;
+  RenderGrads<float> g1, g2, g3;
+  RenderBackward(s, cam, o, st, og, &g1);
+  RenderBackward(s, cam, o, st, og, &g2);
+  EXPECT_EQ(g1.surfels.means_in_tile, g2.surfels.means_in_tile);
+  EXPECT_EQ(g1.surfels.quats, g2.surfels.quats);
+  EXPECT_EQ(g1.surfels.features, g2.surfels.features);
+  EXPECT_EQ(g1.b, g2.b);
+  o.deterministic = false;
+  RenderBackward(s, cam, o, st, og, &g3);
+  EXPECT_TRUE(g1.surfels.means_in_tile.isApprox(g3.surfels.means_in_tile, 1e-4f));
+  EXPECT_TRUE(g1.surfels.features.isApprox(g3.surfels.features, 1e-4f));
+}
+
+TEST(RasterizerBackward, DensifyStatsAccumulate) {
+  const AffineCamera cam = TestCamera(32, 32);
+  Surfels<double> s = RandomScene(cam, SceneOptions{}, satsplat::testing::TestSeed());
+  s.means_in_tile.row(0) << 1e4, 1e4, 0.0;  // far outside: never visible
+  RenderOptions o;
+  RenderState<double> st;
+  const RenderOutputs<double> out = Render(s, cam, o, &st);
+  OutputGrads<double> og;
+  og.features = out.features;
+  DensifyStats stats;
+  stats.Reset(s.size());
+  RenderGrads<double> g;
+  RenderBackward(s, cam, o, st, og, &g, &stats);
+  RenderBackward(s, cam, o, st, og, &g, &stats);
+  EXPECT_EQ(stats.visible_count[0], 0);
+  EXPECT_EQ(stats.grad2d_norm_sum[0], 0.0);
+  int visible = 0, with_grad = 0;
+  for (int i = 1; i < s.size(); ++i) {
+    if (stats.visible_count[i] > 0) {
+      ++visible;
+      EXPECT_EQ(stats.visible_count[i], 2);
+      with_grad += stats.grad2d_norm_sum[i] > 0.0 ? 1 : 0;
+    }
+  }
+  EXPECT_GT(with_grad, visible / 2);
+  EXPECT_GT(visible, s.size() / 2);
+}
+
+TEST(RasterizerInputs, RejectsBadInputs) {
+  const AffineCamera cam = TestCamera(16, 16);
+  Surfels<float> s(3, 2);
+  s.SetZero();
+  s.quats.col(0).setOnes();
+  s.opacity_logits.resize(2);
+  EXPECT_THROW(Render(s, cam, RenderOptions{}), std::invalid_argument);
+  Surfels<float> ok(1, 2);
+  ok.SetZero();
+  ok.quats(0, 0) = 1;
+  AffineCamera bad = cam;
+  bad.width = 0;
+  EXPECT_THROW(Render(ok, bad, RenderOptions{}), std::invalid_argument);
+  bad = cam;
+  bad.W.row(1) = bad.W.row(0);
+  EXPECT_THROW(Render(ok, bad, RenderOptions{}), std::invalid_argument);
+  ok.means_in_tile(0, 0) = std::nanf("");
+  EXPECT_THROW(Render(ok, cam, RenderOptions{}), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace satsplat::splat
