@@ -16,6 +16,9 @@ namespace {
 // Extra pixels around a surfel's AABB when binning and clipping, so that float rounding of the AABB never drops
 // a pair with alpha >= kAlphaMin (cost: a few more rejected pairs).
 constexpr double kBinMarginPx = 1.0;
+// Below these sizes a loop runs on one thread: OpenMP's fork/join costs more than the work (small test images).
+constexpr int kMinParallelSurfels = 2048;
+constexpr int kMinParallelTiles = 8;
 
 struct PixelRect {
   int c0 = 0, c1 = -1, r0 = 0, r1 = -1;  // inclusive
@@ -52,7 +55,7 @@ template <typename T>
 void ProjectAll(const Surfels<T>& surfels, const PairCamera<T>& pc, std::vector<ProjectedSurfel<T>>* out) {
   const int n = surfels.size();
   out->resize(static_cast<std::size_t>(n));
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (n >= kMinParallelSurfels)
   for (int i = 0; i < n; ++i) {
     ProjectSurfel(surfels.means_in_tile.data() + 3 * i, surfels.quats.data() + 4 * i,
                   surfels.log_scales.data() + 2 * i, surfels.opacity_logits[i], pc, &(*out)[i],
@@ -66,7 +69,7 @@ void BinSurfels(const std::vector<ProjectedSurfel<T>>& proj, int width, int heig
   const int n = static_cast<int>(proj.size());
   const int tiles = st->tiles_x * st->tiles_y;
   std::vector<PixelRect> tile_rect(static_cast<std::size_t>(n));
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (n >= kMinParallelSurfels)
   for (int i = 0; i < n; ++i) {
     const PixelRect r = SurfelRect(proj[i], 0, width - 1, 0, height - 1);
     PixelRect t;
@@ -93,7 +96,7 @@ void BinSurfels(const std::vector<ProjectedSurfel<T>>& proj, int width, int heig
     for (int ty = t.r0; ty <= t.r1; ++ty)
       for (int tx = t.c0; tx <= t.c1; ++tx) st->entries[count[ty * st->tiles_x + tx]++] = i;
   }
-#pragma omp parallel for schedule(dynamic, 4)
+#pragma omp parallel for schedule(dynamic, 4) if (tiles >= kMinParallelTiles)
   for (int k = 0; k < tiles; ++k) {
     std::sort(st->entries.begin() + st->tile_begin[k], st->entries.begin() + st->tile_begin[k + 1],
               [&proj](int a, int b) {
@@ -202,7 +205,7 @@ RenderOutputs<T> Render(const Surfels<T>& surfels, const AffineCamera& camera, c
   const int tiles = st.tiles_x * st.tiles_y;
   const T* features = surfels.features.data();
   std::int64_t pairs = 0;
-#pragma omp parallel reduction(+ : pairs)
+#pragma omp parallel reduction(+ : pairs) if (tiles >= kMinParallelTiles)
   {
     ForwardScratch<T> sc;
 #pragma omp for schedule(dynamic, 1)
@@ -353,7 +356,7 @@ void RenderBackward(const Surfels<T>& surfels, const AffineCamera& camera, const
   }
   const T* features = surfels.features.data();
 
-#pragma omp parallel
+#pragma omp parallel if (tiles >= kMinParallelTiles)
   {
     BackwardScratch<T> sc;
 #pragma omp for schedule(dynamic, 1)
@@ -460,7 +463,7 @@ void RenderBackward(const Surfels<T>& surfels, const AffineCamera& camera, const
   g.surfels.SetZero();
   std::vector<unsigned char> visible(static_cast<std::size_t>(n), 0);
   for (std::size_t k = 0; k < n_entries; ++k) visible[st.entries[k]] = 1;
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (n >= kMinParallelSurfels)
   for (int i = 0; i < n; ++i) {
     if (!visible[i]) continue;
     const T* acc = surfel_acc.data() + static_cast<std::size_t>(i) * stride;
