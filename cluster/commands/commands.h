@@ -1,0 +1,12 @@
+#pragma once
+// Sub-commands of the `satsplat` executable. Each registers its CLI11 sub-app and its callback; the callback
+// throws satsplat::Error (src/util/error.h) on bad input, and main turns that into one line and exit code 1.
+
+namespace CLI {
+class App;
+}
+
+namespace satsplat::cli {
+void RegisterDatasetCommand(CLI::App& app);  // satsplat dataset info DIR [--json]
+void RegisterBenchCommand(CLI::App& app);    // satsplat bench raster [--json]
+}  // namespace satsplat::cli

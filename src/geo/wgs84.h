@@ -1,0 +1,25 @@
+#pragma once
+// WGS84 ellipsoid constants and the local tangent-plane scale, used for small metric offsets (view angles).
+// Map projections go through PROJ (geo/frame.h); nothing here replaces them.
+
+#include <Eigen/Core>
+
+#include <cmath>
+
+namespace satsplat::geo {
+
+inline constexpr double kWgs84SemiMajorM = 6378137.0;
+inline constexpr double kWgs84Flattening = 1.0 / 298.257223563;
+
+// Metres per degree of longitude and of latitude at a geodetic latitude and ellipsoidal height.
+inline Eigen::Vector2d MetresPerDegree(double lat_deg, double height_m) {
+  const double e2 = kWgs84Flattening * (2.0 - kWgs84Flattening);
+  const double phi = lat_deg * M_PI / 180.0;
+  const double s = std::sin(phi);
+  const double w = std::sqrt(1.0 - e2 * s * s);
+  const double n = kWgs84SemiMajorM / w;                  // prime vertical radius of curvature
+  const double m = kWgs84SemiMajorM * (1.0 - e2) / (w * w * w);  // meridional radius of curvature
+  return {(n + height_m) * std::cos(phi) * M_PI / 180.0, (m + height_m) * M_PI / 180.0};
+}
+
+}  // namespace satsplat::geo

@@ -1,0 +1,215 @@
+#include "io/dataset.h"
+
+#include <algorithm>
+#include <fstream>
+#include <regex>
+#include <sstream>
+
+#include "io/raster.h"
+#include "io/satnerf_json.h"
+#include "util/atomic_file.h"
+#include "util/error.h"
+
+namespace satsplat::io {
+namespace fs = std::filesystem;
+
+const char* LayoutName(DatasetLayout layout) {
+  switch (layout) {
+    case DatasetLayout::kDfc2019: return "dfc2019";
+    case DatasetLayout::kSatNerf: return "satnerf";
+    case DatasetLayout::kGeoTiffRpc: return "geotiff-rpc";
+  }
+  return "unknown";
+}
+
+const SatImage& Dataset::Find(const std::string& name) const {
+  for (const auto& im : images) {
+    if (im.name == name) return im;
+  }
+  Fail("dataset {} has no image named '{}'", root.string(), name);
+}
+
+namespace {
+
+bool HasExtension(const fs::path& p, std::initializer_list<const char*> exts) {
+  std::string e = p.extension().string();
+  std::transform(e.begin(), e.end(), e.begin(), [](unsigned char c) { return char(std::tolower(c)); });
+  return std::any_of(exts.begin(), exts.end(), [&](const char* x) { return e == x; });
+}
+
+std::optional<double> ParseDouble(const std::string& s) {
+  char* end = nullptr;
+  const double v = std::strtod(s.c_str(), &end);
+  if (end == s.c_str()) return std::nullopt;
+  return v;
+}
+
+// Metadata keys that carry sun angles and acquisition time in GeoTIFFs (satsplat's own, DigitalGlobe IMD
+// through GDAL, NITF).
+const char* const kSunAzimuthKeys[] = {"SUN_AZIMUTH", "MEANSUNAZ", "IMAGE_1.meanSunAz", "NITF_CSEXRA_SUN_AZIMUTH"};
+const char* const kSunElevationKeys[] = {"SUN_ELEVATION", "MEANSUNEL", "IMAGE_1.meanSunEl",
+                                         "NITF_CSEXRA_SUN_ELEVATION"};
+const char* const kTimeKeys[] = {"ACQUISITION_TIME", "ACQUISITION_DATETIME", "IMAGE_1.firstLineTime",
+                                 "NITF_IDATIM", "TIFFTAG_DATETIME"};
+
+template <std::size_t N>
+std::optional<std::string> FirstOf(const std::map<std::string, std::string>& md, const char* const (&keys)[N]) {
+  for (const char* k : keys) {
+    const auto it = md.find(k);
+    if (it != md.end() && !it->second.empty()) return it->second;
+  }
+  return std::nullopt;
+}
+
+SatImage ReadGeoTiffImage(const fs::path& path) {
+  RasterFile f(path);
+  SatImage img;
+  img.name = path.stem().string();
+  img.image_path = path;
+  img.metadata_path = path;
+  img.width = f.width();
+  img.height = f.height();
+  img.bands = f.bands();
+  img.bits_per_sample = f.bits_per_sample();
+  img.rpc = f.ReadRpc();
+  f.CheckReadable();
+  auto md = f.Metadata();
+  for (const auto& [k, v] : f.Metadata("IMD")) md.emplace(k, v);
+  if (auto s = FirstOf(md, kSunAzimuthKeys)) {
+    img.sun_azimuth_deg = ParseDouble(*s);
+    if (!img.sun_azimuth_deg) FailFile(path.string(), "sun azimuth metadata is not a number: '{}'", *s);
+  }
+  if (auto s = FirstOf(md, kSunElevationKeys)) {
+    img.sun_elevation_deg = ParseDouble(*s);
+    if (!img.sun_elevation_deg) FailFile(path.string(), "sun elevation metadata is not a number: '{}'", *s);
+  }
+  if (auto s = FirstOf(md, kTimeKeys)) {
+    std::string t = *s;
+    t.erase(std::remove(t.begin(), t.end(), '"'), t.end());
+    img.acquisition_time = ParseUtcTime(t);
+    if (!img.acquisition_time && t.size() > 19) img.acquisition_time = ParseUtcTime(t.substr(0, 19) + "Z");
+  }
+  if (auto s = md.find("MIN_ALT"); s != md.end()) img.min_alt_m = ParseDouble(s->second);
+  if (auto s = md.find("MAX_ALT"); s != md.end()) img.max_alt_m = ParseDouble(s->second);
+  return img;
+}
+
+std::vector<std::string> ReadNameList(const fs::path& path) {
+  std::istringstream in(ReadTextFile(path));
+  std::vector<std::string> names;
+  std::string line;
+  while (std::getline(in, line)) {
+    line.erase(line.find_last_not_of(" \t\r") + 1);
+    if (line.empty()) continue;
+    names.push_back(fs::path(line).stem().string());
+  }
+  return names;
+}
+
+}  // namespace
+
+DsmGridInfo ReadDsmTxt(const fs::path& path) {
+  std::istringstream in(ReadTextFile(path));
+  DsmGridInfo g;
+  double size = 0;
+  if (!(in >> g.easting >> g.northing >> size >> g.gsd)) {
+    FailFile(path.string(), "expected four numbers: easting northing size gsd");
+  }
+  if (size <= 0 || g.gsd <= 0 || size != std::floor(size)) {
+    FailFile(path.string(), "size must be a positive integer and gsd positive");
+  }
+  g.size = static_cast<int>(size);
+  return g;
+}
+
+Dataset ReadDataset(const fs::path& dir) {
+  std::error_code ec;
+  if (!fs::exists(dir, ec)) FailFile(dir.string(), "no such folder");
+  if (!fs::is_directory(dir, ec)) FailFile(dir.string(), "is not a folder");
+  std::vector<fs::path> files;
+  for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
+    if (it->is_regular_file(ec)) files.push_back(it->path());
+  }
+  if (ec) FailFile(dir.string(), "cannot list folder: {}", ec.message());
+  std::sort(files.begin(), files.end());
+
+  Dataset ds;
+  ds.root = dir;
+  ds.aoi = fs::absolute(dir).lexically_normal().filename().string();
+  if (ds.aoi.empty()) ds.aoi = fs::absolute(dir).lexically_normal().parent_path().filename().string();
+
+  std::vector<fs::path> jsons, tifs;
+  for (const auto& f : files) {
+    if (HasExtension(f, {".json"})) jsons.push_back(f);
+    if (HasExtension(f, {".tif", ".tiff"})) tifs.push_back(f);
+  }
+  // Sat-NeRF JSONs are recognised by their "rpc" field; other JSON files (reports) are ignored.
+  std::vector<fs::path> satnerf;
+  for (const auto& j : jsons) {
+    const std::string text = ReadTextFile(j);
+    if (text.find("\"rpc\"") != std::string::npos) satnerf.push_back(j);
+  }
+
+  static const std::regex kDfcImage(R"(^(.+)_(\d{3})_RGB\.tiff?$)", std::regex::icase);
+  static const std::regex kDfcTruth(R"(^(.+)_(DSM|CLS)\.tiff?$)", std::regex::icase);
+  std::smatch m;
+  if (!satnerf.empty()) {
+    ds.layout = DatasetLayout::kSatNerf;
+    for (const auto& j : satnerf) ds.images.push_back(ReadSatNerfJson(j));
+    for (auto& im : ds.images) {
+      if (im.image_path.empty()) continue;
+      RasterFile f(im.image_path);
+      f.CheckReadable();
+      im.bands = f.bands();
+      im.bits_per_sample = f.bits_per_sample();
+      if (f.width() != im.width || f.height() != im.height) {
+        FailFile(im.image_path.string(), "is {}x{} but its JSON {} says {}x{}", f.width(), f.height(),
+                 im.metadata_path.string(), im.width, im.height);
+      }
+    }
+    if (fs::exists(dir / "train.txt")) ds.train = ReadNameList(dir / "train.txt");
+    if (fs::exists(dir / "test.txt")) ds.test = ReadNameList(dir / "test.txt");
+  } else {
+    std::vector<fs::path> images;
+    bool dfc = false;
+    for (const auto& t : tifs) {
+      const std::string name = t.filename().string();
+      if (std::regex_match(name, m, kDfcImage)) {
+        dfc = true;
+        ds.aoi = m[1];
+        images.push_back(t);
+      } else if (std::regex_match(name, m, kDfcTruth)) {
+        // truth rasters, handled below
+      } else {
+        images.push_back(t);
+      }
+    }
+    ds.layout = dfc ? DatasetLayout::kDfc2019 : DatasetLayout::kGeoTiffRpc;
+    if (dfc) {
+      // In a DFC2019 folder only <AOI>_<NNN>_RGB images are views; other TIFFs are left alone.
+      images.erase(std::remove_if(images.begin(), images.end(),
+                                  [](const fs::path& p) {
+                                    std::smatch mm;
+                                    const std::string n = p.filename().string();
+                                    return !std::regex_match(n, mm, kDfcImage);
+                                  }),
+                   images.end());
+    }
+    for (const auto& t : images) ds.images.push_back(ReadGeoTiffImage(t));
+  }
+  if (ds.images.empty()) {
+    FailFile(dir.string(), "holds no satellite images (expected *_RGB.tif, *.tif with RPCs, or Sat-NeRF *.json)");
+  }
+  if (ds.layout != DatasetLayout::kGeoTiffRpc) {
+    const std::string prefix = ds.images.front().name;
+    if (std::regex_match(prefix, m, std::regex(R"(^(.+)_(\d{3})_RGB$)", std::regex::icase))) ds.aoi = m[1];
+  }
+  for (const char* ext : {".tif", ".tiff"}) {
+    if (!ds.truth_dsm && fs::exists(dir / (ds.aoi + "_DSM" + ext))) ds.truth_dsm = dir / (ds.aoi + "_DSM" + ext);
+    if (!ds.truth_cls && fs::exists(dir / (ds.aoi + "_CLS" + ext))) ds.truth_cls = dir / (ds.aoi + "_CLS" + ext);
+  }
+  if (fs::exists(dir / (ds.aoi + "_DSM.txt"))) ds.truth_dsm_txt = dir / (ds.aoi + "_DSM.txt");
+  return ds;
+}
+
+}  // namespace satsplat::io

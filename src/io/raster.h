@@ -1,0 +1,94 @@
+#pragma once
+// GDAL rasters behind RAII types: reading any GDAL raster into memory, RPC metadata, and GeoTIFF writing with a
+// CRS and nodata, atomically (temporary name, then rename).
+
+#include <array>
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "geo/rpc.h"
+
+class GDALDataset;
+
+namespace satsplat::io {
+
+// Calls GDALAllRegister once and routes GDAL's messages to the error text of our exceptions (not stderr).
+void InitGdal();
+
+// An image in memory: `bands` planes of width x height floats, row-major, plane after plane.
+struct Image {
+  int width = 0, height = 0, bands = 0;
+  std::vector<float> data;
+
+  Image() = default;
+  Image(int w, int h, int b, float fill = 0.0f)
+      : width(w), height(h), bands(b), data(static_cast<std::size_t>(w) * h * b, fill) {}
+  float& at(int band, int row, int col) { return data[(static_cast<std::size_t>(band) * height + row) * width + col]; }
+  float at(int band, int row, int col) const {
+    return data[(static_cast<std::size_t>(band) * height + row) * width + col];
+  }
+  float* plane(int band) { return data.data() + static_cast<std::size_t>(band) * width * height; }
+  const float* plane(int band) const { return data.data() + static_cast<std::size_t>(band) * width * height; }
+};
+
+// Georeferencing of a north-up raster: GDAL geotransform (x0, dx, 0, y0, 0, dy) and the CRS as EPSG code or WKT.
+struct GeoReference {
+  std::array<double, 6> geotransform{0, 1, 0, 0, 0, 1};
+  int epsg = 0;     // 0 when only wkt is known
+  std::string wkt;  // empty when only epsg is known
+};
+
+enum class SampleType { kByte, kUInt16, kInt16, kFloat32, kFloat64, kOther };
+
+// An open GDAL dataset (read-only). Throws FileError naming the path when GDAL cannot open it.
+class RasterFile {
+ public:
+  explicit RasterFile(const std::filesystem::path& path);
+  ~RasterFile();
+  RasterFile(RasterFile&&) noexcept;
+  RasterFile& operator=(RasterFile&&) noexcept;
+
+  const std::filesystem::path& path() const { return path_; }
+  int width() const;
+  int height() const;
+  int bands() const;
+  SampleType sample_type() const;  // of band 1
+  int bits_per_sample() const;
+  std::optional<double> nodata() const;  // of band 1
+  std::optional<GeoReference> georeference() const;
+
+  // Metadata of a domain ("" = default, "RPC", ...), as key -> value.
+  std::map<std::string, std::string> Metadata(const std::string& domain = "") const;
+  // The RPC model from the "RPC" domain; throws FileError "has no RPC metadata" or naming the bad key.
+  geo::RpcModel ReadRpc() const;
+  bool HasRpc() const;
+
+  // Reads all bands (or the listed 1-based bands) as float; throws FileError when the data cannot be read
+  // (a truncated file, for example).
+  Image Read(const std::vector<int>& bands = {}) const;
+  // Reads one row of every band: a cheap check that the pixel data is present.
+  void CheckReadable() const;
+
+ private:
+  std::filesystem::path path_;
+  std::unique_ptr<GDALDataset, void (*)(GDALDataset*)> ds_;
+};
+
+struct GeoTiffOptions {
+  SampleType type = SampleType::kFloat32;
+  std::optional<double> nodata;
+  std::optional<GeoReference> georeference;
+  std::optional<geo::RpcModel> rpc;              // written as TIFF RPC tag (GDAL "RPC" domain)
+  std::map<std::string, std::string> metadata;  // default-domain metadata items
+  bool compress = true;                         // DEFLATE, with a predictor for floats
+};
+
+// Writes `image` as a tiled GeoTIFF; atomic (temporary file, then rename). Values are rounded and clamped for
+// integer sample types.
+void WriteGeoTiff(const std::filesystem::path& path, const Image& image, const GeoTiffOptions& options);
+
+}  // namespace satsplat::io

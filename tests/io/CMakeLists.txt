@@ -1,0 +1,1 @@
+satsplat_add_test(io io SOURCES dataset_test.cc raster_test.cc DEPS satsplat::io GDAL::GDAL)

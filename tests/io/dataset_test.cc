@@ -1,0 +1,246 @@
+#include "io/dataset.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "io/dataset_report.h"
+#include "io/raster.h"
+#include "io/satnerf_json.h"
+#include "util/atomic_file.h"
+#include "util/error.h"
+
+namespace satsplat::io {
+namespace {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+const fs::path kFixture = fs::path(SATSPLAT_TEST_DATA_DIR) / "JAX_068_001_RGB.json";
+
+fs::path FreshDir(const std::string& name) {
+  const fs::path d = fs::temp_directory_path() / ("satsplat_dataset_" + name);
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+// Expects ReadDataset(dir) to throw a FileError naming `file` whose message contains `needle`.
+void ExpectDatasetError(const fs::path& dir, const fs::path& file, const std::string& needle) {
+  try {
+    ReadDataset(dir);
+    ADD_FAILURE() << "no error for " << dir;
+  } catch (const FileError& e) {
+    EXPECT_EQ(e.path(), file.string()) << e.what();
+    EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+    EXPECT_EQ(std::string(e.what()).find('\n'), std::string::npos) << "not one line: " << e.what();
+  }
+}
+
+// A small RGB GeoTIFF carrying the fixture's RPC (a real WorldView-3 camera) and optional metadata.
+void WriteRpcTiff(const fs::path& path, int w, int h, bool with_rpc = true,
+                  std::map<std::string, std::string> md = {}) {
+  Image img(w, h, 3);
+  for (std::size_t i = 0; i < img.data.size(); ++i) img.data[i] = float(i % 251);
+  GeoTiffOptions o;
+  o.type = SampleType::kByte;
+  if (with_rpc) o.rpc = ReadSatNerfJson(kFixture).rpc;
+  o.metadata = std::move(md);
+  WriteGeoTiff(path, img, o);
+}
+
+TEST(SatNerfJson, ParsesTheRealFixture) {
+  const SatImage im = ReadSatNerfJson(kFixture);
+  EXPECT_EQ(im.name, "JAX_068_001_RGB");
+  EXPECT_EQ(im.width, 746);
+  EXPECT_EQ(im.height, 815);
+  ASSERT_TRUE(im.sun_elevation_deg && im.sun_azimuth_deg);
+  EXPECT_DOUBLE_EQ(*im.sun_elevation_deg, 50.8);
+  EXPECT_DOUBLE_EQ(*im.sun_azimuth_deg, 150.3);
+  ASSERT_TRUE(im.acquisition_time);
+  EXPECT_EQ(im.acquisition_time->Iso8601(), "2014-10-05T16:01:38Z");
+  EXPECT_EQ(*im.min_alt_m, -27);
+  EXPECT_EQ(*im.max_alt_m, 30);
+  EXPECT_EQ(im.footprint_lonlat.size(), 4u);
+  EXPECT_DOUBLE_EQ(im.rpc.row_offset, 405.51806724276);
+  EXPECT_DOUBLE_EQ(im.rpc.col_den[19], -4.048e-09);
+  EXPECT_TRUE(im.image_path.empty());  // metadata only
+}
+
+TEST(SatNerfJson, WriteReadRoundTrip) {
+  const fs::path d = FreshDir("json_roundtrip");
+  const SatImage im = ReadSatNerfJson(kFixture);
+  WriteSatNerfJson(d / "JAX_068_001_RGB.json", im);
+  const SatImage back = ReadSatNerfJson(d / "JAX_068_001_RGB.json");
+  EXPECT_EQ(back.rpc.row_num, im.rpc.row_num);
+  EXPECT_EQ(back.acquisition_time->Iso8601(), im.acquisition_time->Iso8601());
+  EXPECT_NEAR(*back.sun_azimuth_deg, *im.sun_azimuth_deg, 1e-6);
+  EXPECT_EQ(back.footprint_lonlat.size(), 4u);
+}
+
+TEST(Dataset, MetadataOnlySatNerfFolderAndItsReport) {
+  const fs::path d = FreshDir("satnerf");
+  fs::copy_file(kFixture, d / "JAX_068_001_RGB.json");
+  // A second view: the same camera shifted by an RPC offset, so pairs exist.
+  json j = json::parse(ReadTextFile(kFixture));
+  j["img"] = "JAX_068_002_RGB.tif";
+  j["acquisition_date"] = "20150314160000";
+  j.erase("sun_azimuth");
+  j.erase("sun_elevation");
+  WriteTextAtomically(d / "JAX_068_002_RGB.json", j.dump());
+  WriteTextAtomically(d / "train.txt", "JAX_068_001_RGB.json\n");
+  WriteTextAtomically(d / "test.txt", "JAX_068_002_RGB.json\n");
+  const Dataset ds = ReadDataset(d);
+  EXPECT_EQ(ds.layout, DatasetLayout::kSatNerf);
+  EXPECT_EQ(ds.aoi, "JAX_068");
+  ASSERT_EQ(ds.images.size(), 2u);
+  EXPECT_EQ(ds.train, std::vector<std::string>{"JAX_068_001_RGB"});
+  EXPECT_EQ(ds.test, std::vector<std::string>{"JAX_068_002_RGB"});
+
+  const DatasetReport r = BuildDatasetReport(ds);
+  const json out = ToJson(r);
+  ASSERT_EQ(out["images"].size(), 2u);
+  const json& a = out["images"][0];
+  EXPECT_EQ(a["name"], "JAX_068_001_RGB");
+  EXPECT_EQ(a["acquisition_time"], "2014-10-05T16:01:38Z");
+  EXPECT_NEAR(a["sun_computed_azimuth_deg"].get<double>(), 150.3, 0.3);
+  EXPECT_NEAR(a["sun_computed_elevation_deg"].get<double>(), 50.8, 0.3);
+  EXPECT_LT(a["affine_rms_px"].get<double>(), 0.1);
+  EXPECT_EQ(a["footprint_lonlat"].size(), 4u);
+  // The localized corners agree with the footprint stored in the metadata (a few metres).
+  for (int k = 0; k < 4; ++k) {
+    double best = 1e9;
+    for (const auto& p : ds.images[0].footprint_lonlat) {
+      best = std::min(best, std::hypot(a["footprint_lonlat"][k][0].get<double>() - p.x(),
+                                       a["footprint_lonlat"][k][1].get<double>() - p.y()));
+    }
+    EXPECT_LT(best, 1e-4) << "corner " << k;
+  }
+  const json& b = out["images"][1];
+  EXPECT_TRUE(b["sun_azimuth_deg"].is_null());
+  EXPECT_FALSE(b["sun_computed_azimuth_deg"].is_null());
+  ASSERT_EQ(out["pairs"].size(), 1u);
+  EXPECT_NEAR(out["pairs"][0]["intersection_angle_deg"].get<double>(), 0.0, 1e-6);  // same camera twice
+  EXPECT_FALSE(out["warnings"].empty());  // fewer than 12 images
+  const std::string text = ToText(r);
+  EXPECT_NE(text.find("warning: only 2 image(s)"), std::string::npos) << text;
+  EXPECT_NE(text.find("JAX_068_001_RGB"), std::string::npos);
+}
+
+TEST(Dataset, Dfc2019FolderWithTruth) {
+  const fs::path d = FreshDir("dfc");
+  WriteRpcTiff(d / "JAX_068_001_RGB.tif", 64, 48, true,
+               {{"ACQUISITION_TIME", "2014-10-05T16:01:38Z"}, {"SUN_AZIMUTH", "150.3"}, {"SUN_ELEVATION", "50.8"}});
+  WriteRpcTiff(d / "JAX_068_002_RGB.tif", 64, 48);
+  Image dsm(8, 8, 1, 5.0f);
+  GeoTiffOptions o;
+  o.georeference = GeoReference{{435000, 0.5, 0, 3358004, 0, -0.5}, 32617, ""};
+  WriteGeoTiff(d / "JAX_068_DSM.tif", dsm, o);
+  WriteTextAtomically(d / "JAX_068_DSM.txt", "435000.0\n3358000.0\n8\n0.5\n");
+  const Dataset ds = ReadDataset(d);
+  EXPECT_EQ(ds.layout, DatasetLayout::kDfc2019);
+  EXPECT_EQ(ds.aoi, "JAX_068");
+  ASSERT_EQ(ds.images.size(), 2u);
+  EXPECT_EQ(ds.images[0].bits_per_sample, 8);
+  EXPECT_EQ(ds.images[0].acquisition_time->Iso8601(), "2014-10-05T16:01:38Z");
+  EXPECT_DOUBLE_EQ(*ds.images[0].sun_azimuth_deg, 150.3);
+  EXPECT_FALSE(ds.images[1].acquisition_time);
+  ASSERT_TRUE(ds.truth_dsm && ds.truth_dsm_txt);
+  const DsmGridInfo g = ReadDsmTxt(*ds.truth_dsm_txt);
+  EXPECT_EQ(g.size, 8);
+  EXPECT_DOUBLE_EQ(g.gsd, 0.5);
+  const DatasetReport r = BuildDatasetReport(ds);
+  EXPECT_EQ(r.images[0].altitude_source, "truth DSM");
+  EXPECT_FALSE(r.images[1].sun_computed_azimuth_deg);
+}
+
+TEST(Dataset, GenericFolderOfRpcGeoTiffs16Bit) {
+  const fs::path d = FreshDir("generic");
+  Image pan(40, 30, 1, 1000.0f);
+  GeoTiffOptions o;
+  o.type = SampleType::kUInt16;
+  o.rpc = ReadSatNerfJson(kFixture).rpc;
+  WriteGeoTiff(d / "pan_a.tif", pan, o);
+  WriteGeoTiff(d / "pan_b.tif", pan, o);
+  const Dataset ds = ReadDataset(d);
+  EXPECT_EQ(ds.layout, DatasetLayout::kGeoTiffRpc);
+  ASSERT_EQ(ds.images.size(), 2u);
+  EXPECT_EQ(ds.images[0].bits_per_sample, 16);
+  EXPECT_EQ(ds.images[0].bands, 1);
+}
+
+// --- the bad-input corpus: each gives one line naming the file and the problem ---
+
+TEST(DatasetBadInput, MissingRpc) {
+  const fs::path d = FreshDir("bad_norpc");
+  WriteRpcTiff(d / "a.tif", 16, 16, false);
+  ExpectDatasetError(d, d / "a.tif", "has no RPC metadata");
+}
+
+TEST(DatasetBadInput, TruncatedTiff) {
+  const fs::path d = FreshDir("bad_truncated");
+  GeoTiffOptions o;
+  o.rpc = ReadSatNerfJson(kFixture).rpc;
+  o.compress = false;
+  Image img(300, 300, 1, 7.0f);
+  WriteGeoTiff(d / "full.tif", img, o);
+  const auto size = fs::file_size(d / "full.tif");
+  const std::string bytes = ReadTextFile(d / "full.tif");
+  fs::remove(d / "full.tif");
+  {
+    std::ofstream out(d / "cut.tif", std::ios::binary);
+    out.write(bytes.data(), static_cast<std::streamsize>(size / 2));
+  }
+  try {
+    ReadDataset(d);
+    FAIL() << "no error";
+  } catch (const FileError& e) {
+    EXPECT_EQ(e.path(), (d / "cut.tif").string()) << e.what();
+  }
+}
+
+TEST(DatasetBadInput, JsonMissingField) {
+  const fs::path d = FreshDir("bad_json_missing");
+  json j = json::parse(ReadTextFile(kFixture));
+  j["rpc"].erase("lat_scale");
+  WriteTextAtomically(d / "x.json", j.dump());
+  ExpectDatasetError(d, d / "x.json", "missing field 'rpc.lat_scale'");
+  j = json::parse(ReadTextFile(kFixture));
+  j.erase("width");
+  WriteTextAtomically(d / "x.json", j.dump());
+  ExpectDatasetError(d, d / "x.json", "missing field 'width'");
+}
+
+TEST(DatasetBadInput, JsonNonNumericField) {
+  const fs::path d = FreshDir("bad_json_nonnumeric");
+  json j = json::parse(ReadTextFile(kFixture));
+  j["sun_elevation"] = "high";
+  WriteTextAtomically(d / "x.json", j.dump());
+  ExpectDatasetError(d, d / "x.json", "field 'sun_elevation' is not a number");
+  j = json::parse(ReadTextFile(kFixture));
+  j["rpc"]["row_num"][3] = "x";
+  WriteTextAtomically(d / "x.json", j.dump());
+  ExpectDatasetError(d, d / "x.json", "field 'rpc.row_num[3]' is not a number");
+  WriteTextAtomically(d / "x.json", "{\"rpc\": ");
+  ExpectDatasetError(d, d / "x.json", "invalid JSON");
+}
+
+TEST(DatasetBadInput, EmptyMissingOrNotAFolder) {
+  const fs::path d = FreshDir("bad_empty");
+  ExpectDatasetError(d, d, "holds no satellite images");
+  ExpectDatasetError(d / "nope", d / "nope", "no such folder");
+  WriteTextAtomically(d / "file.txt", "x");
+  ExpectDatasetError(d / "file.txt", d / "file.txt", "is not a folder");
+}
+
+TEST(DatasetBadInput, BadDsmTxt) {
+  const fs::path d = FreshDir("bad_dsmtxt");
+  WriteTextAtomically(d / "a.txt", "435000 3358000 eight 0.5");
+  EXPECT_THROW(ReadDsmTxt(d / "a.txt"), FileError);
+  WriteTextAtomically(d / "a.txt", "435000 3358000 8 -0.5");
+  EXPECT_THROW(ReadDsmTxt(d / "a.txt"), FileError);
+}
+
+}  // namespace
+}  // namespace satsplat::io

@@ -1,0 +1,90 @@
+#include "io/raster.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "io/satnerf_json.h"
+#include "util/error.h"
+
+namespace satsplat::io {
+namespace {
+namespace fs = std::filesystem;
+
+fs::path FreshDir(const std::string& name) {
+  const fs::path d = fs::temp_directory_path() / ("satsplat_raster_" + name);
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+TEST(Raster, GeoTiffRoundTripWithCrsNodataAndRpc) {
+  const fs::path d = FreshDir("roundtrip");
+  Image img(37, 21, 1);
+  for (int r = 0; r < img.height; ++r)
+    for (int c = 0; c < img.width; ++c) img.at(0, r, c) = 0.25f * float(r * img.width + c);
+  img.at(0, 3, 4) = -9999.0f;
+  GeoTiffOptions o;
+  o.nodata = -9999.0;
+  o.georeference = GeoReference{{435000.0, 0.5, 0, 3358000.0, 0, -0.5}, 32617, ""};
+  o.rpc = ReadSatNerfJson(std::string(SATSPLAT_TEST_DATA_DIR) + "/JAX_068_001_RGB.json").rpc;
+  o.metadata["SUN_AZIMUTH"] = "150.3";
+  WriteGeoTiff(d / "dsm.tif", img, o);
+  EXPECT_EQ(std::distance(fs::directory_iterator(d), fs::directory_iterator()), 1) << "temporary left behind";
+
+  RasterFile f(d / "dsm.tif");
+  EXPECT_EQ(f.width(), 37);
+  EXPECT_EQ(f.height(), 21);
+  EXPECT_EQ(f.sample_type(), SampleType::kFloat32);
+  ASSERT_TRUE(f.nodata());
+  EXPECT_EQ(*f.nodata(), -9999.0);
+  const auto g = f.georeference();
+  ASSERT_TRUE(g);
+  EXPECT_EQ(g->epsg, 32617);
+  EXPECT_DOUBLE_EQ(g->geotransform[0], 435000.0);
+  EXPECT_DOUBLE_EQ(g->geotransform[5], -0.5);
+  EXPECT_EQ(f.Metadata().at("SUN_AZIMUTH"), "150.3");
+  ASSERT_TRUE(f.HasRpc());
+  EXPECT_EQ(f.ReadRpc().col_num, o.rpc->col_num);
+  const Image back = f.Read();
+  EXPECT_EQ(back.data, img.data);
+}
+
+TEST(Raster, IntegerTypesAreRoundedAndClamped) {
+  const fs::path d = FreshDir("types");
+  Image img(4, 1, 3);
+  const float vals[] = {-3.f, 12.4f, 12.6f, 300.f};
+  for (int b = 0; b < 3; ++b)
+    for (int c = 0; c < 4; ++c) img.at(b, 0, c) = vals[c];
+  GeoTiffOptions o;
+  o.type = SampleType::kByte;
+  WriteGeoTiff(d / "rgb.tif", img, o);
+  RasterFile f(d / "rgb.tif");
+  EXPECT_EQ(f.bands(), 3);
+  EXPECT_EQ(f.bits_per_sample(), 8);
+  const Image back = f.Read();
+  EXPECT_EQ(back.at(2, 0, 0), 0.f);
+  EXPECT_EQ(back.at(2, 0, 1), 12.f);
+  EXPECT_EQ(back.at(2, 0, 2), 13.f);
+  EXPECT_EQ(back.at(2, 0, 3), 255.f);
+  EXPECT_FALSE(f.HasRpc());
+  EXPECT_THROW(f.ReadRpc(), FileError);
+}
+
+TEST(Raster, OpenErrorsNameTheFile) {
+  const fs::path d = FreshDir("errors");
+  EXPECT_THROW(RasterFile(d / "missing.tif"), FileError);
+  {
+    std::ofstream(d / "junk.tif") << "this is not a tiff";
+  }
+  try {
+    RasterFile f(d / "junk.tif");
+    FAIL();
+  } catch (const FileError& e) {
+    EXPECT_EQ(e.path(), (d / "junk.tif").string());
+  }
+}
+
+}  // namespace
+}  // namespace satsplat::io
