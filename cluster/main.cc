@@ -20,6 +20,12 @@ int main(int argc, char** argv) {
   app.parse_complete_callback([&] { satsplat::SetupLogging(satsplat::ParseLogLevel(log_level)); });
 
   satsplat::cli::RegisterDatasetCommand(app);
+#ifdef SATSPLAT_HAVE_SYNTH_COMMAND
+  satsplat::cli::RegisterSynthCommand(app);
+#endif
+#ifdef SATSPLAT_HAVE_EVAL_COMMAND
+  satsplat::cli::RegisterEvalCommand(app);
+#endif
 #ifdef SATSPLAT_HAVE_BENCH_COMMAND
   satsplat::cli::RegisterBenchCommand(app);
 #endif

@@ -9,4 +9,6 @@ class App;
 namespace satsplat::cli {
 void RegisterDatasetCommand(CLI::App& app);  // satsplat dataset info DIR [--json]
 void RegisterBenchCommand(CLI::App& app);    // satsplat bench raster [--json]
+void RegisterEvalCommand(CLI::App& app);     // satsplat eval dsm --pred P.tif --gt G.tif ...
+void RegisterSynthCommand(CLI::App& app);    // satsplat synth --preset P --seed N --out DIR
 }  // namespace satsplat::cli
