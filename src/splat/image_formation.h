@@ -1,0 +1,84 @@
+#pragma once
+// Satellite image formation with sun shadows and its backward (paper eq. image_formation, section "Shadow
+// casting and rendering"; ARCHITECTURE.md section 4 steps 1-5):
+//   1. main render: albedo (feature channels 0..2), altitude A(x) (blended tile-frame z, DepthMeasure::kAltitude),
+//      alpha;
+//   2. sun render of the altitude S on the sun camera (front = nearest the sun);
+//   3. q(x) = sun-camera pixel of the surface point seen at x: the point p with W p + b = x and p.z = A(x), so
+//      q = W_sun p + b_sun; D_sun(x) = bilinear sample of S at q (edge-clamped);
+//   4. V(x) = exp(-rho max(0, D_sun(x) - A(x)));
+//   5. R(x) = (C albedo(x) + c) * (V(x) + (1 - V(x)) L_a).
+//
+// Sign convention: both D_sun and A are altitudes (metres, up). A pixel is in shadow where the sun sees a surface
+// HIGHER than the pixel's own surface along the sun ray through it (D_sun > A). The paper writes
+// V = exp(-rho max(0, D_proj - D_sun)) with depths measured away from the sun; with depth = -altitude that is
+// D_proj - D_sun = (-A) - (-D_sun) = D_sun - A, the same formula.
+//
+// A is the blended altitude sum w_i z_i, not divided by alpha (like every rasterizer output): where the scene is
+// transparent it tends to the tile frame's z = 0.
+
+#include <Eigen/Core>
+
+#include "splat/rasterizer.h"
+
+namespace satsplat::splat {
+
+// Shadow density rho of V = exp(-rho max(0, D_sun - A)) (paper section "Shadow casting and rendering"; EOGS;
+// ARCHITECTURE.md section 4: rho = 0.4 per metre).
+inline constexpr double kShadowDensity = 0.4;
+// Initial ambient light L_a per channel (ARCHITECTURE.md section 4: "ambient L_a (3, init 0.5)").
+inline constexpr double kAmbientInit = 0.5;
+// Number of albedo channels the image formation reads (feature channels 0..2, RGB).
+inline constexpr int kAlbedoChannels = 3;
+
+// Per-image radiometric correction and ambient light (paper eq. image_formation).
+struct Radiometry {
+  Eigen::Matrix3d gain = Eigen::Matrix3d::Identity();                     // C
+  Eigen::Vector3d bias = Eigen::Vector3d::Zero();                         // c
+  Eigen::Vector3d ambient = Eigen::Vector3d::Constant(kAmbientInit);      // L_a
+};
+
+struct ImageFormationOptions {
+  double shadow_density = kShadowDensity;
+  bool deterministic = true;
+};
+
+template <typename T>
+struct SatelliteView {
+  Image<T> rendered;       // R, 3 x H x W
+  Image<T> albedo;         // 3 x H x W
+  Image<T> altitude;       // A, 1 x H x W
+  Image<T> alpha;          // 1 x H x W
+  Image<T> sun_altitude;   // S on the sun camera's grid
+  Image<T> sun_pixel;      // q(x), 2 x H x W (sun-camera pixel coordinates)
+  Image<T> sun_altitude_at_pixel;  // D_sun, 1 x H x W
+  Image<T> visibility;     // V, 1 x H x W
+  RenderState<T> main_state;
+  RenderState<T> sun_state;
+};
+
+template <typename T>
+struct SatelliteViewGrads {
+  Surfels<T> surfels;
+  Eigen::Matrix3d gain = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d bias = Eigen::Vector3d::Zero();
+  Eigen::Vector3d ambient = Eigen::Vector3d::Zero();
+  Eigen::Vector2d b_main = Eigen::Vector2d::Zero();  // through the main render and q(x)
+  Eigen::Vector2d b_sun = Eigen::Vector2d::Zero();   // through the sun render and q(x)
+};
+
+// Renders the satellite view. `sun` is the sun camera (e.g. MakeSunCamera or src/geo), with its own size.
+template <typename T>
+SatelliteView<T> RenderSatelliteView(const Surfels<T>& surfels, const AffineCamera& main, const AffineCamera& sun,
+                                     const Radiometry& radiometry, const ImageFormationOptions& options);
+
+// Backward for dL/dR (3 x H x W) and optionally dL/dV (1 x H x W, e.g. the shadow entropy loss; empty = zero).
+// Gradients are written into `grads`; `stats` (optional) accumulates the main view's densification statistics.
+template <typename T>
+void RenderSatelliteViewBackward(const Surfels<T>& surfels, const AffineCamera& main, const AffineCamera& sun,
+                                 const Radiometry& radiometry, const ImageFormationOptions& options,
+                                 const SatelliteView<T>& view, const Image<T>& grad_rendered,
+                                 const Image<T>& grad_visibility, SatelliteViewGrads<T>* grads,
+                                 DensifyStats* stats = nullptr);
+
+}  // namespace satsplat::splat

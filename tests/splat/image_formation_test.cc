@@ -1,0 +1,112 @@
+#include "splat/image_formation.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <stdexcept>
+
+#include "splat/sun_camera.h"
+#include "splat/test_scenes.h"
+#include "test_main.h"
+
+namespace satsplat::splat {
+namespace {
+
+TEST(SunCamera, DirectionConvention) {
+  // Azimuth clockwise from north: 0 = north (+y), 90 = east (+x).
+  EXPECT_TRUE(SunDirectionInTile(0.0, 0.0).isApprox(Eigen::Vector3d(0, 1, 0), 1e-12));
+  EXPECT_TRUE(SunDirectionInTile(90.0, 0.0).isApprox(Eigen::Vector3d(1, 0, 0), 1e-12));
+  EXPECT_TRUE(SunDirectionInTile(123.0, 90.0).isApprox(Eigen::Vector3d(0, 0, 1), 1e-9));
+  const Eigen::Vector3d s = SunDirectionInTile(200.0, 35.0);
+  EXPECT_NEAR(s.norm(), 1.0, 1e-12);
+  EXPECT_NEAR(std::asin(s.z()), 35.0 * M_PI / 180.0, 1e-12);
+}
+
+TEST(SunCamera, SlidesAlongTheSunRayAndOrdersFromTheSun) {
+  const AffineCamera main = testing::TestCamera(30, 20);
+  const Eigen::Vector3d s = SunDirectionInTile(135.0, 50.0);
+  const AffineCamera sun = MakeSunCamera(main, s, 5);
+  EXPECT_EQ(sun.width, 40);
+  EXPECT_EQ(sun.height, 30);
+  // Every point of one sun ray lands on the same sun pixel; a ground point lands where the main camera puts it.
+  const Eigen::Vector3d ground(3.0, -2.0, 0.0);
+  const Eigen::Vector2d q_ground = sun.W * ground + sun.b;
+  EXPECT_TRUE(q_ground.isApprox(main.W * ground + main.b + Eigen::Vector2d(5, 5), 1e-12));
+  EXPECT_TRUE((sun.W * (ground + 7.0 * s) + sun.b).isApprox(q_ground, 1e-12));
+  // The view direction of the sun camera points away from the sun: front = nearest the sun.
+  EXPECT_TRUE(sun.ViewDirection().isApprox(-s, 1e-12));
+  EXPECT_THROW(MakeSunCamera(main, Eigen::Vector3d(1, 0, -0.1), 0), std::invalid_argument);
+}
+
+// Opaque ground at z = 0 (0.5 m pixels, nadir) and a 10 m pole at the origin, sun from the east at 45 deg:
+// the pole's shadow falls on the ground to the west, from x = 0 to x = -10 m.
+TEST(ImageFormation, PoleCastsItsShadowWhereGeometrySays) {
+  AffineCamera main;
+  main.W << 2.0, 0.0, 0.0, 0.0, -2.0, 0.0;
+  main.b = Eigen::Vector2d(32.0, 32.0);
+  main.width = main.height = 64;
+  const Eigen::Vector3d sun_dir = SunDirectionInTile(90.0, 45.0);
+  const AffineCamera sun = MakeSunCamera(main, sun_dir, 24);
+
+  const int ground_n = 61;  // 1 m grid over [-30, 30]^2
+  const int pole_n = 20;
+  Surfels<double> s(ground_n * ground_n + pole_n, 3);
+  int i = 0;
+  for (int gy = 0; gy < ground_n; ++gy) {
+    for (int gx = 0; gx < ground_n; ++gx, ++i) {
+      s.means_in_tile.row(i) << gx - 30.0, gy - 30.0, 0.0;
+      s.quats.row(i) << 1.0, 0.0, 0.0, 0.0;
+      s.log_scales.row(i) << std::log(0.6), std::log(0.6);
+      s.opacity_logits[i] = 6.0;
+      s.features.row(i) << 0.8, 0.8, 0.8;
+    }
+  }
+  // Pole: vertical surfels (t_u = up, t_v = north) stacked every 0.5 m up to 10 m.
+  Eigen::Matrix3d R;
+  R.col(0) = Eigen::Vector3d(0, 0, 1);
+  R.col(1) = Eigen::Vector3d(0, 1, 0);
+  R.col(2) = R.col(0).cross(R.col(1));
+  const Eigen::Vector4d q_pole = testing::QuatFromRotation(R);
+  for (int k = 0; k < pole_n; ++k, ++i) {
+    s.means_in_tile.row(i) << 0.0, 0.0, 0.25 + 0.5 * k;
+    s.quats.row(i) = q_pole.transpose();
+    s.log_scales.row(i) << std::log(0.35), std::log(0.4);
+    s.opacity_logits[i] = 6.0;
+    s.features.row(i) << 0.3, 0.3, 0.3;
+  }
+  const Radiometry radiometry;  // identity gain, zero bias, ambient 0.5
+  const SatelliteView<float> v =
+      RenderSatelliteView(s.Cast<float>(), main, sun, radiometry, ImageFormationOptions{});
+  auto col_of = [&](double x) { return static_cast<int>(std::lround(main.b.x() + 2.0 * x)); };
+  const int pole_row = 32;  // y = 0
+  // In the shadow (x = -4 .. -9 m): the sun sees the pole at altitude -x above the ground, V = exp(-0.4 * -x).
+  for (double x : {-4.0, -6.0, -9.0}) {
+    const float vis = v.visibility.at(0, pole_row, col_of(x));
+    EXPECT_NEAR(vis, std::exp(-kShadowDensity * -x), 0.12) << "x = " << x;
+    EXPECT_LT(v.rendered.at(0, pole_row, col_of(x)), 0.8f * 0.7f) << "x = " << x;
+  }
+  // Lit: east of the pole, beyond its tip (x < -10.5), and north/south of it.
+  for (double x : {3.0, 8.0, -12.0, -14.0}) {
+    EXPECT_GT(v.visibility.at(0, pole_row, col_of(x)), 0.97f) << "x = " << x;
+    EXPECT_NEAR(v.rendered.at(0, pole_row, col_of(x)), 0.8f, 0.03f) << "x = " << x;
+  }
+  for (int r : {pole_row - 8, pole_row + 8}) EXPECT_GT(v.visibility.at(0, r, col_of(-6.0)), 0.97f);
+  // The shadow is a thin line along -x: count shadowed pixels per row.
+  int shadowed = 0;
+  for (int r = 0; r < main.height; ++r)
+    for (int c = 0; c < main.width; ++c) shadowed += v.visibility.at(0, r, c) < 0.5f ? 1 : 0;
+  EXPECT_GT(shadowed, 12);   // at least the 20-pixel long core
+  EXPECT_LT(shadowed, 120);  // and no more than a thin band
+}
+
+TEST(ImageFormation, RejectsTooFewAlbedoChannels) {
+  const AffineCamera main = testing::TestCamera(16, 16);
+  const AffineCamera sun = MakeSunCamera(main, SunDirectionInTile(100, 50), 2);
+  Surfels<float> s(1, 2);
+  s.SetZero();
+  s.quats(0, 0) = 1;
+  EXPECT_THROW(RenderSatelliteView(s, main, sun, Radiometry{}, ImageFormationOptions{}), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace satsplat::splat
