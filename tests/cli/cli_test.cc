@@ -1,0 +1,76 @@
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "cli_helpers.h"
+#include "util/atomic_file.h"
+
+namespace satsplat::testing {
+namespace {
+namespace fs = std::filesystem;
+
+fs::path FixtureFolder() {
+  const fs::path d = fs::temp_directory_path() / "satsplat_cli_fixture";
+  fs::remove_all(d);
+  fs::create_directories(d);
+  fs::copy_file(fs::path(SATSPLAT_TEST_DATA_DIR) / "JAX_068_001_RGB.json", d / "JAX_068_001_RGB.json");
+  return d;
+}
+
+int Lines(const std::string& s) { return int(std::count(s.begin(), s.end(), '\n')); }
+
+TEST(DatasetInfo, JsonOnTheRealFixture) {
+  const CommandResult r = RunSatsplat("dataset info " + FixtureFolder().string() + " --json");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  ASSERT_EQ(j["images"].size(), 1u);
+  const auto& im = j["images"][0];
+  for (const char* key : {"name", "width", "height", "acquisition_time", "sun_azimuth_deg", "sun_elevation_deg",
+                          "sun_computed_azimuth_deg", "sun_computed_elevation_deg", "incidence_zenith_deg",
+                          "incidence_azimuth_deg", "footprint_lonlat", "footprint_height_m", "affine_rms_px",
+                          "affine_max_px"}) {
+    EXPECT_TRUE(im.contains(key)) << key;
+  }
+  EXPECT_EQ(im["width"], 746);
+  EXPECT_LT(im["affine_rms_px"].get<double>(), 0.1);
+  EXPECT_TRUE(j.contains("pairs"));
+}
+
+TEST(DatasetInfo, TextTableWarnsBelowTwelveImages) {
+  const CommandResult r = RunSatsplat("dataset info " + FixtureFolder().string());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("JAX_068_001_RGB"), std::string::npos);
+  EXPECT_NE(r.out.find("746x815"), std::string::npos);
+  EXPECT_NE(r.out.find("warning: only 1 image(s)"), std::string::npos) << r.out;
+}
+
+TEST(DatasetInfo, BadInputsGiveOneLineAndExitOne) {
+  const fs::path d = fs::temp_directory_path() / "satsplat_cli_bad";
+  fs::remove_all(d);
+  fs::create_directories(d / "empty");
+  fs::create_directories(d / "json");
+  WriteTextAtomically(d / "json" / "x.json", "{\"rpc\": {}}");
+  struct Case {
+    std::string arg, needle;
+  } cases[] = {{(d / "missing").string(), "no such folder"},
+               {(d / "empty").string(), "holds no satellite images"},
+               {(d / "json").string(), "missing field 'rpc.row_offset'"}};
+  for (const auto& c : cases) {
+    const CommandResult r = RunSatsplat("dataset info " + c.arg);
+    EXPECT_EQ(r.status, 1) << c.arg;
+    EXPECT_EQ(Lines(r.err), 1) << r.err;
+    EXPECT_NE(r.err.find(c.arg), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find(c.needle), std::string::npos) << r.err;
+    EXPECT_TRUE(r.out.empty()) << r.out;
+  }
+}
+
+TEST(Cli, UnknownCommandIsAnError) {
+  const CommandResult r = RunSatsplat("frobnicate");
+  EXPECT_NE(r.status, 0);
+}
+
+}  // namespace
+}  // namespace satsplat::testing
