@@ -1,0 +1,178 @@
+#include "io/quicklook.h"
+
+#include <cpl_error.h>
+#include <gdal_priv.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <memory>
+#include <numbers>
+
+#include "io/raster.h"
+#include "util/atomic_file.h"
+#include "util/error.h"
+
+namespace satsplat::io {
+namespace fs = std::filesystem;
+
+namespace {
+
+// Cubehelix parameters (Green 2011, Bull. Astr. Soc. India 39, 289): start colour, rotations, hue (saturation),
+// and the part of the lightness range used (dark end excluded: it would read as no data).
+constexpr double kCubehelixStart = 0.5;
+constexpr double kCubehelixRotations = -1.5;
+constexpr double kCubehelixHue = 1.0;
+constexpr double kCubehelixLow = 0.15;
+constexpr double kCubehelixHigh = 0.95;
+
+void CloseDataset(GDALDataset* ds) {
+  if (ds) GDALClose(GDALDataset::ToHandle(ds));
+}
+
+std::uint8_t ToByte(double v) { return static_cast<std::uint8_t>(std::lround(std::clamp(v, 0.0, 1.0) * 255.0)); }
+
+float HeightAt(const std::vector<float>& z, int width, int row, int col) {
+  return z[static_cast<std::size_t>(row) * width + col];
+}
+
+// Derivative along one axis at (row, col): central where both neighbours exist, else one-sided, else 0.
+double Derivative(const std::vector<float>& z, int width, int height, int row, int col, int drow, int dcol,
+                  double step) {
+  const float c = HeightAt(z, width, row, col);
+  const int r0 = row - drow, c0 = col - dcol, r1 = row + drow, c1 = col + dcol;
+  const bool has0 = r0 >= 0 && c0 >= 0 && std::isfinite(HeightAt(z, width, r0, c0));
+  const bool has1 = r1 < height && c1 < width && std::isfinite(HeightAt(z, width, r1, c1));
+  if (has0 && has1) return (double(HeightAt(z, width, r1, c1)) - HeightAt(z, width, r0, c0)) / (2 * step);
+  if (has1) return (double(HeightAt(z, width, r1, c1)) - c) / step;
+  if (has0) return (double(c) - HeightAt(z, width, r0, c0)) / step;
+  return 0.0;
+}
+
+}  // namespace
+
+void WritePng(const fs::path& path, const RgbImage& image) {
+  InitGdal();
+  SATSPLAT_CHECK(image.width > 0 && image.height > 0, "empty quicklook for {}", path.string());
+  SATSPLAT_CHECK(image.rgb.size() == static_cast<std::size_t>(image.width) * image.height * 3,
+                 "quicklook buffer size mismatch for {}", path.string());
+  GDALDriver* mem = GetGDALDriverManager()->GetDriverByName("MEM");
+  GDALDriver* png = GetGDALDriverManager()->GetDriverByName("PNG");
+  if (!mem || !png) FailFile(path.string(), "GDAL has no MEM or PNG driver");
+  std::unique_ptr<GDALDataset, void (*)(GDALDataset*)> src(mem->Create("", image.width, image.height, 3, GDT_Byte,
+                                                                       nullptr),
+                                                           CloseDataset);
+  if (!src) FailFile(path.string(), "cannot create an in-memory image: {}", CPLGetLastErrorMsg());
+  int band_map[3] = {1, 2, 3};
+  if (src->RasterIO(GF_Write, 0, 0, image.width, image.height, const_cast<std::uint8_t*>(image.rgb.data()),
+                    image.width, image.height, GDT_Byte, 3, band_map, 3, 3 * image.width, 1, nullptr) != CE_None) {
+    FailFile(path.string(), "cannot fill the in-memory image: {}", CPLGetLastErrorMsg());
+  }
+  WriteAtomically(path, [&](const fs::path& tmp) {
+    CPLErrorReset();
+    std::unique_ptr<GDALDataset, void (*)(GDALDataset*)> out(
+        png->CreateCopy(tmp.c_str(), src.get(), FALSE, nullptr, nullptr, nullptr), CloseDataset);
+    if (!out) FailFile(path.string(), "cannot write PNG: {}", CPLGetLastErrorMsg());
+    out.reset();
+    if (CPLGetLastErrorType() >= CE_Failure) FailFile(path.string(), "PNG write failed: {}", CPLGetLastErrorMsg());
+    std::error_code ec;
+    fs::remove(fs::path(tmp.string() + ".aux.xml"), ec);  // GDAL's side-car, should it ever write one
+  });
+}
+
+std::array<std::uint8_t, 3> SequentialColour(double t) {
+  const double l = kCubehelixLow + (kCubehelixHigh - kCubehelixLow) * std::clamp(t, 0.0, 1.0);
+  const double phi = 2 * std::numbers::pi * (kCubehelixStart / 3 + kCubehelixRotations * l);
+  const double a = kCubehelixHue * l * (1 - l) / 2;
+  const double cp = std::cos(phi), sp = std::sin(phi);
+  return {ToByte(l + a * (-0.14861 * cp + 1.78277 * sp)), ToByte(l + a * (-0.29227 * cp - 0.90649 * sp)),
+          ToByte(l + a * (1.97294 * cp))};
+}
+
+std::array<std::uint8_t, 3> DivergingColour(double t) {
+  t = std::clamp(t, -1.0, 1.0);
+  // End colours: a saturated blue and red of similar lightness; white in the middle.
+  constexpr double kBlue[3] = {0.13, 0.40, 0.80};
+  constexpr double kRed[3] = {0.80, 0.15, 0.13};
+  const double* end = t < 0 ? kBlue : kRed;
+  const double s = std::abs(t);
+  return {ToByte(1 + s * (end[0] - 1)), ToByte(1 + s * (end[1] - 1)), ToByte(1 + s * (end[2] - 1))};
+}
+
+std::vector<float> HillShade(const std::vector<float>& z, int width, int height, double pixel_x_m, double pixel_y_m,
+                             const HillShadeOptions& options) {
+  SATSPLAT_CHECK(z.size() == static_cast<std::size_t>(width) * height, "hill-shade: {} values for {}x{}", z.size(),
+                 width, height);
+  SATSPLAT_CHECK(pixel_x_m > 0 && pixel_y_m > 0, "hill-shade: pixel size must be positive");
+  const double az = options.azimuth_deg * std::numbers::pi / 180, el = options.elevation_deg * std::numbers::pi / 180;
+  // Light direction, x east, y north, z up.
+  const double lx = std::sin(az) * std::cos(el), ly = std::cos(az) * std::cos(el), lz = std::sin(el);
+  std::vector<float> shade(z.size(), std::numeric_limits<float>::quiet_NaN());
+  for (int r = 0; r < height; ++r) {
+    for (int c = 0; c < width; ++c) {
+      if (!std::isfinite(HeightAt(z, width, r, c))) continue;
+      const double dzdx = Derivative(z, width, height, r, c, 0, 1, pixel_x_m);
+      const double dzdy = -Derivative(z, width, height, r, c, 1, 0, pixel_y_m);  // rows run south
+      const double norm = std::sqrt(dzdx * dzdx + dzdy * dzdy + 1);
+      const double s = (-dzdx * lx - dzdy * ly + lz) / norm;
+      shade[static_cast<std::size_t>(r) * width + c] = static_cast<float>(std::max(0.0, s));
+    }
+  }
+  return shade;
+}
+
+double Percentile(const std::vector<float>& values, double p) {
+  std::vector<float> v;
+  v.reserve(values.size());
+  for (const float x : values) {
+    if (std::isfinite(x)) v.push_back(x);
+  }
+  if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
+  const double rank = std::clamp(p, 0.0, 100.0) / 100 * double(v.size() - 1);
+  const auto k = static_cast<std::ptrdiff_t>(std::lround(rank));
+  std::nth_element(v.begin(), v.begin() + k, v.end());
+  return v[static_cast<std::size_t>(k)];
+}
+
+RgbImage ShadedRelief(const std::vector<float>& z, int width, int height, double pixel_x_m, double pixel_y_m,
+                      const ReliefOptions& options) {
+  const std::vector<float> shade = HillShade(z, width, height, pixel_x_m, pixel_y_m, options.light);
+  double lo = options.low_m, hi = options.high_m;
+  if (!(lo < hi)) {
+    lo = Percentile(z, options.low_percentile);
+    hi = Percentile(z, options.high_percentile);
+  }
+  const double span = (std::isfinite(lo) && std::isfinite(hi) && hi > lo) ? hi - lo : 1.0;
+  RgbImage out(width, height);
+  for (int r = 0; r < height; ++r) {
+    for (int c = 0; c < width; ++c) {
+      const std::size_t i = static_cast<std::size_t>(r) * width + c;
+      std::uint8_t* px = out.at(r, c);
+      if (!std::isfinite(z[i])) {
+        std::copy(kNoDataRgb.begin(), kNoDataRgb.end(), px);
+        continue;
+      }
+      const auto colour = SequentialColour((z[i] - lo) / span);
+      const double k = options.ambient + (1 - options.ambient) * shade[i];
+      for (int b = 0; b < 3; ++b) px[b] = ToByte(colour[b] / 255.0 * k);
+    }
+  }
+  return out;
+}
+
+RgbImage DivergingMap(const std::vector<float>& values, int width, int height, double range) {
+  SATSPLAT_CHECK(values.size() == static_cast<std::size_t>(width) * height, "diverging map: {} values for {}x{}",
+                 values.size(), width, height);
+  SATSPLAT_CHECK(range > 0, "diverging map: range must be positive");
+  RgbImage out(width, height);
+  for (int r = 0; r < height; ++r) {
+    for (int c = 0; c < width; ++c) {
+      const float v = values[static_cast<std::size_t>(r) * width + c];
+      const auto colour = std::isfinite(v) ? DivergingColour(v / range) : kNoDataRgb;
+      std::copy(colour.begin(), colour.end(), out.at(r, c));
+    }
+  }
+  return out;
+}
+
+}  // namespace satsplat::io
