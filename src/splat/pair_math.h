@@ -55,6 +55,35 @@ SATSPLAT_HD inline float MathLog(float x) { return logf(x); }
 SATSPLAT_HD inline double MathLog(double x) { return log(x); }
 SATSPLAT_HD inline float MathAbs(float x) { return fabsf(x); }
 SATSPLAT_HD inline double MathAbs(double x) { return fabs(x); }
+// exp(x) for x in [-88, 0] in float without a libm call: 2^(x log2 e) split into an integer power (exponent
+// bits) and 2^f, f in [-1/2, 1/2], by a degree-6 Taylor polynomial (relative error below 2e-7, about 3 float
+// ulps). It is branch-free, so the per-pair loops vectorise and inline it; the double path uses exp itself.
+SATSPLAT_HD inline float FastExpNonPositive(float x) {
+  x = x < -87.0f ? -87.0f : x;
+  const float t = x * 1.44269504088896341f;
+  // Round to nearest with the 1.5 * 2^23 trick (no floor call; exact for |t| < 2^22).
+  const float r = (t + 12582912.0f) - 12582912.0f;
+  const float f = t - r;
+  float p = 1.5403530393381608e-4f;
+  p = p * f + 1.3333558146428443e-3f;
+  p = p * f + 9.6181291076284772e-3f;
+  p = p * f + 5.5504108664821580e-2f;
+  p = p * f + 2.4022650695910071e-1f;
+  p = p * f + 6.9314718055994531e-1f;
+  p = p * f + 1.0f;
+  const int bits = (static_cast<int>(r) + 127) << 23;
+#if defined(__CUDA_ARCH__)
+  return p * __int_as_float(bits);
+#else
+  float scale;
+  __builtin_memcpy(&scale, &bits, sizeof(scale));
+  return p * scale;
+#endif
+}
+// The Gaussian weight exp(-rho / 2) of a pair (rho >= 0).
+SATSPLAT_HD inline float PairWeight(float rho) { return FastExpNonPositive(-0.5f * rho); }
+SATSPLAT_HD inline double PairWeight(double rho) { return exp(-0.5 * rho); }
+
 template <typename T>
 SATSPLAT_HD inline T MathMax(T a, T b) {
   return a > b ? a : b;
@@ -215,33 +244,38 @@ struct PairEval {
   int clamped;  // 1 when alpha was clamped to kAlphaMax
 };
 
-// Evaluates surfel s at pixel (px, py). Returns false when the pair is skipped (alpha < kAlphaMin).
+// Evaluates surfel s at pixel (px, py) without branches (so that loops over pixels vectorise): e->alpha is 0
+// when the pair is skipped, i.e. when rho > rho_cut or o G_hat < kAlphaMin.
 template <typename T>
-SATSPLAT_HD inline bool EvalPair(const ProjectedSurfel<T>& s, T px, T py, PairEval<T>* e) {
+SATSPLAT_HD inline void EvalPairBranchless(const ProjectedSurfel<T>& s, T px, T py, PairEval<T>* e) {
   const T dx = px - s.x0[0];
   const T dy = py - s.x0[1];
   const T u = s.minv[0] * dx + s.minv[1] * dy;
   const T v = s.minv[2] * dx + s.minv[3] * dy;
   const T rho3 = u * u + v * v;
   const T rho2 = (dx * dx + dy * dy) * T(1.0 / (kLowPassSigmaPx * kLowPassSigmaPx));
-  const int lowpass = (s.degenerate || rho2 < rho3) ? 1 : 0;
+  const bool lowpass = s.degenerate != 0 || rho2 < rho3;
   const T rho = lowpass ? rho2 : rho3;
-  if (!(rho <= s.rho_cut)) return false;
-  const T g = MathExp(T(-0.5) * rho);
-  T alpha = s.opacity * g;
-  if (alpha < T(kAlphaMin)) return false;
-  const int clamped = alpha > T(kAlphaMax) ? 1 : 0;
-  if (clamped) alpha = T(kAlphaMax);
+  const T g = PairWeight(rho);
+  const T a = s.opacity * g;
+  const bool keep = rho <= s.rho_cut && a >= T(kAlphaMin);
+  const bool clamped = a > T(kAlphaMax);
   e->dx = dx;
   e->dy = dy;
   e->u = u;
   e->v = v;
   e->g = g;
-  e->alpha = alpha;
-  e->lowpass = lowpass;
-  e->clamped = clamped;
+  e->alpha = keep ? (clamped ? T(kAlphaMax) : a) : T(0);
+  e->lowpass = lowpass ? 1 : 0;
+  e->clamped = clamped ? 1 : 0;
   e->value = lowpass ? s.value0 : s.value0 + s.value_uv[0] * u + s.value_uv[1] * v;
-  return true;
+}
+
+// Evaluates surfel s at pixel (px, py). Returns false when the pair is skipped (alpha < kAlphaMin).
+template <typename T>
+SATSPLAT_HD inline bool EvalPair(const ProjectedSurfel<T>& s, T px, T py, PairEval<T>* e) {
+  EvalPairBranchless(s, px, py, e);
+  return e->alpha > T(0);
 }
 
 // Gradient of the loss with respect to one surfel's projected quantities (the inputs of EvalPair).

@@ -3,3 +3,11 @@ satsplat_add_test(splat rasterizer_grad SOURCES rasterizer_grad_test.cc DEPS sat
 satsplat_add_test(splat image_formation SOURCES image_formation_test.cc DEPS satsplat::splat)
 satsplat_add_test(splat image_formation_grad SOURCES image_formation_grad_test.cc DEPS satsplat::splat
                   LABELS gradcheck)
+
+# Google Benchmark binary (not registered with ctest): the rasterizer on the seeded city workloads.
+if(SATSPLAT_BUILD_BENCHMARKS)
+  find_package(benchmark REQUIRED)
+  add_executable(splat_raster_benchmark raster_benchmark.cc)
+  target_link_libraries(splat_raster_benchmark PRIVATE satsplat::splat benchmark::benchmark)
+  satsplat_warnings(splat_raster_benchmark)
+endif()
