@@ -1,0 +1,93 @@
+// satsplat eval dsm --pred P.tif --gt G.tif [--gt-txt T.txt] [--cls C.tif] [--json R.json] [--out-dir DIR] ...
+
+#include <CLI/CLI.hpp>
+
+#include <filesystem>
+#include <iostream>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <optional>
+
+#include "commands/commands.h"
+#include "eval/dsm_eval.h"
+#include "util/atomic_file.h"
+
+namespace satsplat::cli {
+namespace fs = std::filesystem;
+
+namespace {
+
+struct DsmArgs {
+  std::string pred, gt, gt_txt, cls, json, out_dir;
+  bool no_png = false;
+  eval::DsmScoreOptions options;
+  bool no_subpixel = false;
+};
+
+void RunEvalDsm(const DsmArgs& a) {
+  eval::DsmEvalInputs in;
+  in.pred = a.pred;
+  in.gt = a.gt;
+  if (!a.gt_txt.empty()) in.gt_txt = fs::path(a.gt_txt);
+  if (!a.cls.empty()) in.cls = fs::path(a.cls);
+  eval::DsmScoreOptions options = a.options;
+  options.subpixel = !a.no_subpixel;
+
+  const eval::DsmReport report = eval::EvaluateDsmFiles(in, options);
+  nlohmann::json j = eval::ToJson(report);
+  std::string text = eval::ToText(report);
+  if (!a.no_png) {
+    fs::path dir = a.out_dir;
+    if (dir.empty()) dir = fs::path(a.json.empty() ? a.pred : a.json).parent_path();
+    if (dir.empty()) dir = ".";
+    const eval::DsmQuicklookPaths png = eval::WriteDsmQuicklooks(report, dir, fs::path(a.pred).stem().string());
+    j["quicklooks"] = {{"error_png", png.error_png.string()}, {"dsm_png", png.dsm_png.string()}};
+    text += "  quicklooks " + png.error_png.string() + ", " + png.dsm_png.string() + "\n";
+  } else {
+    j["quicklooks"] = nullptr;
+  }
+  if (!a.json.empty()) {
+    WriteTextAtomically(a.json, j.dump(2) + "\n");
+    text += "  report     " + a.json + "\n";
+  }
+  std::cout << text;
+}
+
+}  // namespace
+
+void RegisterEvalCommand(CLI::App& app) {
+  CLI::App* ev = app.add_subcommand("eval", "Score reconstructions against ground truth");
+  ev->require_subcommand(1);
+  CLI::App* dsm = ev->add_subcommand(
+      "dsm",
+      "DSM against a ground-truth DSM: MAE_reg (paper eq. maereg_fixed: best 3D offset, errors clipped to "
+      "+-10 m), unregistered MAE, RMSE, median, completeness, the building subset and the Sat-NeRF/EOGS (dsmr) "
+      "score; a text summary on stdout, JSON with --json, an error map and a shaded-relief PNG. See docs/eval.md.");
+  auto a = std::make_shared<DsmArgs>();
+  dsm->add_option("--pred", a->pred, "Predicted DSM (GeoTIFF or any GDAL raster with a geotransform and CRS)")
+      ->required();
+  dsm->add_option("--gt", a->gt, "Ground-truth DSM (e.g. DFC2019 <AOI>_DSM.tif)")->required();
+  dsm->add_option("--gt-txt", a->gt_txt,
+                  "DFC2019 <AOI>_DSM.txt (easting northing size gsd of the lower-left corner): the evaluation box; "
+                  "default: the whole ground-truth raster");
+  dsm->add_option("--cls", a->cls,
+                  "LAS class raster (DFC2019 <AOI>_CLS.tif): water (9) is masked out, buildings (6) scored apart");
+  dsm->add_option("--json", a->json, "Write the report as JSON here (atomically)");
+  dsm->add_option("--out-dir", a->out_dir,
+                  "Folder for <pred stem>_error.png and <pred stem>_dsm.png; default: beside the JSON, or beside "
+                  "the prediction without --json");
+  dsm->add_flag("--no-png", a->no_png, "Do not write the quicklook PNGs");
+  dsm->add_option("--clip", a->options.error_clip_m, "Clip errors to +-this many metres (paper: 10)")
+      ->capture_default_str();
+  dsm->add_option("--search-radius", a->options.search_radius_m, "Horizontal registration search radius, metres")
+      ->capture_default_str();
+  dsm->add_option("--completeness-threshold", a->options.completeness_threshold_m,
+                  "A pixel is complete when its registered error is under this many metres")
+      ->capture_default_str();
+  dsm->add_flag("--no-subpixel", a->no_subpixel, "Integer-pixel horizontal registration only");
+  dsm->add_flag("--buildings-own-offset", a->options.buildings_own_offset,
+                "Register the building subset on its own instead of using the scene's offset");
+  dsm->callback([a] { RunEvalDsm(*a); });
+}
+
+}  // namespace satsplat::cli
