@@ -147,7 +147,8 @@ SatImage ReadSatNerfJson(const fs::path& path) {
 
 void WriteSatNerfJson(const fs::path& path, const SatImage& img) {
   json j;
-  j["img"] = img.image_path.empty() ? img.name + ".tif" : img.image_path.filename().string();
+  // `img` as given: a bare file name (beside the JSON) or a path relative to the JSON's folder.
+  j["img"] = img.image_path.empty() ? img.name + ".tif" : img.image_path.generic_string();
   j["width"] = img.width;
   j["height"] = img.height;
   if (img.sun_elevation_deg) j["sun_elevation"] = fmt::format("{:+.6f}", *img.sun_elevation_deg);
