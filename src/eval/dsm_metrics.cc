@@ -16,6 +16,9 @@ constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
 constexpr double kMinOverlapFraction = 0.5;
 // dsmr's NCC denominator guard, sigma_u * sigma_v + 1e-8.
 constexpr double kDsmrNccEpsilon = 1e-8;
+// Coarse integer search: the best 4 shifts on the subsampled pixels are re-evaluated on all pixels with their
+// 3x3 neighbourhoods, which absorbs the subsampling noise of the objective (a few mm on 64k+ pixels).
+constexpr int kCoarseCandidates = 4;
 
 // Median of v (reorders it); v is not empty. The midpoint of the two middle values for an even count, which is
 // one of the L1 minimisers.
@@ -84,14 +87,15 @@ class ShiftedPrediction {
 };
 
 // Differences pred(shift) - gt over the mask where both exist.
+// `stride` > 1 reads every stride-th row and column only (the coarse stage of the integer search).
 void GatherDifferences(const DsmPair& pair, const std::vector<std::uint8_t>& mask, const PixelShift& shift,
-                       std::vector<float>& out) {
+                       int stride, std::vector<float>& out) {
   out.clear();
   const ShiftedPrediction pred(pair, shift);
-  for (int r = 0; r < pair.height; ++r) {
+  for (int r = 0; r < pair.height; r += stride) {
     if (!pred.RowInside(r)) continue;
     const std::size_t row = static_cast<std::size_t>(r) * pair.width;
-    for (int c = 0; c < pair.width; ++c) {
+    for (int c = 0; c < pair.width; c += stride) {
       if (!mask[row + c]) continue;
       const float p = pred.At(r, c);
       if (std::isfinite(p)) out.push_back(p - pair.gt[row + c]);
@@ -107,10 +111,10 @@ struct Candidate {
 };
 
 Candidate Evaluate(const DsmPair& pair, const std::vector<std::uint8_t>& mask, const PixelShift& shift, double clip,
-                   std::vector<float>& diffs, std::vector<float>& work) {
+                   std::vector<float>& diffs, std::vector<float>& work, int stride = 1) {
   Candidate c;
   c.shift = shift;
-  GatherDifferences(pair, mask, shift, diffs);
+  GatherDifferences(pair, mask, shift, stride, diffs);
   c.pixels = static_cast<std::int64_t>(diffs.size());
   if (diffs.empty()) return c;
   const VerticalFit fit = FitClippedL1Offset(diffs, clip, work);
@@ -237,6 +241,7 @@ void DsmScoreOptions::Check() const {
   if (!(completeness_threshold_m > 0)) {
     Fail("DSM evaluation: completeness threshold must be positive, got {}", completeness_threshold_m);
   }
+  if (coarse_stride_px < 1) Fail("DSM evaluation: coarse search stride must be >= 1 px, got {}", coarse_stride_px);
   if (!(subpixel_step_px > 0 && subpixel_step_px <= 0.5)) {
     Fail("DSM evaluation: sub-pixel step must be in (0, 0.5] px, got {}", subpixel_step_px);
   }
@@ -287,7 +292,10 @@ Registration RegisterDsm(const DsmPair& pair, const std::vector<std::uint8_t>& m
                  pair.margin_px, need);
   const double clip = options.error_clip_m;
 
-  // Integer search: every shift in the window, each with its own clipped-L1 dz.
+  // Integer search: every shift in the window, each with its own clipped-L1 dz; on large masks first on every
+  // coarse_stride_px-th row and column, then on all pixels around the best coarse shifts.
+  const std::int64_t mask_pixels = std::count(mask.begin(), mask.end(), std::uint8_t{1});
+  const bool coarse = options.coarse_stride_px > 1 && mask_pixels >= options.coarse_min_pixels;
   const int nu = 2 * rx + 1, nv = 2 * ry + 1;
   std::vector<Candidate> grid(static_cast<std::size_t>(nu) * nv);
 #pragma omp parallel
@@ -296,7 +304,40 @@ Registration RegisterDsm(const DsmPair& pair, const std::vector<std::uint8_t>& m
 #pragma omp for schedule(dynamic)
     for (int k = 0; k < nu * nv; ++k) {
       const PixelShift s{double(k % nu - rx), double(k / nu - ry)};
-      grid[static_cast<std::size_t>(k)] = Evaluate(pair, mask, s, clip, diffs, work);
+      grid[static_cast<std::size_t>(k)] =
+          Evaluate(pair, mask, s, clip, diffs, work, coarse ? options.coarse_stride_px : 1);
+    }
+  }
+  if (coarse) {
+    std::int64_t coarse_max = 0;
+    for (const Candidate& c : grid) coarse_max = std::max(coarse_max, c.pixels);
+    std::vector<Candidate> ranked;
+    for (const Candidate& c : grid) {
+      if (double(c.pixels) >= kMinOverlapFraction * double(coarse_max)) ranked.push_back(c);
+    }
+    const std::size_t keep = std::min<std::size_t>(kCoarseCandidates, ranked.size());
+    std::partial_sort(ranked.begin(), ranked.begin() + static_cast<std::ptrdiff_t>(keep), ranked.end(), Better);
+    std::vector<PixelShift> fine;
+    for (std::size_t i = 0; i < keep; ++i) {
+      for (int dv = -1; dv <= 1; ++dv) {
+        for (int du = -1; du <= 1; ++du) {
+          const PixelShift s{ranked[i].shift.u + du, ranked[i].shift.v + dv};
+          if (std::abs(s.u) > rx || std::abs(s.v) > ry) continue;
+          const bool seen = std::any_of(fine.begin(), fine.end(), [&](const PixelShift& f) {
+            return f.u == s.u && f.v == s.v;
+          });
+          if (!seen) fine.push_back(s);
+        }
+      }
+    }
+    grid.assign(fine.size(), Candidate{});
+#pragma omp parallel
+    {
+      std::vector<float> diffs, work;
+#pragma omp for schedule(dynamic)
+      for (int k = 0; k < static_cast<int>(fine.size()); ++k) {
+        grid[static_cast<std::size_t>(k)] = Evaluate(pair, mask, fine[static_cast<std::size_t>(k)], clip, diffs, work);
+      }
     }
   }
   std::int64_t max_pixels = 0;

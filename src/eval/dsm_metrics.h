@@ -34,6 +34,13 @@ inline constexpr double kDefaultSubpixelStepPx = 1.0 / 32.0;
 // Majorise-minimise iterations for the clipped-L1 vertical offset; each never increases the objective and it
 // stops when the inlier set no longer changes (2-4 iterations in practice).
 inline constexpr int kMaxVerticalIterations = 30;
+// Integer search cost: (2 r + 1)^2 shifts over all pixels (1225 shifts at 0.3 m GSD). On masks of at least
+// 65,536 pixels (256^2) the window is first scored on every 4th row and column (1/16 of the pixels, still
+// 16k+ samples), and only the best shifts and their neighbours on all pixels: the same optimum
+// (tests/eval: DsmMetrics.CoarseSearchFindsTheExhaustiveOptimum), 3x faster on a 512^2 box at 0.5 m and 5x on
+// an 863^2 box at 0.3 m (docs/eval.md).
+inline constexpr int kDefaultCoarseStridePx = 4;
+inline constexpr std::int64_t kDefaultCoarseMinPixels = 65536;
 // dsmr (Sat-NeRF / EOGS): +-5 px NCC search per pyramid level; a level is halved while its short side is over
 // 100 px.
 inline constexpr int kDsmrSearchRangePx = 5;
@@ -44,6 +51,8 @@ struct DsmScoreOptions {
   double search_radius_m = kDefaultSearchRadiusM;
   double completeness_threshold_m = kDefaultCompletenessThresholdM;
   double subpixel_step_px = kDefaultSubpixelStepPx;
+  int coarse_stride_px = kDefaultCoarseStridePx;  // 1: always exhaustive on all pixels
+  std::int64_t coarse_min_pixels = kDefaultCoarseMinPixels;
   bool subpixel = true;               // false: integer-pixel registration only
   bool buildings_own_offset = false;  // false: buildings are scored at the scene's offset (docs/eval.md)
   // Throws satsplat::Error naming the bad option.

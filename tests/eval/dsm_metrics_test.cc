@@ -54,6 +54,24 @@ TEST(DsmMetrics, SubPixelOffsetNeedsTheRefinement) {
   EXPECT_GT(coarse.scene.mae_reg_m, ev.scene.mae_reg_m + 0.05);
 }
 
+TEST(DsmMetrics, CoarseSearchFindsTheExhaustiveOptimum) {
+  const double px = 0.4;
+  DsmPair pair = MakeScenePair(160, 160, px, {-2.1, 1.3, 0.5}, Margin(px));
+  for (int r = 20; r < 50; ++r)
+    for (int c = 100; c < 140; ++c) PredAt(pair, r, c) += 30.0f;  // floaters
+  DsmScoreOptions exhaustive, coarse;
+  exhaustive.coarse_stride_px = 1;
+  coarse.coarse_min_pixels = 0;  // force the coarse stage on this small box
+  const DsmScore a = EvaluateDsm(pair, exhaustive).scene, b = EvaluateDsm(pair, coarse).scene;
+  EXPECT_EQ(a.offset_px.u, b.offset_px.u);
+  EXPECT_EQ(a.offset_px.v, b.offset_px.v);
+  EXPECT_EQ(a.mae_reg_m, b.mae_reg_m);
+  EXPECT_NEAR(b.offset_m[0], -2.1, 0.05);
+  EXPECT_NEAR(b.offset_m[1], 1.3, 0.05);
+  coarse.coarse_stride_px = 0;
+  EXPECT_THROW(EvaluateDsm(pair, coarse), Error);
+}
+
 TEST(DsmMetrics, IdenticalDsmsScoreZeroAtZeroOffset) {
   const DsmPair pair = MakeScenePair(64, 64, 0.5, {0, 0, 0}, Margin(0.5));
   const DsmEvaluation ev = EvaluateDsm(pair, {});
