@@ -259,6 +259,11 @@ DsmPair LoadDsmPair(const DsmEvalInputs& in, const DsmScoreOptions& options, Dsm
     FailFile(in.pred.string(), "has no georeference (geotransform): cannot place it on the ground-truth grid");
   }
   const SrsPtr gt_srs = ToSrs(grid.box, in.gt);
+  // Offsets, the search radius and the hill-shade are in metres: the ground truth must be on a metric grid.
+  if (gt_srs && (gt_srs->IsGeographic() || std::abs(gt_srs->GetLinearUnits() - 1.0) > kGridTolerance)) {
+    FailFile(in.gt.string(), "is not in a projected CRS in metres ({}); reproject it to UTM first",
+             gt_srs->GetName() ? gt_srs->GetName() : "unnamed CRS");
+  }
   const SrsPtr pred_srs = ToSrs(*pred_geo, in.pred);
   if (!gt_srs || !pred_srs) {
     spdlog::warn("{} has no CRS: assuming the CRS of {}", (!gt_srs ? in.gt : in.pred).string(),

@@ -207,6 +207,11 @@ TEST(DsmEval, BadGroundTruthAndClassesNameTheirFile) {
   msg = FileErrorOf([&] { EvaluateDsmFiles({f.pred, rotated, std::nullopt, std::nullopt}, {}); });
   EXPECT_TRUE(Contains(msg, rotated.string()) && Contains(msg, "north-up")) << msg;
 
+  const fs::path lonlat = f.dir / "gt_lonlat.tif";
+  WriteGrid(lonlat, 32, 32, -81.6, 30.3, 5e-6, [](double, double) { return 5.0; }, 4326);
+  msg = FileErrorOf([&] { EvaluateDsmFiles({f.pred, lonlat, std::nullopt, std::nullopt}, {}); });
+  EXPECT_TRUE(Contains(msg, lonlat.string()) && Contains(msg, "projected CRS in metres")) << msg;
+
   const fs::path all_water = f.dir / "water_CLS.tif";
   WriteGrid(all_water, kBoxPx, kBoxPx, kBoxEasting, kBoxNorthingTop, kBoxGsd, [](double, double) { return 9.0; });
   msg = FileErrorOf([&] { EvaluateDsmFiles({f.pred, f.gt, f.gt_txt, all_water}, {}); });
