@@ -16,8 +16,11 @@
 
 #if defined(__CUDACC__)
 #define SATSPLAT_HD __host__ __device__
+#define SATSPLAT_HD_INLINE __host__ __device__ __forceinline__
 #else
 #define SATSPLAT_HD
+// Forced inlining for the per-pair functions called inside the vectorised pixel loops.
+#define SATSPLAT_HD_INLINE inline __attribute__((always_inline))
 #endif
 
 #include <cmath>
@@ -58,7 +61,7 @@ SATSPLAT_HD inline double MathAbs(double x) { return fabs(x); }
 // exp(x) for x in [-88, 0] in float without a libm call: 2^(x log2 e) split into an integer power (exponent
 // bits) and 2^f, f in [-1/2, 1/2], by a degree-6 Taylor polynomial (relative error below 2e-7, about 3 float
 // ulps). It is branch-free, so the per-pair loops vectorise and inline it; the double path uses exp itself.
-SATSPLAT_HD inline float FastExpNonPositive(float x) {
+SATSPLAT_HD_INLINE float FastExpNonPositive(float x) {
   x = x < -87.0f ? -87.0f : x;
   const float t = x * 1.44269504088896341f;
   // Round to nearest with the 1.5 * 2^23 trick (no floor call; exact for |t| < 2^22).
@@ -81,8 +84,8 @@ SATSPLAT_HD inline float FastExpNonPositive(float x) {
 #endif
 }
 // The Gaussian weight exp(-rho / 2) of a pair (rho >= 0).
-SATSPLAT_HD inline float PairWeight(float rho) { return FastExpNonPositive(-0.5f * rho); }
-SATSPLAT_HD inline double PairWeight(double rho) { return exp(-0.5 * rho); }
+SATSPLAT_HD_INLINE float PairWeight(float rho) { return FastExpNonPositive(-0.5f * rho); }
+SATSPLAT_HD_INLINE double PairWeight(double rho) { return exp(-0.5 * rho); }
 
 template <typename T>
 SATSPLAT_HD inline T MathMax(T a, T b) {
@@ -247,18 +250,18 @@ struct PairEval {
 // Evaluates surfel s at pixel (px, py) without branches (so that loops over pixels vectorise): e->alpha is 0
 // when the pair is skipped, i.e. when rho > rho_cut or o G_hat < kAlphaMin.
 template <typename T>
-SATSPLAT_HD inline void EvalPairBranchless(const ProjectedSurfel<T>& s, T px, T py, PairEval<T>* e) {
+SATSPLAT_HD_INLINE void EvalPairBranchless(const ProjectedSurfel<T>& s, T px, T py, PairEval<T>* e) {
   const T dx = px - s.x0[0];
   const T dy = py - s.x0[1];
   const T u = s.minv[0] * dx + s.minv[1] * dy;
   const T v = s.minv[2] * dx + s.minv[3] * dy;
   const T rho3 = u * u + v * v;
   const T rho2 = (dx * dx + dy * dy) * T(1.0 / (kLowPassSigmaPx * kLowPassSigmaPx));
-  const bool lowpass = s.degenerate != 0 || rho2 < rho3;
+  const bool lowpass = (s.degenerate != 0) | (rho2 < rho3);  // bitwise: no branch
   const T rho = lowpass ? rho2 : rho3;
   const T g = PairWeight(rho);
   const T a = s.opacity * g;
-  const bool keep = rho <= s.rho_cut && a >= T(kAlphaMin);
+  const bool keep = (rho <= s.rho_cut) & (a >= T(kAlphaMin));
   const bool clamped = a > T(kAlphaMax);
   e->dx = dx;
   e->dy = dy;

@@ -9,6 +9,7 @@
 #include <numeric>
 #include <stdexcept>
 #include <string>
+#include <utility>
 
 namespace satsplat::splat {
 
@@ -149,20 +150,22 @@ void BinSurfels(const std::vector<ProjectedSurfel<T>>& proj, int width, int heig
   }
   st->tile_begin.assign(static_cast<std::size_t>(tiles) + 1, 0);
   for (int k = 0; k < tiles; ++k) st->tile_begin[k + 1] = st->tile_begin[k] + count[k];
-  st->entries.resize(static_cast<std::size_t>(st->tile_begin[tiles]));
+  // (centre depth, index) keys: sorting them gives the dense reference's order (depth, ties by index) without
+  // touching the projected surfels again.
+  std::vector<std::pair<T, int>> keys(static_cast<std::size_t>(st->tile_begin[tiles]));
   std::copy(st->tile_begin.begin(), st->tile_begin.end() - 1, count.begin());
   for (int i = 0; i < n; ++i) {
     const PixelRect& t = tile_rect[i];
+    if (t.empty()) continue;
+    const T depth = proj[i].sort_depth;
     for (int ty = t.r0; ty <= t.r1; ++ty)
-      for (int tx = t.c0; tx <= t.c1; ++tx) st->entries[count[ty * st->tiles_x + tx]++] = i;
+      for (int tx = t.c0; tx <= t.c1; ++tx) keys[count[ty * st->tiles_x + tx]++] = {depth, i};
   }
+  st->entries.resize(keys.size());
 #pragma omp parallel for schedule(dynamic, 4) if (tiles >= kMinParallelTiles)
   for (int k = 0; k < tiles; ++k) {
-    std::sort(st->entries.begin() + st->tile_begin[k], st->entries.begin() + st->tile_begin[k + 1],
-              [&proj](int a, int b) {
-                const T da = proj[a].sort_depth, db = proj[b].sort_depth;
-                return da < db || (da == db && a < b);
-              });
+    std::sort(keys.begin() + st->tile_begin[k], keys.begin() + st->tile_begin[k + 1]);
+    for (int e = st->tile_begin[k]; e < st->tile_begin[k + 1]; ++e) st->entries[e] = keys[e].second;
   }
 }
 
@@ -209,7 +212,7 @@ struct ForwardScratch {
 template <typename T, int kC, bool kExtras>
 int ForwardSpan(const ProjectedSurfel<T>& surfel, const T* f, int channels, int rank, T px0, T py, int j0,
                 int len, ForwardScratch<T>* sc) {
-  const ProjectedSurfel<T> s = surfel;
+  const ProjectedSurfel<T>& s = surfel;
   const int nc = kC > 0 ? kC : channels;
   T* trans = sc->trans.data() + j0;
   T* val = sc->val.data() + j0;
@@ -230,9 +233,9 @@ int ForwardSpan(const ProjectedSurfel<T>& surfel, const T* f, int channels, int 
     EvalPairBranchless(s, px0 + static_cast<T>(j), py, &e);
     const T t_before = trans[j];
     const T t_after = t_before * (T(1) - e.alpha);
-    const bool ok = e.alpha > T(0) && done[j] == 0;
-    const bool stop = ok && t_after < T(kTransmittanceMin);
-    const bool blend = ok && !stop;
+    const bool ok = (e.alpha > T(0)) & (done[j] == 0);
+    const bool stop = ok & (t_after < T(kTransmittanceMin));
+    const bool blend = ok & !stop;
     stopped += stop ? 1 : 0;
     done[j] = stop ? 1 : done[j];
     const T w = blend ? e.alpha * t_before : T(0);
@@ -245,7 +248,7 @@ int ForwardSpan(const ProjectedSurfel<T>& surfel, const T* f, int channels, int 
     if constexpr (kExtras) {
       val2[j] += w * e.value * e.value;
       for (int c = 0; c < 3; ++c) nrm[c * kTilePixels + j] += w * s.normal[c];
-      const bool is_median = blend && t_before > T(0.5);
+      const bool is_median = blend & (t_before > T(0.5));
       med[j] = is_median ? e.value : med[j];
       medrank[j] = is_median ? rank : medrank[j];
     }
@@ -457,7 +460,7 @@ void CheckGradShape(const Image<T>& g, int channels, int h, int w, const char* n
 template <typename T, int kC, bool kExtras>
 void BackwardSpan(const ProjectedSurfel<T>& surfel, const T* f, int channels, int rank, T px0, T py, int j0,
                   int len, BackwardScratch<T>* sc, ProjectedGrad<T>* pg, T* d_feat) {
-  const ProjectedSurfel<T> s = surfel;
+  const ProjectedSurfel<T>& s = surfel;
   const int nc = kC > 0 ? kC : channels;
   T* trans = sc->trans.data() + j0;
   T* acc = sc->acc.data() + j0;
@@ -471,20 +474,16 @@ void BackwardSpan(const ProjectedSurfel<T>& surfel, const T* f, int channels, in
   const int* medrank = sc->medrank.data() + j0;
   const T inv_lp_var2 = T(2.0 / (kLowPassSigmaPx * kLowPassSigmaPx));
   T fl[kC > 0 ? kC : 1];
-  T df[kC > 0 ? kC : 1];
-  if constexpr (kC > 0) {
-    for (int c = 0; c < kC; ++c) {
-      fl[c] = f[c];
-      df[c] = T(0);
-    }
-  }
+  if constexpr (kC > 0)
+    for (int c = 0; c < kC; ++c) fl[c] = f[c];
   T gx0 = 0, gy0 = 0, gm0 = 0, gm1 = 0, gm2 = 0, gm3 = 0, gop = 0, gv0 = 0, gvu = 0, gvv = 0;
-  T gn0 = 0, gn1 = 0, gn2 = 0;
-#pragma omp simd reduction(+ : gx0, gy0, gm0, gm1, gm2, gm3, gop, gv0, gvu, gvv, gn0, gn1, gn2, df[:kC > 0 ? kC : 1])
+  T gn0 = 0, gn1 = 0, gn2 = 0, df0 = 0, df1 = 0, df2 = 0;
+  static_assert(kC == 0 || kC == 3, "the specialised backward kernel handles 3 channels");
+#pragma omp simd reduction(+ : gx0, gy0, gm0, gm1, gm2, gm3, gop, gv0, gvu, gvv, gn0, gn1, gn2, df0, df1, df2)
   for (int j = 0; j < len; ++j) {
     PairEval<T> e;
     EvalPairBranchless(s, px0 + static_cast<T>(j), py, &e);
-    const bool valid = e.alpha > T(0) && rank < ncontrib[j];
+    const bool valid = (e.alpha > T(0)) & (rank < ncontrib[j]);
     const T alpha = valid ? e.alpha : T(0);
     const T inv_one_minus = T(1) / (T(1) - alpha);
     const T t_before = trans[j] * inv_one_minus;
@@ -499,7 +498,7 @@ void BackwardSpan(const ProjectedSurfel<T>& surfel, const T* f, int channels, in
     if constexpr (kExtras) {
       dot += g_val2[j] * e.value * e.value + g_nrm[j] * s.normal[0] + g_nrm[kTilePixels + j] * s.normal[1] +
              g_nrm[2 * kTilePixels + j] * s.normal[2];
-      dl_dvalue += T(2) * w * g_val2[j] * e.value + ((valid && rank == medrank[j]) ? g_med[j] : T(0));
+      dl_dvalue += T(2) * w * g_val2[j] * e.value + ((valid & (rank == medrank[j])) ? g_med[j] : T(0));
       gn0 += w * g_nrm[j];
       gn1 += w * g_nrm[kTilePixels + j];
       gn2 += w * g_nrm[2 * kTilePixels + j];
@@ -508,7 +507,9 @@ void BackwardSpan(const ProjectedSurfel<T>& surfel, const T* f, int channels, in
     acc[j] += w * dot;
     trans[j] = t_before;
     if constexpr (kC > 0) {
-      for (int c = 0; c < kC; ++c) df[c] += w * g_feat[c * kTilePixels + j];
+      df0 += w * g_feat[j];
+      df1 += w * g_feat[kTilePixels + j];
+      df2 += w * g_feat[2 * kTilePixels + j];
     }
     // BackwardPair, branch-free.
     const T live = e.clamped ? T(0) : dl_dalpha;
@@ -542,7 +543,9 @@ void BackwardSpan(const ProjectedSurfel<T>& surfel, const T* f, int channels, in
   pg->normal[1] += gn1;
   pg->normal[2] += gn2;
   if constexpr (kC > 0) {
-    for (int c = 0; c < kC; ++c) d_feat[c] += df[c];
+    d_feat[0] += df0;
+    d_feat[1] += df1;
+    d_feat[2] += df2;
   } else {
     // Generic channel count: a second, scalar pass for the feature gradients (weights recomputed exactly as
     // above from the transmittances now restored to their values before this surfel).
