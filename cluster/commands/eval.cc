@@ -1,7 +1,6 @@
 // satsplat eval dsm --pred P.tif --gt G.tif [--gt-txt T.txt] [--cls C.tif] [--json R.json] [--out-dir DIR] ...
 
 #include <CLI/CLI.hpp>
-
 #include <filesystem>
 #include <iostream>
 #include <memory>
@@ -62,14 +61,16 @@ void RegisterEvalCommand(CLI::App& app) {
       "dsm",
       "DSM against a ground-truth DSM: MAE_reg (paper eq. maereg_fixed: best 3D offset, errors clipped to "
       "+-10 m), unregistered MAE, RMSE, median, completeness, the building subset and the Sat-NeRF/EOGS (dsmr) "
-      "score; a text summary on stdout, JSON with --json, an error map and a shaded-relief PNG. See docs/eval.md.");
+      "score; a text summary on stdout, JSON with --json, an error map and a shaded-relief PNG. See "
+      "docs/eval.md.");
   auto a = std::make_shared<DsmArgs>();
   dsm->add_option("--pred", a->pred, "Predicted DSM (GeoTIFF or any GDAL raster with a geotransform and CRS)")
       ->required();
   dsm->add_option("--gt", a->gt, "Ground-truth DSM (e.g. DFC2019 <AOI>_DSM.tif)")->required();
-  dsm->add_option("--gt-txt", a->gt_txt,
-                  "DFC2019 <AOI>_DSM.txt (easting northing size gsd of the lower-left corner): the evaluation box; "
-                  "default: the whole ground-truth raster");
+  dsm->add_option(
+      "--gt-txt", a->gt_txt,
+      "DFC2019 <AOI>_DSM.txt (easting northing size gsd of the lower-left corner): the evaluation box; "
+      "default: the whole ground-truth raster");
   dsm->add_option("--cls", a->cls,
                   "LAS class raster (DFC2019 <AOI>_CLS.tif): water (9) is masked out, buildings (6) scored apart");
   dsm->add_option("--json", a->json, "Write the report as JSON here (atomically)");

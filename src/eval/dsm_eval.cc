@@ -124,8 +124,9 @@ Sampled SampleOnto(const Source& src, const Target& dst, bool nearest) {
 
 void CheckNorthUp(const std::array<double, 6>& g, const fs::path& path) {
   if (g[2] != 0 || g[4] != 0 || !(g[1] > 0) || !(g[5] < 0)) {
-    FailFile(path.string(), "is not a north-up raster (geotransform {}, {}, {}, {}, {}, {}); the ground truth must be",
-             g[0], g[1], g[2], g[3], g[4], g[5]);
+    FailFile(path.string(),
+             "is not a north-up raster (geotransform {}, {}, {}, {}, {}, {}); the ground truth must be", g[0],
+             g[1], g[2], g[3], g[4], g[5]);
   }
 }
 
@@ -269,8 +270,9 @@ DsmPair LoadDsmPair(const DsmEvalInputs& in, const DsmScoreOptions& options, Dsm
     spdlog::warn("{} has no CRS: assuming the CRS of {}", (!gt_srs ? in.gt : in.pred).string(),
                  (!gt_srs ? in.pred : in.gt).string());
   }
-  Source pred_src{in.pred, pred_file.width(), pred_file.height(), ReadPlane(pred_file), pred_geo->geotransform,
-                  pred_srs.get()};
+  Source pred_src{
+      in.pred,       pred_file.width(), pred_file.height(), ReadPlane(pred_file), pred_geo->geotransform,
+      pred_srs.get()};
   if (CountFinite(pred_src.z) == 0) FailFile(in.pred.string(), "has no valid pixel (all nodata)");
   const int m = pair.margin_px;
   Target ext;
@@ -289,8 +291,8 @@ DsmPair LoadDsmPair(const DsmEvalInputs& in, const DsmScoreOptions& options, Dsm
   for (int r = 0; r < pair.height; ++r) {
     for (int c = 0; c < pair.width; ++c) {
       inside += pred.inside[static_cast<std::size_t>(r + m) * ext.width + c + m];
-      valid_over_gt += std::isfinite(pair.gt[static_cast<std::size_t>(r) * pair.width + c]) &&
-                       std::isfinite(pair.PredAt(r, c));
+      valid_over_gt +=
+          std::isfinite(pair.gt[static_cast<std::size_t>(r) * pair.width + c]) && std::isfinite(pair.PredAt(r, c));
     }
   }
   if (inside == 0) FailFile(in.pred.string(), "does not overlap the ground-truth box of {}", in.gt.string());
@@ -305,7 +307,7 @@ DsmPair LoadDsmPair(const DsmEvalInputs& in, const DsmScoreOptions& options, Dsm
     std::vector<float> classes;
     if (cls_geo) {
       const SrsPtr cls_srs = ToSrs(*cls_geo, *in.cls);
-      Source cls_src{*in.cls, cls_file.width(), cls_file.height(), ReadPlane(cls_file), cls_geo->geotransform,
+      Source cls_src{*in.cls,      cls_file.width(), cls_file.height(), ReadPlane(cls_file), cls_geo->geotransform,
                      cls_srs.get()};
       Target box{grid.box.geotransform, grid.width, grid.height, gt_srs.get(), in.gt.string()};
       Sampled s = SampleOnto(cls_src, box, /*nearest=*/true);
@@ -395,18 +397,19 @@ std::string ToText(const DsmReport& r) {
   out << fmt::format("DSM evaluation of {} against {} ({} x {} px at {:g} m)\n", r.inputs.pred.string(),
                      r.inputs.gt.string(), r.grid.width, r.grid.height, r.pair.pixel_x_m);
   const auto line = [&](const char* name, const DsmScore& d) {
-    out << fmt::format("  {:<10} MAE_reg {:.3f} m  MAE {:.3f} m  RMSE {:.3f} m  median {:.3f} m  completeness {:.3f}\n",
-                       name, d.mae_reg_m, d.mae_m, d.rmse_m, d.median_ae_m, d.completeness);
+    out << fmt::format(
+        "  {:<10} MAE_reg {:.3f} m  MAE {:.3f} m  RMSE {:.3f} m  median {:.3f} m  completeness {:.3f}\n", name,
+        d.mae_reg_m, d.mae_m, d.rmse_m, d.median_ae_m, d.completeness);
   };
   line("scene", s);
-  out << fmt::format("  {:<10} offset dx {:+.3f} m (east)  dy {:+.3f} m (north)  dz {:+.3f} m\n", "", s.offset_m[0],
-                     s.offset_m[1], s.offset_m[2]);
+  out << fmt::format("  {:<10} offset dx {:+.3f} m (east)  dy {:+.3f} m (north)  dz {:+.3f} m\n", "",
+                     s.offset_m[0], s.offset_m[1], s.offset_m[2]);
   out << fmt::format("  {:<10} {} of {} valid ground-truth pixels scored; errors clipped to +-{:g} m\n", "",
                      s.scored_pixels, s.evaluated_pixels, r.options.error_clip_m);
   if (r.evaluation.buildings) line("buildings", *r.evaluation.buildings);
   const DsmrScore& d = r.evaluation.dsmr;
-  out << fmt::format("  {:<10} MAE {:.3f} m at dx {:+.2f} dy {:+.2f} dz {:+.3f} m (Sat-NeRF / EOGS score)\n", "dsmr",
-                     d.mae_m, d.offset_m[0], d.offset_m[1], d.offset_m[2]);
+  out << fmt::format("  {:<10} MAE {:.3f} m at dx {:+.2f} dy {:+.2f} dz {:+.3f} m (Sat-NeRF / EOGS score)\n",
+                     "dsmr", d.mae_m, d.offset_m[0], d.offset_m[1], d.offset_m[2]);
   return out.str();
 }
 
@@ -416,10 +419,12 @@ DsmQuicklookPaths WriteDsmQuicklooks(const DsmReport& r, const fs::path& out_dir
   if (ec) FailFile(out_dir.string(), "cannot create the quicklook folder: {}", ec.message());
   DsmQuicklookPaths paths{out_dir / (stem + "_error.png"), out_dir / (stem + "_dsm.png")};
   const DsmPair& p = r.pair;
-  io::WritePng(paths.error_png, io::DivergingMap(r.evaluation.registered_error, p.width, p.height, kErrorMapRangeM));
+  io::WritePng(paths.error_png,
+               io::DivergingMap(r.evaluation.registered_error, p.width, p.height, kErrorMapRangeM));
   std::vector<float> pred(p.gt.size());
   for (int row = 0; row < p.height; ++row) {
-    for (int col = 0; col < p.width; ++col) pred[static_cast<std::size_t>(row) * p.width + col] = p.PredAt(row, col);
+    for (int col = 0; col < p.width; ++col)
+      pred[static_cast<std::size_t>(row) * p.width + col] = p.PredAt(row, col);
   }
   io::ReliefOptions relief;
   relief.low_m = io::Percentile(p.gt, relief.low_percentile);

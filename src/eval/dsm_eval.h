@@ -4,10 +4,9 @@
 // text summary and quicklook PNGs (docs/eval.md).
 
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
-
-#include <nlohmann/json.hpp>
 
 #include "eval/dsm_metrics.h"
 #include "io/raster.h"
@@ -27,7 +26,7 @@ struct DsmEvalInputs {
 
 // The ground-truth box and what was done to bring the inputs onto it.
 struct DsmEvalGrid {
-  io::GeoReference box;        // geotransform of the box, CRS of the ground truth
+  io::GeoReference box;  // geotransform of the box, CRS of the ground truth
   int width = 0, height = 0;
   bool pred_reprojected = false;  // the prediction was in another CRS
   bool pred_resampled = false;    // the prediction grid was not the box grid (bilinear resampling)

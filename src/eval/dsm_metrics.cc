@@ -66,8 +66,8 @@ class ShiftedPrediction {
   float At(int row, int col) const {
     if (!RowInside(row) || !ColInside(col)) return kNaN;
     const int pw = pair_.pred_width();
-    const std::size_t base =
-        static_cast<std::size_t>(row + pair_.margin_px + iv_) * pw + static_cast<std::size_t>(col + pair_.margin_px + iu_);
+    const std::size_t base = static_cast<std::size_t>(row + pair_.margin_px + iv_) * pw +
+                             static_cast<std::size_t>(col + pair_.margin_px + iu_);
     const std::size_t idx[4] = {base, base + 1, base + pw, base + pw + 1};
     double sum = 0;
     for (int k = 0; k < 4; ++k) {
@@ -110,8 +110,8 @@ struct Candidate {
   std::int64_t pixels = 0;
 };
 
-Candidate Evaluate(const DsmPair& pair, const std::vector<std::uint8_t>& mask, const PixelShift& shift, double clip,
-                   std::vector<float>& diffs, std::vector<float>& work, int stride = 1) {
+Candidate Evaluate(const DsmPair& pair, const std::vector<std::uint8_t>& mask, const PixelShift& shift,
+                   double clip, std::vector<float>& diffs, std::vector<float>& work, int stride = 1) {
   Candidate c;
   c.shift = shift;
   GatherDifferences(pair, mask, shift, stride, diffs);
@@ -256,7 +256,8 @@ void DsmPair::Check() const {
   SATSPLAT_CHECK(pred.size() == static_cast<std::size_t>(pred_width()) * pred_height(),
                  "prediction has {} values for the {}x{} extended grid", pred.size(), pred_width(), pred_height());
   SATSPLAT_CHECK(water.empty() || water.size() == n, "water mask has {} values for {}", water.size(), n);
-  SATSPLAT_CHECK(building.empty() || building.size() == n, "building mask has {} values for {}", building.size(), n);
+  SATSPLAT_CHECK(building.empty() || building.size() == n, "building mask has {} values for {}", building.size(),
+                 n);
 }
 
 VerticalFit FitClippedL1Offset(const std::vector<float>& d, double clip, std::vector<float>& work) {
@@ -282,7 +283,8 @@ VerticalFit FitClippedL1Offset(const std::vector<float>& d, double clip, std::ve
   return {dz, objective};
 }
 
-Registration RegisterDsm(const DsmPair& pair, const std::vector<std::uint8_t>& mask, const DsmScoreOptions& options) {
+Registration RegisterDsm(const DsmPair& pair, const std::vector<std::uint8_t>& mask,
+                         const DsmScoreOptions& options) {
   pair.Check();
   options.Check();
   const int rx = SearchRadiusPx(options.search_radius_m, pair.pixel_x_m);
@@ -323,9 +325,8 @@ Registration RegisterDsm(const DsmPair& pair, const std::vector<std::uint8_t>& m
         for (int du = -1; du <= 1; ++du) {
           const PixelShift s{ranked[i].shift.u + du, ranked[i].shift.v + dv};
           if (std::abs(s.u) > rx || std::abs(s.v) > ry) continue;
-          const bool seen = std::any_of(fine.begin(), fine.end(), [&](const PixelShift& f) {
-            return f.u == s.u && f.v == s.v;
-          });
+          const bool seen =
+              std::any_of(fine.begin(), fine.end(), [&](const PixelShift& f) { return f.u == s.u && f.v == s.v; });
           if (!seen) fine.push_back(s);
         }
       }
@@ -336,14 +337,17 @@ Registration RegisterDsm(const DsmPair& pair, const std::vector<std::uint8_t>& m
       std::vector<float> diffs, work;
 #pragma omp for schedule(dynamic)
       for (int k = 0; k < static_cast<int>(fine.size()); ++k) {
-        grid[static_cast<std::size_t>(k)] = Evaluate(pair, mask, fine[static_cast<std::size_t>(k)], clip, diffs, work);
+        grid[static_cast<std::size_t>(k)] =
+            Evaluate(pair, mask, fine[static_cast<std::size_t>(k)], clip, diffs, work);
       }
     }
   }
   std::int64_t max_pixels = 0;
   for (const Candidate& c : grid) max_pixels = std::max(max_pixels, c.pixels);
   if (max_pixels == 0) Fail("registration: the prediction has no valid pixel over the evaluated ground truth");
-  const auto enough = [&](const Candidate& c) { return double(c.pixels) >= kMinOverlapFraction * double(max_pixels); };
+  const auto enough = [&](const Candidate& c) {
+    return double(c.pixels) >= kMinOverlapFraction * double(max_pixels);
+  };
   Candidate best;
   for (const Candidate& c : grid) {
     if (enough(c) && (best.pixels == 0 || Better(c, best))) best = c;
@@ -375,8 +379,8 @@ Registration RegisterDsm(const DsmPair& pair, const std::vector<std::uint8_t>& m
   return {best.shift, best.dz, best.objective, best.pixels};
 }
 
-DsmScore ScoreAtOffset(const DsmPair& pair, const std::vector<std::uint8_t>& mask, const PixelShift& shift, double dz,
-                       const DsmScoreOptions& options) {
+DsmScore ScoreAtOffset(const DsmPair& pair, const std::vector<std::uint8_t>& mask, const PixelShift& shift,
+                       double dz, const DsmScoreOptions& options) {
   pair.Check();
   DsmScore s;
   s.offset_px = shift;
@@ -503,7 +507,8 @@ DsmEvaluation EvaluateDsm(const DsmPair& pair, const DsmScoreOptions& options) {
     for (int c = 0; c < pair.width; ++c) {
       const std::size_t i = static_cast<std::size_t>(r) * pair.width + c;
       const float p = pred.At(r, c);
-      if (mask[i] && std::isfinite(p)) ev.registered_error[i] = static_cast<float>(double(p) + reg.dz - pair.gt[i]);
+      if (mask[i] && std::isfinite(p))
+        ev.registered_error[i] = static_cast<float>(double(p) + reg.dz - pair.gt[i]);
     }
   }
   return ev;

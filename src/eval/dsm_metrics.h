@@ -62,14 +62,14 @@ struct DsmScoreOptions {
 // The evaluation problem on the ground-truth grid. The prediction is already resampled onto the same grid
 // extended by `margin_px` pixels on every side, so horizontal shifts up to the margin read real data.
 struct DsmPair {
-  int width = 0, height = 0;          // ground-truth grid (the box)
-  double pixel_x_m = 0.5;             // pixel size eastward (> 0)
-  double pixel_y_m = 0.5;             // pixel size southward (> 0): row r + 1 is pixel_y_m south of row r
+  int width = 0, height = 0;  // ground-truth grid (the box)
+  double pixel_x_m = 0.5;     // pixel size eastward (> 0)
+  double pixel_y_m = 0.5;     // pixel size southward (> 0): row r + 1 is pixel_y_m south of row r
   int margin_px = 0;
-  std::vector<float> gt;              // width * height, NaN = nodata
-  std::vector<float> pred;            // (width + 2 margin) * (height + 2 margin), NaN = no prediction
-  std::vector<std::uint8_t> water;    // empty or width * height, 1 = masked out (LAS class 9)
-  std::vector<std::uint8_t> building; // empty or width * height, 1 = LAS class 6
+  std::vector<float> gt;               // width * height, NaN = nodata
+  std::vector<float> pred;             // (width + 2 margin) * (height + 2 margin), NaN = no prediction
+  std::vector<std::uint8_t> water;     // empty or width * height, 1 = masked out (LAS class 9)
+  std::vector<std::uint8_t> building;  // empty or width * height, 1 = LAS class 6
 
   int pred_width() const { return width + 2 * margin_px; }
   int pred_height() const { return height + 2 * margin_px; }
@@ -87,15 +87,15 @@ struct PixelShift {
 };
 
 struct DsmScore {
-  double mae_reg_m = 0;                 // clipped, registered (eq. maereg_fixed)
-  double mae_m = 0;                     // clipped, no registration (o = 0)
-  std::array<double, 3> offset_m{};     // dx east, dy north, dz up: pred(x + dx, y + dy) + dz ~ gt(x, y)
-  PixelShift offset_px;                 // the horizontal part in pixels (u = +col, v = +row = south)
-  double rmse_m = 0;                    // clipped, registered
-  double median_ae_m = 0;               // clipped, registered
-  double completeness = 0;              // fraction of evaluated pixels with |registered error| < threshold
-  std::int64_t evaluated_pixels = 0;    // valid ground truth (not nodata, not water) in the subset
-  std::int64_t scored_pixels = 0;       // of those, with a registered prediction
+  double mae_reg_m = 0;               // clipped, registered (eq. maereg_fixed)
+  double mae_m = 0;                   // clipped, no registration (o = 0)
+  std::array<double, 3> offset_m{};   // dx east, dy north, dz up: pred(x + dx, y + dy) + dz ~ gt(x, y)
+  PixelShift offset_px;               // the horizontal part in pixels (u = +col, v = +row = south)
+  double rmse_m = 0;                  // clipped, registered
+  double median_ae_m = 0;             // clipped, registered
+  double completeness = 0;            // fraction of evaluated pixels with |registered error| < threshold
+  std::int64_t evaluated_pixels = 0;  // valid ground truth (not nodata, not water) in the subset
+  std::int64_t scored_pixels = 0;     // of those, with a registered prediction
 };
 
 struct DsmrScore {
@@ -129,11 +129,12 @@ struct Registration {
   double objective_m = 0;
   std::int64_t pixels = 0;
 };
-Registration RegisterDsm(const DsmPair& pair, const std::vector<std::uint8_t>& mask, const DsmScoreOptions& options);
+Registration RegisterDsm(const DsmPair& pair, const std::vector<std::uint8_t>& mask,
+                         const DsmScoreOptions& options);
 
 // All statistics of the subset `mask` at a given offset.
-DsmScore ScoreAtOffset(const DsmPair& pair, const std::vector<std::uint8_t>& mask, const PixelShift& shift, double dz,
-                       const DsmScoreOptions& options);
+DsmScore ScoreAtOffset(const DsmPair& pair, const std::vector<std::uint8_t>& mask, const PixelShift& shift,
+                       double dz, const DsmScoreOptions& options);
 
 // Sat-NeRF / EOGS score (dsmr): the prediction restricted to the box, water set to NaN in the prediction.
 DsmrScore ScoreDsmr(const DsmPair& pair);

@@ -59,9 +59,8 @@ void WritePng(const fs::path& path, const RgbImage& image) {
   GDALDriver* mem = GetGDALDriverManager()->GetDriverByName("MEM");
   GDALDriver* png = GetGDALDriverManager()->GetDriverByName("PNG");
   if (!mem || !png) FailFile(path.string(), "GDAL has no MEM or PNG driver");
-  std::unique_ptr<GDALDataset, void (*)(GDALDataset*)> src(mem->Create("", image.width, image.height, 3, GDT_Byte,
-                                                                       nullptr),
-                                                           CloseDataset);
+  std::unique_ptr<GDALDataset, void (*)(GDALDataset*)> src(
+      mem->Create("", image.width, image.height, 3, GDT_Byte, nullptr), CloseDataset);
   if (!src) FailFile(path.string(), "cannot create an in-memory image: {}", CPLGetLastErrorMsg());
   int band_map[3] = {1, 2, 3};
   if (src->RasterIO(GF_Write, 0, 0, image.width, image.height, const_cast<std::uint8_t*>(image.rgb.data()),
@@ -99,12 +98,13 @@ std::array<std::uint8_t, 3> DivergingColour(double t) {
   return {ToByte(1 + s * (end[0] - 1)), ToByte(1 + s * (end[1] - 1)), ToByte(1 + s * (end[2] - 1))};
 }
 
-std::vector<float> HillShade(const std::vector<float>& z, int width, int height, double pixel_x_m, double pixel_y_m,
-                             const HillShadeOptions& options) {
+std::vector<float> HillShade(const std::vector<float>& z, int width, int height, double pixel_x_m,
+                             double pixel_y_m, const HillShadeOptions& options) {
   SATSPLAT_CHECK(z.size() == static_cast<std::size_t>(width) * height, "hill-shade: {} values for {}x{}", z.size(),
                  width, height);
   SATSPLAT_CHECK(pixel_x_m > 0 && pixel_y_m > 0, "hill-shade: pixel size must be positive");
-  const double az = options.azimuth_deg * std::numbers::pi / 180, el = options.elevation_deg * std::numbers::pi / 180;
+  const double az = options.azimuth_deg * std::numbers::pi / 180,
+               el = options.elevation_deg * std::numbers::pi / 180;
   // Light direction, x east, y north, z up.
   const double lx = std::sin(az) * std::cos(el), ly = std::cos(az) * std::cos(el), lz = std::sin(el);
   std::vector<float> shade(z.size(), std::numeric_limits<float>::quiet_NaN());

@@ -68,8 +68,8 @@ struct ReliefOptions {
 };
 
 // Colourised (SequentialColour over the height stretch), hill-shaded height map; NaN is kNoDataRgb.
-RgbImage ShadedRelief(const std::vector<float>& height_m, int width, int height, double pixel_x_m, double pixel_y_m,
-                      const ReliefOptions& options = {});
+RgbImage ShadedRelief(const std::vector<float>& height_m, int width, int height, double pixel_x_m,
+                      double pixel_y_m, const ReliefOptions& options = {});
 
 // Signed values through DivergingColour(value / range); NaN is kNoDataRgb.
 RgbImage DivergingMap(const std::vector<float>& values, int width, int height, double range);

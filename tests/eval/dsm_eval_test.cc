@@ -165,15 +165,17 @@ TEST(DsmEval, BadPredictionsNameThePrediction) {
   EXPECT_TRUE(Contains(msg, far.string()) && Contains(msg, "does not overlap")) << msg;
 
   const fs::path empty = f.dir / "nodata.tif";
-  WriteGrid(empty, 64, 64, kBoxEasting, kBoxNorthingTop, kBoxGsd, [](double, double) { return -9999.0; }, kUtm17N,
-            -9999.0);
+  WriteGrid(
+      empty, 64, 64, kBoxEasting, kBoxNorthingTop, kBoxGsd, [](double, double) { return -9999.0; }, kUtm17N,
+      -9999.0);
   msg = FileErrorOf([&] { EvaluateDsmFiles({empty, f.gt, f.gt_txt, std::nullopt}, {}); });
   EXPECT_TRUE(Contains(msg, empty.string()) && Contains(msg, "all nodata")) << msg;
 
   // Valid pixels, but only outside the box: nodata over it.
   const fs::path beside = f.dir / "beside.tif";
-  WriteGrid(beside, kBoxPx + 40, kBoxPx, kBoxEasting, kBoxNorthingTop, kBoxGsd,
-            [](double x, double) { return x < 64 ? -9999.0 : 1.0; }, kUtm17N, -9999.0);
+  WriteGrid(
+      beside, kBoxPx + 40, kBoxPx, kBoxEasting, kBoxNorthingTop, kBoxGsd,
+      [](double x, double) { return x < 64 ? -9999.0 : 1.0; }, kUtm17N, -9999.0);
   msg = FileErrorOf([&] { EvaluateDsmFiles({beside, f.gt, f.gt_txt, std::nullopt}, {}); });
   EXPECT_TRUE(Contains(msg, beside.string()) && Contains(msg, "only nodata")) << msg;
 
@@ -184,8 +186,9 @@ TEST(DsmEval, BadPredictionsNameThePrediction) {
 TEST(DsmEval, BadGroundTruthAndClassesNameTheirFile) {
   const DsmFixture f = WriteFixture("badgt");
   const fs::path empty = f.dir / "gt_nodata.tif";
-  WriteGrid(empty, kBoxPx, kBoxPx, kBoxEasting, kBoxNorthingTop, kBoxGsd, [](double, double) { return -9999.0; },
-            kUtm17N, -9999.0);
+  WriteGrid(
+      empty, kBoxPx, kBoxPx, kBoxEasting, kBoxNorthingTop, kBoxGsd, [](double, double) { return -9999.0; },
+      kUtm17N, -9999.0);
   std::string msg = FileErrorOf([&] { EvaluateDsmFiles({f.pred, empty, f.gt_txt, std::nullopt}, {}); });
   EXPECT_TRUE(Contains(msg, empty.string()) && Contains(msg, "all nodata")) << msg;
 
@@ -208,7 +211,8 @@ TEST(DsmEval, BadGroundTruthAndClassesNameTheirFile) {
   EXPECT_TRUE(Contains(msg, rotated.string()) && Contains(msg, "north-up")) << msg;
 
   const fs::path lonlat = f.dir / "gt_lonlat.tif";
-  WriteGrid(lonlat, 32, 32, -81.6, 30.3, 5e-6, [](double, double) { return 5.0; }, 4326);
+  WriteGrid(
+      lonlat, 32, 32, -81.6, 30.3, 5e-6, [](double, double) { return 5.0; }, 4326);
   msg = FileErrorOf([&] { EvaluateDsmFiles({f.pred, lonlat, std::nullopt, std::nullopt}, {}); });
   EXPECT_TRUE(Contains(msg, lonlat.string()) && Contains(msg, "projected CRS in metres")) << msg;
 
@@ -218,7 +222,8 @@ TEST(DsmEval, BadGroundTruthAndClassesNameTheirFile) {
   EXPECT_TRUE(Contains(msg, all_water.string()) && Contains(msg, "water")) << msg;
 
   const fs::path odd = f.dir / "odd_CLS.tif";
-  WriteGrid(odd, 10, 10, 0, 0, 1, [](double, double) { return 2.0; }, std::nullopt);
+  WriteGrid(
+      odd, 10, 10, 0, 0, 1, [](double, double) { return 2.0; }, std::nullopt);
   msg = FileErrorOf([&] { EvaluateDsmFiles({f.pred, f.gt, f.gt_txt, odd}, {}); });
   EXPECT_TRUE(Contains(msg, odd.string()) && Contains(msg, "size")) << msg;
 

@@ -18,10 +18,10 @@ inline double SceneHeight(double x, double y) {
   // Buildings: axis-aligned rectangles (x0, x1, y0, y1, height) with 0.5 m soft edges.
   constexpr double kEdgeM = 0.5;
   constexpr std::array<std::array<double, 5>, 5> kBuildings{{{6, 18, -20, -8, 12},
-                                                              {26, 34, -16, -4, 7},
-                                                              {8, 16, -40, -28, 20},
-                                                              {30, 46, -44, -30, 9},
-                                                              {44, 54, -14, -6, 15}}};
+                                                             {26, 34, -16, -4, 7},
+                                                             {8, 16, -40, -28, 20},
+                                                             {30, 46, -44, -30, 9},
+                                                             {44, 54, -14, -6, 15}}};
   double h = 30.0 + 0.05 * x - 0.03 * y + 1.5 * std::sin(x / 9.0) * std::cos(y / 11.0);
   for (const auto& b : kBuildings) {
     const double inside = std::min(std::min(x - b[0], b[1] - x), std::min(y - b[2], b[3] - y));

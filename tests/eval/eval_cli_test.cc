@@ -62,8 +62,8 @@ TEST(EvalDsmCli, BadInputIsOneLineNamingTheFileAndNoReport) {
   const DsmFixture f = WriteFixture("cli_bad");
   const fs::path json = f.dir / "R.json";
   const fs::path missing = f.dir / "nope.tif";
-  const CommandResult r = RunSatsplat("eval dsm --pred " + missing.string() + " --gt " + f.gt.string() +
-                                      " --json " + json.string());
+  const CommandResult r =
+      RunSatsplat("eval dsm --pred " + missing.string() + " --gt " + f.gt.string() + " --json " + json.string());
   EXPECT_EQ(r.status, 1);
   EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
   EXPECT_NE(r.err.find(missing.string()), std::string::npos) << r.err;

@@ -82,7 +82,7 @@ TEST(Quicklook, DivergingMapIsWhiteAtZeroBlueBelowRedAbove) {
 TEST(Quicklook, HillShadeOfPlanes) {
   const int w = 9, h = 7;
   const double px = 0.5;
-  const HillShadeOptions light;  // from the north-west, 45 degrees up
+  const HillShadeOptions light;                   // from the north-west, 45 degrees up
   const auto plane = [&](double gx, double gy) {  // z = gx * east + gy * north
     std::vector<float> z(static_cast<std::size_t>(w) * h);
     for (int r = 0; r < h; ++r)
@@ -122,7 +122,9 @@ TEST(Quicklook, ShadedReliefColoursByHeightAndBlacksOutNoData) {
   const RgbImage img = ShadedRelief(z, w, h, 0.5, 0.5, o);
   EXPECT_EQ(img.at(0, 0)[0], kNoDataRgb[0]);
   EXPECT_EQ(img.at(0, 0)[1], kNoDataRgb[1]);
-  const auto lum = [&](int c) { return 0.2126 * img.at(2, c)[0] + 0.7152 * img.at(2, c)[1] + 0.0722 * img.at(2, c)[2]; };
+  const auto lum = [&](int c) {
+    return 0.2126 * img.at(2, c)[0] + 0.7152 * img.at(2, c)[1] + 0.0722 * img.at(2, c)[2];
+  };
   EXPECT_GT(lum(18), lum(2) + 50);  // same shade (constant slope), higher is lighter
 }
 
