@@ -1,0 +1,72 @@
+#pragma once
+// The model store: a trained (or initial) surfel model with its frame and per-image parameters in HDF5, the
+// surfels alone as a PLY for common Gaussian-splatting viewers, and generic named arrays for checkpoints. The
+// schema of both files is documented in docs/formats.md; keep the two in step and bump kModelFormatVersion when
+// a reader of the previous version could misread a new file.
+
+#include <Eigen/Core>
+
+#include <cstdint>
+#include <filesystem>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "splat/image_formation.h"
+#include "splat/surfels.h"
+
+namespace satsplat::io {
+
+// Version of the HDF5 model schema (root attribute "format_version"); readers accept exactly this version.
+inline constexpr int kModelFormatVersion = 1;
+// Root attribute "format" of a model file, and of a checkpoint-arrays file.
+inline constexpr const char* kModelFormatName = "satsplat-model";
+inline constexpr const char* kArraysFormatName = "satsplat-arrays";
+// Version of the arrays schema (root attribute "format_version" of WriteArraysHdf5 files).
+inline constexpr int kArraysFormatVersion = 1;
+
+// SH degree-0 constant Y_0^0 = 1 / (2 sqrt(pi)): 3DGS viewers show colour = 0.5 + kShC0 * f_dc.
+inline constexpr double kShC0 = 0.28209479177387814;
+// The PLY's third (normal) axis: 3DGS viewers need three scales, a surfel has two; the third is this fraction of
+// the smaller in-plane scale, so that 3DGS viewers show a flat disc whatever the scene's units (log scale_2 =
+// log min(s_u, s_v) + log(kPlyThinAxisRatio)). 2DGS viewers read scale_0 and scale_1 only.
+inline constexpr double kPlyThinAxisRatio = 1e-3;
+
+struct StoredModel {
+  int utm_epsg = 0;                                        // the tile frame's zone (EPSG 326zz / 327zz)
+  Eigen::Vector3d origin_utm_h = Eigen::Vector3d::Zero();  // (E0, N0, h0) of the tile frame, metres
+  splat::Surfels<float> surfels;           // features: channels 0..2 = albedo RGB, any extra after
+  std::vector<std::string> image_names;    // per training image
+  std::vector<splat::Radiometry> radiometry;           // per image (gain 3x3, bias 3, ambient 3)
+  std::vector<Eigen::Vector2d> camera_offsets_px;      // per image 2D translation of b, pixels
+  std::map<std::string, std::string> attributes;       // free-form (satsplat version, iteration, config TOML)
+};
+
+// Writes the model atomically (temporary file beside `path`, then rename). Throws FileError naming `path` when
+// the per-image arrays disagree in length, the surfels are inconsistent or the file cannot be written.
+void WriteModelHdf5(const std::filesystem::path& path, const StoredModel& model);
+// FileError when the file is missing, not HDF5, of another format or version, lacks a dataset, or its arrays
+// disagree in length or shape.
+StoredModel ReadModelHdf5(const std::filesystem::path& path);
+
+// Writes the surfels as a binary_little_endian PLY in the 3DGS layout (docs/formats.md), atomically. Needs at
+// least 3 feature channels (albedo RGB); extra channels follow as "satsplat_feature_<c>" properties.
+void WriteModelPly(const std::filesystem::path& path, const StoredModel& model);
+// Reads a binary_little_endian PLY with (at least) the 3DGS properties; reads what WriteModelPly writes
+// (quaternions as stored, log scales 0 and 1, albedo from f_dc, extra channels). FileError on a bad header,
+// a missing property or a short file.
+splat::Surfels<float> ReadModelPly(const std::filesystem::path& path);
+
+// Generic arrays for checkpoints (optimiser moments etc.): name -> (dims, values as double). Names may contain
+// '/' (they become HDF5 groups below "arrays/"); values are stored as float64, so any float or double round
+// trips exactly.
+struct NamedArray {
+  std::vector<std::int64_t> dims;
+  std::vector<double> values;
+};
+void WriteArraysHdf5(const std::filesystem::path& path, const std::map<std::string, NamedArray>& arrays,
+                     const std::map<std::string, std::string>& attributes);  // atomic
+void ReadArraysHdf5(const std::filesystem::path& path, std::map<std::string, NamedArray>* arrays,
+                    std::map<std::string, std::string>* attributes);
+
+}  // namespace satsplat::io
