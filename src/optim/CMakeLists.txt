@@ -1,0 +1,10 @@
+# satsplat_optim: the geometric optimisation (losses with gradients; training loop). Depends on splat and util
+# (ARCHITECTURE.md section 2). One source per line so that parallel additions do not conflict.
+satsplat_add_library(optim
+  SOURCES
+    losses.cc
+    adam.cc
+    model.cc
+    trainer.cc
+  PUBLIC_DEPS satsplat::splat satsplat::geo satsplat::util
+  PRIVATE_DEPS OpenMP::OpenMP_CXX)

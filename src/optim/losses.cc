@@ -1,0 +1,623 @@
+#include "optim/losses.h"
+
+#include <fmt/format.h>
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <string>
+#include <vector>
+
+#include "util/error.h"
+
+namespace satsplat::optim {
+namespace {
+
+// Images of at least this many pixels are filtered with OpenMP (below it the thread start-up dominates).
+constexpr std::size_t kParallelMinPixels = 4096;
+
+template <typename T>
+std::string ShapeOf(const Image<T>& image) {
+  return fmt::format("{}x{}x{}", image.channels, image.height, image.width);
+}
+
+template <typename T>
+void CheckData(const char* function, const char* what, const Image<T>& image) {
+  if (image.channels < 0 || image.height < 0 || image.width < 0 ||
+      image.data.size() != static_cast<std::size_t>(image.channels) * image.plane()) {
+    Fail("optim::{}: {} has {} values for shape {}", function, what, image.data.size(), ShapeOf(image));
+  }
+}
+
+template <typename T>
+void CheckNonEmpty(const char* function, const char* what, const Image<T>& image) {
+  CheckData(function, what, image);
+  if (image.empty() || image.height == 0 || image.width == 0) {
+    Fail("optim::{}: {} is empty ({})", function, what, ShapeOf(image));
+  }
+}
+
+template <typename T>
+void CheckShape(const char* function, const char* what, const Image<T>& image, int channels, int height,
+                int width) {
+  CheckData(function, what, image);
+  if (image.channels != channels || image.height != height || image.width != width) {
+    Fail("optim::{}: {} is {}, expected {}x{}x{}", function, what, ShapeOf(image), channels, height, width);
+  }
+}
+
+// Per-pixel weights of an optional 1 x H x W mask: max(mask, 0), or 1 everywhere without a mask.
+template <typename T>
+class PixelWeights {
+ public:
+  PixelWeights(const char* function, const Image<T>* mask, int height, int width) : mask_(mask) {
+    if (mask_ != nullptr) {
+      CheckShape(function, "mask", *mask_, 1, height, width);
+      for (const T m : mask_->data) total_ += std::max(static_cast<double>(m), 0.0);
+    } else {
+      total_ = static_cast<double>(height) * width;
+    }
+  }
+  double operator[](std::size_t pixel) const {
+    return mask_ == nullptr ? 1.0 : std::max(static_cast<double>(mask_->data[pixel]), 0.0);
+  }
+  double total() const { return total_; }
+
+ private:
+  const Image<T>* mask_;
+  double total_ = 0.0;
+};
+
+template <typename T>
+void ResizeLike(const Image<T>& like, Image<T>* out) {
+  *out = Image<T>(like.channels, like.height, like.width);
+}
+
+// Shared body of the per-pixel losses: mean over channels and valid pixels of f(value) with derivative df.
+template <typename T, typename Fn, typename DFn>
+double PerPixelMean(const char* function, const Image<T>& input, const NonDeduced<Image<T>>* mask,
+                    NonDeduced<Image<T>>* grad, Fn f, DFn df) {
+  CheckNonEmpty(function, "input", input);
+  const PixelWeights<T> weights(function, mask, input.height, input.width);
+  if (grad != nullptr) ResizeLike(input, grad);
+  if (weights.total() <= 0.0) return 0.0;
+  const double norm = 1.0 / (weights.total() * input.channels);
+  const std::size_t plane = input.plane();
+  double sum = 0.0;
+  for (int c = 0; c < input.channels; ++c) {
+    for (std::size_t p = 0; p < plane; ++p) {
+      const double m = weights[p];
+      if (m <= 0.0) continue;
+      const double v = static_cast<double>(input.data[c * plane + p]);
+      sum += m * f(v);
+      if (grad != nullptr) grad->data[c * plane + p] = static_cast<T>(m * norm * df(v));
+    }
+  }
+  return sum * norm;
+}
+
+// ---- SSIM ----------------------------------------------------------------------------------------------------
+// Border handling: the Gaussian window is truncated to the image and renormalised to sum 1 (a weighted mean over
+// the pixels that exist), so a constant image has exactly its value as local mean and zero variance up to the
+// border; 3DGS's zero padding instead darkens the border means. The renormalised filter G is no longer symmetric;
+// with Z the (separable) in-image weight of each window and G0 the zero-padded filter, G x = G0 x / Z and
+// G^T y = G0 (y / Z), which is how the backward applies it.
+
+template <typename T>
+class GaussianFilter {
+ public:
+  GaussianFilter(int height, int width) : height_(height), width_(width), radius_(kSsimWindow / 2) {
+    std::vector<double> taps(2 * radius_ + 1);
+    double sum = 0.0;
+    for (int k = -radius_; k <= radius_; ++k) {
+      taps[k + radius_] = std::exp(-0.5 * k * k / (kSsimSigma * kSsimSigma));
+      sum += taps[k + radius_];
+    }
+    taps_.resize(taps.size());
+    for (std::size_t k = 0; k < taps.size(); ++k) taps_[k] = static_cast<T>(taps[k] / sum);
+    inv_z_row_ = InverseInside(taps, sum, height_);
+    inv_z_col_ = InverseInside(taps, sum, width_);
+    scratch_.resize(static_cast<std::size_t>(height_) * width_);
+    scaled_.resize(scratch_.size());
+  }
+
+  // out = G in (H x W planes).
+  void Apply(const T* in, T* out) {
+    ZeroPadded(in, out);
+    Scale(out);
+  }
+  // out = G^T in.
+  void ApplyTranspose(const T* in, T* out) {
+    std::copy(in, in + scaled_.size(), scaled_.begin());
+    Scale(scaled_.data());
+    ZeroPadded(scaled_.data(), out);
+  }
+
+ private:
+  static std::vector<T> InverseInside(const std::vector<double>& taps, double sum, int n) {
+    const int r = static_cast<int>(taps.size() / 2);
+    std::vector<T> inv(n);
+    for (int i = 0; i < n; ++i) {
+      double inside = 0.0;
+      for (int k = std::max(-r, -i); k <= std::min(r, n - 1 - i); ++k) inside += taps[k + r];
+      inv[i] = static_cast<T>(sum / inside);
+    }
+    return inv;
+  }
+
+  void Scale(T* plane) const {
+    const bool parallel = static_cast<std::size_t>(height_) * width_ >= kParallelMinPixels;
+#pragma omp parallel for schedule(static) if (parallel)
+    for (int row = 0; row < height_; ++row) {
+      T* line = plane + static_cast<std::size_t>(row) * width_;
+      const T s = inv_z_row_[row];
+      for (int col = 0; col < width_; ++col) line[col] *= s * inv_z_col_[col];
+    }
+  }
+
+  // Separable zero-padded convolution with the symmetric taps: rows first (into scratch_), then columns.
+  void ZeroPadded(const T* in, T* out) {
+    const int r = radius_, w = width_, h = height_;
+    const T* taps = taps_.data() + r;  // taps[k], k in [-r, r]
+    const bool parallel = static_cast<std::size_t>(h) * w >= kParallelMinPixels;
+    T* tmp = scratch_.data();
+#pragma omp parallel for schedule(static) if (parallel)
+    for (int row = 0; row < h; ++row) {
+      const T* src = in + static_cast<std::size_t>(row) * w;
+      T* dst = tmp + static_cast<std::size_t>(row) * w;
+      for (int col = 0; col < w; ++col) {
+        const int lo = std::max(-r, -col), hi = std::min(r, w - 1 - col);
+        T acc = 0;
+        for (int k = lo; k <= hi; ++k) acc += taps[k] * src[col + k];
+        dst[col] = acc;
+      }
+    }
+#pragma omp parallel for schedule(static) if (parallel)
+    for (int row = 0; row < h; ++row) {
+      T* dst = out + static_cast<std::size_t>(row) * w;
+      std::fill(dst, dst + w, T(0));
+      const int lo = std::max(-r, -row), hi = std::min(r, h - 1 - row);
+      for (int k = lo; k <= hi; ++k) {
+        const T* src = tmp + static_cast<std::size_t>(row + k) * w;
+        const T t = taps[k];
+        for (int col = 0; col < w; ++col) dst[col] += t * src[col];
+      }
+    }
+  }
+
+  int height_, width_, radius_;
+  std::vector<T> taps_;
+  std::vector<T> inv_z_row_, inv_z_col_;
+  std::vector<T> scratch_, scaled_;
+};
+
+// Per channel: the SSIM map, and with `dloss_dssim` (per-pixel dLoss/dSSIM) the gradient with respect to x.
+// SSIM = (2 mx my + C1)(2 sxy + C2) / ((mx^2 + my^2 + C1)(sxx + syy + C2)) with mx = G x, sxx = G x^2 - mx^2,
+// sxy = G xy - mx my. Returns the weighted sum of the map when weights are given.
+template <typename T>
+struct SsimChannel {
+  explicit SsimChannel(int height, int width)
+      : filter(height, width),
+        n(static_cast<std::size_t>(height) * width),
+        mx(n),
+        my(n),
+        exx(n),
+        eyy(n),
+        exy(n),
+        tmp(n) {}
+
+  // Forward: fills ssim (size n).
+  void Forward(const T* x, const T* y, std::vector<T>* ssim) {
+    filter.Apply(x, mx.data());
+    filter.Apply(y, my.data());
+    for (std::size_t p = 0; p < n; ++p) tmp[p] = x[p] * x[p];
+    filter.Apply(tmp.data(), exx.data());
+    for (std::size_t p = 0; p < n; ++p) tmp[p] = y[p] * y[p];
+    filter.Apply(tmp.data(), eyy.data());
+    for (std::size_t p = 0; p < n; ++p) tmp[p] = x[p] * y[p];
+    filter.Apply(tmp.data(), exy.data());
+    ssim->resize(n);
+    for (std::size_t p = 0; p < n; ++p) {
+      const double a = mx[p], b = my[p];
+      const double a1 = 2 * a * b + kSsimC1, b1 = a * a + b * b + kSsimC1;
+      const double a2 = 2 * (exy[p] - a * b) + kSsimC2, b2 = (exx[p] - a * a) + (eyy[p] - b * b) + kSsimC2;
+      (*ssim)[p] = static_cast<T>(a1 * a2 / (b1 * b2));
+    }
+  }
+
+  // Backward after Forward: grad_x = G^T g_mx + 2 x G^T g_exx + y G^T g_exy for dLoss/dSSIM = dloss[p].
+  void Backward(const T* x, const T* y, const std::vector<double>& dloss, T* grad_x) {
+    std::vector<T> g_mx(n), g_exx(n), g_exy(n);
+    for (std::size_t p = 0; p < n; ++p) {
+      if (dloss[p] == 0.0) {
+        g_mx[p] = g_exx[p] = g_exy[p] = T(0);
+        continue;
+      }
+      const double a = mx[p], b = my[p];
+      const double a1 = 2 * a * b + kSsimC1, b1 = a * a + b * b + kSsimC1;
+      const double a2 = 2 * (exy[p] - a * b) + kSsimC2, b2 = (exx[p] - a * a) + (eyy[p] - b * b) + kSsimC2;
+      const double s = a1 * a2 / (b1 * b2);
+      const double ds_dsxy = s * 2 / a2, ds_dsxx = -s / b2;
+      // mx enters a1, b1 directly and sxy = exy - mx my, sxx = exx - mx^2.
+      const double ds_dmx = s * (2 * b / a1 - 2 * a / b1) - ds_dsxy * b - ds_dsxx * 2 * a;
+      g_mx[p] = static_cast<T>(dloss[p] * ds_dmx);
+      g_exx[p] = static_cast<T>(dloss[p] * ds_dsxx);
+      g_exy[p] = static_cast<T>(dloss[p] * ds_dsxy);
+    }
+    filter.ApplyTranspose(g_mx.data(), grad_x);
+    filter.ApplyTranspose(g_exx.data(), tmp.data());
+    for (std::size_t p = 0; p < n; ++p) grad_x[p] += 2 * x[p] * tmp[p];
+    filter.ApplyTranspose(g_exy.data(), tmp.data());
+    for (std::size_t p = 0; p < n; ++p) grad_x[p] += y[p] * tmp[p];
+  }
+
+  GaussianFilter<T> filter;
+  std::size_t n;
+  std::vector<T> mx, my, exx, eyy, exy, tmp;
+};
+
+// ---- Normal consistency ----------------------------------------------------------------------------------------
+// With M = [W; e_z^T] and columns m0, m1, m2 of M^-1, p(x) = M^-1 [x - b; A(x)], so a difference of p between
+// pixels is m0 dcol + m1 drow + m2 dA: dp/dcol = m0 + m2 a, dp/drow = m1 + m2 c with a, c the differences of A
+// along columns and rows. Their cross product is linear in (a, c): t = m0 x m1 + a (m2 x m1) + c (m0 x m2)
+// (m2 x m2 = 0). Its component along the view direction d is a constant: writing dp/dcol = q1 + alpha d,
+// dp/drow = q2 + beta d with W q = e, t . d = (q1 x q2) . d whatever A is. So t never vanishes and one sign,
+// fixed per camera, orients every N towards the camera, and N = sign t / |t| is smooth in A.
+struct NormalGeometry {
+  Eigen::Vector3d t0, t_col, t_row;  // t = t0 + a t_col + c t_row
+  double sign = 1.0;                 // N = sign t / |t| faces the camera
+};
+
+NormalGeometry MakeNormalGeometry(const char* function, const splat::AffineCamera& camera) {
+  if (!camera.W.allFinite()) Fail("optim::{}: camera W is not finite", function);
+  Eigen::Matrix3d m;
+  m.topRows<2>() = camera.W;
+  m.row(2) << 0.0, 0.0, 1.0;
+  const double det = m.determinant();  // = the 2x2 x-y block of W
+  if (!(std::abs(det) > 1e-12 * camera.W.squaredNorm())) {
+    Fail("optim::{}: camera W's x-y block is singular (det {}): a horizontal view does not see altitude", function,
+         det);
+  }
+  const Eigen::Matrix3d inv = m.inverse();
+  const Eigen::Vector3d m0 = inv.col(0), m1 = inv.col(1), m2 = inv.col(2);
+  NormalGeometry g;
+  g.t0 = m0.cross(m1);
+  g.t_col = m2.cross(m1);
+  g.t_row = m0.cross(m2);
+  g.sign = g.t0.dot(camera.ViewDirection()) > 0 ? -1.0 : 1.0;
+  return g;
+}
+
+// Difference of a line of n values at i (stride between neighbours): central inside, one-sided at the ends.
+template <typename T>
+double LineDifference(const T* v, int i, int n, std::size_t stride) {
+  if (n < 2) return 0.0;
+  if (i == 0) return static_cast<double>(v[stride]) - static_cast<double>(v[0]);
+  if (i == n - 1) return static_cast<double>(v[0]) - static_cast<double>(v[-static_cast<std::ptrdiff_t>(stride)]);
+  return 0.5 * (static_cast<double>(v[stride]) - static_cast<double>(v[-static_cast<std::ptrdiff_t>(stride)]));
+}
+
+// Adds the transpose of LineDifference with respect to the values: g at i into its neighbours.
+inline void ScatterLineDifference(double g, int i, int n, std::size_t stride, double* out) {
+  if (n < 2) return;
+  const auto back = -static_cast<std::ptrdiff_t>(stride);
+  if (i == 0) {
+    out[stride] += g;
+    out[0] -= g;
+  } else if (i == n - 1) {
+    out[0] += g;
+    out[back] -= g;
+  } else {
+    out[stride] += 0.5 * g;
+    out[back] -= 0.5 * g;
+  }
+}
+
+template <typename T>
+void CheckAltitudeForCamera(const char* function, const Image<T>& altitude, const splat::AffineCamera& camera) {
+  if (camera.width <= 0 || camera.height <= 0) {
+    Fail("optim::{}: camera has an empty image {}x{}", function, camera.width, camera.height);
+  }
+  CheckShape(function, "altitude", altitude, 1, camera.height, camera.width);
+}
+
+}  // namespace
+
+void LossWeights::Check() const {
+  const std::pair<const char*, double> weights[] = {{"img", img},
+                                                    {"depth", depth},
+                                                    {"ssim", ssim},
+                                                    {"ent", ent},
+                                                    {"shadow", shadow},
+                                                    {"norm", norm},
+                                                    {"dist", dist},
+                                                    {"refine_dist", refine_dist},
+                                                    {"refine_norm", refine_norm},
+                                                    {"refine_ent", refine_ent}};
+  for (const auto& [name, value] : weights) {
+    if (!std::isfinite(value) || value < 0.0) Fail("loss weight {} must be finite and >= 0, got {}", name, value);
+  }
+  if (ssim > 1.0) Fail("loss weight ssim must be in [0, 1] (it mixes L1 and SSIM), got {}", ssim);
+}
+
+template <typename T>
+double L1Loss(const Image<T>& pred, const Image<T>& target, const NonDeduced<Image<T>>* mask,
+              NonDeduced<Image<T>>* grad) {
+  CheckNonEmpty("L1Loss", "pred", pred);
+  CheckShape("L1Loss", "target", target, pred.channels, pred.height, pred.width);
+  const PixelWeights<T> weights("L1Loss", mask, pred.height, pred.width);
+  if (grad != nullptr) ResizeLike(pred, grad);
+  if (weights.total() <= 0.0) return 0.0;
+  const double norm = 1.0 / (weights.total() * pred.channels);
+  const std::size_t plane = pred.plane();
+  double sum = 0.0;
+  for (int c = 0; c < pred.channels; ++c) {
+    for (std::size_t p = 0; p < plane; ++p) {
+      const double m = weights[p];
+      if (m <= 0.0) continue;
+      const std::size_t i = c * plane + p;
+      const double d = static_cast<double>(pred.data[i]) - static_cast<double>(target.data[i]);
+      sum += m * std::abs(d);
+      if (grad != nullptr) grad->data[i] = static_cast<T>(d > 0 ? m * norm : d < 0 ? -m * norm : 0.0);
+    }
+  }
+  return sum * norm;
+}
+
+template <typename T>
+Image<T> SsimMap(const Image<T>& pred, const Image<T>& target) {
+  CheckNonEmpty("SsimMap", "pred", pred);
+  CheckShape("SsimMap", "target", target, pred.channels, pred.height, pred.width);
+  Image<T> out(pred.channels, pred.height, pred.width);
+  SsimChannel<T> channel(pred.height, pred.width);
+  std::vector<T> ssim;
+  const std::size_t plane = pred.plane();
+  for (int c = 0; c < pred.channels; ++c) {
+    channel.Forward(pred.data.data() + c * plane, target.data.data() + c * plane, &ssim);
+    std::copy(ssim.begin(), ssim.end(), out.data.begin() + static_cast<std::ptrdiff_t>(c * plane));
+  }
+  return out;
+}
+
+template <typename T>
+double SsimLoss(const Image<T>& pred, const Image<T>& target, const NonDeduced<Image<T>>* mask,
+                NonDeduced<Image<T>>* grad) {
+  CheckNonEmpty("SsimLoss", "pred", pred);
+  CheckShape("SsimLoss", "target", target, pred.channels, pred.height, pred.width);
+  const PixelWeights<T> weights("SsimLoss", mask, pred.height, pred.width);
+  if (grad != nullptr) ResizeLike(pred, grad);
+  if (weights.total() <= 0.0) return 0.0;
+  const double norm = 1.0 / (weights.total() * pred.channels);
+  const std::size_t plane = pred.plane();
+  SsimChannel<T> channel(pred.height, pred.width);
+  std::vector<T> ssim;
+  std::vector<double> dloss(plane);
+  for (std::size_t p = 0; p < plane; ++p) dloss[p] = -weights[p] * norm;
+  double sum = 0.0;
+  for (int c = 0; c < pred.channels; ++c) {
+    const T* x = pred.data.data() + c * plane;
+    const T* y = target.data.data() + c * plane;
+    channel.Forward(x, y, &ssim);
+    for (std::size_t p = 0; p < plane; ++p) sum += weights[p] * static_cast<double>(ssim[p]);
+    if (grad != nullptr) channel.Backward(x, y, dloss, grad->data.data() + c * plane);
+  }
+  return 1.0 - sum * norm;
+}
+
+template <typename T>
+double ImageLoss(const Image<T>& pred, const Image<T>& target, const NonDeduced<Image<T>>* mask,
+                 double lambda_ssim, NonDeduced<Image<T>>* grad) {
+  if (!(lambda_ssim >= 0.0 && lambda_ssim <= 1.0))
+    Fail("optim::ImageLoss: lambda_ssim {} not in [0, 1]", lambda_ssim);
+  Image<T> grad_l1, grad_ssim;
+  const double l1 = L1Loss(pred, target, mask, grad != nullptr ? &grad_l1 : nullptr);
+  double ssim = 0.0;
+  if (lambda_ssim > 0.0) ssim = SsimLoss(pred, target, mask, grad != nullptr ? &grad_ssim : nullptr);
+  if (grad != nullptr) {
+    *grad = std::move(grad_l1);
+    const T w_l1 = static_cast<T>(1.0 - lambda_ssim), w_ssim = static_cast<T>(lambda_ssim);
+    for (std::size_t i = 0; i < grad->data.size(); ++i) {
+      grad->data[i] = w_l1 * grad->data[i] + (lambda_ssim > 0.0 ? w_ssim * grad_ssim.data[i] : T(0));
+    }
+  }
+  return (1.0 - lambda_ssim) * l1 + lambda_ssim * ssim;
+}
+
+template <typename T>
+double ShadowEntropyLoss(const Image<T>& visibility, const NonDeduced<Image<T>>* mask,
+                         NonDeduced<Image<T>>* grad) {
+  const auto entropy = [](double v) {
+    v = std::clamp(v, kEntropyEps, 1.0 - kEntropyEps);
+    return -(v * std::log(v) + (1.0 - v) * std::log(1.0 - v));
+  };
+  const auto d_entropy = [](double v) {
+    if (v < kEntropyEps || v > 1.0 - kEntropyEps) return 0.0;  // the clamp is flat there
+    return std::log((1.0 - v) / v);
+  };
+  return PerPixelMean("ShadowEntropyLoss", visibility, mask, grad, entropy, d_entropy);
+}
+
+template <typename T>
+double OpacityEntropyLoss(const Eigen::Matrix<T, Eigen::Dynamic, 1>& opacity_logits,
+                          NonDeduced<Eigen::Matrix<T, Eigen::Dynamic, 1>>* grad) {
+  const Eigen::Index n = opacity_logits.size();
+  if (grad != nullptr) grad->setZero(n);
+  if (n == 0) return 0.0;
+  // With o = sigmoid(l): -log o = softplus(-l), -log(1 - o) = softplus(l), so H = o softplus(-l) +
+  // (1 - o) softplus(l), and dH/dl = log((1 - o) / o) o (1 - o) = -l o (1 - o).
+  const auto softplus = [](double x) { return x > 0 ? x + std::log1p(std::exp(-x)) : std::log1p(std::exp(x)); };
+  double sum = 0.0;
+  const double norm = 1.0 / static_cast<double>(n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const double l = static_cast<double>(opacity_logits[i]);
+    if (!std::isfinite(l)) Fail("optim::OpacityEntropyLoss: logit {} is {}", i, l);
+    const double o = l >= 0 ? 1.0 / (1.0 + std::exp(-l)) : std::exp(l) / (1.0 + std::exp(l));
+    sum += o * softplus(-l) + (1.0 - o) * softplus(l);
+    if (grad != nullptr) (*grad)[i] = static_cast<T>(-l * o * (1.0 - o) * norm);
+  }
+  return sum * norm;
+}
+
+template <typename T>
+double DistortionLoss(const Image<T>& distortion, const NonDeduced<Image<T>>* mask, NonDeduced<Image<T>>* grad) {
+  return PerPixelMean(
+      "DistortionLoss", distortion, mask, grad, [](double v) { return v; }, [](double) { return 1.0; });
+}
+
+template <typename T>
+Image<T> SurfaceNormalsFromAltitude(const Image<T>& altitude, const splat::AffineCamera& camera) {
+  CheckAltitudeForCamera("SurfaceNormalsFromAltitude", altitude, camera);
+  const NormalGeometry g = MakeNormalGeometry("SurfaceNormalsFromAltitude", camera);
+  const int h = altitude.height, w = altitude.width;
+  const std::size_t plane = altitude.plane();
+  Image<T> out(3, h, w);
+  for (int row = 0; row < h; ++row) {
+    for (int col = 0; col < w; ++col) {
+      const std::size_t p = static_cast<std::size_t>(row) * w + col;
+      const T* a = altitude.data.data() + p;
+      const Eigen::Vector3d t = g.t0 + LineDifference(a, col, w, 1) * g.t_col +
+                                LineDifference(a, row, h, static_cast<std::size_t>(w)) * g.t_row;
+      const Eigen::Vector3d n = g.sign * t.normalized();
+      for (int k = 0; k < 3; ++k) out.data[k * plane + p] = static_cast<T>(n[k]);
+    }
+  }
+  return out;
+}
+
+template <typename T>
+double NormalConsistencyLoss(const Image<T>& normal_blend, const Image<T>& alpha, const Image<T>& altitude,
+                             const splat::AffineCamera& camera, const NonDeduced<Image<T>>* mask,
+                             NonDeduced<Image<T>>* grad_normal, NonDeduced<Image<T>>* grad_alpha,
+                             NonDeduced<Image<T>>* grad_altitude) {
+  constexpr const char* kName = "NormalConsistencyLoss";
+  CheckAltitudeForCamera(kName, altitude, camera);
+  const int h = altitude.height, w = altitude.width;
+  CheckShape(kName, "normal_blend", normal_blend, 3, h, w);
+  CheckShape(kName, "alpha", alpha, 1, h, w);
+  const NormalGeometry g = MakeNormalGeometry(kName, camera);
+  const PixelWeights<T> weights(kName, mask, h, w);
+  if (grad_normal != nullptr) ResizeLike(normal_blend, grad_normal);
+  if (grad_alpha != nullptr) ResizeLike(alpha, grad_alpha);
+  if (grad_altitude != nullptr) ResizeLike(altitude, grad_altitude);
+  if (weights.total() <= 0.0) return 0.0;
+  const double norm = 1.0 / weights.total();
+  const std::size_t plane = altitude.plane();
+  const auto stride_row = static_cast<std::size_t>(w);
+  // dLoss/d(difference along columns, rows) per pixel, scattered to the altitudes afterwards.
+  std::vector<double> g_col, g_row;
+  if (grad_altitude != nullptr) {
+    g_col.assign(plane, 0.0);
+    g_row.assign(plane, 0.0);
+  }
+  double sum = 0.0;
+  const bool parallel = plane >= kParallelMinPixels;
+#pragma omp parallel for schedule(static) reduction(+ : sum) if (parallel)
+  for (int row = 0; row < h; ++row) {
+    for (int col = 0; col < w; ++col) {
+      const std::size_t p = static_cast<std::size_t>(row) * w + col;
+      const double m = weights[p];
+      if (m <= 0.0) continue;
+      const T* a = altitude.data.data() + p;
+      const Eigen::Vector3d t =
+          g.t0 + LineDifference(a, col, w, 1) * g.t_col + LineDifference(a, row, h, stride_row) * g.t_row;
+      const double t_norm = t.norm();
+      const Eigen::Vector3d t_hat = t / t_norm;
+      const Eigen::Vector3d n_surface = g.sign * t_hat;
+      const Eigen::Vector3d n_blend(static_cast<double>(normal_blend.data[p]),
+                                    static_cast<double>(normal_blend.data[plane + p]),
+                                    static_cast<double>(normal_blend.data[2 * plane + p]));
+      sum += m * (static_cast<double>(alpha.data[p]) - n_blend.dot(n_surface));
+      if (grad_alpha != nullptr) grad_alpha->data[p] = static_cast<T>(m * norm);
+      if (grad_normal != nullptr) {
+        for (int k = 0; k < 3; ++k) grad_normal->data[k * plane + p] = static_cast<T>(-m * norm * n_surface[k]);
+      }
+      if (grad_altitude != nullptr) {
+        // dLoss/dN = -m n_blend; dN/dt = sign (I - t_hat t_hat^T) / |t|.
+        const Eigen::Vector3d g_n = -m * norm * n_blend;
+        const Eigen::Vector3d g_t = g.sign * (g_n - t_hat * t_hat.dot(g_n)) / t_norm;
+        g_col[p] = g_t.dot(g.t_col);
+        g_row[p] = g_t.dot(g.t_row);
+      }
+    }
+  }
+  if (grad_altitude != nullptr) {
+    std::vector<double> g_alt(plane, 0.0);
+    for (int row = 0; row < h; ++row) {
+      for (int col = 0; col < w; ++col) {
+        const std::size_t p = static_cast<std::size_t>(row) * w + col;
+        ScatterLineDifference(g_col[p], col, w, 1, g_alt.data() + p);
+        ScatterLineDifference(g_row[p], row, h, stride_row, g_alt.data() + p);
+      }
+    }
+    for (std::size_t p = 0; p < plane; ++p) grad_altitude->data[p] = static_cast<T>(g_alt[p]);
+  }
+  return sum * norm;
+}
+
+template <typename T>
+double PearsonDepthLoss(const Image<T>& rendered, const Image<T>& mono, const NonDeduced<Image<T>>* mask,
+                        NonDeduced<Image<T>>* grad) {
+  constexpr const char* kName = "PearsonDepthLoss";
+  CheckNonEmpty(kName, "rendered", rendered);
+  CheckShape(kName, "rendered", rendered, 1, rendered.height, rendered.width);
+  CheckShape(kName, "mono", mono, 1, rendered.height, rendered.width);
+  const PixelWeights<T> weights(kName, mask, rendered.height, rendered.width);
+  if (grad != nullptr) ResizeLike(rendered, grad);
+  const double total = weights.total();
+  if (total <= 0.0) return 1.0;
+  const std::size_t plane = rendered.plane();
+  // Two passes (means, then centred sums) for accuracy.
+  double sum_r = 0.0, sum_m = 0.0;
+  for (std::size_t p = 0; p < plane; ++p) {
+    sum_r += weights[p] * static_cast<double>(rendered.data[p]);
+    sum_m += weights[p] * static_cast<double>(mono.data[p]);
+  }
+  const double mean_r = sum_r / total, mean_m = sum_m / total;
+  double s_rm = 0.0, s_rr = 0.0, s_mm = 0.0;
+  for (std::size_t p = 0; p < plane; ++p) {
+    const double wgt = weights[p];
+    const double a = static_cast<double>(rendered.data[p]) - mean_r,
+                 b = static_cast<double>(mono.data[p]) - mean_m;
+    s_rm += wgt * a * b;
+    s_rr += wgt * a * a;
+    s_mm += wgt * b * b;
+  }
+  if (s_rr / total <= kPearsonVarianceFloor || s_mm / total <= kPearsonVarianceFloor) return 1.0;
+  const double denom = std::sqrt(s_rr * s_mm);
+  const double corr = s_rm / denom;
+  if (grad != nullptr) {
+    // d corr / d r_p = w_p (b_p / sqrt(s_rr s_mm) - corr a_p / s_rr); the means' derivatives cancel
+    // (sum w b = sum w a = 0).
+    for (std::size_t p = 0; p < plane; ++p) {
+      const double wgt = weights[p];
+      if (wgt <= 0.0) continue;
+      const double a = static_cast<double>(rendered.data[p]) - mean_r,
+                   b = static_cast<double>(mono.data[p]) - mean_m;
+      grad->data[p] = static_cast<T>(-wgt * (b / denom - corr * a / s_rr));
+    }
+  }
+  return 1.0 - corr;
+}
+
+#define SATSPLAT_OPTIM_LOSSES_INSTANTIATE(T)                                                                  \
+  template double L1Loss<T>(const Image<T>&, const Image<T>&, const Image<T>*, Image<T>*);                    \
+  template double SsimLoss<T>(const Image<T>&, const Image<T>&, const Image<T>*, Image<T>*);                  \
+  template Image<T> SsimMap<T>(const Image<T>&, const Image<T>&);                                             \
+  template double ImageLoss<T>(const Image<T>&, const Image<T>&, const Image<T>*, double, Image<T>*);         \
+  template double ShadowEntropyLoss<T>(const Image<T>&, const Image<T>*, Image<T>*);                          \
+  template double OpacityEntropyLoss<T>(const Eigen::Matrix<T, Eigen::Dynamic, 1>&,                           \
+                                        Eigen::Matrix<T, Eigen::Dynamic, 1>*);                                \
+  template double DistortionLoss<T>(const Image<T>&, const Image<T>*, Image<T>*);                             \
+  template double NormalConsistencyLoss<T>(const Image<T>&, const Image<T>&, const Image<T>&,                 \
+                                           const splat::AffineCamera&, const Image<T>*, Image<T>*, Image<T>*, \
+                                           Image<T>*);                                                        \
+  template Image<T> SurfaceNormalsFromAltitude<T>(const Image<T>&, const splat::AffineCamera&);               \
+  template double PearsonDepthLoss<T>(const Image<T>&, const Image<T>&, const Image<T>*, Image<T>*);
+
+SATSPLAT_OPTIM_LOSSES_INSTANTIATE(float)
+SATSPLAT_OPTIM_LOSSES_INSTANTIATE(double)
+
+#undef SATSPLAT_OPTIM_LOSSES_INSTANTIATE
+
+}  // namespace satsplat::optim

@@ -1,0 +1,2 @@
+satsplat_add_test(optim losses SOURCES losses_test.cc DEPS satsplat::optim LABELS gradcheck)
+satsplat_add_test(optim trainer SOURCES trainer_test.cc DEPS satsplat::optim)

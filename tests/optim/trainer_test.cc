@@ -1,0 +1,173 @@
+#include "optim/trainer.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <fmt/format.h>
+
+#include "geo/sun.h"
+#include "optim/adam.h"
+#include "optim/model.h"
+#include "splat/image_formation.h"
+#include "test_main.h"
+#include "util/rng.h"
+
+namespace satsplat::optim {
+namespace {
+
+// A 12 m x 12 m patch of surfels facing up, with a 3 m high block in the middle when `block` is set.
+splat::Surfels<float> Patch(bool block, std::uint64_t seed) {
+  constexpr int kSide = 24;
+  constexpr double kStep = 0.5;
+  splat::Surfels<float> s(kSide * kSide, 3);
+  Rng rng(seed);
+  for (int j = 0; j < kSide; ++j)
+    for (int i = 0; i < kSide; ++i) {
+      const int k = j * kSide + i;
+      const double x = (i - kSide / 2 + 0.5) * kStep, y = (j - kSide / 2 + 0.5) * kStep;
+      const bool in_block = block && std::abs(x) < 2.5 && std::abs(y) < 2.5;
+      s.means_in_tile.row(k) << float(x), float(y), float(in_block ? 3.0 : 0.0);
+      s.quats.row(k) << 1, 0, 0, 0;
+      s.log_scales.row(k).setConstant(float(std::log(0.4)));
+      s.opacity_logits(k) = 2.0f;
+      const float v = float(0.3 + 0.4 * rng.Uniform(0, 1));
+      s.features.row(k) << v, v * 0.9f, v * 0.8f;
+    }
+  return s;
+}
+
+splat::AffineCamera View(double az_deg) {
+  splat::AffineCamera c;
+  const double a = az_deg * M_PI / 180;
+  // 2 px/m, a 20 degree oblique look.
+  c.W << 2 * std::cos(a), -2 * std::sin(a), 0.35 * std::sin(a), -2 * std::sin(a), -2 * std::cos(a), 0.35 * std::cos(a);
+  c.b << 24, 24;
+  c.width = 48;
+  c.height = 48;
+  return c;
+}
+
+std::vector<TrainingView> Views(const splat::Surfels<float>& truth) {
+  std::vector<TrainingView> views;
+  for (int k = 0; k < 4; ++k) {
+    TrainingView v;
+    v.name = fmt::format("v{}", k);
+    v.camera = View(90.0 * k + 10);
+    v.sun_dir_in_tile = geo::SunDirection(140.0 + 10 * k, 50.0);
+    splat::Radiometry rad;
+    rad.ambient = Eigen::Vector3d::Constant(0.4);
+    const geo::SunCamera sun = geo::MakeSunCamera(
+        geo::AffineCamera{v.camera.W, v.camera.b, v.camera.width, v.camera.height}, v.sun_dir_in_tile);
+    splat::AffineCamera sc;
+    sc.W = sun.camera.W, sc.b = sun.camera.b, sc.width = sun.camera.width, sc.height = sun.camera.height;
+    v.target = splat::RenderSatelliteView<float>(truth, v.camera, sc, rad, {}).rendered;
+    views.push_back(std::move(v));
+  }
+  return views;
+}
+
+OptimiseOptions FastOptions() {
+  OptimiseOptions o;
+  o.iterations = 40;
+  o.refine.image_size = 32;
+  o.densification.start = 10;
+  o.densification.every = 10;
+  o.densification.stop = 30;
+  return o;
+}
+
+TEST(Adam, MinimisesAQuadratic) {
+  AdamGroup g;
+  g.learning_rate = 0.1;
+  std::vector<double> x = {3.0, -2.0};
+  for (int it = 0; it < 500; ++it) {
+    const std::vector<double> grad = {2 * (x[0] - 1), 2 * (x[1] + 0.5)};
+    g.Update(x.data(), grad.data(), 2, AdamOptions{});
+  }
+  EXPECT_NEAR(x[0], 1.0, 1e-2);
+  EXPECT_NEAR(x[1], -0.5, 1e-2);
+  g.Select({1}, 1);
+  EXPECT_EQ(g.m.size(), 1u);
+  g.AppendZeros(2, 1);
+  EXPECT_EQ(g.m.size(), 3u);
+  EXPECT_EQ(g.v[2], 0.0);
+}
+
+TEST(Densify, SplitOpacityKeepsThePairsTransmittance) {
+  for (double a : {0.01, 0.3, 0.9, 0.999}) {
+    const double h = SplitOpacity(a);
+    EXPECT_NEAR(1 - (1 - h) * (1 - h), a, 1e-12);
+  }
+}
+
+TEST(Trainer, LowersTheImageLossTowardsTheTruth) {
+  const auto truth = Patch(true, 1);
+  SceneModel init;
+  init.surfels = Patch(false, 2);
+  OptimiseOptions o = FastOptions();
+  o.densify = false;
+  Trainer t(Views(truth), init, o, 6.0, 0.5);
+  double first = 0, last = 0;
+  for (int it = 0; it < o.iterations; ++it) {
+    const StepStats s = t.Step();
+    if (it < 4) first += s.loss_img / 4;
+    if (it >= o.iterations - 4) last += s.loss_img / 4;
+    EXPECT_TRUE(std::isfinite(s.loss_total));
+  }
+  EXPECT_LT(last, 0.9 * first);
+}
+
+TEST(Trainer, DensifyKeepsOptimiserStateConsistent) {
+  const auto truth = Patch(true, 1);
+  SceneModel init;
+  init.surfels = Patch(false, 2);
+  init.surfels.opacity_logits(0) = -8.0f;  // below the pruning opacity
+  OptimiseOptions o = FastOptions();
+  o.densification.grad_threshold = 0;  // every visible surfel grows
+  o.densification.max_growth = 1.5;
+  Trainer t(Views(truth), init, o, 6.0, 0.5);
+  for (int it = 0; it < 10; ++it) t.Step();
+  const int n = t.model().surfels.size();
+  EXPECT_NE(n, init.surfels.size());
+  EXPECT_LE(n, int(1.5 * init.surfels.size()) + 2);
+  const TrainerState s = t.SaveState();
+  for (const auto& [name, g] : s.groups) {
+    if (name == "means") {
+      EXPECT_EQ(g.m.size(), std::size_t(3 * n));
+    }
+    if (name == "opacities") {
+      EXPECT_EQ(g.m.size(), std::size_t(n));
+    }
+  }
+  t.Step();  // and the next step runs on the new arrays
+}
+
+TEST(Trainer, ResumedRunMatchesAnUninterruptedOneBitForBit) {
+  const auto truth = Patch(true, 1);
+  SceneModel init;
+  init.surfels = Patch(false, 2);
+  const OptimiseOptions o = FastOptions();
+  Trainer a(Views(truth), init, o, 6.0, 0.5);
+  for (int it = 0; it < 20; ++it) a.Step();
+  const TrainerState mid = a.SaveState();
+  for (int it = 0; it < 15; ++it) a.Step();
+  Trainer b(Views(truth), init, o, 6.0, 0.5);
+  b.LoadState(mid);
+  for (int it = 0; it < 15; ++it) b.Step();
+  ASSERT_EQ(a.model().surfels.size(), b.model().surfels.size());
+  EXPECT_TRUE(a.model().surfels.means_in_tile == b.model().surfels.means_in_tile);
+  EXPECT_TRUE(a.model().surfels.features == b.model().surfels.features);
+  EXPECT_TRUE(a.model().radiometry[1].ambient == b.model().radiometry[1].ambient);
+}
+
+TEST(Trainer, RejectsBadOptions) {
+  SceneModel init;
+  init.surfels = Patch(false, 2);
+  OptimiseOptions o = FastOptions();
+  o.iterations = -1;
+  EXPECT_ANY_THROW(Trainer(Views(Patch(true, 1)), init, o, 6.0, 0.5));
+  EXPECT_ANY_THROW(Trainer({}, init, FastOptions(), 6.0, 0.5));
+}
+
+}  // namespace
+}  // namespace satsplat::optim
