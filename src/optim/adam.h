@@ -1,0 +1,53 @@
+#pragma once
+// Adam (Kingma & Ba 2015) over named parameter groups, each with its own learning rate (paper, Implementation:
+// colour correction 1e-4, colours 2.5e-3, ambient 1e-2, means 2.5e-2, opacities 7.5e-2, rotations and scales
+// 1e-3). Moments are kept per element so densification can select, append and prune them with the surfels.
+
+#include <Eigen/Core>
+
+#include <map>
+#include <string>
+#include <vector>
+
+namespace satsplat::optim {
+
+struct AdamOptions {
+  double beta1 = 0.9;    // Kingma & Ba defaults, as 3DGS
+  double beta2 = 0.999;
+  double epsilon = 1e-15;  // 3DGS's epsilon (gradients of mean losses are tiny)
+};
+
+// One group: the moments of a flat parameter array and the group's step count (bias correction). Elements that
+// densification adds start with zero moments, as in 3DGS.
+struct AdamGroup {
+  double learning_rate = 0;
+  std::vector<double> m, v;
+  long step = 0;
+
+  // p -= lr * m_hat / (sqrt(v_hat) + eps) for the `n` values at `param` with gradient `grad`.
+  template <typename P, typename G>
+  void Update(P* param, const G* grad, std::size_t n, const AdamOptions& o);
+  // Keeps the moments of `rows` (each `width` values wide), in that order.
+  void Select(const std::vector<int>& rows, int width);
+  // Appends zero moments for `count` rows of `width`.
+  void AppendZeros(int count, int width);
+};
+
+template <typename P, typename G>
+void AdamGroup::Update(P* param, const G* grad, std::size_t n, const AdamOptions& o) {
+  if (m.size() != n) {
+    m.assign(n, 0.0);
+    v.assign(n, 0.0);
+  }
+  ++step;
+  const double c1 = 1.0 - std::pow(o.beta1, double(step)), c2 = 1.0 - std::pow(o.beta2, double(step));
+  for (std::size_t i = 0; i < n; ++i) {
+    const double g = double(grad[i]);
+    m[i] = o.beta1 * m[i] + (1 - o.beta1) * g;
+    v[i] = o.beta2 * v[i] + (1 - o.beta2) * g * g;
+    const double mh = m[i] / c1, vh = v[i] / c2;
+    param[i] = P(double(param[i]) - learning_rate * mh / (std::sqrt(vh) + o.epsilon));
+  }
+}
+
+}  // namespace satsplat::optim

@@ -1,0 +1,475 @@
+#include "optim/trainer.h"
+
+#include <Eigen/Geometry>
+#include <Eigen/LU>
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+
+#include "geo/affine.h"
+#include "geo/sun.h"
+#include "splat/image_formation.h"
+#include "util/error.h"
+
+namespace satsplat::optim {
+namespace {
+
+using Surf = splat::Surfels<float>;
+
+template <typename T>
+void Scale(splat::Image<T>* img, double s) {
+  for (auto& v : img->data) v = T(v * s);
+}
+
+void AddInto(const Surf& src, Surf* dst) {
+  dst->means_in_tile += src.means_in_tile;
+  dst->quats += src.quats;
+  dst->log_scales += src.log_scales;
+  dst->opacity_logits += src.opacity_logits;
+  dst->features += src.features;
+}
+
+splat::AffineCamera ToSplat(const geo::AffineCamera& c) {
+  splat::AffineCamera s;
+  s.W = c.W;
+  s.b = c.b;
+  s.width = c.width;
+  s.height = c.height;
+  return s;
+}
+
+geo::AffineCamera ToGeo(const splat::AffineCamera& c) {
+  geo::AffineCamera g;
+  g.W = c.W;
+  g.b = c.b;
+  g.width = c.width;
+  g.height = c.height;
+  return g;
+}
+
+}  // namespace
+
+struct Trainer::Grads {
+  Surf surfels;
+  Eigen::Matrix3d gain = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d bias = Eigen::Vector3d::Zero(), ambient = Eigen::Vector3d::Zero();
+  Eigen::Vector2d offset = Eigen::Vector2d::Zero();
+  Grads(int n, int c) : surfels(n, c) { surfels.SetZero(); }
+};
+
+void OptimiseOptions::Check() const {
+  SATSPLAT_CHECK(iterations >= 0, "optimise.iterations must be >= 0, got {}", iterations);
+  SATSPLAT_CHECK(depth_prior_iterations >= 0, "optimise.depth_prior_iterations must be >= 0");
+  SATSPLAT_CHECK(shadow_density > 0, "optimise.shadow_density must be > 0");
+  SATSPLAT_CHECK(sun_margin_factor >= 1, "optimise.sun_margin_factor must be >= 1");
+  weights.Check();
+  for (double v : {lr.color_correction, lr.colors, lr.ambient, lr.means, lr.opacities, lr.rotations, lr.scales,
+                   lr.camera_offsets}) {
+    SATSPLAT_CHECK(v >= 0, "learning rates must be >= 0, got {}", v);
+  }
+  SATSPLAT_CHECK(densification.every > 0, "densify.every must be > 0");
+  SATSPLAT_CHECK(densification.prune_opacity >= 0 && densification.prune_opacity < 1,
+                 "densify.prune_opacity must be in [0, 1)");
+  SATSPLAT_CHECK(densification.split_scale_divisor > 1, "densify.split_scale_divisor must be > 1");
+  SATSPLAT_CHECK(refine.image_size >= 16, "refine image size must be >= 16");
+  SATSPLAT_CHECK(refine.zoom_min > 0 && refine.zoom_max >= refine.zoom_min, "bad refine zoom range");
+  SATSPLAT_CHECK(refine.elevation_min_deg > 0 && refine.elevation_max_deg < 90 &&
+                     refine.elevation_max_deg >= refine.elevation_min_deg,
+                 "refine elevations must lie in (0, 90) deg");
+}
+
+double Psnr(const splat::Image<float>& a, const splat::Image<float>& b) {
+  double se = 0;
+  for (std::size_t i = 0; i < a.data.size(); ++i) {
+    const double d = double(std::clamp(a.data[i], 0.0f, 1.0f)) - b.data[i];
+    se += d * d;
+  }
+  const double mse = se / double(std::max<std::size_t>(1, a.data.size()));
+  return mse > 0 ? -10.0 * std::log10(mse) : 99.0;
+}
+
+Trainer::Trainer(std::vector<TrainingView> views, SceneModel model, const OptimiseOptions& options,
+                 double scene_half_extent_m, double source_gsd_m)
+    : views_(std::move(views)), model_(std::move(model)), opt_(options), half_extent_(scene_half_extent_m),
+      source_gsd_(source_gsd_m), rng_(options.seed) {
+  opt_.Check();
+  SATSPLAT_CHECK(!views_.empty(), "the optimisation needs at least one view");
+  SATSPLAT_CHECK(model_.surfels.size() > 0, "the optimisation needs surfels to start from");
+  SATSPLAT_CHECK(model_.surfels.channels() >= 3, "surfels need 3 albedo channels");
+  model_.radiometry.resize(views_.size());
+  model_.camera_offsets_px.resize(views_.size(), Eigen::Vector2d::Zero());
+  for (const auto& v : views_) {
+    SATSPLAT_CHECK(v.target.channels == 3 && v.target.width == v.camera.width && v.target.height == v.camera.height,
+                   "view {}: target must be 3 x {} x {}", v.name, v.camera.height, v.camera.width);
+  }
+  means_.learning_rate = opt_.lr.means;
+  quats_.learning_rate = opt_.lr.rotations;
+  scales_.learning_rate = opt_.lr.scales;
+  opacities_.learning_rate = opt_.lr.opacities;
+  features_.learning_rate = opt_.lr.colors;
+  const std::size_t n = views_.size();
+  gains_.assign(n, AdamGroup{opt_.lr.color_correction, {}, {}, 0});
+  biases_.assign(n, AdamGroup{opt_.lr.color_correction, {}, {}, 0});
+  ambients_.assign(n, AdamGroup{opt_.lr.ambient, {}, {}, 0});
+  offsets_.assign(n, AdamGroup{opt_.lr.camera_offsets, {}, {}, 0});
+  initial_surfels_ = model_.surfels.size();
+  stats_.Reset(model_.surfels.size());
+}
+
+int Trainer::NextView() {
+  if (order_pos_ >= int(order_.size())) {
+    order_.resize(views_.size());
+    std::iota(order_.begin(), order_.end(), 0);
+    std::shuffle(order_.begin(), order_.end(), rng_.engine());
+    order_pos_ = 0;
+  }
+  return order_[std::size_t(order_pos_++)];
+}
+
+splat::AffineCamera Trainer::CameraOf(int i) const {
+  splat::AffineCamera c = views_[std::size_t(i)].camera;
+  c.b += model_.camera_offsets_px[std::size_t(i)];
+  return c;
+}
+
+splat::AffineCamera Trainer::SunCameraOf(int i) const {
+  const geo::SunCamera sun = geo::MakeSunCamera(ToGeo(CameraOf(i)), views_[std::size_t(i)].sun_dir_in_tile,
+                                                {opt_.sun_margin_factor});
+  return ToSplat(sun.camera);
+}
+
+splat::Image<float> Trainer::RenderView(int i) const {
+  const splat::AffineCamera cam = CameraOf(i);
+  const splat::Radiometry& rad = model_.radiometry[std::size_t(i)];
+  if (opt_.shadows) {
+    splat::ImageFormationOptions fo;
+    fo.shadow_density = opt_.shadow_density;
+    return splat::RenderSatelliteView<float>(model_.surfels, cam, SunCameraOf(i), rad, fo).rendered;
+  }
+  splat::RenderOptions ro;
+  const auto out = splat::Render<float>(model_.surfels, cam, ro);
+  splat::Image<float> r(3, cam.height, cam.width);
+  const std::size_t plane = r.plane();
+  for (std::size_t p = 0; p < plane; ++p) {
+    const Eigen::Vector3d a(out.features.data[p], out.features.data[plane + p], out.features.data[2 * plane + p]);
+    const Eigen::Vector3d v = rad.gain * a + rad.bias;
+    for (int c = 0; c < 3; ++c) r.data[std::size_t(c) * plane + p] = float(v[c]);
+  }
+  return r;
+}
+
+double Trainer::GeometryTerms(const splat::AffineCamera& cam, double w_norm, double w_dist,
+                              const TrainingView* depth_view, double w_depth, Grads* g, StepStats* st) {
+  if (w_norm <= 0 && w_dist <= 0 && w_depth <= 0) return 0;
+  splat::RenderOptions ro;
+  ro.features = false;
+  ro.depth = ro.alpha = ro.normal = ro.distortion = true;
+  ro.depth_measure = splat::DepthMeasure::kAltitude;
+  splat::RenderState<float> state;
+  const auto out = splat::Render<float>(model_.surfels, cam, ro, &state);
+  splat::OutputGrads<float> og;
+  og.depth = splat::Image<float>(1, cam.height, cam.width);
+  og.alpha = splat::Image<float>(1, cam.height, cam.width);
+  og.normal = splat::Image<float>(3, cam.height, cam.width);
+  og.distortion = splat::Image<float>(1, cam.height, cam.width);
+  double total = 0;
+  if (w_norm > 0) {
+    Image<float> gn, ga, gd;
+    const double l = NormalConsistencyLoss<float>(out.normal, out.alpha, out.depth, cam, nullptr, &gn, &ga, &gd);
+    st->loss_norm += l;
+    total += w_norm * l;
+    for (std::size_t k = 0; k < gn.data.size(); ++k) og.normal.data[k] += float(w_norm * gn.data[k]);
+    for (std::size_t k = 0; k < ga.data.size(); ++k) og.alpha.data[k] += float(w_norm * ga.data[k]);
+    for (std::size_t k = 0; k < gd.data.size(); ++k) og.depth.data[k] += float(w_norm * gd.data[k]);
+  }
+  if (w_dist > 0) {
+    // The rasterizer's distortion is on altitude; along one ray altitude = const + t d_z, so dividing by d_z^2
+    // gives the distortion along the ray (view depth t), as 2DGS defines it.
+    const double dz = cam.ViewDirection().z();
+    const double scale = 1.0 / std::max(1e-6, dz * dz);
+    Image<float> gdist;
+    const double l = scale * DistortionLoss<float>(out.distortion, nullptr, &gdist);
+    st->loss_dist += l;
+    total += w_dist * l;
+    for (std::size_t k = 0; k < gdist.data.size(); ++k) og.distortion.data[k] += float(w_dist * scale * gdist.data[k]);
+  }
+  if (depth_view && w_depth > 0 && !depth_view->mono_depth.empty()) {
+    // View depth from the altitude map: p = [W; e_z]^-1 [x - b; A], t = d . p = c . (x - b) + c_A A.
+    Eigen::Matrix3d M;
+    M << cam.W, Eigen::RowVector3d(0, 0, 1);
+    const Eigen::RowVector3d c = cam.ViewDirection().transpose() * M.inverse();
+    Image<float> t(1, cam.height, cam.width), gt;
+    for (int r = 0; r < cam.height; ++r)
+      for (int col = 0; col < cam.width; ++col) {
+        t.at(0, r, col) = float(c[0] * (col - cam.b.x()) + c[1] * (r - cam.b.y()) + c[2] * out.depth.at(0, r, col));
+      }
+    const double l = PearsonDepthLoss<float>(t, depth_view->mono_depth, nullptr, &gt);
+    st->loss_depth += l;
+    total += w_depth * l;
+    for (std::size_t k = 0; k < gt.data.size(); ++k) og.depth.data[k] += float(w_depth * c[2] * gt.data[k]);
+  }
+  splat::RenderGrads<float> rg;
+  splat::RenderBackward<float>(model_.surfels, cam, ro, state, og, &rg, nullptr);
+  AddInto(rg.surfels, &g->surfels);
+  g->offset += rg.b;
+  return total;
+}
+
+void Trainer::ApplySurfelStep(const Grads& g, bool geometry_only) {
+  Surf& s = model_.surfels;
+  const std::size_t n = std::size_t(s.size());
+  means_.Update(s.means_in_tile.data(), g.surfels.means_in_tile.data(), n * 3, adam_);
+  quats_.Update(s.quats.data(), g.surfels.quats.data(), n * 4, adam_);
+  scales_.Update(s.log_scales.data(), g.surfels.log_scales.data(), n * 2, adam_);
+  opacities_.Update(s.opacity_logits.data(), g.surfels.opacity_logits.data(), n, adam_);
+  if (!geometry_only) {
+    features_.Update(s.features.data(), g.surfels.features.data(), n * std::size_t(s.channels()), adam_);
+    s.features = s.features.cwiseMax(0.0f).cwiseMin(1.0f);  // albedo stays physical
+  }
+}
+
+StepStats Trainer::Step() {
+  StepStats st;
+  st.iteration = iteration_;
+  const int vi = NextView();
+  st.view = vi;
+  const TrainingView& view = views_[std::size_t(vi)];
+  const splat::AffineCamera cam = CameraOf(vi);
+  splat::Radiometry& rad = model_.radiometry[std::size_t(vi)];
+  const LossWeights& w = opt_.weights;
+  Grads g(model_.surfels.size(), model_.surfels.channels());
+  if (int(stats_.visible_count.size()) != model_.surfels.size()) stats_.Reset(model_.surfels.size());
+
+  // Image term through the shadowed image formation (or plain albedo under C, c without shadows).
+  if (opt_.shadows) {
+    splat::ImageFormationOptions fo;
+    fo.shadow_density = opt_.shadow_density;
+    const splat::AffineCamera sun = SunCameraOf(vi);
+    const auto sv = splat::RenderSatelliteView<float>(model_.surfels, cam, sun, rad, fo);
+    Image<float> dR, dV;
+    st.loss_img = ImageLoss<float>(sv.rendered, view.target, nullptr, w.ssim, &dR);
+    Scale(&dR, w.img);
+    if (w.shadow > 0) {
+      st.loss_shadow = ShadowEntropyLoss<float>(sv.visibility, nullptr, &dV);
+      Scale(&dV, w.shadow);
+    }
+    splat::SatelliteViewGrads<float> vg;
+    splat::RenderSatelliteViewBackward<float>(model_.surfels, cam, sun, rad, fo, sv, dR, dV, &vg, &stats_);
+    AddInto(vg.surfels, &g.surfels);
+    g.gain += vg.gain;
+    g.bias += vg.bias;
+    g.ambient += vg.ambient;
+    g.offset += vg.b_main + vg.b_sun;
+    st.psnr = Psnr(sv.rendered, view.target);
+  } else {
+    splat::RenderOptions ro;
+    splat::RenderState<float> state;
+    const auto out = splat::Render<float>(model_.surfels, cam, ro, &state);
+    const std::size_t plane = std::size_t(cam.width) * cam.height;
+    Image<float> R(3, cam.height, cam.width), dR;
+    for (std::size_t p = 0; p < plane; ++p) {
+      const Eigen::Vector3d a(out.features.data[p], out.features.data[plane + p], out.features.data[2 * plane + p]);
+      const Eigen::Vector3d v = rad.gain * a + rad.bias;
+      for (int c = 0; c < 3; ++c) R.data[c * plane + p] = float(v[c]);
+    }
+    st.loss_img = ImageLoss<float>(R, view.target, nullptr, w.ssim, &dR);
+    Scale(&dR, w.img);
+    splat::OutputGrads<float> og;
+    og.features = Image<float>(model_.surfels.channels(), cam.height, cam.width);
+    for (std::size_t p = 0; p < plane; ++p) {
+      const Eigen::Vector3d d(dR.data[p], dR.data[plane + p], dR.data[2 * plane + p]);
+      const Eigen::Vector3d a(out.features.data[p], out.features.data[plane + p], out.features.data[2 * plane + p]);
+      const Eigen::Vector3d da = rad.gain.transpose() * d;
+      for (int c = 0; c < 3; ++c) og.features.data[c * plane + p] = float(da[c]);
+      g.gain += d * a.transpose();
+      g.bias += d;
+    }
+    splat::RenderGrads<float> rg;
+    splat::RenderBackward<float>(model_.surfels, cam, ro, state, og, &rg, &stats_);
+    AddInto(rg.surfels, &g.surfels);
+    g.offset += rg.b;
+    st.psnr = Psnr(R, view.target);
+  }
+
+  // Geometric regularisers on the training view, and the depth prior early on.
+  const bool depth_on = opt_.depth_prior && iteration_ < opt_.depth_prior_iterations;
+  GeometryTerms(cam, w.norm, w.dist, depth_on ? &view : nullptr, depth_on ? w.depth : 0.0, &g, &st);
+  if (w.ent > 0) {
+    Eigen::VectorXf go;
+    st.loss_ent = OpacityEntropyLoss<float>(model_.surfels.opacity_logits, &go);
+    g.surfels.opacity_logits += float(w.ent) * go;
+  }
+  st.loss_total = w.img * st.loss_img + w.shadow * st.loss_shadow + w.norm * st.loss_norm +
+                  w.dist * st.loss_dist + w.ent * st.loss_ent + (depth_on ? w.depth * st.loss_depth : 0.0);
+
+  ApplySurfelStep(g, false);
+  gains_[std::size_t(vi)].Update(rad.gain.data(), g.gain.data(), 9, adam_);
+  biases_[std::size_t(vi)].Update(rad.bias.data(), g.bias.data(), 3, adam_);
+  ambients_[std::size_t(vi)].Update(rad.ambient.data(), g.ambient.data(), 3, adam_);
+  rad.ambient = rad.ambient.cwiseMax(0.0).cwiseMin(1.0);
+  if (opt_.camera_offsets) {
+    offsets_[std::size_t(vi)].Update(model_.camera_offsets_px[std::size_t(vi)].data(), g.offset.data(), 2, adam_);
+  }
+
+  // Multi-scale geometric refinement: one more step of L_refine on a random novel camera.
+  if (opt_.multiscale && (w.refine_norm > 0 || w.refine_dist > 0 || w.refine_ent > 0)) {
+    const MultiscaleOptions& m = opt_.refine;
+    const double grid[3] = {-m.target_grid, 0.0, m.target_grid};
+    const double mean_z = model_.surfels.means_in_tile.col(2).cast<double>().mean();
+    const Eigen::Vector3d target(grid[rng_.Integer(0, 2)] * 2 * half_extent_,
+                                 grid[rng_.Integer(0, 2)] * 2 * half_extent_, mean_z);
+    const geo::AffineCamera novel =
+        geo::NovelCamera(target, rng_.Uniform(0, 360), rng_.Uniform(m.elevation_min_deg, m.elevation_max_deg),
+                         rng_.Uniform(m.zoom_min, m.zoom_max), 1.0 / source_gsd_, m.image_size, m.image_size);
+    Grads g2(model_.surfels.size(), model_.surfels.channels());
+    StepStats refine_stats;
+    double l = GeometryTerms(ToSplat(novel), w.refine_norm, w.refine_dist, nullptr, 0.0, &g2, &refine_stats);
+    if (w.refine_ent > 0) {
+      Eigen::VectorXf go;
+      l += w.refine_ent * OpacityEntropyLoss<float>(model_.surfels.opacity_logits, &go);
+      g2.surfels.opacity_logits += float(w.refine_ent) * go;
+    }
+    st.loss_refine = l;
+    ApplySurfelStep(g2, true);
+  }
+
+  ++iteration_;
+  const DensifyOptions& d = opt_.densification;
+  if (iteration_ % d.every == 0) {
+    if (opt_.densify && iteration_ >= d.start && iteration_ <= d.stop) {
+      Densify();
+    } else {
+      stats_.Reset(model_.surfels.size());  // statistics cover one interval, so checkpoints there resume exactly
+    }
+  }
+  st.surfels = model_.surfels.size();
+  return st;
+}
+
+void Trainer::Densify() {
+  const DensifyOptions& d = opt_.densification;
+  Surf& s = model_.surfels;
+  const int n = s.size();
+  double half_size = 0;
+  for (const auto& v : views_) half_size += 0.5 * std::max(v.camera.width, v.camera.height) / double(views_.size());
+  const int cap = int(d.max_growth * initial_surfels_);
+  std::vector<int> keep, clone, split;
+  for (int i = 0; i < n; ++i) {
+    const double alpha = Sigmoid(s.opacity_logits(i));
+    if (alpha < d.prune_opacity) continue;
+    const int seen = stats_.visible_count[std::size_t(i)];
+    const double grad = seen > 0 ? stats_.grad2d_norm_sum[std::size_t(i)] / seen * half_size : 0.0;
+    const bool grow = grad > d.grad_threshold && n + int(clone.size() + split.size()) < cap;
+    const double scale = std::exp(double(s.log_scales.row(i).maxCoeff()));
+    if (grow && scale > d.split_scale_m) {
+      split.push_back(i);
+      continue;
+    }
+    if (grow) clone.push_back(i);
+    keep.push_back(i);
+  }
+  Surf added(0, s.channels());
+  if (!clone.empty()) {
+    Surf copies = SelectSurfels(s, clone);
+    for (int k = 0; k < copies.size(); ++k) {
+      copies.opacity_logits(k) = float(Logit(std::clamp(SplitOpacity(Sigmoid(copies.opacity_logits(k))), 1e-6, 1 - 1e-6)));
+    }
+    AppendSurfels(copies, &added);
+  }
+  if (!split.empty()) {
+    Surf children = SelectSurfels(s, split);
+    Surf second = children;
+    for (int k = 0; k < children.size(); ++k) {
+      Eigen::Quaterniond q(children.quats(k, 0), children.quats(k, 1), children.quats(k, 2), children.quats(k, 3));
+      const Eigen::Matrix3d R = q.normalized().toRotationMatrix();
+      const Eigen::Vector2d sc = children.log_scales.row(k).cast<double>().array().exp();
+      const float logit = float(Logit(std::clamp(SplitOpacity(Sigmoid(children.opacity_logits(k))), 1e-6, 1 - 1e-6)));
+      for (Surf* out : {&children, &second}) {
+        const Eigen::Vector3d offset = R.col(0) * sc.x() * rng_.Normal(0, 1) + R.col(1) * sc.y() * rng_.Normal(0, 1);
+        out->means_in_tile.row(k) += offset.cast<float>().transpose();
+        out->log_scales.row(k).array() -= float(std::log(d.split_scale_divisor));
+        out->opacity_logits(k) = logit;
+      }
+    }
+    AppendSurfels(children, &added);
+    AppendSurfels(second, &added);
+  }
+  // Clone originals keep their place with the reduced opacity of the pair.
+  Surf next = SelectSurfels(s, keep);
+  {
+    std::vector<char> cloned(std::size_t(n), 0);
+    for (int i : clone) cloned[std::size_t(i)] = 1;
+    for (std::size_t k = 0; k < keep.size(); ++k) {
+      if (cloned[std::size_t(keep[k])]) {
+        next.opacity_logits(int(k)) =
+            float(Logit(std::clamp(SplitOpacity(Sigmoid(next.opacity_logits(int(k)))), 1e-6, 1 - 1e-6)));
+      }
+    }
+  }
+  AppendSurfels(added, &next);
+  means_.Select(keep, 3);
+  quats_.Select(keep, 4);
+  scales_.Select(keep, 2);
+  opacities_.Select(keep, 1);
+  features_.Select(keep, s.channels());
+  means_.AppendZeros(added.size(), 3);
+  quats_.AppendZeros(added.size(), 4);
+  scales_.AppendZeros(added.size(), 2);
+  opacities_.AppendZeros(added.size(), 1);
+  features_.AppendZeros(added.size(), s.channels());
+  s = std::move(next);
+  stats_.Reset(s.size());
+}
+
+TrainerState Trainer::SaveState() const {
+  TrainerState t;
+  t.iteration = iteration_;
+  t.model = model_;
+  t.groups = {{"means", means_}, {"quats", quats_}, {"scales", scales_}, {"opacities", opacities_},
+              {"features", features_}};
+  for (std::size_t i = 0; i < views_.size(); ++i) {
+    t.groups.emplace_back("gain/" + std::to_string(i), gains_[i]);
+    t.groups.emplace_back("bias/" + std::to_string(i), biases_[i]);
+    t.groups.emplace_back("ambient/" + std::to_string(i), ambients_[i]);
+    t.groups.emplace_back("offset/" + std::to_string(i), offsets_[i]);
+  }
+  t.rng_state = rng_.State();
+  t.order = order_;
+  t.order_pos = order_pos_;
+  t.initial_surfels = initial_surfels_;
+  return t;
+}
+
+void Trainer::LoadState(const TrainerState& t) {
+  SATSPLAT_CHECK(t.model.radiometry.size() == views_.size(), "checkpoint has {} images, the job has {}",
+                 t.model.radiometry.size(), views_.size());
+  iteration_ = t.iteration;
+  model_ = t.model;
+  for (const auto& [name, group] : t.groups) {
+    if (name == "means") means_ = group;
+    else if (name == "quats") quats_ = group;
+    else if (name == "scales") scales_ = group;
+    else if (name == "opacities") opacities_ = group;
+    else if (name == "features") features_ = group;
+    else {
+      const auto slash = name.find('/');
+      SATSPLAT_CHECK(slash != std::string::npos, "unknown optimiser group '{}' in checkpoint", name);
+      const std::size_t i = std::stoul(name.substr(slash + 1));
+      SATSPLAT_CHECK(i < views_.size(), "optimiser group '{}' names a missing image", name);
+      const std::string kind = name.substr(0, slash);
+      if (kind == "gain") gains_[i] = group;
+      else if (kind == "bias") biases_[i] = group;
+      else if (kind == "ambient") ambients_[i] = group;
+      else if (kind == "offset") offsets_[i] = group;
+      else Fail("unknown optimiser group '{}' in checkpoint", name);
+    }
+  }
+  rng_.SetState(t.rng_state);
+  order_ = t.order;
+  order_pos_ = t.order_pos;
+  initial_surfels_ = t.initial_surfels;
+  stats_.Reset(model_.surfels.size());
+}
+
+}  // namespace satsplat::optim

@@ -1,0 +1,142 @@
+#pragma once
+// The geometric optimisation stage (paper section "Geometric optimization"): per iteration one training view
+// with the shadowed image formation, L_img + shadow entropy + normal consistency + distortion + opacity entropy
+// (+ Pearson depth during the first iterations), one Adam step; then one extra step of L_refine on a random
+// novel camera (multi-scale geometric refinement); densification every 100 iterations.
+
+#include <Eigen/Core>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "optim/adam.h"
+#include "optim/losses.h"
+#include "optim/model.h"
+#include "splat/rasterizer.h"
+#include "util/rng.h"
+
+namespace satsplat::optim {
+
+struct TrainingView {
+  std::string name;
+  splat::AffineCamera camera;                         // fitted to the image's RPC over the tile
+  Eigen::Vector3d sun_dir_in_tile = Eigen::Vector3d::UnitZ();  // towards the sun, tile (grid) frame
+  splat::Image<float> target;                         // 3 x H x W, values in [0, 1]
+  splat::Image<float> mono_depth;                     // optional relative depth (larger = further), 1 x H x W
+};
+
+// Learning rates per parameter group (paper, Implementation section).
+struct LearningRates {
+  double color_correction = 1e-4;  // C and c
+  double colors = 2.5e-3;          // surfel albedo features
+  double ambient = 1e-2;           // L_a
+  double means = 2.5e-2;           // metres
+  double opacities = 7.5e-2;
+  double rotations = 1e-3;
+  double scales = 1e-3;
+  double camera_offsets = 1e-2;    // pixels; satsplat's choice (the paper does not optimise them)
+};
+
+struct DensifyOptions {
+  int every = 100;         // paper: every 100 iterations
+  int start = 500;         // 3DGS starts at 500 iterations
+  int stop = 6000;         // half of the paper's 12,000 iterations (3DGS stops at half its schedule too)
+  double grad_threshold = 2e-4;  // mean screen-space gradient, in 3DGS's normalised units (x (max(W, H) / 2))
+  double split_scale_m = 1.0;    // surfels larger than this are split, smaller ones cloned (2 x the 0.5 m DSM)
+  double split_scale_divisor = 1.6;  // 3DGS
+  double prune_opacity = 5e-3;       // paper
+  double max_growth = 4.0;           // never more than this many times the initial surfel count
+};
+
+struct MultiscaleOptions {
+  int image_size = 96;              // novel view size in pixels (square)
+  double zoom_min = 4.0, zoom_max = 6.0;  // paper: s ~ U(4, 6)
+  double elevation_min_deg = 5.0, elevation_max_deg = 86.0;  // paper
+  double target_grid = 0.25;        // paper: targets on {-0.25, 0, 0.25}^2 of the tile's half extent
+};
+
+struct OptimiseOptions {
+  int iterations = 12000;            // paper
+  bool shadows = true;               // shadow casting from the start (paper)
+  bool multiscale = true;
+  bool depth_prior = true;           // used only where views carry mono_depth
+  int depth_prior_iterations = 3000;  // paper
+  bool densify = true;
+  bool camera_offsets = false;
+  double shadow_density = 0.4;       // rho (paper)
+  double sun_margin_factor = 2.0;    // sun view size relative to the main view (EOGS)
+  LossWeights weights;
+  LearningRates lr;
+  DensifyOptions densification;
+  MultiscaleOptions refine;
+  std::uint64_t seed = 1;
+  void Check() const;
+};
+
+struct StepStats {
+  int iteration = 0;
+  int view = 0;
+  double loss_total = 0, loss_img = 0, loss_shadow = 0, loss_norm = 0, loss_dist = 0, loss_ent = 0,
+         loss_depth = 0, loss_refine = 0;
+  double psnr = 0;  // of the training view rendered this step
+  int surfels = 0;
+};
+
+// Everything a checkpoint needs to resume bit for bit.
+struct TrainerState {
+  int iteration = 0;
+  SceneModel model;
+  std::vector<std::pair<std::string, AdamGroup>> groups;  // by name
+  std::string rng_state;
+  std::vector<int> order;  // the current epoch's view order
+  int order_pos = 0;
+  int initial_surfels = 0;
+};
+
+class Trainer {
+ public:
+  // scene_half_extent_m: half the side of the tile (novel-camera targets); source_gsd_m: the images' GSD
+  // (novel-camera scale sigma = 1 / GSD).
+  Trainer(std::vector<TrainingView> views, SceneModel model, const OptimiseOptions& options,
+          double scene_half_extent_m, double source_gsd_m);
+
+  StepStats Step();
+  int iteration() const { return iteration_; }
+  const SceneModel& model() const { return model_; }
+  const std::vector<TrainingView>& views() const { return views_; }
+
+  TrainerState SaveState() const;
+  void LoadState(const TrainerState& state);
+
+  // Renders view i as the model sees it (shadowed image formation), for quicklooks and PSNR.
+  splat::Image<float> RenderView(int i) const;
+  splat::AffineCamera SunCameraOf(int i) const;
+
+ private:
+  struct Grads;
+  int NextView();
+  splat::AffineCamera CameraOf(int i) const;
+  double GeometryTerms(const splat::AffineCamera& cam, double w_norm, double w_dist, const TrainingView* depth_view,
+                       double w_depth, Grads* g, StepStats* stats);
+  void ApplySurfelStep(const Grads& g, bool geometry_only);
+  void Densify();
+
+  std::vector<TrainingView> views_;
+  SceneModel model_;
+  OptimiseOptions opt_;
+  double half_extent_, source_gsd_;
+  Rng rng_;
+  int iteration_ = 0;
+  std::vector<int> order_;
+  int order_pos_ = 0;
+  int initial_surfels_ = 0;
+  AdamOptions adam_;
+  AdamGroup means_, quats_, scales_, opacities_, features_;
+  std::vector<AdamGroup> gains_, biases_, ambients_, offsets_;
+  splat::DensifyStats stats_;
+};
+
+double Psnr(const splat::Image<float>& a, const splat::Image<float>& b);
+
+}  // namespace satsplat::optim
