@@ -30,8 +30,9 @@ namespace satsplat::splat {
 // dL/dvalue 4, BackwardPair 26, feature gradients 6 (= 72).
 inline constexpr double kFlopsPerPairForward = 36.0;
 inline constexpr double kFlopsPerPairBackward = 72.0;
-// The dense reference is timed only when surfels x pixels is at most this (a few seconds on 2 cores).
-inline constexpr double kDenseMaxPairs = 5.0e7;
+// The dense reference is timed only when surfels x pixels is at most this (about 4 s on 2 cores); larger
+// workloads use its measured pair rate.
+inline constexpr double kDenseMaxPairs = 1.5e9;
 // Ground sampling distance of the workloads (metres per pixel), as in WorldView-3 crops (ARCHITECTURE.md).
 inline constexpr double kBenchGsdM = 0.5;
 

@@ -46,6 +46,10 @@ struct RenderOptions {
   DepthMeasure depth_measure = DepthMeasure::kViewDepth;
   // Backward reduces per-tile partial gradients in a fixed order (bitwise reproducible for any thread count).
   bool deterministic = true;
+  // The tile loops exist for baseline x86-64 (SSE2) and for AVX2 + FMA; kAuto picks AVX2 where the CPU has it.
+  // kBaseline forces the portable kernels (tests cover both).
+  enum class Kernels { kAuto, kBaseline };
+  Kernels kernels = Kernels::kAuto;
 };
 
 template <typename T>

@@ -102,6 +102,40 @@ TEST_P(RasterizerGradTest, MatchesFiniteDifferences) {
   cam.b = b;
 }
 
+// The portable kernels' backward against finite differences too (the dispatched ones may be AVX2).
+TEST(RasterizerGradBaseline, AllOutputsMatchFiniteDifferences) {
+  AffineCamera cam = testing::TestCamera(36, 20);
+  testing::SceneOptions so;
+  so.count = 20;
+  so.channels = 3;
+  so.log_scale_min = 0.0;
+  so.log_scale_max = 1.0;
+  so.logit_min = -1.0;
+  so.logit_max = 1.5;
+  Surfels<double> s = testing::RandomScene(cam, so, satsplat::testing::TestSeed());
+  RenderOptions opt;
+  opt.features = opt.depth = opt.alpha = opt.normal = opt.distortion = opt.median = true;
+  opt.kernels = RenderOptions::Kernels::kBaseline;
+  std::mt19937_64 rng(satsplat::testing::TestSeed());
+  OutputGrads<double> w;
+  w.features = RandomImage(3, cam.height, cam.width, &rng);
+  w.depth = RandomImage(1, cam.height, cam.width, &rng);
+  w.alpha = RandomImage(1, cam.height, cam.width, &rng);
+  w.normal = RandomImage(3, cam.height, cam.width, &rng);
+  w.distortion = RandomImage(1, cam.height, cam.width, &rng);
+  w.median = RandomImage(1, cam.height, cam.width, &rng);
+  auto loss = [&]() {
+    const RenderOutputs<double> out = Render(s, cam, opt);
+    return Dot(out.features, w.features) + Dot(out.depth, w.depth) + Dot(out.alpha, w.alpha) +
+           Dot(out.normal, w.normal) + Dot(out.distortion, w.distortion) + Dot(out.median, w.median);
+  };
+  RenderState<double> st;
+  Render(s, cam, opt, &st);
+  RenderGrads<double> g;
+  RenderBackward(s, cam, opt, st, w, &g);
+  ExpectSurfelGradsMatch("baseline", &s, g.surfels, loss);
+}
+
 INSTANTIATE_TEST_SUITE_P(
     Outputs, RasterizerGradTest,
     ::testing::Values(Case{kFeatures, DepthMeasure::kViewDepth}, Case{kDepth, DepthMeasure::kViewDepth},

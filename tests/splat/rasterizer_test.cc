@@ -93,6 +93,11 @@ TEST(RasterizerParity, TiledMatchesDenseOnHardCases) {
   ExpectParity(tiled_d, dense, 1e-12);
   const RenderOutputs<float> tiled_f = Render(s.Cast<float>(), cam, AllOutputs());
   ExpectParity(tiled_f, dense, 1e-5);
+  // The portable (SSE2) kernels as well as the AVX2 ones the CPU may pick.
+  RenderOptions baseline = AllOutputs();
+  baseline.kernels = RenderOptions::Kernels::kBaseline;
+  ExpectParity(Render(s.Cast<float>(), cam, baseline), dense, 1e-5);
+  ExpectParity(Render(s, cam, baseline), dense, 1e-12);
   // The empty right part (the last tile column included) renders nothing; the deep stack saturates alpha.
   for (int row = 0; row < cam.height; ++row)
     for (int col = 44; col < cam.width; ++col) EXPECT_EQ(tiled_f.alpha.at(0, row, col), 0.0f);
@@ -197,6 +202,16 @@ TEST(RasterizerBackward, DeterministicModeIsReproducibleAndMatchesAtomicMode) {
   RenderBackward(s, cam, o, st, og, &g3);
   EXPECT_TRUE(g1.surfels.means_in_tile.isApprox(g3.surfels.means_in_tile, 1e-4f));
   EXPECT_TRUE(g1.surfels.features.isApprox(g3.surfels.features, 1e-4f));
+  // The portable kernels agree with the dispatched ones.
+  RenderOptions ob = AllOutputs();
+  ob.kernels = RenderOptions::Kernels::kBaseline;
+  RenderState<float> stb;
+  Render(s, cam, ob, &stb);
+  RenderGrads<float> g4;
+  RenderBackward(s, cam, ob, stb, og, &g4);
+  EXPECT_TRUE(g1.surfels.means_in_tile.isApprox(g4.surfels.means_in_tile, 1e-4f));
+  EXPECT_TRUE(g1.surfels.quats.isApprox(g4.surfels.quats, 1e-4f));
+  EXPECT_TRUE(g1.surfels.features.isApprox(g4.surfels.features, 1e-4f));
 }
 
 TEST(RasterizerBackward, DensifyStatsAccumulate) {
