@@ -1,0 +1,233 @@
+#include "photogrammetry/dsm_to_surfels.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <random>
+
+#include "util/error.h"
+#include "util/rng.h"
+
+namespace satsplat::photogrammetry {
+namespace fs = std::filesystem;
+
+namespace {
+
+// A tile box may stick out of the DSM by this much (metres) and still count as covered: DSM extents written
+// with a few decimals (DFC2019's DSM.txt) differ from the box by rounding.
+constexpr double kCoverToleranceM = 1e-3;
+// Geotransform rotation terms with a magnitude below this fraction of the cell size are zero (not rotated).
+constexpr double kGeotransformRelTolerance = 1e-9;
+// Cell width and height that differ by less than this fraction are equal (square cells; GeoTIFFs store them as
+// doubles computed from rounded extents).
+constexpr double kSquareCellRelTolerance = 1e-6;
+// Cell indices within this fraction of a cell of an integer are that integer (a box edge on a cell edge does
+// not pull in the neighbouring cell).
+constexpr double kCellSnap = 1e-9;
+
+}  // namespace
+
+bool DsmGrid::Valid(int row, int col) const {
+  if (row < 0 || col < 0 || row >= dsm.height || col >= dsm.width) return false;
+  const float v = dsm.at(0, row, col);
+  return std::isfinite(v) && !(nodata && v == *nodata);
+}
+
+Eigen::AlignedBox2d FootprintOf(const DsmGrid& grid) {
+  const double h = 0.5 * grid.gsd;
+  return Eigen::AlignedBox2d(Eigen::Vector2d(grid.x0 - h, grid.Y(grid.dsm.height - 1) - h),
+                             Eigen::Vector2d(grid.X(grid.dsm.width - 1) + h, grid.y0 + h));
+}
+
+DsmGrid ReadDsmInTileFrame(const fs::path& path, const geo::TileFrame& frame,
+                           const std::optional<Eigen::AlignedBox2d>& box) {
+  const std::string name = path.string();
+  const io::RasterFile file(path);
+  const std::optional<io::GeoReference> geo = file.georeference();
+  if (!geo) FailFile(name, "DSM has no georeference");
+  const int frame_epsg = frame.zone().Epsg();
+  if (geo->epsg != frame_epsg) {
+    if (geo->epsg == 0) {
+      FailFile(name, "DSM CRS has no EPSG code, expected EPSG:{} (the tile frame's UTM zone {})", frame_epsg,
+               frame.zone().Name());
+    }
+    FailFile(name, "DSM CRS is EPSG:{}, expected EPSG:{} (the tile frame's UTM zone {})", geo->epsg, frame_epsg,
+             frame.zone().Name());
+  }
+  const auto& gt = geo->geotransform;
+  const double cell = std::abs(gt[1]);
+  if (!(cell > 0)) FailFile(name, "DSM has a zero cell size");
+  if (std::abs(gt[2]) > kGeotransformRelTolerance * cell || std::abs(gt[4]) > kGeotransformRelTolerance * cell) {
+    FailFile(name, "DSM grid is rotated (geotransform terms {}, {}), expected north-up", gt[2], gt[4]);
+  }
+  if (!(gt[1] > 0 && gt[5] < 0)) FailFile(name, "DSM is not north-up (cell size {}, {})", gt[1], gt[5]);
+  if (std::abs(gt[1] + gt[5]) > kSquareCellRelTolerance * cell) {
+    FailFile(name, "DSM cells are not square ({} x {} m)", gt[1], -gt[5]);
+  }
+
+  const Eigen::Vector3d& origin = frame.origin();
+  DsmGrid grid;
+  grid.gsd = gt[1];
+  grid.x0 = gt[0] + 0.5 * gt[1] - origin.x();
+  grid.y0 = gt[3] + 0.5 * gt[5] - origin.y();
+  if (const auto nd = file.nodata()) grid.nodata = static_cast<float>(*nd);
+  grid.dsm = file.Read({1});
+  for (int r = 0; r < grid.dsm.height; ++r) {
+    for (int c = 0; c < grid.dsm.width; ++c) {
+      if (grid.Valid(r, c)) grid.dsm.at(0, r, c) = static_cast<float>(grid.dsm.at(0, r, c) - origin.z());
+    }
+  }
+  if (!box) return grid;
+
+  if (box->isEmpty()) FailFile(name, "the requested tile box is empty");
+  const Eigen::AlignedBox2d footprint = FootprintOf(grid);
+  const Eigen::Vector2d slack = Eigen::Vector2d::Constant(kCoverToleranceM);
+  if (!Eigen::AlignedBox2d(footprint.min() - slack, footprint.max() + slack).contains(*box)) {
+    FailFile(name,
+             "DSM covers x [{:.3f}, {:.3f}] y [{:.3f}, {:.3f}] m of the tile frame, which does not contain the tile "
+             "box x [{:.3f}, {:.3f}] y [{:.3f}, {:.3f}] m",
+             footprint.min().x(), footprint.max().x(), footprint.min().y(), footprint.max().y(), box->min().x(),
+             box->max().x(), box->min().y(), box->max().y());
+  }
+  // Crop to the cells that intersect the box.
+  const double left = footprint.min().x(), top = footprint.max().y();
+  const auto lo = [](double v) { return static_cast<int>(std::floor(v + kCellSnap)); };
+  const auto hi = [](double v) { return static_cast<int>(std::ceil(v - kCellSnap)) - 1; };
+  const int c0 = std::clamp(lo((box->min().x() - left) / grid.gsd), 0, grid.dsm.width - 1);
+  const int c1 = std::clamp(hi((box->max().x() - left) / grid.gsd), c0, grid.dsm.width - 1);
+  const int r0 = std::clamp(lo((top - box->max().y()) / grid.gsd), 0, grid.dsm.height - 1);
+  const int r1 = std::clamp(hi((top - box->min().y()) / grid.gsd), r0, grid.dsm.height - 1);
+  DsmGrid out;
+  out.gsd = grid.gsd;
+  out.nodata = grid.nodata;
+  out.x0 = grid.X(c0);
+  out.y0 = grid.Y(r0);
+  out.dsm = io::Image(c1 - c0 + 1, r1 - r0 + 1, 1);
+  for (int r = r0; r <= r1; ++r)
+    for (int c = c0; c <= c1; ++c) out.dsm.at(0, r - r0, c - c0) = grid.dsm.at(0, r, c);
+  return out;
+}
+
+void DsmToSurfelsOptions::Check() const {
+  SATSPLAT_CHECK(samples_per_flat_cell > 0 && std::isfinite(samples_per_flat_cell),
+                 "samples_per_flat_cell must be positive, is {}", samples_per_flat_cell);
+  SATSPLAT_CHECK(max_samples_per_cell >= 1, "max_samples_per_cell must be at least 1, is {}", max_samples_per_cell);
+  SATSPLAT_CHECK(scale_per_spacing > 0 && std::isfinite(scale_per_spacing),
+                 "scale_per_spacing must be positive, is {}", scale_per_spacing);
+  SATSPLAT_CHECK(initial_opacity > 0 && initial_opacity < 1, "initial_opacity must lie in (0, 1), is {}",
+                 initial_opacity);
+  SATSPLAT_CHECK(std::isfinite(initial_albedo), "initial_albedo must be finite");
+  SATSPLAT_CHECK(channels >= 1, "channels must be at least 1, is {}", channels);
+}
+
+namespace {
+
+// dz per metre along one axis by central differences between the valid neighbours (one-sided when only one is
+// valid, zero when neither is).
+double Slope(const DsmGrid& g, int row, int col, int drow_minus, int dcol_minus, int drow_plus, int dcol_plus) {
+  const bool has_minus = g.Valid(row + drow_minus, col + dcol_minus);
+  const bool has_plus = g.Valid(row + drow_plus, col + dcol_plus);
+  const double z = g.dsm.at(0, row, col);
+  const double z_minus = has_minus ? g.dsm.at(0, row + drow_minus, col + dcol_minus) : z;
+  const double z_plus = has_plus ? g.dsm.at(0, row + drow_plus, col + dcol_plus) : z;
+  const int steps = int(has_minus) + int(has_plus);
+  return steps == 0 ? 0.0 : (z_plus - z_minus) / (steps * g.gsd);
+}
+
+// Height change from the cell centre to its neighbour at (row + drow, col + dcol); 0 when that one is invalid.
+double Step(const DsmGrid& g, int row, int col, int drow, int dcol) {
+  if (!g.Valid(row + drow, col + dcol)) return 0.0;
+  return double(g.dsm.at(0, row + drow, col + dcol)) - double(g.dsm.at(0, row, col));
+}
+
+}  // namespace
+
+DsmCellGeometry CellGeometry(const DsmGrid& grid, int row, int col) {
+  DsmCellGeometry out;
+  // +x is the next column; +y is north, the previous row.
+  const double dzdx = Slope(grid, row, col, 0, -1, 0, +1);
+  const double dzdy = Slope(grid, row, col, +1, 0, -1, 0);
+  out.dx = Eigen::Vector3d(grid.gsd, 0, dzdx * grid.gsd);
+  out.dy = Eigen::Vector3d(0, grid.gsd, dzdy * grid.gsd);
+  const Eigen::Vector3d cross = out.dx.cross(out.dy);  // (-dzdx, -dzdy, 1) gsd^2: z > 0 always
+  out.area = cross.norm();
+  out.normal = cross / out.area;
+  return out;
+}
+
+splat::Surfels<float> DsmToSurfels(const DsmGrid& grid, const DsmToSurfelsOptions& options) {
+  options.Check();
+  SATSPLAT_CHECK(grid.gsd > 0, "DSM cell size must be positive, is {}", grid.gsd);
+  SATSPLAT_CHECK(grid.dsm.bands >= 1 || grid.dsm.width * grid.dsm.height == 0, "DSM image has no band");
+  Rng rng(options.seed);
+  const double flat_area = grid.gsd * grid.gsd;
+  const float opacity_logit = static_cast<float>(std::log(options.initial_opacity / (1 - options.initial_opacity)));
+
+  struct Sample {
+    Eigen::Vector3f mean;
+    Eigen::Vector4f quat;
+    float log_scale;
+  };
+  std::vector<Sample> samples;
+  samples.reserve(static_cast<std::size_t>(grid.dsm.width) * grid.dsm.height);
+  for (int row = 0; row < grid.dsm.height; ++row) {
+    for (int col = 0; col < grid.dsm.width; ++col) {
+      if (!grid.Valid(row, col)) continue;
+      const DsmCellGeometry g = CellGeometry(grid, row, col);
+      const double expected = std::min<double>(options.max_samples_per_cell,
+                                               options.samples_per_flat_cell * g.area / flat_area);
+      // Stochastic rounding: the expected count is exactly `expected`, so the sampling density follows a.
+      const double whole = std::floor(expected);
+      int n = static_cast<int>(whole) + (rng.Uniform(0, 1) < expected - whole ? 1 : 0);
+      n = std::min(n, options.max_samples_per_cell);
+      if (n == 0) continue;
+
+      // Rotation R = [t_u t_v n]: t_u along the x tangent, t_v completes the right-handed frame.
+      Eigen::Matrix3d rot;
+      rot.col(0) = g.dx.normalized();
+      rot.col(2) = g.normal;
+      rot.col(1) = g.normal.cross(rot.col(0));
+      Eigen::Quaterniond q(rot);
+      if (q.w() < 0) q.coeffs() *= -1;
+      const Eigen::Vector4f quat(float(q.w()), float(q.x()), float(q.y()), float(q.z()));
+      const float log_scale = static_cast<float>(std::log(options.scale_per_spacing * std::sqrt(g.area / n)));
+
+      const double z = grid.dsm.at(0, row, col);
+      const double step_east = Step(grid, row, col, 0, +1), step_west = Step(grid, row, col, 0, -1);
+      const double step_north = Step(grid, row, col, -1, 0), step_south = Step(grid, row, col, +1, 0);
+      // The piecewise-linear surface has one plane per quadrant of the cell (towards the east or west and the
+      // north or south neighbour); pick a quadrant in proportion to its area, as the cells are picked, so that
+      // the samples of a cell at the foot or top of a wall land on the wall half rather than on the flat half.
+      std::array<double, 4> quadrant_area{};
+      for (int qd = 0; qd < 4; ++qd) {
+        const double sx = (qd & 1 ? step_east : step_west) / grid.gsd;
+        const double sy = (qd & 2 ? step_north : step_south) / grid.gsd;
+        quadrant_area[static_cast<std::size_t>(qd)] = std::sqrt(1 + sx * sx + sy * sy);
+      }
+      std::discrete_distribution<int> pick_quadrant(quadrant_area.begin(), quadrant_area.end());
+      for (int k = 0; k < n; ++k) {
+        const int qd = pick_quadrant(rng.engine());
+        const double u = (qd & 1 ? 1 : -1) * rng.Uniform(0, 0.5);  // cell units along +x
+        const double v = (qd & 2 ? 1 : -1) * rng.Uniform(0, 0.5);  // cell units along +y
+        const double height = z + std::abs(u) * (u >= 0 ? step_east : step_west) +
+                              std::abs(v) * (v >= 0 ? step_north : step_south);
+        samples.push_back({Eigen::Vector3f(float(grid.X(col) + u * grid.gsd), float(grid.Y(row) + v * grid.gsd),
+                                           float(height)),
+                           quat, log_scale});
+      }
+    }
+  }
+
+  splat::Surfels<float> out(static_cast<int>(samples.size()), options.channels);
+  for (std::size_t i = 0; i < samples.size(); ++i) {
+    const auto r = static_cast<Eigen::Index>(i);
+    out.means_in_tile.row(r) = samples[i].mean.transpose();
+    out.quats.row(r) = samples[i].quat.transpose();
+    out.log_scales.row(r).setConstant(samples[i].log_scale);
+    out.opacity_logits(r) = opacity_logit;
+  }
+  out.features.setConstant(static_cast<float>(options.initial_albedo));
+  return out;
+}
+
+}  // namespace satsplat::photogrammetry
