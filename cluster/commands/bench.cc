@@ -1,19 +1,20 @@
 // `satsplat bench raster [--json]`: the rasterizer benchmark of src/splat (splat/bench.h) on its fixed, seeded
 // city workloads; a readable table, or JSON on stdout with the machine it ran on.
-#include <CLI/CLI.hpp>
-#include <nlohmann/json.hpp>
+#include "splat/bench.h"
+
 #include <omp.h>
 
+#include <CLI/CLI.hpp>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <stdexcept>
 #include <string>
 #include <thread>
 
 #include "cluster/commands/commands.h"
-#include "splat/bench.h"
 
 namespace satsplat::cli {
 
@@ -101,8 +102,8 @@ void RunRaster(bool json, int repeats, bool dense) {
   }
   std::printf("rasterizer benchmark: %d threads, %s, %s %s\n", report.threads, CpuModel().c_str(),
               Compiler().c_str(), BuildType().c_str());
-  std::printf("%8s %9s %9s %11s %9s %8s %10s %9s %9s %9s\n", "surfels", "size", "fwd_ms", "fwd_bwd_ms",
-              "Mpairs/s", "GFLOP/s", "vs_dense", "setup_ms", "fwd_rast", "bwd_ms");
+  std::printf("%8s %9s %9s %11s %9s %8s %10s %9s %9s %9s\n", "surfels", "size", "fwd_ms", "fwd_bwd_ms", "Mpairs/s",
+              "GFLOP/s", "vs_dense", "setup_ms", "fwd_rast", "bwd_ms");
   for (const splat::RasterWorkloadResult& r : report.workloads) {
     const std::string size = std::to_string(r.width) + "x" + std::to_string(r.height);
     std::printf("%8d %9s %9.2f %11.2f %9.1f %8.2f %9.0f%s %9.2f %9.2f %9.2f\n", r.surfels, size.c_str(), r.fwd_ms,

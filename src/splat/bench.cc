@@ -1,8 +1,8 @@
 #include "splat/bench.h"
 
-#include <Eigen/Geometry>
 #include <omp.h>
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -76,7 +76,8 @@ CityScene MakeCityScene(int surfel_count, int width, int height, std::uint64_t s
   std::vector<Building> buildings(static_cast<std::size_t>(std::max(1.0, ex * ey / kAreaPerBuildingM2)));
   for (Building& b : buildings) {
     const double cx = range(-hx, hx), cy = range(-hy, hy);
-    const double sx = range(kBuildingSideMinM, kBuildingSideMaxM), sy = range(kBuildingSideMinM, kBuildingSideMaxM);
+    const double sx = range(kBuildingSideMinM, kBuildingSideMaxM),
+                 sy = range(kBuildingSideMinM, kBuildingSideMaxM);
     b = {cx - sx / 2, cy - sy / 2, cx + sx / 2, cy + sy / 2, range(kBuildingHeightMinM, kBuildingHeightMaxM)};
   }
   const int n_wall = static_cast<int>(kWallFraction * surfel_count);
@@ -108,16 +109,33 @@ CityScene MakeCityScene(int surfel_count, int width, int height, std::uint64_t s
         static_cast<float>(grey * range(0.8, 1.0));
   }
   for (int i = n_flat; i < surfel_count; ++i) {
-    const Building& b = buildings[static_cast<std::size_t>(uni(rng) * static_cast<double>(buildings.size())) % buildings.size()];
+    const Building& b =
+        buildings[static_cast<std::size_t>(uni(rng) * static_cast<double>(buildings.size())) % buildings.size()];
     const int side = static_cast<int>(uni(rng) * 4.0) % 4;
     const double t = uni(rng);
     double x = 0, y = 0;
     Eigen::Vector3d along;
     switch (side) {
-      case 0: x = b.x0 + t * (b.x1 - b.x0); y = b.y0; along = Eigen::Vector3d::UnitX(); break;
-      case 1: x = b.x0 + t * (b.x1 - b.x0); y = b.y1; along = Eigen::Vector3d::UnitX(); break;
-      case 2: x = b.x0; y = b.y0 + t * (b.y1 - b.y0); along = Eigen::Vector3d::UnitY(); break;
-      default: x = b.x1; y = b.y0 + t * (b.y1 - b.y0); along = Eigen::Vector3d::UnitY(); break;
+      case 0:
+        x = b.x0 + t * (b.x1 - b.x0);
+        y = b.y0;
+        along = Eigen::Vector3d::UnitX();
+        break;
+      case 1:
+        x = b.x0 + t * (b.x1 - b.x0);
+        y = b.y1;
+        along = Eigen::Vector3d::UnitX();
+        break;
+      case 2:
+        x = b.x0;
+        y = b.y0 + t * (b.y1 - b.y0);
+        along = Eigen::Vector3d::UnitY();
+        break;
+      default:
+        x = b.x1;
+        y = b.y0 + t * (b.y1 - b.y0);
+        along = Eigen::Vector3d::UnitY();
+        break;
     }
     const double z = Ground(x, y) + uni(rng) * (b.top - Ground(x, y));
     s.means_in_tile.row(i) << static_cast<float>(x), static_cast<float>(y), static_cast<float>(z);

@@ -9,9 +9,9 @@
 // three.
 //
 // Figures: fwd_ms and fwd_bwd_ms are medians over the repeats; pairs_per_s is the (surfel, pixel) pairs the
-// forward evaluated (inside each surfel's AABB, clipped to its tiles, before the early stop) per second of
-// forward; gflops counts kFlopsPerPairForward + kFlopsPerPairBackward per evaluated pair over the forward +
-// backward time (each pair is evaluated again in the backward; pairs behind the early stop are not).
+// forward evaluated (the pixels of each surfel's per-row spans inside its tiles, on rows not yet finished)
+// per second of forward; gflops counts kFlopsPerPairForward + kFlopsPerPairBackward per evaluated pair over the
+// forward + backward time (each pair is evaluated again in the backward; pairs behind the early stop are not).
 // speedup_vs_dense = dense reference forward time / tiled forward time; the dense reference is run on workloads
 // with at most kDenseMaxPairs surfel x pixel products and extrapolated from its measured pair rate (it is linear
 // in surfels x pixels) on the others, which the report marks.

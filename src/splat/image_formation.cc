@@ -1,7 +1,6 @@
 #include "splat/image_formation.h"
 
 #include <Eigen/LU>
-
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
@@ -25,9 +24,10 @@ SunMap MakeSunMap(const AffineCamera& main, const AffineCamera& sun) {
   B.row(2) = Eigen::RowVector3d(0, 0, 1);
   const double det = B.determinant();
   if (!(std::abs(det) > 1e-12 * main.W.squaredNorm())) {
-    throw std::invalid_argument("splat::RenderSatelliteView: the main camera cannot resolve ground x, y from a "
-                                "pixel and an altitude (det [W; e_z] = " +
-                                std::to_string(det) + ")");
+    throw std::invalid_argument(
+        "splat::RenderSatelliteView: the main camera cannot resolve ground x, y from a "
+        "pixel and an altitude (det [W; e_z] = " +
+        std::to_string(det) + ")");
   }
   const Eigen::Matrix3d B_inv = B.inverse();
   const Eigen::Matrix<double, 2, 3> M = sun.W * B_inv;
@@ -75,8 +75,9 @@ template <typename T>
 SatelliteView<T> RenderSatelliteView(const Surfels<T>& surfels, const AffineCamera& main, const AffineCamera& sun,
                                      const Radiometry& radiometry, const ImageFormationOptions& options) {
   if (surfels.channels() < kAlbedoChannels) {
-    throw std::invalid_argument("splat::RenderSatelliteView: surfels need at least 3 feature channels (albedo), got " +
-                                std::to_string(surfels.channels()));
+    throw std::invalid_argument(
+        "splat::RenderSatelliteView: surfels need at least 3 feature channels (albedo), got " +
+        std::to_string(surfels.channels()));
   }
   CheckRadiometry<T>(radiometry);
   const SunMap map = MakeSunMap(main, sun);
@@ -142,8 +143,8 @@ void RenderSatelliteViewBackward(const Surfels<T>& surfels, const AffineCamera& 
                                  DensifyStats* stats) {
   const int h = main.height, w = main.width, channels = surfels.channels();
   if (grad_rendered.channels != 3 || grad_rendered.height != h || grad_rendered.width != w) {
-    throw std::invalid_argument("splat::RenderSatelliteViewBackward: grad_rendered must be 3x" + std::to_string(h) +
-                                "x" + std::to_string(w));
+    throw std::invalid_argument("splat::RenderSatelliteViewBackward: grad_rendered must be 3x" +
+                                std::to_string(h) + "x" + std::to_string(w));
   }
   if (!grad_visibility.empty() &&
       (grad_visibility.channels != 1 || grad_visibility.height != h || grad_visibility.width != w)) {

@@ -33,9 +33,9 @@ inline constexpr int kAlbedoChannels = 3;
 
 // Per-image radiometric correction and ambient light (paper eq. image_formation).
 struct Radiometry {
-  Eigen::Matrix3d gain = Eigen::Matrix3d::Identity();                     // C
-  Eigen::Vector3d bias = Eigen::Vector3d::Zero();                         // c
-  Eigen::Vector3d ambient = Eigen::Vector3d::Constant(kAmbientInit);      // L_a
+  Eigen::Matrix3d gain = Eigen::Matrix3d::Identity();                 // C
+  Eigen::Vector3d bias = Eigen::Vector3d::Zero();                     // c
+  Eigen::Vector3d ambient = Eigen::Vector3d::Constant(kAmbientInit);  // L_a
 };
 
 struct ImageFormationOptions {
@@ -45,14 +45,14 @@ struct ImageFormationOptions {
 
 template <typename T>
 struct SatelliteView {
-  Image<T> rendered;       // R, 3 x H x W
-  Image<T> albedo;         // 3 x H x W
-  Image<T> altitude;       // A, 1 x H x W
-  Image<T> alpha;          // 1 x H x W
-  Image<T> sun_altitude;   // S on the sun camera's grid
-  Image<T> sun_pixel;      // q(x), 2 x H x W (sun-camera pixel coordinates)
+  Image<T> rendered;               // R, 3 x H x W
+  Image<T> albedo;                 // 3 x H x W
+  Image<T> altitude;               // A, 1 x H x W
+  Image<T> alpha;                  // 1 x H x W
+  Image<T> sun_altitude;           // S on the sun camera's grid
+  Image<T> sun_pixel;              // q(x), 2 x H x W (sun-camera pixel coordinates)
   Image<T> sun_altitude_at_pixel;  // D_sun, 1 x H x W
-  Image<T> visibility;     // V, 1 x H x W
+  Image<T> visibility;             // V, 1 x H x W
   RenderState<T> main_state;
   RenderState<T> sun_state;
 };

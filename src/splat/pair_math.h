@@ -96,7 +96,8 @@ SATSPLAT_HD inline T MathMin(T a, T b) {
   return a < b ? a : b;
 }
 
-// ---- Camera as the per-surfel math sees it ----------------------------------------------------------------------
+// ---- Camera as the per-surfel math sees it
+// ----------------------------------------------------------------------
 
 // pixel = W p + b; view_dir = normalised (w1 x w2) with view_dir.z < 0; the rendered "value" (depth channel) of a
 // point P is value_axis . P: view_dir for depth along the view, (0, 0, 1) for tile-frame altitude.
@@ -108,21 +109,22 @@ struct PairCamera {
   T value_axis[3];
 };
 
-// ---- Per-surfel projection --------------------------------------------------------------------------------------
+// ---- Per-surfel projection
+// --------------------------------------------------------------------------------------
 
 // What one surfel looks like to one camera: everything the per-pixel loop needs.
 template <typename T>
 struct ProjectedSurfel {
-  T x0[2];         // pixel of the centre
-  T minv[4];       // A^-1, row-major (zero when degenerate)
-  T opacity;       // sigmoid(logit)
-  T rho_cut;       // pixels with rho > rho_cut have alpha < kAlphaMin: 2 ln(255 o); negative = invisible
-  T value0;        // rendered value at the centre: value_axis . p
-  T value_uv[2];   // d value / d(u, v) = (s_u value_axis . t_u, s_v value_axis . t_v)
-  T normal[3];     // world normal n = R e_z, flipped to face the camera (n . view_dir <= 0)
-  T sort_depth;    // view_dir . p, the key of the front-to-back order
+  T x0[2];           // pixel of the centre
+  T minv[4];         // A^-1, row-major (zero when degenerate)
+  T opacity;         // sigmoid(logit)
+  T rho_cut;         // pixels with rho > rho_cut have alpha < kAlphaMin: 2 ln(255 o); negative = invisible
+  T value0;          // rendered value at the centre: value_axis . p
+  T value_uv[2];     // d value / d(u, v) = (s_u value_axis . t_u, s_v value_axis . t_v)
+  T normal[3];       // world normal n = R e_z, flipped to face the camera (n . view_dir <= 0)
+  T sort_depth;      // view_dir . p, the key of the front-to-back order
   T half_extent[2];  // half size in pixels (x, y) of the AABB outside of which alpha < kAlphaMin
-  int degenerate;  // 1 when seen edge-on (see kDegenerateDetRatio)
+  int degenerate;    // 1 when seen edge-on (see kDegenerateDetRatio)
 };
 
 // Rotation columns of the unit quaternion (w, x, y, z): t_u = R e_x, t_v = R e_y, n = R e_z.
@@ -170,10 +172,10 @@ SATSPLAT_HD inline T Dot3(const T a[3], const T b[3]) {
 // Intermediate quantities of the projection that its backward needs again.
 template <typename T>
 struct SurfelFrame {
-  T qn[4];      // normalised quaternion
-  T qnorm;      // |q| as stored
+  T qn[4];  // normalised quaternion
+  T qnorm;  // |q| as stored
   T tu[3], tv[3], n[3];
-  T scale[2];   // exp(log_scale)
+  T scale[2];        // exp(log_scale)
   T wtu[2], wtv[2];  // W t_u, W t_v
   T normal_sign;     // +1 or -1 (normal flipped to face the camera)
 };
@@ -234,15 +236,16 @@ SATSPLAT_HD inline void ProjectSurfel(const T mean[3], const T quat[4], const T 
   if (frame != nullptr) *frame = f;
 }
 
-// ---- Per-(surfel, pixel) evaluation -----------------------------------------------------------------------------
+// ---- Per-(surfel, pixel) evaluation
+// -----------------------------------------------------------------------------
 
 template <typename T>
 struct PairEval {
-  T dx, dy;    // x - x0
-  T u, v;      // intersection in surfel coordinates
-  T g;         // G_hat
+  T dx, dy;  // x - x0
+  T u, v;    // intersection in surfel coordinates
+  T g;       // G_hat
   T alpha;
-  T value;     // rendered value of this surfel at this pixel
+  T value;      // rendered value of this surfel at this pixel
   int lowpass;  // 1 when the low-pass filter won (then value = value0)
   int clamped;  // 1 when alpha was clamped to kAlphaMax
 };
@@ -341,9 +344,8 @@ SATSPLAT_HD inline void BackwardPair(const ProjectedSurfel<T>& s, const PairEval
 // The sort depth and the AABB are piecewise constant and carry no gradient.
 template <typename T>
 SATSPLAT_HD inline void BackwardProjectSurfel(const T mean[3], const T quat[4], const T log_scale[2],
-                                              T opacity_logit, const PairCamera<T>& cam,
-                                              const ProjectedGrad<T>& g, T g_mean[3], T g_quat[4],
-                                              T g_log_scale[2], T* g_logit, T g_b[2]) {
+                                              T opacity_logit, const PairCamera<T>& cam, const ProjectedGrad<T>& g,
+                                              T g_mean[3], T g_quat[4], T g_log_scale[2], T* g_logit, T g_b[2]) {
   ProjectedSurfel<T> s;
   SurfelFrame<T> f;
   ProjectSurfel(mean, quat, log_scale, opacity_logit, cam, &s, &f);

@@ -120,7 +120,6 @@ void AllocateOutputs(const RenderOptions& o, int channels, int h, int w, RenderO
   if (o.median) out->median = Image<T>(1, h, w);
 }
 
-
 // The tile kernels, twice: baseline x86-64 (SSE2) and AVX2 + FMA, chosen at run time (raster_kernels.inc).
 #define SATSPLAT_KERNEL_NS kernels_baseline
 #include "splat/raster_kernels.inc"
@@ -234,9 +233,9 @@ RenderOutputs<T> Render(const Surfels<T>& surfels, const AffineCamera& camera, c
   }
   RenderOutputs<T> out;
   AllocateOutputs(options, channels, height, width, &out);
-  const std::int64_t pairs =
-      UseAvx2Kernels(options) ? RunForwardAvx2(surfels, width, height, options, &st, &out)
-                       : kernels_baseline::RunForward(surfels, width, height, options, &st, &out);
+  const std::int64_t pairs = UseAvx2Kernels(options)
+                                 ? RunForwardAvx2(surfels, width, height, options, &st, &out)
+                                 : kernels_baseline::RunForward(surfels, width, height, options, &st, &out);
   st.pairs_evaluated = pairs;
   st.raster_seconds = omp_get_wtime() - t_binned;
   return out;

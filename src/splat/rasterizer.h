@@ -78,18 +78,18 @@ struct RenderState {
   int tiles_x = 0, tiles_y = 0;
   PairCamera<T> camera{};
   std::vector<ProjectedSurfel<T>> projected;
-  std::vector<int> tile_begin;      // tiles_x * tiles_y + 1 offsets into entries
-  std::vector<int> entries;         // surfel index per (tile, rank), depth-sorted within a tile
+  std::vector<int> tile_begin;             // tiles_x * tiles_y + 1 offsets into entries
+  std::vector<int> entries;                // surfel index per (tile, rank), depth-sorted within a tile
   std::vector<ProjectedSurfel<T>> binned;  // projected[entries[k]], gathered in entry order
   std::vector<T> binned_features;          // features of entries[k], gathered in entry order
-  std::vector<T> final_transmittance;  // per pixel
-  std::vector<int> n_contrib;       // per pixel: entry rank (within its tile) of the last contributor + 1
-  std::vector<int> median_rank;     // per pixel: entry rank of the median contributor, -1 for none
-  std::vector<T> blended_depth;     // per pixel W1 (kept when distortion is requested)
-  std::vector<T> blended_depth2;    // per pixel W2 (kept when distortion is requested)
-  std::int64_t pairs_evaluated = 0;  // (surfel, pixel) pairs the forward evaluated
-  double setup_seconds = 0;          // projection, binning and per-tile sort of the last forward
-  double raster_seconds = 0;         // per-pixel blending of the last forward
+  std::vector<T> final_transmittance;      // per pixel
+  std::vector<int> n_contrib;              // per pixel: entry rank (within its tile) of the last contributor + 1
+  std::vector<int> median_rank;            // per pixel: entry rank of the median contributor, -1 for none
+  std::vector<T> blended_depth;            // per pixel W1 (kept when distortion is requested)
+  std::vector<T> blended_depth2;           // per pixel W2 (kept when distortion is requested)
+  std::int64_t pairs_evaluated = 0;        // (surfel, pixel) pairs the forward evaluated
+  double setup_seconds = 0;                // projection, binning and per-tile sort of the last forward
+  double raster_seconds = 0;               // per-pixel blending of the last forward
 };
 
 template <typename T>

@@ -19,8 +19,8 @@ Eigen::Vector3d SunDirectionInTile(double azimuth_deg, double elevation_deg);
 // W_sun = W (I - sun_dir e_z^T / sun_dir.z): slide each point along the sun ray onto z = 0, then project with the
 // main camera. The sun direction is W_sun's null vector, so the generic depth rule of the rasterizer orders
 // surfels front = nearest the sun. The sun image is the main image grid grown by margin_px on every side:
-// b_sun = b + (margin, margin), size (width + 2 margin) x (height + 2 margin), so shadows cast from outside the view
-// exist (EOGS renders a 2x footprint).
+// b_sun = b + (margin, margin), size (width + 2 margin) x (height + 2 margin), so shadows cast from outside the
+// view exist (EOGS renders a 2x footprint).
 AffineCamera MakeSunCamera(const AffineCamera& main, const Eigen::Vector3d& sun_dir_in_tile, int margin_px);
 
 }  // namespace satsplat::splat

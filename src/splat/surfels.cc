@@ -1,7 +1,6 @@
 #include "splat/surfels.h"
 
 #include <Eigen/Geometry>
-
 #include <stdexcept>
 #include <string>
 
@@ -29,11 +28,10 @@ template <typename T>
 void Surfels<T>::Check() const {
   const Eigen::Index n = means_in_tile.rows();
   if (quats.rows() != n || log_scales.rows() != n || opacity_logits.rows() != n || features.rows() != n) {
-    throw std::invalid_argument("splat::Surfels: attribute arrays disagree in length (means " + std::to_string(n) +
-                                ", quats " + std::to_string(quats.rows()) + ", log_scales " +
-                                std::to_string(log_scales.rows()) + ", opacity_logits " +
-                                std::to_string(opacity_logits.rows()) + ", features " +
-                                std::to_string(features.rows()) + ")");
+    throw std::invalid_argument(
+        "splat::Surfels: attribute arrays disagree in length (means " + std::to_string(n) + ", quats " +
+        std::to_string(quats.rows()) + ", log_scales " + std::to_string(log_scales.rows()) + ", opacity_logits " +
+        std::to_string(opacity_logits.rows()) + ", features " + std::to_string(features.rows()) + ")");
   }
   if (!means_in_tile.allFinite() || !quats.allFinite() || !log_scales.allFinite() || !opacity_logits.allFinite() ||
       !features.allFinite()) {

@@ -2,7 +2,6 @@
 // Surfel parameters in structure-of-arrays form, the affine camera and planar images.
 
 #include <Eigen/Core>
-
 #include <cstddef>
 #include <vector>
 

@@ -59,7 +59,8 @@ inline void ExpectSurfelGradsMatch(const std::string& what, Surfels<double>* sur
   ExpectBlockMatches(what + " quats", &surfels->quats, grads.quats, loss);
   // The value of a surfel at a pixel (its plane's depth there) does not depend on its scales or opacity: an
   // output that depends on values only (the median) has zero gradient there, which is checked as well.
-  ExpectBlockMatches(what + " log_scales", &surfels->log_scales, grads.log_scales, loss, 1e-5, 1e-2, weights_matter);
+  ExpectBlockMatches(what + " log_scales", &surfels->log_scales, grads.log_scales, loss, 1e-5, 1e-2,
+                     weights_matter);
   ExpectBlockMatches(what + " opacity_logits", &surfels->opacity_logits, grads.opacity_logits, loss, 1e-5, 1e-2,
                      weights_matter);
   ExpectBlockMatches(what + " features", &surfels->features, grads.features, loss, 1e-5, 1e-2, check_features);

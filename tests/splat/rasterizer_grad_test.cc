@@ -19,13 +19,20 @@ using testing::ExpectSurfelGradsMatch;
 enum Output { kFeatures, kDepth, kAlpha, kNormal, kDistortion, kMedian, kAll };
 const char* OutputName(Output o) {
   switch (o) {
-    case kFeatures: return "features";
-    case kDepth: return "depth";
-    case kAlpha: return "alpha";
-    case kNormal: return "normal";
-    case kDistortion: return "distortion";
-    case kMedian: return "median";
-    case kAll: return "all";
+    case kFeatures:
+      return "features";
+    case kDepth:
+      return "depth";
+    case kAlpha:
+      return "alpha";
+    case kNormal:
+      return "normal";
+    case kDistortion:
+      return "distortion";
+    case kMedian:
+      return "median";
+    case kAll:
+      return "all";
   }
   return "?";
 }

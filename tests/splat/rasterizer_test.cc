@@ -48,8 +48,7 @@ Surfels<double> HardScene(const AffineCamera& cam, std::uint64_t seed) {
     const Eigen::Vector3d p = s.means_in_tile.row(i).transpose();
     const Eigen::Vector2d x = cam.W * p + cam.b;
     if (x.x() > 0.6 * cam.width) {
-      s.means_in_tile.row(i) =
-          PointAtPixel(cam, x.x() - 0.5 * cam.width, x.y(), p.z()).transpose();
+      s.means_in_tile.row(i) = PointAtPixel(cam, x.x() - 0.5 * cam.width, x.y(), p.z()).transpose();
     }
   }
   // Edge-on surfels.

@@ -2,7 +2,6 @@
 // Random scenes and cameras shared by the splat tests.
 
 #include <Eigen/Geometry>
-
 #include <cmath>
 #include <cstdint>
 #include <random>
@@ -60,7 +59,8 @@ inline Surfels<double> RandomScene(const AffineCamera& cam, const SceneOptions& 
     Eigen::Vector4d q(gauss(rng), gauss(rng), gauss(rng), gauss(rng));
     q *= 0.5 + uni(rng);  // unnormalised on purpose
     s.quats.row(i) = q.transpose();
-    for (int k = 0; k < 2; ++k) s.log_scales(i, k) = o.log_scale_min + uni(rng) * (o.log_scale_max - o.log_scale_min);
+    for (int k = 0; k < 2; ++k)
+      s.log_scales(i, k) = o.log_scale_min + uni(rng) * (o.log_scale_max - o.log_scale_min);
     s.opacity_logits[i] = o.logit_min + uni(rng) * (o.logit_max - o.logit_min);
     for (int c = 0; c < o.channels; ++c) s.features(i, c) = uni(rng);
   }
