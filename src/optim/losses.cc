@@ -69,9 +69,13 @@ class PixelWeights {
   double total_ = 0.0;
 };
 
+// Shapes `out` like `like` and zeroes it, reusing its storage (no reallocation when the size is unchanged).
 template <typename T>
 void ResizeLike(const Image<T>& like, Image<T>* out) {
-  *out = Image<T>(like.channels, like.height, like.width);
+  out->channels = like.channels;
+  out->height = like.height;
+  out->width = like.width;
+  out->data.assign(like.data.size(), T(0));
 }
 
 // Shared body of the per-pixel losses: mean over channels and valid pixels of f(value) with derivative df.
@@ -166,11 +170,13 @@ class GaussianFilter {
     for (int row = 0; row < h; ++row) {
       const T* src = in + static_cast<std::size_t>(row) * w;
       T* dst = tmp + static_cast<std::size_t>(row) * w;
-      for (int col = 0; col < w; ++col) {
-        const int lo = std::max(-r, -col), hi = std::min(r, w - 1 - col);
-        T acc = 0;
-        for (int k = lo; k <= hi; ++k) acc += taps[k] * src[col + k];
-        dst[col] = acc;
+      // One shifted axpy per tap (vectorises over the columns); taps falling outside the row are skipped.
+      std::fill(dst, dst + w, T(0));
+      for (int k = -std::min(r, w - 1); k <= std::min(r, w - 1); ++k) {
+        const T t = taps[k];
+        const int begin = std::max(0, -k), end = std::min(w, w - k);
+        const T* shifted = src + k;
+        for (int col = begin; col < end; ++col) dst[col] += t * shifted[col];
       }
     }
 #pragma omp parallel for schedule(static) if (parallel)
@@ -192,70 +198,142 @@ class GaussianFilter {
   std::vector<T> scratch_, scaled_;
 };
 
-// Per channel: the SSIM map, and with `dloss_dssim` (per-pixel dLoss/dSSIM) the gradient with respect to x.
+// Per channel: the SSIM map and its backward, with buffers reused across channels.
 // SSIM = (2 mx my + C1)(2 sxy + C2) / ((mx^2 + my^2 + C1)(sxx + syy + C2)) with mx = G x, sxx = G x^2 - mx^2,
-// sxy = G xy - mx my. Returns the weighted sum of the map when weights are given.
+// sxy = G xy - mx my (the per-pixel formula in double whatever T is).
 template <typename T>
-struct SsimChannel {
-  explicit SsimChannel(int height, int width)
-      : filter(height, width),
-        n(static_cast<std::size_t>(height) * width),
-        mx(n),
-        my(n),
-        exx(n),
-        eyy(n),
-        exy(n),
-        tmp(n) {}
+class SsimChannel {
+ public:
+  SsimChannel(int height, int width)
+      : filter_(height, width),
+        n_(static_cast<std::size_t>(height) * width),
+        parallel_(n_ >= kParallelMinPixels),
+        mx_(n_),
+        my_(n_),
+        exx_(n_),
+        eyy_(n_),
+        exy_(n_),
+        tmp_(n_) {}
 
-  // Forward: fills ssim (size n).
-  void Forward(const T* x, const T* y, std::vector<T>* ssim) {
-    filter.Apply(x, mx.data());
-    filter.Apply(y, my.data());
-    for (std::size_t p = 0; p < n; ++p) tmp[p] = x[p] * x[p];
-    filter.Apply(tmp.data(), exx.data());
-    for (std::size_t p = 0; p < n; ++p) tmp[p] = y[p] * y[p];
-    filter.Apply(tmp.data(), eyy.data());
-    for (std::size_t p = 0; p < n; ++p) tmp[p] = x[p] * y[p];
-    filter.Apply(tmp.data(), exy.data());
-    ssim->resize(n);
-    for (std::size_t p = 0; p < n; ++p) {
-      const double a = mx[p], b = my[p];
-      const double a1 = 2 * a * b + kSsimC1, b1 = a * a + b * b + kSsimC1;
-      const double a2 = 2 * (exy[p] - a * b) + kSsimC2, b2 = (exx[p] - a * a) + (eyy[p] - b * b) + kSsimC2;
-      (*ssim)[p] = static_cast<T>(a1 * a2 / (b1 * b2));
-    }
+  // Filters x and y (H x W planes) and writes the SSIM map into `ssim` (n values).
+  void Forward(const T* x, const T* y, T* ssim) {
+    filter_.Apply(x, mx_.data());
+    filter_.Apply(y, my_.data());
+    Product(x, x, tmp_.data());
+    filter_.Apply(tmp_.data(), exx_.data());
+    Product(y, y, tmp_.data());
+    filter_.Apply(tmp_.data(), eyy_.data());
+    Product(x, y, tmp_.data());
+    filter_.Apply(tmp_.data(), exy_.data());
+    const auto n = static_cast<std::ptrdiff_t>(n_);
+#pragma omp parallel for schedule(static) if (parallel_)
+    for (std::ptrdiff_t p = 0; p < n; ++p) ssim[p] = static_cast<T>(Terms(p).ssim);
   }
 
-  // Backward after Forward: grad_x = G^T g_mx + 2 x G^T g_exx + y G^T g_exy for dLoss/dSSIM = dloss[p].
-  void Backward(const T* x, const T* y, const std::vector<double>& dloss, T* grad_x) {
-    std::vector<T> g_mx(n), g_exx(n), g_exy(n);
-    for (std::size_t p = 0; p < n; ++p) {
+  // After Forward on the same x, y: grad_x += G^T g_mx + 2 x G^T g_exx + y G^T g_exy, the gradient of
+  // sum_p dloss[p] SSIM_p (dloss = dLoss/dSSIM per pixel).
+  void BackwardAccumulate(const T* x, const T* y, const std::vector<double>& dloss, T* grad_x) {
+    if (g_mx_.empty()) {
+      g_mx_.resize(n_);
+      g_exx_.resize(n_);
+      g_exy_.resize(n_);
+    }
+    const auto n = static_cast<std::ptrdiff_t>(n_);
+#pragma omp parallel for schedule(static) if (parallel_)
+    for (std::ptrdiff_t p = 0; p < n; ++p) {
       if (dloss[p] == 0.0) {
-        g_mx[p] = g_exx[p] = g_exy[p] = T(0);
+        g_mx_[p] = g_exx_[p] = g_exy_[p] = T(0);
         continue;
       }
-      const double a = mx[p], b = my[p];
-      const double a1 = 2 * a * b + kSsimC1, b1 = a * a + b * b + kSsimC1;
-      const double a2 = 2 * (exy[p] - a * b) + kSsimC2, b2 = (exx[p] - a * a) + (eyy[p] - b * b) + kSsimC2;
-      const double s = a1 * a2 / (b1 * b2);
-      const double ds_dsxy = s * 2 / a2, ds_dsxx = -s / b2;
-      // mx enters a1, b1 directly and sxy = exy - mx my, sxx = exx - mx^2.
-      const double ds_dmx = s * (2 * b / a1 - 2 * a / b1) - ds_dsxy * b - ds_dsxx * 2 * a;
-      g_mx[p] = static_cast<T>(dloss[p] * ds_dmx);
-      g_exx[p] = static_cast<T>(dloss[p] * ds_dsxx);
-      g_exy[p] = static_cast<T>(dloss[p] * ds_dsxy);
+      const PixelTerms t = Terms(p);
+      const double a = mx_[p], b = my_[p], s = t.ssim;
+      const double ds_dsxy = s * 2 / t.a2, ds_dsxx = -s / t.b2;
+      // mx enters a1 and b1 directly, and sxy = exy - mx my, sxx = exx - mx^2.
+      const double ds_dmx = s * (2 * b / t.a1 - 2 * a / t.b1) - ds_dsxy * b - ds_dsxx * 2 * a;
+      g_mx_[p] = static_cast<T>(dloss[p] * ds_dmx);
+      g_exx_[p] = static_cast<T>(dloss[p] * ds_dsxx);
+      g_exy_[p] = static_cast<T>(dloss[p] * ds_dsxy);
     }
-    filter.ApplyTranspose(g_mx.data(), grad_x);
-    filter.ApplyTranspose(g_exx.data(), tmp.data());
-    for (std::size_t p = 0; p < n; ++p) grad_x[p] += 2 * x[p] * tmp[p];
-    filter.ApplyTranspose(g_exy.data(), tmp.data());
-    for (std::size_t p = 0; p < n; ++p) grad_x[p] += y[p] * tmp[p];
+    // mx_, exx_, exy_ are no longer needed: reuse them for the transposed filters.
+    filter_.ApplyTranspose(g_mx_.data(), mx_.data());
+    filter_.ApplyTranspose(g_exx_.data(), exx_.data());
+    filter_.ApplyTranspose(g_exy_.data(), exy_.data());
+#pragma omp parallel for schedule(static) if (parallel_)
+    for (std::ptrdiff_t p = 0; p < n; ++p) grad_x[p] += mx_[p] + 2 * x[p] * exx_[p] + y[p] * exy_[p];
   }
 
-  GaussianFilter<T> filter;
-  std::size_t n;
-  std::vector<T> mx, my, exx, eyy, exy, tmp;
+ private:
+  struct PixelTerms {
+    double a1, b1, a2, b2, ssim;
+  };
+  PixelTerms Terms(std::ptrdiff_t p) const {
+    const double a = mx_[p], b = my_[p];
+    PixelTerms t;
+    t.a1 = 2 * a * b + kSsimC1;
+    t.b1 = a * a + b * b + kSsimC1;
+    t.a2 = 2 * (static_cast<double>(exy_[p]) - a * b) + kSsimC2;
+    t.b2 = (static_cast<double>(exx_[p]) - a * a) + (static_cast<double>(eyy_[p]) - b * b) + kSsimC2;
+    t.ssim = t.a1 * t.a2 / (t.b1 * t.b2);
+    return t;
+  }
+  void Product(const T* u, const T* v, T* out) const {
+    const auto n = static_cast<std::ptrdiff_t>(n_);
+#pragma omp parallel for schedule(static) if (parallel_)
+    for (std::ptrdiff_t p = 0; p < n; ++p) out[p] = u[p] * v[p];
+  }
+
+  GaussianFilter<T> filter_;
+  std::size_t n_;
+  bool parallel_;
+  std::vector<T> mx_, my_, exx_, eyy_, exy_, tmp_;
+  std::vector<T> g_mx_, g_exx_, g_exy_;
 };
+
+// L1 and SSIM of an image pair, their gradients scaled and accumulated into one buffer (ImageLoss sums both
+// without a temporary image). `grad` (same size as pred, or nullptr) must hold the values to add to.
+template <typename T>
+double L1Accumulate(const Image<T>& pred, const Image<T>& target, const PixelWeights<T>& weights, double scale,
+                    T* grad) {
+  if (weights.total() <= 0.0) return 0.0;
+  const double norm = 1.0 / (weights.total() * pred.channels);
+  const std::size_t plane = pred.plane();
+  double sum = 0.0;
+  for (int c = 0; c < pred.channels; ++c) {
+    for (std::size_t p = 0; p < plane; ++p) {
+      const double m = weights[p];
+      if (m <= 0.0) continue;
+      const std::size_t i = c * plane + p;
+      const double d = static_cast<double>(pred.data[i]) - static_cast<double>(target.data[i]);
+      sum += m * std::abs(d);
+      if (grad != nullptr) grad[i] += static_cast<T>(d > 0 ? scale * m * norm : d < 0 ? -scale * m * norm : 0.0);
+    }
+  }
+  return sum * norm;
+}
+
+template <typename T>
+double SsimLossAccumulate(const Image<T>& pred, const Image<T>& target, const PixelWeights<T>& weights,
+                          double scale, T* grad) {
+  if (weights.total() <= 0.0) return 0.0;
+  const double norm = 1.0 / (weights.total() * pred.channels);
+  const std::size_t plane = pred.plane();
+  SsimChannel<T> channel(pred.height, pred.width);
+  std::vector<T> ssim(plane);
+  std::vector<double> dloss;
+  if (grad != nullptr) {
+    dloss.resize(plane);
+    for (std::size_t p = 0; p < plane; ++p) dloss[p] = -scale * weights[p] * norm;
+  }
+  double sum = 0.0;
+  for (int c = 0; c < pred.channels; ++c) {
+    const T* x = pred.data.data() + c * plane;
+    const T* y = target.data.data() + c * plane;
+    channel.Forward(x, y, ssim.data());
+    for (std::size_t p = 0; p < plane; ++p) sum += weights[p] * static_cast<double>(ssim[p]);
+    if (grad != nullptr) channel.BackwardAccumulate(x, y, dloss, grad + c * plane);
+  }
+  return 1.0 - sum * norm;
+}
 
 // ---- Normal consistency ----------------------------------------------------------------------------------------
 // With M = [W; e_z^T] and columns m0, m1, m2 of M^-1, p(x) = M^-1 [x - b; A(x)], so a difference of p between
@@ -348,21 +426,7 @@ double L1Loss(const Image<T>& pred, const Image<T>& target, const NonDeduced<Ima
   CheckShape("L1Loss", "target", target, pred.channels, pred.height, pred.width);
   const PixelWeights<T> weights("L1Loss", mask, pred.height, pred.width);
   if (grad != nullptr) ResizeLike(pred, grad);
-  if (weights.total() <= 0.0) return 0.0;
-  const double norm = 1.0 / (weights.total() * pred.channels);
-  const std::size_t plane = pred.plane();
-  double sum = 0.0;
-  for (int c = 0; c < pred.channels; ++c) {
-    for (std::size_t p = 0; p < plane; ++p) {
-      const double m = weights[p];
-      if (m <= 0.0) continue;
-      const std::size_t i = c * plane + p;
-      const double d = static_cast<double>(pred.data[i]) - static_cast<double>(target.data[i]);
-      sum += m * std::abs(d);
-      if (grad != nullptr) grad->data[i] = static_cast<T>(d > 0 ? m * norm : d < 0 ? -m * norm : 0.0);
-    }
-  }
-  return sum * norm;
+  return L1Accumulate(pred, target, weights, 1.0, grad != nullptr ? grad->data.data() : nullptr);
 }
 
 template <typename T>
@@ -371,11 +435,9 @@ Image<T> SsimMap(const Image<T>& pred, const Image<T>& target) {
   CheckShape("SsimMap", "target", target, pred.channels, pred.height, pred.width);
   Image<T> out(pred.channels, pred.height, pred.width);
   SsimChannel<T> channel(pred.height, pred.width);
-  std::vector<T> ssim;
   const std::size_t plane = pred.plane();
   for (int c = 0; c < pred.channels; ++c) {
-    channel.Forward(pred.data.data() + c * plane, target.data.data() + c * plane, &ssim);
-    std::copy(ssim.begin(), ssim.end(), out.data.begin() + static_cast<std::ptrdiff_t>(c * plane));
+    channel.Forward(pred.data.data() + c * plane, target.data.data() + c * plane, out.data.data() + c * plane);
   }
   return out;
 }
@@ -387,40 +449,23 @@ double SsimLoss(const Image<T>& pred, const Image<T>& target, const NonDeduced<I
   CheckShape("SsimLoss", "target", target, pred.channels, pred.height, pred.width);
   const PixelWeights<T> weights("SsimLoss", mask, pred.height, pred.width);
   if (grad != nullptr) ResizeLike(pred, grad);
-  if (weights.total() <= 0.0) return 0.0;
-  const double norm = 1.0 / (weights.total() * pred.channels);
-  const std::size_t plane = pred.plane();
-  SsimChannel<T> channel(pred.height, pred.width);
-  std::vector<T> ssim;
-  std::vector<double> dloss(plane);
-  for (std::size_t p = 0; p < plane; ++p) dloss[p] = -weights[p] * norm;
-  double sum = 0.0;
-  for (int c = 0; c < pred.channels; ++c) {
-    const T* x = pred.data.data() + c * plane;
-    const T* y = target.data.data() + c * plane;
-    channel.Forward(x, y, &ssim);
-    for (std::size_t p = 0; p < plane; ++p) sum += weights[p] * static_cast<double>(ssim[p]);
-    if (grad != nullptr) channel.Backward(x, y, dloss, grad->data.data() + c * plane);
-  }
-  return 1.0 - sum * norm;
+  return SsimLossAccumulate(pred, target, weights, 1.0, grad != nullptr ? grad->data.data() : nullptr);
 }
 
 template <typename T>
 double ImageLoss(const Image<T>& pred, const Image<T>& target, const NonDeduced<Image<T>>* mask,
                  double lambda_ssim, NonDeduced<Image<T>>* grad) {
-  if (!(lambda_ssim >= 0.0 && lambda_ssim <= 1.0))
+  if (!(lambda_ssim >= 0.0 && lambda_ssim <= 1.0)) {
     Fail("optim::ImageLoss: lambda_ssim {} not in [0, 1]", lambda_ssim);
-  Image<T> grad_l1, grad_ssim;
-  const double l1 = L1Loss(pred, target, mask, grad != nullptr ? &grad_l1 : nullptr);
-  double ssim = 0.0;
-  if (lambda_ssim > 0.0) ssim = SsimLoss(pred, target, mask, grad != nullptr ? &grad_ssim : nullptr);
-  if (grad != nullptr) {
-    *grad = std::move(grad_l1);
-    const T w_l1 = static_cast<T>(1.0 - lambda_ssim), w_ssim = static_cast<T>(lambda_ssim);
-    for (std::size_t i = 0; i < grad->data.size(); ++i) {
-      grad->data[i] = w_l1 * grad->data[i] + (lambda_ssim > 0.0 ? w_ssim * grad_ssim.data[i] : T(0));
-    }
   }
+  CheckNonEmpty("ImageLoss", "pred", pred);
+  CheckShape("ImageLoss", "target", target, pred.channels, pred.height, pred.width);
+  const PixelWeights<T> weights("ImageLoss", mask, pred.height, pred.width);
+  if (grad != nullptr) ResizeLike(pred, grad);
+  T* g = grad != nullptr ? grad->data.data() : nullptr;
+  const double l1 = L1Accumulate(pred, target, weights, 1.0 - lambda_ssim, g);
+  // lambda_ssim = 0 skips the SSIM filters altogether.
+  const double ssim = lambda_ssim > 0.0 ? SsimLossAccumulate(pred, target, weights, lambda_ssim, g) : 0.0;
   return (1.0 - lambda_ssim) * l1 + lambda_ssim * ssim;
 }
 
