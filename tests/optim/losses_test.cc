@@ -495,6 +495,34 @@ TEST_F(LossTest, ShapeMismatchThrows) {
   EXPECT_THROW(ShadowEntropyLoss(ImageD(), nullptr, nullptr), satsplat::Error);
 }
 
+Image<float> ToFloat(const ImageD& image) {
+  Image<float> out(image.channels, image.height, image.width);
+  std::transform(image.data.begin(), image.data.end(), out.data.begin(),
+                 [](double v) { return static_cast<float>(v); });
+  return out;
+}
+
+// The float instantiations compute the same functions (the training loop runs in float).
+TEST_F(LossTest, FloatMatchesDouble) {
+  const ImageD a = Random(kC, kH, kW, 0, 1), b = Random(kC, kH, kW, 0, 1), mask = RandomMask(kH, kW);
+  const ImageD v = Random(1, kH, kW, 0.05, 0.95), depth = Random(1, kH, kW, 5, 9), mono = Random(1, kH, kW, 0, 1);
+  const Image<float> af = ToFloat(a), bf = ToFloat(b), mf = ToFloat(mask), vf = ToFloat(v);
+  EXPECT_NEAR(ImageLoss(af, bf, &mf, kLambdaSsim, nullptr), ImageLoss(a, b, &mask, kLambdaSsim, nullptr), 1e-5);
+  EXPECT_NEAR(ShadowEntropyLoss(vf, &mf, nullptr), ShadowEntropyLoss(v, &mask, nullptr), 1e-5);
+  EXPECT_NEAR(DistortionLoss(vf, &mf, nullptr), DistortionLoss(v, &mask, nullptr), 1e-5);
+  EXPECT_NEAR(PearsonDepthLoss(ToFloat(depth), ToFloat(mono), &mf, nullptr),
+              PearsonDepthLoss(depth, mono, &mask, nullptr), 1e-4);
+  const splat::AffineCamera camera = ObliqueCamera(60, 20, 1.0, 0.1, kW, kH);
+  const ImageD blend = Random(3, kH, kW, -0.5, 0.5), alpha = Random(1, kH, kW, 0, 1);
+  Image<float> g_alt;
+  EXPECT_NEAR(
+      NormalConsistencyLoss(ToFloat(blend), ToFloat(alpha), ToFloat(depth), camera, &mf, nullptr, nullptr, &g_alt),
+      NormalConsistencyLoss(blend, alpha, depth, camera, &mask, nullptr, nullptr, nullptr), 1e-5);
+  Eigen::VectorXf logits = Eigen::VectorXf::LinSpaced(9, -4.0f, 4.0f);
+  EXPECT_NEAR(OpacityEntropyLoss<float>(logits, nullptr),
+              OpacityEntropyLoss<double>(logits.cast<double>(), nullptr), 1e-6);
+}
+
 TEST(LossWeights, PaperDefaultsAndCheck) {
   const LossWeights w;
   EXPECT_EQ(w.img, 1.0);
