@@ -247,7 +247,8 @@ void Hdf5File::WriteDataset(const std::string& dataset_path, const std::vector<s
     if (d < 0) Fail("negative dimension for dataset " + Quoted(p));
   }
   if (Product(dims) != static_cast<std::int64_t>(values.size())) {
-    Fail(fmt::format("dataset {}: {} values for dimensions of {} elements", Quoted(p), values.size(), Product(dims)));
+    Fail(fmt::format("dataset {}: {} values for dimensions of {} elements", Quoted(p), values.size(),
+                     Product(dims)));
   }
   if (Exists(p)) Fail("dataset " + Quoted(p) + " exists already");
   const std::vector<hsize_t> hdims(dims.begin(), dims.end());
@@ -286,7 +287,8 @@ Hdf5Type Hdf5File::DatasetType(const std::string& dataset_path) const {
   const H5T_class_t cls = H5Tget_class(type.get());
   const std::size_t size = H5Tget_size(type.get());
   if (cls == H5T_FLOAT) return size == 4 ? Hdf5Type::kFloat32 : Hdf5Type::kFloat64;
-  if (cls == H5T_INTEGER) return size == 1 && H5Tget_sign(type.get()) == H5T_SGN_NONE ? Hdf5Type::kUInt8 : Hdf5Type::kInt64;
+  if (cls == H5T_INTEGER)
+    return size == 1 && H5Tget_sign(type.get()) == H5T_SGN_NONE ? Hdf5Type::kUInt8 : Hdf5Type::kInt64;
   Fail("dataset " + Quoted(p) + " is not numeric");
 }
 
@@ -514,9 +516,9 @@ std::int64_t Hdf5File::ReadInt64Attribute(const std::string& object_path, const 
   return ReadNumericAttribute<std::int64_t>(id_, object_path, name, [this](const std::string& m) { Fail(m); });
 }
 
-#define SATSPLAT_HDF5_INSTANTIATE(T)                                                                      \
-  template void Hdf5File::WriteDataset<T>(const std::string&, const std::vector<std::int64_t>&,          \
-                                          const std::vector<T>&);                                        \
+#define SATSPLAT_HDF5_INSTANTIATE(T)                                                            \
+  template void Hdf5File::WriteDataset<T>(const std::string&, const std::vector<std::int64_t>&, \
+                                          const std::vector<T>&);                               \
   template Hdf5Array<T> Hdf5File::ReadDataset<T>(const std::string&) const;
 SATSPLAT_HDF5_INSTANTIATE(float)
 SATSPLAT_HDF5_INSTANTIATE(double)

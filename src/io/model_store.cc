@@ -1,7 +1,6 @@
 #include "io/model_store.h"
 
 #include <Eigen/Geometry>
-
 #include <bit>
 #include <cmath>
 #include <cstring>
@@ -14,7 +13,8 @@
 namespace satsplat::io {
 namespace fs = std::filesystem;
 
-static_assert(std::endian::native == std::endian::little, "the PLY writer copies little-endian floats as they are");
+static_assert(std::endian::native == std::endian::little,
+              "the PLY writer copies little-endian floats as they are");
 
 namespace {
 
@@ -113,7 +113,8 @@ void WriteModelHdf5(const fs::path& path, const StoredModel& model) {
     file.WriteAttribute("/", "format", kModelFormatName);
     file.WriteAttribute("/", "format_version", std::int64_t{kModelFormatVersion});
     file.WriteAttribute("/", "utm_epsg", std::int64_t{model.utm_epsg});
-    file.WriteDataset<double>(kOrigin, {3}, {model.origin_utm_h.x(), model.origin_utm_h.y(), model.origin_utm_h.z()});
+    file.WriteDataset<double>(kOrigin, {3},
+                              {model.origin_utm_h.x(), model.origin_utm_h.y(), model.origin_utm_h.z()});
 
     const splat::Surfels<float>& s = model.surfels;
     const std::int64_t n = s.size();
@@ -169,7 +170,8 @@ StoredModel ReadModelHdf5(const fs::path& path) {
     for (int k = 0; k < 4; ++k) s.quats(i, k) = quats[static_cast<std::size_t>(i * 4 + k)];
     for (int k = 0; k < 2; ++k) s.log_scales(i, k) = log_scales[static_cast<std::size_t>(i * 2 + k)];
     s.opacity_logits(i) = logits[static_cast<std::size_t>(i)];
-    for (std::int64_t k = 0; k < channels; ++k) s.features(i, k) = features[static_cast<std::size_t>(i * channels + k)];
+    for (std::int64_t k = 0; k < channels; ++k)
+      s.features(i, k) = features[static_cast<std::size_t>(i * channels + k)];
   }
   if (!(s.means_in_tile.allFinite() && s.quats.allFinite() && s.log_scales.allFinite() &&
         s.opacity_logits.allFinite() && s.features.allFinite())) {
@@ -203,9 +205,9 @@ StoredModel ReadModelHdf5(const fs::path& path) {
 namespace {
 
 // The 3DGS vertex layout, in file order (docs/formats.md).
-constexpr const char* kPlyProperties[] = {"x",       "y",       "z",       "nx",      "ny",      "nz",
-                                          "f_dc_0",  "f_dc_1",  "f_dc_2",  "opacity", "scale_0", "scale_1",
-                                          "scale_2", "rot_0",   "rot_1",   "rot_2",   "rot_3"};
+constexpr const char* kPlyProperties[] = {"x",       "y",      "z",      "nx",      "ny",      "nz",
+                                          "f_dc_0",  "f_dc_1", "f_dc_2", "opacity", "scale_0", "scale_1",
+                                          "scale_2", "rot_0",  "rot_1",  "rot_2",   "rot_3"};
 constexpr int kPlyStandardCount = 17;
 constexpr const char* kPlyExtraFeaturePrefix = "satsplat_feature_";
 // Albedo channels that the 3DGS layout carries as f_dc_0..2.
@@ -233,7 +235,8 @@ void WriteModelPly(const fs::path& path, const StoredModel& model) {
     FailFile(name, "cannot write the PLY: {}", e.what());
   }
   if (s.channels() < kPlyColourChannels) {
-    FailFile(name, "cannot write the PLY: {} feature channels, the 3DGS layout needs albedo RGB (3)", s.channels());
+    FailFile(name, "cannot write the PLY: {} feature channels, the 3DGS layout needs albedo RGB (3)",
+             s.channels());
   }
   std::ostringstream header;
   header << "ply\nformat binary_little_endian 1.0\n"
@@ -261,7 +264,8 @@ void WriteModelPly(const fs::path& path, const StoredModel& model) {
     std::size_t k = 0;
     for (int a = 0; a < 3; ++a) row[k++] = s.means_in_tile(i, a);
     for (int a = 0; a < 3; ++a) row[k++] = static_cast<float>(normal(a));
-    for (int a = 0; a < kPlyColourChannels; ++a) row[k++] = static_cast<float>((s.features(i, a) - kAlbedoOffset) / kShC0);
+    for (int a = 0; a < kPlyColourChannels; ++a)
+      row[k++] = static_cast<float>((s.features(i, a) - kAlbedoOffset) / kShC0);
     row[k++] = s.opacity_logits(i);
     row[k++] = s.log_scales(i, 0);
     row[k++] = s.log_scales(i, 1);
@@ -339,7 +343,8 @@ splat::Surfels<float> ReadModelPly(const fs::path& path) {
   splat::Surfels<float> s(static_cast<int>(count), kPlyColourChannels + extra);
   const auto get = [&](std::int64_t i, const std::string& prop) {
     float v;
-    std::memcpy(&v, bytes.data() + data_begin + static_cast<std::size_t>(i) * stride + offset_of.at(prop), sizeof v);
+    std::memcpy(&v, bytes.data() + data_begin + static_cast<std::size_t>(i) * stride + offset_of.at(prop),
+                sizeof v);
     return v;
   };
   for (std::int64_t i = 0; i < count; ++i) {
@@ -371,7 +376,8 @@ void WriteArraysHdf5(const fs::path& path, const std::map<std::string, NamedArra
     std::int64_t n = 1;
     for (const std::int64_t d : array.dims) n *= d;
     if (n != static_cast<std::int64_t>(array.values.size())) {
-      FailFile(name, "array '{}' has {} values for dimensions {}", key, array.values.size(), ShapeText(array.dims));
+      FailFile(name, "array '{}' has {} values for dimensions {}", key, array.values.size(),
+               ShapeText(array.dims));
     }
   }
   WriteAtomically(path, [&](const fs::path& tmp) {

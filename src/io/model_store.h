@@ -5,7 +5,6 @@
 // a reader of the previous version could misread a new file.
 
 #include <Eigen/Core>
-
 #include <cstdint>
 #include <filesystem>
 #include <map>
@@ -35,11 +34,11 @@ inline constexpr double kPlyThinAxisRatio = 1e-3;
 struct StoredModel {
   int utm_epsg = 0;                                        // the tile frame's zone (EPSG 326zz / 327zz)
   Eigen::Vector3d origin_utm_h = Eigen::Vector3d::Zero();  // (E0, N0, h0) of the tile frame, metres
-  splat::Surfels<float> surfels;           // features: channels 0..2 = albedo RGB, any extra after
-  std::vector<std::string> image_names;    // per training image
-  std::vector<splat::Radiometry> radiometry;           // per image (gain 3x3, bias 3, ambient 3)
-  std::vector<Eigen::Vector2d> camera_offsets_px;      // per image 2D translation of b, pixels
-  std::map<std::string, std::string> attributes;       // free-form (satsplat version, iteration, config TOML)
+  splat::Surfels<float> surfels;                           // features: channels 0..2 = albedo RGB, any extra after
+  std::vector<std::string> image_names;                    // per training image
+  std::vector<splat::Radiometry> radiometry;               // per image (gain 3x3, bias 3, ambient 3)
+  std::vector<Eigen::Vector2d> camera_offsets_px;          // per image 2D translation of b, pixels
+  std::map<std::string, std::string> attributes;           // free-form (satsplat version, iteration, config TOML)
 };
 
 // Writes the model atomically (temporary file beside `path`, then rename). Throws FileError naming `path` when

@@ -83,11 +83,12 @@ DsmGrid ReadDsmInTileFrame(const fs::path& path, const geo::TileFrame& frame,
   const Eigen::AlignedBox2d footprint = FootprintOf(grid);
   const Eigen::Vector2d slack = Eigen::Vector2d::Constant(kCoverToleranceM);
   if (!Eigen::AlignedBox2d(footprint.min() - slack, footprint.max() + slack).contains(*box)) {
-    FailFile(name,
-             "DSM covers x [{:.3f}, {:.3f}] y [{:.3f}, {:.3f}] m of the tile frame, which does not contain the tile "
-             "box x [{:.3f}, {:.3f}] y [{:.3f}, {:.3f}] m",
-             footprint.min().x(), footprint.max().x(), footprint.min().y(), footprint.max().y(), box->min().x(),
-             box->max().x(), box->min().y(), box->max().y());
+    FailFile(
+        name,
+        "DSM covers x [{:.3f}, {:.3f}] y [{:.3f}, {:.3f}] m of the tile frame, which does not contain the tile "
+        "box x [{:.3f}, {:.3f}] y [{:.3f}, {:.3f}] m",
+        footprint.min().x(), footprint.max().x(), footprint.min().y(), footprint.max().y(), box->min().x(),
+        box->max().x(), box->min().y(), box->max().y());
   }
   // Crop to the cells that intersect the box.
   const double left = footprint.min().x(), top = footprint.max().y();
@@ -111,7 +112,8 @@ DsmGrid ReadDsmInTileFrame(const fs::path& path, const geo::TileFrame& frame,
 void DsmToSurfelsOptions::Check() const {
   SATSPLAT_CHECK(samples_per_flat_cell > 0 && std::isfinite(samples_per_flat_cell),
                  "samples_per_flat_cell must be positive, is {}", samples_per_flat_cell);
-  SATSPLAT_CHECK(max_samples_per_cell >= 1, "max_samples_per_cell must be at least 1, is {}", max_samples_per_cell);
+  SATSPLAT_CHECK(max_samples_per_cell >= 1, "max_samples_per_cell must be at least 1, is {}",
+                 max_samples_per_cell);
   SATSPLAT_CHECK(scale_per_spacing > 0 && std::isfinite(scale_per_spacing),
                  "scale_per_spacing must be positive, is {}", scale_per_spacing);
   SATSPLAT_CHECK(initial_opacity > 0 && initial_opacity < 1, "initial_opacity must lie in (0, 1), is {}",
@@ -161,7 +163,8 @@ splat::Surfels<float> DsmToSurfels(const DsmGrid& grid, const DsmToSurfelsOption
   SATSPLAT_CHECK(grid.dsm.bands >= 1 || grid.dsm.width * grid.dsm.height == 0, "DSM image has no band");
   Rng rng(options.seed);
   const double flat_area = grid.gsd * grid.gsd;
-  const float opacity_logit = static_cast<float>(std::log(options.initial_opacity / (1 - options.initial_opacity)));
+  const float opacity_logit =
+      static_cast<float>(std::log(options.initial_opacity / (1 - options.initial_opacity)));
 
   struct Sample {
     Eigen::Vector3f mean;
@@ -174,8 +177,8 @@ splat::Surfels<float> DsmToSurfels(const DsmGrid& grid, const DsmToSurfelsOption
     for (int col = 0; col < grid.dsm.width; ++col) {
       if (!grid.Valid(row, col)) continue;
       const DsmCellGeometry g = CellGeometry(grid, row, col);
-      const double expected = std::min<double>(options.max_samples_per_cell,
-                                               options.samples_per_flat_cell * g.area / flat_area);
+      const double expected =
+          std::min<double>(options.max_samples_per_cell, options.samples_per_flat_cell * g.area / flat_area);
       // Stochastic rounding: the expected count is exactly `expected`, so the sampling density follows a.
       const double whole = std::floor(expected);
       int n = static_cast<int>(whole) + (rng.Uniform(0, 1) < expected - whole ? 1 : 0);
@@ -209,11 +212,11 @@ splat::Surfels<float> DsmToSurfels(const DsmGrid& grid, const DsmToSurfelsOption
         const int qd = pick_quadrant(rng.engine());
         const double u = (qd & 1 ? 1 : -1) * rng.Uniform(0, 0.5);  // cell units along +x
         const double v = (qd & 2 ? 1 : -1) * rng.Uniform(0, 0.5);  // cell units along +y
-        const double height = z + std::abs(u) * (u >= 0 ? step_east : step_west) +
-                              std::abs(v) * (v >= 0 ? step_north : step_south);
-        samples.push_back({Eigen::Vector3f(float(grid.X(col) + u * grid.gsd), float(grid.Y(row) + v * grid.gsd),
-                                           float(height)),
-                           quat, log_scale});
+        const double height =
+            z + std::abs(u) * (u >= 0 ? step_east : step_west) + std::abs(v) * (v >= 0 ? step_north : step_south);
+        samples.push_back(
+            {Eigen::Vector3f(float(grid.X(col) + u * grid.gsd), float(grid.Y(row) + v * grid.gsd), float(height)),
+             quat, log_scale});
       }
     }
   }

@@ -5,7 +5,6 @@
 // the ground) receive more of them than flat ones.
 
 #include <Eigen/Geometry>
-
 #include <cstdint>
 #include <filesystem>
 #include <optional>

@@ -74,16 +74,21 @@ TEST(Hdf5File, ErrorsNameTheFileAndTheObject) {
     Hdf5File f = Hdf5File::Create(path);
     f.WriteDataset<float>("x", {2}, {1, 2});
     f.WriteAttribute("/", "s", "text");
-    EXPECT_EQ(ErrorOf([&] { f.WriteDataset<float>("x", {2}, {1, 2}); }),
+    EXPECT_EQ(ErrorOf([&] {
+                f.WriteDataset<float>("x", {2}, {1, 2});
+              }),
               path.string() + ": dataset 'x' exists already");
-    EXPECT_EQ(ErrorOf([&] { f.WriteDataset<float>("y", {3}, {1, 2}); }),
+    EXPECT_EQ(ErrorOf([&] {
+                f.WriteDataset<float>("y", {3}, {1, 2});
+              }),
               path.string() + ": dataset 'y': 2 values for dimensions of 3 elements");
     f.Close();
   }
   const Hdf5File f = Hdf5File::OpenReadOnly(path);
   EXPECT_EQ(ErrorOf([&] { f.ReadDataset<float>("surfels/means"); }),
             path.string() + ": no dataset 'surfels/means'");
-  EXPECT_EQ(ErrorOf([&] { f.ReadInt64Attribute("/", "s"); }), path.string() + ": attribute 's' of '/' is not a number");
+  EXPECT_EQ(ErrorOf([&] { f.ReadInt64Attribute("/", "s"); }),
+            path.string() + ": attribute 's' of '/' is not a number");
   EXPECT_EQ(ErrorOf([&] { f.ReadStringAttribute("/", "t"); }), path.string() + ": no attribute 't' on '/'");
   EXPECT_EQ(ErrorOf([&] { f.ReadStrings("x"); }), path.string() + ": dataset 'x' does not hold strings");
   EXPECT_EQ(ErrorOf([] { Hdf5File::OpenReadOnly("/nonexistent/m.h5"); }), "/nonexistent/m.h5: no such file");

@@ -3,7 +3,6 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
-
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -268,7 +267,9 @@ TEST(ModelStore, ArraysRoundTripWithNestedNames) {
   EXPECT_EQ(back_attrs, attrs);
   EXPECT_EQ(ErrorOf([&] { ReadModelHdf5(dir / "ck.h5"); }),
             (dir / "ck.h5").string() + ": not a satsplat-model file (format 'satsplat-arrays')");
-  EXPECT_EQ(ErrorOf([&] { WriteArraysHdf5(dir / "x.h5", {{"a", NamedArray{{3}, {1}}}}, {}); }),
+  EXPECT_EQ(ErrorOf([&] {
+              WriteArraysHdf5(dir / "x.h5", {{"a", NamedArray{{3}, {1}}}}, {});
+            }),
             (dir / "x.h5").string() + ": array 'a' has 1 values for dimensions [3]");
 }
 

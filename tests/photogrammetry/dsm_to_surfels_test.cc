@@ -3,7 +3,6 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
-
 #include <cmath>
 #include <filesystem>
 #include <map>
@@ -202,7 +201,8 @@ fs::path FreshDir(const std::string& name) {
 constexpr double kE0 = 435000.0, kN0 = 3354000.0, kH0 = -20.0;
 
 // A 30 x 20 DSM at 0.5 m whose upper-left corner is (E0 - 5, N0 + 4); value = 10 + col.
-fs::path WriteDsm(const fs::path& dir, int epsg, std::array<double, 6> gt = {kE0 - 5, kGsd, 0, kN0 + 4, 0, -kGsd}) {
+fs::path WriteDsm(const fs::path& dir, int epsg,
+                  std::array<double, 6> gt = {kE0 - 5, kGsd, 0, kN0 + 4, 0, -kGsd}) {
   io::Image img(30, 20, 1);
   for (int r = 0; r < img.height; ++r)
     for (int c = 0; c < img.width; ++c) img.at(0, r, c) = float(10 + c);
@@ -243,7 +243,8 @@ TEST(ReadDsmInTileFrame, PlacesTheGridInTheFrame) {
   EXPECT_DOUBLE_EQ(fp.max().y(), 4);
 
   // Cropped to a box: the cells that intersect it.
-  const DsmGrid c = ReadDsmInTileFrame(path, frame, Eigen::AlignedBox2d(Eigen::Vector2d(-4, -2), Eigen::Vector2d(1.2, 3)));
+  const DsmGrid c =
+      ReadDsmInTileFrame(path, frame, Eigen::AlignedBox2d(Eigen::Vector2d(-4, -2), Eigen::Vector2d(1.2, 3)));
   EXPECT_EQ(c.dsm.width, 11);   // x from -4 to 1.5
   EXPECT_EQ(c.dsm.height, 10);  // y from -2 to 3
   EXPECT_DOUBLE_EQ(c.x0, -3.75);
@@ -259,18 +260,20 @@ TEST(ReadDsmInTileFrame, BadInputsNameTheFile) {
             path.string() + ": DSM CRS is EPSG:32617, expected EPSG:32618 (the tile frame's UTM zone 18N)");
 
   const geo::TileFrame frame(geo::UtmZone{17, true}, Eigen::Vector3d(kE0, kN0, kH0));
-  const std::string not_covered =
-      FileErrorOf([&] { ReadDsmInTileFrame(path, frame, Eigen::AlignedBox2d(Eigen::Vector2d(-4, -2), Eigen::Vector2d(12, 3))); });
+  const std::string not_covered = FileErrorOf([&] {
+    ReadDsmInTileFrame(path, frame, Eigen::AlignedBox2d(Eigen::Vector2d(-4, -2), Eigen::Vector2d(12, 3)));
+  });
   EXPECT_EQ(not_covered.rfind(path.string() + ": DSM covers x [-5.000, 10.000] y [-6.000, 4.000] m", 0), 0u)
       << not_covered;
   EXPECT_NE(not_covered.find("tile box x [-4.000, 12.000]"), std::string::npos) << not_covered;
 
   const fs::path rotated_dir = FreshDir("rotated");
   const fs::path rotated = WriteDsm(rotated_dir, 32617, {kE0, kGsd, 0.1, kN0, 0.1, -kGsd});
-  EXPECT_NE(FileErrorOf([&] { ReadDsmInTileFrame(rotated, frame); }).find(rotated.string() + ": DSM grid is rotated"),
-            std::string::npos);
-  EXPECT_EQ(FileErrorOf([&] { ReadDsmInTileFrame(dir / "none.tif", frame); }).rfind((dir / "none.tif").string(), 0),
-            0u);
+  EXPECT_NE(
+      FileErrorOf([&] { ReadDsmInTileFrame(rotated, frame); }).find(rotated.string() + ": DSM grid is rotated"),
+      std::string::npos);
+  EXPECT_EQ(
+      FileErrorOf([&] { ReadDsmInTileFrame(dir / "none.tif", frame); }).rfind((dir / "none.tif").string(), 0), 0u);
 }
 
 }  // namespace
