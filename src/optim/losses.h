@@ -5,7 +5,7 @@
 //
 // Conventions for every function here:
 // - the value is a mean over the valid pixels (or surfels), so weights do not depend on the image size (the
-//   paper writes sums; its weights are those of implementations that take means, as 2DGS and EOGS do);
+//   paper writes sums; its weights are read as weights of means, which is how 3DGS/2DGS implement theirs);
 // - `grad*` outputs are resized and OVERWRITTEN (not accumulated) with dValue/dInput; pass nullptr to skip;
 // - `mask` (1 x H x W, optional, nullptr = all valid) weights each pixel (<= 0 excluded, 1 included, values in
 //   between weight the pixel in the mean); a mean over no valid pixel is 0 with a zero gradient (Pearson: 1);
@@ -35,8 +35,8 @@ inline constexpr int kSsimWindow = 11;
 inline constexpr double kSsimSigma = 1.5;
 inline constexpr double kSsimC1 = 0.01 * 0.01;
 inline constexpr double kSsimC2 = 0.03 * 0.03;
-// Clamp of the shadow visibility for the entropy's logarithms: V in [eps, 1 - eps]. Ours (EOGS clamps too
-// without a documented value): 1e-6 keeps log(1 - eps) representable in float and H(eps) ~ 1.5e-5, i.e. a fully
+// Clamp of the shadow visibility for the entropy's logarithms: V in [eps, 1 - eps]. Ours (the paper gives no
+// value): 1e-6 keeps log(1 - eps) representable in float and H(eps) ~ 1.5e-5, i.e. a fully
 // lit or fully shadowed pixel costs almost nothing; outside the clamp the gradient is 0.
 inline constexpr double kEntropyEps = 1e-6;
 // Pearson depth loss: a map whose weighted variance (in its units squared) is at most this is constant, and the
