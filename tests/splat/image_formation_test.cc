@@ -38,6 +38,20 @@ TEST(SunCamera, SlidesAlongTheSunRayAndOrdersFromTheSun) {
   EXPECT_THROW(MakeSunCamera(main, Eigen::Vector3d(1, 0, -0.1), 0), std::invalid_argument);
 }
 
+// The paper's eq. sun_camera_Bxy with its angle phi counter-clockwise from east: phi = 90 deg - azimuth.
+TEST(SunCamera, MatchesThePapersMatrix) {
+  const AffineCamera main = testing::TestCamera(30, 20);
+  const double azimuth = 140.0, elevation = 55.0;
+  const double phi = (90.0 - azimuth) * M_PI / 180.0, theta = elevation * M_PI / 180.0;
+  Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
+  M(0, 2) = std::cos(phi) / std::tan(theta);
+  M(1, 2) = std::sin(phi) / std::tan(theta);
+  M(2, 2) = 1.0;
+  const Eigen::Matrix<double, 2, 3> paper = main.W * (Eigen::Matrix3d::Identity() - M);
+  const AffineCamera sun = MakeSunCamera(main, SunDirectionInTile(azimuth, elevation), 0);
+  EXPECT_TRUE(sun.W.isApprox(paper, 1e-12));
+}
+
 // Opaque ground at z = 0 (0.5 m pixels, nadir) and a 10 m pole at the origin, sun from the east at 45 deg:
 // the pole's shadow falls on the ground to the west, from x = 0 to x = -10 m.
 TEST(ImageFormation, PoleCastsItsShadowWhereGeometrySays) {
