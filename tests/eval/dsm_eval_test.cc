@@ -181,6 +181,18 @@ TEST(DsmEval, BadPredictionsNameThePrediction) {
 
   msg = FileErrorOf([&] { EvaluateDsmFiles({f.dir / "missing.tif", f.gt, f.gt_txt, std::nullopt}, {}); });
   EXPECT_TRUE(Contains(msg, "missing.tif")) << msg;
+  msg = FileErrorOf([&] { EvaluateDsmFiles({f.pred, f.dir / "missing_gt.tif", f.gt_txt, std::nullopt}, {}); });
+  EXPECT_TRUE(Contains(msg, "missing_gt.tif")) << msg;
+
+  const fs::path degenerate = f.dir / "degenerate.tif";
+  {
+    io::Image img(16, 16, 1, 5.0f);
+    io::GeoTiffOptions o;
+    o.georeference = io::GeoReference{{kBoxEasting, 0.5, 0.5, kBoxNorthingTop, 0.5, 0.5}, kUtm17N, ""};
+    io::WriteGeoTiff(degenerate, img, o);
+  }
+  msg = FileErrorOf([&] { EvaluateDsmFiles({degenerate, f.gt, f.gt_txt, std::nullopt}, {}); });
+  EXPECT_TRUE(Contains(msg, degenerate.string()) && Contains(msg, "degenerate")) << msg;
 }
 
 TEST(DsmEval, BadGroundTruthAndClassesNameTheirFile) {
@@ -196,6 +208,9 @@ TEST(DsmEval, BadGroundTruthAndClassesNameTheirFile) {
   WriteGrid(no_geo, 64, 64, kBoxEasting, kBoxNorthingTop, kBoxGsd, ShiftedScene, std::nullopt);
   msg = FileErrorOf([&] { EvaluateDsmFiles({f.pred, no_geo, std::nullopt, std::nullopt}, {}); });
   EXPECT_TRUE(Contains(msg, no_geo.string()) && Contains(msg, "--gt-txt")) << msg;
+  // With a box of another size it is not.
+  msg = FileErrorOf([&] { EvaluateDsmFiles({f.pred, no_geo, f.gt_txt, std::nullopt}, {}); });
+  EXPECT_TRUE(Contains(msg, no_geo.string()) && Contains(msg, "differs from the 128 px box")) << msg;
   // With the box, a georeference-less ground truth of the box's size is usable.
   WriteGrid(no_geo, kBoxPx, kBoxPx, kBoxEasting, kBoxNorthingTop, kBoxGsd, ShiftedScene, std::nullopt);
   EXPECT_LT(EvaluateDsmFiles({f.pred, no_geo, f.gt_txt, f.cls}, {}).evaluation.scene.mae_reg_m, 0.05);

@@ -250,6 +250,14 @@ TEST(DsmMetrics, BadInputsAreErrors) {
   o.search_radius_m = -1;
   EXPECT_THROW(EvaluateDsm(pair, o), Error);
   o = {};
+  o.completeness_threshold_m = 0;
+  EXPECT_THROW(EvaluateDsm(pair, o), Error);
+  o = {};
+  o.subpixel_step_px = 0;
+  EXPECT_THROW(EvaluateDsm(pair, o), Error);
+  o.subpixel_step_px = 0.75;
+  EXPECT_THROW(EvaluateDsm(pair, o), Error);
+  o = {};
   o.search_radius_m = 20;  // needs a larger margin than the pair has
   EXPECT_THROW(EvaluateDsm(pair, o), Error);
   DsmPair wrong = pair;
