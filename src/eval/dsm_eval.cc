@@ -45,11 +45,11 @@ struct TransformDeleter {
 };
 using TransformPtr = std::unique_ptr<OGRCoordinateTransformation, TransformDeleter>;
 
-// A raster plane with its georeferencing, to be sampled onto a target grid.
+// A raster on disk (band 1) with its georeferencing, to be sampled onto a target grid.
 struct Source {
   fs::path path;
   int width = 0, height = 0;
-  std::vector<float> z;
+  std::optional<double> nodata;
   std::array<double, 6> geotransform{};
   const OGRSpatialReference* srs = nullptr;
 };
@@ -73,6 +73,34 @@ double Snap(double x) {
   return std::abs(x - r) < kGridSnapPx ? r : x;
 }
 
+struct DatasetCloser {
+  void operator()(void* ds) const {
+    if (ds) GDALClose(static_cast<GDALDatasetH>(ds));
+  }
+};
+
+// Band 1 of a pixel window, with the declared nodata and non-finite values as NaN. Only the window is read,
+// so a city-wide prediction costs the memory of the box, not of the city.
+std::vector<float> ReadWindow(const Source& src, int x0, int y0, int width, int height) {
+  CPLErrorReset();
+  const std::unique_ptr<void, DatasetCloser> ds(GDALOpen(src.path.c_str(), GA_ReadOnly));
+  if (!ds) FailFile(src.path.string(), "cannot open as a raster: {}", CPLGetLastErrorMsg());
+  std::vector<float> z(static_cast<std::size_t>(width) * height);
+  if (GDALRasterIO(GDALGetRasterBand(static_cast<GDALDatasetH>(ds.get()), 1), GF_Read, x0, y0, width, height,
+                   z.data(), width, height, GDT_Float32, 0, 0) != CE_None) {
+    FailFile(src.path.string(), "cannot read {}x{} pixels at ({}, {}): {}", width, height, x0, y0,
+             CPLGetLastErrorMsg());
+  }
+  for (float& v : z) {
+    if (!std::isfinite(v) || (src.nodata && std::isfinite(*src.nodata) && v == static_cast<float>(*src.nodata))) {
+      v = kNaN;
+    }
+  }
+  return z;
+}
+
+// Samples the source at the target's pixel centres (through the CRS transformation when the CRSs differ):
+// bilinear or nearest, reading only the source window that the positions cover.
 Sampled SampleOnto(const Source& src, const Target& dst, bool nearest) {
   Sampled out;
   const std::size_t n = static_cast<std::size_t>(dst.width) * dst.height;
@@ -91,6 +119,9 @@ Sampled SampleOnto(const Source& src, const Target& dst, bool nearest) {
     }
     out.reprojected = true;
   }
+  // Source pixel-centre coordinates (x = col, y = row) of every target pixel that falls on the source.
+  std::vector<double> px(n), py(n);
+  double xmin = std::numeric_limits<double>::infinity(), ymin = xmin, xmax = -xmin, ymax = -xmin;
   std::vector<double> xs(static_cast<std::size_t>(dst.width)), ys(xs.size());
   std::vector<int> ok(xs.size());
   const auto& g = dst.geotransform;
@@ -103,20 +134,37 @@ Sampled SampleOnto(const Source& src, const Target& dst, bool nearest) {
     if (transform) transform->Transform(dst.width, xs.data(), ys.data(), nullptr, ok.data());
     for (int c = 0; c < dst.width; ++c) {
       if (!ok[c]) continue;
-      // Pixel-centre coordinates in the source: column x, row y.
       const double x = Snap(inv[0] + inv[1] * xs[c] + inv[2] * ys[c] - 0.5);
       const double y = Snap(inv[3] + inv[4] * xs[c] + inv[5] * ys[c] - 0.5);
-      if (x < -0.5 || y < -0.5 || x > src.width - 0.5 || y > src.height - 0.5) continue;
+      if (!(x >= -0.5 && y >= -0.5 && x <= src.width - 0.5 && y <= src.height - 0.5)) continue;
       const std::size_t i = static_cast<std::size_t>(r) * dst.width + c;
       out.inside[i] = 1;
+      px[i] = x;
+      py[i] = y;
+      xmin = std::min(xmin, x);
+      xmax = std::max(xmax, x);
+      ymin = std::min(ymin, y);
+      ymax = std::max(ymax, y);
       if (x != std::floor(x) || y != std::floor(y)) out.resampled = true;
-      if (nearest) {
-        const int col = std::clamp(static_cast<int>(std::lround(x)), 0, src.width - 1);
-        const int row = std::clamp(static_cast<int>(std::lround(y)), 0, src.height - 1);
-        out.values[i] = src.z[static_cast<std::size_t>(row) * src.width + col];
-      } else {
-        out.values[i] = SampleBilinear(src.z.data(), src.width, src.height, x, y);
-      }
+    }
+  }
+  if (!(xmin <= xmax)) return out;  // nothing falls on the source
+  // Every neighbour a sample can read: from floor(min) - 1 (nearest rounds down to it) to floor(max) + 1.
+  const int x0 = std::max(0, static_cast<int>(std::floor(xmin)) - 1);
+  const int y0 = std::max(0, static_cast<int>(std::floor(ymin)) - 1);
+  const int x1 = std::min(src.width - 1, static_cast<int>(std::floor(xmax)) + 1);
+  const int y1 = std::min(src.height - 1, static_cast<int>(std::floor(ymax)) + 1);
+  const int ww = x1 - x0 + 1, wh = y1 - y0 + 1;
+  const std::vector<float> z = ReadWindow(src, x0, y0, ww, wh);
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!out.inside[i]) continue;
+    const double x = px[i] - x0, y = py[i] - y0;
+    if (nearest) {
+      const int col = std::clamp(static_cast<int>(std::lround(x)), 0, ww - 1);
+      const int row = std::clamp(static_cast<int>(std::lround(y)), 0, wh - 1);
+      out.values[i] = z[static_cast<std::size_t>(row) * ww + col];
+    } else {
+      out.values[i] = SampleBilinear(z.data(), ww, wh, x, y);
     }
   }
   return out;
@@ -270,10 +318,8 @@ DsmPair LoadDsmPair(const DsmEvalInputs& in, const DsmScoreOptions& options, Dsm
     spdlog::warn("{} has no CRS: assuming the CRS of {}", (!gt_srs ? in.gt : in.pred).string(),
                  (!gt_srs ? in.pred : in.gt).string());
   }
-  Source pred_src{
-      in.pred,       pred_file.width(), pred_file.height(), ReadPlane(pred_file), pred_geo->geotransform,
-      pred_srs.get()};
-  if (CountFinite(pred_src.z) == 0) FailFile(in.pred.string(), "has no valid pixel (all nodata)");
+  const Source pred_src{
+      in.pred, pred_file.width(), pred_file.height(), pred_file.nodata(), pred_geo->geotransform, pred_srs.get()};
   const int m = pair.margin_px;
   Target ext;
   ext.geotransform = grid.box.geotransform;
@@ -307,8 +353,8 @@ DsmPair LoadDsmPair(const DsmEvalInputs& in, const DsmScoreOptions& options, Dsm
     std::vector<float> classes;
     if (cls_geo) {
       const SrsPtr cls_srs = ToSrs(*cls_geo, *in.cls);
-      Source cls_src{*in.cls,      cls_file.width(), cls_file.height(), ReadPlane(cls_file), cls_geo->geotransform,
-                     cls_srs.get()};
+      const Source cls_src{*in.cls,           cls_file.width(),      cls_file.height(),
+                           cls_file.nodata(), cls_geo->geotransform, cls_srs.get()};
       Target box{grid.box.geotransform, grid.width, grid.height, gt_srs.get(), in.gt.string()};
       Sampled s = SampleOnto(cls_src, box, /*nearest=*/true);
       if (std::find(s.inside.begin(), s.inside.end(), 1) == s.inside.end()) {

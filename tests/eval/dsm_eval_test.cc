@@ -169,7 +169,7 @@ TEST(DsmEval, BadPredictionsNameThePrediction) {
       empty, 64, 64, kBoxEasting, kBoxNorthingTop, kBoxGsd, [](double, double) { return -9999.0; }, kUtm17N,
       -9999.0);
   msg = FileErrorOf([&] { EvaluateDsmFiles({empty, f.gt, f.gt_txt, std::nullopt}, {}); });
-  EXPECT_TRUE(Contains(msg, empty.string()) && Contains(msg, "all nodata")) << msg;
+  EXPECT_TRUE(Contains(msg, empty.string()) && Contains(msg, "only nodata")) << msg;
 
   // Valid pixels, but only outside the box: nodata over it.
   const fs::path beside = f.dir / "beside.tif";
