@@ -231,12 +231,6 @@ float SampleBilinear(const float* z, int width, int height, double x, double y) 
   return static_cast<float>(sum);
 }
 
-int RequiredMarginPx(const DsmScoreOptions& options, double pixel_x_m, double pixel_y_m) {
-  const auto radius = [&](double px) { return static_cast<int>(std::ceil(options.search_radius_m / px - 1e-9)); };
-  // +2: one pixel of sub-pixel refinement beyond the integer window, one for the bilinear neighbour.
-  return std::max(radius(pixel_x_m), radius(pixel_y_m)) + 2;
-}
-
 DsmPair LoadDsmPair(const DsmEvalInputs& in, const DsmScoreOptions& options, DsmEvalGrid* grid_out) {
   options.Check();
   io::InitGdal();

@@ -62,9 +62,6 @@ struct DsmQuicklookPaths {
 DsmQuicklookPaths WriteDsmQuicklooks(const DsmReport& report, const std::filesystem::path& out_dir,
                                      const std::string& stem);
 
-// Smallest margin (px) that the registration of `options` needs on a grid of this pixel size.
-int RequiredMarginPx(const DsmScoreOptions& options, double pixel_x_m, double pixel_y_m);
-
 // Bilinear sample of a row-major plane at pixel-centre coordinates (x = col, y = row): neighbours with zero
 // weight are not read; NaN when a weighted neighbour is NaN or outside.
 float SampleBilinear(const float* z, int width, int height, double x, double y);

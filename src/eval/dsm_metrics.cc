@@ -19,6 +19,10 @@ constexpr double kDsmrNccEpsilon = 1e-8;
 // Coarse integer search: the best 4 shifts on the subsampled pixels are re-evaluated on all pixels with their
 // 3x3 neighbourhoods, which absorbs the subsampling noise of the objective (a few mm on 64k+ pixels).
 constexpr int kCoarseCandidates = 4;
+// The compass search starts at half a pixel (the integer optimum is within half a pixel of the true one when
+// the objective is unimodal there) and may wander up to one pixel from it.
+constexpr double kSubpixelInitialStepPx = 0.5;
+constexpr double kSubpixelMaxDeviationPx = 1.0;
 
 // Median of v (reorders it); v is not empty. The midpoint of the two middle values for an even count, which is
 // one of the L1 minimisers.
@@ -260,6 +264,12 @@ void DsmPair::Check() const {
                  n);
 }
 
+int RequiredMarginPx(const DsmScoreOptions& options, double pixel_x_m, double pixel_y_m) {
+  return std::max(SearchRadiusPx(options.search_radius_m, pixel_x_m),
+                  SearchRadiusPx(options.search_radius_m, pixel_y_m)) +
+         kRegistrationExtraMarginPx;
+}
+
 VerticalFit FitClippedL1Offset(const std::vector<float>& d, double clip, std::vector<float>& work) {
   if (d.empty()) Fail("vertical offset: no height differences to fit");
   work.assign(d.begin(), d.end());
@@ -289,7 +299,7 @@ Registration RegisterDsm(const DsmPair& pair, const std::vector<std::uint8_t>& m
   options.Check();
   const int rx = SearchRadiusPx(options.search_radius_m, pair.pixel_x_m);
   const int ry = SearchRadiusPx(options.search_radius_m, pair.pixel_y_m);
-  const int need = std::max(rx, ry) + (options.subpixel ? 2 : 0);
+  const int need = std::max(rx, ry) + (options.subpixel ? kRegistrationExtraMarginPx : 0);
   SATSPLAT_CHECK(pair.margin_px >= need, "prediction margin {} px is under the {} px the search needs",
                  pair.margin_px, need);
   const double clip = options.error_clip_m;
@@ -357,14 +367,17 @@ Registration RegisterDsm(const DsmPair& pair, const std::vector<std::uint8_t>& m
   if (options.subpixel) {
     const PixelShift centre = best.shift;
     std::vector<float> diffs, work;
-    double step = 0.5;
+    double step = kSubpixelInitialStepPx;
     while (step >= options.subpixel_step_px) {
       Candidate round_best = best;
       for (int dv = -1; dv <= 1; ++dv) {
         for (int du = -1; du <= 1; ++du) {
           if (du == 0 && dv == 0) continue;
           const PixelShift s{best.shift.u + du * step, best.shift.v + dv * step};
-          if (std::abs(s.u - centre.u) > 1 || std::abs(s.v - centre.v) > 1) continue;
+          if (std::abs(s.u - centre.u) > kSubpixelMaxDeviationPx ||
+              std::abs(s.v - centre.v) > kSubpixelMaxDeviationPx) {
+            continue;
+          }
           const Candidate c = Evaluate(pair, mask, s, clip, diffs, work);
           if (enough(c) && c.objective < round_best.objective) round_best = c;
         }

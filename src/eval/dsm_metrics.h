@@ -113,6 +113,12 @@ struct DsmEvaluation {
   std::vector<float> registered_error;
 };
 
+// Smallest prediction margin (px) that the registration of `options` needs on a grid of this pixel size: the
+// search radius in pixels, one more for the sub-pixel refinement (within a pixel of the integer optimum), one
+// more for the bilinear neighbour.
+inline constexpr int kRegistrationExtraMarginPx = 2;
+int RequiredMarginPx(const DsmScoreOptions& options, double pixel_x_m, double pixel_y_m);
+
 // The vertical offset minimising mean(min(|d_i + dz|, clip)) for differences d_i = pred - gt, and that mean.
 // Majorise-minimise from dz = -median(d); `work` is scratch space. Throws satsplat::Error for empty input.
 struct VerticalFit {

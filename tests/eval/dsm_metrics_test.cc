@@ -16,9 +16,9 @@ using testing::MakeScenePair;
 using testing::PredAt;
 
 constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
-// 64 m x 64 m boxes; margin for the default 5 m search at the given pixel size (+2).
+// 64 m x 64 m boxes; margin for the default 5 m search at the given pixel size.
 constexpr int kBoxPx05 = 128;
-int Margin(double pixel_m) { return int(std::ceil(kDefaultSearchRadiusM / pixel_m)) + 2; }
+int Margin(double pixel_m) { return RequiredMarginPx({}, pixel_m, pixel_m); }
 
 TEST(DsmMetrics, ShiftedGroundTruthIsRegisteredExactly) {
   // The check: ground truth shifted by (1.5 m, -1.0 m, +2.0 m).
