@@ -308,7 +308,9 @@ DsmPair LoadDsmPair(const DsmEvalInputs& in, const DsmScoreOptions& options, Dsm
              gt_srs->GetName() ? gt_srs->GetName() : "unnamed CRS");
   }
   const SrsPtr pred_srs = ToSrs(*pred_geo, in.pred);
-  if (!gt_srs || !pred_srs) {
+  if (!gt_srs && !pred_srs) {
+    spdlog::warn("neither {} nor {} has a CRS: assuming they share one", in.gt.string(), in.pred.string());
+  } else if (!gt_srs || !pred_srs) {
     spdlog::warn("{} has no CRS: assuming the CRS of {}", (!gt_srs ? in.gt : in.pred).string(),
                  (!gt_srs ? in.pred : in.gt).string());
   }
