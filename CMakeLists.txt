@@ -78,6 +78,7 @@ function(satsplat_add_library name)
 endfunction()
 
 add_subdirectory(src)
+add_subdirectory(jobs)
 add_subdirectory(cluster)
 
 if(SATSPLAT_BUILD_TESTS)

@@ -1,6 +1,6 @@
 set(SATSPLAT_CLI_SOURCES main.cc commands/dataset.cc)
 # Commands whose module is still being built land when their source exists (SATSPLAT_HAVE_<NAME>_COMMAND).
-set(SATSPLAT_OPTIONAL_COMMANDS bench eval synth)
+set(SATSPLAT_OPTIONAL_COMMANDS bench eval synth reconstruct)
 set(SATSPLAT_CLI_DEFS "")
 foreach(cmd IN LISTS SATSPLAT_OPTIONAL_COMMANDS)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/commands/${cmd}.cc)
@@ -14,7 +14,7 @@ target_compile_definitions(satsplat PRIVATE ${SATSPLAT_CLI_DEFS})
 target_include_directories(satsplat PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(satsplat PRIVATE satsplat::io satsplat::geo satsplat::util CLI11::CLI11 spdlog::spdlog
                                        nlohmann_json::nlohmann_json)
-foreach(lib splat eval synth)
+foreach(lib splat eval synth jobs)
   if(TARGET satsplat_${lib})
     target_link_libraries(satsplat PRIVATE satsplat::${lib})
   endif()

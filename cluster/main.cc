@@ -26,6 +26,10 @@ int main(int argc, char** argv) {
 #ifdef SATSPLAT_HAVE_EVAL_COMMAND
   satsplat::cli::RegisterEvalCommand(app);
 #endif
+#ifdef SATSPLAT_HAVE_RECONSTRUCT_COMMAND
+  satsplat::cli::RegisterReconstructCommand(app);
+  satsplat::cli::RegisterDemoCommand(app);
+#endif
 #ifdef SATSPLAT_HAVE_BENCH_COMMAND
   satsplat::cli::RegisterBenchCommand(app);
 #endif

@@ -19,8 +19,10 @@ function(satsplat_add_test module name)
   target_compile_definitions(${target} PRIVATE SATSPLAT_TEST_DATA_DIR="${SATSPLAT_TEST_DATA_DIR}"
                                                SATSPLAT_BINARY_DIR="${PROJECT_BINARY_DIR}")
   satsplat_warnings(${target})
-  gtest_discover_tests(${target} TEST_PREFIX "${module}/" DISCOVERY_TIMEOUT 60
-                       PROPERTIES LABELS "${module};${ARG_LABELS}")
+  # A list inside PROPERTIES must keep its semicolons escaped, or only the first label survives.
+  set(labels ${module} ${ARG_LABELS})
+  string(REPLACE ";" "\\;" labels "${labels}")
+  gtest_discover_tests(${target} TEST_PREFIX "${module}/" DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${labels}")
 endfunction()
 
 add_subdirectory(util)
@@ -32,3 +34,4 @@ add_subdirectory(eval)
 add_subdirectory(synth)
 add_subdirectory(optim)
 add_subdirectory(photogrammetry)
+add_subdirectory(jobs)

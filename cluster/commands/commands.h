@@ -11,4 +11,6 @@ void RegisterDatasetCommand(CLI::App& app);  // satsplat dataset info DIR [--jso
 void RegisterBenchCommand(CLI::App& app);    // satsplat bench raster [--json]
 void RegisterEvalCommand(CLI::App& app);     // satsplat eval dsm --pred P.tif --gt G.tif ...
 void RegisterSynthCommand(CLI::App& app);    // satsplat synth --preset P --seed N --out DIR
+void RegisterReconstructCommand(CLI::App& app);  // satsplat reconstruct DATASET --out OUT ...
+void RegisterDemoCommand(CLI::App& app);         // satsplat demo
 }  // namespace satsplat::cli

@@ -79,13 +79,17 @@ void OptimiseOptions::Check() const {
                  "refine elevations must lie in (0, 90) deg");
 }
 
-double Psnr(const splat::Image<float>& a, const splat::Image<float>& b) {
-  double se = 0;
+double Psnr(const splat::Image<float>& a, const splat::Image<float>& b, const splat::Image<float>* mask) {
+  double se = 0, count = 0;
+  const std::size_t plane = a.plane();
   for (std::size_t i = 0; i < a.data.size(); ++i) {
+    const double m = mask ? mask->data[i % plane] : 1.0;
+    if (m <= 0) continue;
     const double d = double(std::clamp(a.data[i], 0.0f, 1.0f)) - b.data[i];
-    se += d * d;
+    se += m * d * d;
+    count += m;
   }
-  const double mse = se / double(std::max<std::size_t>(1, a.data.size()));
+  const double mse = se / std::max(1.0, count);
   return mse > 0 ? -10.0 * std::log10(mse) : 99.0;
 }
 
@@ -160,7 +164,8 @@ splat::Image<float> Trainer::RenderView(int i) const {
 }
 
 double Trainer::GeometryTerms(const splat::AffineCamera& cam, double w_norm, double w_dist,
-                              const TrainingView* depth_view, double w_depth, Grads* g, StepStats* st) {
+                              const TrainingView* depth_view, double w_depth, const Image<float>* mask, Grads* g,
+                              StepStats* st) {
   if (w_norm <= 0 && w_dist <= 0 && w_depth <= 0) return 0;
   splat::RenderOptions ro;
   ro.features = false;
@@ -176,7 +181,7 @@ double Trainer::GeometryTerms(const splat::AffineCamera& cam, double w_norm, dou
   double total = 0;
   if (w_norm > 0) {
     Image<float> gn, ga, gd;
-    const double l = NormalConsistencyLoss<float>(out.normal, out.alpha, out.depth, cam, nullptr, &gn, &ga, &gd);
+    const double l = NormalConsistencyLoss<float>(out.normal, out.alpha, out.depth, cam, mask, &gn, &ga, &gd);
     st->loss_norm += l;
     total += w_norm * l;
     for (std::size_t k = 0; k < gn.data.size(); ++k) og.normal.data[k] += float(w_norm * gn.data[k]);
@@ -189,7 +194,7 @@ double Trainer::GeometryTerms(const splat::AffineCamera& cam, double w_norm, dou
     const double dz = cam.ViewDirection().z();
     const double scale = 1.0 / std::max(1e-6, dz * dz);
     Image<float> gdist;
-    const double l = scale * DistortionLoss<float>(out.distortion, nullptr, &gdist);
+    const double l = scale * DistortionLoss<float>(out.distortion, mask, &gdist);
     st->loss_dist += l;
     total += w_dist * l;
     for (std::size_t k = 0; k < gdist.data.size(); ++k) og.distortion.data[k] += float(w_dist * scale * gdist.data[k]);
@@ -204,7 +209,7 @@ double Trainer::GeometryTerms(const splat::AffineCamera& cam, double w_norm, dou
       for (int col = 0; col < cam.width; ++col) {
         t.at(0, r, col) = float(c[0] * (col - cam.b.x()) + c[1] * (r - cam.b.y()) + c[2] * out.depth.at(0, r, col));
       }
-    const double l = PearsonDepthLoss<float>(t, depth_view->mono_depth, nullptr, &gt);
+    const double l = PearsonDepthLoss<float>(t, depth_view->mono_depth, mask, &gt);
     st->loss_depth += l;
     total += w_depth * l;
     for (std::size_t k = 0; k < gt.data.size(); ++k) og.depth.data[k] += float(w_depth * c[2] * gt.data[k]);
@@ -218,6 +223,8 @@ double Trainer::GeometryTerms(const splat::AffineCamera& cam, double w_norm, dou
 
 void Trainer::ApplySurfelStep(const Grads& g, bool geometry_only) {
   Surf& s = model_.surfels;
+  const double progress = opt_.iterations > 0 ? std::min(1.0, double(iteration_) / opt_.iterations) : 0.0;
+  means_.learning_rate = opt_.lr.means * std::pow(opt_.lr.means_final_ratio, progress);
   const std::size_t n = std::size_t(s.size());
   means_.Update(s.means_in_tile.data(), g.surfels.means_in_tile.data(), n * 3, adam_);
   quats_.Update(s.quats.data(), g.surfels.quats.data(), n * 4, adam_);
@@ -238,6 +245,7 @@ StepStats Trainer::Step() {
   const splat::AffineCamera cam = CameraOf(vi);
   splat::Radiometry& rad = model_.radiometry[std::size_t(vi)];
   const LossWeights& w = opt_.weights;
+  const Image<float>* mask = view.mask.empty() ? nullptr : &view.mask;
   Grads g(model_.surfels.size(), model_.surfels.channels());
   if (int(stats_.visible_count.size()) != model_.surfels.size()) stats_.Reset(model_.surfels.size());
 
@@ -248,10 +256,10 @@ StepStats Trainer::Step() {
     const splat::AffineCamera sun = SunCameraOf(vi);
     const auto sv = splat::RenderSatelliteView<float>(model_.surfels, cam, sun, rad, fo);
     Image<float> dR, dV;
-    st.loss_img = ImageLoss<float>(sv.rendered, view.target, nullptr, w.ssim, &dR);
+    st.loss_img = ImageLoss<float>(sv.rendered, view.target, mask, w.ssim, &dR);
     Scale(&dR, w.img);
     if (w.shadow > 0) {
-      st.loss_shadow = ShadowEntropyLoss<float>(sv.visibility, nullptr, &dV);
+      st.loss_shadow = ShadowEntropyLoss<float>(sv.visibility, mask, &dV);
       Scale(&dV, w.shadow);
     }
     splat::SatelliteViewGrads<float> vg;
@@ -261,7 +269,7 @@ StepStats Trainer::Step() {
     g.bias += vg.bias;
     g.ambient += vg.ambient;
     g.offset += vg.b_main + vg.b_sun;
-    st.psnr = Psnr(sv.rendered, view.target);
+    st.psnr = Psnr(sv.rendered, view.target, mask);
   } else {
     splat::RenderOptions ro;
     splat::RenderState<float> state;
@@ -273,7 +281,7 @@ StepStats Trainer::Step() {
       const Eigen::Vector3d v = rad.gain * a + rad.bias;
       for (int c = 0; c < 3; ++c) R.data[c * plane + p] = float(v[c]);
     }
-    st.loss_img = ImageLoss<float>(R, view.target, nullptr, w.ssim, &dR);
+    st.loss_img = ImageLoss<float>(R, view.target, mask, w.ssim, &dR);
     Scale(&dR, w.img);
     splat::OutputGrads<float> og;
     og.features = Image<float>(model_.surfels.channels(), cam.height, cam.width);
@@ -289,12 +297,12 @@ StepStats Trainer::Step() {
     splat::RenderBackward<float>(model_.surfels, cam, ro, state, og, &rg, &stats_);
     AddInto(rg.surfels, &g.surfels);
     g.offset += rg.b;
-    st.psnr = Psnr(R, view.target);
+    st.psnr = Psnr(R, view.target, mask);
   }
 
   // Geometric regularisers on the training view, and the depth prior early on.
   const bool depth_on = opt_.depth_prior && iteration_ < opt_.depth_prior_iterations;
-  GeometryTerms(cam, w.norm, w.dist, depth_on ? &view : nullptr, depth_on ? w.depth : 0.0, &g, &st);
+  GeometryTerms(cam, w.norm, w.dist, depth_on ? &view : nullptr, depth_on ? w.depth : 0.0, mask, &g, &st);
   if (w.ent > 0) {
     Eigen::VectorXf go;
     st.loss_ent = OpacityEntropyLoss<float>(model_.surfels.opacity_logits, &go);
@@ -324,7 +332,8 @@ StepStats Trainer::Step() {
                          rng_.Uniform(m.zoom_min, m.zoom_max), 1.0 / source_gsd_, m.image_size, m.image_size);
     Grads g2(model_.surfels.size(), model_.surfels.channels());
     StepStats refine_stats;
-    double l = GeometryTerms(ToSplat(novel), w.refine_norm, w.refine_dist, nullptr, 0.0, &g2, &refine_stats);
+    double l =
+        GeometryTerms(ToSplat(novel), w.refine_norm, w.refine_dist, nullptr, 0.0, nullptr, &g2, &refine_stats);
     if (w.refine_ent > 0) {
       Eigen::VectorXf go;
       l += w.refine_ent * OpacityEntropyLoss<float>(model_.surfels.opacity_logits, &go);

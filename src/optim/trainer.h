@@ -24,6 +24,9 @@ struct TrainingView {
   Eigen::Vector3d sun_dir_in_tile = Eigen::Vector3d::UnitZ();  // towards the sun, tile (grid) frame
   splat::Image<float> target;                         // 3 x H x W, values in [0, 1]
   splat::Image<float> mono_depth;                     // optional relative depth (larger = further), 1 x H x W
+  // Pixels that see the tile (1) or beyond it (0), 1 x H x W; empty = all. Losses are means over these only,
+  // so the world outside the tile's surfels does not pull on them.
+  splat::Image<float> mask;
 };
 
 // Learning rates per parameter group (paper, Implementation section).
@@ -31,7 +34,12 @@ struct LearningRates {
   double color_correction = 1e-4;  // C and c
   double colors = 2.5e-3;          // surfel albedo features
   double ambient = 1e-2;           // L_a
-  double means = 2.5e-2;           // metres
+  // Means, metres per step at the start, decaying exponentially to means_final_ratio of it by the last
+  // iteration (3DGS's position schedule). The paper's 2.5e-2 is in its normalised scene units; in metres on a
+  // 0.5 m DSM it moves surfels by metres within a hundred steps and degrades the DSM (docs/benchmarks.md), so
+  // satsplat starts at 2.5e-3 m.
+  double means = 2.5e-3;
+  double means_final_ratio = 0.01;
   double opacities = 7.5e-2;
   double rotations = 1e-3;
   double scales = 1e-3;
@@ -118,7 +126,7 @@ class Trainer {
   int NextView();
   splat::AffineCamera CameraOf(int i) const;
   double GeometryTerms(const splat::AffineCamera& cam, double w_norm, double w_dist, const TrainingView* depth_view,
-                       double w_depth, Grads* g, StepStats* stats);
+                       double w_depth, const Image<float>* mask, Grads* g, StepStats* stats);
   void ApplySurfelStep(const Grads& g, bool geometry_only);
   void Densify();
 
@@ -137,6 +145,7 @@ class Trainer {
   splat::DensifyStats stats_;
 };
 
-double Psnr(const splat::Image<float>& a, const splat::Image<float>& b);
+// PSNR of a (clamped to [0, 1]) against b over the mask's pixels (all when null), dB.
+double Psnr(const splat::Image<float>& a, const splat::Image<float>& b, const splat::Image<float>* mask = nullptr);
 
 }  // namespace satsplat::optim

@@ -1,0 +1,151 @@
+// satsplat reconstruct DATASET --out OUT [--config job.toml] [--set key=value ...] [--init-dsm DSM.tif]
+// satsplat demo [--out DIR] [--iterations N]
+
+#include <CLI/CLI.hpp>
+#include <spdlog/spdlog.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <iostream>
+#include <memory>
+#include <nlohmann/json.hpp>
+
+#include "commands/commands.h"
+#include "eval/dsm_eval.h"
+#include "jobs/tile_job.h"
+#include "synth/synth.h"
+#include "util/atomic_file.h"
+#include "util/error.h"
+#include "util/timer.h"
+
+namespace satsplat::cli {
+namespace fs = std::filesystem;
+
+namespace {
+
+// Iterations of `satsplat demo`: the paper's 12,000 take hours on a 2-core CPU; the demo runs a short schedule
+// that still shows the DSM improving (docs/benchmarks.md has the full-schedule figures).
+constexpr int kDemoIterations = 300;
+
+// Progress: a rewritten status line on a terminal, plain log lines every `log_every` iterations otherwise.
+std::function<void(const optim::StepStats&, int)> ProgressPrinter(int log_every) {
+  const bool tty = ::isatty(::fileno(stderr)) != 0;
+  auto timer = std::make_shared<Timer>();
+  auto first = std::make_shared<int>(-1);
+  return [=](const optim::StepStats& s, int total) {
+    if (*first < 0) *first = s.iteration, timer->Restart();
+    const int done = s.iteration + 1 - *first;
+    const double per = timer->Seconds() / std::max(1, done);
+    const double eta = per * (total - s.iteration - 1);
+    const std::string line =
+        fmt::format("optimise {:>6}/{} loss {:.4f} (img {:.4f} shadow {:.3f} norm {:.3f} dist {:.4f}) psnr {:.2f} dB, "
+                    "{} surfels, {:.2f} s/it, ETA {:.0f} s",
+                    s.iteration + 1, total, s.loss_total, s.loss_img, s.loss_shadow, s.loss_norm, s.loss_dist, s.psnr,
+                    s.surfels, per, eta);
+    if (tty) {
+      std::fprintf(stderr, "\r%s\033[K", line.c_str());
+      if (s.iteration + 1 == total) std::fprintf(stderr, "\n");
+    } else if ((s.iteration + 1) % log_every == 0 || s.iteration + 1 == total) {
+      spdlog::info("{}", line);
+    }
+  };
+}
+
+}  // namespace
+
+void RegisterReconstructCommand(CLI::App& app) {
+  CLI::App* cmd = app.add_subcommand("reconstruct", "Run the tile job (initialise, optimise, export) on a dataset");
+  struct Args {
+    std::string dataset, out, config, init_dsm;
+    std::vector<std::string> sets;
+    bool help_config = false;
+  };
+  auto a = std::make_shared<Args>();
+  cmd->add_option("DATASET", a->dataset, "Dataset folder (DFC2019, Sat-NeRF or GeoTIFF+RPC)");
+  cmd->add_option("--out", a->out, "Output folder; a rerun in the same folder resumes");
+  cmd->add_option("--config", a->config, "Job configuration (TOML)");
+  cmd->add_option("--set", a->sets, "Override one configuration key, e.g. optimise.iterations=1500")->take_all();
+  cmd->add_option("--init-dsm", a->init_dsm, "Initial DSM GeoTIFF in UTM (same as --set initialise.dsm=PATH)");
+  cmd->add_flag("--help-config", a->help_config, "List every configuration key with its default and exit");
+  cmd->callback([a] {
+    if (a->help_config) {
+      for (const auto& [k, v] : jobs::JobConfig::Keys()) std::cout << k << " = " << v << "\n";
+      return;
+    }
+    if (a->dataset.empty() || a->out.empty()) Fail("reconstruct needs DATASET and --out");
+    jobs::TileJobOptions o;
+    o.dataset = a->dataset;
+    o.out = a->out;
+    if (!a->config.empty()) o.config.LoadToml(a->config);
+    for (const auto& s : a->sets) o.config.Set(s);
+    if (!a->init_dsm.empty()) o.config.initialise.dsm = a->init_dsm;
+    o.config.Check();
+    o.on_step = ProgressPrinter(o.config.job.log_every);
+    const jobs::TileJobResult r = jobs::RunTileJob(o);
+    const auto m = nlohmann::json::parse(ReadTextFile(r.metrics_json));
+    std::cout << fmt::format("reconstruct: {} iterations, {} surfels; DSM {}, model {}, metrics {}\n",
+                             m.value("iterations", 0), m.value("surfels", 0), r.dsm.string(), r.model_h5.string(),
+                             r.metrics_json.string());
+    if (m.contains("mae_reg_m")) {
+      std::cout << fmt::format("reconstruct: MAE_reg {:.3f} m against the truth (initial DSM {:.3f} m)\n",
+                               m["mae_reg_m"].get<double>(), m["init_mae_reg_m"].get<double>());
+    }
+  });
+}
+
+void RegisterDemoCommand(CLI::App& app) {
+  CLI::App* cmd = app.add_subcommand("demo", "Synthesise the `small` scene, reconstruct it and score the DSM");
+  struct Args {
+    std::string out = "satsplat-demo";
+    std::string preset = "small";
+    int iterations = 0;
+  };
+  auto a = std::make_shared<Args>();
+  cmd->add_option("--out", a->out, "Folder for the scene and the results")->default_val("satsplat-demo");
+  cmd->add_option("--preset", a->preset, "Scene preset")->check(CLI::IsMember({"tiny", "small", "jax-like"}))
+      ->default_val("small");
+  cmd->add_option("--iterations", a->iterations, "Optimisation iterations (default: the demo schedule)");
+  cmd->callback([a] {
+    const fs::path out = a->out;
+    const fs::path scene = out / "scene";
+    Timer timer;
+    if (!fs::exists(scene / "synth_truth.json")) {
+      synth::SynthOptions so;
+      so.preset = a->preset;
+      so.seed = 1;
+      so.out = scene;
+      const auto s = synth::Synthesize(so);
+      std::cout << fmt::format("demo: synthesised {} images of {} in {:.1f} s\n", s.images.size(), s.aoi, s.seconds);
+    }
+    const auto truth = nlohmann::json::parse(ReadTextFile(scene / "synth_truth.json"));
+    const std::string aoi = truth["aoi"];
+    jobs::TileJobOptions o;
+    o.dataset = scene;
+    o.out = out / "reconstruction";
+    o.config.initialise.dsm = (scene / "init" / (aoi + "_DSM_init.tif")).string();
+    o.config.optimise.iterations = a->iterations > 0 ? a->iterations : kDemoIterations;
+    o.on_step = ProgressPrinter(o.config.job.log_every);
+    const jobs::TileJobResult r = jobs::RunTileJob(o);
+    const auto m = nlohmann::json::parse(ReadTextFile(r.metrics_json));
+    eval::DsmEvalInputs in;
+    in.pred = r.dsm;
+    in.gt = scene / (aoi + "_DSM.tif");
+    in.gt_txt = scene / (aoi + "_DSM.txt");
+    in.cls = scene / (aoi + "_CLS.tif");
+    const auto looks = eval::WriteDsmQuicklooks(eval::EvaluateDsmFiles(in, {}), o.out / "quicklooks", "dsm");
+    std::cout << fmt::format(
+        "demo: DSM MAE_reg {:.3f} m (initial DSM {:.3f} m), training-view PSNR {:.2f} -> {:.2f} dB, {} surfels, "
+        "{:.0f} s\n",
+        m["mae_reg_m"].get<double>(), m["init_mae_reg_m"].get<double>(), m["psnr_before_db"].get<double>(),
+        m["psnr_after_db"].get<double>(), m["surfels"].get<int>(), timer.Seconds());
+    std::cout << "demo: outputs\n"
+              << "  DSM          " << r.dsm.string() << "\n"
+              << "  model        " << r.model_h5.string() << " and " << r.model_ply.string() << "\n"
+              << "  renders      " << (o.out / "renders").string() << "\n"
+              << "  quicklooks   " << looks.error_png.string() << ", " << looks.dsm_png.string() << "\n"
+              << "  metrics      " << r.metrics_json.string() << "\n"
+              << "  truth        " << (scene / (aoi + "_DSM.tif")).string() << "\n";
+  });
+}
+
+}  // namespace satsplat::cli

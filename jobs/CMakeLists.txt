@@ -1,0 +1,7 @@
+satsplat_add_library(jobs
+  SOURCES
+    config.cc
+    tile_job.cc
+  PUBLIC_DEPS satsplat::optim satsplat::io satsplat::geo satsplat::util
+  PRIVATE_DEPS satsplat::photogrammetry satsplat::eval satsplat::splat spdlog::spdlog tomlplusplus::tomlplusplus
+               OpenMP::OpenMP_CXX nlohmann_json::nlohmann_json)

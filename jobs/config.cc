@@ -1,0 +1,317 @@
+#include "jobs/config.h"
+
+#include <fmt/format.h>
+
+#include <sstream>
+#include <toml++/toml.h>
+#include <variant>
+
+#include "util/atomic_file.h"
+#include "util/error.h"
+
+namespace satsplat::jobs {
+namespace {
+
+using Value = std::variant<bool, std::int64_t, double, std::string>;
+
+struct Field {
+  std::string key;
+  std::string doc;
+  std::function<void(JobConfig&, const Value&)> set;
+  std::function<Value(const JobConfig&)> get;
+};
+
+template <typename T>
+Field Make(std::string key, std::string doc, T JobConfig::*section, double T::*member, double lo, double hi) {
+  return {std::move(key), std::move(doc),
+          [=](JobConfig& c, const Value& v) {
+            double x;
+            if (auto* d = std::get_if<double>(&v)) x = *d;
+            else if (auto* i = std::get_if<std::int64_t>(&v)) x = double(*i);
+            else Fail("expects a number");
+            if (!(x >= lo && x <= hi)) Fail("must be in [{}, {}], got {}", lo, hi, x);
+            (c.*section).*member = x;
+          },
+          [=](const JobConfig& c) { return Value((c.*section).*member); }};
+}
+
+template <typename T>
+Field MakeInt(std::string key, std::string doc, T JobConfig::*section, int T::*member, int lo, int hi) {
+  return {std::move(key), std::move(doc),
+          [=](JobConfig& c, const Value& v) {
+            auto* i = std::get_if<std::int64_t>(&v);
+            if (!i) Fail("expects an integer");
+            if (*i < lo || *i > hi) Fail("must be in [{}, {}], got {}", lo, hi, *i);
+            (c.*section).*member = int(*i);
+          },
+          [=](const JobConfig& c) { return Value(std::int64_t((c.*section).*member)); }};
+}
+
+template <typename T>
+Field MakeBool(std::string key, std::string doc, T JobConfig::*section, bool T::*member) {
+  return {std::move(key), std::move(doc),
+          [=](JobConfig& c, const Value& v) {
+            auto* b = std::get_if<bool>(&v);
+            if (!b) Fail("expects true or false");
+            (c.*section).*member = *b;
+          },
+          [=](const JobConfig& c) { return Value((c.*section).*member); }};
+}
+
+// Fields nested one level deeper (optimise.weights.*, optimise.lr.*, ...).
+template <typename S>
+Field MakeNested(std::string key, std::string doc, S optim::OptimiseOptions::*sub, double S::*member, double lo,
+                 double hi) {
+  return {std::move(key), std::move(doc),
+          [=](JobConfig& c, const Value& v) {
+            double x;
+            if (auto* d = std::get_if<double>(&v)) x = *d;
+            else if (auto* i = std::get_if<std::int64_t>(&v)) x = double(*i);
+            else Fail("expects a number");
+            if (!(x >= lo && x <= hi)) Fail("must be in [{}, {}], got {}", lo, hi, x);
+            (c.optimise.*sub).*member = x;
+          },
+          [=](const JobConfig& c) { return Value((c.optimise.*sub).*member); }};
+}
+
+template <typename S>
+Field MakeNestedInt(std::string key, std::string doc, S optim::OptimiseOptions::*sub, int S::*member, int lo,
+                    int hi) {
+  return {std::move(key), std::move(doc),
+          [=](JobConfig& c, const Value& v) {
+            auto* i = std::get_if<std::int64_t>(&v);
+            if (!i) Fail("expects an integer");
+            if (*i < lo || *i > hi) Fail("must be in [{}, {}], got {}", lo, hi, *i);
+            (c.optimise.*sub).*member = int(*i);
+          },
+          [=](const JobConfig& c) { return Value(std::int64_t((c.optimise.*sub).*member)); }};
+}
+
+constexpr double kInf = 1e300;
+constexpr int kMaxInt = 1 << 30;
+
+const std::vector<Field>& Fields() {
+  using O = optim::OptimiseOptions;
+  using W = optim::LossWeights;
+  using L = optim::LearningRates;
+  using D = optim::DensifyOptions;
+  using M = optim::MultiscaleOptions;
+  static const std::vector<Field> fields = {
+      {"initialise.dsm", "initial DSM GeoTIFF (photogrammetric; ASP/s2p or synth's init/)",
+       [](JobConfig& c, const Value& v) {
+         auto* s = std::get_if<std::string>(&v);
+         if (!s) Fail("expects a string");
+         c.initialise.dsm = *s;
+       },
+       [](const JobConfig& c) { return Value(c.initialise.dsm); }},
+      Make("initialise.samples_per_flat_cell", "surfels per flat DSM cell (area-weighted sampling)",
+           &JobConfig::initialise, &InitialiseConfig::samples_per_flat_cell, 0.01, 16),
+      Make("initialise.scale_per_spacing", "surfel std over the sample spacing", &JobConfig::initialise,
+           &InitialiseConfig::scale_per_spacing, 0.05, 4),
+      MakeInt("initialise.max_samples_per_cell", "cap of surfels per steep DSM cell", &JobConfig::initialise,
+              &InitialiseConfig::max_samples_per_cell, 1, 64),
+      MakeInt("optimise.iterations", "iterations of the geometric optimisation (paper: 12,000)", &JobConfig::optimise,
+              &O::iterations, 0, kMaxInt),
+      MakeBool("optimise.shadows", "shadow casting (paper: on from the start)", &JobConfig::optimise, &O::shadows),
+      MakeBool("optimise.multiscale", "multi-scale geometric refinement step per iteration (paper)",
+               &JobConfig::optimise, &O::multiscale),
+      MakeBool("optimise.depth_prior", "Pearson depth loss where depth maps are given (paper)", &JobConfig::optimise,
+               &O::depth_prior),
+      MakeInt("optimise.depth_prior_iterations", "iterations with the depth prior (paper: 3,000)",
+              &JobConfig::optimise, &O::depth_prior_iterations, 0, kMaxInt),
+      MakeBool("optimise.densify", "adaptive density control (paper)", &JobConfig::optimise, &O::densify),
+      MakeBool("optimise.camera_offsets", "optimise a 2D translation per image", &JobConfig::optimise,
+               &O::camera_offsets),
+      Make("optimise.shadow_density", "rho of V = exp(-rho max(0, D_sun - A)) (paper: 0.4)", &JobConfig::optimise,
+           &O::shadow_density, 1e-6, 100),
+      Make("optimise.sun_margin_factor", "sun view size over the main view (EOGS: 2)", &JobConfig::optimise,
+           &O::sun_margin_factor, 1, 8),
+      MakeNested("optimise.weights.img", "lambda_img (paper: 1.0)", &O::weights, &W::img, 0, kInf),
+      MakeNested("optimise.weights.depth", "lambda_depth (paper: 0.05)", &O::weights, &W::depth, 0, kInf),
+      MakeNested("optimise.weights.ssim", "lambda_ssim inside L_img (paper: 0.2)", &O::weights, &W::ssim, 0, 1),
+      MakeNested("optimise.weights.ent", "lambda_ent, opacity entropy (paper: 0.05)", &O::weights, &W::ent, 0, kInf),
+      MakeNested("optimise.weights.shadow", "lambda_shadow, shadow entropy (paper: 0.01)", &O::weights, &W::shadow, 0,
+                 kInf),
+      MakeNested("optimise.weights.norm", "lambda_norm, normal consistency (paper: 0.05)", &O::weights, &W::norm, 0,
+                 kInf),
+      MakeNested("optimise.weights.dist", "lambda_dist, distortion (paper: 0.05)", &O::weights, &W::dist, 0, kInf),
+      MakeNested("optimise.weights.refine_dist", "L_refine distortion weight (paper: 0.05)", &O::weights,
+                 &W::refine_dist, 0, kInf),
+      MakeNested("optimise.weights.refine_norm", "L_refine normal weight (paper: 0.05)", &O::weights, &W::refine_norm,
+                 0, kInf),
+      MakeNested("optimise.weights.refine_ent", "L_refine opacity entropy weight (paper: 0.05)", &O::weights,
+                 &W::refine_ent, 0, kInf),
+      MakeNested("optimise.lr.color_correction", "learning rate of C, c (paper: 1e-4)", &O::lr, &L::color_correction,
+                 0, 10),
+      MakeNested("optimise.lr.colors", "learning rate of albedo (paper: 2.5e-3)", &O::lr, &L::colors, 0, 10),
+      MakeNested("optimise.lr.ambient", "learning rate of L_a (paper: 1e-2)", &O::lr, &L::ambient, 0, 10),
+      MakeNested("optimise.lr.means", "learning rate of means at the start, metres (paper: 2.5e-2 in normalised units)", &O::lr, &L::means, 0, 10),
+      MakeNested("optimise.lr.means_final_ratio", "means learning rate at the end over the start (3DGS: 0.01)", &O::lr,
+                 &L::means_final_ratio, 0, 1),
+      MakeNested("optimise.lr.opacities", "learning rate of opacity logits (paper: 7.5e-2)", &O::lr, &L::opacities, 0,
+                 10),
+      MakeNested("optimise.lr.rotations", "learning rate of quaternions (paper: 1e-3)", &O::lr, &L::rotations, 0, 10),
+      MakeNested("optimise.lr.scales", "learning rate of log-scales (paper: 1e-3)", &O::lr, &L::scales, 0, 10),
+      MakeNested("optimise.lr.camera_offsets", "learning rate of camera offsets, pixels", &O::lr, &L::camera_offsets,
+                 0, 10),
+      MakeNestedInt("optimise.densify.every", "iterations between densifications (paper: 100)", &O::densification,
+                    &D::every, 1, kMaxInt),
+      MakeNestedInt("optimise.densify.start", "first densification (3DGS: 500)", &O::densification, &D::start, 0,
+                    kMaxInt),
+      MakeNestedInt("optimise.densify.stop", "last densification", &O::densification, &D::stop, 0, kMaxInt),
+      MakeNested("optimise.densify.grad_threshold", "mean screen gradient to densify (3DGS: 2e-4)",
+                 &O::densification, &D::grad_threshold, 0, kInf),
+      MakeNested("optimise.densify.split_scale_m", "split above, clone below (metres)", &O::densification,
+                 &D::split_scale_m, 0, kInf),
+      MakeNested("optimise.densify.prune_opacity", "prune below this opacity (paper: 5e-3)", &O::densification,
+                 &D::prune_opacity, 0, 0.999),
+      MakeNested("optimise.densify.max_growth", "surfel cap over the initial count", &O::densification,
+                 &D::max_growth, 1, 1000),
+      MakeNestedInt("optimise.refine.image_size", "novel view size, pixels", &O::refine, &M::image_size, 16, 4096),
+      MakeNested("optimise.refine.zoom_min", "novel view zoom, lower (paper: 4)", &O::refine, &M::zoom_min, 0.01, 100),
+      MakeNested("optimise.refine.zoom_max", "novel view zoom, upper (paper: 6)", &O::refine, &M::zoom_max, 0.01, 100),
+      MakeNested("optimise.refine.elevation_min_deg", "novel view elevation, lower (paper: 5)", &O::refine,
+                 &M::elevation_min_deg, 0.1, 89.9),
+      MakeNested("optimise.refine.elevation_max_deg", "novel view elevation, upper (paper: 86)", &O::refine,
+                 &M::elevation_max_deg, 0.1, 89.9),
+      Make("export.dsm_gsd_m", "DSM grid spacing, metres (DFC2019: 0.5)", &JobConfig::exports,
+           &ExportConfig::dsm_gsd_m, 0.01, 100),
+      MakeBool("export.ply", "write the model as PLY for splat viewers", &JobConfig::exports, &ExportConfig::ply),
+      MakeBool("export.renders", "write PNG renders of the training views", &JobConfig::exports,
+               &ExportConfig::renders),
+      {"job.seed", "random seed of the whole job",
+       [](JobConfig& c, const Value& v) {
+         auto* i = std::get_if<std::int64_t>(&v);
+         if (!i || *i < 0) Fail("expects a non-negative integer");
+         c.job.seed = std::uint64_t(*i);
+         c.optimise.seed = std::uint64_t(*i);
+       },
+       [](const JobConfig& c) { return Value(std::int64_t(c.job.seed)); }},
+      MakeInt("job.checkpoint_every", "iterations between checkpoints", &JobConfig::job, &JobSettings::checkpoint_every,
+              1, kMaxInt),
+      MakeInt("job.log_every", "iterations between log lines", &JobConfig::job, &JobSettings::log_every, 1, kMaxInt),
+  };
+  return fields;
+}
+
+const Field& FindField(const std::string& key) {
+  for (const auto& f : Fields()) {
+    if (f.key == key) return f;
+  }
+  Fail("unknown configuration key '{}' (see `satsplat reconstruct --help-config`)", key);
+}
+
+Value FromToml(const toml::node& node, const std::string& key) {
+  if (auto b = node.as_boolean()) return b->get();
+  if (auto i = node.as_integer()) return std::int64_t(i->get());
+  if (auto d = node.as_floating_point()) return d->get();
+  if (auto s = node.as_string()) return std::string(s->get());
+  Fail("configuration key '{}' must be a boolean, number or string", key);
+}
+
+void Apply(JobConfig& c, const std::string& key, const Value& v) {
+  const Field& f = FindField(key);
+  try {
+    f.set(c, v);
+  } catch (const Error& e) {
+    Fail("configuration key '{}' {}", key, e.what());
+  }
+}
+
+void Walk(JobConfig& c, const toml::table& t, const std::string& prefix) {
+  for (const auto& [k, node] : t) {
+    const std::string key = prefix.empty() ? std::string(k.str()) : prefix + "." + std::string(k.str());
+    if (const toml::table* sub = node.as_table()) {
+      Walk(c, *sub, key);
+    } else {
+      Apply(c, key, FromToml(node, key));
+    }
+  }
+}
+
+std::string Format(const Value& v) {
+  if (auto* b = std::get_if<bool>(&v)) return *b ? "true" : "false";
+  if (auto* i = std::get_if<std::int64_t>(&v)) return std::to_string(*i);
+  if (auto* d = std::get_if<double>(&v)) {
+    std::string s = fmt::format("{}", *d);
+    if (s.find_first_of(".eE") == std::string::npos && s.find("inf") == std::string::npos) s += ".0";
+    return s;
+  }
+  std::ostringstream ss;
+  ss << toml::value<std::string>(std::get<std::string>(v));  // quoted and escaped
+  return ss.str();
+}
+
+}  // namespace
+
+void JobConfig::LoadToml(const std::filesystem::path& path) {
+  const std::string text = ReadTextFile(path);
+  toml::table t;
+  try {
+    t = toml::parse(text, path.string());
+  } catch (const toml::parse_error& e) {
+    FailFile(path.string(), "invalid TOML at line {}: {}", e.source().begin.line, e.description());
+  }
+  try {
+    Walk(*this, t, "");
+  } catch (const Error& e) {
+    FailFile(path.string(), "{}", e.what());
+  }
+}
+
+void JobConfig::Set(const std::string& assignment) {
+  const auto eq = assignment.find('=');
+  if (eq == std::string::npos || eq == 0) Fail("--set expects key=value, got '{}'", assignment);
+  const std::string key = assignment.substr(0, eq);
+  std::string value = assignment.substr(eq + 1);
+  FindField(key);  // unknown keys first, with the clearer message
+  toml::table t;
+  try {
+    t = toml::parse("v = " + value);
+  } catch (const toml::parse_error&) {
+    // A bare word (a path) is taken as a string.
+    t = toml::table{{"v", value}};
+  }
+  Apply(*this, key, FromToml(*t.get("v"), key));
+}
+
+void JobConfig::Check() const {
+  try {
+    optimise.Check();
+  } catch (const Error& e) {
+    Fail("invalid configuration: {}", e.what());
+  }
+  if (optimise.refine.zoom_max < optimise.refine.zoom_min) Fail("optimise.refine.zoom_max is below zoom_min");
+  if (optimise.refine.elevation_max_deg < optimise.refine.elevation_min_deg) {
+    Fail("optimise.refine.elevation_max_deg is below elevation_min_deg");
+  }
+  if (optimise.densification.stop < optimise.densification.start) Fail("optimise.densify.stop is below start");
+  if (job.checkpoint_every % optimise.densification.every != 0) {
+    Fail("job.checkpoint_every ({}) must be a multiple of optimise.densify.every ({}) so that resumes are exact",
+         job.checkpoint_every, optimise.densification.every);
+  }
+}
+
+std::string JobConfig::ToToml() const {
+  // Group by the first path component as a TOML table; the rest stays a dotted key.
+  std::map<std::string, std::vector<std::pair<std::string, std::string>>> tables;
+  for (const auto& f : Fields()) {
+    const auto dot = f.key.find('.');
+    tables[f.key.substr(0, dot)].emplace_back(f.key.substr(dot + 1), Format(f.get(*this)));
+  }
+  std::string out = "# satsplat tile job configuration (effective values)\n";
+  for (const auto& [table, entries] : tables) {
+    out += "\n[" + table + "]\n";
+    for (const auto& [k, v] : entries) out += k + " = " + v + "\n";
+  }
+  return out;
+}
+
+std::vector<std::pair<std::string, std::string>> JobConfig::Keys() {
+  const JobConfig defaults;
+  std::vector<std::pair<std::string, std::string>> out;
+  for (const auto& f : Fields()) out.emplace_back(f.key, Format(f.get(defaults)) + "  " + f.doc);
+  return out;
+}
+
+}  // namespace satsplat::jobs

@@ -1,0 +1,55 @@
+#pragma once
+// The tile job's configuration: every weight, schedule and switch with the paper's default, read from a TOML
+// file and overridden by `--set key=value`. Keys are dotted paths (`optimise.iterations`,
+// `optimise.weights.shadow`); unknown keys and out-of-range values are errors that name the key (and the file).
+
+#include <filesystem>
+#include <functional>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "optim/trainer.h"
+
+namespace satsplat::jobs {
+
+struct InitialiseConfig {
+  std::string dsm;                    // initial DSM GeoTIFF (until the stereo initialisation exists)
+  double samples_per_flat_cell = 1.0;  // DSM -> surfels: expected surfels per flat DSM cell
+  int max_samples_per_cell = 8;        // cap on steep (facade) cells
+  // Surfel scale (Gaussian std) over the local sample spacing. 0.5 keeps a nadir render of the initial surfels
+  // as sharp as the DSM (at 1.0, the 3DGS nearest-neighbour choice, building edges blur; docs/benchmarks.md).
+  double scale_per_spacing = 0.5;
+};
+
+struct ExportConfig {
+  double dsm_gsd_m = 0.5;   // DFC2019 truth grid
+  bool ply = true;
+  bool renders = true;      // PNG renders of the training views
+};
+
+struct JobSettings {
+  std::uint64_t seed = 1;
+  int checkpoint_every = 500;  // iterations between optimise checkpoints (a multiple of densify.every)
+  int log_every = 50;          // iterations between progress log lines off a terminal
+};
+
+struct JobConfig {
+  InitialiseConfig initialise;
+  optim::OptimiseOptions optimise;
+  ExportConfig exports;
+  JobSettings job;
+
+  // Applies a TOML file; FileError naming the file and the key on any problem.
+  void LoadToml(const std::filesystem::path& path);
+  // Applies one `key=value` (value in TOML syntax: 1500, 0.2, true, "path"); Error naming the key.
+  void Set(const std::string& assignment);
+  // Validates ranges across keys; Error naming the key.
+  void Check() const;
+  // The effective configuration as TOML (written beside the outputs and into the model's attributes).
+  std::string ToToml() const;
+  // Every key with its current value and its documentation, for `--help-config`.
+  static std::vector<std::pair<std::string, std::string>> Keys();
+};
+
+}  // namespace satsplat::jobs

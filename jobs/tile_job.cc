@@ -1,0 +1,570 @@
+#include "jobs/tile_job.h"
+
+#include <spdlog/spdlog.h>
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <nlohmann/json.hpp>
+
+#include "eval/dsm_eval.h"
+#include "geo/affine.h"
+#include "geo/sun.h"
+#include "io/model_store.h"
+#include "io/quicklook.h"
+#include "io/raster.h"
+#include "optim/model.h"
+#include "photogrammetry/dsm_to_surfels.h"
+#include "splat/rasterizer.h"
+#include "util/atomic_file.h"
+#include "util/error.h"
+#include "util/timer.h"
+
+namespace satsplat::jobs {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+// Margin of altitude around the init DSM's range for the affine fits (metres).
+constexpr double kAltitudeMarginM = 5.0;
+// Pixels around the tile's projection kept when cropping an image to the tile.
+constexpr int kCropMarginPx = 8;
+// Nodata of exported DSMs (as DFC2019 and the synth truth).
+constexpr float kDsmNodata = -9999.0f;
+// Pixels whose mid-altitude ground point lies within this distance of the tile's edge are left out of the
+// losses (the surfels there lack the neighbours outside the tile).
+constexpr double kMaskInsetM = 1.0;
+// Surfels whose normal is within acos(0.25) = 75.5 deg of horizontal are facades for the DSM export.
+constexpr float kDsmMinNormalZ = 0.25f;
+// Minimum number of images for a tile.
+constexpr int kMinImages = 2;
+
+splat::AffineCamera ToSplat(const geo::AffineCamera& c) {
+  splat::AffineCamera s;
+  s.W = c.W;
+  s.b = c.b;
+  s.width = c.width;
+  s.height = c.height;
+  return s;
+}
+
+io::StoredModel ToStored(const JobContext& ctx, const optim::SceneModel& m) {
+  io::StoredModel s;
+  s.utm_epsg = ctx.frame->zone().Epsg();
+  s.origin_utm_h = ctx.frame->origin();
+  s.surfels = m.surfels;
+  for (const auto& v : ctx.views) s.image_names.push_back(v.name);
+  s.radiometry = m.radiometry;
+  s.camera_offsets_px = m.camera_offsets_px;
+  s.attributes["config"] = ctx.options.config.ToToml();
+  return s;
+}
+
+optim::SceneModel FromStored(const io::StoredModel& s) {
+  optim::SceneModel m;
+  m.surfels = s.surfels;
+  m.radiometry = s.radiometry;
+  m.camera_offsets_px = s.camera_offsets_px;
+  return m;
+}
+
+// Reads an image as 3 x H x W floats in [0, 1]: 8-bit over 255, 16-bit over the 99.9th percentile (pan-sharpened
+// or raw DNs have no fixed white), single bands repeated.
+splat::Image<float> ReadTarget(const io::SatImage& im, int c0, int r0, int w, int h) {
+  io::RasterFile f(im.image_path);
+  const io::Image all = f.Read();
+  splat::Image<float> t(3, h, w);
+  double white = 255.0;
+  if (f.bits_per_sample() > 8) {
+    std::vector<float> v(all.data);
+    std::nth_element(v.begin(), v.begin() + std::ptrdiff_t(v.size() * 999 / 1000), v.end());
+    white = std::max(1.0f, v[v.size() * 999 / 1000]);
+  }
+  for (int c = 0; c < 3; ++c) {
+    const int band = std::min(c, all.bands - 1);
+    for (int r = 0; r < h; ++r)
+      for (int col = 0; col < w; ++col) {
+        const int rr = std::clamp(r0 + r, 0, all.height - 1), cc = std::clamp(c0 + col, 0, all.width - 1);
+        t.at(c, r, col) = float(std::clamp(all.at(band, rr, cc) / white, 0.0, 1.0));
+      }
+  }
+  return t;
+}
+
+// Sets up the frame, the tile box from the init DSM and the training views.
+void Prepare(JobContext& ctx) {
+  const JobConfig& cfg = ctx.options.config;
+  ctx.dataset = io::ReadDataset(ctx.options.dataset);
+  if (int(ctx.dataset.images.size()) < kMinImages) {
+    FailFile(ctx.options.dataset.string(), "holds {} image(s); a tile needs at least {}",
+             ctx.dataset.images.size(), kMinImages);
+  }
+  for (const auto& im : ctx.dataset.images) {
+    if (im.image_path.empty()) FailFile(im.metadata_path.string(), "has no image file beside it");
+  }
+  if (cfg.initialise.dsm.empty()) {
+    Fail(
+        "no initial DSM: pass --init-dsm DSM.tif or --set initialise.dsm=PATH (stereo initialisation is planned)");
+  }
+  const fs::path dsm_path = cfg.initialise.dsm;
+  io::RasterFile dsm_file(dsm_path);
+  const auto georef = dsm_file.georeference();
+  if (!georef) FailFile(dsm_path.string(), "has no georeferencing");
+  const int epsg = georef->epsg;
+  if (!((epsg > 32600 && epsg <= 32660) || (epsg > 32700 && epsg <= 32760))) {
+    FailFile(dsm_path.string(), "is in EPSG:{}; the initial DSM must be in a UTM zone (EPSG 326zz or 327zz)",
+             epsg);
+  }
+  const geo::UtmZone zone{epsg % 100, epsg < 32700};
+  const auto& gt = georef->geotransform;
+  const double e0 = gt[0], n0 = gt[3], e1 = gt[0] + gt[1] * dsm_file.width(),
+               n1 = gt[3] + gt[5] * dsm_file.height();
+  const Eigen::Vector3d origin(std::round(0.5 * (e0 + e1)), std::round(0.5 * (n0 + n1)), 0.0);
+  ctx.frame.emplace(zone, origin);
+  ctx.x0 = std::min(e0, e1) - origin.x(), ctx.x1 = std::max(e0, e1) - origin.x();
+  ctx.y0 = std::min(n0, n1) - origin.y(), ctx.y1 = std::max(n0, n1) - origin.y();
+  const io::Image dsm = dsm_file.Read({1});
+  const auto nodata = dsm_file.nodata();
+  double lo = 1e30, hi = -1e30;
+  for (float v : dsm.data) {
+    if (!std::isfinite(v) || (nodata && v == float(*nodata))) continue;
+    lo = std::min(lo, double(v)), hi = std::max(hi, double(v));
+  }
+  if (!(lo <= hi)) FailFile(dsm_path.string(), "holds no valid heights");
+  ctx.z_min = lo - kAltitudeMarginM, ctx.z_max = hi + kAltitudeMarginM;
+
+  const Eigen::Vector3d centre_llh =
+      ctx.frame->LonLatHFromTile({0.5 * (ctx.x0 + ctx.x1), 0.5 * (ctx.y0 + ctx.y1), 0});
+  const double convergence = ctx.frame->MeridianConvergenceDeg(centre_llh.x(), centre_llh.y());
+  geo::Box3 box{{ctx.x0, ctx.y0, ctx.z_min}, {ctx.x1, ctx.y1, ctx.z_max}};
+  int covering = 0;
+  double gsd_sum = 0;
+  for (const auto& im : ctx.dataset.images) {
+    const geo::AffineFit fit = geo::FitAffineCamera(im.rpc, *ctx.frame, box, im.width, im.height);
+    // Crop the image to the tile's projection.
+    Eigen::Vector2d pmin = Eigen::Vector2d::Constant(1e30), pmax = Eigen::Vector2d::Constant(-1e30);
+    for (int k = 0; k < 8; ++k) {
+      const Eigen::Vector3d p((k & 1) ? box.max.x() : box.min.x(), (k & 2) ? box.max.y() : box.min.y(),
+                              (k & 4) ? box.max.z() : box.min.z());
+      const Eigen::Vector2d x = fit.camera.Project(p);
+      pmin = pmin.cwiseMin(x), pmax = pmax.cwiseMax(x);
+    }
+    const int c0 = std::max(0, int(std::floor(pmin.x())) - kCropMarginPx);
+    const int r0 = std::max(0, int(std::floor(pmin.y())) - kCropMarginPx);
+    const int c1 = std::min(im.width, int(std::ceil(pmax.x())) + kCropMarginPx + 1);
+    const int r1 = std::min(im.height, int(std::ceil(pmax.y())) + kCropMarginPx + 1);
+    const Eigen::Vector2d centre_px = fit.camera.Project(box.min + 0.5 * (box.max - box.min));
+    const bool sees_centre =
+        centre_px.x() >= 0 && centre_px.y() >= 0 && centre_px.x() < im.width && centre_px.y() < im.height;
+    if (!sees_centre || c1 - c0 < 16 || r1 - r0 < 16) {
+      spdlog::warn("{}: does not see the tile; left out", im.name);
+      continue;
+    }
+    ++covering;
+    optim::TrainingView v;
+    v.name = im.name;
+    v.camera = ToSplat(fit.camera);
+    v.camera.b -= Eigen::Vector2d(c0, r0);
+    v.camera.width = c1 - c0;
+    v.camera.height = r1 - r0;
+    double az, el;
+    if (im.sun_azimuth_deg && im.sun_elevation_deg) {
+      az = *im.sun_azimuth_deg, el = *im.sun_elevation_deg;
+    } else if (im.acquisition_time) {
+      const auto s = geo::ComputeSolarPosition(*im.acquisition_time, centre_llh.x(), centre_llh.y());
+      az = s.azimuth_deg, el = s.elevation_deg;
+    } else {
+      FailFile(im.metadata_path.string(), "has neither sun angles nor an acquisition time; shadows need the sun");
+    }
+    v.sun_dir_in_tile = geo::SunDirection(az - convergence, el);
+    v.target = ReadTarget(im, c0, r0, v.camera.width, v.camera.height);
+    // Pixels whose line of sight at mid altitude falls inside the tile: the surfels cover only the tile.
+    Eigen::Matrix3d M;
+    M << v.camera.W, Eigen::RowVector3d(0, 0, 1);
+    const Eigen::Matrix3d K = M.inverse();
+    const double z_mid = 0.5 * (ctx.z_min + ctx.z_max);
+    v.mask = splat::Image<float>(1, v.camera.height, v.camera.width);
+    for (int r = 0; r < v.camera.height; ++r)
+      for (int c = 0; c < v.camera.width; ++c) {
+        const Eigen::Vector3d p = K * Eigen::Vector3d(c - v.camera.b.x(), r - v.camera.b.y(), z_mid);
+        v.mask.at(0, r, c) = p.x() > ctx.x0 + kMaskInsetM && p.x() < ctx.x1 - kMaskInsetM &&
+                                     p.y() > ctx.y0 + kMaskInsetM && p.y() < ctx.y1 - kMaskInsetM
+                                 ? 1.0f
+                                 : 0.0f;
+      }
+    gsd_sum += 1.0 / std::sqrt(std::abs(fit.camera.W.leftCols<2>().determinant()));
+    ctx.views.push_back(std::move(v));
+  }
+  if (covering < kMinImages) {
+    FailFile(dsm_path.string(), "does not cover the area the images see ({} of {} images see its centre)",
+             covering, ctx.dataset.images.size());
+  }
+  ctx.source_gsd_m = gsd_sum / covering;
+}
+
+class InitialiseStage : public Stage {
+ public:
+  std::string name() const override { return "initialise"; }
+  bool Complete(const JobContext& ctx) const override { return fs::exists(ctx.Out("initialise/model.h5")); }
+  void Run(JobContext& ctx) override {
+    const JobConfig& cfg = ctx.options.config;
+    const photogrammetry::DsmGrid grid = photogrammetry::ReadDsmInTileFrame(cfg.initialise.dsm, *ctx.frame);
+    photogrammetry::DsmToSurfelsOptions o;
+    o.seed = cfg.job.seed;
+    o.samples_per_flat_cell = cfg.initialise.samples_per_flat_cell;
+    o.max_samples_per_cell = cfg.initialise.max_samples_per_cell;
+    o.scale_per_spacing = cfg.initialise.scale_per_spacing;
+    optim::SceneModel m;
+    m.surfels = photogrammetry::DsmToSurfels(grid, o);
+    SATSPLAT_CHECK(m.surfels.size() > 0, "the initial DSM gave no surfels");
+    // Albedo from the images: the median of each surfel centre's colour over the views that see it inside.
+    const int n = m.surfels.size();
+#pragma omp parallel for schedule(static)
+    for (int i = 0; i < n; ++i) {
+      const Eigen::Vector3d p = m.surfels.means_in_tile.row(i).cast<double>().transpose();
+      std::vector<float> samples[3];
+      for (const auto& v : ctx.views) {
+        const Eigen::Vector2d x = v.camera.W * p + v.camera.b;
+        const int c = int(std::lround(x.x())), r = int(std::lround(x.y()));
+        if (c < 0 || r < 0 || c >= v.camera.width || r >= v.camera.height) continue;
+        for (int ch = 0; ch < 3; ++ch) samples[ch].push_back(v.target.at(ch, r, c));
+      }
+      for (int ch = 0; ch < 3 && !samples[ch].empty(); ++ch) {
+        auto mid = samples[ch].begin() + std::ptrdiff_t(samples[ch].size() / 2);
+        std::nth_element(samples[ch].begin(), mid, samples[ch].end());
+        m.surfels.features(i, ch) = *mid;
+      }
+    }
+    m.radiometry.resize(ctx.views.size());
+    m.camera_offsets_px.assign(ctx.views.size(), Eigen::Vector2d::Zero());
+    fs::create_directories(ctx.Out("initialise"));
+    io::WriteModelHdf5(ctx.Out("initialise/model.h5"), ToStored(ctx, m));
+    spdlog::info("initialise: {} surfels from {}", n, cfg.initialise.dsm);
+  }
+};
+
+double MeanPsnr(const optim::Trainer& t) {
+  double s = 0;
+  for (int i = 0; i < int(t.views().size()); ++i) {
+    const auto& v = t.views()[std::size_t(i)];
+    s += optim::Psnr(t.RenderView(i), v.target, v.mask.empty() ? nullptr : &v.mask);
+  }
+  return s / double(t.views().size());
+}
+
+class OptimiseStage : public Stage {
+ public:
+  explicit OptimiseStage(TileJobResult* result) : result_(result) {}
+  std::string name() const override { return "optimise"; }
+  bool Complete(const JobContext& ctx) const override { return fs::exists(ctx.Out("optimise/model.h5")); }
+  void Run(JobContext& ctx) override {
+    const JobConfig& cfg = ctx.options.config;
+    optim::SceneModel init = FromStored(io::ReadModelHdf5(ctx.Out("initialise/model.h5")));
+    const double half = 0.5 * std::max(ctx.x1 - ctx.x0, ctx.y1 - ctx.y0);
+    optim::OptimiseOptions oo = cfg.optimise;
+    oo.seed = cfg.job.seed;
+    optim::Trainer trainer(ctx.views, init, oo, half, ctx.source_gsd_m);
+    const fs::path ckpt = ctx.Out("optimise/checkpoint.h5");
+    fs::create_directories(ctx.Out("optimise"));
+    json info;
+    if (fs::exists(ckpt)) {
+      trainer.LoadState(ReadCheckpoint(ckpt));
+      spdlog::info("optimise: resuming at iteration {} from {}", trainer.iteration(), ckpt.string());
+    } else {
+      const double psnr = MeanPsnr(trainer);
+      WriteTextAtomically(ctx.Out("optimise/start.json"), json{{"psnr_before_db", psnr}}.dump(2) + "\n");
+    }
+    Timer timer;
+    int run = 0;
+    optim::StepStats last;
+    while (trainer.iteration() < oo.iterations) {
+      if (ctx.options.stop_after_iterations >= 0 && run >= ctx.options.stop_after_iterations) {
+        WriteCheckpoint(ckpt, trainer.SaveState());
+        result_->complete = false;
+        stopped_ = true;
+        return;
+      }
+      last = trainer.Step();
+      ++run;
+      if (ctx.options.on_step) ctx.options.on_step(last, oo.iterations);
+      if (trainer.iteration() % cfg.job.checkpoint_every == 0 && trainer.iteration() < oo.iterations) {
+        WriteCheckpoint(ckpt, trainer.SaveState());
+      }
+    }
+    const double psnr_after = MeanPsnr(trainer);
+    io::StoredModel stored = ToStored(ctx, trainer.model());
+    stored.attributes["iteration"] = std::to_string(trainer.iteration());
+    io::WriteModelHdf5(ctx.Out("optimise/model.h5"), stored);
+    json start = json::parse(ReadTextFile(ctx.Out("optimise/start.json")));
+    start["psnr_after_db"] = psnr_after;
+    start["iterations"] = trainer.iteration();
+    start["seconds_last_run"] = timer.Seconds();
+    start["surfels"] = trainer.model().surfels.size();
+    start["last_losses"] = {{"total", last.loss_total}, {"img", last.loss_img},      {"shadow", last.loss_shadow},
+                            {"norm", last.loss_norm},   {"dist", last.loss_dist},    {"ent", last.loss_ent},
+                            {"depth", last.loss_depth}, {"refine", last.loss_refine}};
+    WriteTextAtomically(ctx.Out("optimise/summary.json"), start.dump(2) + "\n");
+  }
+  bool stopped() const { return stopped_; }
+
+ private:
+  TileJobResult* result_;
+  bool stopped_ = false;
+};
+
+// The model's DSM: a nadir orthographic camera on the DSM grid, median altitude where the surface is opaque.
+void WriteModelDsm(const JobContext& ctx, const optim::SceneModel& model, const fs::path& path) {
+  const JobConfig& cfg = ctx.options.config;
+  const double g = cfg.exports.dsm_gsd_m;
+  const int w = int(std::lround((ctx.x1 - ctx.x0) / g)), h = int(std::lround((ctx.y1 - ctx.y0) / g));
+  splat::AffineCamera nadir;
+  nadir.W << 1.0 / g, 0, 0, 0, -1.0 / g, 0;
+  nadir.b = Eigen::Vector2d(-(ctx.x0 + 0.5 * g) / g, (ctx.y1 - 0.5 * g) / g);
+  nadir.width = w, nadir.height = h;
+  splat::RenderOptions ro;
+  ro.features = false;
+  ro.alpha = ro.median = true;
+  ro.depth_measure = splat::DepthMeasure::kAltitude;
+  // Facade surfels are edge-on to a nadir camera: only the low-pass filter draws them, at their centre's
+  // altitude, which would raise the ground beside every wall. The surface seen from above is made of the
+  // others.
+  std::vector<int> upward;
+  for (int i = 0; i < model.surfels.size(); ++i) {
+    const Eigen::Vector4f q = model.surfels.quats.row(i).transpose();
+    const Eigen::Matrix3f R = Eigen::Quaternionf(q[0], q[1], q[2], q[3]).normalized().toRotationMatrix();
+    if (std::abs(R(2, 2)) >= kDsmMinNormalZ) upward.push_back(i);
+  }
+  const auto out = splat::Render<float>(optim::SelectSurfels(model.surfels, upward), nadir, ro);
+  io::Image dsm(w, h, 1, kDsmNodata);
+  for (int r = 0; r < h; ++r)
+    for (int c = 0; c < w; ++c) {
+      if (out.alpha.at(0, r, c) > 0.5f) dsm.at(0, r, c) = out.median.at(0, r, c) + float(ctx.frame->origin().z());
+    }
+  io::GeoTiffOptions go;
+  go.nodata = kDsmNodata;
+  go.georeference =
+      io::GeoReference{{ctx.frame->origin().x() + ctx.x0, g, 0, ctx.frame->origin().y() + ctx.y1, 0, -g},
+                       ctx.frame->zone().Epsg(),
+                       ""};
+  io::WriteGeoTiff(path, dsm, go);
+}
+
+class ExportStage : public Stage {
+ public:
+  std::string name() const override { return "export"; }
+  bool Complete(const JobContext& ctx) const override { return fs::exists(ctx.Out("metrics.json")); }
+  void Run(JobContext& ctx) override {
+    const JobConfig& cfg = ctx.options.config;
+    const io::StoredModel stored = io::ReadModelHdf5(ctx.Out("optimise/model.h5"));
+    const optim::SceneModel model = FromStored(stored);
+    WriteModelDsm(ctx, model, ctx.Out("dsm.tif"));
+    WriteModelDsm(ctx, FromStored(io::ReadModelHdf5(ctx.Out("initialise/model.h5"))),
+                  ctx.Out("initialise/dsm.tif"));
+    io::WriteModelHdf5(ctx.Out("model.h5"), stored);
+    if (cfg.exports.ply) io::WriteModelPly(ctx.Out("model.ply"), stored);
+    if (cfg.exports.renders) {
+      fs::create_directories(ctx.Out("renders"));
+      const double half = 0.5 * std::max(ctx.x1 - ctx.x0, ctx.y1 - ctx.y0);
+      optim::OptimiseOptions oo = cfg.optimise;
+      optim::Trainer view_renderer(ctx.views, model, oo, half, ctx.source_gsd_m);
+      for (int i = 0; i < int(ctx.views.size()); ++i) {
+        const splat::Image<float> img = view_renderer.RenderView(i);
+        io::RgbImage png(img.width, img.height);
+        for (int r = 0; r < img.height; ++r)
+          for (int c = 0; c < img.width; ++c)
+            for (int ch = 0; ch < 3; ++ch) {
+              png.rgb[(std::size_t(r) * img.width + c) * 3 + ch] =
+                  std::uint8_t(std::lround(255.0 * std::clamp(double(img.at(ch, r, c)), 0.0, 1.0)));
+            }
+        io::WritePng(ctx.Out("renders/" + ctx.views[std::size_t(i)].name + ".png"), png);
+      }
+    }
+    json metrics = json::parse(ReadTextFile(ctx.Out("optimise/summary.json")));
+    metrics["format"] = "satsplat-metrics";
+    metrics["version"] = 1;
+    metrics["dsm"] = ctx.Out("dsm.tif").string();
+    metrics["model_h5"] = ctx.Out("model.h5").string();
+    metrics["images"] = ctx.views.size();
+    metrics["depth_prior"] = "no depth maps given: inactive";
+    if (ctx.dataset.truth_dsm) {
+      eval::DsmEvalInputs in;
+      in.gt = *ctx.dataset.truth_dsm;
+      in.gt_txt = ctx.dataset.truth_dsm_txt;
+      in.cls = ctx.dataset.truth_cls;
+      in.pred = ctx.Out("dsm.tif");
+      const auto after = eval::EvaluateDsmFiles(in, {});
+      in.pred = cfg.initialise.dsm;
+      const auto before = eval::EvaluateDsmFiles(in, {});
+      in.pred = ctx.Out("initialise/dsm.tif");
+      const auto initial_model = eval::EvaluateDsmFiles(in, {});
+      metrics["dsm_eval"] = {{"exported", eval::ToJson(after)},
+                             {"initial_dsm", eval::ToJson(before)},
+                             {"initial_model", eval::ToJson(initial_model)}};
+      metrics["mae_reg_m"] = after.evaluation.scene.mae_reg_m;
+      metrics["init_mae_reg_m"] = before.evaluation.scene.mae_reg_m;
+      metrics["initial_model_mae_reg_m"] = initial_model.evaluation.scene.mae_reg_m;
+    }
+    WriteTextAtomically(ctx.Out("metrics.json"), metrics.dump(2) + "\n");
+  }
+};
+
+io::NamedArray Flat(const double* p, std::size_t n, std::vector<std::int64_t> dims) {
+  return {std::move(dims), std::vector<double>(p, p + n)};
+}
+template <typename M>
+io::NamedArray FlatOf(const M& m) {
+  const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> d = m.template cast<double>();
+  return Flat(d.data(), std::size_t(d.size()), {d.rows(), d.cols()});
+}
+
+}  // namespace
+
+void WriteCheckpoint(const fs::path& path, const optim::TrainerState& s) {
+  std::map<std::string, io::NamedArray> a;
+  const auto& sf = s.model.surfels;
+  a["surfels/means"] = FlatOf(sf.means_in_tile);
+  a["surfels/quats"] = FlatOf(sf.quats);
+  a["surfels/log_scales"] = FlatOf(sf.log_scales);
+  a["surfels/opacity_logits"] = FlatOf(sf.opacity_logits);
+  a["surfels/features"] = FlatOf(sf.features);
+  const std::int64_t n = std::int64_t(s.model.radiometry.size());
+  io::NamedArray gain{{n, 3, 3}, {}}, bias{{n, 3}, {}}, amb{{n, 3}, {}}, off{{n, 2}, {}};
+  for (std::size_t i = 0; i < s.model.radiometry.size(); ++i) {
+    const auto& r = s.model.radiometry[i];
+    for (int u = 0; u < 3; ++u)
+      for (int v = 0; v < 3; ++v) gain.values.push_back(r.gain(u, v));
+    for (int u = 0; u < 3; ++u) bias.values.push_back(r.bias[u]), amb.values.push_back(r.ambient[u]);
+    off.values.push_back(s.model.camera_offsets_px[i].x());
+    off.values.push_back(s.model.camera_offsets_px[i].y());
+  }
+  a["radiometry/gain"] = gain;
+  a["radiometry/bias"] = bias;
+  a["radiometry/ambient"] = amb;
+  a["camera_offsets_px"] = off;
+  std::map<std::string, std::string> attrs;
+  std::string names;
+  for (const auto& [name, g] : s.groups) {
+    a["adam/" + name + "/m"] = io::NamedArray{{std::int64_t(g.m.size())}, g.m};
+    a["adam/" + name + "/v"] = io::NamedArray{{std::int64_t(g.v.size())}, g.v};
+    attrs["adam/" + name + "/step"] = std::to_string(g.step);
+    attrs["adam/" + name + "/lr"] = fmt::format("{:.17g}", g.learning_rate);
+    names += (names.empty() ? "" : ",") + name;
+  }
+  a["order"] = io::NamedArray{{std::int64_t(s.order.size())}, std::vector<double>(s.order.begin(), s.order.end())};
+  attrs["adam_groups"] = names;
+  attrs["iteration"] = std::to_string(s.iteration);
+  attrs["rng_state"] = s.rng_state;
+  attrs["order_pos"] = std::to_string(s.order_pos);
+  attrs["initial_surfels"] = std::to_string(s.initial_surfels);
+  io::WriteArraysHdf5(path, a, attrs);
+}
+
+optim::TrainerState ReadCheckpoint(const fs::path& path) {
+  std::map<std::string, io::NamedArray> a;
+  std::map<std::string, std::string> attrs;
+  io::ReadArraysHdf5(path, &a, &attrs);
+  auto need = [&](const std::string& k) -> const io::NamedArray& {
+    const auto it = a.find(k);
+    if (it == a.end()) FailFile(path.string(), "checkpoint has no array '{}'", k);
+    return it->second;
+  };
+  auto attr = [&](const std::string& k) -> const std::string& {
+    const auto it = attrs.find(k);
+    if (it == attrs.end()) FailFile(path.string(), "checkpoint has no attribute '{}'", k);
+    return it->second;
+  };
+  optim::TrainerState s;
+  const auto& means = need("surfels/means");
+  const int n = int(means.dims.at(0));
+  const int c = int(need("surfels/features").dims.at(1));
+  s.model.surfels.Resize(n, c);
+  auto fill = [&](auto& m, const io::NamedArray& arr) {
+    if (std::int64_t(arr.values.size()) != std::int64_t(m.size()))
+      FailFile(path.string(), "inconsistent checkpoint");
+    Eigen::Index k = 0;
+    for (Eigen::Index r = 0; r < m.rows(); ++r)
+      for (Eigen::Index q = 0; q < m.cols(); ++q) m(r, q) = float(arr.values[std::size_t(k++)]);
+  };
+  fill(s.model.surfels.means_in_tile, means);
+  fill(s.model.surfels.quats, need("surfels/quats"));
+  fill(s.model.surfels.log_scales, need("surfels/log_scales"));
+  fill(s.model.surfels.opacity_logits, need("surfels/opacity_logits"));
+  fill(s.model.surfels.features, need("surfels/features"));
+  const auto& gain = need("radiometry/gain");
+  const auto& bias = need("radiometry/bias");
+  const auto& amb = need("radiometry/ambient");
+  const auto& off = need("camera_offsets_px");
+  const std::size_t images = std::size_t(gain.dims.at(0));
+  s.model.radiometry.resize(images);
+  s.model.camera_offsets_px.resize(images);
+  for (std::size_t i = 0; i < images; ++i) {
+    for (int u = 0; u < 3; ++u)
+      for (int v = 0; v < 3; ++v) s.model.radiometry[i].gain(u, v) = gain.values[i * 9 + std::size_t(u * 3 + v)];
+    for (int u = 0; u < 3; ++u) {
+      s.model.radiometry[i].bias[u] = bias.values[i * 3 + std::size_t(u)];
+      s.model.radiometry[i].ambient[u] = amb.values[i * 3 + std::size_t(u)];
+    }
+    s.model.camera_offsets_px[i] = Eigen::Vector2d(off.values[i * 2], off.values[i * 2 + 1]);
+  }
+  std::string names = attr("adam_groups");
+  std::size_t pos = 0;
+  while (!names.empty() && pos <= names.size()) {
+    const std::size_t comma = names.find(',', pos);
+    const std::string name = names.substr(pos, comma == std::string::npos ? std::string::npos : comma - pos);
+    optim::AdamGroup g;
+    g.m = need("adam/" + name + "/m").values;
+    g.v = need("adam/" + name + "/v").values;
+    g.step = std::stol(attr("adam/" + name + "/step"));
+    g.learning_rate = std::stod(attr("adam/" + name + "/lr"));
+    s.groups.emplace_back(name, std::move(g));
+    if (comma == std::string::npos) break;
+    pos = comma + 1;
+  }
+  for (double v : need("order").values) s.order.push_back(int(v));
+  s.iteration = std::stoi(attr("iteration"));
+  s.rng_state = attr("rng_state");
+  s.order_pos = std::stoi(attr("order_pos"));
+  s.initial_surfels = std::stoi(attr("initial_surfels"));
+  return s;
+}
+
+TileJobResult RunTileJob(const TileJobOptions& options) {
+  options.config.Check();
+  TileJobResult result;
+  JobContext ctx;
+  ctx.options = options;
+  fs::create_directories(options.out);
+  const std::string toml = options.config.ToToml();
+  const fs::path job_toml = options.out / "job.toml";
+  if (fs::exists(job_toml) && ReadTextFile(job_toml) != toml) {
+    FailFile(job_toml.string(), "this folder holds a job with another configuration; use a new --out");
+  }
+  WriteTextAtomically(job_toml, toml);
+  Prepare(ctx);
+  InitialiseStage init;
+  OptimiseStage optimise(&result);
+  ExportStage exporter;
+  result.complete = true;
+  for (Stage* stage : std::vector<Stage*>{&init, &optimise, &exporter}) {
+    if (stage->Complete(ctx)) {
+      spdlog::info("{}: complete, skipped", stage->name());
+      continue;
+    }
+    Timer t;
+    spdlog::info("{}: running", stage->name());
+    stage->Run(ctx);
+    if (stage == &optimise && optimise.stopped()) {
+      spdlog::info("optimise: stopped early at the requested iteration; rerun to resume");
+      return result;
+    }
+    spdlog::info("{}: done in {:.1f} s", stage->name(), t.Seconds());
+  }
+  result.dsm = ctx.Out("dsm.tif");
+  result.model_h5 = ctx.Out("model.h5");
+  result.model_ply = ctx.Out("model.ply");
+  result.metrics_json = ctx.Out("metrics.json");
+  return result;
+}
+
+}  // namespace satsplat::jobs

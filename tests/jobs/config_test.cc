@@ -1,0 +1,85 @@
+#include "jobs/config.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "util/atomic_file.h"
+#include "util/error.h"
+
+namespace satsplat::jobs {
+namespace {
+namespace fs = std::filesystem;
+
+std::string Message(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const std::exception& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(JobConfig, DefaultsAreThePapers) {
+  const JobConfig c;
+  EXPECT_EQ(c.optimise.iterations, 12000);
+  EXPECT_EQ(c.optimise.depth_prior_iterations, 3000);
+  EXPECT_TRUE(c.optimise.shadows);
+  EXPECT_DOUBLE_EQ(c.optimise.weights.ssim, 0.2);
+  EXPECT_DOUBLE_EQ(c.optimise.weights.shadow, 0.01);
+  EXPECT_DOUBLE_EQ(c.optimise.lr.means, 2.5e-2);
+  EXPECT_DOUBLE_EQ(c.optimise.densification.prune_opacity, 5e-3);
+  EXPECT_EQ(c.optimise.densification.every, 100);
+  EXPECT_DOUBLE_EQ(c.optimise.shadow_density, 0.4);
+  c.Check();
+}
+
+TEST(JobConfig, SetOverridesAndValidates) {
+  JobConfig c;
+  c.Set("optimise.iterations=1500");
+  c.Set("optimise.weights.shadow=0.02");
+  c.Set("optimise.shadows=false");
+  c.Set("initialise.dsm=/data/dsm.tif");
+  c.Set("initialise.dsm=\"/data/a b.tif\"");
+  EXPECT_EQ(c.optimise.iterations, 1500);
+  EXPECT_DOUBLE_EQ(c.optimise.weights.shadow, 0.02);
+  EXPECT_FALSE(c.optimise.shadows);
+  EXPECT_EQ(c.initialise.dsm, "/data/a b.tif");
+  EXPECT_NE(Message([&] { c.Set("optimise.iterashuns=3"); }).find("unknown configuration key 'optimise.iterashuns'"),
+            std::string::npos);
+  EXPECT_NE(Message([&] { c.Set("optimise.iterations=-5"); }).find("optimise.iterations"), std::string::npos);
+  EXPECT_NE(Message([&] { c.Set("optimise.weights.ssim=1.5"); }).find("must be in [0, 1]"), std::string::npos);
+  EXPECT_NE(Message([&] { c.Set("optimise.shadows=3"); }).find("expects true or false"), std::string::npos);
+  EXPECT_NE(Message([&] { c.Set("noequals"); }).find("key=value"), std::string::npos);
+  c.Set("job.checkpoint_every=150");
+  EXPECT_NE(Message([&] { c.Check(); }).find("multiple of optimise.densify.every"), std::string::npos);
+}
+
+TEST(JobConfig, TomlFileRoundTripAndErrorsNameTheFile) {
+  const fs::path d = fs::temp_directory_path() / "satsplat_config_test";
+  fs::remove_all(d);
+  fs::create_directories(d);
+  JobConfig c;
+  c.Set("optimise.iterations=777");
+  c.Set("optimise.refine.zoom_max=5.5");
+  WriteTextAtomically(d / "job.toml", c.ToToml());
+  JobConfig back;
+  back.LoadToml(d / "job.toml");
+  EXPECT_EQ(back.optimise.iterations, 777);
+  EXPECT_DOUBLE_EQ(back.optimise.refine.zoom_max, 5.5);
+  EXPECT_EQ(back.ToToml(), c.ToToml());
+
+  WriteTextAtomically(d / "bad.toml", "[optimise]\niterations = \"many\"\n");
+  std::string m = Message([&] { JobConfig x; x.LoadToml(d / "bad.toml"); });
+  EXPECT_NE(m.find((d / "bad.toml").string()), std::string::npos) << m;
+  EXPECT_NE(m.find("optimise.iterations"), std::string::npos) << m;
+  WriteTextAtomically(d / "unknown.toml", "[optimise.weights]\nshadows = 0.1\n");
+  m = Message([&] { JobConfig x; x.LoadToml(d / "unknown.toml"); });
+  EXPECT_NE(m.find("unknown configuration key 'optimise.weights.shadows'"), std::string::npos) << m;
+  WriteTextAtomically(d / "syntax.toml", "[optimise\n");
+  m = Message([&] { JobConfig x; x.LoadToml(d / "syntax.toml"); });
+  EXPECT_NE(m.find("invalid TOML"), std::string::npos) << m;
+}
+
+}  // namespace
+}  // namespace satsplat::jobs

@@ -1,0 +1,148 @@
+#include "jobs/tile_job.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "io/model_store.h"
+#include "io/raster.h"
+#include "synth/synth.h"
+#include "util/atomic_file.h"
+#include "util/error.h"
+
+namespace satsplat::jobs {
+namespace {
+namespace fs = std::filesystem;
+
+const fs::path& TinyScene() {
+  static const fs::path dir = [] {
+    synth::SynthOptions o;
+    o.preset = "tiny";
+    o.seed = 11;
+    o.out = fs::temp_directory_path() / "satsplat_job_tiny";
+    fs::remove_all(o.out);
+    synth::Synthesize(o);
+    return o.out;
+  }();
+  return dir;
+}
+
+fs::path InitDsm() { return TinyScene() / "init" / "SYN_011_DSM_init.tif"; }
+
+TileJobOptions Options(const std::string& out_name, int iterations) {
+  TileJobOptions o;
+  o.dataset = TinyScene();
+  o.out = fs::temp_directory_path() / out_name;
+  fs::remove_all(o.out);
+  o.config.initialise.dsm = InitDsm().string();
+  o.config.optimise.iterations = iterations;
+  o.config.optimise.densification.every = 20;
+  o.config.optimise.densification.start = 20;
+  o.config.optimise.densification.stop = iterations / 2;
+  o.config.job.checkpoint_every = 20;
+  return o;
+}
+
+std::string Message(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const std::exception& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(TileJob, ShortRunLowersTheDsmErrorBelowTheInitialDsm) {
+  TileJobOptions o = Options("satsplat_job_e2e", 200);
+  const TileJobResult r = RunTileJob(o);
+  ASSERT_TRUE(r.complete);
+  const auto m = nlohmann::json::parse(ReadTextFile(r.metrics_json));
+  const double after = m["mae_reg_m"], before = m["init_mae_reg_m"];
+  std::cerr << "MAE_reg: initial " << before << " m, exported " << after << " m\n";
+  EXPECT_LT(after, before - 0.05) << "the optimisation must improve the initial DSM clearly";
+  EXPECT_GT(m["psnr_after_db"].get<double>(), m["psnr_before_db"].get<double>());
+  io::RasterFile dsm(r.dsm);
+  EXPECT_EQ(dsm.georeference()->epsg, 32617);
+  EXPECT_EQ(dsm.width(), 128);
+  EXPECT_TRUE(fs::exists(r.model_ply));
+  const io::StoredModel model = io::ReadModelHdf5(r.model_h5);
+  EXPECT_EQ(model.image_names.size(), 12u);
+  EXPECT_TRUE(fs::exists(o.out / "renders" / "SYN_011_001_RGB.png"));
+}
+
+TEST(TileJob, StoppedAndResumedRunMatchesAnUninterruptedOne) {
+  TileJobOptions full = Options("satsplat_job_full", 60);
+  full.config.exports.renders = false;
+  RunTileJob(full);
+  TileJobOptions part = Options("satsplat_job_part", 60);
+  part.config.exports.renders = false;
+  part.stop_after_iterations = 40;
+  const TileJobResult first = RunTileJob(part);
+  EXPECT_FALSE(first.complete);
+  EXPECT_TRUE(fs::exists(part.out / "optimise" / "checkpoint.h5"));
+  EXPECT_FALSE(fs::exists(part.out / "metrics.json"));
+  part.stop_after_iterations = -1;
+  const TileJobResult second = RunTileJob(part);
+  ASSERT_TRUE(second.complete);
+  const io::StoredModel a = io::ReadModelHdf5(full.out / "model.h5");
+  const io::StoredModel b = io::ReadModelHdf5(part.out / "model.h5");
+  ASSERT_EQ(a.surfels.size(), b.surfels.size());
+  EXPECT_TRUE(a.surfels.means_in_tile == b.surfels.means_in_tile);
+  EXPECT_TRUE(a.surfels.opacity_logits == b.surfels.opacity_logits);
+  EXPECT_TRUE(a.radiometry[3].gain == b.radiometry[3].gain);
+}
+
+TEST(TileJobBadInput, InitDsmInAnotherCrs) {
+  TileJobOptions o = Options("satsplat_job_crs", 5);
+  io::RasterFile f(InitDsm());
+  io::GeoTiffOptions g;
+  g.georeference = f.georeference();
+  g.georeference->epsg = 32618;
+  g.georeference->wkt.clear();
+  const fs::path moved = o.out.parent_path() / "satsplat_dsm_18n.tif";
+  io::WriteGeoTiff(moved, f.Read(), g);
+  o.config.initialise.dsm = moved.string();
+  const std::string m = Message([&] { RunTileJob(o); });
+  EXPECT_NE(m.find(moved.string()), std::string::npos) << m;
+  g.georeference->epsg = 4326;
+  io::WriteGeoTiff(moved, f.Read(), g);
+  EXPECT_NE(Message([&] { RunTileJob(o); }).find("must be in a UTM zone"), std::string::npos);
+}
+
+TEST(TileJobBadInput, InitDsmNotCoveringTheImages) {
+  TileJobOptions o = Options("satsplat_job_cover", 5);
+  io::RasterFile f(InitDsm());
+  io::GeoTiffOptions g;
+  g.georeference = f.georeference();
+  g.georeference->geotransform[0] += 5000.0;  // 5 km east
+  const fs::path moved = o.out.parent_path() / "satsplat_dsm_far.tif";
+  io::WriteGeoTiff(moved, f.Read(), g);
+  o.config.initialise.dsm = moved.string();
+  const std::string m = Message([&] { RunTileJob(o); });
+  EXPECT_NE(m.find("does not cover"), std::string::npos) << m;
+}
+
+TEST(TileJobBadInput, FewerThanTwoImagesAndNoDsm) {
+  const fs::path one = fs::temp_directory_path() / "satsplat_job_one_image";
+  fs::remove_all(one);
+  fs::create_directories(one);
+  fs::copy_file(TinyScene() / "SYN_011_001_RGB.tif", one / "SYN_011_001_RGB.tif");
+  TileJobOptions o = Options("satsplat_job_one", 5);
+  o.dataset = one;
+  EXPECT_NE(Message([&] { RunTileJob(o); }).find("at least 2"), std::string::npos);
+  o = Options("satsplat_job_nodsm", 5);
+  o.config.initialise.dsm.clear();
+  EXPECT_NE(Message([&] { RunTileJob(o); }).find("no initial DSM"), std::string::npos);
+}
+
+TEST(TileJobBadInput, AnotherConfigurationInTheSameFolder) {
+  TileJobOptions o = Options("satsplat_job_cfg", 5);
+  o.stop_after_iterations = 0;
+  RunTileJob(o);
+  o.config.optimise.iterations = 6;
+  EXPECT_NE(Message([&] { RunTileJob(o); }).find("another configuration"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace satsplat::jobs
