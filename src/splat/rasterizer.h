@@ -22,6 +22,11 @@
 // Backward: back-to-front per pixel from the stored final transmittance and the count of contributors, as
 // 3DGS/2DGS; per-tile per-surfel partial sums, reduced in a fixed order in deterministic mode (the default) or
 // with atomic adds otherwise.
+//
+// CPU layout: OpenMP over tiles; within a tile each surfel visits only the pixels of its per-row spans (the exact
+// row extent of its ellipse and low-pass disc), in branch-free loops that vectorise (raster_kernels.inc, built
+// for baseline x86-64 and for AVX2 + FMA, chosen at run time). Projected surfels and their features are gathered
+// in tile-entry order so the tile loops read memory sequentially.
 
 #include <cstdint>
 #include <vector>
