@@ -30,7 +30,7 @@ if(NOT SATSPLAT_CUDA STREQUAL "OFF")
   check_language(CUDA)
   if(CMAKE_CUDA_COMPILER)
     enable_language(CUDA)
-    set(CMAKE_CUDA_STANDARD 20)
+    set(CMAKE_CUDA_STANDARD 17)  # CMake 3.25 knows no CUDA 20 dialect for nvcc 13
     set(CMAKE_CUDA_STANDARD_REQUIRED ON)
     set(SATSPLAT_HAVE_CUDA ON)
   elseif(SATSPLAT_CUDA STREQUAL "ON")

@@ -1,9 +1,9 @@
 #include "jobs/config.h"
 
 #include <fmt/format.h>
+#include <toml++/toml.h>
 
 #include <sstream>
-#include <toml++/toml.h>
 #include <variant>
 
 #include "util/atomic_file.h"
@@ -26,9 +26,12 @@ Field Make(std::string key, std::string doc, T JobConfig::*section, double T::*m
   return {std::move(key), std::move(doc),
           [=](JobConfig& c, const Value& v) {
             double x;
-            if (auto* d = std::get_if<double>(&v)) x = *d;
-            else if (auto* i = std::get_if<std::int64_t>(&v)) x = double(*i);
-            else Fail("expects a number");
+            if (auto* d = std::get_if<double>(&v))
+              x = *d;
+            else if (auto* i = std::get_if<std::int64_t>(&v))
+              x = double(*i);
+            else
+              Fail("expects a number");
             if (!(x >= lo && x <= hi)) Fail("must be in [{}, {}], got {}", lo, hi, x);
             (c.*section).*member = x;
           },
@@ -65,9 +68,12 @@ Field MakeNested(std::string key, std::string doc, S optim::OptimiseOptions::*su
   return {std::move(key), std::move(doc),
           [=](JobConfig& c, const Value& v) {
             double x;
-            if (auto* d = std::get_if<double>(&v)) x = *d;
-            else if (auto* i = std::get_if<std::int64_t>(&v)) x = double(*i);
-            else Fail("expects a number");
+            if (auto* d = std::get_if<double>(&v))
+              x = *d;
+            else if (auto* i = std::get_if<std::int64_t>(&v))
+              x = double(*i);
+            else
+              Fail("expects a number");
             if (!(x >= lo && x <= hi)) Fail("must be in [{}, {}], got {}", lo, hi, x);
             (c.optimise.*sub).*member = x;
           },
@@ -110,15 +116,17 @@ const std::vector<Field>& Fields() {
            &InitialiseConfig::scale_per_spacing, 0.05, 4),
       MakeInt("initialise.max_samples_per_cell", "cap of surfels per steep DSM cell", &JobConfig::initialise,
               &InitialiseConfig::max_samples_per_cell, 1, 64),
-      MakeInt("optimise.iterations", "iterations of the geometric optimisation (paper: 12,000)", &JobConfig::optimise,
-              &O::iterations, 0, kMaxInt),
+      MakeInt("optimise.iterations", "iterations of the geometric optimisation (paper: 12,000)",
+              &JobConfig::optimise, &O::iterations, 0, kMaxInt),
       MakeBool("optimise.shadows", "shadow casting (paper: on from the start)", &JobConfig::optimise, &O::shadows),
       MakeBool("optimise.multiscale", "multi-scale geometric refinement step per iteration (paper)",
                &JobConfig::optimise, &O::multiscale),
-      MakeBool("optimise.depth_prior", "Pearson depth loss where depth maps are given (paper)", &JobConfig::optimise,
-               &O::depth_prior),
+      MakeBool("optimise.depth_prior", "Pearson depth loss where depth maps are given (paper)",
+               &JobConfig::optimise, &O::depth_prior),
       MakeInt("optimise.depth_prior_iterations", "iterations with the depth prior (paper: 3,000)",
               &JobConfig::optimise, &O::depth_prior_iterations, 0, kMaxInt),
+      MakeInt("optimise.appearance_warmup", "first iterations updating appearance only (satsplat)",
+              &JobConfig::optimise, &O::appearance_warmup, 0, kMaxInt),
       MakeBool("optimise.densify", "adaptive density control (paper)", &JobConfig::optimise, &O::densify),
       MakeBool("optimise.camera_offsets", "optimise a 2D translation per image", &JobConfig::optimise,
                &O::camera_offsets),
@@ -129,47 +137,53 @@ const std::vector<Field>& Fields() {
       MakeNested("optimise.weights.img", "lambda_img (paper: 1.0)", &O::weights, &W::img, 0, kInf),
       MakeNested("optimise.weights.depth", "lambda_depth (paper: 0.05)", &O::weights, &W::depth, 0, kInf),
       MakeNested("optimise.weights.ssim", "lambda_ssim inside L_img (paper: 0.2)", &O::weights, &W::ssim, 0, 1),
-      MakeNested("optimise.weights.ent", "lambda_ent, opacity entropy (paper: 0.05)", &O::weights, &W::ent, 0, kInf),
-      MakeNested("optimise.weights.shadow", "lambda_shadow, shadow entropy (paper: 0.01)", &O::weights, &W::shadow, 0,
+      MakeNested("optimise.weights.ent", "lambda_ent, opacity entropy (paper: 0.05)", &O::weights, &W::ent, 0,
                  kInf),
-      MakeNested("optimise.weights.norm", "lambda_norm, normal consistency (paper: 0.05)", &O::weights, &W::norm, 0,
-                 kInf),
+      MakeNested("optimise.weights.shadow", "lambda_shadow, shadow entropy (paper: 0.01)", &O::weights, &W::shadow,
+                 0, kInf),
+      MakeNested("optimise.weights.norm", "lambda_norm, normal consistency (paper: 0.05)", &O::weights, &W::norm,
+                 0, kInf),
       MakeNested("optimise.weights.dist", "lambda_dist, distortion (paper: 0.05)", &O::weights, &W::dist, 0, kInf),
       MakeNested("optimise.weights.refine_dist", "L_refine distortion weight (paper: 0.05)", &O::weights,
                  &W::refine_dist, 0, kInf),
-      MakeNested("optimise.weights.refine_norm", "L_refine normal weight (paper: 0.05)", &O::weights, &W::refine_norm,
-                 0, kInf),
+      MakeNested("optimise.weights.refine_norm", "L_refine normal weight (paper: 0.05)", &O::weights,
+                 &W::refine_norm, 0, kInf),
       MakeNested("optimise.weights.refine_ent", "L_refine opacity entropy weight (paper: 0.05)", &O::weights,
                  &W::refine_ent, 0, kInf),
-      MakeNested("optimise.lr.color_correction", "learning rate of C, c (paper: 1e-4)", &O::lr, &L::color_correction,
-                 0, 10),
+      MakeNested("optimise.lr.color_correction", "learning rate of C, c (paper: 1e-4)", &O::lr,
+                 &L::color_correction, 0, 10),
       MakeNested("optimise.lr.colors", "learning rate of albedo (paper: 2.5e-3)", &O::lr, &L::colors, 0, 10),
       MakeNested("optimise.lr.ambient", "learning rate of L_a (paper: 1e-2)", &O::lr, &L::ambient, 0, 10),
-      MakeNested("optimise.lr.means", "learning rate of means at the start, metres (paper: 2.5e-2 in normalised units)", &O::lr, &L::means, 0, 10),
-      MakeNested("optimise.lr.means_final_ratio", "means learning rate at the end over the start (3DGS: 0.01)", &O::lr,
-                 &L::means_final_ratio, 0, 1),
-      MakeNested("optimise.lr.opacities", "learning rate of opacity logits (paper: 7.5e-2)", &O::lr, &L::opacities, 0,
-                 10),
-      MakeNested("optimise.lr.rotations", "learning rate of quaternions (paper: 1e-3)", &O::lr, &L::rotations, 0, 10),
-      MakeNested("optimise.lr.scales", "learning rate of log-scales (paper: 1e-3)", &O::lr, &L::scales, 0, 10),
-      MakeNested("optimise.lr.camera_offsets", "learning rate of camera offsets, pixels", &O::lr, &L::camera_offsets,
+      MakeNested("optimise.lr.means",
+                 "learning rate of means at the start, metres (paper: 2.5e-2 in normalised units)", &O::lr,
+                 &L::means, 0, 10),
+      MakeNested("optimise.lr.means_final_ratio", "means learning rate at the end over the start (3DGS: 0.01)",
+                 &O::lr, &L::means_final_ratio, 0, 1),
+      MakeNested("optimise.lr.opacities", "learning rate of opacity logits (paper: 7.5e-2)", &O::lr, &L::opacities,
                  0, 10),
-      MakeNestedInt("optimise.densify.every", "iterations between densifications (paper: 100)", &O::densification,
-                    &D::every, 1, kMaxInt),
-      MakeNestedInt("optimise.densify.start", "first densification (3DGS: 500)", &O::densification, &D::start, 0,
-                    kMaxInt),
-      MakeNestedInt("optimise.densify.stop", "last densification", &O::densification, &D::stop, 0, kMaxInt),
-      MakeNested("optimise.densify.grad_threshold", "mean screen gradient to densify (3DGS: 2e-4)",
+      MakeNested("optimise.lr.rotations", "learning rate of quaternions (paper: 1e-3)", &O::lr, &L::rotations, 0,
+                 10),
+      MakeNested("optimise.lr.scales", "learning rate of log-scales (paper: 1e-3)", &O::lr, &L::scales, 0, 10),
+      MakeNested("optimise.lr.camera_offsets", "learning rate of camera offsets, pixels", &O::lr,
+                 &L::camera_offsets, 0, 10),
+      MakeNestedInt("optimise.densification.every", "iterations between densifications (paper: 100)",
+                    &O::densification, &D::every, 1, kMaxInt),
+      MakeNestedInt("optimise.densification.start", "first densification (3DGS: 500)", &O::densification,
+                    &D::start, 0, kMaxInt),
+      MakeNestedInt("optimise.densification.stop", "last densification", &O::densification, &D::stop, 0, kMaxInt),
+      MakeNested("optimise.densification.grad_threshold", "mean screen gradient to densify (3DGS: 2e-4)",
                  &O::densification, &D::grad_threshold, 0, kInf),
-      MakeNested("optimise.densify.split_scale_m", "split above, clone below (metres)", &O::densification,
+      MakeNested("optimise.densification.split_scale_m", "split above, clone below (metres)", &O::densification,
                  &D::split_scale_m, 0, kInf),
-      MakeNested("optimise.densify.prune_opacity", "prune below this opacity (paper: 5e-3)", &O::densification,
-                 &D::prune_opacity, 0, 0.999),
-      MakeNested("optimise.densify.max_growth", "surfel cap over the initial count", &O::densification,
+      MakeNested("optimise.densification.prune_opacity", "prune below this opacity (paper: 5e-3)",
+                 &O::densification, &D::prune_opacity, 0, 0.999),
+      MakeNested("optimise.densification.max_growth", "surfel cap over the initial count", &O::densification,
                  &D::max_growth, 1, 1000),
       MakeNestedInt("optimise.refine.image_size", "novel view size, pixels", &O::refine, &M::image_size, 16, 4096),
-      MakeNested("optimise.refine.zoom_min", "novel view zoom, lower (paper: 4)", &O::refine, &M::zoom_min, 0.01, 100),
-      MakeNested("optimise.refine.zoom_max", "novel view zoom, upper (paper: 6)", &O::refine, &M::zoom_max, 0.01, 100),
+      MakeNested("optimise.refine.zoom_min", "novel view zoom, lower (paper: 4)", &O::refine, &M::zoom_min, 0.01,
+                 100),
+      MakeNested("optimise.refine.zoom_max", "novel view zoom, upper (paper: 6)", &O::refine, &M::zoom_max, 0.01,
+                 100),
       MakeNested("optimise.refine.elevation_min_deg", "novel view elevation, lower (paper: 5)", &O::refine,
                  &M::elevation_min_deg, 0.1, 89.9),
       MakeNested("optimise.refine.elevation_max_deg", "novel view elevation, upper (paper: 86)", &O::refine,
@@ -187,9 +201,10 @@ const std::vector<Field>& Fields() {
          c.optimise.seed = std::uint64_t(*i);
        },
        [](const JobConfig& c) { return Value(std::int64_t(c.job.seed)); }},
-      MakeInt("job.checkpoint_every", "iterations between checkpoints", &JobConfig::job, &JobSettings::checkpoint_every,
-              1, kMaxInt),
-      MakeInt("job.log_every", "iterations between log lines", &JobConfig::job, &JobSettings::log_every, 1, kMaxInt),
+      MakeInt("job.checkpoint_every", "iterations between checkpoints", &JobConfig::job,
+              &JobSettings::checkpoint_every, 1, kMaxInt),
+      MakeInt("job.log_every", "iterations between log lines", &JobConfig::job, &JobSettings::log_every, 1,
+              kMaxInt),
   };
   return fields;
 }
@@ -285,10 +300,13 @@ void JobConfig::Check() const {
   if (optimise.refine.elevation_max_deg < optimise.refine.elevation_min_deg) {
     Fail("optimise.refine.elevation_max_deg is below elevation_min_deg");
   }
-  if (optimise.densification.stop < optimise.densification.start) Fail("optimise.densify.stop is below start");
+  if (optimise.densification.stop < optimise.densification.start)
+    Fail("optimise.densification.stop is below start");
   if (job.checkpoint_every % optimise.densification.every != 0) {
-    Fail("job.checkpoint_every ({}) must be a multiple of optimise.densify.every ({}) so that resumes are exact",
-         job.checkpoint_every, optimise.densification.every);
+    Fail(
+        "job.checkpoint_every ({}) must be a multiple of optimise.densification.every ({}) so that resumes are "
+        "exact",
+        job.checkpoint_every, optimise.densification.every);
   }
 }
 

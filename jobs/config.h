@@ -14,7 +14,7 @@
 namespace satsplat::jobs {
 
 struct InitialiseConfig {
-  std::string dsm;                    // initial DSM GeoTIFF (until the stereo initialisation exists)
+  std::string dsm;                     // initial DSM GeoTIFF (until the stereo initialisation exists)
   double samples_per_flat_cell = 1.0;  // DSM -> surfels: expected surfels per flat DSM cell
   int max_samples_per_cell = 8;        // cap on steep (facade) cells
   // Surfel scale (Gaussian std) over the local sample spacing. 0.5 keeps a nadir render of the initial surfels
@@ -23,15 +23,16 @@ struct InitialiseConfig {
 };
 
 struct ExportConfig {
-  double dsm_gsd_m = 0.5;   // DFC2019 truth grid
+  double dsm_gsd_m = 0.5;  // DFC2019 truth grid
   bool ply = true;
-  bool renders = true;      // PNG renders of the training views
+  bool renders = true;  // PNG renders of the training views
 };
 
 struct JobSettings {
   std::uint64_t seed = 1;
-  int checkpoint_every = 500;  // iterations between optimise checkpoints (a multiple of densify.every)
-  int log_every = 50;          // iterations between progress log lines off a terminal
+  int checkpoint_every =
+      500;             // iterations between optimise checkpoints (a multiple of optimise.densification.every)
+  int log_every = 50;  // iterations between progress log lines off a terminal
 };
 
 struct JobConfig {

@@ -37,17 +37,10 @@ constexpr float kDsmNodata = -9999.0f;
 constexpr double kMaskInsetM = 1.0;
 // Surfels whose normal is within acos(0.25) = 75.5 deg of horizontal are facades for the DSM export.
 constexpr float kDsmMinNormalZ = 0.25f;
+// Percentile of the initial DSM's heights taken as the ground level, the frame's height origin.
+constexpr double kGroundPercentile = 0.1;
 // Minimum number of images for a tile.
 constexpr int kMinImages = 2;
-
-splat::AffineCamera ToSplat(const geo::AffineCamera& c) {
-  splat::AffineCamera s;
-  s.W = c.W;
-  s.b = c.b;
-  s.width = c.width;
-  s.height = c.height;
-  return s;
-}
 
 io::StoredModel ToStored(const JobContext& ctx, const optim::SceneModel& m) {
   io::StoredModel s;
@@ -120,19 +113,24 @@ void Prepare(JobContext& ctx) {
   const auto& gt = georef->geotransform;
   const double e0 = gt[0], n0 = gt[3], e1 = gt[0] + gt[1] * dsm_file.width(),
                n1 = gt[3] + gt[5] * dsm_file.height();
-  const Eigen::Vector3d origin(std::round(0.5 * (e0 + e1)), std::round(0.5 * (n0 + n1)), 0.0);
+  const io::Image dsm = dsm_file.Read({1});
+  const auto nodata = dsm_file.nodata();
+  std::vector<float> valid;
+  for (float v : dsm.data) {
+    if (std::isfinite(v) && !(nodata && v == float(*nodata))) valid.push_back(v);
+  }
+  if (valid.empty()) FailFile(dsm_path.string(), "holds no valid heights");
+  std::sort(valid.begin(), valid.end());
+  const double lo = valid.front(), hi = valid.back();
+  // The frame's height origin at ground level: the rasterizer's altitude maps are blended values (sum w_i z_i),
+  // so where coverage is partial they shrink towards z = 0; with z measured from the ground that error is a
+  // fraction of a building's height rather than of the ellipsoidal height (-25 m at Jacksonville).
+  const double h0 = std::round(valid[std::size_t(kGroundPercentile * double(valid.size() - 1))]);
+  const Eigen::Vector3d origin(std::round(0.5 * (e0 + e1)), std::round(0.5 * (n0 + n1)), h0);
   ctx.frame.emplace(zone, origin);
   ctx.x0 = std::min(e0, e1) - origin.x(), ctx.x1 = std::max(e0, e1) - origin.x();
   ctx.y0 = std::min(n0, n1) - origin.y(), ctx.y1 = std::max(n0, n1) - origin.y();
-  const io::Image dsm = dsm_file.Read({1});
-  const auto nodata = dsm_file.nodata();
-  double lo = 1e30, hi = -1e30;
-  for (float v : dsm.data) {
-    if (!std::isfinite(v) || (nodata && v == float(*nodata))) continue;
-    lo = std::min(lo, double(v)), hi = std::max(hi, double(v));
-  }
-  if (!(lo <= hi)) FailFile(dsm_path.string(), "holds no valid heights");
-  ctx.z_min = lo - kAltitudeMarginM, ctx.z_max = hi + kAltitudeMarginM;
+  ctx.z_min = lo - h0 - kAltitudeMarginM, ctx.z_max = hi - h0 + kAltitudeMarginM;
 
   const Eigen::Vector3d centre_llh =
       ctx.frame->LonLatHFromTile({0.5 * (ctx.x0 + ctx.x1), 0.5 * (ctx.y0 + ctx.y1), 0});
@@ -164,7 +162,7 @@ void Prepare(JobContext& ctx) {
     ++covering;
     optim::TrainingView v;
     v.name = im.name;
-    v.camera = ToSplat(fit.camera);
+    v.camera = optim::ToSplatCamera(fit.camera);
     v.camera.b -= Eigen::Vector2d(c0, r0);
     v.camera.width = c1 - c0;
     v.camera.height = r1 - r0;

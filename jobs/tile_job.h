@@ -47,7 +47,7 @@ struct JobContext {
   io::Dataset dataset;
   std::optional<geo::TileFrame> frame;
   double x0 = 0, y0 = 0, x1 = 0, y1 = 0;  // tile box in the tile frame (the init DSM's extent)
-  double z_min = 0, z_max = 0;           // altitude range in the tile frame
+  double z_min = 0, z_max = 0;            // altitude range in the tile frame
   double source_gsd_m = 0.5;
   std::vector<optim::TrainingView> views;
   std::filesystem::path Out(const std::string& rel) const { return options.out / rel; }

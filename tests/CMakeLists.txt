@@ -19,10 +19,14 @@ function(satsplat_add_test module name)
   target_compile_definitions(${target} PRIVATE SATSPLAT_TEST_DATA_DIR="${SATSPLAT_TEST_DATA_DIR}"
                                                SATSPLAT_BINARY_DIR="${PROJECT_BINARY_DIR}")
   satsplat_warnings(${target})
-  # A list inside PROPERTIES must keep its semicolons escaped, or only the first label survives.
+  # gtest_discover_tests writes PROPERTIES unquoted, so a list of labels would lose all but the first: set the
+  # labels from a script that ctest includes after the discovered tests, on the list they leave behind.
+  gtest_discover_tests(${target} TEST_PREFIX "${module}/" DISCOVERY_TIMEOUT 60 TEST_LIST ${target}_TESTS)
   set(labels ${module} ${ARG_LABELS})
-  string(REPLACE ";" "\\;" labels "${labels}")
-  gtest_discover_tests(${target} TEST_PREFIX "${module}/" DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${labels}")
+  set(label_script ${CMAKE_CURRENT_BINARY_DIR}/${target}_labels.cmake)
+  file(WRITE ${label_script}
+       "if(${target}_TESTS)\n  set_tests_properties(\${${target}_TESTS} PROPERTIES LABELS \"${labels}\")\nendif()\n")
+  set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${label_script})
 endfunction()
 
 add_subdirectory(util)

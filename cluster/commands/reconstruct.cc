@@ -1,10 +1,10 @@
 // satsplat reconstruct DATASET --out OUT [--config job.toml] [--set key=value ...] [--init-dsm DSM.tif]
 // satsplat demo [--out DIR] [--iterations N]
 
-#include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
+#include <CLI/CLI.hpp>
 #include <cstdio>
 #include <iostream>
 #include <memory>
@@ -25,7 +25,7 @@ namespace {
 
 // Iterations of `satsplat demo`: the paper's 12,000 take hours on a 2-core CPU; the demo runs a short schedule
 // that still shows the DSM improving (docs/benchmarks.md has the full-schedule figures).
-constexpr int kDemoIterations = 300;
+constexpr int kDemoIterations = 200;
 
 // Progress: a rewritten status line on a terminal, plain log lines every `log_every` iterations otherwise.
 std::function<void(const optim::StepStats&, int)> ProgressPrinter(int log_every) {
@@ -37,11 +37,11 @@ std::function<void(const optim::StepStats&, int)> ProgressPrinter(int log_every)
     const int done = s.iteration + 1 - *first;
     const double per = timer->Seconds() / std::max(1, done);
     const double eta = per * (total - s.iteration - 1);
-    const std::string line =
-        fmt::format("optimise {:>6}/{} loss {:.4f} (img {:.4f} shadow {:.3f} norm {:.3f} dist {:.4f}) psnr {:.2f} dB, "
-                    "{} surfels, {:.2f} s/it, ETA {:.0f} s",
-                    s.iteration + 1, total, s.loss_total, s.loss_img, s.loss_shadow, s.loss_norm, s.loss_dist, s.psnr,
-                    s.surfels, per, eta);
+    const std::string line = fmt::format(
+        "optimise {:>6}/{} loss {:.4f} (img {:.4f} shadow {:.3f} norm {:.3f} dist {:.4f}) psnr {:.2f} dB, "
+        "{} surfels, {:.2f} s/it, ETA {:.0f} s",
+        s.iteration + 1, total, s.loss_total, s.loss_img, s.loss_shadow, s.loss_norm, s.loss_dist, s.psnr,
+        s.surfels, per, eta);
     if (tty) {
       std::fprintf(stderr, "\r%s\033[K", line.c_str());
       if (s.iteration + 1 == total) std::fprintf(stderr, "\n");
@@ -54,7 +54,8 @@ std::function<void(const optim::StepStats&, int)> ProgressPrinter(int log_every)
 }  // namespace
 
 void RegisterReconstructCommand(CLI::App& app) {
-  CLI::App* cmd = app.add_subcommand("reconstruct", "Run the tile job (initialise, optimise, export) on a dataset");
+  CLI::App* cmd =
+      app.add_subcommand("reconstruct", "Run the tile job (initialise, optimise, export) on a dataset");
   struct Args {
     std::string dataset, out, config, init_dsm;
     std::vector<std::string> sets;
@@ -102,7 +103,8 @@ void RegisterDemoCommand(CLI::App& app) {
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("--out", a->out, "Folder for the scene and the results")->default_val("satsplat-demo");
-  cmd->add_option("--preset", a->preset, "Scene preset")->check(CLI::IsMember({"tiny", "small", "jax-like"}))
+  cmd->add_option("--preset", a->preset, "Scene preset")
+      ->check(CLI::IsMember({"tiny", "small", "jax-like"}))
       ->default_val("small");
   cmd->add_option("--iterations", a->iterations, "Optimisation iterations (default: the demo schedule)");
   cmd->callback([a] {
@@ -115,7 +117,8 @@ void RegisterDemoCommand(CLI::App& app) {
       so.seed = 1;
       so.out = scene;
       const auto s = synth::Synthesize(so);
-      std::cout << fmt::format("demo: synthesised {} images of {} in {:.1f} s\n", s.images.size(), s.aoi, s.seconds);
+      std::cout << fmt::format("demo: synthesised {} images of {} in {:.1f} s\n", s.images.size(), s.aoi,
+                               s.seconds);
     }
     const auto truth = nlohmann::json::parse(ReadTextFile(scene / "synth_truth.json"));
     const std::string aoi = truth["aoi"];

@@ -2,7 +2,6 @@
 
 #include <Eigen/Geometry>
 #include <Eigen/LU>
-
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -30,24 +29,6 @@ void AddInto(const Surf& src, Surf* dst) {
   dst->features += src.features;
 }
 
-splat::AffineCamera ToSplat(const geo::AffineCamera& c) {
-  splat::AffineCamera s;
-  s.W = c.W;
-  s.b = c.b;
-  s.width = c.width;
-  s.height = c.height;
-  return s;
-}
-
-geo::AffineCamera ToGeo(const splat::AffineCamera& c) {
-  geo::AffineCamera g;
-  g.W = c.W;
-  g.b = c.b;
-  g.width = c.width;
-  g.height = c.height;
-  return g;
-}
-
 }  // namespace
 
 struct Trainer::Grads {
@@ -61,6 +42,7 @@ struct Trainer::Grads {
 void OptimiseOptions::Check() const {
   SATSPLAT_CHECK(iterations >= 0, "optimise.iterations must be >= 0, got {}", iterations);
   SATSPLAT_CHECK(depth_prior_iterations >= 0, "optimise.depth_prior_iterations must be >= 0");
+  SATSPLAT_CHECK(appearance_warmup >= 0, "optimise.appearance_warmup must be >= 0");
   SATSPLAT_CHECK(shadow_density > 0, "optimise.shadow_density must be > 0");
   SATSPLAT_CHECK(sun_margin_factor >= 1, "optimise.sun_margin_factor must be >= 1");
   weights.Check();
@@ -68,7 +50,7 @@ void OptimiseOptions::Check() const {
                    lr.camera_offsets}) {
     SATSPLAT_CHECK(v >= 0, "learning rates must be >= 0, got {}", v);
   }
-  SATSPLAT_CHECK(densification.every > 0, "densify.every must be > 0");
+  SATSPLAT_CHECK(densification.every > 0, "densification.every must be > 0");
   SATSPLAT_CHECK(densification.prune_opacity >= 0 && densification.prune_opacity < 1,
                  "densify.prune_opacity must be in [0, 1)");
   SATSPLAT_CHECK(densification.split_scale_divisor > 1, "densify.split_scale_divisor must be > 1");
@@ -95,8 +77,12 @@ double Psnr(const splat::Image<float>& a, const splat::Image<float>& b, const sp
 
 Trainer::Trainer(std::vector<TrainingView> views, SceneModel model, const OptimiseOptions& options,
                  double scene_half_extent_m, double source_gsd_m)
-    : views_(std::move(views)), model_(std::move(model)), opt_(options), half_extent_(scene_half_extent_m),
-      source_gsd_(source_gsd_m), rng_(options.seed) {
+    : views_(std::move(views)),
+      model_(std::move(model)),
+      opt_(options),
+      half_extent_(scene_half_extent_m),
+      source_gsd_(source_gsd_m),
+      rng_(options.seed) {
   opt_.Check();
   SATSPLAT_CHECK(!views_.empty(), "the optimisation needs at least one view");
   SATSPLAT_CHECK(model_.surfels.size() > 0, "the optimisation needs surfels to start from");
@@ -104,8 +90,9 @@ Trainer::Trainer(std::vector<TrainingView> views, SceneModel model, const Optimi
   model_.radiometry.resize(views_.size());
   model_.camera_offsets_px.resize(views_.size(), Eigen::Vector2d::Zero());
   for (const auto& v : views_) {
-    SATSPLAT_CHECK(v.target.channels == 3 && v.target.width == v.camera.width && v.target.height == v.camera.height,
-                   "view {}: target must be 3 x {} x {}", v.name, v.camera.height, v.camera.width);
+    SATSPLAT_CHECK(
+        v.target.channels == 3 && v.target.width == v.camera.width && v.target.height == v.camera.height,
+        "view {}: target must be 3 x {} x {}", v.name, v.camera.height, v.camera.width);
   }
   means_.learning_rate = opt_.lr.means;
   quats_.learning_rate = opt_.lr.rotations;
@@ -138,9 +125,9 @@ splat::AffineCamera Trainer::CameraOf(int i) const {
 }
 
 splat::AffineCamera Trainer::SunCameraOf(int i) const {
-  const geo::SunCamera sun = geo::MakeSunCamera(ToGeo(CameraOf(i)), views_[std::size_t(i)].sun_dir_in_tile,
+  const geo::SunCamera sun = geo::MakeSunCamera(ToGeoCamera(CameraOf(i)), views_[std::size_t(i)].sun_dir_in_tile,
                                                 {opt_.sun_margin_factor});
-  return ToSplat(sun.camera);
+  return ToSplatCamera(sun.camera);
 }
 
 splat::Image<float> Trainer::RenderView(int i) const {
@@ -197,7 +184,8 @@ double Trainer::GeometryTerms(const splat::AffineCamera& cam, double w_norm, dou
     const double l = scale * DistortionLoss<float>(out.distortion, mask, &gdist);
     st->loss_dist += l;
     total += w_dist * l;
-    for (std::size_t k = 0; k < gdist.data.size(); ++k) og.distortion.data[k] += float(w_dist * scale * gdist.data[k]);
+    for (std::size_t k = 0; k < gdist.data.size(); ++k)
+      og.distortion.data[k] += float(w_dist * scale * gdist.data[k]);
   }
   if (depth_view && w_depth > 0 && !depth_view->mono_depth.empty()) {
     // View depth from the altitude map: p = [W; e_z]^-1 [x - b; A], t = d . p = c . (x - b) + c_A A.
@@ -207,7 +195,8 @@ double Trainer::GeometryTerms(const splat::AffineCamera& cam, double w_norm, dou
     Image<float> t(1, cam.height, cam.width), gt;
     for (int r = 0; r < cam.height; ++r)
       for (int col = 0; col < cam.width; ++col) {
-        t.at(0, r, col) = float(c[0] * (col - cam.b.x()) + c[1] * (r - cam.b.y()) + c[2] * out.depth.at(0, r, col));
+        t.at(0, r, col) =
+            float(c[0] * (col - cam.b.x()) + c[1] * (r - cam.b.y()) + c[2] * out.depth.at(0, r, col));
       }
     const double l = PearsonDepthLoss<float>(t, depth_view->mono_depth, mask, &gt);
     st->loss_depth += l;
@@ -223,6 +212,13 @@ double Trainer::GeometryTerms(const splat::AffineCamera& cam, double w_norm, dou
 
 void Trainer::ApplySurfelStep(const Grads& g, bool geometry_only) {
   Surf& s = model_.surfels;
+  if (iteration_ < opt_.appearance_warmup) {
+    if (!geometry_only) {
+      features_.Update(s.features.data(), g.surfels.features.data(), std::size_t(s.size()) * s.channels(), adam_);
+      s.features = s.features.cwiseMax(0.0f).cwiseMin(1.0f);
+    }
+    return;
+  }
   const double progress = opt_.iterations > 0 ? std::min(1.0, double(iteration_) / opt_.iterations) : 0.0;
   means_.learning_rate = opt_.lr.means * std::pow(opt_.lr.means_final_ratio, progress);
   const std::size_t n = std::size_t(s.size());
@@ -277,7 +273,8 @@ StepStats Trainer::Step() {
     const std::size_t plane = std::size_t(cam.width) * cam.height;
     Image<float> R(3, cam.height, cam.width), dR;
     for (std::size_t p = 0; p < plane; ++p) {
-      const Eigen::Vector3d a(out.features.data[p], out.features.data[plane + p], out.features.data[2 * plane + p]);
+      const Eigen::Vector3d a(out.features.data[p], out.features.data[plane + p],
+                              out.features.data[2 * plane + p]);
       const Eigen::Vector3d v = rad.gain * a + rad.bias;
       for (int c = 0; c < 3; ++c) R.data[c * plane + p] = float(v[c]);
     }
@@ -287,7 +284,8 @@ StepStats Trainer::Step() {
     og.features = Image<float>(model_.surfels.channels(), cam.height, cam.width);
     for (std::size_t p = 0; p < plane; ++p) {
       const Eigen::Vector3d d(dR.data[p], dR.data[plane + p], dR.data[2 * plane + p]);
-      const Eigen::Vector3d a(out.features.data[p], out.features.data[plane + p], out.features.data[2 * plane + p]);
+      const Eigen::Vector3d a(out.features.data[p], out.features.data[plane + p],
+                              out.features.data[2 * plane + p]);
       const Eigen::Vector3d da = rad.gain.transpose() * d;
       for (int c = 0; c < 3; ++c) og.features.data[c * plane + p] = float(da[c]);
       g.gain += d * a.transpose();
@@ -308,8 +306,8 @@ StepStats Trainer::Step() {
     st.loss_ent = OpacityEntropyLoss<float>(model_.surfels.opacity_logits, &go);
     g.surfels.opacity_logits += float(w.ent) * go;
   }
-  st.loss_total = w.img * st.loss_img + w.shadow * st.loss_shadow + w.norm * st.loss_norm +
-                  w.dist * st.loss_dist + w.ent * st.loss_ent + (depth_on ? w.depth * st.loss_depth : 0.0);
+  st.loss_total = w.img * st.loss_img + w.shadow * st.loss_shadow + w.norm * st.loss_norm + w.dist * st.loss_dist +
+                  w.ent * st.loss_ent + (depth_on ? w.depth * st.loss_depth : 0.0);
 
   ApplySurfelStep(g, false);
   gains_[std::size_t(vi)].Update(rad.gain.data(), g.gain.data(), 9, adam_);
@@ -332,8 +330,8 @@ StepStats Trainer::Step() {
                          rng_.Uniform(m.zoom_min, m.zoom_max), 1.0 / source_gsd_, m.image_size, m.image_size);
     Grads g2(model_.surfels.size(), model_.surfels.channels());
     StepStats refine_stats;
-    double l =
-        GeometryTerms(ToSplat(novel), w.refine_norm, w.refine_dist, nullptr, 0.0, nullptr, &g2, &refine_stats);
+    double l = GeometryTerms(ToSplatCamera(novel), w.refine_norm, w.refine_dist, nullptr, 0.0, nullptr, &g2,
+                             &refine_stats);
     if (w.refine_ent > 0) {
       Eigen::VectorXf go;
       l += w.refine_ent * OpacityEntropyLoss<float>(model_.surfels.opacity_logits, &go);
@@ -361,7 +359,8 @@ void Trainer::Densify() {
   Surf& s = model_.surfels;
   const int n = s.size();
   double half_size = 0;
-  for (const auto& v : views_) half_size += 0.5 * std::max(v.camera.width, v.camera.height) / double(views_.size());
+  for (const auto& v : views_)
+    half_size += 0.5 * std::max(v.camera.width, v.camera.height) / double(views_.size());
   const int cap = int(d.max_growth * initial_surfels_);
   std::vector<int> keep, clone, split;
   for (int i = 0; i < n; ++i) {
@@ -382,7 +381,8 @@ void Trainer::Densify() {
   if (!clone.empty()) {
     Surf copies = SelectSurfels(s, clone);
     for (int k = 0; k < copies.size(); ++k) {
-      copies.opacity_logits(k) = float(Logit(std::clamp(SplitOpacity(Sigmoid(copies.opacity_logits(k))), 1e-6, 1 - 1e-6)));
+      copies.opacity_logits(k) =
+          float(Logit(std::clamp(SplitOpacity(Sigmoid(copies.opacity_logits(k))), 1e-6, 1 - 1e-6)));
     }
     AppendSurfels(copies, &added);
   }
@@ -393,9 +393,11 @@ void Trainer::Densify() {
       Eigen::Quaterniond q(children.quats(k, 0), children.quats(k, 1), children.quats(k, 2), children.quats(k, 3));
       const Eigen::Matrix3d R = q.normalized().toRotationMatrix();
       const Eigen::Vector2d sc = children.log_scales.row(k).cast<double>().array().exp();
-      const float logit = float(Logit(std::clamp(SplitOpacity(Sigmoid(children.opacity_logits(k))), 1e-6, 1 - 1e-6)));
+      const float logit =
+          float(Logit(std::clamp(SplitOpacity(Sigmoid(children.opacity_logits(k))), 1e-6, 1 - 1e-6)));
       for (Surf* out : {&children, &second}) {
-        const Eigen::Vector3d offset = R.col(0) * sc.x() * rng_.Normal(0, 1) + R.col(1) * sc.y() * rng_.Normal(0, 1);
+        const Eigen::Vector3d offset =
+            R.col(0) * sc.x() * rng_.Normal(0, 1) + R.col(1) * sc.y() * rng_.Normal(0, 1);
         out->means_in_tile.row(k) += offset.cast<float>().transpose();
         out->log_scales.row(k).array() -= float(std::log(d.split_scale_divisor));
         out->opacity_logits(k) = logit;
@@ -435,7 +437,10 @@ TrainerState Trainer::SaveState() const {
   TrainerState t;
   t.iteration = iteration_;
   t.model = model_;
-  t.groups = {{"means", means_}, {"quats", quats_}, {"scales", scales_}, {"opacities", opacities_},
+  t.groups = {{"means", means_},
+              {"quats", quats_},
+              {"scales", scales_},
+              {"opacities", opacities_},
               {"features", features_}};
   for (std::size_t i = 0; i < views_.size(); ++i) {
     t.groups.emplace_back("gain/" + std::to_string(i), gains_[i]);
@@ -456,22 +461,32 @@ void Trainer::LoadState(const TrainerState& t) {
   iteration_ = t.iteration;
   model_ = t.model;
   for (const auto& [name, group] : t.groups) {
-    if (name == "means") means_ = group;
-    else if (name == "quats") quats_ = group;
-    else if (name == "scales") scales_ = group;
-    else if (name == "opacities") opacities_ = group;
-    else if (name == "features") features_ = group;
+    if (name == "means")
+      means_ = group;
+    else if (name == "quats")
+      quats_ = group;
+    else if (name == "scales")
+      scales_ = group;
+    else if (name == "opacities")
+      opacities_ = group;
+    else if (name == "features")
+      features_ = group;
     else {
       const auto slash = name.find('/');
       SATSPLAT_CHECK(slash != std::string::npos, "unknown optimiser group '{}' in checkpoint", name);
       const std::size_t i = std::stoul(name.substr(slash + 1));
       SATSPLAT_CHECK(i < views_.size(), "optimiser group '{}' names a missing image", name);
       const std::string kind = name.substr(0, slash);
-      if (kind == "gain") gains_[i] = group;
-      else if (kind == "bias") biases_[i] = group;
-      else if (kind == "ambient") ambients_[i] = group;
-      else if (kind == "offset") offsets_[i] = group;
-      else Fail("unknown optimiser group '{}' in checkpoint", name);
+      if (kind == "gain")
+        gains_[i] = group;
+      else if (kind == "bias")
+        biases_[i] = group;
+      else if (kind == "ambient")
+        ambients_[i] = group;
+      else if (kind == "offset")
+        offsets_[i] = group;
+      else
+        Fail("unknown optimiser group '{}' in checkpoint", name);
     }
   }
   rng_.SetState(t.rng_state);

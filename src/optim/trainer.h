@@ -5,7 +5,6 @@
 // novel camera (multi-scale geometric refinement); densification every 100 iterations.
 
 #include <Eigen/Core>
-
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -20,10 +19,10 @@ namespace satsplat::optim {
 
 struct TrainingView {
   std::string name;
-  splat::AffineCamera camera;                         // fitted to the image's RPC over the tile
+  splat::AffineCamera camera;                                  // fitted to the image's RPC over the tile
   Eigen::Vector3d sun_dir_in_tile = Eigen::Vector3d::UnitZ();  // towards the sun, tile (grid) frame
-  splat::Image<float> target;                         // 3 x H x W, values in [0, 1]
-  splat::Image<float> mono_depth;                     // optional relative depth (larger = further), 1 x H x W
+  splat::Image<float> target;                                  // 3 x H x W, values in [0, 1]
+  splat::Image<float> mono_depth;  // optional relative depth (larger = further), 1 x H x W
   // Pixels that see the tile (1) or beyond it (0), 1 x H x W; empty = all. Losses are means over these only,
   // so the world outside the tile's surfels does not pull on them.
   splat::Image<float> mask;
@@ -43,37 +42,40 @@ struct LearningRates {
   double opacities = 7.5e-2;
   double rotations = 1e-3;
   double scales = 1e-3;
-  double camera_offsets = 1e-2;    // pixels; satsplat's choice (the paper does not optimise them)
+  double camera_offsets = 1e-2;  // pixels; satsplat's choice (the paper does not optimise them)
 };
 
 struct DensifyOptions {
-  int every = 100;         // paper: every 100 iterations
-  int start = 500;         // 3DGS starts at 500 iterations
-  int stop = 6000;         // half of the paper's 12,000 iterations (3DGS stops at half its schedule too)
-  double grad_threshold = 2e-4;  // mean screen-space gradient, in 3DGS's normalised units (x (max(W, H) / 2))
-  double split_scale_m = 1.0;    // surfels larger than this are split, smaller ones cloned (2 x the 0.5 m DSM)
+  int every = 100;                   // paper: every 100 iterations
+  int start = 500;                   // 3DGS starts at 500 iterations
+  int stop = 6000;                   // half of the paper's 12,000 iterations (3DGS stops at half its schedule too)
+  double grad_threshold = 2e-4;      // mean screen-space gradient, in 3DGS's normalised units (x (max(W, H) / 2))
+  double split_scale_m = 1.0;        // surfels larger than this are split, smaller ones cloned (2 x the 0.5 m DSM)
   double split_scale_divisor = 1.6;  // 3DGS
   double prune_opacity = 5e-3;       // paper
   double max_growth = 4.0;           // never more than this many times the initial surfel count
 };
 
 struct MultiscaleOptions {
-  int image_size = 96;              // novel view size in pixels (square)
-  double zoom_min = 4.0, zoom_max = 6.0;  // paper: s ~ U(4, 6)
+  int image_size = 96;                                       // novel view size in pixels (square)
+  double zoom_min = 4.0, zoom_max = 6.0;                     // paper: s ~ U(4, 6)
   double elevation_min_deg = 5.0, elevation_max_deg = 86.0;  // paper
-  double target_grid = 0.25;        // paper: targets on {-0.25, 0, 0.25}^2 of the tile's half extent
+  double target_grid = 0.25;  // paper: targets on {-0.25, 0, 0.25}^2 of the tile's half extent
 };
 
 struct OptimiseOptions {
-  int iterations = 12000;            // paper
-  bool shadows = true;               // shadow casting from the start (paper)
+  int iterations = 12000;  // paper
+  bool shadows = true;     // shadow casting from the start (paper)
   bool multiscale = true;
-  bool depth_prior = true;           // used only where views carry mono_depth
+  bool depth_prior = true;            // used only where views carry mono_depth
   int depth_prior_iterations = 3000;  // paper
   bool densify = true;
   bool camera_offsets = false;
-  double shadow_density = 0.4;       // rho (paper)
-  double sun_margin_factor = 2.0;    // sun view size relative to the main view (EOGS)
+  // Iterations at the start that update only appearance (albedo, C, c, L_a), so that the geometry does not
+  // absorb the initial errors of the ambient light and the gains through the shadows. satsplat's addition.
+  int appearance_warmup = 0;
+  double shadow_density = 0.4;     // rho (paper)
+  double sun_margin_factor = 2.0;  // sun view size relative to the main view (EOGS)
   LossWeights weights;
   LearningRates lr;
   DensifyOptions densification;
@@ -85,8 +87,8 @@ struct OptimiseOptions {
 struct StepStats {
   int iteration = 0;
   int view = 0;
-  double loss_total = 0, loss_img = 0, loss_shadow = 0, loss_norm = 0, loss_dist = 0, loss_ent = 0,
-         loss_depth = 0, loss_refine = 0;
+  double loss_total = 0, loss_img = 0, loss_shadow = 0, loss_norm = 0, loss_dist = 0, loss_ent = 0, loss_depth = 0,
+         loss_refine = 0;
   double psnr = 0;  // of the training view rendered this step
   int surfels = 0;
 };
@@ -125,8 +127,9 @@ class Trainer {
   struct Grads;
   int NextView();
   splat::AffineCamera CameraOf(int i) const;
-  double GeometryTerms(const splat::AffineCamera& cam, double w_norm, double w_dist, const TrainingView* depth_view,
-                       double w_depth, const Image<float>* mask, Grads* g, StepStats* stats);
+  double GeometryTerms(const splat::AffineCamera& cam, double w_norm, double w_dist,
+                       const TrainingView* depth_view, double w_depth, const Image<float>* mask, Grads* g,
+                       StepStats* stats);
   void ApplySurfelStep(const Grads& g, bool geometry_only);
   void Densify();
 

@@ -2,7 +2,6 @@
 
 #include <Eigen/Geometry>
 #include <Eigen/QR>
-
 #include <cmath>
 #include <vector>
 
@@ -54,8 +53,9 @@ SatelliteCamera MakeSatelliteCamera(const Eigen::Vector3d& target, double off_na
 namespace {
 
 std::array<double, 20> Terms(double l, double p, double h) {
-  return {1,         l,         p,         h,         l * p,     l * h,     p * h,     l * l,     p * p, h * h,
-          p * l * h, l * l * l, l * p * p, l * h * h, l * l * p, p * p * p, p * h * h, l * l * h, p * p * h, h * h * h};
+  return {1,         l,         p,         h,         l * p,     l * h,     p * h,
+          l * l,     p * p,     h * h,     p * l * h, l * l * l, l * p * p, l * h * h,
+          l * l * p, p * p * p, p * h * h, l * l * h, p * p * h, h * h * h};
 }
 
 }  // namespace

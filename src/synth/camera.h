@@ -13,9 +13,9 @@ namespace satsplat::synth {
 inline constexpr double kOrbitAltitudeM = 617e3;
 
 struct SatelliteCamera {
-  Eigen::Matrix3d R;        // rows: camera x (columns), y (rows), z (forward) axes in the tile frame
-  Eigen::Vector3d centre;   // camera position in the tile frame
-  double focal_px = 0;      // pixels per unit of normalised image coordinate
+  Eigen::Matrix3d R;       // rows: camera x (columns), y (rows), z (forward) axes in the tile frame
+  Eigen::Vector3d centre;  // camera position in the tile frame
+  double focal_px = 0;     // pixels per unit of normalised image coordinate
   Eigen::Vector2d principal = Eigen::Vector2d::Zero();
   int width = 0, height = 0;
 

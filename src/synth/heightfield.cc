@@ -42,12 +42,8 @@ bool WalkGrid(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double t_begin
   const int step_x = d.x() > 0 ? 1 : -1, step_y = d.y() > 0 ? 1 : -1;
   const double dtx = std::abs(d.x()) > 1e-300 ? size / std::abs(d.x()) : kInf;
   const double dty = std::abs(d.y()) > 1e-300 ? size / std::abs(d.y()) : kInf;
-  double tx = std::abs(d.x()) > 1e-300
-                  ? (x0 + (ix + (step_x > 0 ? 1 : 0)) * size - o.x()) / d.x()
-                  : kInf;
-  double ty = std::abs(d.y()) > 1e-300
-                  ? (y0 + (iy + (step_y > 0 ? 1 : 0)) * size - o.y()) / d.y()
-                  : kInf;
+  double tx = std::abs(d.x()) > 1e-300 ? (x0 + (ix + (step_x > 0 ? 1 : 0)) * size - o.x()) / d.x() : kInf;
+  double ty = std::abs(d.y()) > 1e-300 ? (y0 + (iy + (step_y > 0 ? 1 : 0)) * size - o.y()) / d.y() : kInf;
   double t = t_begin;
   int axis = -1;
   while (t < t_end) {
@@ -72,7 +68,12 @@ bool WalkGrid(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double t_begin
 }  // namespace
 
 Heightfield::Heightfield(int nx, int ny, double x0, double y0, double cell, float fill, float outside_height)
-    : nx_(nx), ny_(ny), x0_(x0), y0_(y0), cell_(cell), outside_(outside_height),
+    : nx_(nx),
+      ny_(ny),
+      x0_(x0),
+      y0_(y0),
+      cell_(cell),
+      outside_(outside_height),
       h_(static_cast<std::size_t>(nx) * ny, fill) {
   SATSPLAT_CHECK(nx > 0 && ny > 0 && cell > 0, "bad heightfield size {}x{} cell {}", nx, ny, cell);
   Finalize();

@@ -4,7 +4,6 @@
 // cells), which makes the intersection exact and fast.
 
 #include <Eigen/Core>
-
 #include <cstdint>
 #include <optional>
 #include <vector>
@@ -35,8 +34,8 @@ class Heightfield {
   struct Hit {
     double t = 0;
     Eigen::Vector3d point;
-    bool wall = false;           // hit a vertical face (else a cell top, or the outside plane)
-    std::int64_t cell = -1;      // the cell whose column was hit (-1: outside plane)
+    bool wall = false;       // hit a vertical face (else a cell top, or the outside plane)
+    std::int64_t cell = -1;  // the cell whose column was hit (-1: outside plane)
   };
   // First intersection of the ray o + t d (t >= 0, d.z < 0). The ray must start above the highest column.
   std::optional<Hit> Intersect(const Eigen::Vector3d& o, const Eigen::Vector3d& d) const;

@@ -21,13 +21,15 @@ std::vector<float> Blur(const std::vector<float>& in, int w, int h, double sigma
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x) {
       float s = 0;
-      for (int i = -r; i <= r; ++i) s += k[std::size_t(i + r)] * in[std::size_t(y) * w + std::clamp(x + i, 0, w - 1)];
+      for (int i = -r; i <= r; ++i)
+        s += k[std::size_t(i + r)] * in[std::size_t(y) * w + std::clamp(x + i, 0, w - 1)];
       tmp[std::size_t(y) * w + x] = s;
     }
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x) {
       float s = 0;
-      for (int i = -r; i <= r; ++i) s += k[std::size_t(i + r)] * tmp[std::size_t(std::clamp(y + i, 0, h - 1)) * w + x];
+      for (int i = -r; i <= r; ++i)
+        s += k[std::size_t(i + r)] * tmp[std::size_t(std::clamp(y + i, 0, h - 1)) * w + x];
       out[std::size_t(y) * w + x] = s;
     }
   return out;
@@ -80,7 +82,8 @@ io::Image DegradeDsm(const io::Image& truth, const io::Image& cls, double gsd, s
   z = Blur(z, w, h, o.edge_blur_px);
   std::vector<float> shifted(n);
   for (int y = 0; y < h; ++y)
-    for (int x = 0; x < w; ++x) shifted[std::size_t(y) * w + x] = Bilinear(z, w, h, x - o.bias_xy_px, y - o.bias_xy_px);
+    for (int x = 0; x < w; ++x)
+      shifted[std::size_t(y) * w + x] = Bilinear(z, w, h, x - o.bias_xy_px, y - o.bias_xy_px);
   // Noise: correlated (blurred white noise rescaled) plus white.
   Rng rng(seed);
   std::vector<float> noise(n);

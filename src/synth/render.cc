@@ -21,14 +21,15 @@ DatedSurface StampCars(const Scene& scene, std::uint64_t seed, double cars_per_h
     // Align with the road: the direction along which the road extends further.
     int run_x = 0, run_y = 0;
     for (int k = 1; k < 20 && ix + k < h.nx() && scene.kind[i + k] != SurfaceKind::kGround; ++k) ++run_x;
-    for (int k = 1; k < 20 && iy + k < h.ny() && scene.kind[i + std::size_t(k) * h.nx()] != SurfaceKind::kGround; ++k)
+    for (int k = 1; k < 20 && iy + k < h.ny() && scene.kind[i + std::size_t(k) * h.nx()] != SurfaceKind::kGround;
+         ++k)
       ++run_y;
     const bool along_x = run_x >= run_y;
     const double lx = along_x ? kCarLength : kCarWidth, ly = along_x ? kCarWidth : kCarLength;
-    const Eigen::Vector3f colour = rng.Uniform(0, 1) < 0.4
-                                       ? Eigen::Vector3f(0.85f, 0.85f, 0.85f)
-                                       : Eigen::Vector3f(float(rng.Uniform(0.05, 0.7)), float(rng.Uniform(0.05, 0.5)),
-                                                         float(rng.Uniform(0.05, 0.5)));
+    const Eigen::Vector3f colour =
+        rng.Uniform(0, 1) < 0.4 ? Eigen::Vector3f(0.85f, 0.85f, 0.85f)
+                                : Eigen::Vector3f(float(rng.Uniform(0.05, 0.7)), float(rng.Uniform(0.05, 0.5)),
+                                                  float(rng.Uniform(0.05, 0.5)));
     const int nxc = int(std::lround(lx / h.cell())), nyc = int(std::lround(ly / h.cell()));
     const float ground = h.at(ix, iy);
     for (int dy = 0; dy < nyc && iy + dy < h.ny(); ++dy) {

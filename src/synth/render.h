@@ -4,7 +4,6 @@
 //   DN = 255 (gain . albedo + bias) (lit + ambient (1 - lit)), plus sensor noise, quantised to 8 bits.
 
 #include <Eigen/Core>
-
 #include <cstdint>
 #include <vector>
 
@@ -16,13 +15,13 @@ namespace satsplat::synth {
 
 struct ViewConditions {
   Eigen::Vector3d sun_dir_in_tile = Eigen::Vector3d::UnitZ();  // towards the sun
-  double ambient = 0.35;                                      // L_a, per date
-  Eigen::Vector3d gain = Eigen::Vector3d::Ones();             // per image and channel
+  double ambient = 0.35;                                       // L_a, per date
+  Eigen::Vector3d gain = Eigen::Vector3d::Ones();              // per image and channel
   Eigen::Vector3d bias = Eigen::Vector3d::Zero();
-  double winter = 0;            // 0 in high summer, 1 in deep winter: vegetation browns
-  double noise_dn = 1.0;        // sensor noise standard deviation in digital numbers
+  double winter = 0;      // 0 in high summer, 1 in deep winter: vegetation browns
+  double noise_dn = 1.0;  // sensor noise standard deviation in digital numbers
   std::uint64_t noise_seed = 0;
-  int samples_per_axis = 1;     // n x n rays per pixel
+  int samples_per_axis = 1;  // n x n rays per pixel
 };
 
 // The scene as one date sees it: transient cars stamped on the roads (height and albedo).

@@ -141,15 +141,20 @@ Scene GenerateScene(const ScenePreset& preset, std::uint64_t seed) {
   }
 
   // Buildings: a few per block, inset from the roads.
-  const Vec3f roof_palette[] = {{0.55f, 0.55f, 0.53f}, {0.28f, 0.28f, 0.30f}, {0.48f, 0.28f, 0.22f},
-                                {0.80f, 0.80f, 0.78f}, {0.40f, 0.45f, 0.42f}};
+  const Vec3f roof_palette[] = {{0.55f, 0.55f, 0.53f},
+                                {0.28f, 0.28f, 0.30f},
+                                {0.48f, 0.28f, 0.22f},
+                                {0.80f, 0.80f, 0.78f},
+                                {0.40f, 0.45f, 0.42f}};
   const Vec3f wall_palette[] = {{0.60f, 0.57f, 0.50f}, {0.45f, 0.42f, 0.40f}, {0.70f, 0.66f, 0.60f}};
   const int k_lo = int(std::floor((-half - off_x) / spacing)) - 1, k_hi = int(std::ceil((half - off_x) / spacing));
   const int l_lo = int(std::floor((-half - off_y) / spacing)) - 1, l_hi = int(std::ceil((half - off_y) / spacing));
   for (int k = k_lo; k <= k_hi; ++k) {
     for (int l = l_lo; l <= l_hi; ++l) {
-      const double bx0 = off_x + k * spacing + road_w / 2 + 2.5, bx1 = off_x + (k + 1) * spacing - road_w / 2 - 2.5;
-      const double by0 = off_y + l * spacing + road_w / 2 + 2.5, by1 = off_y + (l + 1) * spacing - road_w / 2 - 2.5;
+      const double bx0 = off_x + k * spacing + road_w / 2 + 2.5,
+                   bx1 = off_x + (k + 1) * spacing - road_w / 2 - 2.5;
+      const double by0 = off_y + l * spacing + road_w / 2 + 2.5,
+                   by1 = off_y + (l + 1) * spacing - road_w / 2 - 2.5;
       const int count = int(rng.Integer(1, 3));
       for (int b = 0; b < count; ++b) {
         const double w = rng.Uniform(8, std::max(9.0, (bx1 - bx0) * 0.9));
@@ -162,8 +167,8 @@ Scene GenerateScene(const ScenePreset& preset, std::uint64_t seed) {
         const double type = rng.Uniform(0, 1);
         const bool gabled = height < 15 && type < 0.35;
         const bool l_shape = !gabled && type >= 0.35 && type < 0.55;
-        const bool courtyard = !gabled && !l_shape && type >= 0.55 && type < 0.7 && (r.x1 - r.x0) > 16 &&
-                               (r.y1 - r.y0) > 16;
+        const bool courtyard =
+            !gabled && !l_shape && type >= 0.55 && type < 0.7 && (r.x1 - r.x0) > 16 && (r.y1 - r.y0) > 16;
         const Rect notch{r.x0 + (r.x1 - r.x0) * 0.5, r.y0 + (r.y1 - r.y0) * 0.5, r.x1, r.y1};  // removed for L
         const Rect court{r.x0 + 5, r.y0 + 5, r.x1 - 5, r.y1 - 5};
         Building bld;
@@ -188,7 +193,8 @@ Scene GenerateScene(const ScenePreset& preset, std::uint64_t seed) {
             double top = bld.top_height;
             float shade = 1.0f;
             if (gabled) {
-              const double dist = ridge_along_x ? std::abs(y - 0.5 * (r.y0 + r.y1)) : std::abs(x - 0.5 * (r.x0 + r.x1));
+              const double dist =
+                  ridge_along_x ? std::abs(y - 0.5 * (r.y0 + r.y1)) : std::abs(x - 0.5 * (r.x0 + r.x1));
               top += rise * (1.0 - dist / half_span);
               const bool side = ridge_along_x ? y > 0.5 * (r.y0 + r.y1) : x > 0.5 * (r.x0 + r.x1);
               shade = side ? 1.08f : 0.92f;

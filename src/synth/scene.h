@@ -5,7 +5,6 @@
 // with an albedo and a LAS class per cell.
 
 #include <Eigen/Core>
-
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -16,12 +15,12 @@ namespace satsplat::synth {
 
 struct ScenePreset {
   std::string name;
-  double aoi_m = 64;            // side of the square area of interest (the truth DSM's extent)
-  double margin_m = 16;         // scene beyond the AOI: buildings there cast shadows and fill oblique views
+  double aoi_m = 64;     // side of the square area of interest (the truth DSM's extent)
+  double margin_m = 16;  // scene beyond the AOI: buildings there cast shadows and fill oblique views
   int num_images = 12;
-  double gsd_min_m = 0.3, gsd_max_m = 0.5;  // issue: GSD 0.3-0.5 m
+  double gsd_min_m = 0.3, gsd_max_m = 0.5;               // issue: GSD 0.3-0.5 m
   double off_nadir_min_deg = 5, off_nadir_max_deg = 35;  // issue: off-nadir 5-35 deg
-  int samples_per_axis = 2;     // supersampling of each pixel (box filter), n x n rays
+  int samples_per_axis = 2;                              // supersampling of each pixel (box filter), n x n rays
   double cars_per_hectare = 25;
 };
 
@@ -48,10 +47,10 @@ struct Scene {
   ScenePreset preset;
   std::uint64_t seed = 0;
   Heightfield height;
-  std::vector<Eigen::Vector3f> albedo;   // per cell
-  std::vector<std::uint8_t> las_class;   // per cell: 2 ground, 5 tree, 6 building, 9 water
-  std::vector<SurfaceKind> kind;         // per cell
-  std::vector<std::int32_t> building;    // per cell: index into buildings, or -1
+  std::vector<Eigen::Vector3f> albedo;  // per cell
+  std::vector<std::uint8_t> las_class;  // per cell: 2 ground, 5 tree, 6 building, 9 water
+  std::vector<SurfaceKind> kind;        // per cell
+  std::vector<std::int32_t> building;   // per cell: index into buildings, or -1
   std::vector<Building> buildings;
 
   Scene(const ScenePreset& p, std::uint64_t s, Heightfield h) : preset(p), seed(s), height(std::move(h)) {}

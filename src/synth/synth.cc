@@ -50,7 +50,7 @@ UtcTime RandomTime(Rng& rng, int index) {
 // 0 at the height of summer (day 200), 1 in deep winter.
 double Winter(const UtcTime& t) {
   const double doy = (t.month - 1) * 30.4 + t.day;
-  return 0.5 * (1 - std::cos(2 * M_PI * (doy - 200) / 365.25)) ;
+  return 0.5 * (1 - std::cos(2 * M_PI * (doy - 200) / 365.25));
 }
 
 io::GeoReference UtmGrid(const geo::UtmZone& zone, double e_ll, double n_ll, int size, double gsd) {
@@ -82,8 +82,8 @@ SynthSummary Synthesize(const SynthOptions& opt) {
     const Scene scene = GenerateScene(preset, opt.seed);
     // Tile frame at the site, origin on a whole metre of UTM.
     const geo::TileFrame site = geo::TileFrame::AtLonLat(opt.site_lon_deg, opt.site_lat_deg, 0.0);
-    const geo::TileFrame frame(site.zone(), Eigen::Vector3d(std::round(site.origin().x()),
-                                                            std::round(site.origin().y()), 0.0));
+    const geo::TileFrame frame(site.zone(),
+                               Eigen::Vector3d(std::round(site.origin().x()), std::round(site.origin().y()), 0.0));
     const double half = scene.half_aoi();
     const double min_alt = std::floor(scene.height.min_height() - 2.0);
     const double max_alt = std::ceil(scene.height.max_height() + 2.0);
@@ -126,9 +126,9 @@ SynthSummary Synthesize(const SynthOptions& opt) {
       info.view_azimuth_deg = rng.Uniform(0, 360);
       info.gsd_m = rng.Uniform(preset.gsd_min_m, preset.gsd_max_m);
       const double yaw = rng.Uniform(-8, 8);
-      const SatelliteCamera cam = MakeSatelliteCamera(Eigen::Vector3d(0, 0, 0.5 * (min_alt + max_alt)),
-                                                      info.off_nadir_deg, info.view_azimuth_deg, yaw, info.gsd_m,
-                                                      lo, hi, kImageBorderPx);
+      const SatelliteCamera cam =
+          MakeSatelliteCamera(Eigen::Vector3d(0, 0, 0.5 * (min_alt + max_alt)), info.off_nadir_deg,
+                              info.view_azimuth_deg, yaw, info.gsd_m, lo, hi, kImageBorderPx);
       info.width = cam.width;
       info.height = cam.height;
       const geo::SolarPosition sun = geo::ComputeSolarPosition(when, opt.site_lon_deg, opt.site_lat_deg);
@@ -139,7 +139,8 @@ SynthSummary Synthesize(const SynthOptions& opt) {
       cond.sun_dir_in_tile = geo::SunDirection(sun.azimuth_deg - convergence, sun.elevation_deg);
       cond.ambient = rng.Uniform(0.25, 0.45);
       const double g = rng.Uniform(0.85, 1.15);
-      cond.gain = Eigen::Vector3d(g * rng.Uniform(0.95, 1.05), g * rng.Uniform(0.95, 1.05), g * rng.Uniform(0.95, 1.05));
+      cond.gain =
+          Eigen::Vector3d(g * rng.Uniform(0.95, 1.05), g * rng.Uniform(0.95, 1.05), g * rng.Uniform(0.95, 1.05));
       cond.bias = Eigen::Vector3d::Constant(rng.Uniform(-0.02, 0.03));
       cond.winter = Winter(when);
       cond.noise_seed = opt.seed * 1000003ull + std::uint64_t(i);
@@ -180,9 +181,9 @@ SynthSummary Synthesize(const SynthOptions& opt) {
       meta.sun_elevation_deg = info.sun_elevation_deg;
       meta.min_alt_m = min_alt;
       meta.max_alt_m = max_alt;
-      for (const auto& px : {Eigen::Vector2d(-0.5, -0.5), Eigen::Vector2d(cam.width - 0.5, -0.5),
-                             Eigen::Vector2d(cam.width - 0.5, cam.height - 0.5),
-                             Eigen::Vector2d(-0.5, cam.height - 0.5)}) {
+      for (const auto& px :
+           {Eigen::Vector2d(-0.5, -0.5), Eigen::Vector2d(cam.width - 0.5, -0.5),
+            Eigen::Vector2d(cam.width - 0.5, cam.height - 0.5), Eigen::Vector2d(-0.5, cam.height - 0.5)}) {
         meta.footprint_lonlat.push_back(fit.rpc.Localize(px, 0.5 * (min_alt + max_alt)));
       }
       io::SatImage json_meta = meta;

@@ -21,7 +21,7 @@ struct SynthOptions {
   std::string preset = "tiny";
   std::uint64_t seed = 1;
   std::filesystem::path out;
-  double rpc_bias_px = 0;       // when > 0 each RPC is offset by this many pixels in a random direction
+  double rpc_bias_px = 0;        // when > 0 each RPC is offset by this many pixels in a random direction
   double site_lon_deg = -81.66;  // Jacksonville (DFC2019 JAX), UTM 17N
   double site_lat_deg = 30.35;
 };

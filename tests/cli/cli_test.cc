@@ -1,4 +1,5 @@
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <filesystem>
@@ -12,7 +13,7 @@ namespace {
 namespace fs = std::filesystem;
 
 fs::path FixtureFolder() {
-  const fs::path d = fs::temp_directory_path() / "satsplat_cli_fixture";
+  const fs::path d = fs::temp_directory_path() / ("satsplat_cli_fixture_" + std::to_string(::getpid()));
   fs::remove_all(d);
   fs::create_directories(d);
   fs::copy_file(fs::path(SATSPLAT_TEST_DATA_DIR) / "JAX_068_001_RGB.json", d / "JAX_068_001_RGB.json");
@@ -27,10 +28,10 @@ TEST(DatasetInfo, JsonOnTheRealFixture) {
   const auto j = nlohmann::json::parse(r.out);
   ASSERT_EQ(j["images"].size(), 1u);
   const auto& im = j["images"][0];
-  for (const char* key : {"name", "width", "height", "acquisition_time", "sun_azimuth_deg", "sun_elevation_deg",
-                          "sun_computed_azimuth_deg", "sun_computed_elevation_deg", "incidence_zenith_deg",
-                          "incidence_azimuth_deg", "footprint_lonlat", "footprint_height_m", "affine_rms_px",
-                          "affine_max_px"}) {
+  for (const char* key :
+       {"name", "width", "height", "acquisition_time", "sun_azimuth_deg", "sun_elevation_deg",
+        "sun_computed_azimuth_deg", "sun_computed_elevation_deg", "incidence_zenith_deg", "incidence_azimuth_deg",
+        "footprint_lonlat", "footprint_height_m", "affine_rms_px", "affine_max_px"}) {
     EXPECT_TRUE(im.contains(key)) << key;
   }
   EXPECT_EQ(im["width"], 746);

@@ -27,7 +27,10 @@ TEST(JobConfig, DefaultsAreThePapers) {
   EXPECT_TRUE(c.optimise.shadows);
   EXPECT_DOUBLE_EQ(c.optimise.weights.ssim, 0.2);
   EXPECT_DOUBLE_EQ(c.optimise.weights.shadow, 0.01);
-  EXPECT_DOUBLE_EQ(c.optimise.lr.means, 2.5e-2);
+  EXPECT_DOUBLE_EQ(c.optimise.lr.colors, 2.5e-3);
+  EXPECT_DOUBLE_EQ(c.optimise.lr.opacities, 7.5e-2);
+  EXPECT_DOUBLE_EQ(c.optimise.lr.means, 2.5e-3);  // metres; the paper's 2.5e-2 is in normalised units
+  EXPECT_DOUBLE_EQ(c.optimise.lr.means_final_ratio, 0.01);
   EXPECT_DOUBLE_EQ(c.optimise.densification.prune_opacity, 5e-3);
   EXPECT_EQ(c.optimise.densification.every, 100);
   EXPECT_DOUBLE_EQ(c.optimise.shadow_density, 0.4);
@@ -45,14 +48,15 @@ TEST(JobConfig, SetOverridesAndValidates) {
   EXPECT_DOUBLE_EQ(c.optimise.weights.shadow, 0.02);
   EXPECT_FALSE(c.optimise.shadows);
   EXPECT_EQ(c.initialise.dsm, "/data/a b.tif");
-  EXPECT_NE(Message([&] { c.Set("optimise.iterashuns=3"); }).find("unknown configuration key 'optimise.iterashuns'"),
-            std::string::npos);
+  EXPECT_NE(
+      Message([&] { c.Set("optimise.iterashuns=3"); }).find("unknown configuration key 'optimise.iterashuns'"),
+      std::string::npos);
   EXPECT_NE(Message([&] { c.Set("optimise.iterations=-5"); }).find("optimise.iterations"), std::string::npos);
   EXPECT_NE(Message([&] { c.Set("optimise.weights.ssim=1.5"); }).find("must be in [0, 1]"), std::string::npos);
   EXPECT_NE(Message([&] { c.Set("optimise.shadows=3"); }).find("expects true or false"), std::string::npos);
   EXPECT_NE(Message([&] { c.Set("noequals"); }).find("key=value"), std::string::npos);
   c.Set("job.checkpoint_every=150");
-  EXPECT_NE(Message([&] { c.Check(); }).find("multiple of optimise.densify.every"), std::string::npos);
+  EXPECT_NE(Message([&] { c.Check(); }).find("multiple of optimise.densification.every"), std::string::npos);
 }
 
 TEST(JobConfig, TomlFileRoundTripAndErrorsNameTheFile) {
@@ -70,14 +74,23 @@ TEST(JobConfig, TomlFileRoundTripAndErrorsNameTheFile) {
   EXPECT_EQ(back.ToToml(), c.ToToml());
 
   WriteTextAtomically(d / "bad.toml", "[optimise]\niterations = \"many\"\n");
-  std::string m = Message([&] { JobConfig x; x.LoadToml(d / "bad.toml"); });
+  std::string m = Message([&] {
+    JobConfig x;
+    x.LoadToml(d / "bad.toml");
+  });
   EXPECT_NE(m.find((d / "bad.toml").string()), std::string::npos) << m;
   EXPECT_NE(m.find("optimise.iterations"), std::string::npos) << m;
   WriteTextAtomically(d / "unknown.toml", "[optimise.weights]\nshadows = 0.1\n");
-  m = Message([&] { JobConfig x; x.LoadToml(d / "unknown.toml"); });
+  m = Message([&] {
+    JobConfig x;
+    x.LoadToml(d / "unknown.toml");
+  });
   EXPECT_NE(m.find("unknown configuration key 'optimise.weights.shadows'"), std::string::npos) << m;
   WriteTextAtomically(d / "syntax.toml", "[optimise\n");
-  m = Message([&] { JobConfig x; x.LoadToml(d / "syntax.toml"); });
+  m = Message([&] {
+    JobConfig x;
+    x.LoadToml(d / "syntax.toml");
+  });
   EXPECT_NE(m.find("invalid TOML"), std::string::npos) << m;
 }
 

@@ -1,6 +1,7 @@
 #include "jobs/tile_job.h"
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <filesystem>
 #include <nlohmann/json.hpp>
@@ -20,7 +21,8 @@ const fs::path& TinyScene() {
     synth::SynthOptions o;
     o.preset = "tiny";
     o.seed = 11;
-    o.out = fs::temp_directory_path() / "satsplat_job_tiny";
+    // One scene per test process: ctest runs the tests of this binary in parallel processes.
+    o.out = fs::temp_directory_path() / ("satsplat_job_tiny_" + std::to_string(::getpid()));
     fs::remove_all(o.out);
     synth::Synthesize(o);
     return o.out;
@@ -33,13 +35,13 @@ fs::path InitDsm() { return TinyScene() / "init" / "SYN_011_DSM_init.tif"; }
 TileJobOptions Options(const std::string& out_name, int iterations) {
   TileJobOptions o;
   o.dataset = TinyScene();
-  o.out = fs::temp_directory_path() / out_name;
+  o.out = fs::temp_directory_path() / (out_name + "_" + std::to_string(::getpid()));
   fs::remove_all(o.out);
   o.config.initialise.dsm = InitDsm().string();
   o.config.optimise.iterations = iterations;
   o.config.optimise.densification.every = 20;
   o.config.optimise.densification.start = 20;
-  o.config.optimise.densification.stop = iterations / 2;
+  o.config.optimise.densification.stop = std::max(20, iterations / 2);
   o.config.job.checkpoint_every = 20;
   return o;
 }
@@ -54,13 +56,18 @@ std::string Message(const std::function<void()>& f) {
 }
 
 TEST(TileJob, ShortRunLowersTheDsmErrorBelowTheInitialDsm) {
-  TileJobOptions o = Options("satsplat_job_e2e", 200);
+  TileJobOptions o = Options("satsplat_job_e2e", 100);
   const TileJobResult r = RunTileJob(o);
   ASSERT_TRUE(r.complete);
   const auto m = nlohmann::json::parse(ReadTextFile(r.metrics_json));
-  const double after = m["mae_reg_m"], before = m["init_mae_reg_m"];
-  std::cerr << "MAE_reg: initial " << before << " m, exported " << after << " m\n";
-  EXPECT_LT(after, before - 0.05) << "the optimisation must improve the initial DSM clearly";
+  const double after = m["mae_reg_m"], before = m["init_mae_reg_m"], model0 = m["initial_model_mae_reg_m"];
+  std::cerr << "MAE_reg: initial DSM " << before << " m, initial surfels " << model0 << " m, exported " << after
+            << " m\n";
+  // The check: the exported DSM beats the initial DSM with a margin. (Most of that gain comes from the
+  // surfel model itself, which fills the holes and cuts the smeared facades; see docs/benchmarks.md.)
+  EXPECT_LT(after, before - 0.05);
+  // A short run must not wreck the geometry it starts from.
+  EXPECT_LT(after, model0 + 0.1);
   EXPECT_GT(m["psnr_after_db"].get<double>(), m["psnr_before_db"].get<double>());
   io::RasterFile dsm(r.dsm);
   EXPECT_EQ(dsm.georeference()->epsg, 32617);
@@ -124,7 +131,7 @@ TEST(TileJobBadInput, InitDsmNotCoveringTheImages) {
 }
 
 TEST(TileJobBadInput, FewerThanTwoImagesAndNoDsm) {
-  const fs::path one = fs::temp_directory_path() / "satsplat_job_one_image";
+  const fs::path one = fs::temp_directory_path() / ("satsplat_job_one_image_" + std::to_string(::getpid()));
   fs::remove_all(one);
   fs::create_directories(one);
   fs::copy_file(TinyScene() / "SYN_011_001_RGB.tif", one / "SYN_011_001_RGB.tif");

@@ -1,9 +1,9 @@
 #include "optim/trainer.h"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
-#include <fmt/format.h>
 
 #include "geo/sun.h"
 #include "optim/adam.h"
@@ -40,7 +40,8 @@ splat::AffineCamera View(double az_deg) {
   splat::AffineCamera c;
   const double a = az_deg * M_PI / 180;
   // 2 px/m, a 20 degree oblique look.
-  c.W << 2 * std::cos(a), -2 * std::sin(a), 0.35 * std::sin(a), -2 * std::sin(a), -2 * std::cos(a), 0.35 * std::cos(a);
+  c.W << 2 * std::cos(a), -2 * std::sin(a), 0.35 * std::sin(a), -2 * std::sin(a), -2 * std::cos(a),
+      0.35 * std::cos(a);
   c.b << 24, 24;
   c.width = 48;
   c.height = 48;

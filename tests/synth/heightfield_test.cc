@@ -9,7 +9,8 @@ namespace satsplat::synth {
 namespace {
 
 // The naive reference: march along the ray in tiny steps and report where it first goes below a column top.
-std::optional<Eigen::Vector3d> MarchDown(const Heightfield& h, const Eigen::Vector3d& o, const Eigen::Vector3d& d) {
+std::optional<Eigen::Vector3d> MarchDown(const Heightfield& h, const Eigen::Vector3d& o,
+                                         const Eigen::Vector3d& d) {
   constexpr double kStep = 1e-3;
   for (double t = 0; t < 500; t += kStep) {
     const Eigen::Vector3d p = o + t * d;

@@ -1,6 +1,7 @@
 #include "synth/synth.h"
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <filesystem>
 #include <nlohmann/json.hpp>
@@ -20,8 +21,9 @@ namespace satsplat::synth {
 namespace {
 namespace fs = std::filesystem;
 
+// Per test process: ctest runs the tests of this binary in parallel processes.
 fs::path Out(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("satsplat_synth_" + name);
+  const fs::path d = fs::temp_directory_path() / ("satsplat_synth_" + name + "_" + std::to_string(::getpid()));
   fs::remove_all(d);
   return d;
 }
@@ -127,8 +129,8 @@ TEST(Synth, LitOrShadowedAgreesWithADirectRayTest) {
   const Scene scene = GenerateScene(PresetByName("tiny"), 3);
   const DatedSurface surface{scene.height, scene.albedo};
   const double half = scene.half_aoi();
-  const SatelliteCamera cam = MakeSatelliteCamera({0, 0, -20}, 20.0, 110.0, 3.0, 0.5, {-half, -half, -30},
-                                                  {half, half, 30}, 4);
+  const SatelliteCamera cam =
+      MakeSatelliteCamera({0, 0, -20}, 20.0, 110.0, 3.0, 0.5, {-half, -half, -30}, {half, half, 30}, 4);
   ViewConditions cond;
   cond.sun_dir_in_tile = geo::SunDirection(150.0, 40.0);
   cond.samples_per_axis = 1;
@@ -173,7 +175,7 @@ TEST(Synth, RefusesANonEmptyOutputAndLeavesNothingHalfWritten) {
   EXPECT_THROW(Synthesize(o), Error);
   EXPECT_FALSE(fs::exists(o.out));
   for (const auto& e : fs::directory_iterator(fs::temp_directory_path())) {
-    EXPECT_EQ(e.path().filename().string().find("satsplat_synth_bad_preset"), std::string::npos) << e.path();
+    EXPECT_EQ(e.path().filename().string().find(o.out.filename().string()), std::string::npos) << e.path();
   }
 }
 
