@@ -21,19 +21,32 @@ struct Field {
   std::function<Value(const JobConfig&)> get;
 };
 
+// The value as a number in [lo, hi], or Error.
+double NumberIn(const Value& v, double lo, double hi) {
+  double x;
+  if (auto* d = std::get_if<double>(&v))
+    x = *d;
+  else if (auto* i = std::get_if<std::int64_t>(&v))
+    x = double(*i);
+  else
+    Fail("expects a number");
+  if (!(x >= lo && x <= hi)) Fail("must be in [{}, {}], got {}", lo, hi, x);
+  return x;
+}
+
+// The value as an integer in [lo, hi], or Error.
+int IntegerIn(const Value& v, int lo, int hi) {
+  auto* i = std::get_if<std::int64_t>(&v);
+  if (!i) Fail("expects an integer");
+  if (*i < lo || *i > hi) Fail("must be in [{}, {}], got {}", lo, hi, *i);
+  return int(*i);
+}
+
 template <typename T>
 Field Make(std::string key, std::string doc, T JobConfig::*section, double T::*member, double lo, double hi) {
   return {std::move(key), std::move(doc),
           [=](JobConfig& c, const Value& v) {
-            double x;
-            if (auto* d = std::get_if<double>(&v))
-              x = *d;
-            else if (auto* i = std::get_if<std::int64_t>(&v))
-              x = double(*i);
-            else
-              Fail("expects a number");
-            if (!(x >= lo && x <= hi)) Fail("must be in [{}, {}], got {}", lo, hi, x);
-            (c.*section).*member = x;
+            (c.*section).*member = NumberIn(v, lo, hi);
           },
           [=](const JobConfig& c) { return Value((c.*section).*member); }};
 }
@@ -41,12 +54,7 @@ Field Make(std::string key, std::string doc, T JobConfig::*section, double T::*m
 template <typename T>
 Field MakeInt(std::string key, std::string doc, T JobConfig::*section, int T::*member, int lo, int hi) {
   return {std::move(key), std::move(doc),
-          [=](JobConfig& c, const Value& v) {
-            auto* i = std::get_if<std::int64_t>(&v);
-            if (!i) Fail("expects an integer");
-            if (*i < lo || *i > hi) Fail("must be in [{}, {}], got {}", lo, hi, *i);
-            (c.*section).*member = int(*i);
-          },
+          [=](JobConfig& c, const Value& v) { (c.*section).*member = IntegerIn(v, lo, hi); },
           [=](const JobConfig& c) { return Value(std::int64_t((c.*section).*member)); }};
 }
 
@@ -67,15 +75,7 @@ Field MakeNested(std::string key, std::string doc, S optim::OptimiseOptions::*su
                  double hi) {
   return {std::move(key), std::move(doc),
           [=](JobConfig& c, const Value& v) {
-            double x;
-            if (auto* d = std::get_if<double>(&v))
-              x = *d;
-            else if (auto* i = std::get_if<std::int64_t>(&v))
-              x = double(*i);
-            else
-              Fail("expects a number");
-            if (!(x >= lo && x <= hi)) Fail("must be in [{}, {}], got {}", lo, hi, x);
-            (c.optimise.*sub).*member = x;
+            (c.optimise.*sub).*member = NumberIn(v, lo, hi);
           },
           [=](const JobConfig& c) { return Value((c.optimise.*sub).*member); }};
 }
@@ -84,12 +84,7 @@ template <typename S>
 Field MakeNestedInt(std::string key, std::string doc, S optim::OptimiseOptions::*sub, int S::*member, int lo,
                     int hi) {
   return {std::move(key), std::move(doc),
-          [=](JobConfig& c, const Value& v) {
-            auto* i = std::get_if<std::int64_t>(&v);
-            if (!i) Fail("expects an integer");
-            if (*i < lo || *i > hi) Fail("must be in [{}, {}], got {}", lo, hi, *i);
-            (c.optimise.*sub).*member = int(*i);
-          },
+          [=](JobConfig& c, const Value& v) { (c.optimise.*sub).*member = IntegerIn(v, lo, hi); },
           [=](const JobConfig& c) { return Value(std::int64_t((c.optimise.*sub).*member)); }};
 }
 
