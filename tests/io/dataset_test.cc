@@ -9,6 +9,7 @@
 #include "io/dataset_report.h"
 #include "io/raster.h"
 #include "io/satnerf_json.h"
+#include "test_util.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
 
@@ -19,12 +20,7 @@ using nlohmann::json;
 
 const fs::path kFixture = fs::path(SATSPLAT_TEST_DATA_DIR) / "JAX_068_001_RGB.json";
 
-fs::path FreshDir(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("satsplat_dataset_" + name);
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
-}
+fs::path FreshDir(const std::string& name) { return testing::FreshDir("dataset", name); }
 
 // Expects ReadDataset(dir) to throw a FileError naming `file` whose message contains `needle`.
 void ExpectDatasetError(const fs::path& dir, const fs::path& file, const std::string& needle) {
@@ -122,7 +118,7 @@ TEST(Dataset, MetadataOnlySatNerfFolderAndItsReport) {
   EXPECT_FALSE(b["sun_computed_azimuth_deg"].is_null());
   ASSERT_EQ(out["pairs"].size(), 1u);
   EXPECT_NEAR(out["pairs"][0]["intersection_angle_deg"].get<double>(), 0.0, 1e-6);  // same camera twice
-  EXPECT_FALSE(out["warnings"].empty());  // fewer than 12 images
+  EXPECT_FALSE(out["warnings"].empty());                                            // fewer than 12 images
   const std::string text = ToText(r);
   EXPECT_NE(text.find("warning: only 2 image(s)"), std::string::npos) << text;
   EXPECT_NE(text.find("JAX_068_001_RGB"), std::string::npos);
@@ -130,8 +126,9 @@ TEST(Dataset, MetadataOnlySatNerfFolderAndItsReport) {
 
 TEST(Dataset, Dfc2019FolderWithTruth) {
   const fs::path d = FreshDir("dfc");
-  WriteRpcTiff(d / "JAX_068_001_RGB.tif", 64, 48, true,
-               {{"ACQUISITION_TIME", "2014-10-05T16:01:38Z"}, {"SUN_AZIMUTH", "150.3"}, {"SUN_ELEVATION", "50.8"}});
+  WriteRpcTiff(
+      d / "JAX_068_001_RGB.tif", 64, 48, true,
+      {{"ACQUISITION_TIME", "2014-10-05T16:01:38Z"}, {"SUN_AZIMUTH", "150.3"}, {"SUN_ELEVATION", "50.8"}});
   WriteRpcTiff(d / "JAX_068_002_RGB.tif", 64, 48);
   Image dsm(8, 8, 1, 5.0f);
   GeoTiffOptions o;

@@ -4,27 +4,18 @@
 
 #include <filesystem>
 
+#include "test_util.h"
 #include "util/error.h"
 
 namespace satsplat::io {
 namespace {
 namespace fs = std::filesystem;
 
-fs::path FreshDir(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("satsplat_hdf5_" + name);
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
-}
+fs::path FreshDir(const std::string& name) { return testing::FreshDir("hdf5", name); }
 
 template <typename Fn>
 std::string ErrorOf(Fn&& fn) {
-  try {
-    fn();
-  } catch (const FileError& e) {
-    return e.what();
-  }
-  return "(no FileError)";
+  return testing::FileErrorOf(std::forward<Fn>(fn));
 }
 
 TEST(Hdf5File, DatasetsOfEveryTypeAndAttributesRoundTrip) {

@@ -10,6 +10,7 @@
 
 #include "io/hdf5_file.h"
 #include "test_main.h"
+#include "test_util.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
 #include "util/rng.h"
@@ -18,21 +19,11 @@ namespace satsplat::io {
 namespace {
 namespace fs = std::filesystem;
 
-fs::path FreshDir(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("satsplat_model_store_" + name);
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
-}
+fs::path FreshDir(const std::string& name) { return testing::FreshDir("model_store", name); }
 
 template <typename Fn>
 std::string ErrorOf(Fn&& fn) {
-  try {
-    fn();
-  } catch (const FileError& e) {
-    return e.what();
-  }
-  return "(no FileError)";
+  return testing::FileErrorOf(std::forward<Fn>(fn));
 }
 
 StoredModel RandomModel(int surfels, int channels, int images) {

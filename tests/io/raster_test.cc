@@ -6,18 +6,14 @@
 #include <fstream>
 
 #include "io/satnerf_json.h"
+#include "test_util.h"
 #include "util/error.h"
 
 namespace satsplat::io {
 namespace {
 namespace fs = std::filesystem;
 
-fs::path FreshDir(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("satsplat_raster_" + name);
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
-}
+fs::path FreshDir(const std::string& name) { return testing::FreshDir("raster", name); }
 
 TEST(Raster, GeoTiffRoundTripWithCrsNodataAndRpc) {
   const fs::path d = FreshDir("roundtrip");
@@ -75,9 +71,7 @@ TEST(Raster, IntegerTypesAreRoundedAndClamped) {
 TEST(Raster, OpenErrorsNameTheFile) {
   const fs::path d = FreshDir("errors");
   EXPECT_THROW(RasterFile(d / "missing.tif"), FileError);
-  {
-    std::ofstream(d / "junk.tif") << "this is not a tiff";
-  }
+  { std::ofstream(d / "junk.tif") << "this is not a tiff"; }
   try {
     RasterFile f(d / "junk.tif");
     FAIL();

@@ -8,6 +8,7 @@
 #include <map>
 
 #include "test_main.h"
+#include "test_util.h"
 #include "util/error.h"
 
 namespace satsplat::photogrammetry {
@@ -215,15 +216,7 @@ fs::path WriteDsm(const fs::path& dir, int epsg,
   return path;
 }
 
-template <typename Fn>
-std::string FileErrorOf(Fn&& fn) {
-  try {
-    fn();
-  } catch (const FileError& e) {
-    return e.what();
-  }
-  return "(no FileError)";
-}
+using testing::FileErrorOf;
 
 TEST(ReadDsmInTileFrame, PlacesTheGridInTheFrame) {
   const fs::path path = WriteDsm(FreshDir("read"), 32617);

@@ -1,0 +1,30 @@
+#pragma once
+// Helpers shared by the test suites.
+
+#include <filesystem>
+#include <string>
+
+#include "util/error.h"
+
+namespace satsplat::testing {
+
+// An empty scratch folder <tmp>/satsplat_<suite>_<name>, made afresh.
+inline std::filesystem::path FreshDir(const std::string& suite, const std::string& name) {
+  const std::filesystem::path d = std::filesystem::temp_directory_path() / ("satsplat_" + suite + "_" + name);
+  std::filesystem::remove_all(d);
+  std::filesystem::create_directories(d);
+  return d;
+}
+
+// The message of the FileError that fn throws, or "(no FileError)".
+template <typename Fn>
+std::string FileErrorOf(Fn&& fn) {
+  try {
+    fn();
+  } catch (const FileError& e) {
+    return e.what();
+  }
+  return "(no FileError)";
+}
+
+}  // namespace satsplat::testing
