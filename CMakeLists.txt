@@ -79,6 +79,8 @@ endfunction()
 
 add_subdirectory(src)
 add_subdirectory(jobs)
+add_subdirectory(tiling)
+add_subdirectory(mosaic)
 add_subdirectory(cluster)
 
 if(SATSPLAT_BUILD_TESTS)

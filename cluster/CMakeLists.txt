@@ -1,6 +1,24 @@
+# MPI (OpenMPI 4.1 from Debian): the coordinator and workers of `satsplat run`.
+find_package(MPI REQUIRED COMPONENTS CXX)
+
+# The coordinator, the rank -> GPU binding and the run folder's mosaic (ARCHITECTURE.md section 6).
+add_library(satsplat_cluster STATIC run/run.cc run/gpu_binding.cc)
+add_library(satsplat::cluster ALIAS satsplat_cluster)
+target_include_directories(satsplat_cluster PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(satsplat_cluster PUBLIC MPI::MPI_CXX satsplat::jobs satsplat::tiling satsplat::mosaic
+                                       satsplat::util PRIVATE nlohmann_json::nlohmann_json spdlog::spdlog fmt::fmt)
+if(SATSPLAT_HAVE_CUDA)
+  find_package(CUDAToolkit)
+  if(TARGET CUDA::cudart)
+    target_link_libraries(satsplat_cluster PRIVATE CUDA::cudart)
+    target_compile_definitions(satsplat_cluster PRIVATE SATSPLAT_WITH_CUDA_RUNTIME)
+  endif()
+endif()
+satsplat_warnings(satsplat_cluster)
+
 set(SATSPLAT_CLI_SOURCES main.cc commands/dataset.cc)
 # Commands whose module is still being built land when their source exists (SATSPLAT_HAVE_<NAME>_COMMAND).
-set(SATSPLAT_OPTIONAL_COMMANDS bench eval synth reconstruct)
+set(SATSPLAT_OPTIONAL_COMMANDS bench eval synth reconstruct plan run)
 set(SATSPLAT_CLI_DEFS "")
 foreach(cmd IN LISTS SATSPLAT_OPTIONAL_COMMANDS)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/commands/${cmd}.cc)
@@ -13,7 +31,7 @@ add_executable(satsplat ${SATSPLAT_CLI_SOURCES})
 target_compile_definitions(satsplat PRIVATE ${SATSPLAT_CLI_DEFS})
 target_include_directories(satsplat PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(satsplat PRIVATE satsplat::io satsplat::geo satsplat::util CLI11::CLI11 spdlog::spdlog
-                                       nlohmann_json::nlohmann_json)
+                                       nlohmann_json::nlohmann_json satsplat::cluster satsplat::tiling)
 foreach(lib splat eval synth jobs)
   if(TARGET satsplat_${lib})
     target_link_libraries(satsplat PRIVATE satsplat::${lib})

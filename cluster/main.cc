@@ -30,6 +30,13 @@ int main(int argc, char** argv) {
   satsplat::cli::RegisterReconstructCommand(app);
   satsplat::cli::RegisterDemoCommand(app);
 #endif
+#ifdef SATSPLAT_HAVE_PLAN_COMMAND
+  satsplat::cli::RegisterPlanCommand(app);
+#endif
+#ifdef SATSPLAT_HAVE_RUN_COMMAND
+  satsplat::cli::RegisterRunCommand(app);
+  satsplat::cli::RegisterMosaicCommand(app);
+#endif
 #ifdef SATSPLAT_HAVE_BENCH_COMMAND
   satsplat::cli::RegisterBenchCommand(app);
 #endif

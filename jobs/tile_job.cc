@@ -39,6 +39,8 @@ constexpr double kMaskInsetM = 1.0;
 constexpr float kDsmMinNormalZ = 0.25f;
 // Percentile of the initial DSM's heights taken as the ground level, the frame's height origin.
 constexpr double kGroundPercentile = 0.1;
+// A tile's extent may pass the init DSM's edge by this fraction of a cell (rounding of UTM coordinates).
+constexpr double kTileEdgeSlackCells = 1e-3;
 // Minimum number of images for a tile.
 constexpr int kMinImages = 2;
 
@@ -111,9 +113,23 @@ void Prepare(JobContext& ctx) {
   }
   const geo::UtmZone zone{epsg % 100, epsg < 32700};
   const auto& gt = georef->geotransform;
-  const double e0 = gt[0], n0 = gt[3], e1 = gt[0] + gt[1] * dsm_file.width(),
-               n1 = gt[3] + gt[5] * dsm_file.height();
-  const io::Image dsm = dsm_file.Read({1});
+  double e0 = gt[0], n0 = gt[3], e1 = gt[0] + gt[1] * dsm_file.width(), n1 = gt[3] + gt[5] * dsm_file.height();
+  int win_c0 = 0, win_r0 = 0, win_w = dsm_file.width(), win_h = dsm_file.height();
+  if (const auto& t = ctx.options.tile_utm) {
+    // The tile's extent inside the DSM's: its window of cells.
+    const double slack = kTileEdgeSlackCells * std::abs(gt[1]);
+    if ((*t)[0] < std::min(e0, e1) - slack || (*t)[2] > std::max(e0, e1) + slack ||
+        (*t)[1] < std::min(n0, n1) - slack || (*t)[3] > std::max(n0, n1) + slack) {
+      FailFile(dsm_path.string(), "does not cover the tile E {:.2f}..{:.2f}, N {:.2f}..{:.2f}", (*t)[0], (*t)[2],
+               (*t)[1], (*t)[3]);
+    }
+    win_c0 = std::clamp(int(std::floor(((*t)[0] - gt[0]) / gt[1] + 1e-6)), 0, dsm_file.width() - 1);
+    win_r0 = std::clamp(int(std::floor(((*t)[3] - gt[3]) / gt[5] + 1e-6)), 0, dsm_file.height() - 1);
+    win_w = std::clamp(int(std::ceil(((*t)[2] - gt[0]) / gt[1] - 1e-6)), win_c0 + 1, dsm_file.width()) - win_c0;
+    win_h = std::clamp(int(std::ceil(((*t)[1] - gt[3]) / gt[5] - 1e-6)), win_r0 + 1, dsm_file.height()) - win_r0;
+    e0 = (*t)[0], e1 = (*t)[2], n0 = (*t)[3], n1 = (*t)[1];
+  }
+  const io::Image dsm = dsm_file.ReadWindow(win_c0, win_r0, win_w, win_h, {1});
   const auto nodata = dsm_file.nodata();
   std::vector<float> valid;
   for (float v : dsm.data) {
@@ -139,6 +155,8 @@ void Prepare(JobContext& ctx) {
   int covering = 0;
   double gsd_sum = 0;
   for (const auto& im : ctx.dataset.images) {
+    const auto& only = ctx.options.images;
+    if (!only.empty() && std::find(only.begin(), only.end(), im.name) == only.end()) continue;
     const geo::AffineFit fit = geo::FitAffineCamera(im.rpc, *ctx.frame, box, im.width, im.height);
     // Crop the image to the tile's projection.
     Eigen::Vector2d pmin = Eigen::Vector2d::Constant(1e30), pmax = Eigen::Vector2d::Constant(-1e30);
@@ -207,7 +225,9 @@ class InitialiseStage : public Stage {
   bool Complete(const JobContext& ctx) const override { return fs::exists(ctx.Out("initialise/model.h5")); }
   void Run(JobContext& ctx) override {
     const JobConfig& cfg = ctx.options.config;
-    const photogrammetry::DsmGrid grid = photogrammetry::ReadDsmInTileFrame(cfg.initialise.dsm, *ctx.frame);
+    std::optional<Eigen::AlignedBox2d> box;
+    if (ctx.options.tile_utm) box = Eigen::AlignedBox2d(Eigen::Vector2d(ctx.x0, ctx.y0), Eigen::Vector2d(ctx.x1, ctx.y1));
+    const photogrammetry::DsmGrid grid = photogrammetry::ReadDsmInTileFrame(cfg.initialise.dsm, *ctx.frame, box);
     photogrammetry::DsmToSurfelsOptions o;
     o.seed = cfg.job.seed;
     o.samples_per_flat_cell = cfg.initialise.samples_per_flat_cell;
@@ -525,6 +545,27 @@ optim::TrainerState ReadCheckpoint(const fs::path& path) {
   s.order_pos = std::stoi(attr("order_pos"));
   s.initial_surfels = std::stoi(attr("initial_surfels"));
   return s;
+}
+
+bool TileOutputsValid(const fs::path& out, const std::string& config_toml, std::string* why) {
+  auto no = [&](std::string reason) {
+    if (why) *why = std::move(reason);
+    return false;
+  };
+  try {
+    if (!fs::exists(out / "metrics.json")) return no("no metrics.json (the job did not finish)");
+    if (!fs::exists(out / "job.toml") || ReadTextFile(out / "job.toml") != config_toml) {
+      return no("job.toml differs from this run's configuration");
+    }
+    const json m = json::parse(ReadTextFile(out / "metrics.json"));
+    if (m.value("format", "") != "satsplat-metrics") return no("metrics.json is not a satsplat metrics file");
+    io::RasterFile(out / "dsm.tif").CheckReadable();
+    const io::StoredModel model = io::ReadModelHdf5(out / "model.h5");
+    if (model.surfels.size() != m.value("surfels", -1)) return no("model.h5 disagrees with metrics.json");
+  } catch (const std::exception& e) {
+    return no(e.what());
+  }
+  return true;
 }
 
 TileJobResult RunTileJob(const TileJobOptions& options) {

@@ -12,6 +12,7 @@
 // OUT/renders/<image>.png       the training views as the model renders them
 // OUT/metrics.json              written last: the job is complete when it exists
 
+#include <array>
 #include <filesystem>
 #include <functional>
 #include <memory>
@@ -34,6 +35,11 @@ struct TileJobOptions {
   std::function<void(const optim::StepStats&, int total)> on_step;
   // Stop after this many iterations of the optimise stage in this run (tests of resume); -1: no limit.
   int stop_after_iterations = -1;
+  // The tile's extent in UTM metres (west, south, east, north), in the init DSM's zone; the init DSM is cropped
+  // to it. Unset: the init DSM's extent (one tile, `satsplat reconstruct`).
+  std::optional<std::array<double, 4>> tile_utm;
+  // When not empty, only these images (by name) are used; others are left out (the plan's choice per tile).
+  std::vector<std::string> images;
 };
 
 struct TileJobResult {
@@ -64,6 +70,11 @@ class Stage {
 // Runs the job. Throws satsplat::Error / FileError on bad input (fewer than 2 images, an init DSM in another
 // CRS or not covering the images, a bad configuration).
 TileJobResult RunTileJob(const TileJobOptions& options);
+
+// True when `out` holds a complete tile job of configuration `config_toml` whose outputs read back: metrics.json
+// parses, dsm.tif and model.h5 open. Otherwise false, with the reason in *why (when not null). Used by
+// `satsplat run --resume`.
+bool TileOutputsValid(const std::filesystem::path& out, const std::string& config_toml, std::string* why);
 
 // Checkpoint I/O of the optimise stage (exposed for tests).
 void WriteCheckpoint(const std::filesystem::path& path, const optim::TrainerState& state);

@@ -13,4 +13,7 @@ void RegisterEvalCommand(CLI::App& app);     // satsplat eval dsm --pred P.tif -
 void RegisterSynthCommand(CLI::App& app);    // satsplat synth --preset P --seed N --out DIR
 void RegisterReconstructCommand(CLI::App& app);  // satsplat reconstruct DATASET --out OUT ...
 void RegisterDemoCommand(CLI::App& app);         // satsplat demo
+void RegisterPlanCommand(CLI::App& app);         // satsplat plan DATASET --out plan.json ...
+void RegisterRunCommand(CLI::App& app);          // satsplat run plan.json --out OUT ... (MPI)
+void RegisterMosaicCommand(CLI::App& app);       // satsplat mosaic OUT
 }  // namespace satsplat::cli

@@ -265,6 +265,49 @@ void Hdf5File::WriteDataset(const std::string& dataset_path, const std::vector<s
   }
 }
 
+template <typename T>
+void Hdf5File::CreateDataset(const std::string& dataset_path, const std::vector<std::int64_t>& dims) {
+  SilenceHdf5();
+  const std::string p = Normalise(dataset_path);
+  if (p.empty() || dims.empty()) Fail("a dataset written by rows needs a name and dimensions");
+  for (const std::int64_t d : dims) {
+    if (d < 0) Fail("negative dimension for dataset " + Quoted(p));
+  }
+  if (Exists(p)) Fail("dataset " + Quoted(p) + " exists already");
+  const std::vector<hsize_t> hdims(dims.begin(), dims.end());
+  Handle space(H5Screate_simple(static_cast<int>(hdims.size()), hdims.data(), nullptr), H5Sclose);
+  Handle lcpl(H5Pcreate(H5P_LINK_CREATE), H5Pclose);
+  H5Pset_create_intermediate_group(lcpl.get(), 1);
+  Handle dset(H5Dcreate2(id_, p.c_str(), FileType<T>(), space.get(), lcpl.get(), H5P_DEFAULT, H5P_DEFAULT),
+              H5Dclose);
+  if (!dset.valid()) Fail("cannot create dataset " + Quoted(p));
+}
+
+template <typename T>
+void Hdf5File::WriteRows(const std::string& dataset_path, std::int64_t row0, const std::vector<T>& values) {
+  const std::string p = Normalise(dataset_path);
+  const std::vector<std::int64_t> dims = DatasetDims(p);
+  SilenceHdf5();
+  const std::int64_t per_row = Product(std::vector<std::int64_t>(dims.begin() + 1, dims.end()));
+  if (dims.empty() || per_row == 0 || std::int64_t(values.size()) % per_row != 0) {
+    Fail(fmt::format("dataset {}: {} values are not whole rows", Quoted(p), values.size()));
+  }
+  const std::int64_t rows = std::int64_t(values.size()) / per_row;
+  if (rows == 0) return;
+  if (row0 < 0 || row0 + rows > dims[0]) {
+    Fail(fmt::format("dataset {}: rows {}..{} outside its {} rows", Quoted(p), row0, row0 + rows, dims[0]));
+  }
+  Handle dset(H5Dopen2(id_, p.c_str(), H5P_DEFAULT), H5Dclose);
+  Handle file_space(H5Dget_space(dset.get()), H5Sclose);
+  std::vector<hsize_t> start(dims.size(), 0), count(dims.begin(), dims.end());
+  start[0] = hsize_t(row0), count[0] = hsize_t(rows);
+  H5Sselect_hyperslab(file_space.get(), H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr);
+  Handle mem_space(H5Screate_simple(static_cast<int>(count.size()), count.data(), nullptr), H5Sclose);
+  if (H5Dwrite(dset.get(), NativeType<T>(), mem_space.get(), file_space.get(), H5P_DEFAULT, values.data()) < 0) {
+    Fail("cannot write rows of dataset " + Quoted(p));
+  }
+}
+
 std::vector<std::int64_t> Hdf5File::DatasetDims(const std::string& dataset_path) const {
   SilenceHdf5();
   const std::string p = Normalise(dataset_path);
@@ -519,7 +562,9 @@ std::int64_t Hdf5File::ReadInt64Attribute(const std::string& object_path, const 
 #define SATSPLAT_HDF5_INSTANTIATE(T)                                                            \
   template void Hdf5File::WriteDataset<T>(const std::string&, const std::vector<std::int64_t>&, \
                                           const std::vector<T>&);                               \
-  template Hdf5Array<T> Hdf5File::ReadDataset<T>(const std::string&) const;
+  template Hdf5Array<T> Hdf5File::ReadDataset<T>(const std::string&) const;                   \
+  template void Hdf5File::CreateDataset<T>(const std::string&, const std::vector<std::int64_t>&); \
+  template void Hdf5File::WriteRows<T>(const std::string&, std::int64_t, const std::vector<T>&);
 SATSPLAT_HDF5_INSTANTIATE(float)
 SATSPLAT_HDF5_INSTANTIATE(double)
 SATSPLAT_HDF5_INSTANTIATE(std::int64_t)

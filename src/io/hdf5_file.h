@@ -58,6 +58,13 @@ class Hdf5File {
   void WriteDataset(const std::string& dataset_path, const Hdf5Array<T>& array) {
     WriteDataset(dataset_path, array.dims, array.values);
   }
+  // A numeric dataset of `dims` written in pieces: CreateDataset<T> makes it (contents undefined until written),
+  // WriteRows<T> fills rows [row0, row0 + rows) of its first dimension from row-major `values` (rows times the
+  // product of the other dimensions). For datasets too large to hold in memory at once.
+  template <typename T>
+  void CreateDataset(const std::string& dataset_path, const std::vector<std::int64_t>& dims);
+  template <typename T>
+  void WriteRows(const std::string& dataset_path, std::int64_t row0, const std::vector<T>& values);
   // Reads a numeric dataset as T (HDF5 converts between numeric types; a string dataset is an error).
   template <typename T>
   Hdf5Array<T> ReadDataset(const std::string& dataset_path) const;

@@ -226,36 +226,26 @@ int PlyTypeSize(const std::string& type) {
 
 }  // namespace
 
-void WriteModelPly(const fs::path& path, const StoredModel& model) {
-  const std::string name = path.string();
-  const splat::Surfels<float>& s = model.surfels;
-  try {
-    s.Check();
-  } catch (const std::invalid_argument& e) {
-    FailFile(name, "cannot write the PLY: {}", e.what());
-  }
-  if (s.channels() < kPlyColourChannels) {
-    FailFile(name, "cannot write the PLY: {} feature channels, the 3DGS layout needs albedo RGB (3)",
-             s.channels());
-  }
+namespace {
+
+std::string PlyHeader(std::int64_t count, int channels, int utm_epsg, const Eigen::Vector3d& origin) {
   std::ostringstream header;
   header << "ply\nformat binary_little_endian 1.0\n"
          << "comment satsplat model format_version " << kModelFormatVersion << "\n"
-         << "comment frame: tile frame of EPSG:" << model.utm_epsg << " (x east, y north, z up, metres)"
-         << fmt::format(" origin_utm_h {:.6f} {:.6f} {:.6f}", model.origin_utm_h.x(), model.origin_utm_h.y(),
-                        model.origin_utm_h.z())
-         << "\n"
-         << "element vertex " << s.size() << "\n";
+         << "comment frame: tile frame of EPSG:" << utm_epsg << " (x east, y north, z up, metres)"
+         << fmt::format(" origin_utm_h {:.6f} {:.6f} {:.6f}", origin.x(), origin.y(), origin.z()) << "\n"
+         << "element vertex " << count << "\n";
   for (const char* p : kPlyProperties) header << "property float " << p << "\n";
-  for (int c = kPlyColourChannels; c < s.channels(); ++c) {
-    header << "property float " << kPlyExtraFeaturePrefix << c << "\n";
-  }
+  for (int c = kPlyColourChannels; c < channels; ++c) header << "property float " << kPlyExtraFeaturePrefix << c << "\n";
   header << "end_header\n";
+  return header.str();
+}
 
-  std::string bytes = header.str();
+// Appends the vertices of `s` to `bytes` in the layout of PlyHeader.
+void AppendPlyRows(const splat::Surfels<float>& s, std::string* bytes) {
   const int per_vertex = kPlyStandardCount + s.channels() - kPlyColourChannels;
   std::vector<float> row(static_cast<std::size_t>(per_vertex));
-  bytes.reserve(bytes.size() + static_cast<std::size_t>(s.size()) * row.size() * sizeof(float));
+  bytes->reserve(bytes->size() + static_cast<std::size_t>(s.size()) * row.size() * sizeof(float));
   for (int i = 0; i < s.size(); ++i) {
     Eigen::Quaterniond q(s.quats(i, 0), s.quats(i, 1), s.quats(i, 2), s.quats(i, 3));
     const double qn = q.norm();
@@ -272,9 +262,111 @@ void WriteModelPly(const fs::path& path, const StoredModel& model) {
     row[k++] = static_cast<float>(std::min(s.log_scales(i, 0), s.log_scales(i, 1)) + std::log(kPlyThinAxisRatio));
     for (int a = 0; a < 4; ++a) row[k++] = s.quats(i, a);
     for (int c = kPlyColourChannels; c < s.channels(); ++c) row[k++] = s.features(i, c);
-    bytes.append(reinterpret_cast<const char*>(row.data()), row.size() * sizeof(float));
+    bytes->append(reinterpret_cast<const char*>(row.data()), row.size() * sizeof(float));
   }
+}
+
+void CheckPlySurfels(const std::string& name, const splat::Surfels<float>& s) {
+  try {
+    s.Check();
+  } catch (const std::invalid_argument& e) {
+    FailFile(name, "cannot write the PLY: {}", e.what());
+  }
+  if (s.channels() < kPlyColourChannels) {
+    FailFile(name, "cannot write the PLY: {} feature channels, the 3DGS layout needs albedo RGB (3)",
+             s.channels());
+  }
+}
+
+}  // namespace
+
+void WriteModelPly(const fs::path& path, const StoredModel& model) {
+  const splat::Surfels<float>& s = model.surfels;
+  CheckPlySurfels(path.string(), s);
+  std::string bytes = PlyHeader(s.size(), s.channels(), model.utm_epsg, model.origin_utm_h);
+  AppendPlyRows(s, &bytes);
   WriteTextAtomically(path, bytes);
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// Streamed models
+// ---------------------------------------------------------------------------------------------------------------
+
+ModelStreamWriter::ModelStreamWriter(const fs::path& h5, const fs::path& ply, int utm_epsg,
+                                     const Eigen::Vector3d& origin_utm_h, std::int64_t total, int channels,
+                                     const std::map<std::string, std::string>& attributes)
+    : h5_(h5), ply_(ply), h5_tmp_(TemporaryPathFor(h5)), total_(total), channels_(channels) {
+  SATSPLAT_CHECK(total >= 0 && channels >= kPlyColourChannels, "{}: bad stream of {} surfels with {} channels",
+                 h5.string(), total, channels);
+  file_ = std::make_unique<Hdf5File>(Hdf5File::Create(h5_tmp_, h5.string()));
+  file_->WriteAttribute("/", "format", kModelFormatName);
+  file_->WriteAttribute("/", "format_version", std::int64_t{kModelFormatVersion});
+  file_->WriteAttribute("/", "utm_epsg", std::int64_t{utm_epsg});
+  file_->WriteDataset<double>(kOrigin, {3}, {origin_utm_h.x(), origin_utm_h.y(), origin_utm_h.z()});
+  file_->CreateDataset<float>(kMeans, {total, 3});
+  file_->CreateDataset<float>(kQuats, {total, 4});
+  file_->CreateDataset<float>(kLogScales, {total, 2});
+  file_->CreateDataset<float>(kOpacityLogits, {total});
+  file_->CreateDataset<float>(kFeatures, {total, channels});
+  // A merged model has no training images of its own (each tile's radiometry stays in the tile's model).
+  file_->WriteStrings(kImageNames, {});
+  file_->WriteDataset<double>(kGain, {0, 3, 3}, {});
+  file_->WriteDataset<double>(kBias, {0, 3}, {});
+  file_->WriteDataset<double>(kAmbient, {0, 3}, {});
+  file_->WriteDataset<double>(kCameraOffsets, {0, 2}, {});
+  WriteStringMap(*file_, kAttributesGroup, attributes);
+  if (!ply_.empty()) {
+    ply_tmp_ = TemporaryPathFor(ply_);
+    ply_out_.open(ply_tmp_, std::ios::binary | std::ios::trunc);
+    if (!ply_out_) FailFile(ply_.string(), "cannot create the PLY");
+    ply_out_ << PlyHeader(total, channels, utm_epsg, origin_utm_h);
+  }
+}
+
+ModelStreamWriter::~ModelStreamWriter() {
+  if (committed_) return;
+  file_.reset();
+  if (ply_out_.is_open()) ply_out_.close();
+  std::error_code ec;
+  fs::remove(h5_tmp_, ec);
+  if (!ply_tmp_.empty()) fs::remove(ply_tmp_, ec);
+}
+
+void ModelStreamWriter::Append(const splat::Surfels<float>& s) {
+  SATSPLAT_CHECK(!committed_, "{}: append after commit", h5_.string());
+  if (s.size() == 0) return;
+  if (s.channels() != channels_) {
+    FailFile(h5_.string(), "surfels with {} feature channels appended to a model of {}", s.channels(), channels_);
+  }
+  if (written_ + s.size() > total_) FailFile(h5_.string(), "more than the {} surfels announced", total_);
+  CheckPlySurfels(h5_.string(), s);
+  file_->WriteRows(kMeans, written_, RowMajorValues(s.means_in_tile));
+  file_->WriteRows(kQuats, written_, RowMajorValues(s.quats));
+  file_->WriteRows(kLogScales, written_, RowMajorValues(s.log_scales));
+  file_->WriteRows(kOpacityLogits, written_, RowMajorValues(s.opacity_logits));
+  file_->WriteRows(kFeatures, written_, RowMajorValues(s.features));
+  if (ply_out_.is_open()) {
+    std::string bytes;
+    AppendPlyRows(s, &bytes);
+    ply_out_.write(bytes.data(), std::streamsize(bytes.size()));
+    if (!ply_out_) FailFile(ply_.string(), "cannot write the PLY (disk full?)");
+  }
+  written_ += s.size();
+}
+
+void ModelStreamWriter::Commit() {
+  SATSPLAT_CHECK(!committed_, "{}: committed twice", h5_.string());
+  if (written_ != total_) FailFile(h5_.string(), "{} surfels written of the {} announced", written_, total_);
+  file_->Close();
+  file_.reset();
+  if (ply_out_.is_open()) {
+    ply_out_.flush();
+    if (!ply_out_) FailFile(ply_.string(), "cannot write the PLY (disk full?)");
+    ply_out_.close();
+    fs::rename(ply_tmp_, ply_);
+  }
+  fs::rename(h5_tmp_, h5_);
+  committed_ = true;
 }
 
 splat::Surfels<float> ReadModelPly(const fs::path& path) {

@@ -7,6 +7,8 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <filesystem>
+#include <fstream>
+#include <memory>
 #include <map>
 #include <string>
 #include <vector>
@@ -55,6 +57,35 @@ void WriteModelPly(const std::filesystem::path& path, const StoredModel& model);
 // (quaternions as stored, log scales 0 and 1, albedo from f_dc, extra channels). FileError on a bad header,
 // a missing property or a short file.
 splat::Surfels<float> ReadModelPly(const std::filesystem::path& path);
+
+class Hdf5File;
+
+// Writes a model of `total` surfels piece by piece, for city-scale merges that need not fit in memory: the HDF5
+// model (the schema of WriteModelHdf5, with no per-image arrays) and, when `ply` is not empty, the PLY. Both
+// appear under their names only at Commit(), which fails unless exactly `total` surfels were appended; a writer
+// destroyed before Commit() removes its temporary files.
+class ModelStreamWriter {
+ public:
+  ModelStreamWriter(const std::filesystem::path& h5, const std::filesystem::path& ply, int utm_epsg,
+                    const Eigen::Vector3d& origin_utm_h, std::int64_t total, int channels,
+                    const std::map<std::string, std::string>& attributes);
+  ~ModelStreamWriter();
+  ModelStreamWriter(const ModelStreamWriter&) = delete;
+  ModelStreamWriter& operator=(const ModelStreamWriter&) = delete;
+
+  // Surfels in the frame given to the constructor.
+  void Append(const splat::Surfels<float>& surfels);
+  std::int64_t written() const { return written_; }
+  void Commit();
+
+ private:
+  std::filesystem::path h5_, ply_, h5_tmp_, ply_tmp_;
+  std::int64_t total_, written_ = 0;
+  int channels_;
+  std::unique_ptr<Hdf5File> file_;
+  std::ofstream ply_out_;
+  bool committed_ = false;
+};
 
 // Generic arrays for checkpoints (optimiser moments etc.): name -> (dims, values as double). Names may contain
 // '/' (they become HDF5 groups below "arrays/"); values are stored as float64, so any float or double round

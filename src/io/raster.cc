@@ -163,70 +163,173 @@ void RasterFile::CheckReadable() const {
   }
 }
 
-void WriteGeoTiff(const fs::path& path, const Image& image, const GeoTiffOptions& options) {
+namespace {
+
+// Creates a tiled GeoTIFF at `tmp` with the options' type, compression, CRS, RPC tag, metadata and nodata.
+std::unique_ptr<GDALDataset, void (*)(GDALDataset*)> CreateGeoTiff(const fs::path& path, const fs::path& tmp,
+                                                                    int width, int height, int bands,
+                                                                    const GeoTiffOptions& options, int block) {
   InitGdal();
-  SATSPLAT_CHECK(image.width > 0 && image.height > 0 && image.bands > 0, "empty image for {}", path.string());
+  SATSPLAT_CHECK(width > 0 && height > 0 && bands > 0, "empty image for {}", path.string());
   GDALDriver* drv = GetGDALDriverManager()->GetDriverByName("GTiff");
   if (!drv) FailFile(path.string(), "GDAL has no GTiff driver");
+  char** co = nullptr;
+  const std::string bs = std::to_string(block);
+  co = CSLSetNameValue(co, "TILED", "YES");
+  co = CSLSetNameValue(co, "BLOCKXSIZE", bs.c_str());
+  co = CSLSetNameValue(co, "BLOCKYSIZE", bs.c_str());
+  co = CSLSetNameValue(co, "BIGTIFF", "IF_SAFER");
+  if (options.compress) {
+    co = CSLSetNameValue(co, "COMPRESS", "DEFLATE");
+    const bool is_float = options.type == SampleType::kFloat32 || options.type == SampleType::kFloat64;
+    co = CSLSetNameValue(co, "PREDICTOR", is_float ? "3" : "2");
+  }
+  if (bands > 1) co = CSLSetNameValue(co, "INTERLEAVE", "PIXEL");
+  CPLErrorReset();
+  std::unique_ptr<GDALDataset, void (*)(GDALDataset*)> ds(
+      drv->Create(tmp.c_str(), width, height, bands, ToGdal(options.type), co), CloseDataset);
+  CSLDestroy(co);
+  if (!ds) FailFile(path.string(), "cannot create GeoTIFF: {}", LastGdalError());
+  if (options.georeference) {
+    auto gt = options.georeference->geotransform;
+    ds->SetGeoTransform(gt.data());
+    OGRSpatialReference srs;
+    const OGRErr err = options.georeference->epsg > 0 ? srs.importFromEPSG(options.georeference->epsg)
+                                                      : srs.importFromWkt(options.georeference->wkt.c_str());
+    if (err != OGRERR_NONE) FailFile(path.string(), "invalid CRS for GeoTIFF");
+    ds->SetSpatialRef(&srs);
+  }
+  if (options.rpc) {
+    char** md = nullptr;
+    for (const auto& [k, v] : options.rpc->ToGdalMetadata()) md = CSLSetNameValue(md, k.c_str(), v.c_str());
+    ds->SetMetadata(md, "RPC");
+    CSLDestroy(md);
+  }
+  for (const auto& [k, v] : options.metadata) ds->SetMetadataItem(k.c_str(), v.c_str());
+  for (int b = 0; b < bands; ++b) {
+    if (options.nodata) ds->GetRasterBand(b + 1)->SetNoDataValue(*options.nodata);
+  }
+  return ds;
+}
+
+// Writes every band of `image` at (col0, row0), rounding and clamping for integer sample types.
+void WriteBands(GDALDataset* ds, const fs::path& path, int col0, int row0, const Image& image, SampleType type) {
+  const bool is_int = type == SampleType::kByte || type == SampleType::kUInt16 || type == SampleType::kInt16;
+  const double lo = type == SampleType::kByte ? 0 : type == SampleType::kUInt16 ? 0 : -32768;
+  const double hi = type == SampleType::kByte ? 255 : type == SampleType::kUInt16 ? 65535 : 32767;
+  std::vector<float> plane(is_int ? static_cast<std::size_t>(image.width) * image.height : 0);
+  for (int b = 0; b < image.bands; ++b) {
+    const float* src = image.plane(b);
+    if (is_int) {
+      for (std::size_t i = 0; i < plane.size(); ++i) {
+        plane[i] = static_cast<float>(std::clamp(std::round(double(src[i])), lo, hi));
+      }
+      src = plane.data();
+    }
+    if (ds->GetRasterBand(b + 1)->RasterIO(GF_Write, col0, row0, image.width, image.height, const_cast<float*>(src),
+                                           image.width, image.height, GDT_Float32, 0, 0, nullptr) != CE_None) {
+      FailFile(path.string(), "cannot write band {}: {}", b + 1, LastGdalError());
+    }
+  }
+}
+
+void CloseChecked(std::unique_ptr<GDALDataset, void (*)(GDALDataset*)>& ds, const fs::path& path) {
+  ds->FlushCache();
+  ds.reset();
+  if (CPLGetLastErrorType() >= CE_Failure) FailFile(path.string(), "GeoTIFF write failed: {}", LastGdalError());
+}
+
+}  // namespace
+
+void WriteGeoTiff(const fs::path& path, const Image& image, const GeoTiffOptions& options) {
   WriteAtomically(path, [&](const fs::path& tmp) {
-    char** co = nullptr;
-    co = CSLSetNameValue(co, "TILED", "YES");
-    co = CSLSetNameValue(co, "BLOCKXSIZE", "256");
-    co = CSLSetNameValue(co, "BLOCKYSIZE", "256");
-    if (options.compress) {
-      co = CSLSetNameValue(co, "COMPRESS", "DEFLATE");
-      const bool is_float = options.type == SampleType::kFloat32 || options.type == SampleType::kFloat64;
-      co = CSLSetNameValue(co, "PREDICTOR", is_float ? "3" : "2");
-    }
-    if (image.bands > 1) co = CSLSetNameValue(co, "INTERLEAVE", "PIXEL");
-    CPLErrorReset();
-    std::unique_ptr<GDALDataset, void (*)(GDALDataset*)> ds(
-        drv->Create(tmp.c_str(), image.width, image.height, image.bands, ToGdal(options.type), co), CloseDataset);
-    CSLDestroy(co);
-    if (!ds) FailFile(path.string(), "cannot create GeoTIFF: {}", LastGdalError());
-    if (options.georeference) {
-      auto gt = options.georeference->geotransform;
-      ds->SetGeoTransform(gt.data());
-      OGRSpatialReference srs;
-      const OGRErr err = options.georeference->epsg > 0
-                             ? srs.importFromEPSG(options.georeference->epsg)
-                             : srs.importFromWkt(options.georeference->wkt.c_str());
-      if (err != OGRERR_NONE) FailFile(path.string(), "invalid CRS for GeoTIFF");
-      ds->SetSpatialRef(&srs);
-    }
-    if (options.rpc) {
-      char** md = nullptr;
-      for (const auto& [k, v] : options.rpc->ToGdalMetadata()) md = CSLSetNameValue(md, k.c_str(), v.c_str());
-      ds->SetMetadata(md, "RPC");
-      CSLDestroy(md);
-    }
-    for (const auto& [k, v] : options.metadata) ds->SetMetadataItem(k.c_str(), v.c_str());
-    const bool is_int = options.type == SampleType::kByte || options.type == SampleType::kUInt16 ||
-                        options.type == SampleType::kInt16;
-    const double lo = options.type == SampleType::kByte     ? 0
-                      : options.type == SampleType::kUInt16 ? 0
-                                                            : -32768;
-    const double hi = options.type == SampleType::kByte ? 255 : options.type == SampleType::kUInt16 ? 65535 : 32767;
-    std::vector<float> plane(static_cast<std::size_t>(image.width) * image.height);
-    for (int b = 0; b < image.bands; ++b) {
-      GDALRasterBand* band = ds->GetRasterBand(b + 1);
-      if (options.nodata) band->SetNoDataValue(*options.nodata);
-      const float* src = image.plane(b);
-      if (is_int) {
-        for (std::size_t i = 0; i < plane.size(); ++i) {
-          plane[i] = static_cast<float>(std::clamp(std::round(double(src[i])), lo, hi));
-        }
-        src = plane.data();
-      }
-      if (band->RasterIO(GF_Write, 0, 0, image.width, image.height, const_cast<float*>(src), image.width,
-                         image.height, GDT_Float32, 0, 0, nullptr) != CE_None) {
-        FailFile(path.string(), "cannot write band {}: {}", b + 1, LastGdalError());
-      }
-    }
-    ds->FlushCache();
-    ds.reset();
-    if (CPLGetLastErrorType() >= CE_Failure) FailFile(path.string(), "GeoTIFF write failed: {}", LastGdalError());
+    auto ds = CreateGeoTiff(path, tmp, image.width, image.height, image.bands, options, 256);
+    WriteBands(ds.get(), path, 0, 0, image, options.type);
+    CloseChecked(ds, path);
   });
+}
+
+GeoTiffBlockWriter::GeoTiffBlockWriter(const fs::path& path, int width, int height, int bands,
+                                       const GeoTiffOptions& options)
+    : path_(path),
+      tmp_(TemporaryPathFor(path)),
+      width_(width),
+      height_(height),
+      bands_(bands),
+      options_(options),
+      ds_(CreateGeoTiff(path, tmp_, width, height, bands, options, kBlockSize)) {}
+
+GeoTiffBlockWriter::~GeoTiffBlockWriter() {
+  ds_.reset();
+  std::error_code ec;
+  fs::remove(tmp_, ec);
+}
+
+void GeoTiffBlockWriter::WriteWindow(int col0, int row0, const Image& block) {
+  SATSPLAT_CHECK(ds_ != nullptr, "{}: write after commit", path_.string());
+  SATSPLAT_CHECK(block.bands == bands_ && col0 >= 0 && row0 >= 0 && col0 + block.width <= width_ &&
+                     row0 + block.height <= height_,
+                 "{}: window {}x{}x{} at ({}, {}) outside the {}x{}x{} raster", path_.string(), block.width,
+                 block.height, block.bands, col0, row0, width_, height_, bands_);
+  WriteBands(ds_.get(), path_, col0, row0, block, options_.type);
+}
+
+void GeoTiffBlockWriter::Commit(bool cloud_optimized) {
+  SATSPLAT_CHECK(ds_ != nullptr, "{}: committed twice", path_.string());
+  if (!cloud_optimized) {
+    CloseChecked(ds_, path_);
+    fs::rename(tmp_, path_);
+    return;
+  }
+  ds_->FlushCache();
+  GDALDriver* cog = GetGDALDriverManager()->GetDriverByName("COG");
+  if (!cog) FailFile(path_.string(), "GDAL has no COG driver (GDAL >= 3.1 needed)");
+  const fs::path cog_tmp = TemporaryPathFor(path_);
+  char** co = nullptr;
+  const std::string bs = std::to_string(kBlockSize);
+  co = CSLSetNameValue(co, "BLOCKSIZE", bs.c_str());
+  co = CSLSetNameValue(co, "OVERVIEWS", "AUTO");
+  co = CSLSetNameValue(co, "RESAMPLING", "AVERAGE");
+  co = CSLSetNameValue(co, "BIGTIFF", "IF_SAFER");
+  if (options_.compress) {
+    co = CSLSetNameValue(co, "COMPRESS", "DEFLATE");
+    co = CSLSetNameValue(co, "PREDICTOR", "YES");
+  }
+  CPLErrorReset();
+  std::unique_ptr<GDALDataset, void (*)(GDALDataset*)> out(
+      cog->CreateCopy(cog_tmp.c_str(), ds_.get(), FALSE, co, nullptr, nullptr), CloseDataset);
+  CSLDestroy(co);
+  if (!out) {
+    std::error_code ec;
+    fs::remove(cog_tmp, ec);
+    FailFile(path_.string(), "cannot write the Cloud-Optimized GeoTIFF: {}", LastGdalError());
+  }
+  out.reset();
+  ds_.reset();
+  fs::rename(cog_tmp, path_);
+  std::error_code ec;
+  fs::remove(tmp_, ec);
+}
+
+Image RasterFile::ReadWindow(int col0, int row0, int w, int h, const std::vector<int>& band_list) const {
+  std::vector<int> bl = band_list;
+  if (bl.empty()) {
+    for (int b = 1; b <= bands(); ++b) bl.push_back(b);
+  }
+  if (col0 < 0 || row0 < 0 || w <= 0 || h <= 0 || col0 + w > width() || row0 + h > height()) {
+    FailFile(path_.string(), "window {}x{} at ({}, {}) lies outside the {}x{} raster", w, h, col0, row0, width(),
+             height());
+  }
+  Image img(w, h, static_cast<int>(bl.size()));
+  CPLErrorReset();
+  for (std::size_t i = 0; i < bl.size(); ++i) {
+    SATSPLAT_CHECK(bl[i] >= 1 && bl[i] <= bands(), "band {} out of range for {}", bl[i], path_.string());
+    if (ds_->GetRasterBand(bl[i])->RasterIO(GF_Read, col0, row0, w, h, img.plane(static_cast<int>(i)), w, h,
+                                            GDT_Float32, 0, 0, nullptr) != CE_None) {
+      FailFile(path_.string(), "cannot read band {}: {}", bl[i], LastGdalError());
+    }
+  }
+  return img;
 }
 
 }  // namespace satsplat::io

@@ -70,6 +70,9 @@ class RasterFile {
   // Reads all bands (or the listed 1-based bands) as float; throws FileError when the data cannot be read
   // (a truncated file, for example).
   Image Read(const std::vector<int>& bands = {}) const;
+  // Reads the window of `width` x `height` pixels at (col0, row0) of the listed bands (all when empty); the
+  // window must lie inside the raster.
+  Image ReadWindow(int col0, int row0, int width, int height, const std::vector<int>& bands = {}) const;
   // Reads one row of every band: a cheap check that the pixel data is present.
   void CheckReadable() const;
 
@@ -90,5 +93,34 @@ struct GeoTiffOptions {
 // Writes `image` as a tiled GeoTIFF; atomic (temporary file, then rename). Values are rounded and clamped for
 // integer sample types.
 void WriteGeoTiff(const std::filesystem::path& path, const Image& image, const GeoTiffOptions& options);
+
+// A GeoTIFF written window by window, for rasters that need not fit in memory (city mosaics). The pixels go to
+// a temporary file beside `path`; Commit() finishes it, as a Cloud-Optimized GeoTIFF with overviews when asked,
+// and renames it to `path`. Destroyed without Commit(), the writer removes the temporary file: nothing
+// half-written appears under `path`.
+class GeoTiffBlockWriter {
+ public:
+  // Blocks of the output (and of the temporary file) are kBlockSize pixels square.
+  static constexpr int kBlockSize = 512;
+
+  GeoTiffBlockWriter(const std::filesystem::path& path, int width, int height, int bands,
+                     const GeoTiffOptions& options);
+  ~GeoTiffBlockWriter();
+  GeoTiffBlockWriter(const GeoTiffBlockWriter&) = delete;
+  GeoTiffBlockWriter& operator=(const GeoTiffBlockWriter&) = delete;
+
+  int width() const { return width_; }
+  int height() const { return height_; }
+  // Writes every band of `block` at (col0, row0); the block must lie inside the raster.
+  void WriteWindow(int col0, int row0, const Image& block);
+  // cloud_optimized: GDAL's COG driver (DEFLATE, internal tiles, overviews by averaging down to one block).
+  void Commit(bool cloud_optimized);
+
+ private:
+  std::filesystem::path path_, tmp_;
+  int width_, height_, bands_;
+  GeoTiffOptions options_;
+  std::unique_ptr<GDALDataset, void (*)(GDALDataset*)> ds_;
+};
 
 }  // namespace satsplat::io

@@ -71,42 +71,39 @@ DsmGrid ReadDsmInTileFrame(const fs::path& path, const geo::TileFrame& frame,
   grid.x0 = gt[0] + 0.5 * gt[1] - origin.x();
   grid.y0 = gt[3] + 0.5 * gt[5] - origin.y();
   if (const auto nd = file.nodata()) grid.nodata = static_cast<float>(*nd);
-  grid.dsm = file.Read({1});
+  if (box && box->isEmpty()) FailFile(name, "the requested tile box is empty");
+  // The window of cells to read: all of them, or those that intersect the box (a city DSM is read only where
+  // the tile lies).
+  int c0 = 0, r0 = 0, c1 = file.width() - 1, r1 = file.height() - 1;
+  if (box) {
+    const Eigen::AlignedBox2d footprint(Eigen::Vector2d(gt[0] - origin.x(), gt[3] + gt[5] * file.height() - origin.y()),
+                                        Eigen::Vector2d(gt[0] + gt[1] * file.width() - origin.x(), gt[3] - origin.y()));
+    const Eigen::Vector2d slack = Eigen::Vector2d::Constant(kCoverToleranceM);
+    if (!Eigen::AlignedBox2d(footprint.min() - slack, footprint.max() + slack).contains(*box)) {
+      FailFile(
+          name,
+          "DSM covers x [{:.3f}, {:.3f}] y [{:.3f}, {:.3f}] m of the tile frame, which does not contain the tile "
+          "box x [{:.3f}, {:.3f}] y [{:.3f}, {:.3f}] m",
+          footprint.min().x(), footprint.max().x(), footprint.min().y(), footprint.max().y(), box->min().x(),
+          box->max().x(), box->min().y(), box->max().y());
+    }
+    const double left = footprint.min().x(), top = footprint.max().y();
+    const auto lo = [](double v) { return static_cast<int>(std::floor(v + kCellSnap)); };
+    const auto hi = [](double v) { return static_cast<int>(std::ceil(v - kCellSnap)) - 1; };
+    c0 = std::clamp(lo((box->min().x() - left) / grid.gsd), 0, file.width() - 1);
+    c1 = std::clamp(hi((box->max().x() - left) / grid.gsd), c0, file.width() - 1);
+    r0 = std::clamp(lo((top - box->max().y()) / grid.gsd), 0, file.height() - 1);
+    r1 = std::clamp(hi((top - box->min().y()) / grid.gsd), r0, file.height() - 1);
+  }
+  grid.x0 += c0 * grid.gsd;
+  grid.y0 -= r0 * grid.gsd;
+  grid.dsm = file.ReadWindow(c0, r0, c1 - c0 + 1, r1 - r0 + 1, {1});
   for (int r = 0; r < grid.dsm.height; ++r) {
     for (int c = 0; c < grid.dsm.width; ++c) {
       if (grid.Valid(r, c)) grid.dsm.at(0, r, c) = static_cast<float>(grid.dsm.at(0, r, c) - origin.z());
     }
   }
-  if (!box) return grid;
-
-  if (box->isEmpty()) FailFile(name, "the requested tile box is empty");
-  const Eigen::AlignedBox2d footprint = FootprintOf(grid);
-  const Eigen::Vector2d slack = Eigen::Vector2d::Constant(kCoverToleranceM);
-  if (!Eigen::AlignedBox2d(footprint.min() - slack, footprint.max() + slack).contains(*box)) {
-    FailFile(
-        name,
-        "DSM covers x [{:.3f}, {:.3f}] y [{:.3f}, {:.3f}] m of the tile frame, which does not contain the tile "
-        "box x [{:.3f}, {:.3f}] y [{:.3f}, {:.3f}] m",
-        footprint.min().x(), footprint.max().x(), footprint.min().y(), footprint.max().y(), box->min().x(),
-        box->max().x(), box->min().y(), box->max().y());
-  }
-  // Crop to the cells that intersect the box.
-  const double left = footprint.min().x(), top = footprint.max().y();
-  const auto lo = [](double v) { return static_cast<int>(std::floor(v + kCellSnap)); };
-  const auto hi = [](double v) { return static_cast<int>(std::ceil(v - kCellSnap)) - 1; };
-  const int c0 = std::clamp(lo((box->min().x() - left) / grid.gsd), 0, grid.dsm.width - 1);
-  const int c1 = std::clamp(hi((box->max().x() - left) / grid.gsd), c0, grid.dsm.width - 1);
-  const int r0 = std::clamp(lo((top - box->max().y()) / grid.gsd), 0, grid.dsm.height - 1);
-  const int r1 = std::clamp(hi((top - box->min().y()) / grid.gsd), r0, grid.dsm.height - 1);
-  DsmGrid out;
-  out.gsd = grid.gsd;
-  out.nodata = grid.nodata;
-  out.x0 = grid.X(c0);
-  out.y0 = grid.Y(r0);
-  out.dsm = io::Image(c1 - c0 + 1, r1 - r0 + 1, 1);
-  for (int r = r0; r <= r1; ++r)
-    for (int c = c0; c <= c1; ++c) out.dsm.at(0, r - r0, c - c0) = grid.dsm.at(0, r, c);
-  return out;
+  return grid;
 }
 
 void DsmToSurfelsOptions::Check() const {

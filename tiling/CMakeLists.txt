@@ -1,0 +1,5 @@
+# tiling: the AOI cut into overlapping tiles, the images of each tile, the plan file (ARCHITECTURE.md 6).
+satsplat_add_library(tiling
+  SOURCES plan.cc
+  PUBLIC_DEPS satsplat::io satsplat::geo satsplat::util
+  PRIVATE_DEPS nlohmann_json::nlohmann_json spdlog::spdlog)
