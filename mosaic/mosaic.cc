@@ -17,15 +17,43 @@
 namespace satsplat::mosaic {
 namespace fs = std::filesystem;
 
+namespace {
+// Bound on the nearest-centre index's buckets per axis (its memory), whatever the centres' layout.
+constexpr double kMaxBucketsPerAxis = 4096;
+}  // namespace
+
 BisectorPartition::BisectorPartition(const std::vector<MosaicTile>& tiles) {
   for (const auto& t : tiles) centres_.emplace_back(t.centre_e, t.centre_n);
+  if (centres_.empty()) return;
+  // The smallest spacing of distinct centres, through a sort along x (a plan's tiles: rows of equal spacing).
+  std::vector<int> order(centres_.size());
+  for (std::size_t i = 0; i < order.size(); ++i) order[i] = int(i);
+  std::sort(order.begin(), order.end(), [&](int a, int b) { return centres_[std::size_t(a)].x() < centres_[std::size_t(b)].x(); });
   double best = std::numeric_limits<double>::infinity();
-  for (std::size_t i = 0; i < centres_.size(); ++i)
-    for (std::size_t j = i + 1; j < centres_.size(); ++j) {
-      const double d = (centres_[i] - centres_[j]).norm();
+  for (std::size_t i = 0; i < order.size(); ++i)
+    for (std::size_t j = i + 1; j < order.size(); ++j) {
+      const Eigen::Vector2d& a = centres_[std::size_t(order[i])];
+      const Eigen::Vector2d& b = centres_[std::size_t(order[j])];
+      if (b.x() - a.x() >= best) break;
+      const double d = (a - b).norm();
       if (d > 0) best = std::min(best, d);
     }
   if (std::isfinite(best)) spacing_ = best;
+  Eigen::Vector2d lo = centres_[0], hi = centres_[0];
+  for (const auto& c : centres_) lo = lo.cwiseMin(c), hi = hi.cwiseMax(c);
+  const Eigen::Vector2d span = (hi - lo).cwiseMax(Eigen::Vector2d::Constant(1e-9));
+  // About one centre per bucket: a cell of the smallest spacing, unless that makes more buckets than centres.
+  bucket_cell_ = std::max(spacing_, std::sqrt(span.x() * span.y() / double(centres_.size())));
+  bucket_cell_ = std::max({bucket_cell_, span.x() / kMaxBucketsPerAxis, span.y() / kMaxBucketsPerAxis});
+  bucket_x0_ = lo.x(), bucket_y0_ = lo.y();
+  bucket_w_ = int(std::floor(span.x() / bucket_cell_)) + 1;
+  bucket_h_ = int(std::floor(span.y() / bucket_cell_)) + 1;
+  buckets_.resize(std::size_t(bucket_w_) * std::size_t(bucket_h_));
+  for (int i = 0; i < int(centres_.size()); ++i) {
+    const int bx = std::min(bucket_w_ - 1, int(std::floor((centres_[std::size_t(i)].x() - bucket_x0_) / bucket_cell_)));
+    const int by = std::min(bucket_h_ - 1, int(std::floor((centres_[std::size_t(i)].y() - bucket_y0_) / bucket_cell_)));
+    buckets_[std::size_t(by) * std::size_t(bucket_w_) + std::size_t(bx)].push_back(i);
+  }
 }
 
 double BisectorPartition::Distance2(int tile, double e, double n) const {
@@ -33,11 +61,32 @@ double BisectorPartition::Distance2(int tile, double e, double n) const {
 }
 
 int BisectorPartition::Nearest(double e, double n) const {
+  if (centres_.empty()) return -1;
+  // Rings of buckets around the query's bucket (clamped to the grid), until the ring's nearest possible point
+  // is farther than the best centre found.
+  const int qx = std::clamp(int(std::floor((e - bucket_x0_) / bucket_cell_)), 0, bucket_w_ - 1);
+  const int qy = std::clamp(int(std::floor((n - bucket_y0_) / bucket_cell_)), 0, bucket_h_ - 1);
+  // Distance from the query to its clamped bucket: rings are counted from there.
+  const double ox = std::max({0.0, bucket_x0_ - e, e - (bucket_x0_ + bucket_w_ * bucket_cell_)});
+  const double oy = std::max({0.0, bucket_y0_ - n, n - (bucket_y0_ + bucket_h_ * bucket_cell_)});
+  const double outside = std::hypot(ox, oy);
   int best = -1;
   double best_d2 = std::numeric_limits<double>::infinity();
-  for (int i = 0; i < int(centres_.size()); ++i) {
-    const double d2 = Distance2(i, e, n);
-    if (d2 < best_d2) best = i, best_d2 = d2;
+  const int max_ring = std::max(bucket_w_, bucket_h_);
+  for (int ring = 0; ring <= max_ring; ++ring) {
+    const double reach = std::max(outside, (ring - 1) * bucket_cell_);  // no centre in this ring is nearer
+    if (best >= 0 && ring > 0 && reach > 0 && reach * reach > best_d2) break;
+    for (int by = qy - ring; by <= qy + ring; ++by) {
+      if (by < 0 || by >= bucket_h_) continue;
+      for (int bx = qx - ring; bx <= qx + ring; ++bx) {
+        if (bx < 0 || bx >= bucket_w_) continue;
+        if (std::max(std::abs(bx - qx), std::abs(by - qy)) != ring) continue;
+        for (int i : buckets_[std::size_t(by) * std::size_t(bucket_w_) + std::size_t(bx)]) {
+          const double d2 = Distance2(i, e, n);
+          if (d2 < best_d2 || (d2 == best_d2 && i < best)) best = i, best_d2 = d2;
+        }
+      }
+    }
   }
   return best;
 }

@@ -38,7 +38,8 @@ struct MosaicGrid {
 class BisectorPartition {
  public:
   explicit BisectorPartition(const std::vector<MosaicTile>& tiles);
-  // Index of the tile with the nearest centre (ties: the lowest index).
+  // Index of the tile with the nearest centre (ties: the lowest index). A bucket grid of the centres makes
+  // this O(1) per query for a plan's regular layout.
   int Nearest(double e, double n) const;
   // Blend weight of a tile at squared distance d2 when the nearest candidate is at d2_min, for a band of width
   // band_m: max(0, 1/2 - (d2 - d2_min) / (2 L band)), L the smallest distance between two centres. Continuous
@@ -49,6 +50,11 @@ class BisectorPartition {
  private:
   std::vector<Eigen::Vector2d> centres_;
   double spacing_ = 1.0;
+  // Buckets of centre indices, row-major over bucket_w_ x bucket_h_ cells of size bucket_cell_ from
+  // (bucket_x0_, bucket_y0_): the smallest centre spacing, or larger where centres crowd (about one per cell).
+  std::vector<std::vector<int>> buckets_;
+  double bucket_x0_ = 0, bucket_y0_ = 0, bucket_cell_ = 1.0;
+  int bucket_w_ = 0, bucket_h_ = 0;
 };
 
 struct DsmMosaicOptions {

@@ -122,6 +122,35 @@ TEST(MosaicDsm, EachPixelComesFromTheNearestTileCentre) {
     }
 }
 
+// The bucketed nearest-centre search against a plain scan over every centre, with ties to the lowest index.
+TEST(BisectorPartition, NearestMatchesTheBruteForceScan) {
+  std::mt19937 rng(satsplat::testing::TestSeed());
+  for (int layout = 0; layout < 3; ++layout) {
+    std::vector<MosaicTile> tiles;
+    std::uniform_real_distribution<double> u(0, 1000);
+    if (layout == 0) {  // a plan's regular grid, with duplicate-distance ties on the bisectors
+      for (int r = 0; r < 7; ++r)
+        for (int c = 0; c < 9; ++c) tiles.push_back({"", 100.0 * c, -100.0 * r, {}, {}});
+    } else {  // scattered centres, some very close
+      for (int i = 0; i < 60; ++i) tiles.push_back({"", u(rng), u(rng), {}, {}});
+      tiles.push_back({"", tiles[3].centre_e + 1e-3, tiles[3].centre_n, {}, {}});
+    }
+    const BisectorPartition part(tiles);
+    std::uniform_real_distribution<double> q(-600, 1600);
+    for (int k = 0; k < 4000; ++k) {
+      double e = q(rng), n = q(rng);
+      if (layout == 0 && k % 4 == 0) e = 50.0 * std::round(e / 50.0), n = -50.0 * std::round(n / 50.0);
+      int best = -1;
+      double best_d2 = 1e300;
+      for (int i = 0; i < int(tiles.size()); ++i) {
+        const double d2 = part.Distance2(i, e, n);
+        if (d2 < best_d2) best = i, best_d2 = d2;
+      }
+      ASSERT_EQ(part.Nearest(e, n), best) << layout << ": " << e << ", " << n;
+    }
+  }
+}
+
 TEST(MosaicDsm, ANeighbourFillsWhereTheNearestTileHasNoData) {
   const fs::path dir = Scratch("fill");
   const Layout l = MakeLayout(80, 40, 1, 2, 10);
