@@ -136,6 +136,9 @@ class Status {
   void Set(int tile, const std::string& state, json extra = json::object()) {
     json& t = tiles_[std::size_t(tile)];
     t["state"] = state;
+    // Seconds since the run started, for timelines (the ISO times have whole seconds only).
+    if (state == "running") t["started_s"] = timer_.Seconds();
+    if (state == "done" || state == "failed") t["finished_s"] = timer_.Seconds();
     for (auto it = extra.begin(); it != extra.end(); ++it) t[it.key()] = it.value();
     Write();
   }
