@@ -62,6 +62,27 @@ Bilinear<T> BilinearAt(T qx, T qy, int width, int height) {
   return s;
 }
 
+// depth <- depth / (alpha + kAltitudeAlphaEps), per pixel.
+template <typename T>
+void NormaliseByAlpha(Image<T>* depth, const Image<T>& alpha) {
+  for (std::size_t k = 0; k < depth->data.size(); ++k)
+    depth->data[k] /= alpha.data[k] + static_cast<T>(kAltitudeAlphaEps);
+}
+
+// Backward of NormaliseByAlpha for the normalised map a_n = a / (alpha + eps): the gradient g on a_n becomes
+// g / (alpha + eps) on the raw blend and -g a_n / (alpha + eps) on alpha (both written, not accumulated).
+template <typename T>
+void NormaliseByAlphaBackward(const Image<T>& normalised, const Image<T>& alpha, Image<T>* grad_depth,
+                              Image<T>* grad_alpha) {
+  *grad_alpha = Image<T>(1, alpha.height, alpha.width);
+  for (std::size_t k = 0; k < grad_depth->data.size(); ++k) {
+    const T inv = T(1) / (alpha.data[k] + static_cast<T>(kAltitudeAlphaEps));
+    const T g = grad_depth->data[k];
+    grad_depth->data[k] = g * inv;
+    grad_alpha->data[k] = -g * normalised.data[k] * inv;
+  }
+}
+
 template <typename T>
 void CheckRadiometry(const Radiometry& r) {
   if (!r.gain.allFinite() || !r.bias.allFinite() || !r.ambient.allFinite()) {
@@ -89,10 +110,14 @@ SatelliteView<T> RenderSatelliteView(const Surfels<T>& surfels, const AffineCame
   RenderOutputs<T> m = Render(surfels, main, mo, &v.main_state);
   RenderOptions so;
   so.features = false;
-  so.depth = true;
+  so.depth = so.alpha = true;
   so.depth_measure = DepthMeasure::kAltitude;
   so.deterministic = options.deterministic;
   RenderOutputs<T> s = Render(surfels, sun, so, &v.sun_state);
+  if (options.normalise_altitude) {
+    NormaliseByAlpha(&m.depth, m.alpha);
+    NormaliseByAlpha(&s.depth, s.alpha);
+  }
 
   const int h = main.height, w = main.width, channels = surfels.channels();
   v.albedo = Image<T>(kAlbedoChannels, h, w);
@@ -103,6 +128,7 @@ SatelliteView<T> RenderSatelliteView(const Surfels<T>& surfels, const AffineCame
   v.altitude = std::move(m.depth);
   v.alpha = std::move(m.alpha);
   v.sun_altitude = std::move(s.depth);
+  v.sun_alpha = std::move(s.alpha);
   v.sun_pixel = Image<T>(2, h, w);
   v.sun_altitude_at_pixel = Image<T>(1, h, w);
   v.visibility = Image<T>(1, h, w);
@@ -212,6 +238,10 @@ void RenderSatelliteViewBackward(const Surfels<T>& surfels, const AffineCamera& 
       main_g.depth.at(0, row, col) = g_a;
     }
   }
+  if (options.normalise_altitude) {
+    NormaliseByAlphaBackward(v.altitude, v.alpha, &main_g.depth, &main_g.alpha);
+    NormaliseByAlphaBackward(v.sun_altitude, v.sun_alpha, &sun_g.depth, &sun_g.alpha);
+  }
   RenderOptions mo;
   mo.features = mo.depth = mo.alpha = true;
   mo.depth_measure = DepthMeasure::kAltitude;
@@ -220,7 +250,7 @@ void RenderSatelliteViewBackward(const Surfels<T>& surfels, const AffineCamera& 
   RenderBackward(surfels, main, mo, v.main_state, main_g, &gm, stats);
   RenderOptions so;
   so.features = false;
-  so.depth = true;
+  so.depth = so.alpha = true;
   so.depth_measure = DepthMeasure::kAltitude;
   so.deterministic = options.deterministic;
   RenderGrads<T> gs;

@@ -1,9 +1,9 @@
 #pragma once
 // Satellite image formation with sun shadows and its backward (paper eq. image_formation, section "Shadow
 // casting and rendering"; ARCHITECTURE.md section 4 steps 1-5):
-//   1. main render: albedo (feature channels 0..2), altitude A(x) (blended tile-frame z, DepthMeasure::kAltitude),
-//      alpha;
-//   2. sun render of the altitude S on the sun camera (front = nearest the sun);
+//   1. main render: albedo (feature channels 0..2), blended altitude sum w_i z_i (tile-frame z,
+//      DepthMeasure::kAltitude) and alpha; A(x) = the altitude of the surface the pixel sees (below);
+//   2. sun render of the altitude S on the sun camera (front = nearest the sun), normalised the same way;
 //   3. q(x) = sun-camera pixel of the surface point seen at x: the point p with W p + b = x and p.z = A(x), so
 //      q = W_sun p + b_sun; D_sun(x) = bilinear sample of S at q (edge-clamped);
 //   4. V(x) = exp(-rho max(0, D_sun(x) - A(x)));
@@ -14,8 +14,12 @@
 // V = exp(-rho max(0, D_proj - D_sun)) with depths measured away from the sun; with depth = -altitude that is
 // D_proj - D_sun = (-A) - (-D_sun) = D_sun - A, the same formula.
 //
-// A is the blended altitude sum w_i z_i, not divided by alpha (like every rasterizer output): where the scene is
-// transparent it tends to the tile frame's z = 0.
+// A and S are the blended altitudes divided by their alpha, A = sum w_i z_i / (alpha + kAltitudeAlphaEps) (the
+// mean altitude of the contributors; ImageFormationOptions::normalise_altitude). The raw blend shrinks towards
+// the tile frame's z = 0 wherever alpha < 1, so that the sun and main views, whose alphas differ pixel by pixel,
+// disagreed on the altitude of the same opaque-looking roof by (alpha_sun - alpha_main) z and cast speckled
+// pseudo-shadows on every partly covered pixel (docs/benchmarks.md, issue 5). 2DGS divides its expected depth by
+// the accumulated alpha in the same way. normalise_altitude = false restores the raw blend.
 
 #include <Eigen/Core>
 
@@ -30,6 +34,9 @@ inline constexpr double kShadowDensity = 0.4;
 inline constexpr double kAmbientInit = 0.5;
 // Number of albedo channels the image formation reads (feature channels 0..2, RGB).
 inline constexpr int kAlbedoChannels = 3;
+// A = sum w_i z_i / (alpha + eps): eps keeps the quotient smooth (and 0, not 0 / 0) where nothing is rendered;
+// at alpha = 1 it biases A by 1e-4 of its value (0.1 mm on a 10 m roof, alike in the sun and main views).
+inline constexpr double kAltitudeAlphaEps = 1e-4;
 
 // Per-image radiometric correction and ambient light (paper eq. image_formation).
 struct Radiometry {
@@ -40,6 +47,7 @@ struct Radiometry {
 
 struct ImageFormationOptions {
   double shadow_density = kShadowDensity;
+  bool normalise_altitude = true;  // A, S divided by alpha (see above); false: the raw blended altitudes
   bool deterministic = true;
 };
 
@@ -47,9 +55,10 @@ template <typename T>
 struct SatelliteView {
   Image<T> rendered;               // R, 3 x H x W
   Image<T> albedo;                 // 3 x H x W
-  Image<T> altitude;               // A, 1 x H x W
+  Image<T> altitude;               // A, 1 x H x W (normalised by alpha unless options say otherwise)
   Image<T> alpha;                  // 1 x H x W
-  Image<T> sun_altitude;           // S on the sun camera's grid
+  Image<T> sun_altitude;           // S on the sun camera's grid (normalised like A)
+  Image<T> sun_alpha;              // alpha on the sun camera's grid
   Image<T> sun_pixel;              // q(x), 2 x H x W (sun-camera pixel coordinates)
   Image<T> sun_altitude_at_pixel;  // D_sun, 1 x H x W
   Image<T> visibility;             // V, 1 x H x W

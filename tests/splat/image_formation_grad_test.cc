@@ -33,44 +33,48 @@ TEST(ImageFormationGrad, MatchesFiniteDifferences) {
   radiometry.gain << 0.9, 0.05, 0.02, 0.03, 1.1, -0.04, 0.01, 0.02, 0.95;
   radiometry.bias << 0.02, -0.01, 0.03;
   radiometry.ambient << 0.45, 0.5, 0.55;
-  const ImageFormationOptions opt;
+  for (const bool normalise : {true, false}) {
+    SCOPED_TRACE(normalise ? "altitudes normalised by alpha" : "raw blended altitudes");
+    ImageFormationOptions opt;
+    opt.normalise_altitude = normalise;
 
-  std::mt19937_64 rng(satsplat::testing::TestSeed() + 17);
-  std::uniform_real_distribution<double> uni(-1.0, 1.0);
-  Image<double> w_r(3, main.height, main.width), w_v(1, main.height, main.width);
-  for (double& x : w_r.data) x = uni(rng);
-  for (double& x : w_v.data) x = uni(rng);
-  auto loss = [&]() {
+    std::mt19937_64 rng(satsplat::testing::TestSeed() + 17);
+    std::uniform_real_distribution<double> uni(-1.0, 1.0);
+    Image<double> w_r(3, main.height, main.width), w_v(1, main.height, main.width);
+    for (double& x : w_r.data) x = uni(rng);
+    for (double& x : w_v.data) x = uni(rng);
+    auto loss = [&]() {
+      const SatelliteView<double> v = RenderSatelliteView(s, main, sun, radiometry, opt);
+      double l = 0.0;
+      for (std::size_t k = 0; k < w_r.data.size(); ++k) l += w_r.data[k] * v.rendered.data[k];
+      for (std::size_t k = 0; k < w_v.data.size(); ++k) l += w_v.data[k] * v.visibility.data[k];
+      return l;
+    };
     const SatelliteView<double> v = RenderSatelliteView(s, main, sun, radiometry, opt);
-    double l = 0.0;
-    for (std::size_t k = 0; k < w_r.data.size(); ++k) l += w_r.data[k] * v.rendered.data[k];
-    for (std::size_t k = 0; k < w_v.data.size(); ++k) l += w_v.data[k] * v.visibility.data[k];
-    return l;
-  };
-  const SatelliteView<double> v = RenderSatelliteView(s, main, sun, radiometry, opt);
-  int shadowed = 0;
-  for (double x : v.visibility.data) shadowed += x < 0.9 ? 1 : 0;
-  ASSERT_GT(shadowed, 20) << "the scene must cast shadows for this test to mean anything";
-  SatelliteViewGrads<double> g;
-  RenderSatelliteViewBackward(s, main, sun, radiometry, opt, v, w_r, w_v, &g);
+    int shadowed = 0;
+    for (double x : v.visibility.data) shadowed += x < 0.9 ? 1 : 0;
+    ASSERT_GT(shadowed, 20) << "the scene must cast shadows for this test to mean anything";
+    SatelliteViewGrads<double> g;
+    RenderSatelliteViewBackward(s, main, sun, radiometry, opt, v, w_r, w_v, &g);
 
-  testing::ExpectSurfelGradsMatch("image", &s, g.surfels, loss);
-  Eigen::Vector2d b_main = main.b, b_sun = sun.b;
-  auto loss_b_main = [&]() {
+    testing::ExpectSurfelGradsMatch("image", &s, g.surfels, loss);
+    Eigen::Vector2d b_main = main.b, b_sun = sun.b;
+    auto loss_b_main = [&]() {
+      main.b = b_main;
+      return loss();
+    };
+    testing::ExpectBlockMatches("b_main", &b_main, Eigen::Vector2d(g.b_main), loss_b_main);
     main.b = b_main;
-    return loss();
-  };
-  testing::ExpectBlockMatches("b_main", &b_main, Eigen::Vector2d(g.b_main), loss_b_main);
-  main.b = b_main;
-  auto loss_b_sun = [&]() {
+    auto loss_b_sun = [&]() {
+      sun.b = b_sun;
+      return loss();
+    };
+    testing::ExpectBlockMatches("b_sun", &b_sun, Eigen::Vector2d(g.b_sun), loss_b_sun);
     sun.b = b_sun;
-    return loss();
-  };
-  testing::ExpectBlockMatches("b_sun", &b_sun, Eigen::Vector2d(g.b_sun), loss_b_sun);
-  sun.b = b_sun;
-  testing::ExpectBlockMatches("gain", &radiometry.gain, Eigen::Matrix3d(g.gain), loss);
-  testing::ExpectBlockMatches("bias", &radiometry.bias, Eigen::Vector3d(g.bias), loss);
-  testing::ExpectBlockMatches("ambient", &radiometry.ambient, Eigen::Vector3d(g.ambient), loss);
+    testing::ExpectBlockMatches("gain", &radiometry.gain, Eigen::Matrix3d(g.gain), loss);
+    testing::ExpectBlockMatches("bias", &radiometry.bias, Eigen::Vector3d(g.bias), loss);
+    testing::ExpectBlockMatches("ambient", &radiometry.ambient, Eigen::Vector3d(g.ambient), loss);
+  }
 }
 
 }  // namespace

@@ -113,6 +113,48 @@ TEST(ImageFormation, PoleCastsItsShadowWhereGeometrySays) {
   EXPECT_LT(shadowed, 120);  // and no more than a thin band
 }
 
+// A flat roof casts no shadow on itself, however transparent parts of it are: the shadow test compares the
+// altitudes of the surface (blend / alpha), not the raw blends, which shrink with alpha and differ between the
+// main and sun views where the opacity varies (issue 5: speckled pseudo-shadows on partly covered pixels).
+TEST(ImageFormation, PartlyTransparentFlatRoofCastsNoShadow) {
+  AffineCamera main;
+  main.W << 2.0, 0.0, 0.0, 0.0, -2.0, 0.0;
+  main.b = Eigen::Vector2d(32.0, 32.0);
+  main.width = main.height = 64;
+  const AffineCamera sun = MakeSunCamera(main, SunDirectionInTile(270.0, 40.0), 24);
+  const int n = 61;  // 1 m grid over [-30, 30]^2 at 10 m
+  Surfels<double> s(n * n, 3);
+  for (int gy = 0, i = 0; gy < n; ++gy) {
+    for (int gx = 0; gx < n; ++gx, ++i) {
+      s.means_in_tile.row(i) << gx - 30.0, gy - 30.0, 10.0;
+      s.quats.row(i) << 1.0, 0.0, 0.0, 0.0;
+      s.log_scales.row(i) << std::log(0.6), std::log(0.6);
+      // Opaque west of x = 0, semi-transparent east of it.
+      s.opacity_logits[i] = gx < 30 ? 6.0 : -1.0;
+      s.features.row(i) << 0.8, 0.8, 0.8;
+    }
+  }
+  const SatelliteView<float> v =
+      RenderSatelliteView(s.Cast<float>(), main, sun, Radiometry{}, ImageFormationOptions{});
+  float alpha_min = 1.0f, vis_min = 1.0f;
+  for (int r = 8; r < main.height - 8; ++r)
+    for (int c = 8; c < main.width - 8; ++c) {
+      alpha_min = std::min(alpha_min, v.alpha.at(0, r, c));
+      vis_min = std::min(vis_min, v.visibility.at(0, r, c));
+      EXPECT_NEAR(v.altitude.at(0, r, c), 10.0f, 0.01f) << "row " << r << " col " << c;
+    }
+  ASSERT_LT(alpha_min, 0.8f) << "part of the roof must be semi-transparent for this test to mean anything";
+  EXPECT_GT(vis_min, 0.99f);
+  // The raw blends (normalise_altitude = false) shade the semi-transparent half: what the fix removes.
+  ImageFormationOptions raw;
+  raw.normalise_altitude = false;
+  const SatelliteView<float> r = RenderSatelliteView(s.Cast<float>(), main, sun, Radiometry{}, raw);
+  float raw_vis_min = 1.0f;
+  for (int row = 8; row < main.height - 8; ++row)
+    for (int c = 8; c < main.width - 8; ++c) raw_vis_min = std::min(raw_vis_min, r.visibility.at(0, row, c));
+  EXPECT_LT(raw_vis_min, 0.9f);
+}
+
 TEST(ImageFormation, RejectsTooFewAlbedoChannels) {
   const AffineCamera main = testing::TestCamera(16, 16);
   const AffineCamera sun = MakeSunCamera(main, SunDirectionInTile(100, 50), 2);
