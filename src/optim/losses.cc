@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "splat/image_formation.h"
 #include "util/error.h"
 
 namespace satsplat::optim {
@@ -601,6 +602,32 @@ double NormalConsistencyLoss(const Image<T>& normal_blend, const Image<T>& alpha
 }
 
 template <typename T>
+Image<T> SurfaceAltitude(const Image<T>& blend, const Image<T>& alpha) {
+  CheckNonEmpty("SurfaceAltitude", "alpha", alpha);
+  CheckShape("SurfaceAltitude", "blend", blend, 1, alpha.height, alpha.width);
+  Image<T> a = blend;
+  for (std::size_t k = 0; k < a.data.size(); ++k)
+    a.data[k] /= alpha.data[k] + static_cast<T>(splat::kAltitudeAlphaEps);
+  return a;
+}
+
+template <typename T>
+void SurfaceAltitudeBackward(const Image<T>& surface_altitude, const Image<T>& alpha, const Image<T>& grad,
+                             NonDeduced<Image<T>>* grad_blend, NonDeduced<Image<T>>* grad_alpha) {
+  const char* f = "SurfaceAltitudeBackward";
+  CheckNonEmpty(f, "alpha", alpha);
+  CheckShape(f, "surface altitude", surface_altitude, 1, alpha.height, alpha.width);
+  CheckShape(f, "gradient", grad, 1, alpha.height, alpha.width);
+  CheckShape(f, "blend gradient", *grad_blend, 1, alpha.height, alpha.width);
+  CheckShape(f, "alpha gradient", *grad_alpha, 1, alpha.height, alpha.width);
+  for (std::size_t k = 0; k < grad.data.size(); ++k) {
+    const T inv = T(1) / (alpha.data[k] + static_cast<T>(splat::kAltitudeAlphaEps));
+    grad_blend->data[k] += grad.data[k] * inv;
+    grad_alpha->data[k] -= grad.data[k] * surface_altitude.data[k] * inv;
+  }
+}
+
+template <typename T>
 double PearsonDepthLoss(const Image<T>& rendered, const Image<T>& mono, const NonDeduced<Image<T>>* mask,
                         NonDeduced<Image<T>>* grad) {
   constexpr const char* kName = "PearsonDepthLoss";
@@ -658,7 +685,10 @@ double PearsonDepthLoss(const Image<T>& rendered, const Image<T>& mono, const No
                                            const splat::AffineCamera&, const Image<T>*, Image<T>*, Image<T>*, \
                                            Image<T>*);                                                        \
   template Image<T> SurfaceNormalsFromAltitude<T>(const Image<T>&, const splat::AffineCamera&);               \
-  template double PearsonDepthLoss<T>(const Image<T>&, const Image<T>&, const Image<T>*, Image<T>*);
+  template double PearsonDepthLoss<T>(const Image<T>&, const Image<T>&, const Image<T>*, Image<T>*);          \
+  template Image<T> SurfaceAltitude<T>(const Image<T>&, const Image<T>&);                                     \
+  template void SurfaceAltitudeBackward<T>(const Image<T>&, const Image<T>&, const Image<T>&, Image<T>*,      \
+                                           Image<T>*);
 
 SATSPLAT_OPTIM_LOSSES_INSTANTIATE(float)
 SATSPLAT_OPTIM_LOSSES_INSTANTIATE(double)

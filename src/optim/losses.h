@@ -122,6 +122,16 @@ double NormalConsistencyLoss(const Image<T>& normal_blend, const Image<T>& alpha
 template <typename T>
 Image<T> SurfaceNormalsFromAltitude(const Image<T>& altitude, const splat::AffineCamera& camera);
 
+// The altitude of the rendered surface, A = blend / (alpha + splat::kAltitudeAlphaEps) per pixel, from the
+// rasterizer's blended altitude (sum w_i z_i) and alpha: the map the normal and depth terms read, as the shadow
+// test does (splat/image_formation.h). Backward: adds g / (alpha + eps) to *grad_blend and -g A / (alpha + eps)
+// to *grad_alpha (ACCUMULATED, unlike the losses; both sized like alpha) for the gradient g on A.
+template <typename T>
+Image<T> SurfaceAltitude(const Image<T>& blend, const Image<T>& alpha);
+template <typename T>
+void SurfaceAltitudeBackward(const Image<T>& surface_altitude, const Image<T>& alpha, const Image<T>& grad,
+                             NonDeduced<Image<T>>* grad_blend, NonDeduced<Image<T>>* grad_alpha);
+
 // Pearson depth loss (paper eq. pearson_depth): 1 - corr(D_render, D_mono) over the valid pixels, with the mask
 // as weights (weighted means and sums). In [0, 2]; 1 with a zero gradient when either map is constant over the
 // valid pixels (weighted variance <= kPearsonVarianceFloor) or no pixel is valid. Single-channel maps.

@@ -426,6 +426,43 @@ TEST_F(LossTest, NormalConsistencyGradient) {
   ExpectGradMatches("NormalConsistency altitude", &altitude, g_alt, loss);
 }
 
+// Normal consistency on the surface altitude blend / alpha (what the trainer feeds it): gradients through
+// SurfaceAltitude reach the raw blend and alpha.
+TEST_F(LossTest, NormalConsistencyOnSurfaceAltitudeGradient) {
+  const splat::AffineCamera camera =
+      ObliqueCamera(Uniform(45, 75), Uniform(-180, 180), Uniform(0.8, 1.6), Uniform(-0.2, 0.2), kW, kH);
+  ImageD alpha = Random(1, kH, kW, 0.2, 1.0), raw(1, kH, kW), blend(3, kH, kW);
+  const double fx = Uniform(0.2, 0.4), fy = Uniform(0.2, 0.4);
+  for (int row = 0; row < kH; ++row) {
+    for (int col = 0; col < kW; ++col) {
+      raw.at(0, row, col) = alpha.at(0, row, col) * (3 * std::sin(fx * col + 0.5 * fy * row) +
+                                                     2 * std::cos(fy * row) + Uniform(-0.2, 0.2));
+    }
+  }
+  const Eigen::Vector3d d = camera.ViewDirection();
+  for (int row = 0; row < kH; ++row) {
+    for (int col = 0; col < kW; ++col) {
+      Eigen::Vector3d n(Uniform(-0.5, 0.5), Uniform(-0.5, 0.5), 1.0);
+      n.normalize();
+      if (n.dot(d) > 0) n = -n;
+      n *= alpha.at(0, row, col) * Uniform(0.7, 1.0);
+      for (int k = 0; k < 3; ++k) blend.at(k, row, col) = n[k];
+    }
+  }
+  const ImageD mask = RandomMask(kH, kW);
+  const auto loss = [&] {
+    return NormalConsistencyLoss(blend, alpha, SurfaceAltitude(raw, alpha), camera, &mask, nullptr, nullptr,
+                                 nullptr);
+  };
+  const ImageD surface = SurfaceAltitude(raw, alpha);
+  ImageD g_n, g_a, g_alt;
+  NormalConsistencyLoss(blend, alpha, surface, camera, &mask, &g_n, &g_a, &g_alt);
+  ImageD g_raw(1, kH, kW);
+  SurfaceAltitudeBackward(surface, alpha, g_alt, &g_raw, &g_a);
+  ExpectGradMatches("SurfaceAltitude raw blend", &raw, g_raw, loss);
+  ExpectGradMatches("SurfaceAltitude alpha", &alpha, g_a, loss);
+}
+
 TEST_F(LossTest, NormalConsistencyThinImages) {
   // One row or column: the missing direction has a zero difference (flat that way), still no NaN.
   const splat::AffineCamera camera = ObliqueCamera(60, 20, 1.0, 0.0, kW, 1);
