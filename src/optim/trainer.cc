@@ -54,11 +54,16 @@ void OptimiseOptions::Check() const {
   SATSPLAT_CHECK(densification.prune_opacity >= 0 && densification.prune_opacity < 1,
                  "densify.prune_opacity must be in [0, 1)");
   SATSPLAT_CHECK(densification.split_scale_divisor > 1, "densify.split_scale_divisor must be > 1");
+  SATSPLAT_CHECK(densification.reference_image_px > 0, "densify.reference_image_px must be > 0");
   SATSPLAT_CHECK(refine.image_size >= 16, "refine image size must be >= 16");
   SATSPLAT_CHECK(refine.zoom_min > 0 && refine.zoom_max >= refine.zoom_min, "bad refine zoom range");
   SATSPLAT_CHECK(refine.elevation_min_deg > 0 && refine.elevation_max_deg < 90 &&
                      refine.elevation_max_deg >= refine.elevation_min_deg,
                  "refine elevations must lie in (0, 90) deg");
+}
+
+double ReferenceNdcGrad(double grad_px, double loss_pixels, double reference_px) {
+  return grad_px * loss_pixels / (2.0 * reference_px);
 }
 
 double Psnr(const splat::Image<float>& a, const splat::Image<float>& b, const splat::Image<float>* mask) {
@@ -106,6 +111,15 @@ Trainer::Trainer(std::vector<TrainingView> views, SceneModel model, const Optimi
   offsets_.assign(n, AdamGroup{opt_.lr.camera_offsets, {}, {}, 0});
   initial_surfels_ = model_.surfels.size();
   stats_.Reset(model_.surfels.size());
+  for (const auto& v : views_) {
+    double w = 0;
+    if (v.mask.empty()) {
+      w = double(v.camera.width) * v.camera.height;
+    } else {
+      for (float m : v.mask.data) w += std::max(0.0f, m);
+    }
+    loss_pixels_.push_back(std::max(1.0, w));
+  }
 }
 
 int Trainer::NextView() {
@@ -136,6 +150,7 @@ splat::Image<float> Trainer::RenderView(int i) const {
   if (opt_.shadows) {
     splat::ImageFormationOptions fo;
     fo.shadow_density = opt_.shadow_density;
+    fo.normalise_altitude = opt_.normalise_altitude;
     return splat::RenderSatelliteView<float>(model_.surfels, cam, SunCameraOf(i), rad, fo).rendered;
   }
   splat::RenderOptions ro;
@@ -165,15 +180,18 @@ double Trainer::GeometryTerms(const splat::AffineCamera& cam, double w_norm, dou
   og.alpha = splat::Image<float>(1, cam.height, cam.width);
   og.normal = splat::Image<float>(3, cam.height, cam.width);
   og.distortion = splat::Image<float>(1, cam.height, cam.width);
+  // The altitude map the normal and depth terms read: the surface's (blend / alpha) or the raw blend.
+  const Image<float> altitude = opt_.normalise_altitude ? SurfaceAltitude(out.depth, out.alpha) : out.depth;
+  Image<float> g_altitude(1, cam.height, cam.width);
   double total = 0;
   if (w_norm > 0) {
     Image<float> gn, ga, gd;
-    const double l = NormalConsistencyLoss<float>(out.normal, out.alpha, out.depth, cam, mask, &gn, &ga, &gd);
+    const double l = NormalConsistencyLoss<float>(out.normal, out.alpha, altitude, cam, mask, &gn, &ga, &gd);
     st->loss_norm += l;
     total += w_norm * l;
     for (std::size_t k = 0; k < gn.data.size(); ++k) og.normal.data[k] += float(w_norm * gn.data[k]);
     for (std::size_t k = 0; k < ga.data.size(); ++k) og.alpha.data[k] += float(w_norm * ga.data[k]);
-    for (std::size_t k = 0; k < gd.data.size(); ++k) og.depth.data[k] += float(w_norm * gd.data[k]);
+    for (std::size_t k = 0; k < gd.data.size(); ++k) g_altitude.data[k] += float(w_norm * gd.data[k]);
   }
   if (w_dist > 0) {
     // The rasterizer's distortion is on altitude; along one ray altitude = const + t d_z, so dividing by d_z^2
@@ -195,13 +213,18 @@ double Trainer::GeometryTerms(const splat::AffineCamera& cam, double w_norm, dou
     Image<float> t(1, cam.height, cam.width), gt;
     for (int r = 0; r < cam.height; ++r)
       for (int col = 0; col < cam.width; ++col) {
-        t.at(0, r, col) =
-            float(c[0] * (col - cam.b.x()) + c[1] * (r - cam.b.y()) + c[2] * out.depth.at(0, r, col));
+        t.at(0, r, col) = float(c[0] * (col - cam.b.x()) + c[1] * (r - cam.b.y()) + c[2] * altitude.at(0, r, col));
       }
     const double l = PearsonDepthLoss<float>(t, depth_view->mono_depth, mask, &gt);
     st->loss_depth += l;
     total += w_depth * l;
-    for (std::size_t k = 0; k < gt.data.size(); ++k) og.depth.data[k] += float(w_depth * c[2] * gt.data[k]);
+    for (std::size_t k = 0; k < gt.data.size(); ++k) g_altitude.data[k] += float(w_depth * c[2] * gt.data[k]);
+  }
+  // Chain the altitude map's gradient to the raw blend and alpha.
+  if (opt_.normalise_altitude) {
+    SurfaceAltitudeBackward(altitude, out.alpha, g_altitude, &og.depth, &og.alpha);
+  } else {
+    for (std::size_t k = 0; k < g_altitude.data.size(); ++k) og.depth.data[k] += g_altitude.data[k];
   }
   splat::RenderGrads<float> rg;
   splat::RenderBackward<float>(model_.surfels, cam, ro, state, og, &rg, nullptr);
@@ -244,11 +267,13 @@ StepStats Trainer::Step() {
   const Image<float>* mask = view.mask.empty() ? nullptr : &view.mask;
   Grads g(model_.surfels.size(), model_.surfels.channels());
   if (int(stats_.visible_count.size()) != model_.surfels.size()) stats_.Reset(model_.surfels.size());
+  step_stats_.Reset(model_.surfels.size());
 
   // Image term through the shadowed image formation (or plain albedo under C, c without shadows).
   if (opt_.shadows) {
     splat::ImageFormationOptions fo;
     fo.shadow_density = opt_.shadow_density;
+    fo.normalise_altitude = opt_.normalise_altitude;
     const splat::AffineCamera sun = SunCameraOf(vi);
     const auto sv = splat::RenderSatelliteView<float>(model_.surfels, cam, sun, rad, fo);
     Image<float> dR, dV;
@@ -259,7 +284,7 @@ StepStats Trainer::Step() {
       Scale(&dV, w.shadow);
     }
     splat::SatelliteViewGrads<float> vg;
-    splat::RenderSatelliteViewBackward<float>(model_.surfels, cam, sun, rad, fo, sv, dR, dV, &vg, &stats_);
+    splat::RenderSatelliteViewBackward<float>(model_.surfels, cam, sun, rad, fo, sv, dR, dV, &vg, &step_stats_);
     AddInto(vg.surfels, &g.surfels);
     g.gain += vg.gain;
     g.bias += vg.bias;
@@ -292,10 +317,17 @@ StepStats Trainer::Step() {
       g.bias += d;
     }
     splat::RenderGrads<float> rg;
-    splat::RenderBackward<float>(model_.surfels, cam, ro, state, og, &rg, &stats_);
+    splat::RenderBackward<float>(model_.surfels, cam, ro, state, og, &rg, &step_stats_);
     AddInto(rg.surfels, &g.surfels);
     g.offset += rg.b;
     st.psnr = Psnr(R, view.target, mask);
+  }
+
+  for (std::size_t i = 0; i < step_stats_.visible_count.size(); ++i) {
+    if (step_stats_.visible_count[i] == 0) continue;
+    stats_.grad2d_norm_sum[i] += ReferenceNdcGrad(step_stats_.grad2d_norm_sum[i], loss_pixels_[std::size_t(vi)],
+                                                  opt_.densification.reference_image_px);
+    stats_.visible_count[i] += 1;
   }
 
   // Geometric regularisers on the training view, and the depth prior early on.
@@ -358,16 +390,13 @@ void Trainer::Densify() {
   const DensifyOptions& d = opt_.densification;
   Surf& s = model_.surfels;
   const int n = s.size();
-  double half_size = 0;
-  for (const auto& v : views_)
-    half_size += 0.5 * std::max(v.camera.width, v.camera.height) / double(views_.size());
   const int cap = int(d.max_growth * initial_surfels_);
   std::vector<int> keep, clone, split;
   for (int i = 0; i < n; ++i) {
     const double alpha = Sigmoid(s.opacity_logits(i));
     if (alpha < d.prune_opacity) continue;
     const int seen = stats_.visible_count[std::size_t(i)];
-    const double grad = seen > 0 ? stats_.grad2d_norm_sum[std::size_t(i)] / seen * half_size : 0.0;
+    const double grad = seen > 0 ? stats_.grad2d_norm_sum[std::size_t(i)] / seen : 0.0;
     const bool grow = grad > d.grad_threshold && n + int(clone.size() + split.size()) < cap;
     const double scale = std::exp(double(s.log_scales.row(i).maxCoeff()));
     if (grow && scale > d.split_scale_m) {

@@ -46,10 +46,18 @@ struct LearningRates {
 };
 
 struct DensifyOptions {
-  int every = 100;                   // paper: every 100 iterations
-  int start = 500;                   // 3DGS starts at 500 iterations
-  int stop = 6000;                   // half of the paper's 12,000 iterations (3DGS stops at half its schedule too)
-  double grad_threshold = 2e-4;      // mean screen-space gradient, in 3DGS's normalised units (x (max(W, H) / 2))
+  int every = 100;  // paper: every 100 iterations
+  int start = 500;  // 3DGS starts at 500 iterations
+  int stop = 6000;  // half of the paper's 12,000 iterations (3DGS stops at half its schedule too)
+  // Mean screen-space gradient of the mean-position (3DGS/gsplat: 2e-4 on |dL/d mean2D| in NDC units, i.e.
+  // pixels x W / 2, for a loss that is a mean over the image's pixels). That statistic scales with the
+  // surfel's size relative to the image: at one GSD, a 180 px tile crop reports 4-5x the gradient of the
+  // paper's ~800 px DFC2019 crops for the same surfel and the same error, and 2e-4 selected nearly every
+  // visible surfel (docs/benchmarks.md). satsplat therefore thresholds the NDC gradient the surfel would have
+  // in an image of reference_image_px (ReferenceNdcGrad): the threshold keeps its paper meaning whatever the
+  // crop.
+  double grad_threshold = 2e-4;
+  double reference_image_px = 800;   // JAX crops of DFC2019 as the paper trains on (JAX_068_001: 746 x 815)
   double split_scale_m = 1.0;        // surfels larger than this are split, smaller ones cloned (2 x the 0.5 m DSM)
   double split_scale_divisor = 1.6;  // 3DGS
   double prune_opacity = 5e-3;       // paper
@@ -74,7 +82,10 @@ struct OptimiseOptions {
   // Iterations at the start that update only appearance (albedo, C, c, L_a), so that the geometry does not
   // absorb the initial errors of the ambient light and the gains through the shadows. satsplat's addition.
   int appearance_warmup = 0;
-  double shadow_density = 0.4;     // rho (paper)
+  double shadow_density = 0.4;  // rho (paper)
+  // Shadow test and normal consistency on the altitude of the surface (blend / alpha) rather than the raw
+  // blend, which shrinks towards z = 0 where alpha < 1 (splat/image_formation.h). false: the raw blends.
+  bool normalise_altitude = true;
   double sun_margin_factor = 2.0;  // sun view size relative to the main view (EOGS)
   LossWeights weights;
   LearningRates lr;
@@ -145,8 +156,15 @@ class Trainer {
   AdamOptions adam_;
   AdamGroup means_, quats_, scales_, opacities_, features_;
   std::vector<AdamGroup> gains_, biases_, ambients_, offsets_;
-  splat::DensifyStats stats_;
+  splat::DensifyStats stats_;        // accumulated ReferenceNdcGrad per view, and the views' count
+  splat::DensifyStats step_stats_;   // one view's raw statistics (pixels)
+  std::vector<double> loss_pixels_;  // per view: the weight of its loss's mean (mask sum, or H x W)
 };
+
+// The densification statistic of one view: |dL/dx| in pixels for a loss that is a mean over `loss_pixels`
+// pixels (the mask's weight), as 3DGS's NDC gradient of an image of reference_px x reference_px:
+// |sum_pixels dl/dx| / (2 reference_px) = grad_px loss_pixels / (2 reference_px). Independent of the crop.
+double ReferenceNdcGrad(double grad_px, double loss_pixels, double reference_px);
 
 // PSNR of a (clamped to [0, 1]) against b over the mask's pixels (all when null), dB.
 double Psnr(const splat::Image<float>& a, const splat::Image<float>& b, const splat::Image<float>* mask = nullptr);

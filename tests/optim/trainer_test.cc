@@ -101,6 +101,49 @@ TEST(Densify, SplitOpacityKeepsThePairsTransmittance) {
   }
 }
 
+// The densification statistic of a surfel does not depend on how large a crop around it the view is: the raw
+// pixel gradient of a mean loss shrinks with the pixel count (and the old x (max(W, H) / 2) conversion with it,
+// which made the 3DGS threshold select every surfel of a small crop), ReferenceNdcGrad does not.
+TEST(Densify, StatisticIsIndependentOfTheCropSize) {
+  const auto truth = Patch(true, 1);
+  const auto init = Patch(false, 2);
+  auto stats_for = [&](int size, double* loss_pixels) {
+    splat::AffineCamera cam = View(10.0);
+    cam.b += Eigen::Vector2d::Constant(0.5 * (size - cam.width));
+    cam.width = cam.height = size;
+    splat::RenderOptions ro;
+    const auto target = splat::Render<float>(truth, cam, ro).features;
+    splat::RenderState<float> state;
+    const auto out = splat::Render<float>(init, cam, ro, &state);
+    splat::OutputGrads<float> og;
+    L1Loss<float>(out.features, target, nullptr, &og.features);
+    splat::DensifyStats st;
+    st.Reset(init.size());
+    splat::RenderGrads<float> rg;
+    splat::RenderBackward<float>(init, cam, ro, state, og, &rg, &st);
+    *loss_pixels = double(size) * size;
+    return st;
+  };
+  double px_small = 0, px_large = 0;
+  const splat::DensifyStats small = stats_for(48, &px_small), large = stats_for(192, &px_large);
+  // Float sums over pixels in another tile order: agreement to a small fraction of the largest statistic.
+  double largest = 0;
+  for (double g : small.grad2d_norm_sum) largest = std::max(largest, g);
+  const double tol = 1e-3 * largest;
+  int compared = 0;
+  for (int i = 0; i < init.size(); ++i) {
+    if (small.visible_count[std::size_t(i)] == 0 || small.grad2d_norm_sum[std::size_t(i)] < 1e-9) continue;
+    const double a = ReferenceNdcGrad(small.grad2d_norm_sum[std::size_t(i)], px_small, 800);
+    const double b = ReferenceNdcGrad(large.grad2d_norm_sum[std::size_t(i)], px_large, 800);
+    EXPECT_NEAR(a, b, ReferenceNdcGrad(tol, px_small, 800)) << "surfel " << i;
+    // The raw statistic itself scales with 1 / pixel count.
+    EXPECT_NEAR(large.grad2d_norm_sum[std::size_t(i)] * px_large / px_small, small.grad2d_norm_sum[std::size_t(i)],
+                tol);
+    ++compared;
+  }
+  EXPECT_GT(compared, 100);
+}
+
 TEST(Trainer, LowersTheImageLossTowardsTheTruth) {
   const auto truth = Patch(true, 1);
   SceneModel init;
