@@ -128,6 +128,8 @@ const std::vector<Field>& Fields() {
       MakeBool("optimise.normalise_altitude",
                "shadow test and normal consistency on blend / alpha, not the raw blend (satsplat, issue 5)",
                &JobConfig::optimise, &O::normalise_altitude),
+      MakeBool("optimise.median_receiver", "shadow test on the median altitude of the main view (satsplat)",
+               &JobConfig::optimise, &O::median_receiver),
       Make("optimise.shadow_density", "rho of V = exp(-rho max(0, D_sun - A)) (paper: 0.4)", &JobConfig::optimise,
            &O::shadow_density, 1e-6, 100),
       Make("optimise.sun_margin_factor", "sun view size over the main view (EOGS: 2)", &JobConfig::optimise,

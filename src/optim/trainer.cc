@@ -151,6 +151,7 @@ splat::Image<float> Trainer::RenderView(int i) const {
     splat::ImageFormationOptions fo;
     fo.shadow_density = opt_.shadow_density;
     fo.normalise_altitude = opt_.normalise_altitude;
+    fo.median_receiver = opt_.median_receiver;
     return splat::RenderSatelliteView<float>(model_.surfels, cam, SunCameraOf(i), rad, fo).rendered;
   }
   splat::RenderOptions ro;
@@ -274,6 +275,7 @@ StepStats Trainer::Step() {
     splat::ImageFormationOptions fo;
     fo.shadow_density = opt_.shadow_density;
     fo.normalise_altitude = opt_.normalise_altitude;
+    fo.median_receiver = opt_.median_receiver;
     const splat::AffineCamera sun = SunCameraOf(vi);
     const auto sv = splat::RenderSatelliteView<float>(model_.surfels, cam, sun, rad, fo);
     Image<float> dR, dV;

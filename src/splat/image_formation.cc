@@ -105,6 +105,7 @@ SatelliteView<T> RenderSatelliteView(const Surfels<T>& surfels, const AffineCame
   SatelliteView<T> v;
   RenderOptions mo;
   mo.features = mo.depth = mo.alpha = true;
+  mo.median = options.median_receiver;
   mo.depth_measure = DepthMeasure::kAltitude;
   mo.deterministic = options.deterministic;
   RenderOutputs<T> m = Render(surfels, main, mo, &v.main_state);
@@ -115,9 +116,10 @@ SatelliteView<T> RenderSatelliteView(const Surfels<T>& surfels, const AffineCame
   so.deterministic = options.deterministic;
   RenderOutputs<T> s = Render(surfels, sun, so, &v.sun_state);
   if (options.normalise_altitude) {
-    NormaliseByAlpha(&m.depth, m.alpha);
+    if (!options.median_receiver) NormaliseByAlpha(&m.depth, m.alpha);
     NormaliseByAlpha(&s.depth, s.alpha);
   }
+  if (options.median_receiver) m.depth = std::move(m.median);
 
   const int h = main.height, w = main.width, channels = surfels.channels();
   v.albedo = Image<T>(kAlbedoChannels, h, w);
@@ -238,12 +240,17 @@ void RenderSatelliteViewBackward(const Surfels<T>& surfels, const AffineCamera& 
       main_g.depth.at(0, row, col) = g_a;
     }
   }
-  if (options.normalise_altitude) {
+  if (options.median_receiver) {
+    main_g.median = std::move(main_g.depth);
+    main_g.depth = Image<T>();
+  } else if (options.normalise_altitude) {
     NormaliseByAlphaBackward(v.altitude, v.alpha, &main_g.depth, &main_g.alpha);
-    NormaliseByAlphaBackward(v.sun_altitude, v.sun_alpha, &sun_g.depth, &sun_g.alpha);
   }
+  if (options.normalise_altitude)
+    NormaliseByAlphaBackward(v.sun_altitude, v.sun_alpha, &sun_g.depth, &sun_g.alpha);
   RenderOptions mo;
   mo.features = mo.depth = mo.alpha = true;
+  mo.median = options.median_receiver;
   mo.depth_measure = DepthMeasure::kAltitude;
   mo.deterministic = options.deterministic;
   RenderGrads<T> gm;

@@ -48,6 +48,9 @@ struct Radiometry {
 struct ImageFormationOptions {
   double shadow_density = kShadowDensity;
   bool normalise_altitude = true;  // A, S divided by alpha (see above); false: the raw blended altitudes
+  // A = the median contributor's altitude (2DGS's median depth) instead of the blend: a pixel straddling a roof
+  // edge and the ground then tests the shadow of one surface, not of a point in the air between them.
+  bool median_receiver = false;
   bool deterministic = true;
 };
 

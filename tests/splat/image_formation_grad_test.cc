@@ -33,10 +33,13 @@ TEST(ImageFormationGrad, MatchesFiniteDifferences) {
   radiometry.gain << 0.9, 0.05, 0.02, 0.03, 1.1, -0.04, 0.01, 0.02, 0.95;
   radiometry.bias << 0.02, -0.01, 0.03;
   radiometry.ambient << 0.45, 0.5, 0.55;
-  for (const bool normalise : {true, false}) {
-    SCOPED_TRACE(normalise ? "altitudes normalised by alpha" : "raw blended altitudes");
+  for (const int mode : {0, 1, 2}) {
+    SCOPED_TRACE(mode == 0   ? "altitudes normalised by alpha"
+                 : mode == 1 ? "raw blended altitudes"
+                             : "median receiver");
     ImageFormationOptions opt;
-    opt.normalise_altitude = normalise;
+    opt.normalise_altitude = mode != 1;
+    opt.median_receiver = mode == 2;
 
     std::mt19937_64 rng(satsplat::testing::TestSeed() + 17);
     std::uniform_real_distribution<double> uni(-1.0, 1.0);
