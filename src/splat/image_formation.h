@@ -58,7 +58,7 @@ template <typename T>
 struct SatelliteView {
   Image<T> rendered;               // R, 3 x H x W
   Image<T> albedo;                 // 3 x H x W
-  Image<T> altitude;               // A, 1 x H x W (normalised by alpha unless options say otherwise)
+  Image<T> altitude;               // A, 1 x H x W: blend / alpha, the raw blend or the median (options)
   Image<T> alpha;                  // 1 x H x W
   Image<T> sun_altitude;           // S on the sun camera's grid (normalised like A)
   Image<T> sun_alpha;              // alpha on the sun camera's grid
