@@ -152,6 +152,8 @@ splat::Image<float> Trainer::RenderView(int i) const {
     fo.shadow_density = opt_.shadow_density;
     fo.normalise_altitude = opt_.normalise_altitude;
     fo.median_receiver = opt_.median_receiver;
+    fo.receiver_gradient = opt_.shadow_receiver_gradient;
+    fo.caster_gradient = opt_.shadow_caster_gradient;
     return splat::RenderSatelliteView<float>(model_.surfels, cam, SunCameraOf(i), rad, fo).rendered;
   }
   splat::RenderOptions ro;
@@ -276,6 +278,8 @@ StepStats Trainer::Step() {
     fo.shadow_density = opt_.shadow_density;
     fo.normalise_altitude = opt_.normalise_altitude;
     fo.median_receiver = opt_.median_receiver;
+    fo.receiver_gradient = opt_.shadow_receiver_gradient;
+    fo.caster_gradient = opt_.shadow_caster_gradient;
     const splat::AffineCamera sun = SunCameraOf(vi);
     const auto sv = splat::RenderSatelliteView<float>(model_.surfels, cam, sun, rad, fo);
     Image<float> dR, dV;

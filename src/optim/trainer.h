@@ -86,7 +86,11 @@ struct OptimiseOptions {
   // Shadow test and normal consistency on the altitude of the surface (blend / alpha) rather than the raw
   // blend, which shrinks towards z = 0 where alpha < 1 (splat/image_formation.h). false: the raw blends.
   bool normalise_altitude = true;
-  bool median_receiver = false;    // shadow test on the main view's median altitude (splat/image_formation.h)
+  // Shadow test on the main view's median altitude (splat/image_formation.h).
+  bool median_receiver = false;
+  // Diagnostics (splat::ImageFormationOptions::receiver_gradient, caster_gradient).
+  bool shadow_receiver_gradient = true;
+  bool shadow_caster_gradient = true;
   double sun_margin_factor = 2.0;  // sun view size relative to the main view (EOGS)
   LossWeights weights;
   LearningRates lr;

@@ -237,7 +237,7 @@ void RenderSatelliteViewBackward(const Surfels<T>& surfels, const AffineCamera& 
         g_a += static_cast<T>(map.k.dot(g_q));
         g_q_sum += g_q;
       }
-      main_g.depth.at(0, row, col) = g_a;
+      main_g.depth.at(0, row, col) = options.receiver_gradient ? g_a : T(0);
     }
   }
   if (options.median_receiver) {
@@ -261,6 +261,10 @@ void RenderSatelliteViewBackward(const Surfels<T>& surfels, const AffineCamera& 
   so.depth_measure = DepthMeasure::kAltitude;
   so.deterministic = options.deterministic;
   RenderGrads<T> gs;
+  if (!options.caster_gradient) {
+    sun_g.depth = Image<T>();
+    sun_g.alpha = Image<T>();
+  }
   RenderBackward(surfels, sun, so, v.sun_state, sun_g, &gs, nullptr);
 
   SatelliteViewGrads<T>& g = *grads;

@@ -51,6 +51,10 @@ struct ImageFormationOptions {
   // A = the median contributor's altitude (2DGS's median depth) instead of the blend: a pixel straddling a roof
   // edge and the ground then tests the shadow of one surface, not of a point in the air between them.
   bool median_receiver = false;
+  // Diagnostic: false drops the gradient of the shadow term with respect to the receiver's altitude A (the
+  // caster's S keeps its gradient). Not a gradient of the forward then: for experiments only.
+  bool receiver_gradient = true;
+  bool caster_gradient = true;  // diagnostic, likewise: false drops the gradient through the sun render S
   bool deterministic = true;
 };
 
