@@ -62,6 +62,27 @@ Bilinear<T> BilinearAt(T qx, T qy, int width, int height) {
   return s;
 }
 
+// depth <- depth / (alpha + kAltitudeAlphaEps), per pixel.
+template <typename T>
+void NormaliseByAlpha(Image<T>* depth, const Image<T>& alpha) {
+  for (std::size_t k = 0; k < depth->data.size(); ++k)
+    depth->data[k] /= alpha.data[k] + static_cast<T>(kAltitudeAlphaEps);
+}
+
+// Backward of NormaliseByAlpha for the normalised map a_n = a / (alpha + eps): the gradient g on a_n becomes
+// g / (alpha + eps) on the raw blend and -g a_n / (alpha + eps) on alpha (both written, not accumulated).
+template <typename T>
+void NormaliseByAlphaBackward(const Image<T>& normalised, const Image<T>& alpha, Image<T>* grad_depth,
+                              Image<T>* grad_alpha) {
+  *grad_alpha = Image<T>(1, alpha.height, alpha.width);
+  for (std::size_t k = 0; k < grad_depth->data.size(); ++k) {
+    const T inv = T(1) / (alpha.data[k] + static_cast<T>(kAltitudeAlphaEps));
+    const T g = grad_depth->data[k];
+    grad_depth->data[k] = g * inv;
+    grad_alpha->data[k] = -g * normalised.data[k] * inv;
+  }
+}
+
 template <typename T>
 void CheckRadiometry(const Radiometry& r) {
   if (!r.gain.allFinite() || !r.bias.allFinite() || !r.ambient.allFinite()) {
@@ -84,15 +105,21 @@ SatelliteView<T> RenderSatelliteView(const Surfels<T>& surfels, const AffineCame
   SatelliteView<T> v;
   RenderOptions mo;
   mo.features = mo.depth = mo.alpha = true;
+  mo.median = options.median_receiver;
   mo.depth_measure = DepthMeasure::kAltitude;
   mo.deterministic = options.deterministic;
   RenderOutputs<T> m = Render(surfels, main, mo, &v.main_state);
   RenderOptions so;
   so.features = false;
-  so.depth = true;
+  so.depth = so.alpha = true;
   so.depth_measure = DepthMeasure::kAltitude;
   so.deterministic = options.deterministic;
   RenderOutputs<T> s = Render(surfels, sun, so, &v.sun_state);
+  if (options.normalise_altitude) {
+    if (!options.median_receiver) NormaliseByAlpha(&m.depth, m.alpha);
+    NormaliseByAlpha(&s.depth, s.alpha);
+  }
+  if (options.median_receiver) m.depth = std::move(m.median);
 
   const int h = main.height, w = main.width, channels = surfels.channels();
   v.albedo = Image<T>(kAlbedoChannels, h, w);
@@ -103,6 +130,7 @@ SatelliteView<T> RenderSatelliteView(const Surfels<T>& surfels, const AffineCame
   v.altitude = std::move(m.depth);
   v.alpha = std::move(m.alpha);
   v.sun_altitude = std::move(s.depth);
+  v.sun_alpha = std::move(s.alpha);
   v.sun_pixel = Image<T>(2, h, w);
   v.sun_altitude_at_pixel = Image<T>(1, h, w);
   v.visibility = Image<T>(1, h, w);
@@ -209,21 +237,34 @@ void RenderSatelliteViewBackward(const Surfels<T>& surfels, const AffineCamera& 
         g_a += static_cast<T>(map.k.dot(g_q));
         g_q_sum += g_q;
       }
-      main_g.depth.at(0, row, col) = g_a;
+      main_g.depth.at(0, row, col) = options.receiver_gradient ? g_a : T(0);
     }
   }
+  if (options.median_receiver) {
+    main_g.median = std::move(main_g.depth);
+    main_g.depth = Image<T>();
+  } else if (options.normalise_altitude) {
+    NormaliseByAlphaBackward(v.altitude, v.alpha, &main_g.depth, &main_g.alpha);
+  }
+  if (options.normalise_altitude)
+    NormaliseByAlphaBackward(v.sun_altitude, v.sun_alpha, &sun_g.depth, &sun_g.alpha);
   RenderOptions mo;
   mo.features = mo.depth = mo.alpha = true;
+  mo.median = options.median_receiver;
   mo.depth_measure = DepthMeasure::kAltitude;
   mo.deterministic = options.deterministic;
   RenderGrads<T> gm;
   RenderBackward(surfels, main, mo, v.main_state, main_g, &gm, stats);
   RenderOptions so;
   so.features = false;
-  so.depth = true;
+  so.depth = so.alpha = true;
   so.depth_measure = DepthMeasure::kAltitude;
   so.deterministic = options.deterministic;
   RenderGrads<T> gs;
+  if (!options.caster_gradient) {
+    sun_g.depth = Image<T>();
+    sun_g.alpha = Image<T>();
+  }
   RenderBackward(surfels, sun, so, v.sun_state, sun_g, &gs, nullptr);
 
   SatelliteViewGrads<T>& g = *grads;
