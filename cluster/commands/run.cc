@@ -86,6 +86,10 @@ void RegisterRunCommand(CLI::App& app) {
             cluster::MosaicRun(o.out, o.blend_band_m);
             std::cout << "run: mosaic in " << (o.out / "mosaic").string() << "\n";
           }
+          if (s.done + s.reused == 0 && s.failed == 0 && s.skipped > 0) {
+            Fail("no tile could run: all {} tiles are flagged by the plan {} (see their flags there and in {})",
+                 s.skipped, o.plan.string(), (o.out / "status.json").string());
+          }
           if (s.failed > 0) {
             Fail("{} of {} tiles failed; {} lists them with their errors", s.failed, s.tiles,
                  (o.out / "status.json").string());

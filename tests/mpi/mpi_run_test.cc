@@ -307,6 +307,20 @@ TEST(RunCli, RefusesAFolderHoldingARunWithoutResumeAndAnotherConfigWithIt) {
             1);
   EXPECT_NE(ReadTextFile(dir / "e.log").find("--aoi '1,2,x,4': 'x' is not a number"), std::string::npos);
   EXPECT_FALSE(fs::exists(dir / "p.json"));
+  // A plan whose every tile is flagged: nothing can run, and the run says so with a non-zero status.
+  tiling::PlanOptions strict;
+  strict.tile_size_m = 32;
+  strict.overlap_m = 4;
+  strict.dsm = s.dsm;
+  strict.max_affine_residual_px = 1e-9;
+  tiling::WritePlan(dir / "flagged.json", tiling::MakePlan(io::ReadDataset(s.data), strict));
+  EXPECT_EQ(Shell(std::string(SATSPLAT_EXE) + " run " + (dir / "flagged.json").string() + " --out " +
+                      (dir / "flagged").string() + " " + Sets(s.dsm, 5),
+                  dir / "f.log"),
+            1);
+  const std::string f = ReadTextFile(dir / "f.log");
+  EXPECT_NE(f.find("no tile could run: all 4 tiles are flagged by the plan"), std::string::npos) << f;
+  EXPECT_EQ(Status(dir / "flagged")["counts"]["skipped"], 4);
 }
 
 }  // namespace
