@@ -17,6 +17,7 @@
 #include "tiling/plan.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "util/time.h"
 #include "util/timer.h"
 
 namespace satsplat::cluster {
@@ -33,14 +34,8 @@ constexpr int kStop = -1;
 // The coordinator's poll interval while nothing happens (it shares a core with rank 0's own worker).
 constexpr std::chrono::milliseconds kPollInterval{20};
 
-std::string NowIso() {
-  const std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return buf;
-}
+// Whole seconds: the status file's times need no more (started_s / finished_s carry the fractions).
+std::string NowIso() { return UtcTime::FromPosixSeconds(double(std::time(nullptr))).Iso8601(); }
 
 void SendString(const std::string& s, int dest, int tag, MPI_Comm comm) {
   MPI_Send(s.data(), int(s.size()), MPI_CHAR, dest, tag, comm);
