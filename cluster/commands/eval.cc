@@ -88,6 +88,9 @@ void RegisterEvalCommand(CLI::App& app) {
   dsm->add_flag("--no-subpixel", a->no_subpixel, "Integer-pixel horizontal registration only");
   dsm->add_flag("--buildings-own-offset", a->options.buildings_own_offset,
                 "Register the building subset on its own instead of using the scene's offset");
+  dsm->add_option("--near-building", a->options.near_building_m,
+                  "Score non-building pixels within this many metres of a building apart (0: off)")
+      ->capture_default_str();
   dsm->callback([a] { RunEvalDsm(*a); });
 }
 

@@ -208,6 +208,7 @@ nlohmann::json ScoreJson(const DsmScore& s) {
           {"rmse_m", Number(s.rmse_m)},
           {"median_ae_m", Number(s.median_ae_m)},
           {"completeness", Number(s.completeness)},
+          {"bias_m", Number(s.bias_m)},
           {"evaluated_pixels", s.evaluated_pixels},
           {"scored_pixels", s.scored_pixels}};
 }
@@ -412,6 +413,8 @@ nlohmann::json ToJson(const DsmReport& r) {
   j["gt_txt"] = r.inputs.gt_txt ? nlohmann::json(r.inputs.gt_txt->string()) : nlohmann::json(nullptr);
   j["cls"] = r.inputs.cls ? nlohmann::json(r.inputs.cls->string()) : nlohmann::json(nullptr);
   j["buildings"] = ev.buildings ? ScoreJson(*ev.buildings) : nlohmann::json(nullptr);
+  j["near_buildings"] = ev.near_buildings ? ScoreJson(*ev.near_buildings) : nlohmann::json(nullptr);
+  j["open_ground"] = ev.open_ground ? ScoreJson(*ev.open_ground) : nlohmann::json(nullptr);
   j["dsmr"] = {{"mae_m", Number(ev.dsmr.mae_m)},
                {"offset_m", Triple(ev.dsmr.offset_m)},
                {"offset_px", {ev.dsmr.offset_px.u, ev.dsmr.offset_px.v}},
@@ -429,7 +432,8 @@ nlohmann::json ToJson(const DsmReport& r) {
                    {"completeness_threshold_m", r.options.completeness_threshold_m},
                    {"subpixel", r.options.subpixel},
                    {"subpixel_step_px", r.options.subpixel_step_px},
-                   {"buildings_offset", r.options.buildings_own_offset ? "own" : "scene"}};
+                   {"buildings_offset", r.options.buildings_own_offset ? "own" : "scene"},
+                   {"near_building_m", r.options.near_building_m}};
   return j;
 }
 
@@ -440,8 +444,9 @@ std::string ToText(const DsmReport& r) {
                      r.inputs.gt.string(), r.grid.width, r.grid.height, r.pair.pixel_x_m);
   const auto line = [&](const char* name, const DsmScore& d) {
     out << fmt::format(
-        "  {:<10} MAE_reg {:.3f} m  MAE {:.3f} m  RMSE {:.3f} m  median {:.3f} m  completeness {:.3f}\n", name,
-        d.mae_reg_m, d.mae_m, d.rmse_m, d.median_ae_m, d.completeness);
+        "  {:<10} MAE_reg {:.3f} m  MAE {:.3f} m  RMSE {:.3f} m  median {:.3f} m  completeness {:.3f}  bias "
+        "{:+.3f} m\n",
+        name, d.mae_reg_m, d.mae_m, d.rmse_m, d.median_ae_m, d.completeness, d.bias_m);
   };
   line("scene", s);
   out << fmt::format("  {:<10} offset dx {:+.3f} m (east)  dy {:+.3f} m (north)  dz {:+.3f} m\n", "",
@@ -449,6 +454,8 @@ std::string ToText(const DsmReport& r) {
   out << fmt::format("  {:<10} {} of {} valid ground-truth pixels scored; errors clipped to +-{:g} m\n", "",
                      s.scored_pixels, s.evaluated_pixels, r.options.error_clip_m);
   if (r.evaluation.buildings) line("buildings", *r.evaluation.buildings);
+  if (r.evaluation.near_buildings) line("near bldg", *r.evaluation.near_buildings);
+  if (r.evaluation.open_ground) line("open", *r.evaluation.open_ground);
   const DsmrScore& d = r.evaluation.dsmr;
   out << fmt::format("  {:<10} MAE {:.3f} m at dx {:+.2f} dy {:+.2f} dz {:+.3f} m (Sat-NeRF / EOGS score)\n",
                      "dsmr", d.mae_m, d.offset_m[0], d.offset_m[1], d.offset_m[2]);

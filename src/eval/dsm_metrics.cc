@@ -249,6 +249,7 @@ void DsmScoreOptions::Check() const {
   if (!(subpixel_step_px > 0 && subpixel_step_px <= 0.5)) {
     Fail("DSM evaluation: sub-pixel step must be in (0, 0.5] px, got {}", subpixel_step_px);
   }
+  if (!(near_building_m >= 0)) Fail("DSM evaluation: near-building band must be >= 0 m, got {}", near_building_m);
 }
 
 void DsmPair::Check() const {
@@ -401,7 +402,7 @@ DsmScore ScoreAtOffset(const DsmPair& pair, const std::vector<std::uint8_t>& mas
   const double clip = options.error_clip_m;
   const ShiftedPrediction pred(pair, shift);
   std::vector<float> abs_clipped;
-  double sum_abs = 0, sum_sq = 0, sum_abs_unreg = 0;
+  double sum_abs = 0, sum_sq = 0, sum_abs_unreg = 0, sum_signed = 0;
   std::int64_t unreg_count = 0, complete = 0;
   for (int r = 0; r < pair.height; ++r) {
     for (int c = 0; c < pair.width; ++c) {
@@ -419,6 +420,7 @@ DsmScore ScoreAtOffset(const DsmPair& pair, const std::vector<std::uint8_t>& mas
       const double e = double(p) + dz - g;
       const double ec = std::clamp(e, -clip, clip);
       sum_abs += std::abs(ec);
+      sum_signed += ec;
       sum_sq += ec * ec;
       abs_clipped.push_back(static_cast<float>(std::abs(ec)));
       if (std::abs(e) < options.completeness_threshold_m) ++complete;
@@ -431,8 +433,9 @@ DsmScore ScoreAtOffset(const DsmPair& pair, const std::vector<std::uint8_t>& mas
     s.mae_reg_m = sum_abs / double(s.scored_pixels);
     s.rmse_m = std::sqrt(sum_sq / double(s.scored_pixels));
     s.median_ae_m = Median(abs_clipped);
+    s.bias_m = sum_signed / double(s.scored_pixels);
   } else {
-    s.mae_reg_m = s.rmse_m = s.median_ae_m = nan;
+    s.mae_reg_m = s.rmse_m = s.median_ae_m = s.bias_m = nan;
   }
   s.completeness = s.evaluated_pixels > 0 ? double(complete) / double(s.evaluated_pixels) : 0.0;
   return s;
@@ -474,6 +477,39 @@ DsmrScore ScoreDsmr(const DsmPair& pair) {
   return s;
 }
 
+std::vector<std::uint8_t> NearBuildingMask(const std::vector<std::uint8_t>& building, int width, int height,
+                                           double pixel_x_m, double pixel_y_m, double radius_m) {
+  std::vector<std::uint8_t> near;
+  if (building.empty()) return near;
+  SATSPLAT_CHECK(building.size() == std::size_t(width) * std::size_t(height),
+                 "building mask has {} pixels, the grid {} x {}", building.size(), width, height);
+  near.assign(building.size(), 0);
+  const int rx = int(std::floor(radius_m / pixel_x_m)), ry = int(std::floor(radius_m / pixel_y_m));
+  const double r2 = radius_m * radius_m;
+  // Disc offsets once; building pixels stamp their disc (the band is thin, so this is cheap).
+  std::vector<std::pair<int, int>> disc;
+  for (int dr = -ry; dr <= ry; ++dr)
+    for (int dc = -rx; dc <= rx; ++dc)
+      if (dc * pixel_x_m * dc * pixel_x_m + dr * pixel_y_m * dr * pixel_y_m <= r2) disc.emplace_back(dr, dc);
+  for (int r = 0; r < height; ++r) {
+    for (int c = 0; c < width; ++c) {
+      if (!building[std::size_t(r) * width + c]) continue;
+      // Interior pixels stamp only onto building pixels: skip those whose 4 neighbours are all buildings.
+      const auto is_b = [&](int rr, int cc) {
+        return rr < 0 || rr >= height || cc < 0 || cc >= width || building[std::size_t(rr) * width + cc];
+      };
+      if (is_b(r - 1, c) && is_b(r + 1, c) && is_b(r, c - 1) && is_b(r, c + 1)) continue;
+      for (const auto& [dr, dc] : disc) {
+        const int rr = r + dr, cc = c + dc;
+        if (rr < 0 || rr >= height || cc < 0 || cc >= width) continue;
+        const std::size_t j = std::size_t(rr) * width + cc;
+        if (!building[j]) near[j] = 1;
+      }
+    }
+  }
+  return near;
+}
+
 DsmEvaluation EvaluateDsm(const DsmPair& pair, const DsmScoreOptions& options) {
   pair.Check();
   options.Check();
@@ -511,6 +547,21 @@ DsmEvaluation EvaluateDsm(const DsmPair& pair, const DsmScoreOptions& options) {
         ev.buildings = ScoreAtOffset(pair, bmask, reg.shift, reg.dz, options);
       }
     }
+  }
+  if (!pair.building.empty() && options.near_building_m > 0) {
+    const std::vector<std::uint8_t> near = NearBuildingMask(pair.building, pair.width, pair.height,
+                                                            pair.pixel_x_m, pair.pixel_y_m,
+                                                            options.near_building_m);
+    std::vector<std::uint8_t> nmask(n, 0), omask(n, 0);
+    std::int64_t near_count = 0, open_count = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      nmask[i] = mask[i] && near[i];
+      omask[i] = mask[i] && !near[i] && !pair.building[i];
+      near_count += nmask[i];
+      open_count += omask[i];
+    }
+    if (near_count > 0) ev.near_buildings = ScoreAtOffset(pair, nmask, reg.shift, reg.dz, options);
+    if (open_count > 0) ev.open_ground = ScoreAtOffset(pair, omask, reg.shift, reg.dz, options);
   }
   ev.dsmr = ScoreDsmr(pair);
 

@@ -28,6 +28,11 @@ inline constexpr double kDefaultSearchRadiusM = 5.0;
 // Completeness threshold: a ground-truth pixel counts as reconstructed when the registered error is below 1 m,
 // the threshold of the IARPA CORE3D / Sat-NeRF style "completeness" (fraction of points within 1 m).
 inline constexpr double kDefaultCompletenessThresholdM = 1.0;
+// Width of the band around buildings scored apart as "near buildings" (non-building pixels within this distance
+// of a building pixel): where stereo DSMs smear facades and leave occluded strips, and where shadows fall.
+// satsplat's diagnostic, not the paper's: 6 m is the synthetic init DSM's smear length
+// (synth::InitDsmOptions::smear_length_m) and about a storey-and-a-half of shadow at 45 deg sun. 0 disables it.
+inline constexpr double kDefaultNearBuildingM = 6.0;
 // Sub-pixel refinement stops when the compass step is below 1/32 px (1.6 cm at 0.5 m GSD), well under the
 // 0.05 m registration accuracy the tests ask for.
 inline constexpr double kDefaultSubpixelStepPx = 1.0 / 32.0;
@@ -55,6 +60,7 @@ struct DsmScoreOptions {
   std::int64_t coarse_min_pixels = kDefaultCoarseMinPixels;
   bool subpixel = true;               // false: integer-pixel registration only
   bool buildings_own_offset = false;  // false: buildings are scored at the scene's offset (docs/eval.md)
+  double near_building_m = kDefaultNearBuildingM;  // band of the near_buildings subset; 0: not scored
   // Throws satsplat::Error naming the bad option.
   void Check() const;
 };
@@ -94,6 +100,7 @@ struct DsmScore {
   double rmse_m = 0;                  // clipped, registered
   double median_ae_m = 0;             // clipped, registered
   double completeness = 0;            // fraction of evaluated pixels with |registered error| < threshold
+  double bias_m = 0;                  // mean clipped registered signed error (> 0: the prediction is too high)
   std::int64_t evaluated_pixels = 0;  // valid ground truth (not nodata, not water) in the subset
   std::int64_t scored_pixels = 0;     // of those, with a registered prediction
 };
@@ -108,10 +115,19 @@ struct DsmrScore {
 struct DsmEvaluation {
   DsmScore scene;
   std::optional<DsmScore> buildings;  // when the pair has a building mask
+  // Non-building pixels within options.near_building_m of a building pixel, and the remaining non-building
+  // pixels, both at the scene's offset; when the pair has a building mask and the subset is not empty.
+  std::optional<DsmScore> near_buildings;
+  std::optional<DsmScore> open_ground;
   DsmrScore dsmr;
   // Registered signed error pred(x + o) + dz - gt(x), width * height, unclipped, NaN where not scored.
   std::vector<float> registered_error;
 };
+
+// Pixels (width * height, 1 = yes) that are not buildings and lie within `radius_m` of a building pixel
+// (Euclidean distance between pixel centres, pixel sizes as given). Empty when `building` is empty.
+std::vector<std::uint8_t> NearBuildingMask(const std::vector<std::uint8_t>& building, int width, int height,
+                                           double pixel_x_m, double pixel_y_m, double radius_m);
 
 // Smallest prediction margin (px) that the registration of `options` needs on a grid of this pixel size: the
 // search radius in pixels, one more for the sub-pixel refinement (within a pixel of the integer optimum), one

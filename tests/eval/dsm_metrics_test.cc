@@ -217,6 +217,60 @@ TEST(DsmMetrics, BuildingsSubsetAtTheSceneOffsetOrItsOwn) {
   EXPECT_FALSE(EvaluateDsm(pair, {}).buildings);
 }
 
+TEST(DsmMetrics, NearBuildingMaskIsTheBandWithinTheRadius) {
+  // One building pixel in the middle of a 21 x 21 grid of 0.5 m pixels, and a 2 x 2 block in a corner.
+  const int w = 21, h = 21;
+  std::vector<std::uint8_t> b(w * h, 0);
+  b[10 * w + 10] = 1;
+  for (int r = 0; r < 2; ++r)
+    for (int c = 0; c < 2; ++c) b[r * w + c] = 1;
+  const auto near = NearBuildingMask(b, w, h, 0.5, 0.5, 1.5);
+  for (int r = 0; r < h; ++r)
+    for (int c = 0; c < w; ++c) {
+      double d2 = 1e30;  // brute force: squared distance to the nearest building pixel
+      for (int rr = 0; rr < h; ++rr)
+        for (int cc = 0; cc < w; ++cc)
+          if (b[rr * w + cc]) d2 = std::min(d2, 0.25 * ((r - rr) * (r - rr) + (c - cc) * (c - cc)));
+      const bool expected = !b[r * w + c] && d2 <= 1.5 * 1.5;
+      EXPECT_EQ(near[r * w + c] != 0, expected) << r << ", " << c;
+    }
+  EXPECT_TRUE(NearBuildingMask({}, w, h, 0.5, 0.5, 1.5).empty());
+  EXPECT_THROW(NearBuildingMask(std::vector<std::uint8_t>(5, 0), w, h, 0.5, 0.5, 1.5), Error);
+}
+
+TEST(DsmMetrics, NearBuildingAndOpenSubsetsWithSignedBias) {
+  DsmPair pair = MakeScenePair(kBoxPx05, kBoxPx05, 0.5, {0.0, 0.0, 0.0}, Margin(0.5));
+  // The ground within 2 m of a building 1.5 m too high (a smeared facade); everything else exact.
+  const auto near = NearBuildingMask(pair.building, pair.width, pair.height, 0.5, 0.5, 2.0);
+  std::int64_t raised = 0;
+  for (int r = 0; r < pair.height; ++r)
+    for (int c = 0; c < pair.width; ++c)
+      if (near[std::size_t(r) * pair.width + c]) {
+        PredAt(pair, r, c) += 1.5f;
+        ++raised;
+      }
+  ASSERT_GT(raised, 200);
+  DsmScoreOptions o;
+  o.near_building_m = 2.0;
+  o.search_radius_m = 0;  // keep the offset at zero: the subsets are then exactly known
+  o.subpixel = false;
+  const DsmEvaluation ev = EvaluateDsm(pair, o);
+  ASSERT_TRUE(ev.near_buildings && ev.open_ground && ev.buildings);
+  EXPECT_EQ(ev.near_buildings->evaluated_pixels, raised);
+  EXPECT_EQ(ev.near_buildings->evaluated_pixels + ev.open_ground->evaluated_pixels +
+                ev.buildings->evaluated_pixels,
+            ev.scene.evaluated_pixels);
+  const double dz = ev.scene.offset_m[2];
+  EXPECT_NEAR(ev.near_buildings->bias_m, 1.5 + dz, 1e-4);
+  EXPECT_NEAR(ev.open_ground->bias_m, dz, 1e-4);
+  EXPECT_NEAR(ev.open_ground->mae_reg_m, std::abs(dz), 1e-4);
+  // 0 switches the subsets off; a negative band is an error.
+  o.near_building_m = 0;
+  EXPECT_FALSE(EvaluateDsm(pair, o).near_buildings);
+  o.near_building_m = -1;
+  EXPECT_THROW(EvaluateDsm(pair, o), Error);
+}
+
 TEST(DsmMetrics, DsmrScoreMatchesIntegerShiftsWithMeanOffset) {
   // Integer pixel offset (2, -3) px at 0.5 m: dsmr's NCC finds it and dz is the mean difference.
   const DsmPair pair = MakeScenePair(kBoxPx05, kBoxPx05, 0.5, {1.0, 1.5, 3.0}, Margin(0.5));
