@@ -20,6 +20,9 @@ struct InitialiseConfig {
   // Surfel scale (Gaussian std) over the local sample spacing. 0.5 keeps a nadir render of the initial surfels
   // as sharp as the DSM (at 1.0, the 3DGS nearest-neighbour choice, building edges blur; docs/benchmarks.md).
   double scale_per_spacing = 0.5;
+  // Fill the DSM's holes from their rims before sampling (photogrammetry::FillDsmHoles): without surfels a hole
+  // renders black and casts no shadow. satsplat's choice; the paper does not say how SatSplat treats holes.
+  bool fill_holes = true;
 };
 
 struct ExportConfig {

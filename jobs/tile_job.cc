@@ -227,7 +227,12 @@ class InitialiseStage : public Stage {
     const JobConfig& cfg = ctx.options.config;
     std::optional<Eigen::AlignedBox2d> box;
     if (ctx.options.tile_utm) box = Eigen::AlignedBox2d(Eigen::Vector2d(ctx.x0, ctx.y0), Eigen::Vector2d(ctx.x1, ctx.y1));
-    const photogrammetry::DsmGrid grid = photogrammetry::ReadDsmInTileFrame(cfg.initialise.dsm, *ctx.frame, box);
+    photogrammetry::DsmGrid grid = photogrammetry::ReadDsmInTileFrame(cfg.initialise.dsm, *ctx.frame, box);
+    if (cfg.initialise.fill_holes) {
+      const int filled = photogrammetry::FillDsmHoles(&grid);
+      spdlog::info("initialise: filled {} of {} DSM cells ({:.1f} %) from the holes' rims", filled,
+                   grid.dsm.width * grid.dsm.height, 100.0 * filled / double(grid.dsm.width * grid.dsm.height));
+    }
     photogrammetry::DsmToSurfelsOptions o;
     o.seed = cfg.job.seed;
     o.samples_per_flat_cell = cfg.initialise.samples_per_flat_cell;
@@ -283,6 +288,7 @@ class OptimiseStage : public Stage {
     optim::OptimiseOptions oo = cfg.optimise;
     oo.seed = cfg.job.seed;
     optim::Trainer trainer(ctx.views, init, oo, half, ctx.source_gsd_m);
+    if (oo.distortion_ndc) spdlog::info("optimise: distortion on NDC depth, one unit {:.2f} m", trainer.depth_unit_m());
     const fs::path ckpt = ctx.Out("optimise/checkpoint.h5");
     fs::create_directories(ctx.Out("optimise"));
     json info;

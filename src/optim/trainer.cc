@@ -62,6 +62,19 @@ void OptimiseOptions::Check() const {
                  "refine elevations must lie in (0, 90) deg");
 }
 
+double DepthUnitM(const splat::RowsOf<float, 3>& means_in_tile) {
+  if (means_in_tile.rows() == 0) return kMinDepthUnitM;
+  std::vector<float> z(means_in_tile.rows());
+  for (Eigen::Index i = 0; i < means_in_tile.rows(); ++i) z[std::size_t(i)] = means_in_tile(i, 2);
+  const auto quantile = [&](double q) {
+    auto it = z.begin() + std::ptrdiff_t(std::lround(q * double(z.size() - 1)));
+    std::nth_element(z.begin(), it, z.end());
+    return double(*it);
+  };
+  const double lo = quantile(kDepthUnitPercentile), hi = quantile(1.0 - kDepthUnitPercentile);
+  return std::max(kMinDepthUnitM, 0.5 * (hi - lo));
+}
+
 double ReferenceNdcGrad(double grad_px, double loss_pixels, double reference_px) {
   return grad_px * loss_pixels / (2.0 * reference_px);
 }
@@ -110,6 +123,7 @@ Trainer::Trainer(std::vector<TrainingView> views, SceneModel model, const Optimi
   ambients_.assign(n, AdamGroup{opt_.lr.ambient, {}, {}, 0});
   offsets_.assign(n, AdamGroup{opt_.lr.camera_offsets, {}, {}, 0});
   initial_surfels_ = model_.surfels.size();
+  depth_unit_m_ = DepthUnitM(model_.surfels.means_in_tile);
   stats_.Reset(model_.surfels.size());
   for (const auto& v : views_) {
     double w = 0;
@@ -200,7 +214,8 @@ double Trainer::GeometryTerms(const splat::AffineCamera& cam, double w_norm, dou
     // The rasterizer's distortion is on altitude; along one ray altitude = const + t d_z, so dividing by d_z^2
     // gives the distortion along the ray (view depth t), as 2DGS defines it.
     const double dz = cam.ViewDirection().z();
-    const double scale = 1.0 / std::max(1e-6, dz * dz);
+    double scale = 1.0 / std::max(1e-6, dz * dz);
+    if (opt_.distortion_ndc) scale /= depth_unit_m_ * depth_unit_m_;
     Image<float> gdist;
     const double l = scale * DistortionLoss<float>(out.distortion, mask, &gdist);
     st->loss_dist += l;

@@ -34,13 +34,19 @@ struct LearningRates {
   double colors = 2.5e-3;          // surfel albedo features
   double ambient = 1e-2;           // L_a
   // Means, metres per step at the start, decaying exponentially to means_final_ratio of it by the last
-  // iteration (3DGS's position schedule). The paper's 2.5e-2 is in its normalised scene units; in metres on a
-  // 0.5 m DSM it moves surfels by metres within a hundred steps and degrades the DSM (docs/benchmarks.md), so
-  // satsplat starts at 2.5e-3 m.
-  double means = 2.5e-3;
+  // iteration (3DGS's position schedule). The paper's 2.5e-2 is in its normalised scene units (SatSplat casts
+  // the scene into NDC from its bounds); in metres it moves surfels by metres within a hundred steps. satsplat
+  // starts at 1e-2 m: with the distortion in NDC and the rotations held (below) it improves roofs and open
+  // ground where 2.5e-3 m barely moves them in 1,500 iterations (docs/benchmarks.md, issue 5).
+  double means = 1e-2;
   double means_final_ratio = 0.01;
   double opacities = 7.5e-2;
-  double rotations = 1e-3;
+  // Rotations (quaternion components per step). The paper's 1e-3 is satsplat's default no longer: from a
+  // stereo DSM's rounded building edges, rotation updates turn the steep edge surfels flatter, and the nadir DSM
+  // then reads them as a ring of mid-height surface around every building (tiny, 1,500 iterations: MAE_reg
+  // beside buildings 1.56 -> 2.80 m at 1e-3, 1.91 m at 1e-4, 1.65 m held; docs/benchmarks.md, issue 5). The
+  // orientations stay those of the DSM's tangents; `--set optimise.lr.rotations=0.001` restores the paper's.
+  double rotations = 0.0;
   double scales = 1e-3;
   double camera_offsets = 1e-2;  // pixels; satsplat's choice (the paper does not optimise them)
 };
@@ -92,6 +98,11 @@ struct OptimiseOptions {
   bool shadow_receiver_gradient = true;
   bool shadow_caster_gradient = true;
   double sun_margin_factor = 2.0;  // sun view size relative to the main view (EOGS)
+  // Distortion in normalised depth (2DGS computes it on NDC depth; SatSplat casts the scene into NDC from its
+  // bounds): the rasterizer's m^2 divided by the square of DepthUnitM(), the half-range of the initial surfels'
+  // altitudes. In m^2 (false), lambda_dist = 0.05 pulls a roof edge and the ground it overlaps together with
+  // ~H^2 / 4 per mixed pixel, which sank roofs and raised the ground beside them (docs/benchmarks.md, issue 5).
+  bool distortion_ndc = true;
   LossWeights weights;
   LearningRates lr;
   DensifyOptions densification;
@@ -131,6 +142,7 @@ class Trainer {
   int iteration() const { return iteration_; }
   const SceneModel& model() const { return model_; }
   const std::vector<TrainingView>& views() const { return views_; }
+  double depth_unit_m() const { return depth_unit_m_; }  // DepthUnitM of the model the trainer started from
 
   TrainerState SaveState() const;
   void LoadState(const TrainerState& state);
@@ -153,6 +165,7 @@ class Trainer {
   SceneModel model_;
   OptimiseOptions opt_;
   double half_extent_, source_gsd_;
+  double depth_unit_m_ = 1.0;
   Rng rng_;
   int iteration_ = 0;
   std::vector<int> order_;
@@ -170,6 +183,12 @@ class Trainer {
 // pixels (the mask's weight), as 3DGS's NDC gradient of an image of reference_px x reference_px:
 // |sum_pixels dl/dx| / (2 reference_px) = grad_px loss_pixels / (2 reference_px). Independent of the crop.
 double ReferenceNdcGrad(double grad_px, double loss_pixels, double reference_px);
+
+// One NDC unit of altitude for the distortion: half the range between the kDepthUnitPercentile and 1 -
+// kDepthUnitPercentile quantiles of the surfels' altitudes (robust to a few outliers), at least kMinDepthUnitM.
+inline constexpr double kDepthUnitPercentile = 0.01;
+inline constexpr double kMinDepthUnitM = 1.0;  // a flat tile still gets a metre-scale unit
+double DepthUnitM(const splat::RowsOf<float, 3>& means_in_tile);
 
 // PSNR of a (clamped to [0, 1]) against b over the mask's pixels (all when null), dB.
 double Psnr(const splat::Image<float>& a, const splat::Image<float>& b, const splat::Image<float>* mask = nullptr);

@@ -154,6 +154,47 @@ DsmCellGeometry CellGeometry(const DsmGrid& grid, int row, int col) {
   return out;
 }
 
+int FillDsmHoles(DsmGrid* grid) {
+  const int w = grid->dsm.width, h = grid->dsm.height;
+  std::vector<char> valid(std::size_t(w) * std::size_t(h));
+  std::size_t missing = 0;
+  for (int r = 0; r < h; ++r)
+    for (int c = 0; c < w; ++c) {
+      valid[std::size_t(r) * w + c] = grid->Valid(r, c) ? 1 : 0;
+      missing += valid[std::size_t(r) * w + c] ? 0 : 1;
+    }
+  if (missing == 0 || missing == valid.size()) return 0;
+  int filled = 0;
+  std::vector<std::pair<std::size_t, float>> round;
+  while (missing > 0) {
+    round.clear();
+    for (int r = 0; r < h; ++r)
+      for (int c = 0; c < w; ++c) {
+        const std::size_t i = std::size_t(r) * w + c;
+        if (valid[i]) continue;
+        double sum = 0;
+        int n = 0;
+        for (int dr = -1; dr <= 1; ++dr)
+          for (int dc = -1; dc <= 1; ++dc) {
+            const int rr = r + dr, cc = c + dc;
+            if ((dr == 0 && dc == 0) || rr < 0 || rr >= h || cc < 0 || cc >= w) continue;
+            if (!valid[std::size_t(rr) * w + cc]) continue;
+            sum += grid->dsm.at(0, rr, cc);
+            ++n;
+          }
+        if (n > 0) round.emplace_back(i, float(sum / n));
+      }
+    // Every connected hole touches a valid cell, so each round fills at least one cell.
+    for (const auto& [i, v] : round) {
+      grid->dsm.at(0, int(i / w), int(i % w)) = v;
+      valid[i] = 1;
+    }
+    missing -= round.size();
+    filled += int(round.size());
+  }
+  return filled;
+}
+
 splat::Surfels<float> DsmToSurfels(const DsmGrid& grid, const DsmToSurfelsOptions& options) {
   options.Check();
   SATSPLAT_CHECK(grid.gsd > 0, "DSM cell size must be positive, is {}", grid.gsd);

@@ -78,6 +78,15 @@ struct DsmCellGeometry {
 };
 DsmCellGeometry CellGeometry(const DsmGrid& grid, int row, int col);
 
+// Fills the invalid cells of the grid (stereo DSMs leave holes at occlusions, in shadows and on poor texture)
+// from their valid neighbours, onion-peel fashion: in each round, every invalid cell with at least one valid
+// 8-neighbour from the previous rounds takes the mean of those neighbours (an inverse-distance-like fill, as
+// gdal_fillnodata's, that keeps the hole's rim continuous). Holes left as they are have no surfels, so they
+// render black in every view and neither cast nor receive shadows; the paper ("Initialization sensitivity")
+// names incomplete DSMs as what makes shadow casting reinforce wrong geometry. Returns the number of cells
+// filled; a grid with no valid cell is left as it is (0).
+int FillDsmHoles(DsmGrid* grid);
+
 // The DSM as surfels (tile frame). For each valid cell, n = stochastic_round(min(cap, density * a / gsd^2))
 // samples within the cell's footprint, on the DSM's piecewise-linear surface through the cell centre and the
 // midpoints to its four neighbours: one plane per quadrant of the cell, a quadrant picked in proportion to its

@@ -204,6 +204,36 @@ TEST(Trainer, ResumedRunMatchesAnUninterruptedOneBitForBit) {
   EXPECT_TRUE(a.model().radiometry[1].ambient == b.model().radiometry[1].ambient);
 }
 
+TEST(Trainer, DepthUnitIsTheRobustHalfRangeOfTheAltitudes) {
+  splat::RowsOf<float, 3> m(1001, 3);
+  m.setZero();
+  for (int i = 0; i <= 1000; ++i) m(i, 2) = float(i) * 0.02f;  // 0 .. 20 m, uniformly
+  m(0, 2) = -500.0f;                                          // one outlier at each end
+  m(1000, 2) = 900.0f;
+  EXPECT_NEAR(DepthUnitM(m), 0.5 * (19.8 - 0.2), 0.05);
+  m.col(2).setConstant(3.0f);  // flat: the floor
+  EXPECT_EQ(DepthUnitM(m), kMinDepthUnitM);
+  EXPECT_EQ(DepthUnitM(splat::RowsOf<float, 3>(0, 3)), kMinDepthUnitM);
+}
+
+TEST(Trainer, DistortionInNdcIsTheMetricOneOverTheDepthUnitSquared) {
+  const auto truth = Patch(true, 1);
+  SceneModel init;
+  init.surfels = Patch(true, 3);  // a 3 m block: mixed pixels at its edges have distortion
+  OptimiseOptions o = FastOptions();
+  o.multiscale = false;
+  o.densify = false;
+  o.distortion_ndc = false;
+  Trainer metres(Views(truth), init, o, 6.0, 0.5);
+  o.distortion_ndc = true;
+  Trainer ndc(Views(truth), init, o, 6.0, 0.5);
+  // The patch's altitudes are 0 and 3 m (the block is 25 % of it): the quantiles are 0 and 3 m.
+  ASSERT_NEAR(ndc.depth_unit_m(), 1.5, 1e-6);
+  const StepStats a = metres.Step(), b = ndc.Step();
+  ASSERT_GT(a.loss_dist, 0);
+  EXPECT_NEAR(b.loss_dist, a.loss_dist / (ndc.depth_unit_m() * ndc.depth_unit_m()), 1e-6 * a.loss_dist);
+}
+
 TEST(Trainer, RejectsBadOptions) {
   SceneModel init;
   init.surfels = Patch(false, 2);

@@ -164,6 +164,40 @@ TEST(DsmToSurfels, NodataCellsGetNone) {
   }
 }
 
+TEST(FillDsmHoles, FillsEveryHoleWithinItsRimAndLeavesValidCellsAlone) {
+  // A plane z = 0.2 col + 0.1 row with a 4 x 7 hole, a NaN corner and a hole at the border.
+  DsmGrid g = FlatGrid(12, 12, 0.0f);
+  for (int r = 0; r < 12; ++r)
+    for (int c = 0; c < 12; ++c) g.dsm.at(0, r, c) = 0.2f * float(c) + 0.1f * float(r);
+  const DsmGrid before = g;
+  for (int r = 3; r < 7; ++r)
+    for (int c = 2; c < 9; ++c) g.dsm.at(0, r, c) = kNodata;
+  g.dsm.at(0, 0, 0) = std::numeric_limits<float>::quiet_NaN();
+  g.dsm.at(0, 11, 5) = kNodata;
+  EXPECT_EQ(FillDsmHoles(&g), 4 * 7 + 2);
+  for (int r = 0; r < 12; ++r)
+    for (int c = 0; c < 12; ++c) {
+      ASSERT_TRUE(g.Valid(r, c)) << r << " " << c;
+      const bool was_hole = (r >= 3 && r < 7 && c >= 2 && c < 9) || (r == 0 && c == 0) || (r == 11 && c == 5);
+      if (!was_hole) {
+        EXPECT_EQ(g.dsm.at(0, r, c), before.dsm.at(0, r, c));
+      } else {
+        // Means of neighbours stay within the rim's range and close to the plane (a mean of a plane's
+        // neighbours is the plane except for the rounds' one-sided stencils).
+        EXPECT_GE(g.dsm.at(0, r, c), 0.0f);
+        EXPECT_LE(g.dsm.at(0, r, c), 0.2f * 11 + 0.1f * 11);
+        EXPECT_NEAR(g.dsm.at(0, r, c), before.dsm.at(0, r, c), 0.5) << r << " " << c;
+      }
+    }
+  // The filled grid samples surfels everywhere.
+  EXPECT_GE(DsmToSurfels(g, Options()).size(), 12 * 12);
+  // Nothing to fill, or nothing to fill from: unchanged.
+  EXPECT_EQ(FillDsmHoles(&g), 0);
+  DsmGrid empty = FlatGrid(5, 4, kNodata);
+  EXPECT_EQ(FillDsmHoles(&empty), 0);
+  EXPECT_FALSE(empty.Valid(2, 2));
+}
+
 TEST(DsmToSurfels, DeterministicForASeed) {
   const DsmGrid g = BoxGrid();
   DsmToSurfelsOptions o = Options();
