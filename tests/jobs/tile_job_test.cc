@@ -69,6 +69,10 @@ TEST(TileJob, ShortRunLowersTheDsmErrorBelowTheInitialDsm) {
   // A short run must not wreck the geometry it starts from.
   EXPECT_LT(after, model0 + 0.1);
   EXPECT_GT(m["psnr_after_db"].get<double>(), m["psnr_before_db"].get<double>());
+  // The init DSM's holes are filled before sampling (initialise.fill_holes), so the surfels' DSM covers more of
+  // the truth than the init DSM itself, whose holes stay nodata.
+  EXPECT_GT(m["dsm_eval"]["initial_model"]["scored_pixels"].get<std::int64_t>(),
+            m["dsm_eval"]["initial_dsm"]["scored_pixels"].get<std::int64_t>());
   io::RasterFile dsm(r.dsm);
   EXPECT_EQ(dsm.georeference()->epsg, 32617);
   EXPECT_EQ(dsm.width(), 128);
