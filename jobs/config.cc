@@ -45,9 +45,7 @@ int IntegerIn(const Value& v, int lo, int hi) {
 template <typename T>
 Field Make(std::string key, std::string doc, T JobConfig::*section, double T::*member, double lo, double hi) {
   return {std::move(key), std::move(doc),
-          [=](JobConfig& c, const Value& v) {
-            (c.*section).*member = NumberIn(v, lo, hi);
-          },
+          [=](JobConfig& c, const Value& v) { (c.*section).*member = NumberIn(v, lo, hi); },
           [=](const JobConfig& c) { return Value((c.*section).*member); }};
 }
 
@@ -74,9 +72,7 @@ template <typename S>
 Field MakeNested(std::string key, std::string doc, S optim::OptimiseOptions::*sub, double S::*member, double lo,
                  double hi) {
   return {std::move(key), std::move(doc),
-          [=](JobConfig& c, const Value& v) {
-            (c.optimise.*sub).*member = NumberIn(v, lo, hi);
-          },
+          [=](JobConfig& c, const Value& v) { (c.optimise.*sub).*member = NumberIn(v, lo, hi); },
           [=](const JobConfig& c) { return Value((c.optimise.*sub).*member); }};
 }
 
@@ -172,8 +168,8 @@ const std::vector<Field>& Fields() {
                  &O::lr, &L::means_final_ratio, 0, 1),
       MakeNested("optimise.lr.opacities", "learning rate of opacity logits (paper: 7.5e-2)", &O::lr, &L::opacities,
                  0, 10),
-      MakeNested("optimise.lr.rotations", "learning rate of quaternions (paper: 1e-3; satsplat holds them: 0)", &O::lr, &L::rotations, 0,
-                 10),
+      MakeNested("optimise.lr.rotations", "learning rate of quaternions (paper: 1e-3; satsplat holds them: 0)",
+                 &O::lr, &L::rotations, 0, 10),
       MakeNested("optimise.lr.scales", "learning rate of log-scales (paper: 1e-3)", &O::lr, &L::scales, 0, 10),
       MakeNested("optimise.lr.camera_offsets", "learning rate of camera offsets, pixels", &O::lr,
                  &L::camera_offsets, 0, 10),

@@ -226,7 +226,8 @@ class InitialiseStage : public Stage {
   void Run(JobContext& ctx) override {
     const JobConfig& cfg = ctx.options.config;
     std::optional<Eigen::AlignedBox2d> box;
-    if (ctx.options.tile_utm) box = Eigen::AlignedBox2d(Eigen::Vector2d(ctx.x0, ctx.y0), Eigen::Vector2d(ctx.x1, ctx.y1));
+    if (ctx.options.tile_utm)
+      box = Eigen::AlignedBox2d(Eigen::Vector2d(ctx.x0, ctx.y0), Eigen::Vector2d(ctx.x1, ctx.y1));
     photogrammetry::DsmGrid grid = photogrammetry::ReadDsmInTileFrame(cfg.initialise.dsm, *ctx.frame, box);
     if (cfg.initialise.fill_holes) {
       const int filled = photogrammetry::FillDsmHoles(&grid);
@@ -288,7 +289,8 @@ class OptimiseStage : public Stage {
     optim::OptimiseOptions oo = cfg.optimise;
     oo.seed = cfg.job.seed;
     optim::Trainer trainer(ctx.views, init, oo, half, ctx.source_gsd_m);
-    if (oo.distortion_ndc) spdlog::info("optimise: distortion on NDC depth, one unit {:.2f} m", trainer.depth_unit_m());
+    if (oo.distortion_ndc)
+      spdlog::info("optimise: distortion on NDC depth, one unit {:.2f} m", trainer.depth_unit_m());
     const fs::path ckpt = ctx.Out("optimise/checkpoint.h5");
     fs::create_directories(ctx.Out("optimise"));
     json info;

@@ -491,13 +491,14 @@ std::vector<std::uint8_t> NearBuildingMask(const std::vector<std::uint8_t>& buil
   for (int dr = -ry; dr <= ry; ++dr)
     for (int dc = -rx; dc <= rx; ++dc)
       if (dc * pixel_x_m * dc * pixel_x_m + dr * pixel_y_m * dr * pixel_y_m <= r2) disc.emplace_back(dr, dc);
+  const auto is_b = [&](int rr, int cc) {
+    return rr < 0 || rr >= height || cc < 0 || cc >= width || building[std::size_t(rr) * width + cc];
+  };
   for (int r = 0; r < height; ++r) {
     for (int c = 0; c < width; ++c) {
       if (!building[std::size_t(r) * width + c]) continue;
-      // Interior pixels stamp only onto building pixels: skip those whose 4 neighbours are all buildings.
-      const auto is_b = [&](int rr, int cc) {
-        return rr < 0 || rr >= height || cc < 0 || cc >= width || building[std::size_t(rr) * width + cc];
-      };
+      // The building pixel nearest a non-building one always has a non-building 4-neighbour (a step towards it
+      // is closer), so interior pixels, whose 4 neighbours are all buildings, need not stamp.
       if (is_b(r - 1, c) && is_b(r + 1, c) && is_b(r, c - 1) && is_b(r, c + 1)) continue;
       for (const auto& [dr, dc] : disc) {
         const int rr = r + dr, cc = c + dc;
@@ -549,9 +550,8 @@ DsmEvaluation EvaluateDsm(const DsmPair& pair, const DsmScoreOptions& options) {
     }
   }
   if (!pair.building.empty() && options.near_building_m > 0) {
-    const std::vector<std::uint8_t> near = NearBuildingMask(pair.building, pair.width, pair.height,
-                                                            pair.pixel_x_m, pair.pixel_y_m,
-                                                            options.near_building_m);
+    const std::vector<std::uint8_t> near = NearBuildingMask(pair.building, pair.width, pair.height, pair.pixel_x_m,
+                                                            pair.pixel_y_m, options.near_building_m);
     std::vector<std::uint8_t> nmask(n, 0), omask(n, 0);
     std::int64_t near_count = 0, open_count = 0;
     for (std::size_t i = 0; i < n; ++i) {

@@ -76,8 +76,9 @@ DsmGrid ReadDsmInTileFrame(const fs::path& path, const geo::TileFrame& frame,
   // the tile lies).
   int c0 = 0, r0 = 0, c1 = file.width() - 1, r1 = file.height() - 1;
   if (box) {
-    const Eigen::AlignedBox2d footprint(Eigen::Vector2d(gt[0] - origin.x(), gt[3] + gt[5] * file.height() - origin.y()),
-                                        Eigen::Vector2d(gt[0] + gt[1] * file.width() - origin.x(), gt[3] - origin.y()));
+    const Eigen::AlignedBox2d footprint(
+        Eigen::Vector2d(gt[0] - origin.x(), gt[3] + gt[5] * file.height() - origin.y()),
+        Eigen::Vector2d(gt[0] + gt[1] * file.width() - origin.x(), gt[3] - origin.y()));
     const Eigen::Vector2d slack = Eigen::Vector2d::Constant(kCoverToleranceM);
     if (!Eigen::AlignedBox2d(footprint.min() - slack, footprint.max() + slack).contains(*box)) {
       FailFile(
@@ -156,41 +157,53 @@ DsmCellGeometry CellGeometry(const DsmGrid& grid, int row, int col) {
 
 int FillDsmHoles(DsmGrid* grid) {
   const int w = grid->dsm.width, h = grid->dsm.height;
-  std::vector<char> valid(std::size_t(w) * std::size_t(h));
-  std::size_t missing = 0;
+  const std::size_t cells = std::size_t(w) * std::size_t(h);
+  std::vector<char> valid(cells), queued(cells, 0);
   for (int r = 0; r < h; ++r)
-    for (int c = 0; c < w; ++c) {
-      valid[std::size_t(r) * w + c] = grid->Valid(r, c) ? 1 : 0;
-      missing += valid[std::size_t(r) * w + c] ? 0 : 1;
-    }
-  if (missing == 0 || missing == valid.size()) return 0;
-  int filled = 0;
-  std::vector<std::pair<std::size_t, float>> round;
-  while (missing > 0) {
-    round.clear();
-    for (int r = 0; r < h; ++r)
-      for (int c = 0; c < w; ++c) {
-        const std::size_t i = std::size_t(r) * w + c;
-        if (valid[i]) continue;
-        double sum = 0;
-        int n = 0;
-        for (int dr = -1; dr <= 1; ++dr)
-          for (int dc = -1; dc <= 1; ++dc) {
-            const int rr = r + dr, cc = c + dc;
-            if ((dr == 0 && dc == 0) || rr < 0 || rr >= h || cc < 0 || cc >= w) continue;
-            if (!valid[std::size_t(rr) * w + cc]) continue;
-            sum += grid->dsm.at(0, rr, cc);
-            ++n;
-          }
-        if (n > 0) round.emplace_back(i, float(sum / n));
+    for (int c = 0; c < w; ++c) valid[std::size_t(r) * w + c] = grid->Valid(r, c) ? 1 : 0;
+  const auto for_neighbours = [&](std::size_t i, auto&& f) {
+    const int r = int(i / std::size_t(w)), c = int(i % std::size_t(w));
+    for (int dr = -1; dr <= 1; ++dr)
+      for (int dc = -1; dc <= 1; ++dc) {
+        const int rr = r + dr, cc = c + dc;
+        if ((dr != 0 || dc != 0) && rr >= 0 && rr < h && cc >= 0 && cc < w) f(std::size_t(rr) * w + cc);
       }
-    // Every connected hole touches a valid cell, so each round fills at least one cell.
-    for (const auto& [i, v] : round) {
-      grid->dsm.at(0, int(i / w), int(i % w)) = v;
-      valid[i] = 1;
+  };
+  // The first round: invalid cells touching a valid one. Each later round is the invalid neighbours of the cells
+  // the round before filled, so every cell is visited a bounded number of times (large nodata areas such as
+  // water stay linear in the grid's size).
+  std::vector<std::size_t> round;
+  for (std::size_t i = 0; i < cells; ++i) {
+    if (valid[i]) continue;
+    bool touches = false;
+    for_neighbours(i, [&](std::size_t j) { touches = touches || valid[j]; });
+    if (touches) round.push_back(i), queued[i] = 1;
+  }
+  if (round.empty()) return 0;  // nothing to fill, or nothing to fill from
+  int filled = 0;
+  std::vector<float> values;
+  std::vector<std::size_t> next;
+  while (!round.empty()) {
+    values.clear();
+    for (std::size_t i : round) {
+      double sum = 0;
+      int n = 0;
+      for_neighbours(i, [&](std::size_t j) {
+        if (valid[j]) sum += grid->dsm.data[j], ++n;
+      });
+      values.push_back(float(sum / n));  // n > 0: a queued cell touches a valid one
     }
-    missing -= round.size();
+    next.clear();
+    for (std::size_t k = 0; k < round.size(); ++k) {
+      grid->dsm.data[round[k]] = values[k];
+      valid[round[k]] = 1;
+    }
+    for (std::size_t i : round)
+      for_neighbours(i, [&](std::size_t j) {
+        if (!valid[j] && !queued[j]) next.push_back(j), queued[j] = 1;
+      });
     filled += int(round.size());
+    round.swap(next);
   }
   return filled;
 }
