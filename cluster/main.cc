@@ -10,8 +10,10 @@
 #include "commands/commands.h"
 #include "util/error.h"
 #include "util/logging.h"
+#include "util/memory.h"
 
 int main(int argc, char** argv) {
+  satsplat::KeepFreedMemoryForReuse();  // per-step buffers reuse the heap (src/util/memory.h)
   CLI::App app{"satsplat: city-scale 3D reconstruction from multi-date satellite images (SatSplatDiff)"};
   app.require_subcommand(1);
   std::string log_level = "info";
