@@ -1,9 +1,9 @@
 // The satsplat executable: one binary, one sub-command per stage of the workflow (docs/architecture.md,
 // "Command line"). Errors print one line naming the file and the problem and exit with status 1.
 
-#include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
 
+#include <CLI/CLI.hpp>
 #include <cstdio>
 #include <exception>
 

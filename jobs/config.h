@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "optim/trainer.h"
+#include "photogrammetry/dsm_to_surfels.h"
 
 namespace satsplat::jobs {
 
@@ -23,6 +24,14 @@ struct InitialiseConfig {
   // Fill the DSM's holes from their rims before sampling (photogrammetry::FillDsmHoles): without surfels a hole
   // renders black and casts no shadow. satsplat's choice; the paper does not say how SatSplat treats holes.
   bool fill_holes = true;
+  // Flat candidate surfels at the local ground level under the DSM's steep, raised cells, a second hypothesis the
+  // images can choose where stereo interpolated an occluded strip (photogrammetry::GroundCandidates). satsplat's
+  // addition; the paper starts from the DSM surface only.
+  bool ground_candidates = true;
+  double ground_window_m = photogrammetry::kDefaultGroundWindowM;
+  double ground_candidate_opacity = photogrammetry::kDefaultCandidateOpacity;
+  double ground_candidate_min_slope_deg = photogrammetry::kDefaultCandidateMinSlopeDeg;
+  double ground_upper_opacity = photogrammetry::kDefaultUpperOpacity;  // the DSM surfels over the candidates
 };
 
 struct ExportConfig {

@@ -87,6 +87,23 @@ splat::Image<float> ReadTarget(const io::SatImage& im, int c0, int r0, int w, in
   return t;
 }
 
+// The window of an image's monocular depth map that the view keeps; FileError for non-finite values.
+splat::Image<float> ReadMonoDepth(const io::SatImage& im, int c0, int r0, int w, int h) {
+  io::RasterFile f(im.depth_path);
+  const io::Image d = f.ReadWindow(c0, r0, w, h, {1});
+  const auto nodata = f.nodata();
+  splat::Image<float> t(1, h, w);
+  for (int r = 0; r < h; ++r)
+    for (int c = 0; c < w; ++c) {
+      const float v = d.at(0, r, c);
+      if (!std::isfinite(v) || (nodata && double(v) == *nodata)) {
+        FailFile(im.depth_path.string(), "has no depth at pixel ({}, {}); fill it before the run", c0 + c, r0 + r);
+      }
+      t.at(0, r, c) = v;
+    }
+  return t;
+}
+
 // Sets up the frame, the tile box from the init DSM and the training views.
 void Prepare(JobContext& ctx) {
   const JobConfig& cfg = ctx.options.config;
@@ -195,6 +212,9 @@ void Prepare(JobContext& ctx) {
     }
     v.sun_dir_in_tile = geo::SunDirection(az - convergence, el);
     v.target = ReadTarget(im, c0, r0, v.camera.width, v.camera.height);
+    if (cfg.optimise.depth_prior && !im.depth_path.empty()) {
+      v.mono_depth = ReadMonoDepth(im, c0, r0, v.camera.width, v.camera.height);
+    }
     // Pixels whose line of sight at mid altitude falls inside the tile: the surfels cover only the tile.
     Eigen::Matrix3d M;
     M << v.camera.W, Eigen::RowVector3d(0, 0, 1);
@@ -242,6 +262,26 @@ class InitialiseStage : public Stage {
     optim::SceneModel m;
     m.surfels = photogrammetry::DsmToSurfels(grid, o);
     SATSPLAT_CHECK(m.surfels.size() > 0, "the initial DSM gave no surfels");
+    if (cfg.initialise.ground_candidates) {
+      photogrammetry::GroundCandidateOptions go;
+      go.window_m = cfg.initialise.ground_window_m;
+      go.opacity = cfg.initialise.ground_candidate_opacity;
+      go.min_slope_deg = cfg.initialise.ground_candidate_min_slope_deg;
+      go.scale_per_spacing = cfg.initialise.scale_per_spacing;
+      const auto candidates = photogrammetry::GroundCandidates(grid, go);
+      // The DSM's surfels over the candidates start on the same footing: neither surface hides the other.
+      const float upper =
+          float(std::log(cfg.initialise.ground_upper_opacity / (1 - cfg.initialise.ground_upper_opacity)));
+      int lowered = 0;
+      for (int i = 0; i < m.surfels.size(); ++i) {
+        const long cell =
+            photogrammetry::CellIndexAt(grid, m.surfels.means_in_tile(i, 0), m.surfels.means_in_tile(i, 1));
+        if (cell >= 0 && candidates.cells[std::size_t(cell)]) m.surfels.opacity_logits(i) = upper, ++lowered;
+      }
+      spdlog::info("initialise: {} ground candidates under steep raised DSM cells ({} DSM surfels above them)",
+                   candidates.surfels.size(), lowered);
+      optim::AppendSurfels(candidates.surfels, &m.surfels);
+    }
     // Albedo from the images: the median of each surfel centre's colour over the views that see it inside.
     const int n = m.surfels.size();
 #pragma omp parallel for schedule(static)
@@ -412,7 +452,16 @@ class ExportStage : public Stage {
     metrics["dsm"] = ctx.Out("dsm.tif").string();
     metrics["model_h5"] = ctx.Out("model.h5").string();
     metrics["images"] = ctx.views.size();
-    metrics["depth_prior"] = "no depth maps given: inactive";
+    {
+      int with_depth = 0;
+      for (const auto& v : ctx.views) with_depth += v.mono_depth.empty() ? 0 : 1;
+      const auto& o = ctx.options.config.optimise;
+      metrics["depth_prior"] = !o.depth_prior ? std::string("switched off (optimise.depth_prior = false)")
+                               : with_depth == 0
+                                   ? std::string("no depth maps given: inactive")
+                                   : fmt::format("{} of {} views with depth maps, first {} iterations", with_depth,
+                                                 ctx.views.size(), o.depth_prior_iterations);
+    }
     if (ctx.dataset.truth_dsm) {
       eval::DsmEvalInputs in;
       in.gt = *ctx.dataset.truth_dsm;

@@ -1,13 +1,14 @@
 // satsplat synth --preset tiny|small|jax-like --seed N --out DIR [--rpc-bias-px B]
 
-#include <CLI/CLI.hpp>
+#include "synth/synth.h"
+
 #include <spdlog/spdlog.h>
 
+#include <CLI/CLI.hpp>
 #include <iostream>
 #include <memory>
 
 #include "commands/commands.h"
-#include "synth/synth.h"
 
 namespace satsplat::cli {
 
@@ -20,6 +21,8 @@ void RegisterSynthCommand(CLI::App& app) {
       ->default_val("tiny");
   cmd->add_option("--seed", opt->seed, "Random seed; the same seed gives byte-identical files")->default_val(1);
   cmd->add_option("--out", *out, "Output folder (must not exist, or be empty)")->required();
+  cmd->add_flag("!--no-mono-depth", opt->mono_depth,
+                "Do not write depth/<image>.tif (the simulated monocular depth)");
   cmd->add_option("--rpc-bias-px", opt->rpc_bias_px, "Offset each RPC by this many pixels (for bundle adjustment)")
       ->default_val(0.0)
       ->check(CLI::Range(0.0, 50.0));

@@ -15,9 +15,12 @@ namespace fs = std::filesystem;
 
 const char* LayoutName(DatasetLayout layout) {
   switch (layout) {
-    case DatasetLayout::kDfc2019: return "dfc2019";
-    case DatasetLayout::kSatNerf: return "satnerf";
-    case DatasetLayout::kGeoTiffRpc: return "geotiff-rpc";
+    case DatasetLayout::kDfc2019:
+      return "dfc2019";
+    case DatasetLayout::kSatNerf:
+      return "satnerf";
+    case DatasetLayout::kGeoTiffRpc:
+      return "geotiff-rpc";
   }
   return "unknown";
 }
@@ -209,6 +212,21 @@ Dataset ReadDataset(const fs::path& dir) {
     if (!ds.truth_cls && fs::exists(dir / (ds.aoi + "_CLS" + ext))) ds.truth_cls = dir / (ds.aoi + "_CLS" + ext);
   }
   if (fs::exists(dir / (ds.aoi + "_DSM.txt"))) ds.truth_dsm_txt = dir / (ds.aoi + "_DSM.txt");
+  for (auto& im : ds.images) {
+    std::vector<fs::path> candidates{dir / "depth" / (im.name + ".tif")};
+    if (!im.image_path.empty()) candidates.push_back(im.image_path.parent_path() / "depth" / (im.name + ".tif"));
+    for (const auto& c : candidates) {
+      if (!fs::is_regular_file(c, ec)) continue;
+      RasterFile f(c);
+      f.CheckReadable();
+      if (f.width() != im.width || f.height() != im.height) {
+        FailFile(c.string(), "is a {}x{} depth map but its image {} is {}x{}", f.width(), f.height(), im.name,
+                 im.width, im.height);
+      }
+      im.depth_path = c;
+      break;
+    }
+  }
   return ds;
 }
 

@@ -8,7 +8,6 @@
 //  (c) any folder of GeoTIFFs whose RPCs GDAL reads (TIFF tag, .RPB or _rpc.txt sidecars).
 
 #include <Eigen/Core>
-
 #include <filesystem>
 #include <optional>
 #include <string>
@@ -33,18 +32,21 @@ enum LasClass : int {
 };
 
 struct SatImage {
-  std::string name;                       // file stem, e.g. "JAX_068_001_RGB"
-  std::filesystem::path image_path;       // empty for metadata-only datasets
-  std::filesystem::path metadata_path;    // the JSON, or the image itself
+  std::string name;                     // file stem, e.g. "JAX_068_001_RGB"
+  std::filesystem::path image_path;     // empty for metadata-only datasets
+  std::filesystem::path metadata_path;  // the JSON, or the image itself
   int width = 0, height = 0;
-  int bands = 0;                          // 0 when no image file
-  int bits_per_sample = 0;                // 8, 16, ... (0 when no image file)
+  int bands = 0;            // 0 when no image file
+  int bits_per_sample = 0;  // 8, 16, ... (0 when no image file)
   geo::RpcModel rpc;
   std::optional<UtcTime> acquisition_time;
   std::optional<double> sun_azimuth_deg;    // metadata, clockwise from north
   std::optional<double> sun_elevation_deg;  // metadata
   std::optional<double> min_alt_m, max_alt_m;
   std::vector<Eigen::Vector2d> footprint_lonlat;  // from metadata (geojson) when given
+  // A monocular depth map of the image when the dataset has one: <root>/depth/<name>.tif (or depth/ beside the
+  // image), one band, the image's size, relative depth (larger = further; invert a network's disparity first).
+  std::filesystem::path depth_path;
 };
 
 // <AOI>_DSM.txt of DFC2019: the lower-left corner (easting, northing), the size in pixels and the GSD.
@@ -67,7 +69,7 @@ struct Dataset {
 };
 
 // Reads a dataset folder, detecting its layout. Throws FileError naming the file and the problem (empty or
-// unreadable folder, missing RPC, bad JSON field, truncated image, ...).
+// unreadable folder, missing RPC, bad JSON field, truncated image, a depth map of another size, ...).
 Dataset ReadDataset(const std::filesystem::path& dir);
 
 }  // namespace satsplat::io

@@ -284,4 +284,71 @@ splat::Surfels<float> DsmToSurfels(const DsmGrid& grid, const DsmToSurfelsOption
   return out;
 }
 
+void GroundCandidateOptions::Check() const {
+  SATSPLAT_CHECK(window_m > 0, "ground candidates: the window must be > 0 m, is {}", window_m);
+  SATSPLAT_CHECK(ground_quantile >= 0 && ground_quantile <= 1,
+                 "ground candidates: the quantile must be in [0, 1]");
+  SATSPLAT_CHECK(ground_band_m >= 0, "ground candidates: the band must be >= 0 m");
+  SATSPLAT_CHECK(min_slope_deg >= 0 && min_slope_deg < 90, "ground candidates: the slope must be in [0, 90) deg");
+  SATSPLAT_CHECK(min_height_m >= 0, "ground candidates: the height must be >= 0 m");
+  SATSPLAT_CHECK(opacity > 0 && opacity < 1, "ground candidates: the opacity must be in (0, 1)");
+  SATSPLAT_CHECK(scale_per_spacing > 0, "ground candidates: the scale must be > 0");
+  SATSPLAT_CHECK(channels > 0, "ground candidates: need at least one feature channel");
+}
+
+double LocalGroundLevel(const DsmGrid& grid, int row, int col, const GroundCandidateOptions& options) {
+  const int half = std::max(1, int(std::lround(0.5 * options.window_m / grid.gsd)));
+  std::vector<float> z;
+  z.reserve(std::size_t(2 * half + 1) * std::size_t(2 * half + 1));
+  for (int r = std::max(0, row - half); r <= std::min(grid.dsm.height - 1, row + half); ++r)
+    for (int c = std::max(0, col - half); c <= std::min(grid.dsm.width - 1, col + half); ++c)
+      if (grid.Valid(r, c)) z.push_back(grid.dsm.at(0, r, c));
+  if (z.empty()) return grid.dsm.at(0, row, col);
+  auto q = z.begin() + std::ptrdiff_t(std::lround(options.ground_quantile * double(z.size() - 1)));
+  std::nth_element(z.begin(), q, z.end());
+  const float limit = float(*q + options.ground_band_m);
+  // After nth_element everything before q is <= *q: the band's members are q's left side plus those right of it
+  // within the limit.
+  const auto end = std::partition(q, z.end(), [&](float v) { return v <= limit; });
+  auto mid = z.begin() + (end - z.begin()) / 2;
+  std::nth_element(z.begin(), mid, end);
+  return *mid;
+}
+
+long CellIndexAt(const DsmGrid& grid, double x, double y) {
+  const long col = std::lround((x - grid.x0) / grid.gsd), row = std::lround((grid.y0 - y) / grid.gsd);
+  if (col < 0 || row < 0 || col >= grid.dsm.width || row >= grid.dsm.height) return -1;
+  return row * grid.dsm.width + col;
+}
+
+GroundCandidateSet GroundCandidates(const DsmGrid& grid, const GroundCandidateOptions& options) {
+  options.Check();
+  SATSPLAT_CHECK(grid.gsd > 0, "DSM cell size must be positive, is {}", grid.gsd);
+  const double min_normal_z = std::cos(options.min_slope_deg * M_PI / 180);
+  GroundCandidateSet set;
+  set.cells.assign(std::size_t(grid.dsm.width) * std::size_t(grid.dsm.height), 0);
+  std::vector<Eigen::Vector3f> at;
+  for (int row = 0; row < grid.dsm.height; ++row)
+    for (int col = 0; col < grid.dsm.width; ++col) {
+      if (!grid.Valid(row, col) || CellGeometry(grid, row, col).normal.z() > min_normal_z) continue;
+      const double ground = LocalGroundLevel(grid, row, col, options);
+      if (double(grid.dsm.at(0, row, col)) - ground < options.min_height_m) continue;
+      at.emplace_back(float(grid.X(col)), float(grid.Y(row)), float(ground));
+      set.cells[std::size_t(row) * std::size_t(grid.dsm.width) + std::size_t(col)] = 1;
+    }
+  set.surfels = splat::Surfels<float>(int(at.size()), options.channels);
+  splat::Surfels<float>& out = set.surfels;
+  const float logit = float(std::log(options.opacity / (1 - options.opacity)));
+  const float log_scale = float(std::log(options.scale_per_spacing * grid.gsd));
+  for (std::size_t i = 0; i < at.size(); ++i) {
+    const auto r = Eigen::Index(i);
+    out.means_in_tile.row(r) = at[i].transpose();
+    out.quats.row(r) = Eigen::RowVector4f(1, 0, 0, 0);  // identity: the surfel lies flat, normal up
+    out.log_scales.row(r).setConstant(log_scale);
+    out.opacity_logits(r) = logit;
+  }
+  out.features.setConstant(float(options.albedo));
+  return set;
+}
+
 }  // namespace satsplat::photogrammetry

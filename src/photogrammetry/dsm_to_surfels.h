@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <optional>
+#include <vector>
 
 #include "geo/frame.h"
 #include "io/raster.h"
@@ -95,5 +96,62 @@ int FillDsmHoles(DsmGrid* grid);
 // below). Orientation from the central-difference tangents (third rotation column = the normal), isotropic
 // scales k sqrt(a / n), the given opacity and constant features. Deterministic for a seed.
 splat::Surfels<float> DsmToSurfels(const DsmGrid& grid, const DsmToSurfelsOptions& options);
+
+// Ground candidates: a second surface hypothesis under the DSM's steep, raised cells. Stereo DSMs interpolate
+// the strips that one image of the pair cannot see beside a building (a slope from the roof edge out over the
+// ground, on the occluded side); their surfels sit metres above the true ground, and a gradient step moves a
+// surfel only as far as the image texture around its projection reaches, so the optimisation cannot carry them
+// down. The candidates put the alternative, flat surfels at the local ground level, below those cells, so that the
+// image term can choose between the two surfaces through opacity (the upper one fades where the lower one
+// explains the views better). satsplat's addition (the paper starts from the DSM's surface only); measured in
+// docs/benchmarks.md, "Ground candidates".
+//
+// The local ground level of a cell: within the square window of side `window_m` around it, the median of the
+// valid heights at most `ground_band_m` above the window's `ground_quantile` quantile (a low quantile rather than
+// the minimum, so that the DSM's noise does not pull the level down).
+inline constexpr double kDefaultGroundWindowM = 16.0;  // wider than the strips (6-10 m beside 10-30 m buildings)
+inline constexpr double kDefaultGroundQuantile = 0.05;
+inline constexpr double kDefaultGroundBandM = 1.0;
+// A cell gets a candidate when its slope is at least this steep (the interpolated strips are 30-60 deg; roofs,
+// roads and most terrain are flatter) ...
+inline constexpr double kDefaultCandidateMinSlopeDeg = 30.0;
+// ... and it is at least this far above the local ground (a kerb or a car is not an occlusion strip).
+inline constexpr double kDefaultCandidateMinHeightM = 2.0;
+// The candidates' opacity, and that of the DSM's own surfels over them (the tile job sets those): the upper layer
+// starts the fainter, 0.3 per surfel (about 4 overlap on a 45 deg cell: 1 - 0.7^4 = 0.76 together), so that the
+// images can reveal the ground where they see it and restore the DSM's surface where they see that. Tuned on tiny
+// and small (docs/benchmarks.md, "Ground candidates": 0.5 / 0.5 and 0.9 / 0.5 helped less).
+inline constexpr double kDefaultCandidateOpacity = 0.7;
+inline constexpr double kDefaultUpperOpacity = 0.3;
+
+struct GroundCandidateOptions {
+  double window_m = kDefaultGroundWindowM;
+  double ground_quantile = kDefaultGroundQuantile;
+  double ground_band_m = kDefaultGroundBandM;
+  double min_slope_deg = kDefaultCandidateMinSlopeDeg;
+  double min_height_m = kDefaultCandidateMinHeightM;
+  double opacity = kDefaultCandidateOpacity;
+  double scale_per_spacing = 0.5;  // surfel std over the cell size (as initialise.scale_per_spacing)
+  double albedo = kDefaultInitialAlbedo;
+  int channels = kDefaultFeatureChannels;
+
+  // Throws satsplat::Error naming the option for a value out of range.
+  void Check() const;
+};
+
+// The local ground level (tile-frame z) at a valid cell, as defined above. Exposed for tests.
+double LocalGroundLevel(const DsmGrid& grid, int row, int col, const GroundCandidateOptions& options);
+
+// One flat surfel (normal up) at the centre of each candidate cell, at its local ground level; the given opacity,
+// scale scale_per_spacing * gsd and constant features. Deterministic. `cells` marks the candidate cells
+// (row-major, 1 = has a candidate) so that the caller can give the DSM's own surfels there the same footing.
+struct GroundCandidateSet {
+  splat::Surfels<float> surfels{0, kDefaultFeatureChannels};
+  std::vector<char> cells;
+};
+GroundCandidateSet GroundCandidates(const DsmGrid& grid, const GroundCandidateOptions& options);
+
+// The DSM cell whose footprint holds the tile-frame point (x, y), or -1 outside the grid (row-major index).
+long CellIndexAt(const DsmGrid& grid, double x, double y);
 
 }  // namespace satsplat::photogrammetry

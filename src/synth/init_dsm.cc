@@ -9,8 +9,19 @@
 namespace satsplat::synth {
 namespace {
 
-// Separable Gaussian blur of one band (edges clamped).
-std::vector<float> Blur(const std::vector<float>& in, int w, int h, double sigma) {
+float Bilinear(const std::vector<float>& v, int w, int h, double x, double y) {
+  x = std::clamp(x, 0.0, w - 1.0);
+  y = std::clamp(y, 0.0, h - 1.0);
+  const int x0 = std::min(int(x), w - 2 < 0 ? 0 : w - 2), y0 = std::min(int(y), h - 2 < 0 ? 0 : h - 2);
+  const int x1 = std::min(x0 + 1, w - 1), y1 = std::min(y0 + 1, h - 1);
+  const float fx = float(x - x0), fy = float(y - y0);
+  auto at = [&](int xx, int yy) { return v[std::size_t(yy) * w + xx]; };
+  return (1 - fy) * ((1 - fx) * at(x0, y0) + fx * at(x1, y0)) + fy * ((1 - fx) * at(x0, y1) + fx * at(x1, y1));
+}
+
+}  // namespace
+
+std::vector<float> BlurBand(const std::vector<float>& in, int w, int h, double sigma) {
   if (sigma <= 0) return in;
   const int r = int(std::ceil(3 * sigma));
   std::vector<float> k(std::size_t(2 * r + 1));
@@ -35,18 +46,6 @@ std::vector<float> Blur(const std::vector<float>& in, int w, int h, double sigma
   return out;
 }
 
-float Bilinear(const std::vector<float>& v, int w, int h, double x, double y) {
-  x = std::clamp(x, 0.0, w - 1.0);
-  y = std::clamp(y, 0.0, h - 1.0);
-  const int x0 = std::min(int(x), w - 2 < 0 ? 0 : w - 2), y0 = std::min(int(y), h - 2 < 0 ? 0 : h - 2);
-  const int x1 = std::min(x0 + 1, w - 1), y1 = std::min(y0 + 1, h - 1);
-  const float fx = float(x - x0), fy = float(y - y0);
-  auto at = [&](int xx, int yy) { return v[std::size_t(yy) * w + xx]; };
-  return (1 - fy) * ((1 - fx) * at(x0, y0) + fx * at(x1, y0)) + fy * ((1 - fx) * at(x0, y1) + fx * at(x1, y1));
-}
-
-}  // namespace
-
 io::Image DegradeDsm(const io::Image& truth, const io::Image& cls, double gsd, std::uint64_t seed,
                      const InitDsmOptions& o) {
   const int w = truth.width, h = truth.height;
@@ -55,7 +54,7 @@ io::Image DegradeDsm(const io::Image& truth, const io::Image& cls, double gsd, s
   const bool have_cls = cls.width == w && cls.height == h;
   // Trees: lower canopies, pulled towards the ground around them.
   if (have_cls) {
-    const std::vector<float> smooth = Blur(z, w, h, 2.0);
+    const std::vector<float> smooth = BlurBand(z, w, h, 2.0);
     for (std::size_t i = 0; i < n; ++i) {
       if (cls.data[i] == 5) z[i] = float(o.tree_shrink * z[i] + (1 - o.tree_shrink) * smooth[i]);
     }
@@ -79,7 +78,7 @@ io::Image DegradeDsm(const io::Image& truth, const io::Image& cls, double gsd, s
     z = std::move(smeared);
   }
   // Rounded edges, then the horizontal bias.
-  z = Blur(z, w, h, o.edge_blur_px);
+  z = BlurBand(z, w, h, o.edge_blur_px);
   std::vector<float> shifted(n);
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x)
@@ -88,7 +87,7 @@ io::Image DegradeDsm(const io::Image& truth, const io::Image& cls, double gsd, s
   Rng rng(seed);
   std::vector<float> noise(n);
   for (auto& v : noise) v = float(rng.Normal(0, 1));
-  std::vector<float> corr = Blur(noise, w, h, 3.0);
+  std::vector<float> corr = BlurBand(noise, w, h, 3.0);
   double var = 0;
   for (float v : corr) var += double(v) * v / double(n);
   const float scale = var > 0 ? float(o.noise_correlated_m / std::sqrt(var)) : 0.0f;

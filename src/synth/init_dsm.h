@@ -4,6 +4,7 @@
 // and white noise, holes, and small horizontal and vertical biases.
 
 #include <cstdint>
+#include <vector>
 
 #include "io/raster.h"
 
@@ -23,6 +24,9 @@ struct InitDsmOptions {
 };
 
 inline constexpr float kDsmNodata = -9999.0f;
+
+// Separable Gaussian blur of one band of width x height (edges clamped); sigma <= 0 returns the input.
+std::vector<float> BlurBand(const std::vector<float>& in, int width, int height, double sigma);
 
 // truth: one band, no nodata; cls: LAS classes on the same grid (or empty to skip class-specific effects).
 io::Image DegradeDsm(const io::Image& truth, const io::Image& cls, double gsd_m, std::uint64_t seed,

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "synth/init_dsm.h"
+#include "util/error.h"
 #include "util/rng.h"
 
 namespace satsplat::synth {
@@ -82,20 +84,29 @@ RenderedView RenderView(const Scene& scene, const DatedSurface& surface, const S
   RenderedView out;
   out.rgb = io::Image(cam.width, cam.height, 3);
   out.lit.assign(std::size_t(cam.width) * cam.height, 0.0f);
+  out.range_m.assign(std::size_t(cam.width) * cam.height, 0.0f);
   const int n = std::max(1, cond.samples_per_axis);
   const double top = double(surface.height.max_height()) + 1.0;
+  const double floor_z = double(surface.height.min_height());
+  const Eigen::Vector3d centre_ray = cam.RayDirection(0.5 * Eigen::Vector2d(cam.width - 1, cam.height - 1));
+  // The range of the point where the central ray crosses the floor: subtracted so that float keeps mm.
+  const double range_ref = (floor_z - cam.centre.z()) / centre_ray.z();
 #pragma omp parallel for schedule(dynamic, 4)
   for (int row = 0; row < cam.height; ++row) {
     for (int col = 0; col < cam.width; ++col) {
       Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-      double lit_sum = 0;
+      double lit_sum = 0, range_sum = 0;
       for (int sy = 0; sy < n; ++sy) {
         for (int sx = 0; sx < n; ++sx) {
           const Eigen::Vector2d px(col - 0.5 + (sx + 0.5) / n, row - 0.5 + (sy + 0.5) / n);
           const Eigen::Vector3d d = cam.RayDirection(px);
           const Eigen::Vector3d o = cam.centre + (top - cam.centre.z()) / d.z() * d;
           const auto hit = surface.height.Intersect(o, d);
-          if (!hit) continue;
+          if (!hit) {
+            range_sum += (floor_z - cam.centre.z()) / d.z() - range_ref;
+            continue;
+          }
+          range_sum += (hit->point - cam.centre).norm() - range_ref;
           const double lit = surface.height.Occluded(hit->point, cond.sun_dir_in_tile) ? 0.0 : 1.0;
           const Eigen::Vector3d a = SurfaceAlbedo(scene, surface, *hit, cond.winter).cast<double>();
           const Eigen::Vector3d corrected = cond.gain.cwiseProduct(a) + cond.bias;
@@ -106,6 +117,7 @@ RenderedView RenderView(const Scene& scene, const DatedSurface& surface, const S
       const double inv = 1.0 / (n * n);
       const std::size_t p = std::size_t(row) * cam.width + col;
       out.lit[p] = float(lit_sum * inv);
+      out.range_m[p] = float(range_sum * inv);
       for (int b = 0; b < 3; ++b) {
         // Gaussian sensor noise from two hashed uniforms (Box-Muller), the same for any thread count.
         const double u1 = std::max(1e-12, double(HashNoise(cond.noise_seed, col, row, 2 * b)));
@@ -116,6 +128,36 @@ RenderedView RenderView(const Scene& scene, const DatedSurface& surface, const S
       }
     }
   }
+  return out;
+}
+
+io::Image SimulateMonoDepth(const std::vector<float>& range_m, int width, int height, std::uint64_t seed,
+                            const MonoDepthOptions& o) {
+  SATSPLAT_CHECK(range_m.size() == std::size_t(width) * std::size_t(height), "range map is not {}x{}", width,
+                 height);
+  std::vector<float> blurred = BlurBand(range_m, width, height, o.blur_px);
+  std::vector<float> sorted = blurred;
+  const auto quantile = [&](double q) {
+    auto it = sorted.begin() + std::ptrdiff_t(std::lround(q * double(sorted.size() - 1)));
+    std::nth_element(sorted.begin(), it, sorted.end());
+    return double(*it);
+  };
+  const double span = std::max(1e-3, quantile(0.99) - quantile(0.01));
+  Rng rng(seed);
+  const double scale = std::exp(rng.Uniform(std::log(0.5), std::log(2.0)));
+  const double offset = rng.Uniform(-100, 100);
+  const double tilt_x = rng.Uniform(-1, 1) * o.tilt_fraction * span,
+               tilt_y = rng.Uniform(-1, 1) * o.tilt_fraction * span;
+  const double bowl = rng.Uniform(-1, 1) * o.bowl_fraction * span;
+  io::Image out(width, height, 1);
+  for (int r = 0; r < height; ++r)
+    for (int c = 0; c < width; ++c) {
+      const double u = (c - 0.5 * (width - 1)) / (0.5 * std::max(1, width - 1));
+      const double v = (r - 0.5 * (height - 1)) / (0.5 * std::max(1, height - 1));
+      const double biased =
+          blurred[std::size_t(r) * width + c] + tilt_x * u + tilt_y * v + 0.5 * bowl * (u * u + v * v);
+      out.at(0, r, c) = float(offset + scale * (biased + rng.Normal(0, o.noise_fraction * span)));
+    }
   return out;
 }
 

@@ -73,6 +73,7 @@ SynthSummary Synthesize(const SynthOptions& opt) {
   const fs::path tmp = TemporaryPathFor(fs::absolute(opt.out));
   fs::create_directories(tmp / "init");
   fs::create_directories(tmp / "satnerf");
+  if (opt.mono_depth) fs::create_directories(tmp / "depth");
 
   SynthSummary summary;
   summary.aoi = fmt::format("SYN_{:03d}", opt.seed % 1000);
@@ -169,6 +170,13 @@ SynthSummary Synthesize(const SynthOptions& opt) {
                           {"MIN_ALT", fmt::format("{:.1f}", min_alt)},
                           {"MAX_ALT", fmt::format("{:.1f}", max_alt)}};
       io::WriteGeoTiff(tmp / (info.name + ".tif"), view.rgb, img_opt);
+      if (opt.mono_depth) {
+        io::GeoTiffOptions depth_opt;
+        depth_opt.type = io::SampleType::kFloat32;
+        io::WriteGeoTiff(tmp / "depth" / (info.name + ".tif"),
+                         SimulateMonoDepth(view.range_m, cam.width, cam.height, cond.noise_seed ^ 0x5eedd3e7ull),
+                         depth_opt);
+      }
 
       io::SatImage meta;
       meta.name = info.name;

@@ -7,6 +7,7 @@
 // OUT/<AOI>_DSM.tif, .txt      truth DSM on a 0.5 m UTM grid; .txt = easting northing size gsd (lower left)
 // OUT/<AOI>_CLS.tif            LAS classes 2 ground, 5 tree, 6 building, 9 water
 // OUT/init/<AOI>_DSM_init.tif  photogrammetry-like DSM derived from the truth (synth/init_dsm.h)
+// OUT/depth/<name>.tif        simulated monocular depth per image (float32, larger = further; synth/render.h)
 // OUT/satnerf/*.json           Sat-NeRF JSONs (img -> ../<name>.tif), train.txt, test.txt
 // OUT/synth_truth.json         the true cameras, conditions, RPC residuals and biases
 
@@ -22,6 +23,7 @@ struct SynthOptions {
   std::uint64_t seed = 1;
   std::filesystem::path out;
   double rpc_bias_px = 0;        // when > 0 each RPC is offset by this many pixels in a random direction
+  bool mono_depth = true;        // write depth/<name>.tif, the simulated monocular depth prior of each image
   double site_lon_deg = -81.66;  // Jacksonville (DFC2019 JAX), UTM 17N
   double site_lat_deg = 30.35;
 };

@@ -167,12 +167,33 @@ TEST(Dataset, GenericFolderOfRpcGeoTiffs16Bit) {
   EXPECT_EQ(ds.images[0].bands, 1);
 }
 
+TEST(Dataset, MonocularDepthMapsAreFoundInDepthFolder) {
+  const fs::path d = FreshDir("depth");
+  WriteRpcTiff(d / "JAX_068_001_RGB.tif", 64, 48);
+  WriteRpcTiff(d / "JAX_068_002_RGB.tif", 64, 48);
+  fs::create_directories(d / "depth");
+  WriteGeoTiff(d / "depth" / "JAX_068_001_RGB.tif", Image(64, 48, 1, 3.0f), GeoTiffOptions{});
+  const Dataset ds = ReadDataset(d);
+  ASSERT_EQ(ds.images.size(), 2u);  // the depth folder holds no views
+  EXPECT_EQ(ds.images[0].depth_path, d / "depth" / "JAX_068_001_RGB.tif");
+  EXPECT_TRUE(ds.images[1].depth_path.empty());
+}
+
 // --- the bad-input corpus: each gives one line naming the file and the problem ---
 
 TEST(DatasetBadInput, MissingRpc) {
   const fs::path d = FreshDir("bad_norpc");
   WriteRpcTiff(d / "a.tif", 16, 16, false);
   ExpectDatasetError(d, d / "a.tif", "has no RPC metadata");
+}
+
+TEST(DatasetBadInput, DepthMapOfAnotherSize) {
+  const fs::path d = FreshDir("bad_depth_size");
+  WriteRpcTiff(d / "JAX_068_001_RGB.tif", 64, 48);
+  WriteRpcTiff(d / "JAX_068_002_RGB.tif", 64, 48);
+  fs::create_directories(d / "depth");
+  WriteGeoTiff(d / "depth" / "JAX_068_002_RGB.tif", Image(32, 24, 1, 3.0f), GeoTiffOptions{});
+  ExpectDatasetError(d, d / "depth" / "JAX_068_002_RGB.tif", "is a 32x24 depth map but its image");
 }
 
 TEST(DatasetBadInput, TruncatedTiff) {

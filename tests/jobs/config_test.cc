@@ -29,10 +29,13 @@ TEST(JobConfig, DefaultsAreThePapers) {
   EXPECT_DOUBLE_EQ(c.optimise.weights.shadow, 0.01);
   EXPECT_DOUBLE_EQ(c.optimise.lr.colors, 2.5e-3);
   EXPECT_DOUBLE_EQ(c.optimise.lr.opacities, 7.5e-2);
-  EXPECT_DOUBLE_EQ(c.optimise.lr.means, 1e-2);  // metres; the paper's 2.5e-2 is in normalised units
+  EXPECT_DOUBLE_EQ(c.optimise.lr.means, 1e-2);     // metres; the paper's 2.5e-2 is in normalised units
   EXPECT_DOUBLE_EQ(c.optimise.lr.rotations, 0.0);  // held (docs/architecture.md); the paper's 1e-3 by --set
   EXPECT_TRUE(c.optimise.distortion_ndc);
   EXPECT_TRUE(c.initialise.fill_holes);
+  EXPECT_TRUE(c.initialise.ground_candidates);  // satsplat's addition (docs/architecture.md)
+  EXPECT_DOUBLE_EQ(c.initialise.ground_candidate_opacity, 0.7);
+  EXPECT_DOUBLE_EQ(c.initialise.ground_upper_opacity, 0.3);
   EXPECT_DOUBLE_EQ(c.optimise.lr.means_final_ratio, 0.01);
   EXPECT_DOUBLE_EQ(c.optimise.densification.prune_opacity, 5e-3);
   EXPECT_EQ(c.optimise.densification.every, 100);

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
@@ -73,6 +74,23 @@ TEST(TileJob, ShortRunLowersTheDsmErrorBelowTheInitialDsm) {
   // the truth than the init DSM itself, whose holes stay nodata.
   EXPECT_GT(m["dsm_eval"]["initial_model"]["scored_pixels"].get<std::int64_t>(),
             m["dsm_eval"]["initial_dsm"]["scored_pixels"].get<std::int64_t>());
+  // The synthetic scene's monocular depth maps drive the depth prior in every view.
+  EXPECT_EQ(m["depth_prior"].get<std::string>().rfind("12 of 12 views with depth maps", 0), 0u)
+      << m["depth_prior"];
+  // Ground candidates (initialise.ground_candidates): flat surfels at the candidates' opacity under steep raised
+  // cells, the DSM's surfels over them at the upper opacity; the rest at the DSM's.
+  {
+    const io::StoredModel init = io::ReadModelHdf5(o.out / "initialise" / "model.h5");
+    int candidates = 0, upper = 0;
+    for (int i = 0; i < init.surfels.size(); ++i) {
+      const double a = 1 / (1 + std::exp(-double(init.surfels.opacity_logits(i))));
+      candidates += std::abs(a - o.config.initialise.ground_candidate_opacity) < 1e-4 ? 1 : 0;
+      upper += std::abs(a - o.config.initialise.ground_upper_opacity) < 1e-4 ? 1 : 0;
+    }
+    EXPECT_GT(candidates, 100);
+    EXPECT_GT(upper, candidates);  // steep cells carry several DSM samples each
+    EXPECT_LT(candidates + upper, init.surfels.size() / 2);
+  }
   io::RasterFile dsm(r.dsm);
   EXPECT_EQ(dsm.georeference()->epsg, 32617);
   EXPECT_EQ(dsm.width(), 128);
@@ -132,6 +150,31 @@ TEST(TileJobBadInput, InitDsmNotCoveringTheImages) {
   o.config.initialise.dsm = moved.string();
   const std::string m = Message([&] { RunTileJob(o); });
   EXPECT_NE(m.find("does not cover"), std::string::npos) << m;
+}
+
+TEST(TileJobBadInput, DepthMapWithoutValues) {
+  // A copy of the scene whose first depth map has a NaN where the tile's views look.
+  const fs::path copy = fs::temp_directory_path() / ("satsplat_job_nan_depth_scene_" + std::to_string(::getpid()));
+  fs::remove_all(copy);
+  fs::copy(TinyScene(), copy, fs::copy_options::recursive);
+  const fs::path depth = copy / "depth" / "SYN_011_001_RGB.tif";
+  io::Image d = io::RasterFile(depth).Read();
+  d.at(0, d.height / 2, d.width / 2) = std::nanf("");
+  io::WriteGeoTiff(depth, d, io::GeoTiffOptions{});
+  TileJobOptions o = Options("satsplat_job_nan_depth", 5);
+  o.dataset = copy;
+  try {
+    RunTileJob(o);
+    ADD_FAILURE() << "no error";
+  } catch (const FileError& e) {
+    EXPECT_EQ(e.path(), depth.string()) << e.what();
+    EXPECT_NE(std::string(e.what()).find("has no depth at pixel"), std::string::npos) << e.what();
+  }
+  // Without the prior the maps are not read.
+  o = Options("satsplat_job_nan_depth_off", 0);
+  o.dataset = copy;
+  o.config.optimise.depth_prior = false;
+  EXPECT_NO_THROW(RunTileJob(o));
 }
 
 TEST(TileJobBadInput, FewerThanTwoImagesAndNoDsm) {

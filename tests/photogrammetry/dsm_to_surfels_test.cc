@@ -223,6 +223,97 @@ TEST(DsmToSurfels, OptionsAreChecked) {
 }
 
 // ---------------------------------------------------------------------------------------------------------------
+// Ground candidates
+// ---------------------------------------------------------------------------------------------------------------
+
+// BoxGrid plus an interpolated occlusion strip: south of the box (rows below kBoxHi) the height falls 1 m per
+// metre (45 deg) for 6 m, then drops to the ground, as a stereo DSM interpolates the strip one image does not see.
+constexpr int kStripCells = 12;  // 6 m at 0.5 m
+DsmGrid BoxWithStripGrid() {
+  DsmGrid g = FlatGrid(48, 48, 0.0f);
+  for (int r = kBoxLo; r <= kBoxHi; ++r)
+    for (int c = kBoxLo; c <= kBoxHi; ++c) g.dsm.at(0, r, c) = kBoxHeight;
+  for (int k = 1; k <= kStripCells; ++k)
+    for (int c = kBoxLo; c <= kBoxHi; ++c) g.dsm.at(0, kBoxHi + k, c) = float(kBoxHeight - k * kGsd);
+  return g;
+}
+
+TEST(GroundCandidates, LocalGroundIsTheGroundBesideABuildingAndIgnoresAPit) {
+  DsmGrid g = BoxWithStripGrid();
+  GroundCandidateOptions o;
+  // Noise-like ripple on the ground (+-0.3 m) and one 8 m deep pit next to the strip.
+  for (int r = 0; r < g.dsm.height; ++r)
+    for (int c = 0; c < g.dsm.width; ++c)
+      if (g.dsm.at(0, r, c) == 0.0f) g.dsm.at(0, r, c) = 0.3f * float(((r * 7 + c * 3) % 5) - 2) / 2;
+  g.dsm.at(0, kBoxHi + 4, kBoxHi + 2) = -8.0f;
+  for (int k = 1; k <= kStripCells; ++k) {
+    const double ground = LocalGroundLevel(g, kBoxHi + k, (kBoxLo + kBoxHi) / 2, o);
+    EXPECT_NEAR(ground, 0.0, 0.31) << "strip cell " << k;
+  }
+  // On open ground the level is the ground's own, within its ripple.
+  EXPECT_NEAR(LocalGroundLevel(g, 3, 3, o), 0.0, 0.31);
+  // The minimum instead of a band above a low quantile would follow the pit.
+  GroundCandidateOptions min_only = o;
+  min_only.ground_quantile = 0;
+  min_only.ground_band_m = 0;
+  EXPECT_LT(LocalGroundLevel(g, kBoxHi + 4, kBoxHi, min_only), -7.0);
+}
+
+TEST(GroundCandidates, OneFlatSurfelAtTheGroundUnderEachSteepRaisedCell) {
+  const DsmGrid g = BoxWithStripGrid();
+  GroundCandidateOptions o;
+  const auto s = GroundCandidates(g, o).surfels;
+  ASSERT_GT(s.size(), 0);
+  std::map<std::pair<int, int>, int> seen;
+  for (int i = 0; i < s.size(); ++i) {
+    const auto [row, col] = CellOf(g, s, i);
+    ++seen[{row, col}];
+    // The cell qualifies: steep enough and raised enough above the ground (0 here).
+    EXPECT_LE(CellGeometry(g, row, col).normal.z(), std::cos(o.min_slope_deg * M_PI / 180) + 1e-9);
+    EXPECT_GE(g.dsm.at(0, row, col), o.min_height_m);
+    EXPECT_NEAR(s.means_in_tile(i, 0), g.X(col), 1e-5);
+    EXPECT_NEAR(s.means_in_tile(i, 1), g.Y(row), 1e-5);
+    EXPECT_NEAR(s.means_in_tile(i, 2), 0.0, 1e-6);
+    EXPECT_NEAR(NormalOf(s, i).z(), 1.0, 1e-6);
+    EXPECT_NEAR(1 / (1 + std::exp(-double(s.opacity_logits(i)))), o.opacity, 1e-6);
+    EXPECT_NEAR(std::exp(double(s.log_scales(i, 0))), o.scale_per_spacing * kGsd, 1e-6);
+  }
+  for (const auto& [cell, count] : seen) EXPECT_EQ(count, 1);
+  // Every strip cell high enough gets one (its slope is 45 deg), except at the strip's ends where the
+  // central difference sees the flat neighbour on one side.
+  const int mid = (kBoxLo + kBoxHi) / 2;
+  for (int k = 1; k <= kStripCells; ++k) {
+    const bool raised = kBoxHeight - k * kGsd >= o.min_height_m;
+    EXPECT_EQ(seen.count({kBoxHi + k, mid}), raised ? 1u : 0u) << "strip row " << k;
+  }
+  // None on the flat roof or on the open ground.
+  EXPECT_EQ(seen.count({(kBoxLo + kBoxHi) / 2, mid}), 0u);
+  EXPECT_EQ(seen.count({3, 3}), 0u);
+  // A slope threshold steeper than the strip's 45 deg leaves the strip's inside without candidates.
+  GroundCandidateOptions steep = o;
+  steep.min_slope_deg = 50;
+  const auto few = GroundCandidates(g, steep).surfels;
+  EXPECT_LT(few.size(), s.size());
+  for (int i = 0; i < few.size(); ++i) {
+    const auto [row, col] = CellOf(g, few, i);
+    EXPECT_FALSE(row > kBoxHi + 1 && row < kBoxHi + kStripCells && col > kBoxLo && col < kBoxHi)
+        << "cell " << row << "," << col << " inside the 45 deg strip";
+  }
+}
+
+TEST(GroundCandidates, OptionsAreChecked) {
+  GroundCandidateOptions o;
+  o.opacity = 1.0;
+  EXPECT_THROW(o.Check(), Error);
+  o = GroundCandidateOptions{};
+  o.window_m = 0;
+  EXPECT_THROW(o.Check(), Error);
+  o = GroundCandidateOptions{};
+  o.min_slope_deg = 90;
+  EXPECT_THROW(GroundCandidates(BoxGrid(), o), Error);
+}
+
+// ---------------------------------------------------------------------------------------------------------------
 // Reading a DSM GeoTIFF into the tile frame
 // ---------------------------------------------------------------------------------------------------------------
 

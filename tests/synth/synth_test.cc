@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
@@ -160,6 +162,49 @@ TEST(Synth, LitOrShadowedAgreesWithADirectRayTest) {
   }
   EXPECT_GT(checked, 200);
   EXPECT_GT(shadowed, 10);
+}
+
+double Pearson(const std::vector<float>& a, const std::vector<float>& b) {
+  double ma = 0, mb = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) ma += a[i], mb += b[i];
+  ma /= double(a.size()), mb /= double(b.size());
+  double sab = 0, saa = 0, sbb = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    sab += (a[i] - ma) * (b[i] - mb), saa += (a[i] - ma) * (a[i] - ma), sbb += (b[i] - mb) * (b[i] - mb);
+  }
+  return sab / std::sqrt(saa * sbb);
+}
+
+TEST(Synth, EveryImageHasAMonocularDepthMapThatFollowsItsRange) {
+  const io::Dataset ds = io::ReadDataset(TinyScene());
+  for (const auto& im : ds.images) {
+    ASSERT_FALSE(im.depth_path.empty()) << im.name;
+    io::RasterFile f(im.depth_path);
+    EXPECT_EQ(f.width(), im.width);
+    EXPECT_EQ(f.height(), im.height);
+  }
+  // The range of one view against its simulated monocular depth: the same structure up to scale and shift
+  // without degradations, close to it with the defaults, and further from it than the undegraded map.
+  const Scene scene = GenerateScene(PresetByName("tiny"), 3);
+  const double half = scene.half_aoi();
+  const SatelliteCamera cam =
+      MakeSatelliteCamera({0, 0, -20}, 25.0, 200.0, 0.0, 0.5, {-half, -half, -30}, {half, half, 30}, 4);
+  ViewConditions cond;
+  cond.samples_per_axis = 1;
+  const RenderedView v = RenderView(scene, DatedSurface{scene.height, scene.albedo}, cam, cond);
+  // A roof is nearer to the satellite than the ground around it: the range spans tens of metres.
+  const auto [lo, hi] = std::minmax_element(v.range_m.begin(), v.range_m.end());
+  EXPECT_GT(*hi - *lo, 10.0f);
+  MonoDepthOptions exact;
+  exact.blur_px = exact.tilt_fraction = exact.bowl_fraction = exact.noise_fraction = 0;
+  const io::Image d0 = SimulateMonoDepth(v.range_m, cam.width, cam.height, 3, exact);
+  EXPECT_NEAR(Pearson(d0.data, v.range_m), 1.0, 1e-6);
+  const io::Image d1 = SimulateMonoDepth(v.range_m, cam.width, cam.height, 3);
+  const double r1 = Pearson(d1.data, v.range_m);
+  EXPECT_GT(r1, 0.9);
+  EXPECT_LT(r1, 0.9999);
+  EXPECT_EQ(SimulateMonoDepth(v.range_m, cam.width, cam.height, 3).data, d1.data);  // deterministic
+  EXPECT_THROW(SimulateMonoDepth(v.range_m, cam.width + 1, cam.height, 3), Error);
 }
 
 TEST(Synth, RefusesANonEmptyOutputAndLeavesNothingHalfWritten) {
