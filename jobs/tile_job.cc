@@ -269,7 +269,8 @@ class InitialiseStage : public Stage {
       go.min_slope_deg = cfg.initialise.ground_candidate_min_slope_deg;
       go.scale_per_spacing = cfg.initialise.scale_per_spacing;
       const auto candidates = photogrammetry::GroundCandidates(grid, go);
-      // The DSM's surfels over the candidates start on the same footing: neither surface hides the other.
+      // The DSM's surfels over the candidates start fainter than them (initialise.ground_upper_opacity), so that
+      // the images can reveal the ground where they see it and restore the DSM's surface where they see that.
       const float upper =
           float(std::log(cfg.initialise.ground_upper_opacity / (1 - cfg.initialise.ground_upper_opacity)));
       int lowered = 0;
