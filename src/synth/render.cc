@@ -144,8 +144,8 @@ io::Image SimulateMonoDepth(const std::vector<float>& range_m, int width, int he
   };
   const double span = std::max(1e-3, quantile(0.99) - quantile(0.01));
   Rng rng(seed);
-  const double scale = std::exp(rng.Uniform(std::log(0.5), std::log(2.0)));
-  const double offset = rng.Uniform(-100, 100);
+  const double scale = std::exp(rng.Uniform(std::log(kMonoDepthScaleMin), std::log(kMonoDepthScaleMax)));
+  const double offset = rng.Uniform(-kMonoDepthOffsetMaxM, kMonoDepthOffsetMaxM);
   const double tilt_x = rng.Uniform(-1, 1) * o.tilt_fraction * span,
                tilt_y = rng.Uniform(-1, 1) * o.tilt_fraction * span;
   const double bowl = rng.Uniform(-1, 1) * o.bowl_fraction * span;

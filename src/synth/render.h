@@ -50,6 +50,9 @@ inline constexpr double kMonoDepthBlurPx = 1.5;
 inline constexpr double kMonoDepthTiltFraction = 0.05;  // per image half-width, in each axis
 inline constexpr double kMonoDepthBowlFraction = 0.05;  // at the image corners
 inline constexpr double kMonoDepthNoiseFraction = 0.01;
+// The unknown scale (log-uniform within these) and offset (uniform within +-, metres) of a network's output.
+inline constexpr double kMonoDepthScaleMin = 0.5, kMonoDepthScaleMax = 2.0;
+inline constexpr double kMonoDepthOffsetMaxM = 100.0;
 struct MonoDepthOptions {
   double blur_px = kMonoDepthBlurPx;
   double tilt_fraction = kMonoDepthTiltFraction;
