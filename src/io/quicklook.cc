@@ -12,6 +12,7 @@
 #include "io/raster.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "util/quantile.h"
 
 namespace satsplat::io {
 namespace fs = std::filesystem;
@@ -128,10 +129,7 @@ double Percentile(const std::vector<float>& values, double p) {
     if (std::isfinite(x)) v.push_back(x);
   }
   if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
-  const double rank = std::clamp(p, 0.0, 100.0) / 100 * double(v.size() - 1);
-  const auto k = static_cast<std::ptrdiff_t>(std::lround(rank));
-  std::nth_element(v.begin(), v.begin() + k, v.end());
-  return v[static_cast<std::size_t>(k)];
+  return QuantileInPlace(v, p / 100);
 }
 
 RgbImage ShadedRelief(const std::vector<float>& z, int width, int height, double pixel_x_m, double pixel_y_m,

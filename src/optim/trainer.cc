@@ -10,6 +10,7 @@
 #include "geo/sun.h"
 #include "splat/image_formation.h"
 #include "util/error.h"
+#include "util/quantile.h"
 
 namespace satsplat::optim {
 namespace {
@@ -66,12 +67,7 @@ double DepthUnitM(const splat::RowsOf<float, 3>& means_in_tile) {
   if (means_in_tile.rows() == 0) return kMinDepthUnitM;
   std::vector<float> z(means_in_tile.rows());
   for (Eigen::Index i = 0; i < means_in_tile.rows(); ++i) z[std::size_t(i)] = means_in_tile(i, 2);
-  const auto quantile = [&](double q) {
-    auto it = z.begin() + std::ptrdiff_t(std::lround(q * double(z.size() - 1)));
-    std::nth_element(z.begin(), it, z.end());
-    return double(*it);
-  };
-  const double lo = quantile(kDepthUnitPercentile), hi = quantile(1.0 - kDepthUnitPercentile);
+  const double lo = QuantileInPlace(z, kDepthUnitPercentile), hi = QuantileInPlace(z, 1.0 - kDepthUnitPercentile);
   return std::max(kMinDepthUnitM, 0.5 * (hi - lo));
 }
 

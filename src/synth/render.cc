@@ -5,6 +5,7 @@
 
 #include "synth/init_dsm.h"
 #include "util/error.h"
+#include "util/quantile.h"
 #include "util/rng.h"
 
 namespace satsplat::synth {
@@ -137,12 +138,7 @@ io::Image SimulateMonoDepth(const std::vector<float>& range_m, int width, int he
                  height);
   std::vector<float> blurred = BlurBand(range_m, width, height, o.blur_px);
   std::vector<float> sorted = blurred;
-  const auto quantile = [&](double q) {
-    auto it = sorted.begin() + std::ptrdiff_t(std::lround(q * double(sorted.size() - 1)));
-    std::nth_element(sorted.begin(), it, sorted.end());
-    return double(*it);
-  };
-  const double span = std::max(1e-3, quantile(0.99) - quantile(0.01));
+  const double span = std::max(1e-3, QuantileInPlace(sorted, 0.99) - QuantileInPlace(sorted, 0.01));
   Rng rng(seed);
   const double scale = std::exp(rng.Uniform(std::log(kMonoDepthScaleMin), std::log(kMonoDepthScaleMax)));
   const double offset = rng.Uniform(-kMonoDepthOffsetMaxM, kMonoDepthOffsetMaxM);
