@@ -207,6 +207,31 @@ TEST(Synth, EveryImageHasAMonocularDepthMapThatFollowsItsRange) {
   EXPECT_THROW(SimulateMonoDepth(v.range_m, cam.width + 1, cam.height, 3), Error);
 }
 
+// `satsplat synth --no-mono-depth`: no depth folder, the dataset has no depth maps, and every other file is the
+// same as with them (the simulated depth draws from its own generator).
+TEST(Synth, WithoutMonocularDepthWritesTheSameSceneWithoutDepthMaps) {
+  SynthOptions o;
+  o.preset = "tiny";
+  o.seed = 7;
+  o.mono_depth = false;
+  o.out = Out("tiny_no_depth");
+  Synthesize(o);
+  EXPECT_FALSE(fs::exists(o.out / "depth"));
+  const io::Dataset ds = io::ReadDataset(o.out);
+  ASSERT_EQ(ds.images.size(), 12u);
+  for (const auto& im : ds.images) EXPECT_TRUE(im.depth_path.empty()) << im.name;
+  int compared = 0;
+  for (const auto& e : fs::recursive_directory_iterator(TinyScene())) {
+    if (!e.is_regular_file()) continue;
+    const fs::path f = fs::relative(e.path(), TinyScene());
+    if (*f.begin() == "depth") continue;
+    ASSERT_TRUE(fs::exists(o.out / f)) << f;
+    EXPECT_EQ(ReadTextFile(TinyScene() / f), ReadTextFile(o.out / f)) << f;
+    ++compared;
+  }
+  EXPECT_GT(compared, 30);
+}
+
 TEST(Synth, RefusesANonEmptyOutputAndLeavesNothingHalfWritten) {
   const fs::path d = Out("busy");
   fs::create_directories(d);
