@@ -9,7 +9,7 @@
 
 #include "io/model_store.h"
 #include "io/raster.h"
-#include "synth/synth.h"
+#include "synth_scene.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
 
@@ -17,21 +17,12 @@ namespace satsplat::jobs {
 namespace {
 namespace fs = std::filesystem;
 
-const fs::path& TinyScene() {
-  static const fs::path dir = [] {
-    synth::SynthOptions o;
-    o.preset = "tiny";
-    o.seed = 11;
-    // One scene per test process: ctest runs the tests of this binary in parallel processes.
-    o.out = fs::temp_directory_path() / ("satsplat_job_tiny_" + std::to_string(::getpid()));
-    fs::remove_all(o.out);
-    synth::Synthesize(o);
-    return o.out;
-  }();
-  return dir;
+const testing::SynthScene& Tiny() {
+  static const testing::SynthScene scene = testing::MakeSynthScene("job", "tiny", 11);
+  return scene;
 }
-
-fs::path InitDsm() { return TinyScene() / "init" / "SYN_011_DSM_init.tif"; }
+const fs::path& TinyScene() { return Tiny().dir; }
+const fs::path& InitDsm() { return Tiny().init_dsm; }
 
 TileJobOptions Options(const std::string& out_name, int iterations) {
   TileJobOptions o;

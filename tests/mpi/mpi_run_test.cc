@@ -18,7 +18,7 @@
 #include "io/raster.h"
 #include "jobs/config.h"
 #include "jobs/tile_job.h"
-#include "synth/synth.h"
+#include "synth_scene.h"
 #include "test_util.h"
 #include "tiling/plan.h"
 #include "util/atomic_file.h"
@@ -35,15 +35,11 @@ struct Scene {
 // The tiny scene and its plan (24 m tiles, 4 m overlap: 3 x 3 tiles), once per test process.
 const Scene& TinyPlan() {
   static const Scene s = [] {
+    const testing::SynthScene synthesized = testing::MakeSynthScene("mpi", "tiny", 1);
     Scene sc;
-    sc.dir = testing::FreshDir("mpi", "scene_" + std::to_string(::getpid()));
-    sc.data = sc.dir / "tiny";
-    synth::SynthOptions o;
-    o.preset = "tiny";
-    o.seed = 1;
-    o.out = sc.data;
-    const auto r = synth::Synthesize(o);
-    sc.dsm = sc.data / "init" / (r.aoi + "_DSM_init.tif");
+    sc.data = synthesized.dir;
+    sc.dir = sc.data.parent_path();
+    sc.dsm = synthesized.init_dsm;
     tiling::PlanOptions po;
     po.tile_size_m = 24;
     po.overlap_m = 4;
@@ -61,8 +57,8 @@ std::string Sets(const fs::path& dsm, int iterations) {
 }
 
 std::string Mpiexec(int ranks) {
-  return std::string("OMP_NUM_THREADS=1 ") + SATSPLAT_MPIEXEC + " --allow-run-as-root --oversubscribe -x OMP_NUM_THREADS -np " +
-         std::to_string(ranks) + " ";
+  return std::string("OMP_NUM_THREADS=1 ") + SATSPLAT_MPIEXEC +
+         " --allow-run-as-root --oversubscribe -x OMP_NUM_THREADS -np " + std::to_string(ranks) + " ";
 }
 
 // Runs a shell command, output to <log>; returns the exit status.
@@ -142,8 +138,8 @@ TEST(MpiRun, ACorruptTileFailsAloneAndResumeRedoesOnlyIt) {
   io::WriteGeoTiff(dsm, blank, go);
 
   const fs::path out = dir / "run";
-  const std::string cmd = Mpiexec(2) + SATSPLAT_EXE + " run " + s.plan.string() + " --out " + out.string() + " " +
-                          Sets(dsm, 5);
+  const std::string cmd =
+      Mpiexec(2) + SATSPLAT_EXE + " run " + s.plan.string() + " --out " + out.string() + " " + Sets(dsm, 5);
   EXPECT_NE(Shell(cmd, dir / "first.log"), 0);
   const std::string first = ReadTextFile(dir / "first.log");
   EXPECT_NE(first.find("1 of 9 tiles failed"), std::string::npos) << first;
@@ -298,7 +294,8 @@ TEST(RunCli, RefusesAFolderHoldingARunWithoutResumeAndAnotherConfigWithIt) {
   EXPECT_EQ(Shell(std::string(SATSPLAT_EXE) + " run " + s.dsm.string() + " --out " + (dir / "x").string(),
                   dir / "c.log"),
             1);
-  EXPECT_NE(ReadTextFile(dir / "c.log").find("is not valid JSON"), std::string::npos) << ReadTextFile(dir / "c.log");
+  EXPECT_NE(ReadTextFile(dir / "c.log").find("is not valid JSON"), std::string::npos)
+      << ReadTextFile(dir / "c.log");
   EXPECT_EQ(Shell(std::string(SATSPLAT_EXE) + " mosaic " + dir.string(), dir / "d.log"), 1);
   EXPECT_NE(ReadTextFile(dir / "d.log").find("is not a run folder"), std::string::npos);
   EXPECT_EQ(Shell(std::string(SATSPLAT_EXE) + " plan " + s.data.string() + " --out " + (dir / "p.json").string() +

@@ -10,7 +10,7 @@
 #include "geo/affine.h"
 #include "geo/frame.h"
 #include "io/dataset.h"
-#include "synth/synth.h"
+#include "synth_scene.h"
 #include "test_util.h"
 #include "util/atomic_file.h"
 
@@ -26,14 +26,10 @@ struct Scene {
 };
 const Scene& TinyScene() {
   static const Scene scene = [] {
+    const testing::SynthScene synthesized = testing::MakeSynthScene("tiling", "tiny", 1);
     Scene s;
-    s.dir = testing::FreshDir("tiling", "scene_" + std::to_string(::getpid()));
-    synth::SynthOptions o;
-    o.preset = "tiny";
-    o.seed = 1;
-    o.out = s.dir;
-    const auto r = synth::Synthesize(o);
-    s.dsm = s.dir / "init" / (r.aoi + "_DSM_init.tif");
+    s.dir = synthesized.dir;
+    s.dsm = synthesized.init_dsm;
     s.dataset = io::ReadDataset(s.dir);
     return s;
   }();
@@ -80,9 +76,11 @@ TEST(Plan, ImagesPerTileComeWithTheirAffineResidualOverTheTile) {
   const Tile& t = p.Find("r001_c001");
   ASSERT_EQ(t.images.size(), TinyScene().dataset.images.size());
   // The residual is the fit's over the tile box: recompute one.
-  const geo::TileFrame frame(geo::UtmZone{17, true}, Eigen::Vector3d(std::round(t.centre_e), std::round(t.centre_n), p.h_min));
+  const geo::TileFrame frame(geo::UtmZone{17, true},
+                             Eigen::Vector3d(std::round(t.centre_e), std::round(t.centre_n), p.h_min));
   const Eigen::Vector3d o = frame.origin();
-  const geo::Box3 box{{t.extent.e0 - o.x(), t.extent.n0 - o.y(), 0}, {t.extent.e1 - o.x(), t.extent.n1 - o.y(), p.h_max - p.h_min}};
+  const geo::Box3 box{{t.extent.e0 - o.x(), t.extent.n0 - o.y(), 0},
+                      {t.extent.e1 - o.x(), t.extent.n1 - o.y(), p.h_max - p.h_min}};
   const auto& im = TinyScene().dataset.images[0];
   const auto fit = geo::FitAffineCamera(im.rpc, frame, box, im.width, im.height);
   EXPECT_EQ(t.images[0].name, im.name);
