@@ -94,7 +94,9 @@ const std::vector<Field>& Fields() {
   using D = optim::DensifyOptions;
   using M = optim::MultiscaleOptions;
   static const std::vector<Field> fields = {
-      {"initialise.dsm", "initial DSM GeoTIFF (photogrammetric; ASP/s2p or synth's init/)",
+      {"initialise.dsm",
+       "initial DSM GeoTIFF (photogrammetric; ASP/s2p or synth's init/); relative to the TOML file that sets it, "
+       "or to the working directory on the command line",
        [](JobConfig& c, const Value& v) {
          auto* s = std::get_if<std::string>(&v);
          if (!s) Fail("expects a string");
@@ -294,6 +296,10 @@ void JobConfig::LoadToml(const std::filesystem::path& path) {
   } catch (const Error& e) {
     FailFile(path.string(), "{}", e.what());
   }
+  // A relative path in a file is relative to the file (a path set before this call is absolute already).
+  if (!initialise.dsm.empty() && std::filesystem::path(initialise.dsm).is_relative()) {
+    initialise.dsm = (std::filesystem::absolute(path).parent_path() / initialise.dsm).lexically_normal().string();
+  }
 }
 
 void JobConfig::Set(const std::string& assignment) {
@@ -310,6 +316,13 @@ void JobConfig::Set(const std::string& assignment) {
     t = toml::table{{"v", value}};
   }
   Apply(*this, key, FromToml(*t.get("v"), key));
+  // On the command line a relative path is relative to the working directory; kept absolute, so that job.toml
+  // and resumes from another directory (a batch job's) name the same file.
+  if (key == "initialise.dsm" && !initialise.dsm.empty()) initialise.dsm = AbsolutePath(initialise.dsm);
+}
+
+std::string AbsolutePath(const std::string& path) {
+  return std::filesystem::absolute(path).lexically_normal().string();
 }
 
 void JobConfig::Check() const {

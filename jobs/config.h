@@ -53,9 +53,11 @@ struct JobConfig {
   ExportConfig exports;
   JobSettings job;
 
-  // Applies a TOML file; FileError naming the file and the key on any problem.
+  // Applies a TOML file; FileError naming the file and the key on any problem. A relative initialise.dsm in the
+  // file is taken relative to the file's folder and stored absolute.
   void LoadToml(const std::filesystem::path& path);
-  // Applies one `key=value` (value in TOML syntax: 1500, 0.2, true, "path"); Error naming the key.
+  // Applies one `key=value` (value in TOML syntax: 1500, 0.2, true, "path"); Error naming the key. A relative
+  // initialise.dsm is taken relative to the working directory and stored absolute.
   void Set(const std::string& assignment);
   // Validates ranges across keys; Error naming the key.
   void Check() const;
@@ -64,5 +66,8 @@ struct JobConfig {
   // Every key with its current value and its documentation, for `--help-config`.
   static std::vector<std::pair<std::string, std::string>> Keys();
 };
+
+// `path` made absolute against the working directory, lexically normalised (--init-dsm and --set use it).
+std::string AbsolutePath(const std::string& path);
 
 }  // namespace satsplat::jobs

@@ -79,7 +79,7 @@ void RegisterReconstructCommand(CLI::App& app) {
     o.out = a->out;
     if (!a->config.empty()) o.config.LoadToml(a->config);
     for (const auto& s : a->sets) o.config.Set(s);
-    if (!a->init_dsm.empty()) o.config.initialise.dsm = a->init_dsm;
+    if (!a->init_dsm.empty()) o.config.initialise.dsm = jobs::AbsolutePath(a->init_dsm);
     o.config.Check();
     o.on_step = ProgressPrinter(o.config.job.log_every);
     const jobs::TileJobResult r = jobs::RunTileJob(o);

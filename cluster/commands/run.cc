@@ -72,7 +72,6 @@ void RegisterRunCommand(CLI::App& app) {
         o.blend_band_m = a->blend_band_m;
         if (!a->config.empty()) o.config.LoadToml(a->config);
         for (const auto& s : a->sets) o.config.Set(s);
-        if (!o.config.initialise.dsm.empty()) o.config.initialise.dsm = fs::absolute(o.config.initialise.dsm).string();
         o.config.Check();
         const cluster::GpuBinding gpu = cluster::BindGpu(MPI_COMM_WORLD);
         spdlog::info("rank {} of {}: {}", mpi.rank(), mpi.size(), gpu.Describe());

@@ -100,5 +100,34 @@ TEST(JobConfig, TomlFileRoundTripAndErrorsNameTheFile) {
   EXPECT_NE(m.find("invalid TOML"), std::string::npos) << m;
 }
 
+// initialise.dsm: relative to the TOML file in a file, to the working directory on the command line; stored
+// absolute either way, so that job.toml names the same file from any directory.
+TEST(JobConfig, RelativeDsmPathsAreResolvedAndStoredAbsolute) {
+  const fs::path d = fs::temp_directory_path() / "satsplat_config_paths_test";
+  fs::remove_all(d);
+  fs::create_directories(d / "jobs");
+  WriteTextAtomically(d / "jobs" / "job.toml", "[initialise]\ndsm = \"../init/dsm.tif\"\n");
+  JobConfig file;
+  file.LoadToml(d / "jobs" / "job.toml");
+  EXPECT_EQ(fs::path(file.initialise.dsm), (d / "init" / "dsm.tif").lexically_normal());
+
+  JobConfig line;
+  line.Set("initialise.dsm=init/dsm.tif");
+  EXPECT_EQ(fs::path(line.initialise.dsm), (fs::current_path() / "init" / "dsm.tif").lexically_normal());
+  EXPECT_EQ(AbsolutePath("a/./b/../c.tif"), (fs::current_path() / "a" / "c.tif").lexically_normal().string());
+
+  // An absolute path passes through; a set path survives a later file that does not name the key, and the
+  // effective configuration read back from another folder names the same file.
+  JobConfig both;
+  both.Set("initialise.dsm=" + (d / "x.tif").string());
+  WriteTextAtomically(d / "other.toml", "[optimise]\niterations = 10\n");
+  both.LoadToml(d / "other.toml");
+  EXPECT_EQ(both.initialise.dsm, (d / "x.tif").string());
+  WriteTextAtomically(d / "jobs" / "effective.toml", file.ToToml());
+  JobConfig back;
+  back.LoadToml(d / "jobs" / "effective.toml");
+  EXPECT_EQ(back.initialise.dsm, file.initialise.dsm);
+}
+
 }  // namespace
 }  // namespace satsplat::jobs
