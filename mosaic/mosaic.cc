@@ -28,7 +28,8 @@ BisectorPartition::BisectorPartition(const std::vector<MosaicTile>& tiles) {
   // The smallest spacing of distinct centres, through a sort along x (a plan's tiles: rows of equal spacing).
   std::vector<int> order(centres_.size());
   for (std::size_t i = 0; i < order.size(); ++i) order[i] = int(i);
-  std::sort(order.begin(), order.end(), [&](int a, int b) { return centres_[std::size_t(a)].x() < centres_[std::size_t(b)].x(); });
+  std::sort(order.begin(), order.end(),
+            [&](int a, int b) { return centres_[std::size_t(a)].x() < centres_[std::size_t(b)].x(); });
   double best = std::numeric_limits<double>::infinity();
   for (std::size_t i = 0; i < order.size(); ++i)
     for (std::size_t j = i + 1; j < order.size(); ++j) {
@@ -50,8 +51,10 @@ BisectorPartition::BisectorPartition(const std::vector<MosaicTile>& tiles) {
   bucket_h_ = int(std::floor(span.y() / bucket_cell_)) + 1;
   buckets_.resize(std::size_t(bucket_w_) * std::size_t(bucket_h_));
   for (int i = 0; i < int(centres_.size()); ++i) {
-    const int bx = std::min(bucket_w_ - 1, int(std::floor((centres_[std::size_t(i)].x() - bucket_x0_) / bucket_cell_)));
-    const int by = std::min(bucket_h_ - 1, int(std::floor((centres_[std::size_t(i)].y() - bucket_y0_) / bucket_cell_)));
+    const int bx =
+        std::min(bucket_w_ - 1, int(std::floor((centres_[std::size_t(i)].x() - bucket_x0_) / bucket_cell_)));
+    const int by =
+        std::min(bucket_h_ - 1, int(std::floor((centres_[std::size_t(i)].y() - bucket_y0_) / bucket_cell_)));
     buckets_[std::size_t(by) * std::size_t(bucket_w_) + std::size_t(bx)].push_back(i);
   }
 }
@@ -163,7 +166,8 @@ DsmMosaicStats MosaicDsm(const std::vector<MosaicTile>& tiles, const MosaicGrid&
         const int c0 = std::max(bc, p.col0), c1 = std::min(bc + bw, p.col0 + p.width);
         const int r0 = std::max(br, p.row0), r1 = std::min(br + bh, p.row0 + p.height);
         if (c0 >= c1 || r0 >= r1) continue;
-        windows.push_back({&p, c0 - bc, r0 - br, p.file->ReadWindow(c0 - p.col0, r0 - p.row0, c1 - c0, r1 - r0, {1})});
+        windows.push_back(
+            {&p, c0 - bc, r0 - br, p.file->ReadWindow(c0 - p.col0, r0 - p.row0, c1 - c0, r1 - r0, {1})});
       }
       io::Image block(bw, bh, 1, kDsmNodata);
       std::vector<std::pair<double, float>> cand;  // (squared distance, value) of the covering tiles
@@ -209,20 +213,20 @@ GaussianMergeStats MergeGaussians(const std::vector<MosaicTile>& tiles, int epsg
   Timer timer;
   const BisectorPartition partition(tiles);
   GaussianMergeStats stats;
-  // Pass 1: which Gaussians each tile keeps (the files announce their size up front).
+  // Pass 1: which Gaussians each tile keeps, from their centres alone (the output announces its size up front).
   std::map<int, std::vector<int>> kept;
   int channels = -1;
-  auto keep_of = [&](int t, const io::StoredModel& m) {
+  auto keep_of = [&](int t, const io::StoredPositions& m) {
     const std::string name = tiles[std::size_t(t)].model_h5.string();
     if (m.utm_epsg != epsg) FailFile(name, "is in EPSG:{}, the merge in EPSG:{}", m.utm_epsg, epsg);
-    if (channels >= 0 && m.surfels.channels() != channels) {
-      FailFile(name, "has {} feature channels, the other tiles {}", m.surfels.channels(), channels);
+    if (channels >= 0 && m.channels != channels) {
+      FailFile(name, "has {} feature channels, the other tiles {}", m.channels, channels);
     }
-    channels = m.surfels.channels();
+    channels = m.channels;
     std::vector<int> keep;
-    for (int i = 0; i < m.surfels.size(); ++i) {
-      const double e = double(m.surfels.means_in_tile(i, 0)) + m.origin_utm_h.x();
-      const double n = double(m.surfels.means_in_tile(i, 1)) + m.origin_utm_h.y();
+    for (int i = 0; i < int(m.means_in_tile.rows()); ++i) {
+      const double e = double(m.means_in_tile(i, 0)) + m.origin_utm_h.x();
+      const double n = double(m.means_in_tile(i, 1)) + m.origin_utm_h.y();
       if (partition.Nearest(e, n) == t) keep.push_back(i);
     }
     return keep;
@@ -230,9 +234,10 @@ GaussianMergeStats MergeGaussians(const std::vector<MosaicTile>& tiles, int epsg
   std::int64_t total = 0;
   for (int t = 0; t < int(tiles.size()); ++t) {
     if (tiles[std::size_t(t)].model_h5.empty()) continue;
-    const io::StoredModel m = io::ReadModelHdf5(tiles[std::size_t(t)].model_h5);
+    // Only the centres decide: the other arrays are read in pass 2, for the tiles that keep something.
+    const io::StoredPositions m = io::ReadModelPositionsHdf5(tiles[std::size_t(t)].model_h5);
     kept[t] = keep_of(t, m);
-    stats.read += m.surfels.size();
+    stats.read += m.means_in_tile.rows();
     total += std::int64_t(kept[t].size());
     ++stats.tiles;
   }
@@ -242,6 +247,7 @@ GaussianMergeStats MergeGaussians(const std::vector<MosaicTile>& tiles, int epsg
   io::ModelStreamWriter writer(h5, ply, epsg, origin_utm_h, total, channels, attrs);
   // Pass 2: append each tile's kept Gaussians, translated into the merged frame (one zone: a translation).
   for (const auto& [t, keep] : kept) {
+    if (keep.empty()) continue;
     const io::StoredModel m = io::ReadModelHdf5(tiles[std::size_t(t)].model_h5);
     splat::Surfels<float> s;
     s.Resize(int(keep.size()), channels);

@@ -145,17 +145,55 @@ void WriteModelHdf5(const fs::path& path, const StoredModel& model) {
   });
 }
 
-StoredModel ReadModelHdf5(const fs::path& path) {
-  const Hdf5File file = Hdf5File::OpenReadOnly(path);
+namespace {
+
+// The format check, the frame and the surfel centres: the part of a model file that both readers need.
+struct ModelHead {
+  int utm_epsg = 0;
+  Eigen::Vector3d origin_utm_h = Eigen::Vector3d::Zero();
+  std::vector<float> means;  // n x 3, row-major
+  std::int64_t n = -1;
+};
+
+ModelHead ReadModelHead(const Hdf5File& file) {
   CheckFormat(file, kModelFormatName, kModelFormatVersion);
-  StoredModel model;
-  model.utm_epsg = static_cast<int>(file.ReadInt64Attribute("/", "utm_epsg"));
+  ModelHead head;
+  head.utm_epsg = static_cast<int>(file.ReadInt64Attribute("/", "utm_epsg"));
   std::int64_t one = 3;
   const std::vector<double> origin = ReadShaped<double>(file, kOrigin, {}, &one, "(x, y, z)");
-  model.origin_utm_h = Eigen::Vector3d(origin[0], origin[1], origin[2]);
+  head.origin_utm_h = Eigen::Vector3d(origin[0], origin[1], origin[2]);
+  head.means = ReadShaped<float>(file, kMeans, {3}, &head.n, kMeans);
+  return head;
+}
 
-  std::int64_t n = -1;
-  const std::vector<float> means = ReadShaped<float>(file, kMeans, {3}, &n, kMeans);
+}  // namespace
+
+StoredPositions ReadModelPositionsHdf5(const fs::path& path) {
+  const Hdf5File file = Hdf5File::OpenReadOnly(path);
+  ModelHead head = ReadModelHead(file);
+  StoredPositions out;
+  out.utm_epsg = head.utm_epsg;
+  out.origin_utm_h = head.origin_utm_h;
+  const std::vector<std::int64_t> dims = file.DatasetDims(kFeatures);
+  if (dims.size() != 2) FailFile(file.name(), "dataset '{}' has no channel dimension", kFeatures);
+  if (dims[0] != head.n) {
+    FailFile(file.name(), "inconsistent lengths: dataset '{}' has {} rows but '{}' has {}", kFeatures, dims[0],
+             kMeans, head.n);
+  }
+  out.channels = static_cast<int>(dims[1]);
+  out.means_in_tile = Eigen::Map<const splat::RowsOf<float, 3>>(head.means.data(), head.n, 3);
+  if (!out.means_in_tile.allFinite()) FailFile(file.name(), "the surfel centres hold non-finite values");
+  return out;
+}
+
+StoredModel ReadModelHdf5(const fs::path& path) {
+  const Hdf5File file = Hdf5File::OpenReadOnly(path);
+  ModelHead head = ReadModelHead(file);
+  StoredModel model;
+  model.utm_epsg = head.utm_epsg;
+  model.origin_utm_h = head.origin_utm_h;
+  std::int64_t n = head.n;
+  const std::vector<float>& means = head.means;
   const std::vector<float> quats = ReadShaped<float>(file, kQuats, {4}, &n, kMeans);
   const std::vector<float> log_scales = ReadShaped<float>(file, kLogScales, {2}, &n, kMeans);
   const std::vector<float> logits = ReadShaped<float>(file, kOpacityLogits, {}, &n, kMeans);
@@ -236,7 +274,8 @@ std::string PlyHeader(std::int64_t count, int channels, int utm_epsg, const Eige
          << fmt::format(" origin_utm_h {:.6f} {:.6f} {:.6f}", origin.x(), origin.y(), origin.z()) << "\n"
          << "element vertex " << count << "\n";
   for (const char* p : kPlyProperties) header << "property float " << p << "\n";
-  for (int c = kPlyColourChannels; c < channels; ++c) header << "property float " << kPlyExtraFeaturePrefix << c << "\n";
+  for (int c = kPlyColourChannels; c < channels; ++c)
+    header << "property float " << kPlyExtraFeaturePrefix << c << "\n";
   header << "end_header\n";
   return header.str();
 }

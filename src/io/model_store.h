@@ -8,8 +8,8 @@
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
-#include <memory>
 #include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -49,6 +49,17 @@ void WriteModelHdf5(const std::filesystem::path& path, const StoredModel& model)
 // FileError when the file is missing, not HDF5, of another format or version, lacks a dataset, or its arrays
 // disagree in length or shape.
 StoredModel ReadModelHdf5(const std::filesystem::path& path);
+
+// The frame, the feature channels and the surfel centres of a model file without the other arrays: what a
+// merge needs to decide which surfels it keeps (about a fifth of the file's surfel data with 3 channels).
+// FileError as ReadModelHdf5 for the parts it reads.
+struct StoredPositions {
+  int utm_epsg = 0;
+  Eigen::Vector3d origin_utm_h = Eigen::Vector3d::Zero();
+  int channels = 0;
+  splat::RowsOf<float, 3> means_in_tile;
+};
+StoredPositions ReadModelPositionsHdf5(const std::filesystem::path& path);
 
 // Writes the surfels as a binary_little_endian PLY in the 3DGS layout (docs/formats.md), atomically. Needs at
 // least 3 feature channels (albedo RGB); extra channels follow as "satsplat_feature_<c>" properties.

@@ -7,6 +7,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 
 #include "io/hdf5_file.h"
 #include "test_main.h"
@@ -84,6 +85,59 @@ TEST(ModelStore, Hdf5RoundTripIsBitwise) {
     EXPECT_EQ(back.camera_offsets_px[j], m.camera_offsets_px[j]);
   }
   EXPECT_EQ(back.attributes, m.attributes);
+}
+
+// The merge's first pass reads the frame, the channel count and the centres alone: the same values as the
+// full read, and the same errors for the parts it reads.
+TEST(ModelStore, PositionsAreTheFullReadsCentres) {
+  const fs::path dir = FreshDir("positions");
+  const StoredModel m = RandomModel(257, 5, 3);
+  WriteModelHdf5(dir / "model.h5", m);
+  const StoredPositions p = ReadModelPositionsHdf5(dir / "model.h5");
+  EXPECT_EQ(p.utm_epsg, m.utm_epsg);
+  EXPECT_EQ(p.origin_utm_h, m.origin_utm_h);
+  EXPECT_EQ(p.channels, 5);
+  EXPECT_EQ(p.means_in_tile, m.surfels.means_in_tile);
+
+  StoredModel empty;
+  empty.surfels.Resize(0, 3);
+  WriteModelHdf5(dir / "empty.h5", empty);
+  EXPECT_EQ(ReadModelPositionsHdf5(dir / "empty.h5").means_in_tile.rows(), 0);
+  EXPECT_EQ(ReadModelPositionsHdf5(dir / "empty.h5").channels, 3);
+
+  const fs::path text = dir / "text.h5";
+  std::ofstream(text) << "not an HDF5 file\n";
+  EXPECT_EQ(ErrorOf([&] { ReadModelPositionsHdf5(text); }), text.string() + ": not an HDF5 file");
+  // Centres without features: the channel count is missing.
+  const fs::path no_features = dir / "no_features.h5";
+  {
+    Hdf5File f = Hdf5File::Create(no_features);
+    f.WriteAttribute("/", "format", kModelFormatName);
+    f.WriteAttribute("/", "format_version", std::int64_t{kModelFormatVersion});
+    f.WriteAttribute("/", "utm_epsg", std::int64_t{32617});
+    f.WriteDataset<double>("frame/origin_utm_h", {3}, {0, 0, 0});
+    f.WriteDataset<float>("surfels/means_in_tile", {2, 3}, std::vector<float>(6, 0.f));
+    f.WriteDataset<float>("surfels/features", {1, 3}, std::vector<float>(3, 0.f));
+    f.Close();
+  }
+  EXPECT_EQ(ErrorOf([&] { ReadModelPositionsHdf5(no_features); }),
+            no_features.string() +
+                ": inconsistent lengths: dataset 'surfels/features' has 1 rows but 'surfels/means_in_tile' has 2");
+  // A non-finite centre (the writer refuses one; a damaged or foreign file may hold it).
+  const fs::path nan = dir / "nan.h5";
+  {
+    Hdf5File f = Hdf5File::Create(nan);
+    f.WriteAttribute("/", "format", kModelFormatName);
+    f.WriteAttribute("/", "format_version", std::int64_t{kModelFormatVersion});
+    f.WriteAttribute("/", "utm_epsg", std::int64_t{32617});
+    f.WriteDataset<double>("frame/origin_utm_h", {3}, {0, 0, 0});
+    f.WriteDataset<float>("surfels/means_in_tile", {2, 3},
+                          {0, 0, 0, 1, std::numeric_limits<float>::quiet_NaN(), 2});
+    f.WriteDataset<float>("surfels/features", {2, 3}, std::vector<float>(6, 0.f));
+    f.Close();
+  }
+  EXPECT_EQ(ErrorOf([&] { ReadModelPositionsHdf5(nan); }),
+            nan.string() + ": the surfel centres hold non-finite values");
 }
 
 TEST(ModelStore, EmptyModelRoundTrips) {
