@@ -67,6 +67,16 @@ void ExpectBitwiseEqual(const splat::Surfels<float>& a, const splat::Surfels<flo
   EXPECT_EQ(a.features, b.features);
 }
 
+// A hand-made model file with the format attributes and the frame only, for the bad-input tests to add to.
+Hdf5File ModelFileHead(const fs::path& path) {
+  Hdf5File f = Hdf5File::Create(path);
+  f.WriteAttribute("/", "format", kModelFormatName);
+  f.WriteAttribute("/", "format_version", std::int64_t{kModelFormatVersion});
+  f.WriteAttribute("/", "utm_epsg", std::int64_t{32617});
+  f.WriteDataset<double>("frame/origin_utm_h", {3}, {0, 0, 0});
+  return f;
+}
+
 TEST(ModelStore, Hdf5RoundTripIsBitwise) {
   const fs::path dir = FreshDir("roundtrip");
   const StoredModel m = RandomModel(257, 5, 3);
@@ -111,11 +121,7 @@ TEST(ModelStore, PositionsAreTheFullReadsCentres) {
   // Centres without features: the channel count is missing.
   const fs::path no_features = dir / "no_features.h5";
   {
-    Hdf5File f = Hdf5File::Create(no_features);
-    f.WriteAttribute("/", "format", kModelFormatName);
-    f.WriteAttribute("/", "format_version", std::int64_t{kModelFormatVersion});
-    f.WriteAttribute("/", "utm_epsg", std::int64_t{32617});
-    f.WriteDataset<double>("frame/origin_utm_h", {3}, {0, 0, 0});
+    Hdf5File f = ModelFileHead(no_features);
     f.WriteDataset<float>("surfels/means_in_tile", {2, 3}, std::vector<float>(6, 0.f));
     f.WriteDataset<float>("surfels/features", {1, 3}, std::vector<float>(3, 0.f));
     f.Close();
@@ -126,11 +132,7 @@ TEST(ModelStore, PositionsAreTheFullReadsCentres) {
   // A non-finite centre (the writer refuses one; a damaged or foreign file may hold it).
   const fs::path nan = dir / "nan.h5";
   {
-    Hdf5File f = Hdf5File::Create(nan);
-    f.WriteAttribute("/", "format", kModelFormatName);
-    f.WriteAttribute("/", "format_version", std::int64_t{kModelFormatVersion});
-    f.WriteAttribute("/", "utm_epsg", std::int64_t{32617});
-    f.WriteDataset<double>("frame/origin_utm_h", {3}, {0, 0, 0});
+    Hdf5File f = ModelFileHead(nan);
     f.WriteDataset<float>("surfels/means_in_tile", {2, 3},
                           {0, 0, 0, 1, std::numeric_limits<float>::quiet_NaN(), 2});
     f.WriteDataset<float>("surfels/features", {2, 3}, std::vector<float>(6, 0.f));
@@ -184,11 +186,7 @@ TEST(ModelStore, BadInputsNameTheFileAndTheProblem) {
   // Mismatched lengths: a model whose quats have one row fewer than its means.
   const fs::path lengths = dir / "lengths.h5";
   {
-    Hdf5File f = Hdf5File::Create(lengths);
-    f.WriteAttribute("/", "format", kModelFormatName);
-    f.WriteAttribute("/", "format_version", std::int64_t{kModelFormatVersion});
-    f.WriteAttribute("/", "utm_epsg", std::int64_t{32617});
-    f.WriteDataset<double>("frame/origin_utm_h", {3}, {0, 0, 0});
+    Hdf5File f = ModelFileHead(lengths);
     f.WriteDataset<float>("surfels/means_in_tile", {2, 3}, std::vector<float>(6, 0.f));
     f.WriteDataset<float>("surfels/quats", {1, 4}, std::vector<float>(4, 0.f));
     f.Close();
@@ -200,11 +198,7 @@ TEST(ModelStore, BadInputsNameTheFileAndTheProblem) {
   // A missing dataset.
   const fs::path partial = dir / "partial.h5";
   {
-    Hdf5File f = Hdf5File::Create(partial);
-    f.WriteAttribute("/", "format", kModelFormatName);
-    f.WriteAttribute("/", "format_version", std::int64_t{kModelFormatVersion});
-    f.WriteAttribute("/", "utm_epsg", std::int64_t{32617});
-    f.WriteDataset<double>("frame/origin_utm_h", {3}, {0, 0, 0});
+    Hdf5File f = ModelFileHead(partial);
     f.Close();
   }
   EXPECT_EQ(ErrorOf([&] { ReadModelHdf5(partial); }), partial.string() + ": no dataset 'surfels/means_in_tile'");
