@@ -1,5 +1,6 @@
 satsplat_add_library(jobs
   SOURCES
+    checkpoint.cc
     config.cc
     tile_job.cc
   PUBLIC_DEPS satsplat::optim satsplat::io satsplat::geo satsplat::util

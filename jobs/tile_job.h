@@ -22,6 +22,7 @@
 
 #include "geo/frame.h"
 #include "io/dataset.h"
+#include "jobs/checkpoint.h"
 #include "jobs/config.h"
 #include "optim/trainer.h"
 
@@ -75,9 +76,5 @@ TileJobResult RunTileJob(const TileJobOptions& options);
 // parses, dsm.tif and model.h5 open. Otherwise false, with the reason in *why (when not null). Used by
 // `satsplat run --resume`.
 bool TileOutputsValid(const std::filesystem::path& out, const std::string& config_toml, std::string* why);
-
-// Checkpoint I/O of the optimise stage (exposed for tests).
-void WriteCheckpoint(const std::filesystem::path& path, const optim::TrainerState& state);
-optim::TrainerState ReadCheckpoint(const std::filesystem::path& path);
 
 }  // namespace satsplat::jobs
