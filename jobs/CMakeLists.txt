@@ -2,6 +2,14 @@ satsplat_add_library(jobs
   SOURCES
     checkpoint.cc
     config.cc
+    job_context.cc
+    model_dsm.cc
+    runner.cc
+    stages/export.cc
+    stages/initialise.cc
+    stages/optimise.cc
+    stages/registry.cc
+    stages/views.cc
     tile_job.cc
   PUBLIC_DEPS satsplat::optim satsplat::io satsplat::geo satsplat::util
   PRIVATE_DEPS satsplat::photogrammetry satsplat::eval satsplat::splat spdlog::spdlog tomlplusplus::tomlplusplus

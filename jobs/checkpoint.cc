@@ -23,7 +23,6 @@ io::NamedArray FlatOf(const M& m) {
   return Flat(d.data(), std::size_t(d.size()), {d.rows(), d.cols()});
 }
 
-
 }  // namespace
 
 void WriteCheckpoint(const fs::path& path, const optim::TrainerState& s) {

@@ -6,6 +6,7 @@
 #include <sstream>
 #include <variant>
 
+#include "jobs/stages/registry.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
 
@@ -217,12 +218,18 @@ const std::vector<Field>& Fields() {
       MakeBool("export.ply", "write the model as PLY for splat viewers", &JobConfig::exports, &ExportConfig::ply),
       MakeBool("export.renders", "write PNG renders of the training views", &JobConfig::exports,
                &ExportConfig::renders),
+      {"job.stages", "the tile job's stages in order, comma-separated registered names (jobs/stages/registry.h)",
+       [](JobConfig& c, const Value& v) {
+         auto* str = std::get_if<std::string>(&v);
+         if (!str) Fail("expects a string");
+         c.job.stages = *str;
+       },
+       [](const JobConfig& c) { return Value(c.job.stages); }},
       {"job.seed", "random seed of the whole job",
        [](JobConfig& c, const Value& v) {
          auto* i = std::get_if<std::int64_t>(&v);
          if (!i || *i < 0) Fail("expects a non-negative integer");
          c.job.seed = std::uint64_t(*i);
-         c.optimise.seed = std::uint64_t(*i);
        },
        [](const JobConfig& c) { return Value(std::int64_t(c.job.seed)); }},
       MakeInt("job.checkpoint_every", "iterations between checkpoints", &JobConfig::job,
@@ -337,6 +344,23 @@ void JobConfig::Check() const {
   }
   if (optimise.densification.stop < optimise.densification.start)
     Fail("optimise.densification.stop is below start");
+  {
+    const std::vector<std::string> pipeline = job.Pipeline();
+    for (std::size_t i = 0; i < pipeline.size(); ++i) {
+      if (!IsRegisteredStage(pipeline[i])) {
+        Fail("job.stages names an unknown stage '{}' (known: {})", pipeline[i], [] {
+          std::string known;
+          for (const auto& s : RegisteredStages()) known += (known.empty() ? "" : ", ") + s.name;
+          return known;
+        }());
+      }
+      for (std::size_t j = 0; j < i; ++j) {
+        if (pipeline[j] == pipeline[i]) Fail("job.stages names the stage '{}' twice", pipeline[i]);
+      }
+    }
+    if (pipeline.front() != "views") Fail("job.stages must start with the views stage, got '{}'", job.stages);
+    if (pipeline.back() != "export") Fail("job.stages must end with the export stage, got '{}'", job.stages);
+  }
   if (job.checkpoint_every % optimise.densification.every != 0) {
     Fail(
         "job.checkpoint_every ({}) must be a multiple of optimise.densification.every ({}) so that resumes are "
@@ -345,12 +369,32 @@ void JobConfig::Check() const {
   }
 }
 
+std::vector<std::string> JobSettings::Pipeline() const {
+  std::vector<std::string> names;
+  std::size_t pos = 0;
+  while (pos <= stages.size()) {
+    const std::size_t comma = std::min(stages.find(',', pos), stages.size());
+    std::string name = stages.substr(pos, comma - pos);
+    name.erase(0, name.find_first_not_of(" \t"));
+    name.erase(name.find_last_not_of(" \t") + 1);
+    names.push_back(name);
+    pos = comma + 1;
+  }
+  return names;
+}
+
+std::vector<std::pair<std::string, std::string>> JobConfig::Values() const {
+  std::vector<std::pair<std::string, std::string>> out;
+  for (const auto& f : Fields()) out.emplace_back(f.key, Format(f.get(*this)));
+  return out;
+}
+
 std::string JobConfig::ToToml() const {
   // Group by the first path component as a TOML table; the rest stays a dotted key.
   std::map<std::string, std::vector<std::pair<std::string, std::string>>> tables;
-  for (const auto& f : Fields()) {
-    const auto dot = f.key.find('.');
-    tables[f.key.substr(0, dot)].emplace_back(f.key.substr(dot + 1), Format(f.get(*this)));
+  for (const auto& [key, value] : Values()) {
+    const auto dot = key.find('.');
+    tables[key.substr(0, dot)].emplace_back(key.substr(dot + 1), value);
   }
   std::string out = "# satsplat tile job configuration (effective values)\n";
   for (const auto& [table, entries] : tables) {

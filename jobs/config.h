@@ -41,10 +41,14 @@ struct ExportConfig {
 };
 
 struct JobSettings {
+  // The tile job's stages in order, by registered name (jobs/stages/registry.h), comma-separated.
+  std::string stages = "views,initialise,optimise,export";
   std::uint64_t seed = 1;
   int checkpoint_every =
       500;             // iterations between optimise checkpoints (a multiple of optimise.densification.every)
   int log_every = 50;  // iterations between progress log lines off a terminal
+  // `stages` split at the commas.
+  std::vector<std::string> Pipeline() const;
 };
 
 struct JobConfig {
@@ -63,6 +67,8 @@ struct JobConfig {
   void Check() const;
   // The effective configuration as TOML (written beside the outputs and into the model's attributes).
   std::string ToToml() const;
+  // Every key with its current value as TOML text, in the table's order (stage hashes, ToToml).
+  std::vector<std::pair<std::string, std::string>> Values() const;
   // Every key with its current value and its documentation, for `--help-config`.
   static std::vector<std::pair<std::string, std::string>> Keys();
 };

@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "geo/utm_box.h"
 #include "io/dataset.h"
 
 namespace satsplat::tiling {
@@ -38,13 +39,8 @@ inline constexpr double kDsmHeightMarginM = 5.0;
 // Version of the plan file (`format` "satsplat-plan"); readers accept exactly this version.
 inline constexpr int kPlanFormatVersion = 1;
 
-// An axis-aligned box in UTM metres: e0 < e1 (west, east), n0 < n1 (south, north).
-struct UtmBox {
-  double e0 = 0, n0 = 0, e1 = 0, n1 = 0;
-  double Width() const { return e1 - e0; }
-  double Height() const { return n1 - n0; }
-  bool Contains(double e, double n) const { return e >= e0 && e <= e1 && n >= n0 && n <= n1; }
-};
+// Tile extents, cores and the AOI are geo::UtmBox (geo/utm_box.h), the type the tile job takes too.
+using geo::UtmBox;
 
 struct TileImage {
   std::string name;

@@ -93,7 +93,7 @@ Outcome RunTile(const tiling::Plan& plan, int index, const RunOptions& options, 
     jo.dataset = plan.dataset;
     jo.out = TileDir(options.out, t);
     jo.config = options.config;
-    jo.tile_utm = std::array<double, 4>{t.extent.e0, t.extent.n0, t.extent.e1, t.extent.n1};
+    jo.tile_utm = t.extent;
     for (const auto& im : t.images) jo.images.push_back(im.name);
     const int every = options.config.job.log_every;
     jo.on_step = [&t, rank, every](const optim::StepStats& s, int total) {

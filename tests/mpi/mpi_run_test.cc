@@ -17,6 +17,7 @@
 #include "io/model_store.h"
 #include "io/raster.h"
 #include "jobs/config.h"
+#include "jobs/checkpoint.h"
 #include "jobs/tile_job.h"
 #include "synth_scene.h"
 #include "test_util.h"

@@ -1,0 +1,48 @@
+#include "jobs/model_dsm.h"
+
+#include <Eigen/Geometry>
+#include <cmath>
+
+#include "io/raster.h"
+#include "splat/rasterizer.h"
+
+namespace satsplat::jobs {
+namespace fs = std::filesystem;
+
+void WriteModelDsm(const JobContext& ctx, const optim::SceneModel& model, const fs::path& path) {
+  const JobConfig& cfg = ctx.options.config;
+  const double g = cfg.exports.dsm_gsd_m;
+  const int w = int(std::lround((ctx.x1 - ctx.x0) / g)), h = int(std::lround((ctx.y1 - ctx.y0) / g));
+  splat::AffineCamera nadir;
+  nadir.W << 1.0 / g, 0, 0, 0, -1.0 / g, 0;
+  nadir.b = Eigen::Vector2d(-(ctx.x0 + 0.5 * g) / g, (ctx.y1 - 0.5 * g) / g);
+  nadir.width = w, nadir.height = h;
+  splat::RenderOptions ro;
+  ro.features = false;
+  ro.alpha = ro.median = true;
+  ro.depth_measure = splat::DepthMeasure::kAltitude;
+  // Facade surfels are edge-on to a nadir camera: only the low-pass filter draws them, at their centre's
+  // altitude, which would raise the ground beside every wall. The surface seen from above is made of the
+  // others.
+  std::vector<int> upward;
+  for (int i = 0; i < model.surfels.size(); ++i) {
+    const Eigen::Vector4f q = model.surfels.quats.row(i).transpose();
+    const Eigen::Matrix3f R = Eigen::Quaternionf(q[0], q[1], q[2], q[3]).normalized().toRotationMatrix();
+    if (std::abs(R(2, 2)) >= kDsmMinNormalZ) upward.push_back(i);
+  }
+  const auto out = splat::Render<float>(optim::SelectSurfels(model.surfels, upward), nadir, ro);
+  io::Image dsm(w, h, 1, kDsmNodata);
+  for (int r = 0; r < h; ++r)
+    for (int c = 0; c < w; ++c) {
+      if (out.alpha.at(0, r, c) > 0.5f) dsm.at(0, r, c) = out.median.at(0, r, c) + float(ctx.frame->origin().z());
+    }
+  io::GeoTiffOptions go;
+  go.nodata = kDsmNodata;
+  go.georeference =
+      io::GeoReference{{ctx.frame->origin().x() + ctx.x0, g, 0, ctx.frame->origin().y() + ctx.y1, 0, -g},
+                       ctx.frame->zone().Epsg(),
+                       ""};
+  io::WriteGeoTiff(path, dsm, go);
+}
+
+}  // namespace satsplat::jobs

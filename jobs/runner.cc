@@ -1,0 +1,166 @@
+#include "jobs/runner.h"
+
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <cstdint>
+#include <ctime>
+#include <nlohmann/json.hpp>
+
+#include "io/model_store.h"
+#include "io/raster.h"
+#include "util/atomic_file.h"
+#include "util/error.h"
+#include "util/time.h"
+#include "util/timer.h"
+
+namespace satsplat::jobs {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+constexpr const char* kStageRecordsFile = "stages.json";
+constexpr const char* kStageRecordsFormat = "satsplat-stages";
+
+bool KeyMatches(const std::string& key, const std::vector<std::string>& option_keys) {
+  return std::any_of(option_keys.begin(), option_keys.end(), [&](const std::string& k) {
+    return key == k || (!k.empty() && k.back() == '.' && key.rfind(k, 0) == 0);
+  });
+}
+
+// The stage records of the job folder; an unreadable file or another version reads as none (every stage
+// reruns and the file is rewritten).
+json ReadRecords(const fs::path& path) {
+  json empty = {{"format", kStageRecordsFormat}, {"version", kStageRecordsVersion}, {"stages", json::array()}};
+  if (!fs::exists(path)) return empty;
+  try {
+    json j = json::parse(ReadTextFile(path));
+    if (j.value("format", "") == kStageRecordsFormat && j.value("version", 0) == kStageRecordsVersion &&
+        j.contains("stages") && j["stages"].is_array()) {
+      return j;
+    }
+    spdlog::warn("{}: not a stage record file of version {}; every stage reruns", path.string(),
+                 kStageRecordsVersion);
+  } catch (const std::exception& e) {
+    spdlog::warn("{}: unreadable ({}); every stage reruns", path.string(), e.what());
+  }
+  return empty;
+}
+
+const json* FindRecord(const json& records, const std::string& stage) {
+  for (const auto& r : records["stages"]) {
+    if (r.value("name", "") == stage) return &r;
+  }
+  return nullptr;
+}
+
+void PutRecord(json* records, json record) {
+  auto& list = (*records)["stages"];
+  for (auto& r : list) {
+    if (r.value("name", "") == record["name"]) {
+      r = std::move(record);
+      return;
+    }
+  }
+  list.push_back(std::move(record));
+}
+
+// Whether the stage's outputs are complete, with the reason when they are not.
+bool Complete(const JobContext& ctx, const StageIo& io, const json* record, const std::string& hash,
+              std::string* why) {
+  if (!record) {
+    *why = "no record of a completed run";
+    return false;
+  }
+  if (record->value("config_hash", "") != hash) {
+    *why = "recorded with another configuration";
+    return false;
+  }
+  for (const auto& out : io.outputs) {
+    std::string reason;
+    if (!OutputReadsBack(ctx.Out(out), &reason)) {
+      *why = out + ": " + reason;
+      return false;
+    }
+  }
+  return true;
+}
+
+}  // namespace
+
+bool OutputReadsBack(const fs::path& path, std::string* why) {
+  auto no = [&](std::string reason) {
+    if (why) *why = std::move(reason);
+    return false;
+  };
+  try {
+    if (!fs::exists(path)) return no("missing");
+    if (fs::file_size(path) == 0) return no("empty");
+    const std::string ext = path.extension().string();
+    if (ext == ".json") {
+      if (!json::accept(ReadTextFile(path))) return no("not valid JSON");
+    } else if (ext == ".tif") {
+      io::RasterFile(path).CheckReadable();
+    } else if (ext == ".h5") {
+      (void)io::ReadModelPositionsHdf5(path);
+    }
+  } catch (const std::exception& e) {
+    return no(e.what());
+  }
+  return true;
+}
+
+std::string StageConfigHash(const JobConfig& config, const std::vector<std::string>& option_keys,
+                            const std::string& previous_hash) {
+  constexpr std::uint64_t kFnvOffset = 14695981039346656037ull, kFnvPrime = 1099511628211ull;
+  std::uint64_t h = kFnvOffset;
+  auto add = [&](const std::string& s) {
+    for (unsigned char c : s) h = (h ^ c) * kFnvPrime;
+    h = (h ^ 0xffu) * kFnvPrime;  // separator: "ab" + "c" differs from "a" + "bc"
+  };
+  add(previous_hash);
+  for (const auto& [key, value] : config.Values()) {
+    if (KeyMatches(key, option_keys)) add(key + "=" + value);
+  }
+  return fmt::format("{:016x}", h);
+}
+
+bool RunStages(JobContext& ctx, const std::vector<std::unique_ptr<Stage>>& stages) {
+  const fs::path records_path = ctx.Out(kStageRecordsFile);
+  json records = ReadRecords(records_path);
+  std::string previous_hash;
+  for (const auto& stage : stages) {
+    const std::string name = stage->name();
+    stage->Ready(ctx);
+    const StageIo io = stage->io(ctx);
+    if (io.reads_model) (void)ctx.LatestModel();  // a clear error before any work
+    const std::string hash = StageConfigHash(ctx.config(), stage->option_keys(), previous_hash);
+    previous_hash = hash;
+    std::string why;
+    if (Complete(ctx, io, FindRecord(records, name), hash, &why)) {
+      spdlog::info("{}: complete, skipped", name);
+    } else {
+      for (const auto& in : io.inputs) {
+        if (!fs::exists(ctx.Out(in))) Fail("stage '{}' needs {} which no earlier stage wrote", name, in);
+      }
+      spdlog::info("{}: running ({})", name, why);
+      Timer t;
+      if (stage->Run(ctx) == StageStatus::kStopped) {
+        spdlog::info("{}: stopped early at the requested point; rerun to resume", name);
+        return false;
+      }
+      spdlog::info("{}: done in {:.1f} s", name, t.Seconds());
+      PutRecord(&records, {{"name", name},
+                           {"config_hash", hash},
+                           {"seconds", t.Seconds()},
+                           {"completed_utc", UtcTime::FromPosixSeconds(double(std::time(nullptr))).Iso8601()}});
+      WriteTextAtomically(records_path, records.dump(2) + "\n");
+    }
+    if (!io.model.empty()) ctx.models.push_back({name, ctx.Out(io.model), io.dsm.empty() ? "" : ctx.Out(io.dsm)});
+    if (!io.summary.empty()) ctx.summaries.push_back(ctx.Out(io.summary));
+  }
+  return true;
+}
+
+}  // namespace satsplat::jobs

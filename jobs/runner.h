@@ -1,0 +1,31 @@
+#pragma once
+// Walks a tile job's stages in order: Ready on each, then Run unless its outputs are complete, recording each
+// completed stage's configuration hash and timing in OUT/stages.json (after its outputs, so a record means the
+// outputs were all written). A stage is complete when every output reads back valid and its record's hash
+// matches; the hash chains the stage's own option values to the hash of the stage before it, so a stage that
+// reruns makes every later one rerun.
+//
+// OUT/stages.json  {"format": "satsplat-stages", "version": 1, "stages": [{"name", "config_hash", "seconds",
+//                  "completed_utc"}, ...]}   (docs/formats.md, "Stage records")
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "jobs/stage.h"
+
+namespace satsplat::jobs {
+
+// Version of OUT/stages.json; a file of another version is ignored (every stage reruns).
+inline constexpr int kStageRecordsVersion = 1;
+
+// Hash of a stage's option values (config.Values() filtered by option_keys) chained to the previous stage's
+// hash: 64-bit FNV-1a, as 16 hex digits.
+std::string StageConfigHash(const JobConfig& config, const std::vector<std::string>& option_keys,
+                            const std::string& previous_hash);
+
+// Runs the stages in order. Returns false when a stage stopped early (the job is incomplete), true when every
+// stage is complete.
+bool RunStages(JobContext& ctx, const std::vector<std::unique_ptr<Stage>>& stages);
+
+}  // namespace satsplat::jobs

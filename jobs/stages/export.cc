@@ -1,0 +1,112 @@
+// The export stage: the latest model's DSM (jobs/model_dsm.h), the model as HDF5 and PLY, renders of the
+// training views, and metrics.json (the stages' summaries, the DSM scores against the truth where the dataset
+// has one), written last.
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <nlohmann/json.hpp>
+
+#include "eval/dsm_eval.h"
+#include "io/model_store.h"
+#include "io/quicklook.h"
+#include "jobs/model_dsm.h"
+#include "jobs/stages/registry.h"
+#include "optim/trainer.h"
+#include "util/atomic_file.h"
+#include "util/error.h"
+
+namespace satsplat::jobs {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+class ExportStage : public Stage {
+ public:
+  std::string name() const override { return "export"; }
+  StageIo io(const JobContext& ctx) const override {
+    StageIo io;
+    io.reads_model = true;
+    io.outputs = {"dsm.tif", "model.h5"};
+    if (ctx.config().exports.ply) io.outputs.push_back("model.ply");
+    if (ctx.config().exports.renders) {
+      for (const auto& v : ctx.views) io.outputs.push_back("renders/" + v.name + ".png");
+    }
+    io.outputs.push_back("metrics.json");  // last: the job is complete when it exists
+    return io;
+  }
+  // The renders use the image formation's options; the scores use the init DSM.
+  std::vector<std::string> option_keys() const override { return {"export.", "optimise.", "initialise.dsm"}; }
+  StageStatus Run(JobContext& ctx) override {
+    const JobConfig& cfg = ctx.options.config;
+    const io::StoredModel stored = io::ReadModelHdf5(ctx.LatestModel().model);
+    const optim::SceneModel model = FromStored(stored);
+    WriteModelDsm(ctx, model, ctx.Out("dsm.tif"));
+    io::WriteModelHdf5(ctx.Out("model.h5"), stored);
+    if (cfg.exports.ply) io::WriteModelPly(ctx.Out("model.ply"), stored);
+    if (cfg.exports.renders) {
+      fs::create_directories(ctx.Out("renders"));
+      optim::Trainer view_renderer(ctx.views, model, cfg.optimise, ctx.HalfExtent(), ctx.source_gsd_m);
+      for (int i = 0; i < int(ctx.views.size()); ++i) {
+        const splat::Image<float> img = view_renderer.RenderView(i);
+        io::RgbImage png(img.width, img.height);
+        for (int r = 0; r < img.height; ++r)
+          for (int c = 0; c < img.width; ++c)
+            for (int ch = 0; ch < 3; ++ch) {
+              png.rgb[(std::size_t(r) * img.width + c) * 3 + ch] =
+                  std::uint8_t(std::lround(255.0 * std::clamp(double(img.at(ch, r, c)), 0.0, 1.0)));
+            }
+        io::WritePng(ctx.Out("renders/" + ctx.views[std::size_t(i)].name + ".png"), png);
+      }
+    }
+    // The stages' summaries in pipeline order: a later stage's key replaces an earlier one's.
+    json metrics = json::object();
+    for (const auto& path : ctx.summaries) metrics.update(json::parse(ReadTextFile(path)));
+    metrics["surfels"] = stored.surfels.size();
+    metrics["format"] = "satsplat-metrics";
+    metrics["version"] = 1;
+    metrics["dsm"] = ctx.Out("dsm.tif").string();
+    metrics["model_h5"] = ctx.Out("model.h5").string();
+    metrics["images"] = ctx.views.size();
+    {
+      int with_depth = 0;
+      for (const auto& v : ctx.views) with_depth += v.mono_depth.empty() ? 0 : 1;
+      const auto& o = ctx.options.config.optimise;
+      metrics["depth_prior"] = !o.depth_prior ? std::string("switched off (optimise.depth_prior = false)")
+                               : with_depth == 0
+                                   ? std::string("no depth maps given: inactive")
+                                   : fmt::format("{} of {} views with depth maps, first {} iterations", with_depth,
+                                                 ctx.views.size(), o.depth_prior_iterations);
+    }
+    if (ctx.dataset.truth_dsm && !cfg.initialise.dsm.empty()) {
+      eval::DsmEvalInputs in;
+      in.gt = *ctx.dataset.truth_dsm;
+      in.gt_txt = ctx.dataset.truth_dsm_txt;
+      in.cls = ctx.dataset.truth_cls;
+      in.pred = ctx.Out("dsm.tif");
+      const auto after = eval::EvaluateDsmFiles(in, {});
+      in.pred = cfg.initialise.dsm;
+      const auto before = eval::EvaluateDsmFiles(in, {});
+      in.pred = ctx.FirstModel().dsm;
+      SATSPLAT_CHECK(!in.pred.empty(), "the first model stage ({}) writes a DSM", ctx.FirstModel().stage);
+      const auto initial_model = eval::EvaluateDsmFiles(in, {});
+      metrics["dsm_eval"] = {{"exported", eval::ToJson(after)},
+                             {"initial_dsm", eval::ToJson(before)},
+                             {"initial_model", eval::ToJson(initial_model)}};
+      metrics["mae_reg_m"] = after.evaluation.scene.mae_reg_m;
+      metrics["init_mae_reg_m"] = before.evaluation.scene.mae_reg_m;
+      metrics["initial_model_mae_reg_m"] = initial_model.evaluation.scene.mae_reg_m;
+    }
+    WriteTextAtomically(ctx.Out("metrics.json"), metrics.dump(2) + "\n");
+    return StageStatus::kDone;
+  }
+};
+
+}  // namespace
+
+std::unique_ptr<Stage> MakeExportStage() { return std::make_unique<ExportStage>(); }
+
+}  // namespace satsplat::jobs

@@ -1,0 +1,99 @@
+// The optimise stage (paper, "Geometric optimization"): the trainer from the latest model, checkpointed every
+// job.checkpoint_every iterations so that a stopped or killed run resumes bit for bit; writes the optimised
+// model and a summary (PSNR of the training views before and after, the last losses).
+
+#include <spdlog/spdlog.h>
+
+#include <nlohmann/json.hpp>
+
+#include "io/model_store.h"
+#include "jobs/checkpoint.h"
+#include "jobs/stages/registry.h"
+#include "optim/trainer.h"
+#include "util/atomic_file.h"
+#include "util/timer.h"
+
+namespace satsplat::jobs {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+double MeanPsnr(const optim::Trainer& t) {
+  double s = 0;
+  for (int i = 0; i < int(t.views().size()); ++i) {
+    const auto& v = t.views()[std::size_t(i)];
+    s += optim::Psnr(t.RenderView(i), v.target, v.mask.empty() ? nullptr : &v.mask);
+  }
+  return s / double(t.views().size());
+}
+
+class OptimiseStage : public Stage {
+ public:
+  std::string name() const override { return "optimise"; }
+  StageIo io(const JobContext&) const override {
+    StageIo io;
+    io.reads_model = true;
+    io.outputs = {"optimise/model.h5", "optimise/summary.json"};
+    io.model = "optimise/model.h5";
+    io.summary = "optimise/summary.json";
+    return io;
+  }
+  std::vector<std::string> option_keys() const override {
+    return {"optimise.", "job.seed", "job.checkpoint_every"};
+  }
+  StageStatus Run(JobContext& ctx) override {
+    const JobConfig& cfg = ctx.options.config;
+    optim::SceneModel init = FromStored(io::ReadModelHdf5(ctx.LatestModel().model));
+    optim::OptimiseOptions oo = cfg.optimise;
+    oo.seed = cfg.job.seed;
+    optim::Trainer trainer(ctx.views, init, oo, ctx.HalfExtent(), ctx.source_gsd_m);
+    if (oo.distortion_ndc)
+      spdlog::info("optimise: distortion on NDC depth, one unit {:.2f} m", trainer.depth_unit_m());
+    const fs::path ckpt = ctx.Out("optimise/checkpoint.h5");
+    fs::create_directories(ctx.Out("optimise"));
+    json info;
+    if (fs::exists(ckpt)) {
+      trainer.LoadState(ReadCheckpoint(ckpt));
+      spdlog::info("optimise: resuming at iteration {} from {}", trainer.iteration(), ckpt.string());
+    } else {
+      const double psnr = MeanPsnr(trainer);
+      WriteTextAtomically(ctx.Out("optimise/start.json"), json{{"psnr_before_db", psnr}}.dump(2) + "\n");
+    }
+    Timer timer;
+    int run = 0;
+    optim::StepStats last;
+    while (trainer.iteration() < oo.iterations) {
+      if (ctx.options.stop_after_iterations >= 0 && run >= ctx.options.stop_after_iterations) {
+        WriteCheckpoint(ckpt, trainer.SaveState());
+        return StageStatus::kStopped;
+      }
+      last = trainer.Step();
+      ++run;
+      if (ctx.options.on_step) ctx.options.on_step(last, oo.iterations);
+      if (trainer.iteration() % cfg.job.checkpoint_every == 0 && trainer.iteration() < oo.iterations) {
+        WriteCheckpoint(ckpt, trainer.SaveState());
+      }
+    }
+    const double psnr_after = MeanPsnr(trainer);
+    io::StoredModel stored = ctx.ToStored(trainer.model());
+    stored.attributes["iteration"] = std::to_string(trainer.iteration());
+    io::WriteModelHdf5(ctx.Out("optimise/model.h5"), stored);
+    json start = json::parse(ReadTextFile(ctx.Out("optimise/start.json")));
+    start["psnr_after_db"] = psnr_after;
+    start["iterations"] = trainer.iteration();
+    start["seconds_last_run"] = timer.Seconds();
+    start["surfels"] = trainer.model().surfels.size();
+    start["last_losses"] = {{"total", last.loss_total}, {"img", last.loss_img},      {"shadow", last.loss_shadow},
+                            {"norm", last.loss_norm},   {"dist", last.loss_dist},    {"ent", last.loss_ent},
+                            {"depth", last.loss_depth}, {"refine", last.loss_refine}};
+    WriteTextAtomically(ctx.Out("optimise/summary.json"), start.dump(2) + "\n");
+    return StageStatus::kDone;
+  }
+};
+
+}  // namespace
+
+std::unique_ptr<Stage> MakeOptimiseStage() { return std::make_unique<OptimiseStage>(); }
+
+}  // namespace satsplat::jobs
