@@ -130,6 +130,7 @@ bool RunStages(JobContext& ctx, const std::vector<std::unique_ptr<Stage>>& stage
   const fs::path records_path = ctx.Out(kStageRecordsFile);
   json records = ReadRecords(records_path);
   std::string previous_hash;
+  bool earlier_ran = false;  // a stage that ran makes every later one run: their outputs derive from its
   for (const auto& stage : stages) {
     const std::string name = stage->name();
     stage->Ready(ctx);
@@ -137,8 +138,8 @@ bool RunStages(JobContext& ctx, const std::vector<std::unique_ptr<Stage>>& stage
     if (io.reads_model) (void)ctx.LatestModel();  // a clear error before any work
     const std::string hash = StageConfigHash(ctx.config(), stage->option_keys(), previous_hash);
     previous_hash = hash;
-    std::string why;
-    if (Complete(ctx, io, FindRecord(records, name), hash, &why)) {
+    std::string why = "an earlier stage ran";
+    if (!earlier_ran && Complete(ctx, io, FindRecord(records, name), hash, &why)) {
       spdlog::info("{}: complete, skipped", name);
     } else {
       for (const auto& in : io.inputs) {
@@ -151,6 +152,7 @@ bool RunStages(JobContext& ctx, const std::vector<std::unique_ptr<Stage>>& stage
         return false;
       }
       spdlog::info("{}: done in {:.1f} s", name, t.Seconds());
+      earlier_ran = true;
       PutRecord(&records, {{"name", name},
                            {"config_hash", hash},
                            {"seconds", t.Seconds()},

@@ -2,8 +2,8 @@
 // Walks a tile job's stages in order: Ready on each, then Run unless its outputs are complete, recording each
 // completed stage's configuration hash and timing in OUT/stages.json (after its outputs, so a record means the
 // outputs were all written). A stage is complete when every output reads back valid and its record's hash
-// matches; the hash chains the stage's own option values to the hash of the stage before it, so a stage that
-// reruns makes every later one rerun.
+// matches; the hash chains the stage's own option values to the hash of the stage before it. A stage that runs
+// makes every later stage run too (their outputs derive from its).
 //
 // OUT/stages.json  {"format": "satsplat-stages", "version": 1, "stages": [{"name", "config_hash", "seconds",
 //                  "completed_utc"}, ...]}   (docs/formats.md, "Stage records")

@@ -9,6 +9,7 @@
 
 #include "io/model_store.h"
 #include "io/raster.h"
+#include "jobs/stages/registry.h"
 #include "synth_scene.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
@@ -111,6 +112,62 @@ TEST(TileJob, StoppedAndResumedRunMatchesAnUninterruptedOne) {
   EXPECT_TRUE(a.surfels.means_in_tile == b.surfels.means_in_tile);
   EXPECT_TRUE(a.surfels.opacity_logits == b.surfels.opacity_logits);
   EXPECT_TRUE(a.radiometry[3].gain == b.radiometry[3].gain);
+}
+
+// A stage from outside the built-in table: keeps every second surfel of the latest model. Registered at run
+// time and listed in job.stages between optimise and export, it runs with no change to the runner or to export,
+// and export writes its model.
+class HalveSurfelsStage : public Stage {
+ public:
+  std::string name() const override { return "halve"; }
+  StageIo io(const JobContext&) const override {
+    StageIo io;
+    io.reads_model = true;
+    io.outputs = {"halve/model.h5"};
+    io.model = "halve/model.h5";
+    return io;
+  }
+  std::vector<std::string> option_keys() const override { return {}; }
+  StageStatus Run(JobContext& ctx) override {
+    io::StoredModel m = io::ReadModelHdf5(ctx.LatestModel().model);
+    std::vector<int> keep;
+    for (int i = 0; i < m.surfels.size(); i += 2) keep.push_back(i);
+    m.surfels = optim::SelectSurfels(m.surfels, keep);
+    fs::create_directories(ctx.Out("halve"));
+    io::WriteModelHdf5(ctx.Out("halve/model.h5"), m);
+    ++runs;
+    return StageStatus::kDone;
+  }
+  static inline int runs = 0;
+};
+
+TEST(TileJob, AStageRegisteredOutsideTheTableRunsBetweenOptimiseAndExport) {
+  RegisterStage(
+      {"halve", "keeps every second surfel (test)", [] { return std::make_unique<HalveSurfelsStage>(); }});
+  TileJobOptions o = Options("satsplat_job_extra_stage", 10);
+  o.config.exports.renders = false;
+  o.config.Set("job.stages=\"views,initialise,optimise,halve,export\"");
+  const TileJobResult r = RunTileJob(o);
+  ASSERT_TRUE(r.complete);
+  EXPECT_EQ(HalveSurfelsStage::runs, 1);
+  const io::StoredModel optimised = io::ReadModelHdf5(o.out / "optimise" / "model.h5");
+  const io::StoredModel exported = io::ReadModelHdf5(r.model_h5);
+  EXPECT_EQ(exported.surfels.size(), (optimised.surfels.size() + 1) / 2);
+  EXPECT_TRUE(exported.surfels.means_in_tile.row(1) == optimised.surfels.means_in_tile.row(2));
+  const auto m = nlohmann::json::parse(ReadTextFile(r.metrics_json));
+  EXPECT_EQ(m["surfels"].get<int>(), exported.surfels.size());
+  const auto records = nlohmann::json::parse(ReadTextFile(o.out / "stages.json"));
+  std::vector<std::string> order;
+  for (const auto& s : records["stages"]) order.push_back(s["name"]);
+  EXPECT_EQ(order, (std::vector<std::string>{"views", "initialise", "optimise", "halve", "export"}));
+  // A rerun finds every stage complete.
+  RunTileJob(o);
+  EXPECT_EQ(HalveSurfelsStage::runs, 1);
+  // A truncated export output is redone, the stages before it are not.
+  fs::resize_file(r.model_h5, fs::file_size(r.model_h5) / 2);
+  RunTileJob(o);
+  EXPECT_EQ(HalveSurfelsStage::runs, 1);
+  EXPECT_EQ(io::ReadModelHdf5(r.model_h5).surfels.size(), exported.surfels.size());
 }
 
 TEST(TileJobBadInput, InitDsmInAnotherCrs) {

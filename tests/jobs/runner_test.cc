@@ -1,0 +1,198 @@
+#include "jobs/runner.h"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "jobs/stages/registry.h"
+#include "util/atomic_file.h"
+#include "util/error.h"
+
+namespace satsplat::jobs {
+namespace {
+namespace fs = std::filesystem;
+
+// A stage that writes one JSON file and counts its runs; it can stop instead of finishing once.
+class CountingStage : public Stage {
+ public:
+  CountingStage(std::string name, std::vector<std::string> keys, int* runs)
+      : name_(std::move(name)), keys_(std::move(keys)), runs_(runs) {}
+  std::string name() const override { return name_; }
+  StageIo io(const JobContext&) const override {
+    StageIo io;
+    io.outputs = {name_ + ".json"};
+    return io;
+  }
+  std::vector<std::string> option_keys() const override { return keys_; }
+  StageStatus Run(JobContext& ctx) override {
+    ++*runs_;
+    if (stop_once_) {
+      stop_once_ = false;
+      return StageStatus::kStopped;
+    }
+    WriteTextAtomically(ctx.Out(name_ + ".json"), "{\"runs\": " + std::to_string(*runs_) + "}\n");
+    return StageStatus::kDone;
+  }
+  void StopOnce() { stop_once_ = true; }
+
+ private:
+  std::string name_;
+  std::vector<std::string> keys_;
+  int* runs_;
+  bool stop_once_ = false;
+};
+
+struct Pipeline {
+  int runs_a = 0, runs_b = 0, runs_c = 0;
+  std::vector<std::unique_ptr<Stage>> stages;
+  CountingStage* b = nullptr;
+  Pipeline() {
+    stages.push_back(std::make_unique<CountingStage>("a", std::vector<std::string>{"initialise."}, &runs_a));
+    auto mid = std::make_unique<CountingStage>("b", std::vector<std::string>{"optimise."}, &runs_b);
+    b = mid.get();
+    stages.push_back(std::move(mid));
+    stages.push_back(std::make_unique<CountingStage>("c", std::vector<std::string>{"export."}, &runs_c));
+  }
+};
+
+JobContext Context(const std::string& name) {
+  JobContext ctx;
+  ctx.options.out = fs::temp_directory_path() / (name + "_" + std::to_string(::getpid()));
+  fs::remove_all(ctx.options.out);
+  fs::create_directories(ctx.options.out);
+  return ctx;
+}
+
+TEST(Runner, SkipsCompleteStagesAndRecordsEachOne) {
+  JobContext ctx = Context("satsplat_runner_skip");
+  Pipeline p;
+  EXPECT_TRUE(RunStages(ctx, p.stages));
+  EXPECT_TRUE(RunStages(ctx, p.stages));
+  EXPECT_EQ(p.runs_a, 1);
+  EXPECT_EQ(p.runs_b, 1);
+  EXPECT_EQ(p.runs_c, 1);
+  const auto records = nlohmann::json::parse(ReadTextFile(ctx.Out("stages.json")));
+  EXPECT_EQ(records["format"], "satsplat-stages");
+  ASSERT_EQ(records["stages"].size(), 3u);
+  EXPECT_EQ(records["stages"][1]["name"], "b");
+  EXPECT_EQ(records["stages"][1]["config_hash"],
+            StageConfigHash(ctx.config(), {"optimise."}, StageConfigHash(ctx.config(), {"initialise."}, "")));
+  EXPECT_GE(records["stages"][1]["seconds"].get<double>(), 0.0);
+}
+
+TEST(Runner, AnOutputThatDoesNotReadBackRerunsItsStageAndTheLaterOnes) {
+  JobContext ctx = Context("satsplat_runner_corrupt");
+  Pipeline p;
+  RunStages(ctx, p.stages);
+  WriteTextAtomically(ctx.Out("b.json"), "{\"runs\": ");  // truncated
+  RunStages(ctx, p.stages);
+  EXPECT_EQ(p.runs_a, 1);
+  EXPECT_EQ(p.runs_b, 2);
+  EXPECT_EQ(p.runs_c, 2);  // its input was redone
+  fs::remove(ctx.Out("c.json"));
+  RunStages(ctx, p.stages);
+  EXPECT_EQ(p.runs_b, 2);
+  EXPECT_EQ(p.runs_c, 3);
+}
+
+TEST(Runner, AMissingRecordRerunsTheStage) {
+  // Outputs written but no record (a run killed between the two): the stage runs again.
+  JobContext ctx = Context("satsplat_runner_record");
+  Pipeline p;
+  RunStages(ctx, p.stages);
+  WriteTextAtomically(ctx.Out("stages.json"), "not json");
+  RunStages(ctx, p.stages);
+  EXPECT_EQ(p.runs_a, 2);
+  EXPECT_EQ(p.runs_c, 2);
+}
+
+TEST(Runner, AStoppedStageStopsTheJobAndResumes) {
+  JobContext ctx = Context("satsplat_runner_stop");
+  Pipeline p;
+  p.b->StopOnce();
+  EXPECT_FALSE(RunStages(ctx, p.stages));
+  EXPECT_EQ(p.runs_c, 0);
+  EXPECT_FALSE(fs::exists(ctx.Out("c.json")));
+  EXPECT_TRUE(RunStages(ctx, p.stages));
+  EXPECT_EQ(p.runs_a, 1);
+  EXPECT_EQ(p.runs_b, 2);
+  EXPECT_EQ(p.runs_c, 1);
+}
+
+TEST(Runner, ConfigHashFollowsTheStagesKeysAndChains) {
+  JobConfig c;
+  const std::string h = StageConfigHash(c, {"optimise."}, "");
+  EXPECT_EQ(h.size(), 16u);
+  JobConfig other = c;
+  other.Set("export.ply=false");
+  EXPECT_EQ(StageConfigHash(other, {"optimise."}, ""), h);  // not its key
+  other.Set("optimise.iterations=10");
+  EXPECT_NE(StageConfigHash(other, {"optimise."}, ""), h);
+  EXPECT_NE(StageConfigHash(c, {"job.seed"}, ""), StageConfigHash(c, {"job.seed", "job.log_every"}, ""));
+  EXPECT_NE(StageConfigHash(c, {"optimise."}, "0000000000000001"), h);  // chained to the previous stage
+}
+
+TEST(Runner, OutputReadsBackByKind) {
+  JobContext ctx = Context("satsplat_runner_kinds");
+  std::string why;
+  EXPECT_FALSE(OutputReadsBack(ctx.Out("none.json"), &why));
+  EXPECT_EQ(why, "missing");
+  WriteTextAtomically(ctx.Out("empty.png"), "");
+  EXPECT_FALSE(OutputReadsBack(ctx.Out("empty.png"), &why));
+  EXPECT_EQ(why, "empty");
+  WriteTextAtomically(ctx.Out("bad.tif"), "not a tiff");
+  EXPECT_FALSE(OutputReadsBack(ctx.Out("bad.tif"), &why));
+  WriteTextAtomically(ctx.Out("bad.h5"), "not hdf5");
+  EXPECT_FALSE(OutputReadsBack(ctx.Out("bad.h5"), &why));
+  EXPECT_NE(why.find("bad.h5"), std::string::npos) << why;
+  WriteTextAtomically(ctx.Out("ok.json"), "{}");
+  EXPECT_TRUE(OutputReadsBack(ctx.Out("ok.json"), &why));
+}
+
+TEST(StageRegistry, BuiltinsByNameAndExtensions) {
+  EXPECT_EQ(MakeStage("optimise")->name(), "optimise");
+  EXPECT_EQ(DefaultPipeline(), (std::vector<std::string>{"views", "initialise", "optimise", "export"}));
+  try {
+    MakeStage("stereo-someday");
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("unknown stage 'stereo-someday' (known: views, initialise"),
+              std::string::npos)
+        << e.what();
+  }
+  int runs = 0;
+  RegisterStage({"registry-probe", "a test stage", [&runs] {
+                   return std::make_unique<CountingStage>("registry-probe", std::vector<std::string>{}, &runs);
+                 }});
+  EXPECT_TRUE(IsRegisteredStage("registry-probe"));
+  EXPECT_THROW(RegisterStage({"registry-probe", "again", nullptr}), Error);
+  EXPECT_THROW(RegisterStage({"two words", "bad", nullptr}), Error);
+}
+
+TEST(StageRegistry, TheConfigurationChecksThePipeline) {
+  JobConfig c;
+  EXPECT_EQ(c.job.Pipeline(), DefaultPipeline());
+  c.Set("job.stages=\"views, initialise ,optimise,export\"");
+  EXPECT_EQ(c.job.Pipeline(), DefaultPipeline());
+  auto message = [](const JobConfig& x) {
+    try {
+      x.Check();
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  c.Set("job.stages=\"views,initialise,refine-someday,export\"");
+  EXPECT_NE(message(c).find("unknown stage 'refine-someday'"), std::string::npos) << message(c);
+  c.Set("job.stages=\"views,initialise,optimise,optimise,export\"");
+  EXPECT_NE(message(c).find("'optimise' twice"), std::string::npos) << message(c);
+  c.Set("job.stages=\"initialise,optimise,export\"");
+  EXPECT_NE(message(c).find("must start with the views stage"), std::string::npos) << message(c);
+  c.Set("job.stages=\"views,initialise,optimise\"");
+  EXPECT_NE(message(c).find("must end with the export stage"), std::string::npos) << message(c);
+}
+
+}  // namespace
+}  // namespace satsplat::jobs
