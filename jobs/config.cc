@@ -3,12 +3,14 @@
 #include <fmt/format.h>
 #include <toml++/toml.h>
 
+#include <limits>
 #include <sstream>
 #include <variant>
 
 #include "jobs/stages/registry.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "util/options.h"
 
 namespace satsplat::jobs {
 namespace {
@@ -22,38 +24,32 @@ struct Field {
   std::function<Value(const JobConfig&)> get;
 };
 
-// The value as a number in [lo, hi], or Error.
-double NumberIn(const Value& v, double lo, double hi) {
-  double x;
-  if (auto* d = std::get_if<double>(&v))
-    x = *d;
-  else if (auto* i = std::get_if<std::int64_t>(&v))
-    x = double(*i);
-  else
-    Fail("expects a number");
-  if (!(x >= lo && x <= hi)) Fail("must be in [{}, {}], got {}", lo, hi, x);
-  return x;
+// The value as a number, or Error. Ranges are the options structs' Check() (util/options.h).
+double Number(const Value& v) {
+  if (auto* d = std::get_if<double>(&v)) return *d;
+  if (auto* i = std::get_if<std::int64_t>(&v)) return double(*i);
+  Fail("expects a number");
 }
 
-// The value as an integer in [lo, hi], or Error.
-int IntegerIn(const Value& v, int lo, int hi) {
+// The value as an int, or Error.
+int Integer(const Value& v) {
   auto* i = std::get_if<std::int64_t>(&v);
   if (!i) Fail("expects an integer");
-  if (*i < lo || *i > hi) Fail("must be in [{}, {}], got {}", lo, hi, *i);
+  if (*i < std::numeric_limits<int>::min() || *i > std::numeric_limits<int>::max()) {
+    Fail("expects an integer of at most {} in magnitude, got {}", std::numeric_limits<int>::max(), *i);
+  }
   return int(*i);
 }
 
 template <typename T>
-Field Make(std::string key, std::string doc, T JobConfig::*section, double T::*member, double lo, double hi) {
-  return {std::move(key), std::move(doc),
-          [=](JobConfig& c, const Value& v) { (c.*section).*member = NumberIn(v, lo, hi); },
+Field Make(std::string key, std::string doc, T JobConfig::*section, double T::*member) {
+  return {std::move(key), std::move(doc), [=](JobConfig& c, const Value& v) { (c.*section).*member = Number(v); },
           [=](const JobConfig& c) { return Value((c.*section).*member); }};
 }
 
 template <typename T>
-Field MakeInt(std::string key, std::string doc, T JobConfig::*section, int T::*member, int lo, int hi) {
-  return {std::move(key), std::move(doc),
-          [=](JobConfig& c, const Value& v) { (c.*section).*member = IntegerIn(v, lo, hi); },
+Field MakeInt(std::string key, std::string doc, T JobConfig::*section, int T::*member) {
+  return {std::move(key), std::move(doc), [=](JobConfig& c, const Value& v) { (c.*section).*member = Integer(v); },
           [=](const JobConfig& c) { return Value(std::int64_t((c.*section).*member)); }};
 }
 
@@ -70,23 +66,18 @@ Field MakeBool(std::string key, std::string doc, T JobConfig::*section, bool T::
 
 // Fields nested one level deeper (optimise.weights.*, optimise.lr.*, ...).
 template <typename S>
-Field MakeNested(std::string key, std::string doc, S optim::OptimiseOptions::*sub, double S::*member, double lo,
-                 double hi) {
+Field MakeNested(std::string key, std::string doc, S optim::OptimiseOptions::*sub, double S::*member) {
   return {std::move(key), std::move(doc),
-          [=](JobConfig& c, const Value& v) { (c.optimise.*sub).*member = NumberIn(v, lo, hi); },
+          [=](JobConfig& c, const Value& v) { (c.optimise.*sub).*member = Number(v); },
           [=](const JobConfig& c) { return Value((c.optimise.*sub).*member); }};
 }
 
 template <typename S>
-Field MakeNestedInt(std::string key, std::string doc, S optim::OptimiseOptions::*sub, int S::*member, int lo,
-                    int hi) {
+Field MakeNestedInt(std::string key, std::string doc, S optim::OptimiseOptions::*sub, int S::*member) {
   return {std::move(key), std::move(doc),
-          [=](JobConfig& c, const Value& v) { (c.optimise.*sub).*member = IntegerIn(v, lo, hi); },
+          [=](JobConfig& c, const Value& v) { (c.optimise.*sub).*member = Integer(v); },
           [=](const JobConfig& c) { return Value(std::int64_t((c.optimise.*sub).*member)); }};
 }
-
-constexpr double kInf = 1e300;
-constexpr int kMaxInt = 1 << 30;
 
 const std::vector<Field>& Fields() {
   using O = optim::OptimiseOptions;
@@ -105,35 +96,35 @@ const std::vector<Field>& Fields() {
        },
        [](const JobConfig& c) { return Value(c.initialise.dsm); }},
       Make("initialise.samples_per_flat_cell", "surfels per flat DSM cell (area-weighted sampling)",
-           &JobConfig::initialise, &InitialiseConfig::samples_per_flat_cell, 0.01, 16),
+           &JobConfig::initialise, &InitialiseConfig::samples_per_flat_cell),
       Make("initialise.scale_per_spacing", "surfel std over the sample spacing", &JobConfig::initialise,
-           &InitialiseConfig::scale_per_spacing, 0.05, 4),
+           &InitialiseConfig::scale_per_spacing),
       MakeBool("initialise.fill_holes", "fill the DSM's holes from their rims before sampling (satsplat)",
                &JobConfig::initialise, &InitialiseConfig::fill_holes),
       MakeBool("initialise.ground_candidates",
                "flat candidate surfels at the local ground under steep raised DSM cells (satsplat)",
                &JobConfig::initialise, &InitialiseConfig::ground_candidates),
       Make("initialise.ground_window_m", "window for the local ground level of the candidates, m",
-           &JobConfig::initialise, &InitialiseConfig::ground_window_m, 1, 1000),
+           &JobConfig::initialise, &InitialiseConfig::ground_window_m),
       Make("initialise.ground_candidate_opacity", "initial opacity of the ground candidates",
-           &JobConfig::initialise, &InitialiseConfig::ground_candidate_opacity, 0.01, 0.99),
+           &JobConfig::initialise, &InitialiseConfig::ground_candidate_opacity),
       Make("initialise.ground_upper_opacity", "initial opacity of the DSM surfels over the ground candidates",
-           &JobConfig::initialise, &InitialiseConfig::ground_upper_opacity, 0.01, 0.99),
+           &JobConfig::initialise, &InitialiseConfig::ground_upper_opacity),
       Make("initialise.ground_candidate_min_slope_deg", "DSM slope from which a cell gets a ground candidate, deg",
-           &JobConfig::initialise, &InitialiseConfig::ground_candidate_min_slope_deg, 0, 89),
+           &JobConfig::initialise, &InitialiseConfig::ground_candidate_min_slope_deg),
       MakeInt("initialise.max_samples_per_cell", "cap of surfels per steep DSM cell", &JobConfig::initialise,
-              &InitialiseConfig::max_samples_per_cell, 1, 64),
+              &InitialiseConfig::max_samples_per_cell),
       MakeInt("optimise.iterations", "iterations of the geometric optimisation (paper: 12,000)",
-              &JobConfig::optimise, &O::iterations, 0, kMaxInt),
+              &JobConfig::optimise, &O::iterations),
       MakeBool("optimise.shadows", "shadow casting (paper: on from the start)", &JobConfig::optimise, &O::shadows),
       MakeBool("optimise.multiscale", "multi-scale geometric refinement step per iteration (paper)",
                &JobConfig::optimise, &O::multiscale),
       MakeBool("optimise.depth_prior", "Pearson depth loss where depth maps are given (paper)",
                &JobConfig::optimise, &O::depth_prior),
       MakeInt("optimise.depth_prior_iterations", "iterations with the depth prior (paper: 3,000)",
-              &JobConfig::optimise, &O::depth_prior_iterations, 0, kMaxInt),
+              &JobConfig::optimise, &O::depth_prior_iterations),
       MakeInt("optimise.appearance_warmup", "first iterations updating appearance only (satsplat)",
-              &JobConfig::optimise, &O::appearance_warmup, 0, kMaxInt),
+              &JobConfig::optimise, &O::appearance_warmup),
       MakeBool("optimise.densify", "adaptive density control (paper)", &JobConfig::optimise, &O::densify),
       MakeBool("optimise.camera_offsets", "optimise a 2D translation per image", &JobConfig::optimise,
                &O::camera_offsets),
@@ -152,69 +143,65 @@ const std::vector<Field>& Fields() {
                "diagnostic: false drops the shadow term's gradient through the sun render (satsplat)",
                &JobConfig::optimise, &O::shadow_caster_gradient),
       Make("optimise.shadow_density", "rho of V = exp(-rho max(0, D_sun - A)) (paper: 0.4)", &JobConfig::optimise,
-           &O::shadow_density, 1e-6, 100),
+           &O::shadow_density),
       Make("optimise.sun_margin_factor", "sun view size over the main view (EOGS: 2)", &JobConfig::optimise,
-           &O::sun_margin_factor, 1, 8),
-      MakeNested("optimise.weights.img", "lambda_img (paper: 1.0)", &O::weights, &W::img, 0, kInf),
-      MakeNested("optimise.weights.depth", "lambda_depth (paper: 0.05)", &O::weights, &W::depth, 0, kInf),
-      MakeNested("optimise.weights.ssim", "lambda_ssim inside L_img (paper: 0.2)", &O::weights, &W::ssim, 0, 1),
-      MakeNested("optimise.weights.ent", "lambda_ent, opacity entropy (paper: 0.05)", &O::weights, &W::ent, 0,
-                 kInf),
-      MakeNested("optimise.weights.shadow", "lambda_shadow, shadow entropy (paper: 0.01)", &O::weights, &W::shadow,
-                 0, kInf),
-      MakeNested("optimise.weights.norm", "lambda_norm, normal consistency (paper: 0.05)", &O::weights, &W::norm,
-                 0, kInf),
-      MakeNested("optimise.weights.dist", "lambda_dist, distortion (paper: 0.05)", &O::weights, &W::dist, 0, kInf),
+           &O::sun_margin_factor),
+      MakeNested("optimise.weights.img", "lambda_img (paper: 1.0)", &O::weights, &W::img),
+      MakeNested("optimise.weights.depth", "lambda_depth (paper: 0.05)", &O::weights, &W::depth),
+      MakeNested("optimise.weights.ssim", "lambda_ssim inside L_img (paper: 0.2)", &O::weights, &W::ssim),
+      MakeNested("optimise.weights.ent", "lambda_ent, opacity entropy (paper: 0.05)", &O::weights, &W::ent),
+      MakeNested("optimise.weights.shadow", "lambda_shadow, shadow entropy (paper: 0.01)", &O::weights,
+                 &W::shadow),
+      MakeNested("optimise.weights.norm", "lambda_norm, normal consistency (paper: 0.05)", &O::weights, &W::norm),
+      MakeNested("optimise.weights.dist", "lambda_dist, distortion (paper: 0.05)", &O::weights, &W::dist),
       MakeNested("optimise.weights.refine_dist", "L_refine distortion weight (paper: 0.05)", &O::weights,
-                 &W::refine_dist, 0, kInf),
+                 &W::refine_dist),
       MakeNested("optimise.weights.refine_norm", "L_refine normal weight (paper: 0.05)", &O::weights,
-                 &W::refine_norm, 0, kInf),
+                 &W::refine_norm),
       MakeNested("optimise.weights.refine_ent", "L_refine opacity entropy weight (paper: 0.05)", &O::weights,
-                 &W::refine_ent, 0, kInf),
+                 &W::refine_ent),
       MakeNested("optimise.lr.color_correction", "learning rate of C, c (paper: 1e-4)", &O::lr,
-                 &L::color_correction, 0, 10),
-      MakeNested("optimise.lr.colors", "learning rate of albedo (paper: 2.5e-3)", &O::lr, &L::colors, 0, 10),
-      MakeNested("optimise.lr.ambient", "learning rate of L_a (paper: 1e-2)", &O::lr, &L::ambient, 0, 10),
+                 &L::color_correction),
+      MakeNested("optimise.lr.colors", "learning rate of albedo (paper: 2.5e-3)", &O::lr, &L::colors),
+      MakeNested("optimise.lr.ambient", "learning rate of L_a (paper: 1e-2)", &O::lr, &L::ambient),
       MakeNested("optimise.lr.means",
                  "learning rate of means at the start, metres (paper: 2.5e-2 in normalised units)", &O::lr,
-                 &L::means, 0, 10),
+                 &L::means),
       MakeNested("optimise.lr.means_final_ratio", "means learning rate at the end over the start (3DGS: 0.01)",
-                 &O::lr, &L::means_final_ratio, 0, 1),
-      MakeNested("optimise.lr.opacities", "learning rate of opacity logits (paper: 7.5e-2)", &O::lr, &L::opacities,
-                 0, 10),
+                 &O::lr, &L::means_final_ratio),
+      MakeNested("optimise.lr.opacities", "learning rate of opacity logits (paper: 7.5e-2)", &O::lr,
+                 &L::opacities),
       MakeNested("optimise.lr.rotations", "learning rate of quaternions (paper: 1e-3; satsplat holds them: 0)",
-                 &O::lr, &L::rotations, 0, 10),
-      MakeNested("optimise.lr.scales", "learning rate of log-scales (paper: 1e-3)", &O::lr, &L::scales, 0, 10),
+                 &O::lr, &L::rotations),
+      MakeNested("optimise.lr.scales", "learning rate of log-scales (paper: 1e-3)", &O::lr, &L::scales),
       MakeNested("optimise.lr.camera_offsets", "learning rate of camera offsets, pixels", &O::lr,
-                 &L::camera_offsets, 0, 10),
+                 &L::camera_offsets),
       MakeNestedInt("optimise.densification.every", "iterations between densifications (paper: 100)",
-                    &O::densification, &D::every, 1, kMaxInt),
+                    &O::densification, &D::every),
       MakeNestedInt("optimise.densification.start", "first densification (3DGS: 500)", &O::densification,
-                    &D::start, 0, kMaxInt),
-      MakeNestedInt("optimise.densification.stop", "last densification", &O::densification, &D::stop, 0, kMaxInt),
+                    &D::start),
+      MakeNestedInt("optimise.densification.stop", "last densification", &O::densification, &D::stop),
       MakeNested("optimise.densification.grad_threshold",
                  "mean screen gradient to densify, NDC of a reference_image_px image (3DGS: 2e-4)",
-                 &O::densification, &D::grad_threshold, 0, kInf),
+                 &O::densification, &D::grad_threshold),
       MakeNested("optimise.densification.reference_image_px",
                  "image size the gradient threshold refers to (the paper's DFC2019 crops: 800)", &O::densification,
-                 &D::reference_image_px, 1, 1e6),
+                 &D::reference_image_px),
       MakeNested("optimise.densification.split_scale_m", "split above, clone below (metres)", &O::densification,
-                 &D::split_scale_m, 0, kInf),
+                 &D::split_scale_m),
       MakeNested("optimise.densification.prune_opacity", "prune below this opacity (paper: 5e-3)",
-                 &O::densification, &D::prune_opacity, 0, 0.999),
+                 &O::densification, &D::prune_opacity),
       MakeNested("optimise.densification.max_growth", "surfel cap over the initial count", &O::densification,
-                 &D::max_growth, 1, 1000),
-      MakeNestedInt("optimise.refine.image_size", "novel view size, pixels", &O::refine, &M::image_size, 16, 4096),
-      MakeNested("optimise.refine.zoom_min", "novel view zoom, lower (paper: 4)", &O::refine, &M::zoom_min, 0.01,
-                 100),
-      MakeNested("optimise.refine.zoom_max", "novel view zoom, upper (paper: 6)", &O::refine, &M::zoom_max, 0.01,
-                 100),
+                 &D::max_growth),
+      MakeNestedInt("optimise.refine.image_size", "novel view size, pixels", &O::refine, &M::image_size),
+      MakeNested("optimise.refine.zoom_min", "novel view zoom, lower (paper: 4)", &O::refine, &M::zoom_min),
+      MakeNested("optimise.refine.zoom_max", "novel view zoom, upper (paper: 6)", &O::refine, &M::zoom_max),
       MakeNested("optimise.refine.elevation_min_deg", "novel view elevation, lower (paper: 5)", &O::refine,
-                 &M::elevation_min_deg, 0.1, 89.9),
+                 &M::elevation_min_deg),
       MakeNested("optimise.refine.elevation_max_deg", "novel view elevation, upper (paper: 86)", &O::refine,
-                 &M::elevation_max_deg, 0.1, 89.9),
+                 &M::elevation_max_deg),
       Make("export.dsm_gsd_m", "DSM grid spacing, metres (DFC2019: 0.5)", &JobConfig::exports,
-           &ExportConfig::dsm_gsd_m, 0.01, 100),
+           &ExportConfig::dsm_gsd_m),
       MakeBool("export.ply", "write the model as PLY for splat viewers", &JobConfig::exports, &ExportConfig::ply),
       MakeBool("export.renders", "write PNG renders of the training views", &JobConfig::exports,
                &ExportConfig::renders),
@@ -233,9 +220,8 @@ const std::vector<Field>& Fields() {
        },
        [](const JobConfig& c) { return Value(std::int64_t(c.job.seed)); }},
       MakeInt("job.checkpoint_every", "iterations between checkpoints", &JobConfig::job,
-              &JobSettings::checkpoint_every, 1, kMaxInt),
-      MakeInt("job.log_every", "iterations between log lines", &JobConfig::job, &JobSettings::log_every, 1,
-              kMaxInt),
+              &JobSettings::checkpoint_every),
+      MakeInt("job.log_every", "iterations between log lines", &JobConfig::job, &JobSettings::log_every),
   };
   return fields;
 }
@@ -255,13 +241,22 @@ Value FromToml(const toml::node& node, const std::string& key) {
   Fail("configuration key '{}' must be a boolean, number or string", key);
 }
 
+// Sets the key and checks its own range (util/options.h); checks that join several keys wait for Check(), since
+// a later key may still change.
 void Apply(JobConfig& c, const std::string& key, const Value& v) {
   const Field& f = FindField(key);
+  JobConfig next = c;  // a refused value leaves c as it was
   try {
-    f.set(c, v);
+    f.set(next, v);
   } catch (const Error& e) {
     Fail("configuration key '{}' {}", key, e.what());
   }
+  try {
+    next.Check();
+  } catch (const OptionError& e) {
+    if (!e.joint() && e.key() == key) throw;
+  }
+  c = std::move(next);
 }
 
 void Walk(JobConfig& c, const toml::table& t, const std::string& prefix) {
@@ -332,41 +327,56 @@ std::string AbsolutePath(const std::string& path) {
   return std::filesystem::absolute(path).lexically_normal().string();
 }
 
-void JobConfig::Check() const {
-  try {
-    optimise.Check();
-  } catch (const Error& e) {
-    Fail("invalid configuration: {}", e.what());
-  }
-  if (optimise.refine.zoom_max < optimise.refine.zoom_min) Fail("optimise.refine.zoom_max is below zoom_min");
-  if (optimise.refine.elevation_max_deg < optimise.refine.elevation_min_deg) {
-    Fail("optimise.refine.elevation_max_deg is below elevation_min_deg");
-  }
-  if (optimise.densification.stop < optimise.densification.start)
-    Fail("optimise.densification.stop is below start");
-  {
-    const std::vector<std::string> pipeline = job.Pipeline();
-    for (std::size_t i = 0; i < pipeline.size(); ++i) {
-      if (!IsRegisteredStage(pipeline[i])) {
-        Fail("job.stages names an unknown stage '{}' (known: {})", pipeline[i], [] {
-          std::string known;
-          for (const auto& s : RegisteredStages()) known += (known.empty() ? "" : ", ") + s.name;
-          return known;
-        }());
-      }
-      for (std::size_t j = 0; j < i; ++j) {
-        if (pipeline[j] == pipeline[i]) Fail("job.stages names the stage '{}' twice", pipeline[i]);
+void InitialiseConfig::Check() const {
+  SATSPLAT_CHECK_OPTION_RANGE(samples_per_flat_cell, 0.01, 16.0);
+  SATSPLAT_CHECK_OPTION_RANGE(max_samples_per_cell, 1, 64);
+  SATSPLAT_CHECK_OPTION_RANGE(scale_per_spacing, 0.05, 4.0);
+  SATSPLAT_CHECK_OPTION_RANGE(ground_window_m, 1.0, 1000.0);
+  SATSPLAT_CHECK_OPTION_RANGE(ground_candidate_opacity, 0.01, 0.99);
+  SATSPLAT_CHECK_OPTION_RANGE(ground_candidate_min_slope_deg, 0.0, 89.0);
+  SATSPLAT_CHECK_OPTION_RANGE(ground_upper_opacity, 0.01, 0.99);
+}
+
+void ExportConfig::Check() const { SATSPLAT_CHECK_OPTION_RANGE(dsm_gsd_m, 0.01, 100.0); }
+
+void JobSettings::Check() const {
+  SATSPLAT_CHECK_OPTION_GE(checkpoint_every, 1);
+  SATSPLAT_CHECK_OPTION_GE(log_every, 1);
+  const std::vector<std::string> pipeline = Pipeline();
+  for (std::size_t i = 0; i < pipeline.size(); ++i) {
+    if (!IsRegisteredStage(pipeline[i])) {
+      std::string known;
+      for (const auto& s : RegisteredStages()) known += (known.empty() ? "" : ", ") + s.name;
+      throw OptionError("stages", fmt::format("names an unknown stage '{}' (known: {})", pipeline[i], known));
+    }
+    for (std::size_t j = 0; j < i; ++j) {
+      if (pipeline[j] == pipeline[i]) {
+        throw OptionError("stages", fmt::format("names the stage '{}' twice", pipeline[i]));
       }
     }
-    if (pipeline.front() != "views") Fail("job.stages must start with the views stage, got '{}'", job.stages);
-    if (pipeline.back() != "export") Fail("job.stages must end with the export stage, got '{}'", job.stages);
   }
-  if (job.checkpoint_every % optimise.densification.every != 0) {
-    Fail(
-        "job.checkpoint_every ({}) must be a multiple of optimise.densification.every ({}) so that resumes are "
-        "exact",
-        job.checkpoint_every, optimise.densification.every);
-  }
+  SATSPLAT_CHECK_OPTION(pipeline.front() == "views", stages, "must start with the views stage");
+  SATSPLAT_CHECK_OPTION(pipeline.back() == "export", stages, "must end with the export stage");
+}
+
+void JobConfig::Check() const {
+  SATSPLAT_CHECK_NESTED(initialise);
+  SATSPLAT_CHECK_NESTED(optimise);
+  CheckNestedOptions("export", [&] { exports.Check(); });  // `export` is a C++ keyword
+  SATSPLAT_CHECK_NESTED(job);
+  // Checkpoints fall on densification steps, so that a resumed run is bit-identical to an uninterrupted one.
+  SATSPLAT_CHECK_OPTIONS_AGREE(job.checkpoint_every % optimise.densification.every == 0, job.checkpoint_every,
+                               fmt::format("must be a multiple of optimise.densification.every ({}) so that "
+                                           "resumes are exact",
+                                           optimise.densification.every));
+}
+
+JobConfig LoadJobConfig(const std::filesystem::path& toml, const std::vector<std::string>& sets) {
+  JobConfig c;
+  if (!toml.empty()) c.LoadToml(toml);
+  for (const auto& s : sets) c.Set(s);
+  c.Check();
+  return c;
 }
 
 std::vector<std::string> JobSettings::Pipeline() const {

@@ -32,12 +32,14 @@ struct InitialiseConfig {
   double ground_candidate_opacity = photogrammetry::kDefaultCandidateOpacity;
   double ground_candidate_min_slope_deg = photogrammetry::kDefaultCandidateMinSlopeDeg;
   double ground_upper_opacity = photogrammetry::kDefaultUpperOpacity;  // the DSM surfels over the candidates
+  void Check() const;  // OptionError naming the field (util/options.h)
 };
 
 struct ExportConfig {
   double dsm_gsd_m = 0.5;  // DFC2019 truth grid
   bool ply = true;
   bool renders = true;  // PNG renders of the training views
+  void Check() const;
 };
 
 struct JobSettings {
@@ -49,6 +51,7 @@ struct JobSettings {
   int log_every = 50;  // iterations between progress log lines off a terminal
   // `stages` split at the commas.
   std::vector<std::string> Pipeline() const;
+  void Check() const;
 };
 
 struct JobConfig {
@@ -63,7 +66,8 @@ struct JobConfig {
   // Applies one `key=value` (value in TOML syntax: 1500, 0.2, true, "path"); Error naming the key. A relative
   // initialise.dsm is taken relative to the working directory and stored absolute.
   void Set(const std::string& assignment);
-  // Validates ranges across keys; Error naming the key.
+  // Every struct's Check() (util/options.h) and the checks that join keys; OptionError naming the full key and
+  // printing the value.
   void Check() const;
   // The effective configuration as TOML (written beside the outputs and into the model's attributes).
   std::string ToToml() const;
@@ -72,6 +76,10 @@ struct JobConfig {
   // Every key with its current value and its documentation, for `--help-config`.
   static std::vector<std::pair<std::string, std::string>> Keys();
 };
+
+// The configuration of `reconstruct` and `run`: the defaults, then the TOML file (when `toml` is not empty), then
+// each `key=value` of `sets` in order, then Check().
+JobConfig LoadJobConfig(const std::filesystem::path& toml, const std::vector<std::string>& sets);
 
 // `path` made absolute against the working directory, lexically normalised (--init-dsm and --set use it).
 std::string AbsolutePath(const std::string& path);

@@ -77,10 +77,8 @@ void RegisterReconstructCommand(CLI::App& app) {
     jobs::TileJobOptions o;
     o.dataset = a->dataset;
     o.out = a->out;
-    if (!a->config.empty()) o.config.LoadToml(a->config);
-    for (const auto& s : a->sets) o.config.Set(s);
+    o.config = jobs::LoadJobConfig(a->config, a->sets);
     if (!a->init_dsm.empty()) o.config.initialise.dsm = jobs::AbsolutePath(a->init_dsm);
-    o.config.Check();
     o.on_step = ProgressPrinter(o.config.job.log_every);
     const jobs::TileJobResult r = jobs::RunTileJob(o);
     const auto m = nlohmann::json::parse(ReadTextFile(r.metrics_json));

@@ -1,6 +1,8 @@
 // satsplat run plan.json --out OUT [--config job.toml] [--set key=value ...] [--resume] [--blend-band M]
 // satsplat mosaic OUT [--blend-band M]
 
+#include "cluster/run/run.h"
+
 #include <fmt/format.h>
 #include <mpi.h>
 #include <spdlog/spdlog.h>
@@ -11,7 +13,6 @@
 #include <memory>
 
 #include "cluster/run/gpu_binding.h"
-#include "cluster/run/run.h"
 #include "commands/commands.h"
 #include "mosaic/mosaic.h"
 #include "util/error.h"
@@ -43,7 +44,8 @@ class MpiSession {
 }  // namespace
 
 void RegisterRunCommand(CLI::App& app) {
-  CLI::App* cmd = app.add_subcommand("run", "Run the tiles of a plan (under mpirun or srun, or alone) and mosaic them");
+  CLI::App* cmd =
+      app.add_subcommand("run", "Run the tiles of a plan (under mpirun or srun, or alone) and mosaic them");
   struct Args {
     std::string plan, out, config;
     std::vector<std::string> sets;
@@ -70,17 +72,15 @@ void RegisterRunCommand(CLI::App& app) {
         o.out = a->out;
         o.resume = a->resume;
         o.blend_band_m = a->blend_band_m;
-        if (!a->config.empty()) o.config.LoadToml(a->config);
-        for (const auto& s : a->sets) o.config.Set(s);
-        o.config.Check();
+        o.config = jobs::LoadJobConfig(a->config, a->sets);
         const cluster::GpuBinding gpu = cluster::BindGpu(MPI_COMM_WORLD);
         spdlog::info("rank {} of {}: {}", mpi.rank(), mpi.size(), gpu.Describe());
         const cluster::RunSummary s = cluster::RunPlan(o, MPI_COMM_WORLD);
         if (mpi.rank() == 0) {
-          std::cout << fmt::format("run: {} tiles: {} done ({} reused from an earlier run), {} failed, {} skipped; "
-                                   "status {}\n",
-                                   s.tiles, s.done + s.reused, s.reused, s.failed, s.skipped,
-                                   (o.out / "status.json").string());
+          std::cout << fmt::format(
+              "run: {} tiles: {} done ({} reused from an earlier run), {} failed, {} skipped; "
+              "status {}\n",
+              s.tiles, s.done + s.reused, s.reused, s.failed, s.skipped, (o.out / "status.json").string());
           if (!a->no_mosaic && s.done + s.reused > 0) {
             cluster::MosaicRun(o.out, o.blend_band_m);
             std::cout << "run: mosaic in " << (o.out / "mosaic").string() << "\n";

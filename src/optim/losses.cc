@@ -11,6 +11,7 @@
 
 #include "splat/image_formation.h"
 #include "util/error.h"
+#include "util/options.h"
 
 namespace satsplat::optim {
 namespace {
@@ -404,20 +405,16 @@ void CheckAltitudeForCamera(const char* function, const Image<T>& altitude, cons
 }  // namespace
 
 void LossWeights::Check() const {
-  const std::pair<const char*, double> weights[] = {{"img", img},
-                                                    {"depth", depth},
-                                                    {"ssim", ssim},
-                                                    {"ent", ent},
-                                                    {"shadow", shadow},
-                                                    {"norm", norm},
-                                                    {"dist", dist},
-                                                    {"refine_dist", refine_dist},
-                                                    {"refine_norm", refine_norm},
-                                                    {"refine_ent", refine_ent}};
-  for (const auto& [name, value] : weights) {
-    if (!std::isfinite(value) || value < 0.0) Fail("loss weight {} must be finite and >= 0, got {}", name, value);
-  }
-  if (ssim > 1.0) Fail("loss weight ssim must be in [0, 1] (it mixes L1 and SSIM), got {}", ssim);
+  SATSPLAT_CHECK_OPTION_FINITE_GE(img, 0.0);
+  SATSPLAT_CHECK_OPTION_FINITE_GE(depth, 0.0);
+  SATSPLAT_CHECK_OPTION_RANGE(ssim, 0.0, 1.0);  // it mixes L1 and SSIM
+  SATSPLAT_CHECK_OPTION_FINITE_GE(ent, 0.0);
+  SATSPLAT_CHECK_OPTION_FINITE_GE(shadow, 0.0);
+  SATSPLAT_CHECK_OPTION_FINITE_GE(norm, 0.0);
+  SATSPLAT_CHECK_OPTION_FINITE_GE(dist, 0.0);
+  SATSPLAT_CHECK_OPTION_FINITE_GE(refine_dist, 0.0);
+  SATSPLAT_CHECK_OPTION_FINITE_GE(refine_norm, 0.0);
+  SATSPLAT_CHECK_OPTION_FINITE_GE(refine_ent, 0.0);
 }
 
 template <typename T>

@@ -40,29 +40,6 @@ struct Trainer::Grads {
   Grads(int n, int c) : surfels(n, c) { surfels.SetZero(); }
 };
 
-void OptimiseOptions::Check() const {
-  SATSPLAT_CHECK(iterations >= 0, "optimise.iterations must be >= 0, got {}", iterations);
-  SATSPLAT_CHECK(depth_prior_iterations >= 0, "optimise.depth_prior_iterations must be >= 0");
-  SATSPLAT_CHECK(appearance_warmup >= 0, "optimise.appearance_warmup must be >= 0");
-  SATSPLAT_CHECK(shadow_density > 0, "optimise.shadow_density must be > 0");
-  SATSPLAT_CHECK(sun_margin_factor >= 1, "optimise.sun_margin_factor must be >= 1");
-  weights.Check();
-  for (double v : {lr.color_correction, lr.colors, lr.ambient, lr.means, lr.opacities, lr.rotations, lr.scales,
-                   lr.camera_offsets}) {
-    SATSPLAT_CHECK(v >= 0, "learning rates must be >= 0, got {}", v);
-  }
-  SATSPLAT_CHECK(densification.every > 0, "densification.every must be > 0");
-  SATSPLAT_CHECK(densification.prune_opacity >= 0 && densification.prune_opacity < 1,
-                 "densify.prune_opacity must be in [0, 1)");
-  SATSPLAT_CHECK(densification.split_scale_divisor > 1, "densify.split_scale_divisor must be > 1");
-  SATSPLAT_CHECK(densification.reference_image_px > 0, "densify.reference_image_px must be > 0");
-  SATSPLAT_CHECK(refine.image_size >= 16, "refine image size must be >= 16");
-  SATSPLAT_CHECK(refine.zoom_min > 0 && refine.zoom_max >= refine.zoom_min, "bad refine zoom range");
-  SATSPLAT_CHECK(refine.elevation_min_deg > 0 && refine.elevation_max_deg < 90 &&
-                     refine.elevation_max_deg >= refine.elevation_min_deg,
-                 "refine elevations must lie in (0, 90) deg");
-}
-
 double DepthUnitM(const splat::RowsOf<float, 3>& means_in_tile) {
   if (means_in_tile.rows() == 0) return kMinDepthUnitM;
   std::vector<float> z(means_in_tile.rows());

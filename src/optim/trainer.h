@@ -49,6 +49,7 @@ struct LearningRates {
   double rotations = 0.0;
   double scales = 1e-3;
   double camera_offsets = 1e-2;  // pixels; satsplat's choice (the paper does not optimise them)
+  void Check() const;  // OptionError naming the field (util/options.h)
 };
 
 struct DensifyOptions {
@@ -68,6 +69,7 @@ struct DensifyOptions {
   double split_scale_divisor = 1.6;  // 3DGS
   double prune_opacity = 5e-3;       // paper
   double max_growth = 4.0;           // never more than this many times the initial surfel count
+  void Check() const;
 };
 
 struct MultiscaleOptions {
@@ -75,6 +77,7 @@ struct MultiscaleOptions {
   double zoom_min = 4.0, zoom_max = 6.0;                     // paper: s ~ U(4, 6)
   double elevation_min_deg = 5.0, elevation_max_deg = 86.0;  // paper
   double target_grid = 0.25;  // paper: targets on {-0.25, 0, 0.25}^2 of the tile's half extent
+  void Check() const;
 };
 
 struct OptimiseOptions {
@@ -108,6 +111,7 @@ struct OptimiseOptions {
   DensifyOptions densification;
   MultiscaleOptions refine;
   std::uint64_t seed = 1;
+  // OptionError naming the field ("weights.ssim") and its value (util/options.h); src/optim/options.cc.
   void Check() const;
 };
 

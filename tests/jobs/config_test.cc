@@ -65,6 +65,46 @@ TEST(JobConfig, SetOverridesAndValidates) {
   EXPECT_NE(Message([&] { c.Check(); }).find("multiple of optimise.densification.every"), std::string::npos);
 }
 
+// Ranges live in the options structs' Check() (util/options.h): the error names the full key and prints the value;
+// checks that join two keys wait for the whole configuration, since the other key may still change.
+TEST(JobConfig, OptionsCheckThemselvesAndNameTheKey) {
+  JobConfig c;
+  EXPECT_EQ(Message([&] { c.Set("optimise.weights.ssim=1.5"); }),
+            "configuration key 'optimise.weights.ssim' must be in [0, 1], got 1.5");
+  EXPECT_EQ(Message([&] { c.Set("export.dsm_gsd_m=0"); }),
+            "configuration key 'export.dsm_gsd_m' must be in [0.01, 100], got 0");
+  EXPECT_EQ(Message([&] { c.Set("initialise.ground_upper_opacity=1"); }),
+            "configuration key 'initialise.ground_upper_opacity' must be in [0.01, 0.99], got 1");
+  EXPECT_EQ(Message([&] { c.Set("optimise.lr.means=nan"); }),
+            "configuration key 'optimise.lr.means' must be in [0, 10], got nan");
+  EXPECT_NE(Message([&] { c.Set("optimise.iterations=9999999999"); }).find("expects an integer of at most"),
+            std::string::npos);
+  EXPECT_DOUBLE_EQ(c.optimise.weights.ssim, 0.2);  // refused values change nothing
+  // zoom_min above zoom_max: accepted by Set (zoom_max may follow), refused by Check until it does.
+  c.Set("optimise.refine.zoom_min=7");
+  EXPECT_EQ(Message([&] { c.Check(); }),
+            "configuration key 'optimise.refine.zoom_max' must be >= zoom_min (7), got 6");
+  c.Set("optimise.refine.zoom_max=8");
+  EXPECT_NO_THROW(c.Check());
+  c.Set("optimise.densification.start=7000");
+  EXPECT_NE(
+      Message([&] { c.Check(); }).find("'optimise.densification.stop' must be >= densification.start (7000)"),
+      std::string::npos);
+}
+
+TEST(JobConfig, LoadJobConfigAppliesTheFileThenTheSetsThenChecks) {
+  const fs::path d = fs::temp_directory_path() / "satsplat_config_load_test";
+  fs::remove_all(d);
+  fs::create_directories(d);
+  WriteTextAtomically(d / "job.toml", "[optimise]\niterations = 300\n[optimise.refine]\nzoom_min = 7.0\n");
+  EXPECT_NE(Message([&] { LoadJobConfig(d / "job.toml", {}); }).find("'optimise.refine.zoom_max'"),
+            std::string::npos);
+  const JobConfig c = LoadJobConfig(d / "job.toml", {"optimise.refine.zoom_max=9", "optimise.iterations=400"});
+  EXPECT_EQ(c.optimise.iterations, 400);
+  EXPECT_DOUBLE_EQ(c.optimise.refine.zoom_max, 9.0);
+  EXPECT_EQ(LoadJobConfig("", {}).ToToml(), JobConfig().ToToml());
+}
+
 TEST(JobConfig, TomlFileRoundTripAndErrorsNameTheFile) {
   const fs::path d = fs::temp_directory_path() / "satsplat_config_test";
   fs::remove_all(d);

@@ -176,22 +176,24 @@ TEST(StageRegistry, TheConfigurationChecksThePipeline) {
   EXPECT_EQ(c.job.Pipeline(), DefaultPipeline());
   c.Set("job.stages=\"views, initialise ,optimise,export\"");
   EXPECT_EQ(c.job.Pipeline(), DefaultPipeline());
-  auto message = [](const JobConfig& x) {
+  auto message = [&c](const std::string& set) {
     try {
-      x.Check();
+      c.Set(set);
     } catch (const Error& e) {
       return std::string(e.what());
     }
     return std::string();
   };
-  c.Set("job.stages=\"views,initialise,refine-someday,export\"");
-  EXPECT_NE(message(c).find("unknown stage 'refine-someday'"), std::string::npos) << message(c);
-  c.Set("job.stages=\"views,initialise,optimise,optimise,export\"");
-  EXPECT_NE(message(c).find("'optimise' twice"), std::string::npos) << message(c);
-  c.Set("job.stages=\"initialise,optimise,export\"");
-  EXPECT_NE(message(c).find("must start with the views stage"), std::string::npos) << message(c);
-  c.Set("job.stages=\"views,initialise,optimise\"");
-  EXPECT_NE(message(c).find("must end with the export stage"), std::string::npos) << message(c);
+  std::string m = message("job.stages=\"views,initialise,refine-someday,export\"");
+  EXPECT_NE(m.find("configuration key 'job.stages' names an unknown stage 'refine-someday'"), std::string::npos)
+      << m;
+  m = message("job.stages=\"views,initialise,optimise,optimise,export\"");
+  EXPECT_NE(m.find("'optimise' twice"), std::string::npos) << m;
+  m = message("job.stages=\"initialise,optimise,export\"");
+  EXPECT_NE(m.find("must start with the views stage, got initialise,optimise,export"), std::string::npos) << m;
+  m = message("job.stages=\"views,initialise,optimise\"");
+  EXPECT_NE(m.find("must end with the export stage"), std::string::npos) << m;
+  EXPECT_EQ(c.job.Pipeline(), DefaultPipeline());  // a refused value leaves the configuration as it was
 }
 
 }  // namespace
