@@ -12,10 +12,15 @@ endif()
 
 satsplat_add_library(io
   SOURCES
+    arrays_hdf5.cc
     dataset.cc
     dataset_report.cc
     hdf5_file.cc
-    model_store.cc
+    model_arrays.cc
+    model_hdf5.cc
+    model_ply.cc
+    model_schema.cc
+    model_stream.cc
     quicklook.cc
     raster.cc
     satnerf_json.cc

@@ -3,6 +3,11 @@
 // surfels alone as a PLY for common Gaussian-splatting viewers, and generic named arrays for checkpoints. The
 // schema of both files is documented in docs/formats.md; keep the two in step and bump kModelFormatVersion when
 // a reader of the previous version could misread a new file.
+//
+// One source file per format: model_hdf5.cc (WriteModelHdf5, ReadModelHdf5, ReadModelPositionsHdf5),
+// model_ply.cc (WriteModelPly, ReadModelPly), model_stream.cc (ModelStreamWriter), arrays_hdf5.cc
+// (WriteArraysHdf5, ReadArraysHdf5). The dataset names and the flattener of surfels and per-image parameters
+// that they share with the checkpoint are in io/model_arrays.h.
 
 #include <Eigen/Core>
 #include <cstdint>
@@ -13,6 +18,8 @@
 #include <string>
 #include <vector>
 
+#include "io/hdf5_file.h"
+#include "io/model_arrays.h"
 #include "splat/image_formation.h"
 #include "splat/surfels.h"
 
@@ -69,8 +76,6 @@ void WriteModelPly(const std::filesystem::path& path, const StoredModel& model);
 // a missing property or a short file.
 splat::Surfels<float> ReadModelPly(const std::filesystem::path& path);
 
-class Hdf5File;
-
 // Writes a model of `total` surfels piece by piece, for city-scale merges that need not fit in memory: the HDF5
 // model (the schema of WriteModelHdf5, with no per-image arrays) and, when `ply` is not empty, the PLY. Both
 // appear under their names only at Commit(), which fails unless exactly `total` surfels were appended; a writer
@@ -100,11 +105,8 @@ class ModelStreamWriter {
 
 // Generic arrays for checkpoints (optimiser moments etc.): name -> (dims, values as double). Names may contain
 // '/' (they become HDF5 groups below "arrays/"); values are stored as float64, so any float or double round
-// trips exactly.
-struct NamedArray {
-  std::vector<std::int64_t> dims;
-  std::vector<double> values;
-};
+// trips exactly. An array is {dims, values}, the layout of an HDF5 dataset read as double (io/hdf5_file.h).
+using NamedArray = Hdf5Array<double>;
 void WriteArraysHdf5(const std::filesystem::path& path, const std::map<std::string, NamedArray>& arrays,
                      const std::map<std::string, std::string>& attributes);  // atomic
 void ReadArraysHdf5(const std::filesystem::path& path, std::map<std::string, NamedArray>* arrays,

@@ -2,5 +2,6 @@ satsplat_add_test(io io SOURCES dataset_test.cc quicklook_test.cc raster_test.cc
 satsplat_add_test(io model_store
   SOURCES
     hdf5_file_test.cc
+    model_arrays_test.cc
     model_store_test.cc
   DEPS satsplat::io)
