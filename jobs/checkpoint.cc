@@ -2,11 +2,13 @@
 
 #include <fmt/format.h>
 
-#include <Eigen/Core>
+#include <charconv>
 #include <map>
 #include <string>
+#include <system_error>
 #include <vector>
 
+#include "io/model_arrays.h"
 #include "io/model_store.h"
 #include "util/error.h"
 
@@ -14,124 +16,115 @@ namespace satsplat::jobs {
 namespace fs = std::filesystem;
 namespace {
 
-io::NamedArray Flat(const double* p, std::size_t n, std::vector<std::int64_t> dims) {
-  return {std::move(dims), std::vector<double>(p, p + n)};
-}
-template <typename M>
-io::NamedArray FlatOf(const M& m) {
-  const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> d = m.template cast<double>();
-  return Flat(d.data(), std::size_t(d.size()), {d.rows(), d.cols()});
-}
+// The checkpoint's own arrays and attributes (docs/formats.md, "Checkpoint"). The model's arrays carry the
+// model's dataset names (io/model_arrays.h), written and read by the model's flattener.
+//
+// Per optimiser group <g>: arrays adam/<g>/m and adam/<g>/v (the moments), attributes adam/<g>/step and
+// adam/<g>/lr.
+constexpr const char* kAdamPrefix = "adam/";
+constexpr const char* kMomentMSuffix = "/m";
+constexpr const char* kMomentVSuffix = "/v";
+constexpr const char* kStepSuffix = "/step";
+constexpr const char* kLearningRateSuffix = "/lr";
+// The optimiser groups' names in the trainer's order, separated by kGroupSeparator.
+constexpr const char* kAdamGroupsAttribute = "adam_groups";
+constexpr char kGroupSeparator = ',';
+// The current epoch's view order (float64, exact for any int) and the position in it.
+constexpr const char* kOrderArray = "order";
+constexpr const char* kOrderPosAttribute = "order_pos";
+constexpr const char* kIterationAttribute = "iteration";
+constexpr const char* kRngStateAttribute = "rng_state";
+constexpr const char* kInitialSurfelsAttribute = "initial_surfels";
+// The centres' array in checkpoints written before the checkpoint took the model's dataset names
+// (docs/formats.md, "Checkpoint"): such a file is refused with a message that says so.
+constexpr const char* kOldMeansArray = "surfels/means";
 
+// The value of attribute `key`, all of `text`; FileError naming `file` otherwise.
+template <typename T>
+T ParseNumber(const std::string& file, const std::string& key, const std::string& text) {
+  T value{};
+  const char* end = text.data() + text.size();
+  const auto [ptr, ec] = std::from_chars(text.data(), end, value);
+  if (ec != std::errc() || ptr != end || text.empty()) {
+    FailFile(file, "checkpoint attribute '{}' is not a number: '{}'", key, text);
+  }
+  return value;
+}
 
 }  // namespace
 
 void WriteCheckpoint(const fs::path& path, const optim::TrainerState& s) {
-  std::map<std::string, io::NamedArray> a;
-  const auto& sf = s.model.surfels;
-  a["surfels/means"] = FlatOf(sf.means_in_tile);
-  a["surfels/quats"] = FlatOf(sf.quats);
-  a["surfels/log_scales"] = FlatOf(sf.log_scales);
-  a["surfels/opacity_logits"] = FlatOf(sf.opacity_logits);
-  a["surfels/features"] = FlatOf(sf.features);
-  const std::int64_t n = std::int64_t(s.model.radiometry.size());
-  io::NamedArray gain{{n, 3, 3}, {}}, bias{{n, 3}, {}}, amb{{n, 3}, {}}, off{{n, 2}, {}};
-  for (std::size_t i = 0; i < s.model.radiometry.size(); ++i) {
-    const auto& r = s.model.radiometry[i];
-    for (int u = 0; u < 3; ++u)
-      for (int v = 0; v < 3; ++v) gain.values.push_back(r.gain(u, v));
-    for (int u = 0; u < 3; ++u) bias.values.push_back(r.bias[u]), amb.values.push_back(r.ambient[u]);
-    off.values.push_back(s.model.camera_offsets_px[i].x());
-    off.values.push_back(s.model.camera_offsets_px[i].y());
-  }
-  a["radiometry/gain"] = gain;
-  a["radiometry/bias"] = bias;
-  a["radiometry/ambient"] = amb;
-  a["camera_offsets_px"] = off;
+  std::map<std::string, io::NamedArray> a = io::FlattenSurfels<double>(s.model.surfels);
+  a.merge(io::FlattenImageParameters(s.model.radiometry, s.model.camera_offsets_px));
   std::map<std::string, std::string> attrs;
   std::string names;
   for (const auto& [name, g] : s.groups) {
-    a["adam/" + name + "/m"] = io::NamedArray{{std::int64_t(g.m.size())}, g.m};
-    a["adam/" + name + "/v"] = io::NamedArray{{std::int64_t(g.v.size())}, g.v};
-    attrs["adam/" + name + "/step"] = std::to_string(g.step);
-    attrs["adam/" + name + "/lr"] = fmt::format("{:.17g}", g.learning_rate);
-    names += (names.empty() ? "" : ",") + name;
+    const std::string prefix = kAdamPrefix + name;
+    a[prefix + kMomentMSuffix] = io::NamedArray{{std::int64_t(g.m.size())}, g.m};
+    a[prefix + kMomentVSuffix] = io::NamedArray{{std::int64_t(g.v.size())}, g.v};
+    attrs[prefix + kStepSuffix] = std::to_string(g.step);
+    attrs[prefix + kLearningRateSuffix] = fmt::format("{:.17g}", g.learning_rate);
+    if (!names.empty()) names += kGroupSeparator;
+    names += name;
   }
-  a["order"] = io::NamedArray{{std::int64_t(s.order.size())}, std::vector<double>(s.order.begin(), s.order.end())};
-  attrs["adam_groups"] = names;
-  attrs["iteration"] = std::to_string(s.iteration);
-  attrs["rng_state"] = s.rng_state;
-  attrs["order_pos"] = std::to_string(s.order_pos);
-  attrs["initial_surfels"] = std::to_string(s.initial_surfels);
+  a[kOrderArray] =
+      io::NamedArray{{std::int64_t(s.order.size())}, std::vector<double>(s.order.begin(), s.order.end())};
+  attrs[kAdamGroupsAttribute] = names;
+  attrs[kIterationAttribute] = std::to_string(s.iteration);
+  attrs[kRngStateAttribute] = s.rng_state;
+  attrs[kOrderPosAttribute] = std::to_string(s.order_pos);
+  attrs[kInitialSurfelsAttribute] = std::to_string(s.initial_surfels);
   io::WriteArraysHdf5(path, a, attrs);
 }
 
 optim::TrainerState ReadCheckpoint(const fs::path& path) {
+  const std::string file = path.string();
   std::map<std::string, io::NamedArray> a;
   std::map<std::string, std::string> attrs;
   io::ReadArraysHdf5(path, &a, &attrs);
   auto need = [&](const std::string& k) -> const io::NamedArray& {
     const auto it = a.find(k);
-    if (it == a.end()) FailFile(path.string(), "checkpoint has no array '{}'", k);
+    if (it == a.end()) FailFile(file, "checkpoint has no array '{}'", k);
     return it->second;
   };
   auto attr = [&](const std::string& k) -> const std::string& {
     const auto it = attrs.find(k);
-    if (it == attrs.end()) FailFile(path.string(), "checkpoint has no attribute '{}'", k);
+    if (it == attrs.end()) FailFile(file, "checkpoint has no attribute '{}'", k);
     return it->second;
   };
-  optim::TrainerState s;
-  const auto& means = need("surfels/means");
-  const int n = int(means.dims.at(0));
-  const int c = int(need("surfels/features").dims.at(1));
-  s.model.surfels.Resize(n, c);
-  auto fill = [&](auto& m, const io::NamedArray& arr) {
-    if (std::int64_t(arr.values.size()) != std::int64_t(m.size()))
-      FailFile(path.string(), "inconsistent checkpoint");
-    Eigen::Index k = 0;
-    for (Eigen::Index r = 0; r < m.rows(); ++r)
-      for (Eigen::Index q = 0; q < m.cols(); ++q) m(r, q) = float(arr.values[std::size_t(k++)]);
-  };
-  fill(s.model.surfels.means_in_tile, means);
-  fill(s.model.surfels.quats, need("surfels/quats"));
-  fill(s.model.surfels.log_scales, need("surfels/log_scales"));
-  fill(s.model.surfels.opacity_logits, need("surfels/opacity_logits"));
-  fill(s.model.surfels.features, need("surfels/features"));
-  const auto& gain = need("radiometry/gain");
-  const auto& bias = need("radiometry/bias");
-  const auto& amb = need("radiometry/ambient");
-  const auto& off = need("camera_offsets_px");
-  const std::size_t images = std::size_t(gain.dims.at(0));
-  s.model.radiometry.resize(images);
-  s.model.camera_offsets_px.resize(images);
-  for (std::size_t i = 0; i < images; ++i) {
-    for (int u = 0; u < 3; ++u)
-      for (int v = 0; v < 3; ++v) s.model.radiometry[i].gain(u, v) = gain.values[i * 9 + std::size_t(u * 3 + v)];
-    for (int u = 0; u < 3; ++u) {
-      s.model.radiometry[i].bias[u] = bias.values[i * 3 + std::size_t(u)];
-      s.model.radiometry[i].ambient[u] = amb.values[i * 3 + std::size_t(u)];
-    }
-    s.model.camera_offsets_px[i] = Eigen::Vector2d(off.values[i * 2], off.values[i * 2 + 1]);
+  if (a.count(kOldMeansArray) != 0 && a.count(io::kMeansDataset) == 0) {
+    FailFile(file,
+             "checkpoint has the array names of an older satsplat ('{}', not '{}'); delete it to restart the "
+             "stage from its start",
+             kOldMeansArray, io::kMeansDataset);
   }
-  std::string names = attr("adam_groups");
+  for (const char* k : io::kSurfelDatasets) need(k);
+  for (const char* k : io::kImageParameterDatasets) need(k);
+
+  optim::TrainerState s;
+  s.model.surfels = io::UnflattenSurfels(a, file);
+  io::UnflattenImageParameters(a, file, &s.model.radiometry, &s.model.camera_offsets_px);
+
+  const std::string& names = attr(kAdamGroupsAttribute);
   std::size_t pos = 0;
   while (!names.empty() && pos <= names.size()) {
-    const std::size_t comma = names.find(',', pos);
-    const std::string name = names.substr(pos, comma == std::string::npos ? std::string::npos : comma - pos);
+    const std::size_t sep = names.find(kGroupSeparator, pos);
+    const std::string name = names.substr(pos, sep == std::string::npos ? std::string::npos : sep - pos);
+    const std::string prefix = kAdamPrefix + name;
     optim::AdamGroup g;
-    g.m = need("adam/" + name + "/m").values;
-    g.v = need("adam/" + name + "/v").values;
-    g.step = std::stol(attr("adam/" + name + "/step"));
-    g.learning_rate = std::stod(attr("adam/" + name + "/lr"));
+    g.m = need(prefix + kMomentMSuffix).values;
+    g.v = need(prefix + kMomentVSuffix).values;
+    g.step = ParseNumber<long>(file, prefix + kStepSuffix, attr(prefix + kStepSuffix));
+    g.learning_rate = ParseNumber<double>(file, prefix + kLearningRateSuffix, attr(prefix + kLearningRateSuffix));
     s.groups.emplace_back(name, std::move(g));
-    if (comma == std::string::npos) break;
-    pos = comma + 1;
+    if (sep == std::string::npos) break;
+    pos = sep + 1;
   }
-  for (double v : need("order").values) s.order.push_back(int(v));
-  s.iteration = std::stoi(attr("iteration"));
-  s.rng_state = attr("rng_state");
-  s.order_pos = std::stoi(attr("order_pos"));
-  s.initial_surfels = std::stoi(attr("initial_surfels"));
+  for (const double v : need(kOrderArray).values) s.order.push_back(int(v));
+  s.iteration = ParseNumber<int>(file, kIterationAttribute, attr(kIterationAttribute));
+  s.rng_state = attr(kRngStateAttribute);
+  s.order_pos = ParseNumber<int>(file, kOrderPosAttribute, attr(kOrderPosAttribute));
+  s.initial_surfels = ParseNumber<int>(file, kInitialSurfelsAttribute, attr(kInitialSurfelsAttribute));
   return s;
 }
 

@@ -1,3 +1,4 @@
 satsplat_add_test(jobs config SOURCES config_test.cc DEPS satsplat::jobs)
 satsplat_add_test(jobs tile_job SOURCES tile_job_test.cc DEPS satsplat::jobs satsplat::synth satsplat::io
                   nlohmann_json::nlohmann_json LABELS e2e)
+satsplat_add_test(jobs checkpoint SOURCES checkpoint_test.cc DEPS satsplat::jobs)
