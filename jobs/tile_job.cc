@@ -197,7 +197,7 @@ void Prepare(JobContext& ctx) {
     ++covering;
     optim::TrainingView v;
     v.name = im.name;
-    v.camera = optim::ToSplatCamera(fit.camera);
+    v.camera = fit.camera;
     v.camera.b -= Eigen::Vector2d(c0, r0);
     v.camera.width = c1 - c0;
     v.camera.height = r1 - r0;

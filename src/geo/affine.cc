@@ -2,7 +2,6 @@
 
 #include <Eigen/Geometry>
 #include <Eigen/QR>
-
 #include <cmath>
 #include <vector>
 
@@ -11,14 +10,6 @@
 #include "util/error.h"
 
 namespace satsplat::geo {
-
-Eigen::Vector3d AffineCamera::ViewDirection() const {
-  Eigen::Vector3d d = Eigen::Vector3d(W.row(0)).cross(Eigen::Vector3d(W.row(1)));
-  const double n = d.norm();
-  SATSPLAT_CHECK(n > 0, "affine camera matrix W has rank < 2");
-  d /= n;
-  return d.z() > 0 ? -d : d;
-}
 
 AffineFit FitAffineCamera(const RpcModel& rpc, const TileFrame& frame, const Box3& box, int width, int height,
                           const AffineFitOptions& options) {
@@ -59,8 +50,8 @@ AffineFit FitAffineCamera(const RpcModel& rpc, const TileFrame& frame, const Box
   return fit;
 }
 
-AffineCamera NovelCamera(const Eigen::Vector3d& target, double azimuth_deg, double elevation_deg, double zoom,
-                         double scene_scale, int width, int height) {
+splat::AffineCamera NovelCamera(const Eigen::Vector3d& target, double azimuth_deg, double elevation_deg,
+                                double zoom, double scene_scale, int width, int height) {
   SATSPLAT_CHECK(elevation_deg > 0 && elevation_deg < 90, "novel camera elevation must be in (0, 90) deg, got {}",
                  elevation_deg);
   SATSPLAT_CHECK(zoom > 0 && scene_scale > 0, "novel camera zoom and scene scale must be positive");
@@ -71,7 +62,7 @@ AffineCamera NovelCamera(const Eigen::Vector3d& target, double azimuth_deg, doub
   // The paper writes v = f x u, which makes u x v = f point back at the camera: a mirror image. u x f keeps
   // (u, v, viewing direction) right-handed so novel views read like the source images.
   const Eigen::Vector3d v = u.cross(f);
-  AffineCamera cam;
+  splat::AffineCamera cam;
   cam.W.row(0) = zoom * scene_scale * u.transpose();
   cam.W.row(1) = zoom * scene_scale * v.transpose();
   cam.b = -cam.W * target + Eigen::Vector2d((width - 1) / 2.0, (height - 1) / 2.0);

@@ -1,27 +1,16 @@
 #pragma once
-// Affine cameras: pixel = W p + b with p in the tile frame (metres) and the pixel in the RPC convention
-// (geo/rpc.h). Fitted to an RPC over a box of the tile frame (paper, "Affine camera model fitting").
+// Affine cameras (splat::AffineCamera: pixel = W p + b with p in the tile frame, metres, and the pixel in the
+// RPC convention of geo/rpc.h) fitted to an RPC over a box of the tile frame (paper, "Affine camera model
+// fitting"), and the novel cameras of the refinement.
 
 #include <Eigen/Core>
+
+#include "splat/camera.h"
 
 namespace satsplat::geo {
 
 class RpcModel;
 class TileFrame;
-
-struct AffineCamera {
-  Eigen::Matrix<double, 2, 3> W = Eigen::Matrix<double, 2, 3>::Zero();
-  Eigen::Vector2d b = Eigen::Vector2d::Zero();
-  int width = 0;
-  int height = 0;
-
-  Eigen::Vector2d Project(const Eigen::Vector3d& p_tile) const { return W * p_tile + b; }
-  // Unit viewing direction: the null direction of W (w1 x w2), oriented downwards (d.z < 0), i.e. from the
-  // camera into the scene.
-  Eigen::Vector3d ViewDirection() const;
-  // Depth along the viewing direction; larger is further from the camera.
-  double Depth(const Eigen::Vector3d& p_tile) const { return ViewDirection().dot(p_tile); }
-};
 
 // Axis-aligned box in the tile frame.
 struct Box3 {
@@ -36,7 +25,7 @@ struct AffineFitOptions {
 };
 
 struct AffineFit {
-  AffineCamera camera;
+  splat::AffineCamera camera;
   double rms_px = 0;  // residual against the RPC over the fitting grid
   double max_px = 0;
 };
@@ -53,7 +42,7 @@ AffineFit FitAffineCamera(const RpcModel& rpc, const TileFrame& frame, const Box
 // ((width - 1) / 2, (height - 1) / 2) to b so that the target lands in the middle of a width x height image.
 // scene_scale is in pixels per metre (1 / GSD of the source images). Elevation must be below 90 deg (f x up
 // vanishes at nadir); the paper samples it in [5, 86] deg.
-AffineCamera NovelCamera(const Eigen::Vector3d& target_tile, double azimuth_deg, double elevation_deg, double zoom,
-                         double scene_scale_px_per_m, int width, int height);
+splat::AffineCamera NovelCamera(const Eigen::Vector3d& target_tile, double azimuth_deg, double elevation_deg,
+                                double zoom, double scene_scale_px_per_m, int width, int height);
 
 }  // namespace satsplat::geo

@@ -21,20 +21,14 @@ Eigen::Vector2d SunAnglesFromDirection(const Eigen::Vector3d& s) {
   return {az, std::asin(std::clamp(u.z(), -1.0, 1.0)) * 180.0 / M_PI};
 }
 
-SunCamera MakeSunCamera(const AffineCamera& main, const Eigen::Vector3d& sun_dir, const SunCameraOptions& options) {
-  SATSPLAT_CHECK(sun_dir.z() > 1e-6, "the sun must be above the horizon (direction z = {})", sun_dir.z());
-  SATSPLAT_CHECK(options.margin_factor >= 1.0, "sun camera margin factor must be >= 1, got {}", options.margin_factor);
-  Eigen::Matrix3d flatten = Eigen::Matrix3d::Identity();  // I - M
-  flatten(0, 2) = -sun_dir.x() / sun_dir.z();
-  flatten(1, 2) = -sun_dir.y() / sun_dir.z();
-  flatten(2, 2) = 0.0;
-  SunCamera sun;
-  sun.camera.width = static_cast<int>(std::ceil(main.width * options.margin_factor));
-  sun.camera.height = static_cast<int>(std::ceil(main.height * options.margin_factor));
-  sun.offset_px = Eigen::Vector2d((sun.camera.width - main.width) / 2.0, (sun.camera.height - main.height) / 2.0);
-  sun.camera.W = main.W * flatten;
-  sun.camera.b = main.b + sun.offset_px;
-  return sun;
+splat::SunCamera MakeSunCamera(const splat::AffineCamera& main, const Eigen::Vector3d& sun_dir,
+                               const SunCameraOptions& options) {
+  SATSPLAT_CHECK(sun_dir.z() > splat::kMinSunDirectionZ, "the sun must be above the horizon (direction z = {})",
+                 sun_dir.z());
+  SATSPLAT_CHECK(options.margin_factor >= 1.0, "sun camera margin factor must be >= 1, got {}",
+                 options.margin_factor);
+  return splat::MakeSunCamera(main, sun_dir, static_cast<int>(std::ceil(main.width * options.margin_factor)),
+                              static_cast<int>(std::ceil(main.height * options.margin_factor)));
 }
 
 SolarPosition ComputeSolarPosition(const UtcTime& utc, double lon_deg, double lat_deg, double height_m,

@@ -1,6 +1,6 @@
 #pragma once
-// The sun: its direction from metadata angles, the sun camera of the paper (eq. sun_camera_Bxy), and the solar
-// position from UTC time and location (ERFA).
+// The sun: its direction from metadata angles, the sun camera of the paper (eq. sun_camera_Bxy) sized by a
+// margin factor (the maths is splat/sun_camera.h), and the solar position from UTC time and location (ERFA).
 //
 // Angle convention: azimuth clockwise from north (0 = north, 90 = east), as satellite metadata (MEANSUNAZ) and
 // Sat-NeRF's `sun_azimuth` give it; elevation above the horizon. In the tile frame (x east, y north, z up) the
@@ -9,7 +9,8 @@
 
 #include <Eigen/Core>
 
-#include "geo/affine.h"
+#include "splat/camera.h"
+#include "splat/sun_camera.h"
 #include "util/time.h"
 
 namespace satsplat::geo {
@@ -26,19 +27,12 @@ struct SunCameraOptions {
   double margin_factor = 2.0;
 };
 
-// Sun camera (paper eq. sun_camera_Bxy): each point slides along the sun ray onto z = 0, p -> (I - M) p with
-// M = [[0, 0, s_x / s_z], [0, 0, s_y / s_z], [0, 0, 1]], then the main camera projects it:
-// W_sun = W (I - M). s_x / s_z = sin(az) / tan(el) = cos(phi) / tan(el) with the paper's phi = 90 deg - az.
-// The sun camera's image grid is the main one's, shifted so the main view sits at the centre of a grid
-// margin_factor times larger: pixel_sun = pixel_main_of_flattened_point + offset. Its null direction is the sun
-// ray, so its viewing direction (AffineCamera::ViewDirection) points from the sun into the scene; the value
-// rendered for shadow tests is the altitude z.
-struct SunCamera {
-  AffineCamera camera;
-  Eigen::Vector2d offset_px = Eigen::Vector2d::Zero();  // pixel_sun = pixel_main(flattened) + offset
-};
-SunCamera MakeSunCamera(const AffineCamera& main, const Eigen::Vector3d& sun_dir_in_tile,
-                        const SunCameraOptions& options = {});
+// The sun camera (paper eq. sun_camera_Bxy) of splat::MakeSunCamera, which holds the maths (W_sun = W (I - M),
+// the offset of the main view in the sun image), with a sun image of ceil(margin_factor width) x
+// ceil(margin_factor height) pixels. Throws satsplat::Error when the sun is not above the horizon or the margin
+// factor is below 1.
+splat::SunCamera MakeSunCamera(const splat::AffineCamera& main, const Eigen::Vector3d& sun_dir_in_tile,
+                               const SunCameraOptions& options = {});
 
 struct SolarPosition {
   double azimuth_deg = 0;    // clockwise from true north

@@ -16,6 +16,7 @@
 #include <Eigen/Core>
 #include <type_traits>
 
+#include "splat/camera.h"
 #include "splat/surfels.h"
 
 namespace satsplat::optim {

@@ -2,19 +2,6 @@
 
 namespace satsplat::optim {
 
-splat::AffineCamera ToSplatCamera(const geo::AffineCamera& c) {
-  splat::AffineCamera s;
-  s.W = c.W;
-  s.b = c.b;
-  s.width = c.width;
-  s.height = c.height;
-  return s;
-}
-
-geo::AffineCamera ToGeoCamera(const splat::AffineCamera& c) {
-  return geo::AffineCamera{c.W, c.b, c.width, c.height};
-}
-
 template <typename T>
 splat::Surfels<T> SelectSurfels(const splat::Surfels<T>& in, const std::vector<int>& rows) {
   splat::Surfels<T> out(static_cast<int>(rows.size()), in.channels());

@@ -5,7 +5,6 @@
 #include <Eigen/Core>
 #include <vector>
 
-#include "geo/affine.h"
 #include "splat/image_formation.h"
 #include "splat/surfels.h"
 
@@ -27,10 +26,6 @@ void AppendSurfels(const splat::Surfels<T>& more, splat::Surfels<T>* out);
 // Opacity of each of the two surfels that replace one of opacity alpha so that the pair blends like the
 // original along a ray (Rota Bulo et al. 2024; paper section "Gaussian densification"): 1 - sqrt(1 - alpha).
 inline double SplitOpacity(double alpha) { return 1.0 - std::sqrt(std::max(0.0, 1.0 - alpha)); }
-
-// The same affine camera in src/geo's and src/splat's types (splat builds on Eigen alone, so it has its own).
-splat::AffineCamera ToSplatCamera(const geo::AffineCamera& c);
-geo::AffineCamera ToGeoCamera(const splat::AffineCamera& c);
 
 inline double Sigmoid(double x) { return 1.0 / (1.0 + std::exp(-x)); }
 inline double Logit(double p) { return std::log(p / (1.0 - p)); }

@@ -149,9 +149,9 @@ splat::AffineCamera Trainer::CameraOf(int i) const {
 }
 
 splat::AffineCamera Trainer::SunCameraOf(int i) const {
-  const geo::SunCamera sun = geo::MakeSunCamera(ToGeoCamera(CameraOf(i)), views_[std::size_t(i)].sun_dir_in_tile,
-                                                {opt_.sun_margin_factor});
-  return ToSplatCamera(sun.camera);
+  const splat::SunCamera sun =
+      geo::MakeSunCamera(CameraOf(i), views_[std::size_t(i)].sun_dir_in_tile, {opt_.sun_margin_factor});
+  return sun.camera;
 }
 
 splat::Image<float> Trainer::RenderView(int i) const {
@@ -374,13 +374,12 @@ StepStats Trainer::Step() {
     const double mean_z = model_.surfels.means_in_tile.col(2).cast<double>().mean();
     const Eigen::Vector3d target(grid[rng_.Integer(0, 2)] * 2 * half_extent_,
                                  grid[rng_.Integer(0, 2)] * 2 * half_extent_, mean_z);
-    const geo::AffineCamera novel =
+    const splat::AffineCamera novel =
         geo::NovelCamera(target, rng_.Uniform(0, 360), rng_.Uniform(m.elevation_min_deg, m.elevation_max_deg),
                          rng_.Uniform(m.zoom_min, m.zoom_max), 1.0 / source_gsd_, m.image_size, m.image_size);
     Grads g2(model_.surfels.size(), model_.surfels.channels());
     StepStats refine_stats;
-    double l = GeometryTerms(ToSplatCamera(novel), w.refine_norm, w.refine_dist, nullptr, 0.0, nullptr, &g2,
-                             &refine_stats);
+    double l = GeometryTerms(novel, w.refine_norm, w.refine_dist, nullptr, 0.0, nullptr, &g2, &refine_stats);
     if (w.refine_ent > 0) {
       Eigen::VectorXf go;
       l += w.refine_ent * OpacityEntropyLoss<float>(model_.surfels.opacity_logits, &go);

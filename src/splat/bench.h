@@ -19,6 +19,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "splat/camera.h"
 #include "splat/surfels.h"
 
 namespace satsplat::splat {

@@ -83,7 +83,7 @@ struct SatelliteViewGrads {
   Eigen::Vector2d b_sun = Eigen::Vector2d::Zero();   // through the sun render and q(x)
 };
 
-// Renders the satellite view. `sun` is the sun camera (e.g. MakeSunCamera or src/geo), with its own size.
+// Renders the satellite view. `sun` is the sun camera (splat/sun_camera.h), with its own size.
 template <typename T>
 SatelliteView<T> RenderSatelliteView(const Surfels<T>& surfels, const AffineCamera& main, const AffineCamera& sun,
                                      const Radiometry& radiometry, const ImageFormationOptions& options);

@@ -31,6 +31,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "splat/camera.h"
 #include "splat/pair_math.h"
 #include "splat/surfels.h"
 

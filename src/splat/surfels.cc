@@ -1,6 +1,5 @@
 #include "splat/surfels.h"
 
-#include <Eigen/Geometry>
 #include <stdexcept>
 #include <string>
 
@@ -41,25 +40,5 @@ void Surfels<T>::Check() const {
 
 template struct Surfels<float>;
 template struct Surfels<double>;
-
-Eigen::Vector3d AffineCamera::ViewDirection() const {
-  const Eigen::Vector3d w1 = W.row(0).transpose();
-  const Eigen::Vector3d w2 = W.row(1).transpose();
-  Eigen::Vector3d d = w1.cross(w2).normalized();
-  if (d.z() > 0) d = -d;
-  return d;
-}
-
-void AffineCamera::Check() const {
-  if (width <= 0 || height <= 0) {
-    throw std::invalid_argument("splat::AffineCamera: empty image " + std::to_string(width) + "x" +
-                                std::to_string(height));
-  }
-  if (!W.allFinite() || !b.allFinite()) throw std::invalid_argument("splat::AffineCamera: non-finite W or b");
-  const Eigen::Vector3d cross = W.row(0).transpose().cross(W.row(1).transpose());
-  if (!(cross.norm() > 1e-12 * W.squaredNorm())) {
-    throw std::invalid_argument("splat::AffineCamera: W has rank < 2");
-  }
-}
 
 }  // namespace satsplat::splat

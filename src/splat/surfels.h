@@ -1,5 +1,5 @@
 #pragma once
-// Surfel parameters in structure-of-arrays form, the affine camera and planar images.
+// Surfel parameters in structure-of-arrays form and planar images. The camera is splat/camera.h.
 
 #include <Eigen/Core>
 #include <cstddef>
@@ -47,20 +47,6 @@ struct Surfels {
     out.features = features.template cast<U>();
     return out;
   }
-};
-
-// Affine camera: pixel x = W p + b for p in the tile frame. Pixel (col, row) is evaluated at x = (col, row)
-// exactly (centre of the first pixel at (0, 0), the RPC convention).
-struct AffineCamera {
-  Eigen::Matrix<double, 2, 3> W = Eigen::Matrix<double, 2, 3>::Zero();
-  Eigen::Vector2d b = Eigen::Vector2d::Zero();
-  int width = 0;
-  int height = 0;
-
-  // d = normalised (w1 x w2), flipped so that d.z < 0 (pointing down); depth of p is d . p.
-  Eigen::Vector3d ViewDirection() const;
-  // Throws std::invalid_argument for an empty image, a non-finite or rank-deficient W.
-  void Check() const;
 };
 
 // Planar image, channel-major (C x H x W) like the paper's R in R^{C x H x W}; empty (channels == 0) means

@@ -55,7 +55,7 @@ TEST(Affine, FitsTheRealJaxRpcBelowATenthOfAPixel) {
 
 TEST(Affine, ViewDirectionIsTheDownwardNullVector) {
   const JaxFit s = FitSetup();
-  const AffineCamera cam = FitAffineCamera(s.im.rpc, s.frame, s.box, s.im.width, s.im.height).camera;
+  const splat::AffineCamera cam = FitAffineCamera(s.im.rpc, s.frame, s.box, s.im.width, s.im.height).camera;
   const Eigen::Vector3d d = cam.ViewDirection();
   EXPECT_NEAR(d.norm(), 1.0, 1e-12);
   EXPECT_LT(d.z(), 0.0);
@@ -70,7 +70,7 @@ TEST(Affine, ViewDirectionIsTheDownwardNullVector) {
 TEST(Affine, NovelCameraOfThePaper) {
   const Eigen::Vector3d target(12.0, -7.0, 3.0);
   const double zoom = 5.0, scale = 2.0;  // 0.5 m GSD source images, 5x zoom
-  const AffineCamera cam = NovelCamera(target, 30.0, 60.0, zoom, scale, 256, 128);
+  const splat::AffineCamera cam = NovelCamera(target, 30.0, 60.0, zoom, scale, 256, 128);
   EXPECT_LT((cam.Project(target) - Eigen::Vector2d(127.5, 63.5)).norm(), 1e-9);
   EXPECT_NEAR(cam.W.row(0).norm(), zoom * scale, 1e-12);
   EXPECT_NEAR(cam.W.row(1).norm(), zoom * scale, 1e-12);
@@ -83,7 +83,7 @@ TEST(Affine, NovelCameraOfThePaper) {
   const Eigen::Vector3d u = cam.W.row(0).transpose(), v = cam.W.row(1).transpose();
   EXPECT_GT(u.cross(v).dot(cam.ViewDirection()), 0.0);
   // Seen from the south (azimuth 0), north is up in the image and east is right.
-  const AffineCamera south = NovelCamera(target, 0.0, 80.0, 1.0, 1.0, 64, 64);
+  const splat::AffineCamera south = NovelCamera(target, 0.0, 80.0, 1.0, 1.0, 64, 64);
   EXPECT_LT(south.Project(target + Eigen::Vector3d(0, 1, 0)).y(), south.Project(target).y());
   EXPECT_GT(south.Project(target + Eigen::Vector3d(1, 0, 0)).x(), south.Project(target).x());
   EXPECT_THROW(NovelCamera(target, 0.0, 90.0, 1.0, 1.0, 64, 64), Error);

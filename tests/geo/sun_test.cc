@@ -43,7 +43,7 @@ TEST(Solar, NightAndNoonAreSane) {
 }
 
 TEST(Sun, DirectionConvention) {
-  EXPECT_LT((SunDirection(90.0, 0.0) - Eigen::Vector3d(1, 0, 0)).norm(), 1e-12);   // east
+  EXPECT_LT((SunDirection(90.0, 0.0) - Eigen::Vector3d(1, 0, 0)).norm(), 1e-12);    // east
   EXPECT_LT((SunDirection(180.0, 0.0) - Eigen::Vector3d(0, -1, 0)).norm(), 1e-12);  // south
   EXPECT_LT((SunDirection(0.0, 90.0) - Eigen::Vector3d(0, 0, 1)).norm(), 1e-12);
   const Eigen::Vector2d back = SunAnglesFromDirection(SunDirection(150.3, 50.8));
@@ -52,14 +52,14 @@ TEST(Sun, DirectionConvention) {
 }
 
 TEST(SunCamera, PoleShadowTipLiesHOverTanElevationAwayFromTheSun) {
-  AffineCamera main;
+  splat::AffineCamera main;
   main.W << 2.0, 0.1, -0.3, 0.05, -2.0, -0.4;  // oblique 0.5 m/px view
   main.b << 64.0, 64.0;
   main.width = 128;
   main.height = 128;
   const double az = 150.3, el = 50.8, h = 20.0;
   const Eigen::Vector3d s = SunDirection(az, el);
-  const SunCamera sun = MakeSunCamera(main, s);
+  const splat::SunCamera sun = MakeSunCamera(main, s);
   EXPECT_EQ(sun.camera.width, 256);
   const Eigen::Vector3d foot(3.0, -4.0, 0.0), top = foot + Eigen::Vector3d(0, 0, h);
   // The tip of the shadow on the ground plane: h / tan(el) from the foot, away from the sun.

@@ -57,11 +57,8 @@ std::vector<TrainingView> Views(const splat::Surfels<float>& truth) {
     v.sun_dir_in_tile = geo::SunDirection(140.0 + 10 * k, 50.0);
     splat::Radiometry rad;
     rad.ambient = Eigen::Vector3d::Constant(0.4);
-    const geo::SunCamera sun = geo::MakeSunCamera(
-        geo::AffineCamera{v.camera.W, v.camera.b, v.camera.width, v.camera.height}, v.sun_dir_in_tile);
-    splat::AffineCamera sc;
-    sc.W = sun.camera.W, sc.b = sun.camera.b, sc.width = sun.camera.width, sc.height = sun.camera.height;
-    v.target = splat::RenderSatelliteView<float>(truth, v.camera, sc, rad, {}).rendered;
+    const splat::SunCamera sun = geo::MakeSunCamera(v.camera, v.sun_dir_in_tile);
+    v.target = splat::RenderSatelliteView<float>(truth, v.camera, sun.camera, rad, {}).rendered;
     views.push_back(std::move(v));
   }
   return views;
@@ -208,7 +205,7 @@ TEST(Trainer, DepthUnitIsTheRobustHalfRangeOfTheAltitudes) {
   splat::RowsOf<float, 3> m(1001, 3);
   m.setZero();
   for (int i = 0; i <= 1000; ++i) m(i, 2) = float(i) * 0.02f;  // 0 .. 20 m, uniformly
-  m(0, 2) = -500.0f;                                          // one outlier at each end
+  m(0, 2) = -500.0f;                                           // one outlier at each end
   m(1000, 2) = 900.0f;
   EXPECT_NEAR(DepthUnitM(m), 0.5 * (19.8 - 0.2), 0.05);
   m.col(2).setConstant(3.0f);  // flat: the floor
