@@ -1,7 +1,8 @@
 # MPI (OpenMPI 4.1 from Debian): the coordinator and workers of `satsplat run`.
 find_package(MPI REQUIRED COMPONENTS CXX)
 
-# The coordinator, the rank -> GPU binding and the run folder's mosaic (ARCHITECTURE.md section 6).
+# The coordinator, the rank -> GPU binding and the run folder's mosaic
+# (docs/architecture.md, "Distribution: plan, run, mosaic (tiling, cluster, mosaic)").
 add_library(satsplat_cluster STATIC run/run.cc run/gpu_binding.cc)
 add_library(satsplat::cluster ALIAS satsplat_cluster)
 target_include_directories(satsplat_cluster PUBLIC ${PROJECT_SOURCE_DIR})

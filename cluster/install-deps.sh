@@ -6,7 +6,8 @@ set -euo pipefail
 packages=(
   # toolchain
   build-essential cmake ninja-build pkg-config git
-  # libraries of the design card (ARCHITECTURE.md section 8)
+  # libraries (docs/architecture.md, "Modules and layering", names each module's; no module links OpenCV or
+  # Ceres yet)
   libeigen3-dev libgdal-dev gdal-bin libproj-dev proj-bin libhdf5-dev hdf5-tools
   libopencv-dev libspdlog-dev libfmt-dev libgtest-dev libgmock-dev libbenchmark-dev
   libceres-dev nlohmann-json3-dev libcli11-dev libtomlplusplus-dev liberfa-dev

@@ -1,8 +1,9 @@
 #pragma once
-// City-scale outputs from tiles (ARCHITECTURE.md section 6): every output pixel and every Gaussian belongs to
-// the tile whose centre is nearest, so tiles meet along the perpendicular bisectors of their centres (the
-// Voronoi cells of the centres). DSMs may blend across the bisectors in a band; Gaussians are each kept once.
-// Both are written block by block / tile by tile, so a city need not fit in memory.
+// City-scale outputs from tiles (docs/architecture.md, "Distribution: plan, run, mosaic (tiling, cluster,
+// mosaic)"): every output pixel and every Gaussian belongs to the tile whose centre is nearest, so tiles meet
+// along the perpendicular bisectors of their centres (the Voronoi cells of the centres). DSMs may blend across the
+// bisectors in a band; Gaussians are each kept once. Both are written block by block / tile by tile, so a city
+// need not fit in memory.
 
 #include <Eigen/Core>
 #include <cstdint>

@@ -1,4 +1,5 @@
-# tiling: the AOI cut into overlapping tiles, the images of each tile, the plan file (ARCHITECTURE.md 6).
+# tiling: the AOI cut into overlapping tiles, the images of each tile, the plan file
+# (docs/architecture.md, "Distribution: plan, run, mosaic (tiling, cluster, mosaic)").
 satsplat_add_library(tiling
   SOURCES plan.cc
   PUBLIC_DEPS satsplat::io satsplat::geo satsplat::util

@@ -1,8 +1,9 @@
 #pragma once
-// The plan of a tiled run (ARCHITECTURE.md section 6): the area of interest (AOI) cut into overlapping square
-// tiles in one UTM zone, each with the images that see all of it and each image's affine residual over it. The
-// coordinator (`satsplat run`) reads the plan; the mosaic assigns every pixel and every Gaussian to the tile
-// whose centre is nearest (the perpendicular bisectors of the tile centres).
+// The plan of a tiled run (docs/architecture.md, "Distribution: plan, run, mosaic (tiling, cluster, mosaic)"): the
+// area of interest (AOI) cut into overlapping square tiles in one UTM zone, each with the images that see all of
+// it and each image's affine residual over it. The coordinator (`satsplat run`) reads the plan; the mosaic assigns
+// every pixel and every Gaussian to the tile whose centre is nearest (the perpendicular bisectors of the tile
+// centres).
 //
 // Grid: the AOI is snapped outwards to multiples of the plan's grid step (the DSM export's cell size), then cut
 // into n_x x n_y cores of (almost) equal size: n = ceil(AOI width / tile size), cores differ by at most one
@@ -19,7 +20,7 @@
 
 namespace satsplat::tiling {
 
-// Defaults of ARCHITECTURE.md section 6: 256 m tiles, 32 m overlap.
+// Defaults: 256 m tiles, 32 m overlap (docs/regional-run.md, "2. Plan").
 inline constexpr double kDefaultTileSizeM = 256.0;
 inline constexpr double kDefaultOverlapM = 32.0;
 // Tile edges lie on multiples of this step: the DSM export's default cell (export.dsm_gsd_m, 0.5 m), so that
@@ -27,8 +28,9 @@ inline constexpr double kDefaultOverlapM = 32.0;
 inline constexpr double kDefaultGridStepM = 0.5;
 // A tile needs at least as many images as the tile job does.
 inline constexpr int kDefaultMinImages = 2;
-// The affine camera must stay sub-pixel over a tile (ARCHITECTURE.md section 2; the paper's affine
-// approximation): an image whose largest residual over the tile box exceeds this flags the tile.
+// The affine camera must stay sub-pixel over a tile (docs/architecture.md, "Distribution: plan, run, mosaic
+// (tiling, cluster, mosaic)"; the paper's affine approximation): an image whose largest residual over the tile box
+// exceeds this flags the tile.
 inline constexpr double kDefaultMaxAffineResidualPx = 0.5;
 // Without a DSM or --heights, heights are taken from the images' metadata (min_alt / max_alt) or, failing
 // that, the RPC's height offset plus or minus this (a city's relief; the RPC's own scale is often +-500 m).

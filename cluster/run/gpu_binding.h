@@ -1,7 +1,8 @@
 #pragma once
-// Rank -> GPU binding (ARCHITECTURE.md section 6): each rank takes the GPU of its node-local rank modulo the
-// node's device count (MPI_Comm_split_type SHARED), device 0 where the scheduler already narrowed
-// CUDA_VISIBLE_DEVICES to one device per task. Without CUDA (or without a device) the rank runs on the CPU.
+// Rank -> GPU binding (docs/architecture.md, "Distribution: plan, run, mosaic (tiling, cluster, mosaic)"): each
+// rank takes the GPU of its node-local rank modulo the node's device count (MPI_Comm_split_type SHARED), device 0
+// where the scheduler already narrowed CUDA_VISIBLE_DEVICES to one device per task. Without CUDA (or without a
+// device) the rank runs on the CPU.
 
 #include <mpi.h>
 
@@ -11,8 +12,8 @@ namespace satsplat::cluster {
 
 struct GpuBinding {
   int local_rank = 0, local_size = 1;
-  int devices = 0;   // CUDA devices this rank sees
-  int device = -1;   // bound device, -1: CPU backend
+  int devices = 0;  // CUDA devices this rank sees
+  int device = -1;  // bound device, -1: CPU backend
   std::string Describe() const;
 };
 

@@ -1,9 +1,9 @@
 #pragma once
-// `satsplat run`: the tiles of a plan on MPI ranks (ARCHITECTURE.md section 6). Rank 0 coordinates a dynamic
-// queue (a worker asks, the coordinator answers with a tile or stop) and works too, on a thread of its own, so
-// that alone it runs everything; each rank runs the tile job in OUT/tiles/<id>/. A tile that throws is recorded
-// as failed with its message and the run goes on; no tile error calls MPI_Abort. After the queue is empty rank
-// 0 writes the mosaic.
+// `satsplat run`: the tiles of a plan on MPI ranks (docs/architecture.md, "Distribution: plan, run, mosaic
+// (tiling, cluster, mosaic)"). Rank 0 coordinates a dynamic queue (a worker asks, the coordinator answers with a
+// tile or stop) and works too, on a thread of its own, so that alone it runs everything; each rank runs the tile
+// job in OUT/tiles/<id>/. A tile that throws is recorded as failed with its message and the run goes on; no tile
+// error calls MPI_Abort. After the queue is empty rank 0 writes the mosaic.
 //
 // OUT/plan.json       the plan (copied at the first run; a resumed run must bring the same plan)
 // OUT/job.toml        the effective job configuration, shared by every tile

@@ -1,5 +1,5 @@
-# satsplat_optim: the geometric optimisation (losses with gradients; training loop). Depends on splat and util
-# (ARCHITECTURE.md section 2). One source per line so that parallel additions do not conflict.
+# satsplat_optim: the geometric optimisation (losses with gradients; training loop). Depends on splat, geo and util
+# (docs/architecture.md, "Modules and layering"). One source per line so that parallel additions do not conflict.
 satsplat_add_library(optim
   SOURCES
     losses.cc

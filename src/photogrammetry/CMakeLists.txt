@@ -1,4 +1,5 @@
-# satsplat_photogrammetry: the photogrammetric initialisation (ARCHITECTURE.md section 5): DSM -> surfels.
+# satsplat_photogrammetry: the photogrammetric initialisation, DSM -> surfels (docs/architecture.md, "Modules and
+# layering").
 satsplat_add_library(photogrammetry
   SOURCES
     dsm_to_surfels.cc

@@ -1,5 +1,6 @@
-# satsplat_splat: surfels, the differentiable 2DGS rasterizer (CPU backend), satellite image formation with sun
-# shadows, and the rasterizer benchmark. Depends on Eigen and OpenMP only (ARCHITECTURE.md section 2).
+# satsplat_splat: the affine and sun cameras, surfels, the differentiable 2DGS rasterizer (CPU backend), satellite
+# image formation with sun shadows, and the rasterizer benchmark. Depends on Eigen and OpenMP only
+# (docs/architecture.md, "Modules and layering").
 satsplat_add_library(splat
   SOURCES camera.cc surfels.cc rasterizer.cc sun_camera.cc image_formation.cc bench.cc
   PUBLIC_DEPS Eigen3::Eigen OpenMP::OpenMP_CXX)

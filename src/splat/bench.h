@@ -34,7 +34,8 @@ inline constexpr double kFlopsPerPairBackward = 72.0;
 // The dense reference is timed only when surfels x pixels is at most this (about 4 s on 2 cores); larger
 // workloads use its measured pair rate.
 inline constexpr double kDenseMaxPairs = 1.5e9;
-// Ground sampling distance of the workloads (metres per pixel), as in WorldView-3 crops (ARCHITECTURE.md).
+// Ground sampling distance of the workloads (metres per pixel), as in WorldView-3 crops (docs/benchmarks.md,
+// "Rasterizer", describes the workloads).
 inline constexpr double kBenchGsdM = 0.5;
 
 struct CityScene {

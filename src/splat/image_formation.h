@@ -1,6 +1,6 @@
 #pragma once
 // Satellite image formation with sun shadows and its backward (paper eq. image_formation, section "Shadow
-// casting and rendering"; ARCHITECTURE.md section 4 steps 1-5):
+// casting and rendering"; docs/architecture.md, "The forward model (src/splat)"):
 //   1. main render: albedo (feature channels 0..2), blended altitude sum w_i z_i (tile-frame z,
 //      DepthMeasure::kAltitude) and alpha; A(x) = the altitude of the surface the pixel sees (below);
 //   2. sun render of the altitude S on the sun camera (front = nearest the sun), normalised the same way;
@@ -28,9 +28,9 @@
 namespace satsplat::splat {
 
 // Shadow density rho of V = exp(-rho max(0, D_sun - A)) (paper section "Shadow casting and rendering"; EOGS;
-// ARCHITECTURE.md section 4: rho = 0.4 per metre).
+// docs/architecture.md, "The forward model (src/splat)": rho = 0.4 per metre).
 inline constexpr double kShadowDensity = 0.4;
-// Initial ambient light L_a per channel (ARCHITECTURE.md section 4: "ambient L_a (3, init 0.5)").
+// Initial ambient light L_a per channel (docs/architecture.md, "The forward model (src/splat)").
 inline constexpr double kAmbientInit = 0.5;
 // Number of albedo channels the image formation reads (feature channels 0..2, RGB).
 inline constexpr int kAlbedoChannels = 3;

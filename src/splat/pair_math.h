@@ -6,7 +6,7 @@
 // the same thing. It therefore uses only plain arrays and scalar maths (no Eigen, no std containers) and marks
 // every function SATSPLAT_HD (`__host__ __device__` under nvcc).
 //
-// Model (docs: ARCHITECTURE.md section 4; paper section "2D Gaussian Splatting"):
+// Model (docs/architecture.md, "The forward model (src/splat)"; paper section "2D Gaussian Splatting"):
 //   surfel i: centre p, unit quaternion q -> rotation R = [t_u t_v n], scales s_u, s_v, opacity o;
 //   P(u, v) = p + s_u u t_u + s_v v t_v; the pixel of P is x = x0 + A (u, v) with x0 = W p + b and
 //   A = [s_u W t_u, s_v W t_v], so the ray-surfel intersection is (u, v) = A^-1 (x - x0) (affine camera: the
@@ -30,9 +30,9 @@ namespace satsplat::splat {
 // ---- Named constants (each cites where its default comes from) -------------------------------------------------
 
 // Early stop of front-to-back blending: a pixel stops once its transmittance would drop below this
-// (3DGS/2DGS rasterizers, ARCHITECTURE.md section 4: "early stop when transmittance < 1e-4").
+// (3DGS/2DGS rasterizers; docs/architecture.md, "The forward model (src/splat)").
 inline constexpr double kTransmittanceMin = 1e-4;
-// Pairs whose alpha is below this are skipped (3DGS/2DGS, ARCHITECTURE.md section 4: "skip alpha < 1/255").
+// Pairs whose alpha is below this are skipped (3DGS/2DGS; docs/architecture.md, "The forward model (src/splat)").
 inline constexpr double kAlphaMin = 1.0 / 255.0;
 // Alpha is clamped to this so that 1 - alpha never vanishes and the backward can divide by it (3DGS/2DGS).
 inline constexpr double kAlphaMax = 0.99;
@@ -45,7 +45,7 @@ inline constexpr double kLowPassSigmaPx = 0.70710678118654752440;
 inline constexpr double kDegenerateDetRatio = 1e-6;
 // |n . d| below which the normal is not flipped towards the camera (exactly edge-on surfels; above float noise).
 inline constexpr double kNormalFlipTolerance = 1e-5;
-// Tile edge in pixels (3DGS/2DGS; ARCHITECTURE.md section 4: "Tiles of 16x16 pixels").
+// Tile edge in pixels (3DGS/2DGS; docs/architecture.md, "The forward model (src/splat)").
 inline constexpr int kTileSize = 16;
 
 // ---- Scalar helpers that resolve to the right overload on host and device ------------------------------------
