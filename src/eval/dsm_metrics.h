@@ -37,13 +37,13 @@ inline constexpr double kDefaultNearBuildingM = 6.0;
 // 0.05 m registration accuracy the tests ask for.
 inline constexpr double kDefaultSubpixelStepPx = 1.0 / 32.0;
 // Majorise-minimise iterations for the clipped-L1 vertical offset; each never increases the objective and it
-// stops when the inlier set no longer changes (2-4 iterations in practice).
+// stops when the inlier set no longer changes (after a few iterations in practice).
 inline constexpr int kMaxVerticalIterations = 30;
 // Integer search cost: (2 r + 1)^2 shifts over all pixels (1225 shifts at 0.3 m GSD). On masks of at least
 // 65,536 pixels (256^2) the window is first scored on every 4th row and column (1/16 of the pixels, still
 // 16k+ samples), and only the best shifts and their neighbours on all pixels: the same optimum
-// (tests/eval: DsmMetrics.CoarseSearchFindsTheExhaustiveOptimum), 3x faster on a 512^2 box at 0.5 m and 5x on
-// an 863^2 box at 0.3 m (docs/eval.md).
+// (tests/eval: DsmMetrics.CoarseSearchFindsTheExhaustiveOptimum), several times faster on large boxes
+// (docs/eval.md gives the speed-up).
 inline constexpr int kDefaultCoarseStridePx = 4;
 inline constexpr std::int64_t kDefaultCoarseMinPixels = 65536;
 // dsmr (Sat-NeRF / EOGS): +-5 px NCC search per pyramid level; a level is halved while its short side is over

@@ -120,7 +120,7 @@ inline constexpr double kDefaultCandidateMinHeightM = 2.0;
 // The candidates' opacity, and that of the DSM's own surfels over them (the tile job sets those): the upper layer
 // starts the fainter, 0.3 per surfel (about 4 overlap on a 45 deg cell: 1 - 0.7^4 = 0.76 together), so that the
 // images can reveal the ground where they see it and restore the DSM's surface where they see that. Tuned on tiny
-// and small (docs/benchmarks.md, "Ground candidates": 0.5 / 0.5 and 0.9 / 0.5 helped less).
+// and small (docs/benchmarks.md, "Ground candidates": the other pairs tried helped less).
 inline constexpr double kDefaultCandidateOpacity = 0.7;
 inline constexpr double kDefaultUpperOpacity = 0.3;
 

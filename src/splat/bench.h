@@ -31,8 +31,8 @@ namespace satsplat::splat {
 // dL/dvalue 4, BackwardPair 26, feature gradients 6 (= 72).
 inline constexpr double kFlopsPerPairForward = 36.0;
 inline constexpr double kFlopsPerPairBackward = 72.0;
-// The dense reference is timed only when surfels x pixels is at most this (about 4 s on 2 cores); larger
-// workloads use its measured pair rate.
+// The dense reference is timed only when surfels x pixels is at most this, so that timing it stays affordable
+// (docs/benchmarks.md, "Rasterizer", lists its times); larger workloads use its measured pair rate.
 inline constexpr double kDenseMaxPairs = 1.5e9;
 // Ground sampling distance of the workloads (metres per pixel), as in WorldView-3 crops (docs/benchmarks.md,
 // "Rasterizer", describes the workloads).
