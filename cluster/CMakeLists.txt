@@ -17,26 +17,19 @@ if(SATSPLAT_HAVE_CUDA)
 endif()
 satsplat_warnings(satsplat_cluster)
 
-set(SATSPLAT_CLI_SOURCES main.cc commands/dataset.cc)
-# Commands whose module is still being built land when their source exists (SATSPLAT_HAVE_<NAME>_COMMAND).
-set(SATSPLAT_OPTIONAL_COMMANDS bench eval synth reconstruct plan run)
-set(SATSPLAT_CLI_DEFS "")
-foreach(cmd IN LISTS SATSPLAT_OPTIONAL_COMMANDS)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/commands/${cmd}.cc)
-    list(APPEND SATSPLAT_CLI_SOURCES commands/${cmd}.cc)
-    string(TOUPPER ${cmd} CMD)
-    list(APPEND SATSPLAT_CLI_DEFS SATSPLAT_HAVE_${CMD}_COMMAND)
-  endif()
-endforeach()
-add_executable(satsplat ${SATSPLAT_CLI_SOURCES})
-target_compile_definitions(satsplat PRIVATE ${SATSPLAT_CLI_DEFS})
+# The executable: one source per command (cluster/commands/<name>.cc).
+add_executable(satsplat
+  main.cc
+  commands/bench.cc
+  commands/dataset.cc
+  commands/eval.cc
+  commands/plan.cc
+  commands/reconstruct.cc
+  commands/run.cc
+  commands/synth.cc)
 target_include_directories(satsplat PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(satsplat PRIVATE satsplat::io satsplat::geo satsplat::util CLI11::CLI11 spdlog::spdlog
-                                       nlohmann_json::nlohmann_json satsplat::cluster satsplat::tiling)
-foreach(lib splat eval synth jobs)
-  if(TARGET satsplat_${lib})
-    target_link_libraries(satsplat PRIVATE satsplat::${lib})
-  endif()
-endforeach()
+                                       nlohmann_json::nlohmann_json satsplat::cluster satsplat::tiling
+                                       satsplat::splat satsplat::eval satsplat::synth satsplat::jobs)
 satsplat_warnings(satsplat)
 install(TARGETS satsplat RUNTIME DESTINATION bin)

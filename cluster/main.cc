@@ -1,5 +1,5 @@
 // The satsplat executable: one binary, one sub-command per stage of the workflow (docs/architecture.md,
-// "Command line"). Errors print one line naming the file and the problem and exit with status 1.
+// "Modules and layering"). Errors print one line naming the file and the problem and exit with status 1.
 
 #include <spdlog/spdlog.h>
 
@@ -22,26 +22,14 @@ int main(int argc, char** argv) {
   app.parse_complete_callback([&] { satsplat::SetupLogging(satsplat::ParseLogLevel(log_level)); });
 
   satsplat::cli::RegisterDatasetCommand(app);
-#ifdef SATSPLAT_HAVE_SYNTH_COMMAND
   satsplat::cli::RegisterSynthCommand(app);
-#endif
-#ifdef SATSPLAT_HAVE_EVAL_COMMAND
   satsplat::cli::RegisterEvalCommand(app);
-#endif
-#ifdef SATSPLAT_HAVE_RECONSTRUCT_COMMAND
   satsplat::cli::RegisterReconstructCommand(app);
   satsplat::cli::RegisterDemoCommand(app);
-#endif
-#ifdef SATSPLAT_HAVE_PLAN_COMMAND
   satsplat::cli::RegisterPlanCommand(app);
-#endif
-#ifdef SATSPLAT_HAVE_RUN_COMMAND
   satsplat::cli::RegisterRunCommand(app);
   satsplat::cli::RegisterMosaicCommand(app);
-#endif
-#ifdef SATSPLAT_HAVE_BENCH_COMMAND
   satsplat::cli::RegisterBenchCommand(app);
-#endif
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

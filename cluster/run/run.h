@@ -29,7 +29,6 @@ struct RunOptions {
   jobs::JobConfig config;
   bool resume = false;
   double blend_band_m = 0.0;  // mosaic::kDefaultBlendBandM
-  bool mosaic = true;
 };
 
 struct RunSummary {
