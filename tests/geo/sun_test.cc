@@ -80,5 +80,29 @@ TEST(SunCamera, PoleShadowTipLiesHOverTanElevationAwayFromTheSun) {
   EXPECT_THROW(MakeSunCamera(main, SunDirection(10, -5)), Error);
 }
 
+TEST(SunCamera, MarginFactorSizesTheSunImageAndCentresTheMainViewInIt) {
+  splat::AffineCamera main;
+  main.W << 2.0, 0.5, -1.0, 0.25, -2.0, -0.5;
+  main.b << 10.0, 12.0;
+  main.width = 31;
+  main.height = 20;
+  const Eigen::Vector3d s = SunDirection(210.0, 30.0);
+  // Factor 2 (the default): 62 x 40, the main view (62 - 31) / 2 = 15.5 and (40 - 20) / 2 = 10 pixels in.
+  const splat::SunCamera twice = MakeSunCamera(main, s);
+  EXPECT_EQ(twice.camera.width, 62);
+  EXPECT_EQ(twice.camera.height, 40);
+  EXPECT_EQ(twice.offset_px, Eigen::Vector2d(15.5, 10.0));
+  // It is splat's sun camera for that image size, to the bit.
+  const splat::SunCamera direct = splat::MakeSunCamera(main, s, 62, 40);
+  EXPECT_EQ(twice.camera.W, direct.camera.W);
+  EXPECT_EQ(twice.camera.b, direct.camera.b);
+  // Factor 1.5: ceil(46.5) x 30 = 47 x 30, offset (8, 5).
+  const splat::SunCamera wider = MakeSunCamera(main, s, SunCameraOptions{1.5});
+  EXPECT_EQ(wider.camera.width, 47);
+  EXPECT_EQ(wider.camera.height, 30);
+  EXPECT_EQ(wider.offset_px, Eigen::Vector2d(8.0, 5.0));
+  EXPECT_THROW(MakeSunCamera(main, s, SunCameraOptions{0.9}), Error);
+}
+
 }  // namespace
 }  // namespace satsplat::geo
