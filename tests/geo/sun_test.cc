@@ -43,7 +43,7 @@ TEST(Solar, NightAndNoonAreSane) {
 }
 
 TEST(Sun, DirectionConvention) {
-  EXPECT_LT((SunDirection(90.0, 0.0) - Eigen::Vector3d(1, 0, 0)).norm(), 1e-12);   // east
+  EXPECT_LT((SunDirection(90.0, 0.0) - Eigen::Vector3d(1, 0, 0)).norm(), 1e-12);    // east
   EXPECT_LT((SunDirection(180.0, 0.0) - Eigen::Vector3d(0, -1, 0)).norm(), 1e-12);  // south
   EXPECT_LT((SunDirection(0.0, 90.0) - Eigen::Vector3d(0, 0, 1)).norm(), 1e-12);
   const Eigen::Vector2d back = SunAnglesFromDirection(SunDirection(150.3, 50.8));
@@ -52,14 +52,14 @@ TEST(Sun, DirectionConvention) {
 }
 
 TEST(SunCamera, PoleShadowTipLiesHOverTanElevationAwayFromTheSun) {
-  AffineCamera main;
+  splat::AffineCamera main;
   main.W << 2.0, 0.1, -0.3, 0.05, -2.0, -0.4;  // oblique 0.5 m/px view
   main.b << 64.0, 64.0;
   main.width = 128;
   main.height = 128;
   const double az = 150.3, el = 50.8, h = 20.0;
   const Eigen::Vector3d s = SunDirection(az, el);
-  const SunCamera sun = MakeSunCamera(main, s);
+  const splat::SunCamera sun = MakeSunCamera(main, s);
   EXPECT_EQ(sun.camera.width, 256);
   const Eigen::Vector3d foot(3.0, -4.0, 0.0), top = foot + Eigen::Vector3d(0, 0, h);
   // The tip of the shadow on the ground plane: h / tan(el) from the foot, away from the sun.
@@ -78,6 +78,30 @@ TEST(SunCamera, PoleShadowTipLiesHOverTanElevationAwayFromTheSun) {
                                                          std::sin(phi) / std::tan(el * M_PI / 180), 1.0);
   EXPECT_LT((flat - tip).norm(), 1e-9);
   EXPECT_THROW(MakeSunCamera(main, SunDirection(10, -5)), Error);
+}
+
+TEST(SunCamera, MarginFactorSizesTheSunImageAndCentresTheMainViewInIt) {
+  splat::AffineCamera main;
+  main.W << 2.0, 0.5, -1.0, 0.25, -2.0, -0.5;
+  main.b << 10.0, 12.0;
+  main.width = 31;
+  main.height = 20;
+  const Eigen::Vector3d s = SunDirection(210.0, 30.0);
+  // Factor 2 (the default): 62 x 40, the main view (62 - 31) / 2 = 15.5 and (40 - 20) / 2 = 10 pixels in.
+  const splat::SunCamera twice = MakeSunCamera(main, s);
+  EXPECT_EQ(twice.camera.width, 62);
+  EXPECT_EQ(twice.camera.height, 40);
+  EXPECT_EQ(twice.offset_px, Eigen::Vector2d(15.5, 10.0));
+  // It is splat's sun camera for that image size, to the bit.
+  const splat::SunCamera direct = splat::MakeSunCamera(main, s, 62, 40);
+  EXPECT_EQ(twice.camera.W, direct.camera.W);
+  EXPECT_EQ(twice.camera.b, direct.camera.b);
+  // Factor 1.5: ceil(46.5) x 30 = 47 x 30, offset (8, 5).
+  const splat::SunCamera wider = MakeSunCamera(main, s, SunCameraOptions{1.5});
+  EXPECT_EQ(wider.camera.width, 47);
+  EXPECT_EQ(wider.camera.height, 30);
+  EXPECT_EQ(wider.offset_px, Eigen::Vector2d(8.0, 5.0));
+  EXPECT_THROW(MakeSunCamera(main, s, SunCameraOptions{0.9}), Error);
 }
 
 }  // namespace
