@@ -30,7 +30,45 @@ void AddInto(const Surf& src, Surf* dst) {
   dst->features += src.features;
 }
 
+// The image without shadows: the rendered albedo (its first three channels) under the view's colour
+// correction, R = C a + c.
+Image<float> CorrectedAlbedo(const Image<float>& albedo, const splat::Radiometry& rad) {
+  Image<float> r(3, albedo.height, albedo.width);
+  const std::size_t plane = r.plane();
+  for (std::size_t p = 0; p < plane; ++p) {
+    const Eigen::Vector3d a(albedo.data[p], albedo.data[plane + p], albedo.data[2 * plane + p]);
+    const Eigen::Vector3d v = rad.gain * a + rad.bias;
+    for (int c = 0; c < 3; ++c) r.data[std::size_t(c) * plane + p] = float(v[c]);
+  }
+  return r;
+}
+
+// The gradient of CorrectedAlbedo for dL/dR = `grad`: written into the first three channels of *grad_albedo
+// (allocated by the caller, like `albedo`), added into *grad_gain and *grad_bias.
+void CorrectedAlbedoBackward(const Image<float>& albedo, const splat::Radiometry& rad, const Image<float>& grad,
+                             Image<float>* grad_albedo, Eigen::Matrix3d* grad_gain, Eigen::Vector3d* grad_bias) {
+  const std::size_t plane = albedo.plane();
+  for (std::size_t p = 0; p < plane; ++p) {
+    const Eigen::Vector3d d(grad.data[p], grad.data[plane + p], grad.data[2 * plane + p]);
+    const Eigen::Vector3d a(albedo.data[p], albedo.data[plane + p], albedo.data[2 * plane + p]);
+    const Eigen::Vector3d da = rad.gain.transpose() * d;
+    for (int c = 0; c < 3; ++c) grad_albedo->data[std::size_t(c) * plane + p] = float(da[c]);
+    *grad_gain += d * a.transpose();
+    *grad_bias += d;
+  }
+}
+
 }  // namespace
+
+splat::ImageFormationOptions ImageFormationOptionsOf(const OptimiseOptions& options) {
+  splat::ImageFormationOptions fo;
+  fo.shadow_density = options.shadow_density;
+  fo.normalise_altitude = options.normalise_altitude;
+  fo.median_receiver = options.median_receiver;
+  fo.receiver_gradient = options.shadow_receiver_gradient;
+  fo.caster_gradient = options.shadow_caster_gradient;
+  return fo;
+}
 
 struct Trainer::Grads {
   Surf surfels;
@@ -158,24 +196,12 @@ splat::Image<float> Trainer::RenderView(int i) const {
   const splat::AffineCamera cam = CameraOf(i);
   const splat::Radiometry& rad = model_.radiometry[std::size_t(i)];
   if (opt_.shadows) {
-    splat::ImageFormationOptions fo;
-    fo.shadow_density = opt_.shadow_density;
-    fo.normalise_altitude = opt_.normalise_altitude;
-    fo.median_receiver = opt_.median_receiver;
-    fo.receiver_gradient = opt_.shadow_receiver_gradient;
-    fo.caster_gradient = opt_.shadow_caster_gradient;
-    return splat::RenderSatelliteView<float>(model_.surfels, cam, SunCameraOf(i), rad, fo).rendered;
+    return splat::RenderSatelliteView<float>(model_.surfels, cam, SunCameraOf(i), rad,
+                                             ImageFormationOptionsOf(opt_))
+        .rendered;
   }
   splat::RenderOptions ro;
-  const auto out = splat::Render<float>(model_.surfels, cam, ro);
-  splat::Image<float> r(3, cam.height, cam.width);
-  const std::size_t plane = r.plane();
-  for (std::size_t p = 0; p < plane; ++p) {
-    const Eigen::Vector3d a(out.features.data[p], out.features.data[plane + p], out.features.data[2 * plane + p]);
-    const Eigen::Vector3d v = rad.gain * a + rad.bias;
-    for (int c = 0; c < 3; ++c) r.data[std::size_t(c) * plane + p] = float(v[c]);
-  }
-  return r;
+  return CorrectedAlbedo(splat::Render<float>(model_.surfels, cam, ro).features, rad);
 }
 
 double Trainer::GeometryTerms(const splat::AffineCamera& cam, double w_norm, double w_dist,
@@ -285,12 +311,7 @@ StepStats Trainer::Step() {
 
   // Image term through the shadowed image formation (or plain albedo under C, c without shadows).
   if (opt_.shadows) {
-    splat::ImageFormationOptions fo;
-    fo.shadow_density = opt_.shadow_density;
-    fo.normalise_altitude = opt_.normalise_altitude;
-    fo.median_receiver = opt_.median_receiver;
-    fo.receiver_gradient = opt_.shadow_receiver_gradient;
-    fo.caster_gradient = opt_.shadow_caster_gradient;
+    const splat::ImageFormationOptions fo = ImageFormationOptionsOf(opt_);
     const splat::AffineCamera sun = SunCameraOf(vi);
     const auto sv = splat::RenderSatelliteView<float>(model_.surfels, cam, sun, rad, fo);
     Image<float> dR, dV;
@@ -312,27 +333,13 @@ StepStats Trainer::Step() {
     splat::RenderOptions ro;
     splat::RenderState<float> state;
     const auto out = splat::Render<float>(model_.surfels, cam, ro, &state);
-    const std::size_t plane = std::size_t(cam.width) * cam.height;
-    Image<float> R(3, cam.height, cam.width), dR;
-    for (std::size_t p = 0; p < plane; ++p) {
-      const Eigen::Vector3d a(out.features.data[p], out.features.data[plane + p],
-                              out.features.data[2 * plane + p]);
-      const Eigen::Vector3d v = rad.gain * a + rad.bias;
-      for (int c = 0; c < 3; ++c) R.data[c * plane + p] = float(v[c]);
-    }
+    const Image<float> R = CorrectedAlbedo(out.features, rad);
+    Image<float> dR;
     st.loss_img = ImageLoss<float>(R, view.target, mask, w.ssim, &dR);
     Scale(&dR, w.img);
     splat::OutputGrads<float> og;
     og.features = Image<float>(model_.surfels.channels(), cam.height, cam.width);
-    for (std::size_t p = 0; p < plane; ++p) {
-      const Eigen::Vector3d d(dR.data[p], dR.data[plane + p], dR.data[2 * plane + p]);
-      const Eigen::Vector3d a(out.features.data[p], out.features.data[plane + p],
-                              out.features.data[2 * plane + p]);
-      const Eigen::Vector3d da = rad.gain.transpose() * d;
-      for (int c = 0; c < 3; ++c) og.features.data[c * plane + p] = float(da[c]);
-      g.gain += d * a.transpose();
-      g.bias += d;
-    }
+    CorrectedAlbedoBackward(out.features, rad, dR, &og.features, &g.gain, &g.bias);
     splat::RenderGrads<float> rg;
     splat::RenderBackward<float>(model_.surfels, cam, ro, state, og, &rg, &step_stats_);
     AddInto(rg.surfels, &g.surfels);

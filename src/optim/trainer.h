@@ -12,6 +12,7 @@
 #include "optim/adam.h"
 #include "optim/losses.h"
 #include "optim/model.h"
+#include "splat/image_formation.h"
 #include "splat/rasterizer.h"
 #include "util/rng.h"
 
@@ -130,6 +131,9 @@ struct TrainerState {
   int order_pos = 0;
   int initial_surfels = 0;
 };
+
+// The options of the shadowed image formation (splat/image_formation.h) that the optimisation renders with.
+splat::ImageFormationOptions ImageFormationOptionsOf(const OptimiseOptions& options);
 
 class Trainer {
  public:
