@@ -1,10 +1,13 @@
 #include "optim/trainer.h"
 
+#include <fmt/format.h>
+
 #include <Eigen/Geometry>
 #include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
 #include <numeric>
+#include <type_traits>
 
 #include "geo/affine.h"
 #include "geo/sun.h"
@@ -57,6 +60,12 @@ void CorrectedAlbedoBackward(const Image<float>& albedo, const splat::Radiometry
     *grad_bias += d;
   }
 }
+
+// The kinds of the optimiser's per-image groups, named "<kind>/<image index>" in checkpoints.
+constexpr const char* kGainGroup = "gain";
+constexpr const char* kBiasGroup = "bias";
+constexpr const char* kAmbientGroup = "ambient";
+constexpr const char* kOffsetGroup = "offset";
 
 }  // namespace
 
@@ -486,21 +495,28 @@ void Trainer::Densify() {
   stats_.Reset(s.size());
 }
 
+template <typename Self>
+auto Trainer::NamedGroups(Self& self) {
+  using Group = std::conditional_t<std::is_const_v<Self>, const AdamGroup, AdamGroup>;
+  std::vector<std::pair<std::string, Group*>> groups = {{"means", &self.means_},
+                                                        {"quats", &self.quats_},
+                                                        {"scales", &self.scales_},
+                                                        {"opacities", &self.opacities_},
+                                                        {"features", &self.features_}};
+  for (std::size_t i = 0; i < self.views_.size(); ++i) {
+    groups.emplace_back(fmt::format("{}/{}", kGainGroup, i), &self.gains_[i]);
+    groups.emplace_back(fmt::format("{}/{}", kBiasGroup, i), &self.biases_[i]);
+    groups.emplace_back(fmt::format("{}/{}", kAmbientGroup, i), &self.ambients_[i]);
+    groups.emplace_back(fmt::format("{}/{}", kOffsetGroup, i), &self.offsets_[i]);
+  }
+  return groups;
+}
+
 TrainerState Trainer::SaveState() const {
   TrainerState t;
   t.iteration = iteration_;
   t.model = model_;
-  t.groups = {{"means", means_},
-              {"quats", quats_},
-              {"scales", scales_},
-              {"opacities", opacities_},
-              {"features", features_}};
-  for (std::size_t i = 0; i < views_.size(); ++i) {
-    t.groups.emplace_back("gain/" + std::to_string(i), gains_[i]);
-    t.groups.emplace_back("bias/" + std::to_string(i), biases_[i]);
-    t.groups.emplace_back("ambient/" + std::to_string(i), ambients_[i]);
-    t.groups.emplace_back("offset/" + std::to_string(i), offsets_[i]);
-  }
+  for (const auto& [name, group] : NamedGroups(*this)) t.groups.emplace_back(name, *group);
   t.rng_state = rng_.State();
   t.order = order_;
   t.order_pos = order_pos_;
@@ -513,34 +529,17 @@ void Trainer::LoadState(const TrainerState& t) {
                  t.model.radiometry.size(), views_.size());
   iteration_ = t.iteration;
   model_ = t.model;
+  const auto groups = NamedGroups(*this);
   for (const auto& [name, group] : t.groups) {
-    if (name == "means")
-      means_ = group;
-    else if (name == "quats")
-      quats_ = group;
-    else if (name == "scales")
-      scales_ = group;
-    else if (name == "opacities")
-      opacities_ = group;
-    else if (name == "features")
-      features_ = group;
-    else {
-      const auto slash = name.find('/');
-      SATSPLAT_CHECK(slash != std::string::npos, "unknown optimiser group '{}' in checkpoint", name);
-      const std::size_t i = std::stoul(name.substr(slash + 1));
-      SATSPLAT_CHECK(i < views_.size(), "optimiser group '{}' names a missing image", name);
-      const std::string kind = name.substr(0, slash);
-      if (kind == "gain")
-        gains_[i] = group;
-      else if (kind == "bias")
-        biases_[i] = group;
-      else if (kind == "ambient")
-        ambients_[i] = group;
-      else if (kind == "offset")
-        offsets_[i] = group;
-      else
-        Fail("unknown optimiser group '{}' in checkpoint", name);
+    const auto it = std::find_if(groups.begin(), groups.end(), [&](const auto& g) { return g.first == name; });
+    if (it == groups.end()) {
+      const std::string kind = name.substr(0, name.find('/'));
+      const bool per_image = kind != name && (kind == kGainGroup || kind == kBiasGroup || kind == kAmbientGroup ||
+                                              kind == kOffsetGroup);
+      SATSPLAT_CHECK(!per_image, "optimiser group '{}' names a missing image", name);
+      Fail("unknown optimiser group '{}' in checkpoint", name);
     }
+    *it->second = group;
   }
   rng_.SetState(t.rng_state);
   order_ = t.order;

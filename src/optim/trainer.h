@@ -164,6 +164,10 @@ class Trainer {
                        StepStats* stats);
   void ApplySurfelStep(const Grads& g, bool geometry_only);
   void Densify();
+  // The optimiser's groups under their checkpoint names, in the checkpoint's order: pairs of name and
+  // AdamGroup* (const AdamGroup* for a const Self).
+  template <typename Self>
+  static auto NamedGroups(Self& self);
 
   std::vector<TrainingView> views_;
   SceneModel model_;

@@ -1,0 +1,87 @@
+// The trainer's checkpoint state by optimiser group, and the image-formation options it renders with.
+#include <gtest/gtest.h>
+
+#include <string>
+#include <vector>
+
+#include "optim/trainer.h"
+#include "test_main.h"
+#include "tiny_scene.h"
+
+namespace satsplat::optim {
+namespace {
+
+Trainer TinyTrainer(int views) {
+  SceneModel model;
+  model.surfels = tiny::TinySurfels();
+  return Trainer(std::vector<TrainingView>(std::size_t(views), tiny::TinyView()), model, tiny::TinyOptions(), 3.0,
+                 0.5);
+}
+
+// The names are the checkpoint schema's (jobs/checkpoint.h): per-surfel groups, then four groups per image.
+TEST(TrainerState, NamesTheOptimiserGroupsAsCheckpointsDo) {
+  const Trainer t = TinyTrainer(2);
+  std::vector<std::string> names;
+  for (const auto& [name, g] : t.SaveState().groups) names.push_back(name);
+  const std::vector<std::string> expected = {"means",  "quats",     "scales",    "opacities", "features",
+                                             "gain/0", "bias/0",    "ambient/0", "offset/0",  "gain/1",
+                                             "bias/1", "ambient/1", "offset/1"};
+  EXPECT_EQ(names, expected);
+}
+
+TEST(TrainerState, LoadsEveryGroupByName) {
+  Trainer a = TinyTrainer(2);
+  a.Step();
+  a.Step();
+  TrainerState s = a.SaveState();
+  for (auto& [name, g] : s.groups) {
+    g.learning_rate = double(name.size());  // a mark per group
+    g.step = 7;
+  }
+  Trainer b = TinyTrainer(2);
+  b.LoadState(s);
+  const TrainerState back = b.SaveState();
+  ASSERT_EQ(back.groups.size(), s.groups.size());
+  for (std::size_t k = 0; k < s.groups.size(); ++k) {
+    EXPECT_EQ(back.groups[k].first, s.groups[k].first);
+    EXPECT_EQ(back.groups[k].second.learning_rate, s.groups[k].second.learning_rate) << s.groups[k].first;
+    EXPECT_EQ(back.groups[k].second.m, s.groups[k].second.m) << s.groups[k].first;
+    EXPECT_EQ(back.groups[k].second.step, 7) << s.groups[k].first;
+  }
+}
+
+TEST(TrainerState, RejectsUnknownGroupsAndMissingImages) {
+  Trainer t = TinyTrainer(1);
+  TrainerState s = t.SaveState();
+  s.groups.emplace_back("momentum", AdamGroup{});
+  EXPECT_ANY_THROW(t.LoadState(s));
+  s.groups.back().first = "gain/1";  // the job has one image
+  try {
+    t.LoadState(s);
+    ADD_FAILURE() << "a group of a missing image was accepted";
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("missing image"), std::string::npos) << e.what();
+  }
+  s.groups.back().first = "colour/0";
+  EXPECT_ANY_THROW(t.LoadState(s));
+}
+
+TEST(Trainer, ImageFormationOptionsFollowTheOptimiseOptions) {
+  OptimiseOptions o;
+  for (const bool flag : {false, true}) {
+    o.shadow_density = flag ? 0.7 : 0.2;
+    o.normalise_altitude = flag;
+    o.median_receiver = !flag;
+    o.shadow_receiver_gradient = flag;
+    o.shadow_caster_gradient = !flag;
+    const splat::ImageFormationOptions fo = ImageFormationOptionsOf(o);
+    EXPECT_EQ(fo.shadow_density, o.shadow_density);
+    EXPECT_EQ(fo.normalise_altitude, flag);
+    EXPECT_EQ(fo.median_receiver, !flag);
+    EXPECT_EQ(fo.receiver_gradient, flag);
+    EXPECT_EQ(fo.caster_gradient, !flag);
+  }
+}
+
+}  // namespace
+}  // namespace satsplat::optim
