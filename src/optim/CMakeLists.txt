@@ -5,6 +5,7 @@ satsplat_add_library(optim
     losses.cc
     adam.cc
     model.cc
+    geometry_terms.cc
     trainer.cc
   PUBLIC_DEPS satsplat::splat satsplat::geo satsplat::util
   PRIVATE_DEPS OpenMP::OpenMP_CXX)

@@ -24,6 +24,16 @@ splat::Surfels<T> SelectSurfels(const splat::Surfels<T>& in, const std::vector<i
 template <typename T>
 void AppendSurfels(const splat::Surfels<T>& more, splat::Surfels<T>* out);
 
+// Adds `more` to `sum` element by element (gradients of the same surfels; same shapes).
+template <typename T>
+void AddSurfels(const splat::Surfels<T>& more, splat::Surfels<T>* sum) {
+  sum->means_in_tile += more.means_in_tile;
+  sum->quats += more.quats;
+  sum->log_scales += more.log_scales;
+  sum->opacity_logits += more.opacity_logits;
+  sum->features += more.features;
+}
+
 // Opacity of each of the two surfels that replace one of opacity alpha so that the pair blends like the
 // original along a ray (Rota Bulo et al. 2024; paper section "Gaussian densification"): 1 - sqrt(1 - alpha).
 inline double SplitOpacity(double alpha) { return 1.0 - std::sqrt(std::max(0.0, 1.0 - alpha)); }

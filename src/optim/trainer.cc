@@ -3,7 +3,6 @@
 #include <fmt/format.h>
 
 #include <Eigen/Geometry>
-#include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -11,6 +10,7 @@
 
 #include "geo/affine.h"
 #include "geo/sun.h"
+#include "optim/geometry_terms.h"
 #include "splat/image_formation.h"
 #include "util/error.h"
 #include "util/quantile.h"
@@ -23,14 +23,6 @@ using Surf = splat::Surfels<float>;
 template <typename T>
 void Scale(splat::Image<T>* img, double s) {
   for (auto& v : img->data) v = T(v * s);
-}
-
-void AddInto(const Surf& src, Surf* dst) {
-  dst->means_in_tile += src.means_in_tile;
-  dst->quats += src.quats;
-  dst->log_scales += src.log_scales;
-  dst->opacity_logits += src.opacity_logits;
-  dst->features += src.features;
 }
 
 // The image without shadows: the rendered albedo (its first three channels) under the view's colour
@@ -213,75 +205,6 @@ splat::Image<float> Trainer::RenderView(int i) const {
   return CorrectedAlbedo(splat::Render<float>(model_.surfels, cam, ro).features, rad);
 }
 
-double Trainer::GeometryTerms(const splat::AffineCamera& cam, double w_norm, double w_dist,
-                              const TrainingView* depth_view, double w_depth, const Image<float>* mask, Grads* g,
-                              StepStats* st) {
-  if (w_norm <= 0 && w_dist <= 0 && w_depth <= 0) return 0;
-  splat::RenderOptions ro;
-  ro.features = false;
-  ro.depth = ro.alpha = ro.normal = ro.distortion = true;
-  ro.depth_measure = splat::DepthMeasure::kAltitude;
-  splat::RenderState<float> state;
-  const auto out = splat::Render<float>(model_.surfels, cam, ro, &state);
-  splat::OutputGrads<float> og;
-  og.depth = splat::Image<float>(1, cam.height, cam.width);
-  og.alpha = splat::Image<float>(1, cam.height, cam.width);
-  og.normal = splat::Image<float>(3, cam.height, cam.width);
-  og.distortion = splat::Image<float>(1, cam.height, cam.width);
-  // The altitude map the normal and depth terms read: the surface's (blend / alpha) or the raw blend.
-  const Image<float> altitude = opt_.normalise_altitude ? SurfaceAltitude(out.depth, out.alpha) : out.depth;
-  Image<float> g_altitude(1, cam.height, cam.width);
-  double total = 0;
-  if (w_norm > 0) {
-    Image<float> gn, ga, gd;
-    const double l = NormalConsistencyLoss<float>(out.normal, out.alpha, altitude, cam, mask, &gn, &ga, &gd);
-    st->loss_norm += l;
-    total += w_norm * l;
-    for (std::size_t k = 0; k < gn.data.size(); ++k) og.normal.data[k] += float(w_norm * gn.data[k]);
-    for (std::size_t k = 0; k < ga.data.size(); ++k) og.alpha.data[k] += float(w_norm * ga.data[k]);
-    for (std::size_t k = 0; k < gd.data.size(); ++k) g_altitude.data[k] += float(w_norm * gd.data[k]);
-  }
-  if (w_dist > 0) {
-    // The rasterizer's distortion is on altitude; along one ray altitude = const + t d_z, so dividing by d_z^2
-    // gives the distortion along the ray (view depth t), as 2DGS defines it.
-    const double dz = cam.ViewDirection().z();
-    double scale = 1.0 / std::max(1e-6, dz * dz);
-    if (opt_.distortion_ndc) scale /= depth_unit_m_ * depth_unit_m_;
-    Image<float> gdist;
-    const double l = scale * DistortionLoss<float>(out.distortion, mask, &gdist);
-    st->loss_dist += l;
-    total += w_dist * l;
-    for (std::size_t k = 0; k < gdist.data.size(); ++k)
-      og.distortion.data[k] += float(w_dist * scale * gdist.data[k]);
-  }
-  if (depth_view && w_depth > 0 && !depth_view->mono_depth.empty()) {
-    // View depth from the altitude map: p = [W; e_z]^-1 [x - b; A], t = d . p = c . (x - b) + c_A A.
-    Eigen::Matrix3d M;
-    M << cam.W, Eigen::RowVector3d(0, 0, 1);
-    const Eigen::RowVector3d c = cam.ViewDirection().transpose() * M.inverse();
-    Image<float> t(1, cam.height, cam.width), gt;
-    for (int r = 0; r < cam.height; ++r)
-      for (int col = 0; col < cam.width; ++col) {
-        t.at(0, r, col) = float(c[0] * (col - cam.b.x()) + c[1] * (r - cam.b.y()) + c[2] * altitude.at(0, r, col));
-      }
-    const double l = PearsonDepthLoss<float>(t, depth_view->mono_depth, mask, &gt);
-    st->loss_depth += l;
-    total += w_depth * l;
-    for (std::size_t k = 0; k < gt.data.size(); ++k) g_altitude.data[k] += float(w_depth * c[2] * gt.data[k]);
-  }
-  // Chain the altitude map's gradient to the raw blend and alpha.
-  if (opt_.normalise_altitude) {
-    SurfaceAltitudeBackward(altitude, out.alpha, g_altitude, &og.depth, &og.alpha);
-  } else {
-    for (std::size_t k = 0; k < g_altitude.data.size(); ++k) og.depth.data[k] += g_altitude.data[k];
-  }
-  splat::RenderGrads<float> rg;
-  splat::RenderBackward<float>(model_.surfels, cam, ro, state, og, &rg, nullptr);
-  AddInto(rg.surfels, &g->surfels);
-  g->offset += rg.b;
-  return total;
-}
-
 void Trainer::ApplySurfelStep(const Grads& g, bool geometry_only) {
   Surf& s = model_.surfels;
   if (iteration_ < opt_.appearance_warmup) {
@@ -332,7 +255,7 @@ StepStats Trainer::Step() {
     }
     splat::SatelliteViewGrads<float> vg;
     splat::RenderSatelliteViewBackward<float>(model_.surfels, cam, sun, rad, fo, sv, dR, dV, &vg, &step_stats_);
-    AddInto(vg.surfels, &g.surfels);
+    AddSurfels(vg.surfels, &g.surfels);
     g.gain += vg.gain;
     g.bias += vg.bias;
     g.ambient += vg.ambient;
@@ -351,7 +274,7 @@ StepStats Trainer::Step() {
     CorrectedAlbedoBackward(out.features, rad, dR, &og.features, &g.gain, &g.bias);
     splat::RenderGrads<float> rg;
     splat::RenderBackward<float>(model_.surfels, cam, ro, state, og, &rg, &step_stats_);
-    AddInto(rg.surfels, &g.surfels);
+    AddSurfels(rg.surfels, &g.surfels);
     g.offset += rg.b;
     st.psnr = Psnr(R, view.target, mask);
   }
@@ -365,7 +288,12 @@ StepStats Trainer::Step() {
 
   // Geometric regularisers on the training view, and the depth prior early on.
   const bool depth_on = opt_.depth_prior && iteration_ < opt_.depth_prior_iterations;
-  GeometryTerms(cam, w.norm, w.dist, depth_on ? &view : nullptr, depth_on ? w.depth : 0.0, mask, &g, &st);
+  GeometryLosses geometry;
+  GeometryTerms(model_.surfels, cam, opt_, depth_unit_m_, {w.norm, w.dist, depth_on ? w.depth : 0.0},
+                depth_on ? &view.mono_depth : nullptr, mask, &g.surfels, &g.offset, &geometry);
+  st.loss_norm += geometry.norm;
+  st.loss_dist += geometry.dist;
+  st.loss_depth += geometry.depth;
   if (w.ent > 0) {
     Eigen::VectorXf go;
     st.loss_ent = OpacityEntropyLoss<float>(model_.surfels.opacity_logits, &go);
@@ -394,9 +322,8 @@ StepStats Trainer::Step() {
         geo::NovelCamera(target, rng_.Uniform(0, 360), rng_.Uniform(m.elevation_min_deg, m.elevation_max_deg),
                          rng_.Uniform(m.zoom_min, m.zoom_max), 1.0 / source_gsd_, m.image_size, m.image_size);
     Grads g2(model_.surfels.size(), model_.surfels.channels());
-    StepStats refine_stats;
-    double l = GeometryTerms(ToSplatCamera(novel), w.refine_norm, w.refine_dist, nullptr, 0.0, nullptr, &g2,
-                             &refine_stats);
+    double l = GeometryTerms(model_.surfels, ToSplatCamera(novel), opt_, depth_unit_m_,
+                             {w.refine_norm, w.refine_dist, 0.0}, nullptr, nullptr, &g2.surfels, nullptr, nullptr);
     if (w.refine_ent > 0) {
       Eigen::VectorXf go;
       l += w.refine_ent * OpacityEntropyLoss<float>(model_.surfels.opacity_logits, &go);

@@ -159,9 +159,6 @@ class Trainer {
   struct Grads;
   int NextView();
   splat::AffineCamera CameraOf(int i) const;
-  double GeometryTerms(const splat::AffineCamera& cam, double w_norm, double w_dist,
-                       const TrainingView* depth_view, double w_depth, const Image<float>* mask, Grads* g,
-                       StepStats* stats);
   void ApplySurfelStep(const Grads& g, bool geometry_only);
   void Densify();
   // The optimiser's groups under their checkpoint names, in the checkpoint's order: pairs of name and
