@@ -6,6 +6,7 @@ satsplat_add_library(optim
     adam.cc
     model.cc
     geometry_terms.cc
+    multiscale.cc
     trainer.cc
   PUBLIC_DEPS satsplat::splat satsplat::geo satsplat::util
   PRIVATE_DEPS OpenMP::OpenMP_CXX)

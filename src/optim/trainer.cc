@@ -11,6 +11,7 @@
 #include "geo/affine.h"
 #include "geo/sun.h"
 #include "optim/geometry_terms.h"
+#include "optim/multiscale.h"
 #include "splat/image_formation.h"
 #include "util/error.h"
 #include "util/quantile.h"
@@ -312,24 +313,11 @@ StepStats Trainer::Step() {
   }
 
   // Multi-scale geometric refinement: one more step of L_refine on a random novel camera.
-  if (opt_.multiscale && (w.refine_norm > 0 || w.refine_dist > 0 || w.refine_ent > 0)) {
-    const MultiscaleOptions& m = opt_.refine;
-    const double grid[3] = {-m.target_grid, 0.0, m.target_grid};
+  if (RefinementEnabled(opt_)) {
     const double mean_z = model_.surfels.means_in_tile.col(2).cast<double>().mean();
-    const Eigen::Vector3d target(grid[rng_.Integer(0, 2)] * 2 * half_extent_,
-                                 grid[rng_.Integer(0, 2)] * 2 * half_extent_, mean_z);
-    const geo::AffineCamera novel =
-        geo::NovelCamera(target, rng_.Uniform(0, 360), rng_.Uniform(m.elevation_min_deg, m.elevation_max_deg),
-                         rng_.Uniform(m.zoom_min, m.zoom_max), 1.0 / source_gsd_, m.image_size, m.image_size);
+    const geo::AffineCamera novel = SampleNovelCamera(opt_.refine, half_extent_, mean_z, source_gsd_, &rng_);
     Grads g2(model_.surfels.size(), model_.surfels.channels());
-    double l = GeometryTerms(model_.surfels, ToSplatCamera(novel), opt_, depth_unit_m_,
-                             {w.refine_norm, w.refine_dist, 0.0}, nullptr, nullptr, &g2.surfels, nullptr, nullptr);
-    if (w.refine_ent > 0) {
-      Eigen::VectorXf go;
-      l += w.refine_ent * OpacityEntropyLoss<float>(model_.surfels.opacity_logits, &go);
-      g2.surfels.opacity_logits += float(w.refine_ent) * go;
-    }
-    st.loss_refine = l;
+    st.loss_refine = RefineLoss(model_.surfels, ToSplatCamera(novel), opt_, depth_unit_m_, &g2.surfels);
     ApplySurfelStep(g2, true);
   }
 
