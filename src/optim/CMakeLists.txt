@@ -1,10 +1,11 @@
 # satsplat_optim: the geometric optimisation (losses with gradients; training loop). Depends on splat and util
-# (ARCHITECTURE.md section 2). One source per line so that parallel additions do not conflict.
+# (docs/architecture.md, "Modules and layering"). One source per line so that parallel additions do not conflict.
 satsplat_add_library(optim
   SOURCES
     losses.cc
     adam.cc
     model.cc
+    densify.cc
     geometry_terms.cc
     multiscale.cc
     trainer.cc

@@ -2,7 +2,6 @@
 
 #include <fmt/format.h>
 
-#include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -10,6 +9,7 @@
 
 #include "geo/affine.h"
 #include "geo/sun.h"
+#include "optim/densify.h"
 #include "optim/geometry_terms.h"
 #include "optim/multiscale.h"
 #include "splat/image_formation.h"
@@ -131,12 +131,18 @@ double Psnr(const splat::Image<float>& a, const splat::Image<float>& b, const sp
 
 Trainer::Trainer(std::vector<TrainingView> views, SceneModel model, const OptimiseOptions& options,
                  double scene_half_extent_m, double source_gsd_m)
+    : Trainer(std::move(views), std::move(model), options, scene_half_extent_m, source_gsd_m,
+              DefaultDensifyStrategy(options)) {}
+
+Trainer::Trainer(std::vector<TrainingView> views, SceneModel model, const OptimiseOptions& options,
+                 double scene_half_extent_m, double source_gsd_m, std::unique_ptr<DensifyStrategy> densify)
     : views_(std::move(views)),
       model_(std::move(model)),
       opt_(options),
       half_extent_(scene_half_extent_m),
       source_gsd_(source_gsd_m),
-      rng_(options.seed) {
+      rng_(options.seed),
+      densify_(std::move(densify)) {
   opt_.Check();
   SATSPLAT_CHECK(!views_.empty(), "the optimisation needs at least one view");
   SATSPLAT_CHECK(model_.surfels.size() > 0, "the optimisation needs surfels to start from");
@@ -160,7 +166,6 @@ Trainer::Trainer(std::vector<TrainingView> views, SceneModel model, const Optimi
   offsets_.assign(n, AdamGroup{opt_.lr.camera_offsets, {}, {}, 0});
   initial_surfels_ = model_.surfels.size();
   depth_unit_m_ = DepthUnitM(model_.surfels.means_in_tile);
-  stats_.Reset(model_.surfels.size());
   for (const auto& v : views_) {
     double w = 0;
     if (v.mask.empty()) {
@@ -171,6 +176,10 @@ Trainer::Trainer(std::vector<TrainingView> views, SceneModel model, const Optimi
     loss_pixels_.push_back(std::max(1.0, w));
   }
 }
+
+Trainer::Trainer(Trainer&&) noexcept = default;
+Trainer& Trainer::operator=(Trainer&&) noexcept = default;
+Trainer::~Trainer() = default;
 
 int Trainer::NextView() {
   if (order_pos_ >= int(order_.size())) {
@@ -239,8 +248,7 @@ StepStats Trainer::Step() {
   const LossWeights& w = opt_.weights;
   const Image<float>* mask = view.mask.empty() ? nullptr : &view.mask;
   Grads g(model_.surfels.size(), model_.surfels.channels());
-  if (int(stats_.visible_count.size()) != model_.surfels.size()) stats_.Reset(model_.surfels.size());
-  step_stats_.Reset(model_.surfels.size());
+  splat::DensifyStats* view_stats = densify_ ? densify_->BeforeBackward(model_.surfels.size()) : nullptr;
 
   // Image term through the shadowed image formation (or plain albedo under C, c without shadows).
   if (opt_.shadows) {
@@ -255,7 +263,7 @@ StepStats Trainer::Step() {
       Scale(&dV, w.shadow);
     }
     splat::SatelliteViewGrads<float> vg;
-    splat::RenderSatelliteViewBackward<float>(model_.surfels, cam, sun, rad, fo, sv, dR, dV, &vg, &step_stats_);
+    splat::RenderSatelliteViewBackward<float>(model_.surfels, cam, sun, rad, fo, sv, dR, dV, &vg, view_stats);
     AddSurfels(vg.surfels, &g.surfels);
     g.gain += vg.gain;
     g.bias += vg.bias;
@@ -274,18 +282,13 @@ StepStats Trainer::Step() {
     og.features = Image<float>(model_.surfels.channels(), cam.height, cam.width);
     CorrectedAlbedoBackward(out.features, rad, dR, &og.features, &g.gain, &g.bias);
     splat::RenderGrads<float> rg;
-    splat::RenderBackward<float>(model_.surfels, cam, ro, state, og, &rg, &step_stats_);
+    splat::RenderBackward<float>(model_.surfels, cam, ro, state, og, &rg, view_stats);
     AddSurfels(rg.surfels, &g.surfels);
     g.offset += rg.b;
     st.psnr = Psnr(R, view.target, mask);
   }
 
-  for (std::size_t i = 0; i < step_stats_.visible_count.size(); ++i) {
-    if (step_stats_.visible_count[i] == 0) continue;
-    stats_.grad2d_norm_sum[i] += ReferenceNdcGrad(step_stats_.grad2d_norm_sum[i], loss_pixels_[std::size_t(vi)],
-                                                  opt_.densification.reference_image_px);
-    stats_.visible_count[i] += 1;
-  }
+  if (densify_) densify_->AfterBackward({vi, loss_pixels_[std::size_t(vi)]});
 
   // Geometric regularisers on the training view, and the depth prior early on.
   const bool depth_on = opt_.depth_prior && iteration_ < opt_.depth_prior_iterations;
@@ -322,92 +325,20 @@ StepStats Trainer::Step() {
   }
 
   ++iteration_;
-  const DensifyOptions& d = opt_.densification;
-  if (iteration_ % d.every == 0) {
-    if (opt_.densify && iteration_ >= d.start && iteration_ <= d.stop) {
-      Densify();
-    } else {
-      stats_.Reset(model_.surfels.size());  // statistics cover one interval, so checkpoints there resume exactly
-    }
+  if (densify_) {
+    const Surf& s = model_.surfels;
+    const DensifyTarget target{&model_.surfels,
+                               {{&means_, int(s.means_in_tile.cols())},
+                                {&quats_, int(s.quats.cols())},
+                                {&scales_, int(s.log_scales.cols())},
+                                {&opacities_, 1},
+                                {&features_, s.channels()}},
+                               initial_surfels_,
+                               &rng_};
+    densify_->StepEnd(iteration_, target);
   }
   st.surfels = model_.surfels.size();
   return st;
-}
-
-void Trainer::Densify() {
-  const DensifyOptions& d = opt_.densification;
-  Surf& s = model_.surfels;
-  const int n = s.size();
-  const int cap = int(d.max_growth * initial_surfels_);
-  std::vector<int> keep, clone, split;
-  for (int i = 0; i < n; ++i) {
-    const double alpha = Sigmoid(s.opacity_logits(i));
-    if (alpha < d.prune_opacity) continue;
-    const int seen = stats_.visible_count[std::size_t(i)];
-    const double grad = seen > 0 ? stats_.grad2d_norm_sum[std::size_t(i)] / seen : 0.0;
-    const bool grow = grad > d.grad_threshold && n + int(clone.size() + split.size()) < cap;
-    const double scale = std::exp(double(s.log_scales.row(i).maxCoeff()));
-    if (grow && scale > d.split_scale_m) {
-      split.push_back(i);
-      continue;
-    }
-    if (grow) clone.push_back(i);
-    keep.push_back(i);
-  }
-  Surf added(0, s.channels());
-  if (!clone.empty()) {
-    Surf copies = SelectSurfels(s, clone);
-    for (int k = 0; k < copies.size(); ++k) {
-      copies.opacity_logits(k) =
-          float(Logit(std::clamp(SplitOpacity(Sigmoid(copies.opacity_logits(k))), 1e-6, 1 - 1e-6)));
-    }
-    AppendSurfels(copies, &added);
-  }
-  if (!split.empty()) {
-    Surf children = SelectSurfels(s, split);
-    Surf second = children;
-    for (int k = 0; k < children.size(); ++k) {
-      Eigen::Quaterniond q(children.quats(k, 0), children.quats(k, 1), children.quats(k, 2), children.quats(k, 3));
-      const Eigen::Matrix3d R = q.normalized().toRotationMatrix();
-      const Eigen::Vector2d sc = children.log_scales.row(k).cast<double>().array().exp();
-      const float logit =
-          float(Logit(std::clamp(SplitOpacity(Sigmoid(children.opacity_logits(k))), 1e-6, 1 - 1e-6)));
-      for (Surf* out : {&children, &second}) {
-        const Eigen::Vector3d offset =
-            R.col(0) * sc.x() * rng_.Normal(0, 1) + R.col(1) * sc.y() * rng_.Normal(0, 1);
-        out->means_in_tile.row(k) += offset.cast<float>().transpose();
-        out->log_scales.row(k).array() -= float(std::log(d.split_scale_divisor));
-        out->opacity_logits(k) = logit;
-      }
-    }
-    AppendSurfels(children, &added);
-    AppendSurfels(second, &added);
-  }
-  // Clone originals keep their place with the reduced opacity of the pair.
-  Surf next = SelectSurfels(s, keep);
-  {
-    std::vector<char> cloned(std::size_t(n), 0);
-    for (int i : clone) cloned[std::size_t(i)] = 1;
-    for (std::size_t k = 0; k < keep.size(); ++k) {
-      if (cloned[std::size_t(keep[k])]) {
-        next.opacity_logits(int(k)) =
-            float(Logit(std::clamp(SplitOpacity(Sigmoid(next.opacity_logits(int(k)))), 1e-6, 1 - 1e-6)));
-      }
-    }
-  }
-  AppendSurfels(added, &next);
-  means_.Select(keep, 3);
-  quats_.Select(keep, 4);
-  scales_.Select(keep, 2);
-  opacities_.Select(keep, 1);
-  features_.Select(keep, s.channels());
-  means_.AppendZeros(added.size(), 3);
-  quats_.AppendZeros(added.size(), 4);
-  scales_.AppendZeros(added.size(), 2);
-  opacities_.AppendZeros(added.size(), 1);
-  features_.AppendZeros(added.size(), s.channels());
-  s = std::move(next);
-  stats_.Reset(s.size());
 }
 
 template <typename Self>
@@ -460,7 +391,7 @@ void Trainer::LoadState(const TrainerState& t) {
   order_ = t.order;
   order_pos_ = t.order_pos;
   initial_surfels_ = t.initial_surfels;
-  stats_.Reset(model_.surfels.size());
+  if (densify_) densify_->Reset(model_.surfels.size());
 }
 
 }  // namespace satsplat::optim

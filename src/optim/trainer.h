@@ -2,10 +2,12 @@
 // The geometric optimisation stage (paper section "Geometric optimization"): per iteration one training view
 // with the shadowed image formation, L_img + shadow entropy + normal consistency + distortion + opacity entropy
 // (+ Pearson depth during the first iterations), one Adam step; then one extra step of L_refine on a random
-// novel camera (multi-scale geometric refinement); densification every 100 iterations.
+// novel camera (multi-scale geometric refinement, optim/multiscale.h); densification every 100 iterations
+// (a DensifyStrategy, optim/densify.h).
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -132,15 +134,23 @@ struct TrainerState {
   int initial_surfels = 0;
 };
 
+class DensifyStrategy;  // optim/densify.h
+
 // The options of the shadowed image formation (splat/image_formation.h) that the optimisation renders with.
 splat::ImageFormationOptions ImageFormationOptionsOf(const OptimiseOptions& options);
 
 class Trainer {
  public:
   // scene_half_extent_m: half the side of the tile (novel-camera targets); source_gsd_m: the images' GSD
-  // (novel-camera scale sigma = 1 / GSD).
+  // (novel-camera scale sigma = 1 / GSD). Densifies with DefaultDensifyStrategy(options) (optim/densify.h).
   Trainer(std::vector<TrainingView> views, SceneModel model, const OptimiseOptions& options,
           double scene_half_extent_m, double source_gsd_m);
+  // The same with another densification strategy (nullptr: none); options.densify is then not read.
+  Trainer(std::vector<TrainingView> views, SceneModel model, const OptimiseOptions& options,
+          double scene_half_extent_m, double source_gsd_m, std::unique_ptr<DensifyStrategy> densify);
+  Trainer(Trainer&&) noexcept;
+  Trainer& operator=(Trainer&&) noexcept;
+  ~Trainer();
 
   StepStats Step();
   int iteration() const { return iteration_; }
@@ -160,7 +170,6 @@ class Trainer {
   int NextView();
   splat::AffineCamera CameraOf(int i) const;
   void ApplySurfelStep(const Grads& g, bool geometry_only);
-  void Densify();
   // The optimiser's groups under their checkpoint names, in the checkpoint's order: pairs of name and
   // AdamGroup* (const AdamGroup* for a const Self).
   template <typename Self>
@@ -179,9 +188,8 @@ class Trainer {
   AdamOptions adam_;
   AdamGroup means_, quats_, scales_, opacities_, features_;
   std::vector<AdamGroup> gains_, biases_, ambients_, offsets_;
-  splat::DensifyStats stats_;        // accumulated ReferenceNdcGrad per view, and the views' count
-  splat::DensifyStats step_stats_;   // one view's raw statistics (pixels)
-  std::vector<double> loss_pixels_;  // per view: the weight of its loss's mean (mask sum, or H x W)
+  std::unique_ptr<DensifyStrategy> densify_;  // nullptr: no densification
+  std::vector<double> loss_pixels_;           // per view: the weight of its loss's mean (mask sum, or H x W)
 };
 
 // The densification statistic of one view: |dL/dx| in pixels for a loss that is a mean over `loss_pixels`

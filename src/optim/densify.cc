@@ -1,0 +1,119 @@
+#include "optim/densify.h"
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+
+#include "optim/model.h"
+
+namespace satsplat::optim {
+namespace {
+
+using Surf = splat::Surfels<float>;
+
+// Each of the two surfels' opacities after a clone or split is clamped to [kSplitOpacityClamp, 1 -
+// kSplitOpacityClamp] before its logit is taken, so that the logit stays finite. Ours: 1e-6.
+inline constexpr double kSplitOpacityClamp = 1e-6;
+
+// The logit of the opacity of each of the pair that replaces a surfel of logit `logit` (SplitOpacity).
+float PairLogit(float logit) {
+  return float(Logit(std::clamp(SplitOpacity(Sigmoid(logit)), kSplitOpacityClamp, 1 - kSplitOpacityClamp)));
+}
+
+}  // namespace
+
+splat::DensifyStats* GradientDensify::BeforeBackward(int surfels) {
+  if (int(stats_.visible_count.size()) != surfels) stats_.Reset(surfels);
+  view_stats_.Reset(surfels);
+  return &view_stats_;
+}
+
+void GradientDensify::AfterBackward(const BackwardInfo& info) {
+  for (std::size_t i = 0; i < view_stats_.visible_count.size(); ++i) {
+    if (view_stats_.visible_count[i] == 0) continue;
+    stats_.grad2d_norm_sum[i] +=
+        ReferenceNdcGrad(view_stats_.grad2d_norm_sum[i], info.loss_pixels, opt_.reference_image_px);
+    stats_.visible_count[i] += 1;
+  }
+}
+
+void GradientDensify::StepEnd(int iteration, const DensifyTarget& target) {
+  if (iteration % opt_.every != 0) return;
+  if (iteration >= opt_.start && iteration <= opt_.stop) {
+    Densify(target);
+  } else {
+    stats_.Reset(target.surfels->size());  // statistics cover one interval, so checkpoints there resume exactly
+  }
+}
+
+void GradientDensify::Densify(const DensifyTarget& target) {
+  Surf& s = *target.surfels;
+  Rng& rng = *target.rng;
+  const int n = s.size();
+  const int cap = int(opt_.max_growth * target.initial_surfels);
+  std::vector<int> keep, clone, split;
+  for (int i = 0; i < n; ++i) {
+    const double alpha = Sigmoid(s.opacity_logits(i));
+    if (alpha < opt_.prune_opacity) continue;
+    const int seen = stats_.visible_count[std::size_t(i)];
+    const double grad = seen > 0 ? stats_.grad2d_norm_sum[std::size_t(i)] / seen : 0.0;
+    const bool grow = grad > opt_.grad_threshold && n + int(clone.size() + split.size()) < cap;
+    const double scale = std::exp(double(s.log_scales.row(i).maxCoeff()));
+    if (grow && scale > opt_.split_scale_m) {
+      split.push_back(i);
+      continue;
+    }
+    if (grow) clone.push_back(i);
+    keep.push_back(i);
+  }
+  Surf added(0, s.channels());
+  if (!clone.empty()) {
+    Surf copies = SelectSurfels(s, clone);
+    for (int k = 0; k < copies.size(); ++k) copies.opacity_logits(k) = PairLogit(copies.opacity_logits(k));
+    AppendSurfels(copies, &added);
+  }
+  if (!split.empty()) {
+    Surf children = SelectSurfels(s, split);
+    Surf second = children;
+    for (int k = 0; k < children.size(); ++k) {
+      Eigen::Quaterniond q(children.quats(k, 0), children.quats(k, 1), children.quats(k, 2), children.quats(k, 3));
+      const Eigen::Matrix3d R = q.normalized().toRotationMatrix();
+      const Eigen::Vector2d sc = children.log_scales.row(k).cast<double>().array().exp();
+      const float logit = PairLogit(children.opacity_logits(k));
+      for (Surf* out : {&children, &second}) {
+        // Offset along the second tangent axis drawn first: the order is part of every run's reproducible
+        // sequence.
+        const double v = rng.Normal(0, 1), u = rng.Normal(0, 1);
+        const Eigen::Vector3d offset = R.col(0) * sc.x() * u + R.col(1) * sc.y() * v;
+        out->means_in_tile.row(k) += offset.cast<float>().transpose();
+        out->log_scales.row(k).array() -= float(std::log(opt_.split_scale_divisor));
+        out->opacity_logits(k) = logit;
+      }
+    }
+    AppendSurfels(children, &added);
+    AppendSurfels(second, &added);
+  }
+  // Clone originals keep their place with the reduced opacity of the pair.
+  Surf next = SelectSurfels(s, keep);
+  {
+    std::vector<char> cloned(std::size_t(n), 0);
+    for (int i : clone) cloned[std::size_t(i)] = 1;
+    for (std::size_t k = 0; k < keep.size(); ++k) {
+      if (cloned[std::size_t(keep[k])]) next.opacity_logits(int(k)) = PairLogit(next.opacity_logits(int(k)));
+    }
+  }
+  AppendSurfels(added, &next);
+  for (const SurfelMoments& m : target.moments) {
+    m.group->Select(keep, m.width);
+    m.group->AppendZeros(added.size(), m.width);
+  }
+  s = std::move(next);
+  stats_.Reset(s.size());
+}
+
+std::unique_ptr<DensifyStrategy> DefaultDensifyStrategy(const OptimiseOptions& options) {
+  if (!options.densify) return nullptr;
+  return std::make_unique<GradientDensify>(options.densification);
+}
+
+}  // namespace satsplat::optim
