@@ -4,7 +4,10 @@ satsplat_add_library(optim
   SOURCES
     losses.cc
     adam.cc
+    densify.cc
+    geometry_terms.cc
     model.cc
+    multiscale.cc
     options.cc
     trainer.cc
   PUBLIC_DEPS satsplat::splat satsplat::geo satsplat::util

@@ -1,13 +1,17 @@
 #include "optim/trainer.h"
 
-#include <Eigen/Geometry>
-#include <Eigen/LU>
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
 #include <numeric>
+#include <type_traits>
 
 #include "geo/affine.h"
 #include "geo/sun.h"
+#include "optim/densify.h"
+#include "optim/geometry_terms.h"
+#include "optim/multiscale.h"
 #include "splat/image_formation.h"
 #include "util/error.h"
 #include "util/quantile.h"
@@ -22,15 +26,51 @@ void Scale(splat::Image<T>* img, double s) {
   for (auto& v : img->data) v = T(v * s);
 }
 
-void AddInto(const Surf& src, Surf* dst) {
-  dst->means_in_tile += src.means_in_tile;
-  dst->quats += src.quats;
-  dst->log_scales += src.log_scales;
-  dst->opacity_logits += src.opacity_logits;
-  dst->features += src.features;
+// The image without shadows: the rendered albedo (its first three channels) under the view's colour
+// correction, R = C a + c.
+Image<float> CorrectedAlbedo(const Image<float>& albedo, const splat::Radiometry& rad) {
+  Image<float> r(3, albedo.height, albedo.width);
+  const std::size_t plane = r.plane();
+  for (std::size_t p = 0; p < plane; ++p) {
+    const Eigen::Vector3d a(albedo.data[p], albedo.data[plane + p], albedo.data[2 * plane + p]);
+    const Eigen::Vector3d v = rad.gain * a + rad.bias;
+    for (int c = 0; c < 3; ++c) r.data[std::size_t(c) * plane + p] = float(v[c]);
+  }
+  return r;
 }
 
+// The gradient of CorrectedAlbedo for dL/dR = `grad`: written into the first three channels of *grad_albedo
+// (allocated by the caller, like `albedo`), added into *grad_gain and *grad_bias.
+void CorrectedAlbedoBackward(const Image<float>& albedo, const splat::Radiometry& rad, const Image<float>& grad,
+                             Image<float>* grad_albedo, Eigen::Matrix3d* grad_gain, Eigen::Vector3d* grad_bias) {
+  const std::size_t plane = albedo.plane();
+  for (std::size_t p = 0; p < plane; ++p) {
+    const Eigen::Vector3d d(grad.data[p], grad.data[plane + p], grad.data[2 * plane + p]);
+    const Eigen::Vector3d a(albedo.data[p], albedo.data[plane + p], albedo.data[2 * plane + p]);
+    const Eigen::Vector3d da = rad.gain.transpose() * d;
+    for (int c = 0; c < 3; ++c) grad_albedo->data[std::size_t(c) * plane + p] = float(da[c]);
+    *grad_gain += d * a.transpose();
+    *grad_bias += d;
+  }
+}
+
+// The kinds of the optimiser's per-image groups, named "<kind>/<image index>" in checkpoints.
+constexpr const char* kGainGroup = "gain";
+constexpr const char* kBiasGroup = "bias";
+constexpr const char* kAmbientGroup = "ambient";
+constexpr const char* kOffsetGroup = "offset";
+
 }  // namespace
+
+splat::ImageFormationOptions ImageFormationOptionsOf(const OptimiseOptions& options) {
+  splat::ImageFormationOptions fo;
+  fo.shadow_density = options.shadow_density;
+  fo.normalise_altitude = options.normalise_altitude;
+  fo.median_receiver = options.median_receiver;
+  fo.receiver_gradient = options.shadow_receiver_gradient;
+  fo.caster_gradient = options.shadow_caster_gradient;
+  return fo;
+}
 
 struct Trainer::Grads {
   Surf surfels;
@@ -68,12 +108,18 @@ double Psnr(const splat::Image<float>& a, const splat::Image<float>& b, const sp
 
 Trainer::Trainer(std::vector<TrainingView> views, SceneModel model, const OptimiseOptions& options,
                  double scene_half_extent_m, double source_gsd_m)
+    : Trainer(std::move(views), std::move(model), options, scene_half_extent_m, source_gsd_m,
+              DefaultDensifyStrategy(options)) {}
+
+Trainer::Trainer(std::vector<TrainingView> views, SceneModel model, const OptimiseOptions& options,
+                 double scene_half_extent_m, double source_gsd_m, std::unique_ptr<DensifyStrategy> densify)
     : views_(std::move(views)),
       model_(std::move(model)),
       opt_(options),
       half_extent_(scene_half_extent_m),
       source_gsd_(source_gsd_m),
-      rng_(options.seed) {
+      rng_(options.seed),
+      densify_(std::move(densify)) {
   opt_.Check();
   SATSPLAT_CHECK(!views_.empty(), "the optimisation needs at least one view");
   SATSPLAT_CHECK(model_.surfels.size() > 0, "the optimisation needs surfels to start from");
@@ -97,7 +143,6 @@ Trainer::Trainer(std::vector<TrainingView> views, SceneModel model, const Optimi
   offsets_.assign(n, AdamGroup{opt_.lr.camera_offsets, {}, {}, 0});
   initial_surfels_ = model_.surfels.size();
   depth_unit_m_ = DepthUnitM(model_.surfels.means_in_tile);
-  stats_.Reset(model_.surfels.size());
   for (const auto& v : views_) {
     double w = 0;
     if (v.mask.empty()) {
@@ -108,6 +153,10 @@ Trainer::Trainer(std::vector<TrainingView> views, SceneModel model, const Optimi
     loss_pixels_.push_back(std::max(1.0, w));
   }
 }
+
+Trainer::Trainer(Trainer&&) noexcept = default;
+Trainer& Trainer::operator=(Trainer&&) noexcept = default;
+Trainer::~Trainer() = default;
 
 int Trainer::NextView() {
   if (order_pos_ >= int(order_.size())) {
@@ -135,93 +184,12 @@ splat::Image<float> Trainer::RenderView(int i) const {
   const splat::AffineCamera cam = CameraOf(i);
   const splat::Radiometry& rad = model_.radiometry[std::size_t(i)];
   if (opt_.shadows) {
-    splat::ImageFormationOptions fo;
-    fo.shadow_density = opt_.shadow_density;
-    fo.normalise_altitude = opt_.normalise_altitude;
-    fo.median_receiver = opt_.median_receiver;
-    fo.receiver_gradient = opt_.shadow_receiver_gradient;
-    fo.caster_gradient = opt_.shadow_caster_gradient;
-    return splat::RenderSatelliteView<float>(model_.surfels, cam, SunCameraOf(i), rad, fo).rendered;
+    return splat::RenderSatelliteView<float>(model_.surfels, cam, SunCameraOf(i), rad,
+                                             ImageFormationOptionsOf(opt_))
+        .rendered;
   }
   splat::RenderOptions ro;
-  const auto out = splat::Render<float>(model_.surfels, cam, ro);
-  splat::Image<float> r(3, cam.height, cam.width);
-  const std::size_t plane = r.plane();
-  for (std::size_t p = 0; p < plane; ++p) {
-    const Eigen::Vector3d a(out.features.data[p], out.features.data[plane + p], out.features.data[2 * plane + p]);
-    const Eigen::Vector3d v = rad.gain * a + rad.bias;
-    for (int c = 0; c < 3; ++c) r.data[std::size_t(c) * plane + p] = float(v[c]);
-  }
-  return r;
-}
-
-double Trainer::GeometryTerms(const splat::AffineCamera& cam, double w_norm, double w_dist,
-                              const TrainingView* depth_view, double w_depth, const Image<float>* mask, Grads* g,
-                              StepStats* st) {
-  if (w_norm <= 0 && w_dist <= 0 && w_depth <= 0) return 0;
-  splat::RenderOptions ro;
-  ro.features = false;
-  ro.depth = ro.alpha = ro.normal = ro.distortion = true;
-  ro.depth_measure = splat::DepthMeasure::kAltitude;
-  splat::RenderState<float> state;
-  const auto out = splat::Render<float>(model_.surfels, cam, ro, &state);
-  splat::OutputGrads<float> og;
-  og.depth = splat::Image<float>(1, cam.height, cam.width);
-  og.alpha = splat::Image<float>(1, cam.height, cam.width);
-  og.normal = splat::Image<float>(3, cam.height, cam.width);
-  og.distortion = splat::Image<float>(1, cam.height, cam.width);
-  // The altitude map the normal and depth terms read: the surface's (blend / alpha) or the raw blend.
-  const Image<float> altitude = opt_.normalise_altitude ? SurfaceAltitude(out.depth, out.alpha) : out.depth;
-  Image<float> g_altitude(1, cam.height, cam.width);
-  double total = 0;
-  if (w_norm > 0) {
-    Image<float> gn, ga, gd;
-    const double l = NormalConsistencyLoss<float>(out.normal, out.alpha, altitude, cam, mask, &gn, &ga, &gd);
-    st->loss_norm += l;
-    total += w_norm * l;
-    for (std::size_t k = 0; k < gn.data.size(); ++k) og.normal.data[k] += float(w_norm * gn.data[k]);
-    for (std::size_t k = 0; k < ga.data.size(); ++k) og.alpha.data[k] += float(w_norm * ga.data[k]);
-    for (std::size_t k = 0; k < gd.data.size(); ++k) g_altitude.data[k] += float(w_norm * gd.data[k]);
-  }
-  if (w_dist > 0) {
-    // The rasterizer's distortion is on altitude; along one ray altitude = const + t d_z, so dividing by d_z^2
-    // gives the distortion along the ray (view depth t), as 2DGS defines it.
-    const double dz = cam.ViewDirection().z();
-    double scale = 1.0 / std::max(1e-6, dz * dz);
-    if (opt_.distortion_ndc) scale /= depth_unit_m_ * depth_unit_m_;
-    Image<float> gdist;
-    const double l = scale * DistortionLoss<float>(out.distortion, mask, &gdist);
-    st->loss_dist += l;
-    total += w_dist * l;
-    for (std::size_t k = 0; k < gdist.data.size(); ++k)
-      og.distortion.data[k] += float(w_dist * scale * gdist.data[k]);
-  }
-  if (depth_view && w_depth > 0 && !depth_view->mono_depth.empty()) {
-    // View depth from the altitude map: p = [W; e_z]^-1 [x - b; A], t = d . p = c . (x - b) + c_A A.
-    Eigen::Matrix3d M;
-    M << cam.W, Eigen::RowVector3d(0, 0, 1);
-    const Eigen::RowVector3d c = cam.ViewDirection().transpose() * M.inverse();
-    Image<float> t(1, cam.height, cam.width), gt;
-    for (int r = 0; r < cam.height; ++r)
-      for (int col = 0; col < cam.width; ++col) {
-        t.at(0, r, col) = float(c[0] * (col - cam.b.x()) + c[1] * (r - cam.b.y()) + c[2] * altitude.at(0, r, col));
-      }
-    const double l = PearsonDepthLoss<float>(t, depth_view->mono_depth, mask, &gt);
-    st->loss_depth += l;
-    total += w_depth * l;
-    for (std::size_t k = 0; k < gt.data.size(); ++k) g_altitude.data[k] += float(w_depth * c[2] * gt.data[k]);
-  }
-  // Chain the altitude map's gradient to the raw blend and alpha.
-  if (opt_.normalise_altitude) {
-    SurfaceAltitudeBackward(altitude, out.alpha, g_altitude, &og.depth, &og.alpha);
-  } else {
-    for (std::size_t k = 0; k < g_altitude.data.size(); ++k) og.depth.data[k] += g_altitude.data[k];
-  }
-  splat::RenderGrads<float> rg;
-  splat::RenderBackward<float>(model_.surfels, cam, ro, state, og, &rg, nullptr);
-  AddInto(rg.surfels, &g->surfels);
-  g->offset += rg.b;
-  return total;
+  return CorrectedAlbedo(splat::Render<float>(model_.surfels, cam, ro).features, rad);
 }
 
 void Trainer::ApplySurfelStep(const Grads& g, bool geometry_only) {
@@ -257,17 +225,11 @@ StepStats Trainer::Step() {
   const LossWeights& w = opt_.weights;
   const Image<float>* mask = view.mask.empty() ? nullptr : &view.mask;
   Grads g(model_.surfels.size(), model_.surfels.channels());
-  if (int(stats_.visible_count.size()) != model_.surfels.size()) stats_.Reset(model_.surfels.size());
-  step_stats_.Reset(model_.surfels.size());
+  splat::DensifyStats* view_stats = densify_ ? densify_->BeforeBackward(model_.surfels.size()) : nullptr;
 
   // Image term through the shadowed image formation (or plain albedo under C, c without shadows).
   if (opt_.shadows) {
-    splat::ImageFormationOptions fo;
-    fo.shadow_density = opt_.shadow_density;
-    fo.normalise_altitude = opt_.normalise_altitude;
-    fo.median_receiver = opt_.median_receiver;
-    fo.receiver_gradient = opt_.shadow_receiver_gradient;
-    fo.caster_gradient = opt_.shadow_caster_gradient;
+    const splat::ImageFormationOptions fo = ImageFormationOptionsOf(opt_);
     const splat::AffineCamera sun = SunCameraOf(vi);
     const auto sv = splat::RenderSatelliteView<float>(model_.surfels, cam, sun, rad, fo);
     Image<float> dR, dV;
@@ -278,8 +240,8 @@ StepStats Trainer::Step() {
       Scale(&dV, w.shadow);
     }
     splat::SatelliteViewGrads<float> vg;
-    splat::RenderSatelliteViewBackward<float>(model_.surfels, cam, sun, rad, fo, sv, dR, dV, &vg, &step_stats_);
-    AddInto(vg.surfels, &g.surfels);
+    splat::RenderSatelliteViewBackward<float>(model_.surfels, cam, sun, rad, fo, sv, dR, dV, &vg, view_stats);
+    AddSurfels(vg.surfels, &g.surfels);
     g.gain += vg.gain;
     g.bias += vg.bias;
     g.ambient += vg.ambient;
@@ -289,44 +251,30 @@ StepStats Trainer::Step() {
     splat::RenderOptions ro;
     splat::RenderState<float> state;
     const auto out = splat::Render<float>(model_.surfels, cam, ro, &state);
-    const std::size_t plane = std::size_t(cam.width) * cam.height;
-    Image<float> R(3, cam.height, cam.width), dR;
-    for (std::size_t p = 0; p < plane; ++p) {
-      const Eigen::Vector3d a(out.features.data[p], out.features.data[plane + p],
-                              out.features.data[2 * plane + p]);
-      const Eigen::Vector3d v = rad.gain * a + rad.bias;
-      for (int c = 0; c < 3; ++c) R.data[c * plane + p] = float(v[c]);
-    }
+    const Image<float> R = CorrectedAlbedo(out.features, rad);
+    Image<float> dR;
     st.loss_img = ImageLoss<float>(R, view.target, mask, w.ssim, &dR);
     Scale(&dR, w.img);
     splat::OutputGrads<float> og;
     og.features = Image<float>(model_.surfels.channels(), cam.height, cam.width);
-    for (std::size_t p = 0; p < plane; ++p) {
-      const Eigen::Vector3d d(dR.data[p], dR.data[plane + p], dR.data[2 * plane + p]);
-      const Eigen::Vector3d a(out.features.data[p], out.features.data[plane + p],
-                              out.features.data[2 * plane + p]);
-      const Eigen::Vector3d da = rad.gain.transpose() * d;
-      for (int c = 0; c < 3; ++c) og.features.data[c * plane + p] = float(da[c]);
-      g.gain += d * a.transpose();
-      g.bias += d;
-    }
+    CorrectedAlbedoBackward(out.features, rad, dR, &og.features, &g.gain, &g.bias);
     splat::RenderGrads<float> rg;
-    splat::RenderBackward<float>(model_.surfels, cam, ro, state, og, &rg, &step_stats_);
-    AddInto(rg.surfels, &g.surfels);
+    splat::RenderBackward<float>(model_.surfels, cam, ro, state, og, &rg, view_stats);
+    AddSurfels(rg.surfels, &g.surfels);
     g.offset += rg.b;
     st.psnr = Psnr(R, view.target, mask);
   }
 
-  for (std::size_t i = 0; i < step_stats_.visible_count.size(); ++i) {
-    if (step_stats_.visible_count[i] == 0) continue;
-    stats_.grad2d_norm_sum[i] += ReferenceNdcGrad(step_stats_.grad2d_norm_sum[i], loss_pixels_[std::size_t(vi)],
-                                                  opt_.densification.reference_image_px);
-    stats_.visible_count[i] += 1;
-  }
+  if (densify_) densify_->AfterBackward({vi, loss_pixels_[std::size_t(vi)]});
 
   // Geometric regularisers on the training view, and the depth prior early on.
   const bool depth_on = opt_.depth_prior && iteration_ < opt_.depth_prior_iterations;
-  GeometryTerms(cam, w.norm, w.dist, depth_on ? &view : nullptr, depth_on ? w.depth : 0.0, mask, &g, &st);
+  GeometryLosses geometry;
+  GeometryTerms(model_.surfels, cam, opt_, depth_unit_m_, {w.norm, w.dist, depth_on ? w.depth : 0.0},
+                depth_on ? &view.mono_depth : nullptr, mask, &g.surfels, &g.offset, &geometry);
+  st.loss_norm += geometry.norm;
+  st.loss_dist += geometry.dist;
+  st.loss_depth += geometry.depth;
   if (w.ent > 0) {
     Eigen::VectorXf go;
     st.loss_ent = OpacityEntropyLoss<float>(model_.surfels.opacity_logits, &go);
@@ -345,131 +293,53 @@ StepStats Trainer::Step() {
   }
 
   // Multi-scale geometric refinement: one more step of L_refine on a random novel camera.
-  if (opt_.multiscale && (w.refine_norm > 0 || w.refine_dist > 0 || w.refine_ent > 0)) {
-    const MultiscaleOptions& m = opt_.refine;
-    const double grid[3] = {-m.target_grid, 0.0, m.target_grid};
+  if (RefinementEnabled(opt_)) {
     const double mean_z = model_.surfels.means_in_tile.col(2).cast<double>().mean();
-    const Eigen::Vector3d target(grid[rng_.Integer(0, 2)] * 2 * half_extent_,
-                                 grid[rng_.Integer(0, 2)] * 2 * half_extent_, mean_z);
-    const splat::AffineCamera novel =
-        geo::NovelCamera(target, rng_.Uniform(0, 360), rng_.Uniform(m.elevation_min_deg, m.elevation_max_deg),
-                         rng_.Uniform(m.zoom_min, m.zoom_max), 1.0 / source_gsd_, m.image_size, m.image_size);
+    const splat::AffineCamera novel = SampleNovelCamera(opt_.refine, half_extent_, mean_z, source_gsd_, &rng_);
     Grads g2(model_.surfels.size(), model_.surfels.channels());
-    StepStats refine_stats;
-    double l = GeometryTerms(novel, w.refine_norm, w.refine_dist, nullptr, 0.0, nullptr, &g2, &refine_stats);
-    if (w.refine_ent > 0) {
-      Eigen::VectorXf go;
-      l += w.refine_ent * OpacityEntropyLoss<float>(model_.surfels.opacity_logits, &go);
-      g2.surfels.opacity_logits += float(w.refine_ent) * go;
-    }
-    st.loss_refine = l;
+    st.loss_refine = RefineLoss(model_.surfels, novel, opt_, depth_unit_m_, &g2.surfels);
     ApplySurfelStep(g2, true);
   }
 
   ++iteration_;
-  const DensifyOptions& d = opt_.densification;
-  if (iteration_ % d.every == 0) {
-    if (opt_.densify && iteration_ >= d.start && iteration_ <= d.stop) {
-      Densify();
-    } else {
-      stats_.Reset(model_.surfels.size());  // statistics cover one interval, so checkpoints there resume exactly
-    }
+  if (densify_) {
+    const Surf& s = model_.surfels;
+    const DensifyTarget target{&model_.surfels,
+                               {{&means_, int(s.means_in_tile.cols())},
+                                {&quats_, int(s.quats.cols())},
+                                {&scales_, int(s.log_scales.cols())},
+                                {&opacities_, 1},
+                                {&features_, s.channels()}},
+                               initial_surfels_,
+                               &rng_};
+    densify_->StepEnd(iteration_, target);
   }
   st.surfels = model_.surfels.size();
   return st;
 }
 
-void Trainer::Densify() {
-  const DensifyOptions& d = opt_.densification;
-  Surf& s = model_.surfels;
-  const int n = s.size();
-  const int cap = int(d.max_growth * initial_surfels_);
-  std::vector<int> keep, clone, split;
-  for (int i = 0; i < n; ++i) {
-    const double alpha = Sigmoid(s.opacity_logits(i));
-    if (alpha < d.prune_opacity) continue;
-    const int seen = stats_.visible_count[std::size_t(i)];
-    const double grad = seen > 0 ? stats_.grad2d_norm_sum[std::size_t(i)] / seen : 0.0;
-    const bool grow = grad > d.grad_threshold && n + int(clone.size() + split.size()) < cap;
-    const double scale = std::exp(double(s.log_scales.row(i).maxCoeff()));
-    if (grow && scale > d.split_scale_m) {
-      split.push_back(i);
-      continue;
-    }
-    if (grow) clone.push_back(i);
-    keep.push_back(i);
+template <typename Self>
+auto Trainer::NamedGroups(Self& self) {
+  using Group = std::conditional_t<std::is_const_v<Self>, const AdamGroup, AdamGroup>;
+  std::vector<std::pair<std::string, Group*>> groups = {{"means", &self.means_},
+                                                        {"quats", &self.quats_},
+                                                        {"scales", &self.scales_},
+                                                        {"opacities", &self.opacities_},
+                                                        {"features", &self.features_}};
+  for (std::size_t i = 0; i < self.views_.size(); ++i) {
+    groups.emplace_back(fmt::format("{}/{}", kGainGroup, i), &self.gains_[i]);
+    groups.emplace_back(fmt::format("{}/{}", kBiasGroup, i), &self.biases_[i]);
+    groups.emplace_back(fmt::format("{}/{}", kAmbientGroup, i), &self.ambients_[i]);
+    groups.emplace_back(fmt::format("{}/{}", kOffsetGroup, i), &self.offsets_[i]);
   }
-  Surf added(0, s.channels());
-  if (!clone.empty()) {
-    Surf copies = SelectSurfels(s, clone);
-    for (int k = 0; k < copies.size(); ++k) {
-      copies.opacity_logits(k) =
-          float(Logit(std::clamp(SplitOpacity(Sigmoid(copies.opacity_logits(k))), 1e-6, 1 - 1e-6)));
-    }
-    AppendSurfels(copies, &added);
-  }
-  if (!split.empty()) {
-    Surf children = SelectSurfels(s, split);
-    Surf second = children;
-    for (int k = 0; k < children.size(); ++k) {
-      Eigen::Quaterniond q(children.quats(k, 0), children.quats(k, 1), children.quats(k, 2), children.quats(k, 3));
-      const Eigen::Matrix3d R = q.normalized().toRotationMatrix();
-      const Eigen::Vector2d sc = children.log_scales.row(k).cast<double>().array().exp();
-      const float logit =
-          float(Logit(std::clamp(SplitOpacity(Sigmoid(children.opacity_logits(k))), 1e-6, 1 - 1e-6)));
-      for (Surf* out : {&children, &second}) {
-        const Eigen::Vector3d offset =
-            R.col(0) * sc.x() * rng_.Normal(0, 1) + R.col(1) * sc.y() * rng_.Normal(0, 1);
-        out->means_in_tile.row(k) += offset.cast<float>().transpose();
-        out->log_scales.row(k).array() -= float(std::log(d.split_scale_divisor));
-        out->opacity_logits(k) = logit;
-      }
-    }
-    AppendSurfels(children, &added);
-    AppendSurfels(second, &added);
-  }
-  // Clone originals keep their place with the reduced opacity of the pair.
-  Surf next = SelectSurfels(s, keep);
-  {
-    std::vector<char> cloned(std::size_t(n), 0);
-    for (int i : clone) cloned[std::size_t(i)] = 1;
-    for (std::size_t k = 0; k < keep.size(); ++k) {
-      if (cloned[std::size_t(keep[k])]) {
-        next.opacity_logits(int(k)) =
-            float(Logit(std::clamp(SplitOpacity(Sigmoid(next.opacity_logits(int(k)))), 1e-6, 1 - 1e-6)));
-      }
-    }
-  }
-  AppendSurfels(added, &next);
-  means_.Select(keep, 3);
-  quats_.Select(keep, 4);
-  scales_.Select(keep, 2);
-  opacities_.Select(keep, 1);
-  features_.Select(keep, s.channels());
-  means_.AppendZeros(added.size(), 3);
-  quats_.AppendZeros(added.size(), 4);
-  scales_.AppendZeros(added.size(), 2);
-  opacities_.AppendZeros(added.size(), 1);
-  features_.AppendZeros(added.size(), s.channels());
-  s = std::move(next);
-  stats_.Reset(s.size());
+  return groups;
 }
 
 TrainerState Trainer::SaveState() const {
   TrainerState t;
   t.iteration = iteration_;
   t.model = model_;
-  t.groups = {{"means", means_},
-              {"quats", quats_},
-              {"scales", scales_},
-              {"opacities", opacities_},
-              {"features", features_}};
-  for (std::size_t i = 0; i < views_.size(); ++i) {
-    t.groups.emplace_back("gain/" + std::to_string(i), gains_[i]);
-    t.groups.emplace_back("bias/" + std::to_string(i), biases_[i]);
-    t.groups.emplace_back("ambient/" + std::to_string(i), ambients_[i]);
-    t.groups.emplace_back("offset/" + std::to_string(i), offsets_[i]);
-  }
+  for (const auto& [name, group] : NamedGroups(*this)) t.groups.emplace_back(name, *group);
   t.rng_state = rng_.State();
   t.order = order_;
   t.order_pos = order_pos_;
@@ -482,40 +352,23 @@ void Trainer::LoadState(const TrainerState& t) {
                  t.model.radiometry.size(), views_.size());
   iteration_ = t.iteration;
   model_ = t.model;
+  const auto groups = NamedGroups(*this);
   for (const auto& [name, group] : t.groups) {
-    if (name == "means")
-      means_ = group;
-    else if (name == "quats")
-      quats_ = group;
-    else if (name == "scales")
-      scales_ = group;
-    else if (name == "opacities")
-      opacities_ = group;
-    else if (name == "features")
-      features_ = group;
-    else {
-      const auto slash = name.find('/');
-      SATSPLAT_CHECK(slash != std::string::npos, "unknown optimiser group '{}' in checkpoint", name);
-      const std::size_t i = std::stoul(name.substr(slash + 1));
-      SATSPLAT_CHECK(i < views_.size(), "optimiser group '{}' names a missing image", name);
-      const std::string kind = name.substr(0, slash);
-      if (kind == "gain")
-        gains_[i] = group;
-      else if (kind == "bias")
-        biases_[i] = group;
-      else if (kind == "ambient")
-        ambients_[i] = group;
-      else if (kind == "offset")
-        offsets_[i] = group;
-      else
-        Fail("unknown optimiser group '{}' in checkpoint", name);
+    const auto it = std::find_if(groups.begin(), groups.end(), [&](const auto& g) { return g.first == name; });
+    if (it == groups.end()) {
+      const std::string kind = name.substr(0, name.find('/'));
+      const bool per_image = kind != name && (kind == kGainGroup || kind == kBiasGroup || kind == kAmbientGroup ||
+                                              kind == kOffsetGroup);
+      SATSPLAT_CHECK(!per_image, "optimiser group '{}' names a missing image", name);
+      Fail("unknown optimiser group '{}' in checkpoint", name);
     }
+    *it->second = group;
   }
   rng_.SetState(t.rng_state);
   order_ = t.order;
   order_pos_ = t.order_pos;
   initial_surfels_ = t.initial_surfels;
-  stats_.Reset(model_.surfels.size());
+  if (densify_) densify_->Reset(model_.surfels.size());
 }
 
 }  // namespace satsplat::optim
