@@ -139,6 +139,16 @@ void RegisterDemoCommand(CLI::App& app) {
         "{:.0f} s\n",
         m["mae_reg_m"].get<double>(), m["init_mae_reg_m"].get<double>(), m["psnr_before_db"].get<double>(),
         m["psnr_after_db"].get<double>(), m["surfels"].get<int>(), timer.Seconds());
+    {
+      // The stages as the runner recorded them (OUT/stages.json, docs/formats.md "Stage records").
+      const auto records = nlohmann::json::parse(ReadTextFile(o.out / "stages.json"));
+      std::string line;
+      for (const auto& st : records["stages"]) {
+        line += fmt::format("{}{} {:.1f} s", line.empty() ? "" : ", ", st["name"].get<std::string>(),
+                            st["seconds"].get<double>());
+      }
+      std::cout << "demo: stages " << line << "\n";
+    }
     std::cout << "demo: outputs\n"
               << "  DSM          " << r.dsm.string() << "\n"
               << "  model        " << r.model_h5.string() << " and " << r.model_ply.string() << "\n"

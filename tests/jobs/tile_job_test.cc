@@ -168,6 +168,13 @@ TEST(TileJob, AStageRegisteredOutsideTheTableRunsBetweenOptimiseAndExport) {
   RunTileJob(o);
   EXPECT_EQ(HalveSurfelsStage::runs, 1);
   EXPECT_EQ(io::ReadModelHdf5(r.model_h5).surfels.size(), exported.surfels.size());
+  // So is a truncated DSM (a resume never trusts an output that does not read back).
+  const auto dsm_bytes = fs::file_size(r.dsm);
+  fs::resize_file(r.dsm, dsm_bytes / 3);
+  RunTileJob(o);
+  EXPECT_EQ(fs::file_size(r.dsm), dsm_bytes);
+  EXPECT_NO_THROW(io::RasterFile(r.dsm).CheckReadable());
+  EXPECT_EQ(HalveSurfelsStage::runs, 1);
 }
 
 TEST(TileJobBadInput, InitDsmInAnotherCrs) {
