@@ -28,6 +28,8 @@ struct TileJobOptions {
   std::function<void(const optim::StepStats&, int total)> on_step;
   // Stop after this many iterations of the optimise stage in this run (tests of resume); -1: no limit.
   int stop_after_iterations = -1;
+  // Discard the folder's earlier job (stage records, checkpoints) and run every stage anew (`--restart`).
+  bool restart = false;
   // The tile's extent in UTM metres, in the init DSM's zone; the init DSM is cropped to it. Unset: the init
   // DSM's extent (one tile, `satsplat reconstruct`).
   std::optional<geo::UtmBox> tile_utm;

@@ -126,6 +126,21 @@ std::string StageConfigHash(const JobConfig& config, const std::vector<std::stri
   return fmt::format("{:016x}", h);
 }
 
+std::string StageThatClaimsFolder(const fs::path& out) {
+  const json records = ReadRecords(out / kStageRecordsFile);
+  for (const auto& r : records["stages"]) {
+    if (!r.value("model", "").empty()) return r.value("name", "");
+  }
+  return "";
+}
+
+void DiscardJob(const fs::path& out, const std::vector<std::unique_ptr<Stage>>& stages) {
+  fs::remove(out / kStageRecordsFile);
+  for (const auto& stage : stages) {
+    for (const auto& f : stage->state_files()) fs::remove(out / f);
+  }
+}
+
 bool RunStages(JobContext& ctx, const std::vector<std::unique_ptr<Stage>>& stages) {
   const fs::path records_path = ctx.Out(kStageRecordsFile);
   json records = ReadRecords(records_path);
@@ -133,6 +148,7 @@ bool RunStages(JobContext& ctx, const std::vector<std::unique_ptr<Stage>>& stage
   bool earlier_ran = false;  // a stage that ran makes every later one run: their outputs derive from its
   for (const auto& stage : stages) {
     const std::string name = stage->name();
+    Timer t;  // Ready and Run: the views stage does its work in Ready
     stage->Ready(ctx);
     const StageIo io = stage->io(ctx);
     if (io.reads_model) (void)ctx.LatestModel();  // a clear error before any work
@@ -146,7 +162,6 @@ bool RunStages(JobContext& ctx, const std::vector<std::unique_ptr<Stage>>& stage
         if (!fs::exists(ctx.Out(in))) Fail("stage '{}' needs {} which no earlier stage wrote", name, in);
       }
       spdlog::info("{}: running ({})", name, why);
-      Timer t;
       if (stage->Run(ctx) == StageStatus::kStopped) {
         spdlog::info("{}: stopped early at the requested point; rerun to resume", name);
         return false;
@@ -154,6 +169,7 @@ bool RunStages(JobContext& ctx, const std::vector<std::unique_ptr<Stage>>& stage
       spdlog::info("{}: done in {:.1f} s", name, t.Seconds());
       earlier_ran = true;
       PutRecord(&records, {{"name", name},
+                           {"model", io.model},
                            {"config_hash", hash},
                            {"seconds", t.Seconds()},
                            {"completed_utc", UtcTime::FromPosixSeconds(double(std::time(nullptr))).Iso8601()}});

@@ -6,7 +6,7 @@
 // makes every later stage run too (their outputs derive from its).
 //
 // OUT/stages.json  {"format": "satsplat-stages", "version": 1, "stages": [{"name", "config_hash", "seconds",
-//                  "completed_utc"}, ...]}   (docs/formats.md, "Stage records")
+//                  "model", "completed_utc"}, ...]}   (docs/formats.md, "Stage records")
 
 #include <memory>
 #include <string>
@@ -23,6 +23,13 @@ inline constexpr int kStageRecordsVersion = 1;
 // hash: 64-bit FNV-1a, as 16 hex digits.
 std::string StageConfigHash(const JobConfig& config, const std::vector<std::string>& option_keys,
                             const std::string& previous_hash);
+
+// The first recorded stage of the job in `out` that wrote a model: the folder holds work a new configuration
+// would lose. "" when none (no stage recorded, or only stages without a model, such as views).
+std::string StageThatClaimsFolder(const std::filesystem::path& out);
+// Forgets the job in `out`: its stage records and the stages' state files (checkpoints), so that every stage
+// runs again and none resumes from the earlier job's state. Outputs are left to be overwritten atomically.
+void DiscardJob(const std::filesystem::path& out, const std::vector<std::unique_ptr<Stage>>& stages);
 
 // Runs the stages in order. Returns false when a stage stopped early (the job is incomplete), true when every
 // stage is complete.

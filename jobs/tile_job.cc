@@ -41,14 +41,27 @@ TileJobResult RunTileJob(const TileJobOptions& options) {
   JobContext ctx;
   ctx.options = options;
   fs::create_directories(options.out);
-  const std::string toml = options.config.ToToml();
-  const fs::path job_toml = options.out / "job.toml";
-  if (fs::exists(job_toml) && ReadTextFile(job_toml) != toml) {
-    FailFile(job_toml.string(), "this folder holds a job with another configuration; use a new --out");
-  }
-  WriteTextAtomically(job_toml, toml);
   std::vector<std::unique_ptr<Stage>> stages;
   for (const auto& name : options.config.job.Pipeline()) stages.push_back(MakeStage(name));
+  const std::string toml = options.config.ToToml();
+  const fs::path job_toml = options.out / "job.toml";
+  if (options.restart && fs::exists(job_toml)) {
+    spdlog::warn("{}: discarding the earlier job (--restart)", options.out.string());
+    DiscardJob(options.out, stages);
+  } else if (fs::exists(job_toml) && ReadTextFile(job_toml) != toml) {
+    // A job that completed no stage with a model owns nothing worth keeping (a failed start): the new
+    // configuration takes the folder.
+    const std::string claimed = StageThatClaimsFolder(options.out);
+    if (!claimed.empty()) {
+      FailFile(job_toml.string(),
+               "this folder holds a job with another configuration (its {} stage completed); use a new --out, or "
+               "--restart to discard that job",
+               claimed);
+    }
+    spdlog::warn("{}: replacing the configuration of a job that completed no model stage", job_toml.string());
+    DiscardJob(options.out, stages);
+  }
+  WriteTextAtomically(job_toml, toml);
   TileJobResult result;
   result.complete = RunStages(ctx, stages);
   if (!result.complete) return result;

@@ -60,6 +60,7 @@ void RegisterReconstructCommand(CLI::App& app) {
     std::string dataset, out, config, init_dsm;
     std::vector<std::string> sets;
     bool help_config = false;
+    bool restart = false;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("DATASET", a->dataset, "Dataset folder (DFC2019, Sat-NeRF or GeoTIFF+RPC)");
@@ -68,6 +69,8 @@ void RegisterReconstructCommand(CLI::App& app) {
   cmd->add_option("--set", a->sets, "Override one configuration key, e.g. optimise.iterations=1500")->take_all();
   cmd->add_option("--init-dsm", a->init_dsm, "Initial DSM GeoTIFF in UTM (same as --set initialise.dsm=PATH)");
   cmd->add_flag("--help-config", a->help_config, "List every configuration key with its default and exit");
+  cmd->add_flag("--restart", a->restart,
+                "Discard the job already in --out (its stage records and checkpoints) and run every stage anew");
   cmd->callback([a] {
     if (a->help_config) {
       for (const auto& [k, v] : jobs::JobConfig::Keys()) std::cout << k << " = " << v << "\n";
@@ -77,6 +80,7 @@ void RegisterReconstructCommand(CLI::App& app) {
     jobs::TileJobOptions o;
     o.dataset = a->dataset;
     o.out = a->out;
+    o.restart = a->restart;
     o.config = jobs::LoadJobConfig(a->config, a->sets);
     if (!a->init_dsm.empty()) o.config.initialise.dsm = jobs::AbsolutePath(a->init_dsm);
     o.on_step = ProgressPrinter(o.config.job.log_every);

@@ -42,6 +42,7 @@ class OptimiseStage : public Stage {
   std::vector<std::string> option_keys() const override {
     return {"optimise.", "job.seed", "job.checkpoint_every"};
   }
+  std::vector<std::string> state_files() const override { return {"optimise/checkpoint.h5"}; }
   StageStatus Run(JobContext& ctx) override {
     const JobConfig& cfg = ctx.options.config;
     optim::SceneModel init = FromStored(io::ReadModelHdf5(ctx.LatestModel().model));

@@ -87,7 +87,9 @@ class ViewsStage : public Stage {
     io.outputs = {"views.json"};
     return io;
   }
-  std::vector<std::string> option_keys() const override { return {"initialise.dsm", "optimise.depth_prior"}; }
+  std::vector<std::string> option_keys() const override {
+    return {"initialise.dsm", "optimise.depth_prior", "optimise.shadows"};
+  }
   void Ready(JobContext& ctx) override;
   StageStatus Run(JobContext& ctx) override;
 };
@@ -188,14 +190,19 @@ void ViewsStage::Ready(JobContext& ctx) {
     v.camera.b -= Eigen::Vector2d(c0, r0);
     v.camera.width = c1 - c0;
     v.camera.height = r1 - r0;
-    double az, el;
+    double az = 0, el = 90;
     if (im.sun_azimuth_deg && im.sun_elevation_deg) {
       az = *im.sun_azimuth_deg, el = *im.sun_elevation_deg;
     } else if (im.acquisition_time) {
       const auto s = geo::ComputeSolarPosition(*im.acquisition_time, centre_llh.x(), centre_llh.y());
       az = s.azimuth_deg, el = s.elevation_deg;
+    } else if (cfg.optimise.shadows) {
+      FailFile(im.metadata_path.string(),
+               "has neither sun angles nor an acquisition time; shadows need the sun (or run without them: "
+               "--set optimise.shadows=false)");
     } else {
-      FailFile(im.metadata_path.string(), "has neither sun angles nor an acquisition time; shadows need the sun");
+      // Only the shadows use the sun; without them the view's sun is never read.
+      spdlog::warn("{}: no sun angles or acquisition time; not needed with optimise.shadows = false", im.name);
     }
     v.sun_dir_in_tile = geo::SunDirection(az - convergence, el);
     v.target = ReadTarget(im, c0, r0, v.camera.width, v.camera.height);

@@ -177,6 +177,70 @@ TEST(TileJob, AStageRegisteredOutsideTheTableRunsBetweenOptimiseAndExport) {
   EXPECT_EQ(HalveSurfelsStage::runs, 1);
 }
 
+// A start that failed before any stage wrote a model does not own its folder: the retry with a corrected
+// configuration runs there.
+TEST(TileJob, AFailedStartDoesNotClaimTheFolder) {
+  TileJobOptions o = Options("satsplat_job_failed_start", 5);
+  const fs::path missing = o.out.parent_path() / "satsplat_no_such_dsm.tif";
+  o.config.initialise.dsm = missing.string();
+  EXPECT_NE(Message([&] { RunTileJob(o); }).find(missing.string()), std::string::npos);
+  EXPECT_TRUE(fs::exists(o.out / "job.toml"));
+  o.config.initialise.dsm = InitDsm().string();
+  o.config.exports.renders = false;
+  EXPECT_TRUE(RunTileJob(o).complete);
+}
+
+// --restart discards the folder's job, its checkpoint included: the result is that of a fresh run, not a resume
+// from the other configuration's state.
+TEST(TileJob, RestartDiscardsTheEarlierJobAndItsCheckpoint) {
+  TileJobOptions o = Options("satsplat_job_restart", 40);
+  o.config.exports.renders = false;
+  o.stop_after_iterations = 20;
+  RunTileJob(o);
+  ASSERT_TRUE(fs::exists(o.out / "optimise" / "checkpoint.h5"));
+  o.stop_after_iterations = -1;
+  o.config.optimise.iterations = 30;
+  EXPECT_NE(Message([&] { RunTileJob(o); }).find("--restart to discard that job"), std::string::npos);
+  o.restart = true;
+  ASSERT_TRUE(RunTileJob(o).complete);
+  TileJobOptions fresh = Options("satsplat_job_restart_fresh", 30);
+  fresh.config.exports.renders = false;
+  RunTileJob(fresh);
+  const io::StoredModel a = io::ReadModelHdf5(o.out / "model.h5");
+  const io::StoredModel b = io::ReadModelHdf5(fresh.out / "model.h5");
+  ASSERT_EQ(a.surfels.size(), b.surfels.size());
+  EXPECT_TRUE(a.surfels.means_in_tile == b.surfels.means_in_tile);
+}
+
+// Images without sun angles or acquisition time (as real crops often come): an error naming the image while the
+// shadows need the sun; with optimise.shadows = false the job runs, in the same folder.
+TEST(TileJob, ImagesWithoutSunRunWithTheShadowsOff) {
+  const fs::path copy = fs::temp_directory_path() / ("satsplat_job_no_sun_scene_" + std::to_string(::getpid()));
+  fs::remove_all(copy);
+  fs::copy(TinyScene(), copy, fs::copy_options::recursive);
+  fs::path first;
+  for (const auto& e : fs::directory_iterator(copy)) {
+    const std::string name = e.path().filename().string();
+    if (name.size() < 8 || name.substr(name.size() - 8) != "_RGB.tif") continue;
+    io::RasterFile f(e.path());
+    io::GeoTiffOptions g;
+    g.type = io::SampleType::kByte;
+    g.rpc = f.ReadRpc();
+    g.georeference = f.georeference();
+    const io::Image pixels = f.Read();
+    io::WriteGeoTiff(e.path(), pixels, g);  // no metadata items: no sun, no time
+    if (first.empty() || e.path() < first) first = e.path();
+  }
+  TileJobOptions o = Options("satsplat_job_no_sun", 5);
+  o.dataset = copy;
+  o.config.exports.renders = false;
+  const std::string m = Message([&] { RunTileJob(o); });
+  EXPECT_NE(m.find("has neither sun angles nor an acquisition time"), std::string::npos) << m;
+  EXPECT_NE(m.find("optimise.shadows=false"), std::string::npos) << m;
+  o.config.optimise.shadows = false;
+  EXPECT_TRUE(RunTileJob(o).complete);
+}
+
 TEST(TileJobBadInput, InitDsmInAnotherCrs) {
   TileJobOptions o = Options("satsplat_job_crs", 5);
   io::RasterFile f(InitDsm());
