@@ -124,6 +124,10 @@ Eigen::Vector3d RpcModel::ViewVectorEnu(const Eigen::Vector3d& llh) const {
   return v.normalized();
 }
 
+double IntersectionAngleDeg(const Eigen::Vector3d& view_a, const Eigen::Vector3d& view_b) {
+  return std::acos(std::clamp(view_a.dot(view_b), -1.0, 1.0)) * 180.0 / M_PI;
+}
+
 RpcModel::Incidence RpcModel::IncidenceAt(const Eigen::Vector3d& llh) const {
   const Eigen::Vector3d v = ViewVectorEnu(llh);
   constexpr double kDeg = 180.0 / M_PI;

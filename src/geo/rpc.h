@@ -48,6 +48,15 @@ struct RpcModel {
   std::map<std::string, std::string> ToGdalMetadata() const;
 };
 
+// Intersection angle of a stereo pair at a ground point: the angle between the two directions towards the
+// satellites (RpcModel::ViewVectorEnu of each view, unit vectors), degrees in [0, 180].
+double IntersectionAngleDeg(const Eigen::Vector3d& view_a, const Eigen::Vector3d& view_b);
+
+// The intersection angles that make a good stereo pair (paper, "Photogrammetric initialization": 5-30 deg, as
+// ASP and s2p use): narrower pairs triangulate heights poorly, wider ones see too different surfaces to match.
+inline constexpr double kStereoMinIntersectionDeg = 5.0;
+inline constexpr double kStereoMaxIntersectionDeg = 30.0;
+
 // Solver settings for RpcModel::Localize.
 inline constexpr double kLocalizeTolerancePx = 1e-7;
 inline constexpr int kLocalizeMaxIterations = 50;

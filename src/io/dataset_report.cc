@@ -125,8 +125,7 @@ DatasetReport BuildDatasetReport(const Dataset& ds) {
   }
   for (std::size_t a = 0; a < views.size(); ++a) {
     for (std::size_t b = a + 1; b < views.size(); ++b) {
-      const double c = std::clamp(views[a].dot(views[b]), -1.0, 1.0);
-      r.pairs.push_back({r.images[a].name, r.images[b].name, std::acos(c) * 180.0 / M_PI});
+      r.pairs.push_back({r.images[a].name, r.images[b].name, geo::IntersectionAngleDeg(views[a], views[b])});
     }
   }
   if (int(r.images.size()) < kMinImagesForStableReconstruction) {
@@ -208,10 +207,12 @@ std::string ToText(const DatasetReport& r) {
     for (const auto& p : r.pairs) {
       lo = std::min(lo, p.intersection_angle_deg);
       hi = std::max(hi, p.intersection_angle_deg);
-      in_range += p.intersection_angle_deg >= 5 && p.intersection_angle_deg <= 30;
+      in_range += p.intersection_angle_deg >= geo::kStereoMinIntersectionDeg &&
+                  p.intersection_angle_deg <= geo::kStereoMaxIntersectionDeg;
     }
-    s += fmt::format("{} pairs: intersection angles {:.2f} to {:.2f} deg, {} within the stereo range 5-30 deg\n",
-                     r.pairs.size(), lo, hi, in_range);
+    s += fmt::format("{} pairs: intersection angles {:.2f} to {:.2f} deg, {} within the stereo range {}-{} deg\n",
+                     r.pairs.size(), lo, hi, in_range, geo::kStereoMinIntersectionDeg,
+                     geo::kStereoMaxIntersectionDeg);
     constexpr std::size_t kMaxPairsShown = 30;
     for (std::size_t i = 0; i < r.pairs.size() && i < kMaxPairsShown; ++i) {
       s += fmt::format("  {:<24} {:<24} {:>7.2f}\n", r.pairs[i].a, r.pairs[i].b, r.pairs[i].intersection_angle_deg);
