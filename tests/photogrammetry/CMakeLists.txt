@@ -2,3 +2,7 @@ satsplat_add_test(photogrammetry dsm_to_surfels
   SOURCES
     dsm_to_surfels_test.cc
   DEPS satsplat::photogrammetry)
+satsplat_add_test(photogrammetry rectify
+  SOURCES
+    rectify_test.cc
+  DEPS satsplat::photogrammetry satsplat::synth)
