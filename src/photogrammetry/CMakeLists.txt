@@ -4,4 +4,5 @@ satsplat_add_library(photogrammetry
   SOURCES
     dsm_to_surfels.cc
     rectify.cc
+    triangulate.cc
   PUBLIC_DEPS satsplat::io satsplat::geo satsplat::splat satsplat::util)

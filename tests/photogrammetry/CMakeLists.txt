@@ -6,3 +6,7 @@ satsplat_add_test(photogrammetry rectify
   SOURCES
     rectify_test.cc
   DEPS satsplat::photogrammetry satsplat::synth)
+satsplat_add_test(photogrammetry triangulate
+  SOURCES
+    triangulate_test.cc
+  DEPS satsplat::photogrammetry satsplat::synth)
