@@ -3,6 +3,7 @@
 satsplat_add_library(photogrammetry
   SOURCES
     dsm_to_surfels.cc
+    pairs.cc
     rectify.cc
     triangulate.cc
   PUBLIC_DEPS satsplat::io satsplat::geo satsplat::splat satsplat::util)

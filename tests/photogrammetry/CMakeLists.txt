@@ -10,3 +10,7 @@ satsplat_add_test(photogrammetry triangulate
   SOURCES
     triangulate_test.cc
   DEPS satsplat::photogrammetry satsplat::synth)
+satsplat_add_test(photogrammetry pairs
+  SOURCES
+    pairs_test.cc
+  DEPS satsplat::photogrammetry satsplat::synth)
