@@ -99,6 +99,8 @@ TEST(Rectify, SyntheticRpcsResidualBelowATenthOfAPixel) {
     EXPECT_NEAR(LtL(0, 1), 0.0, 1e-9);
     EXPECT_NEAR(LtL(0, 0), LtL(1, 1), 1e-9);
     EXPECT_NEAR(r.right_map.row(1).head<2>().norm() / r.left_map.row(1).head<2>().norm(), 1.0, 0.05);
+    // The common scale is balanced: the geometric mean of the two row scales is 1.
+    EXPECT_NEAR(r.right_map.row(1).head<2>().norm() * r.left_map.row(1).head<2>().norm(), 1.0, 1e-9);
 
     // The fundamental matrix holds on matches (relative to the pixel magnitudes).
     for (const auto& p : RandomPoints(s.box, 20, 4)) {
@@ -194,17 +196,19 @@ TEST(Rectify, TiePointsNarrowTheRangeAndWidenItRatherThanClip) {
     EXPECT_LE(d, *r.disparity.tie_max + 1e-9);
   }
 
-  // A tie point 25 m above the box's top: kept by widening, with a warning.
-  std::vector<Eigen::Vector3d> high = pts;
-  high.push_back({5.0, -7.0, s.box.max.z() + 25.0});
-  const Rectification w = RectifyPair(l, rv, s.frame, s.box, TiePointsAt(plain, s.frame, high));
-  EXPECT_TRUE(w.disparity.widened);
-  ASSERT_FALSE(w.warnings.empty());
-  EXPECT_NE(w.warnings.back().find("widened"), std::string::npos) << w.warnings.back();
-  const double d_high = DisparityOf(w, s.frame, high.back());
-  EXPECT_GE(d_high, w.disparity.min);
-  EXPECT_LE(d_high, w.disparity.max);
-  EXPECT_TRUE(d_high < w.disparity.altitude_min || d_high > w.disparity.altitude_max);
+  // A tie point 25 m above the box's top, or below its bottom: kept by widening, with a warning.
+  for (double z : {s.box.max.z() + 25.0, s.box.min.z() - 25.0}) {
+    std::vector<Eigen::Vector3d> outside = pts;
+    outside.push_back({5.0, -7.0, z});
+    const Rectification w = RectifyPair(l, rv, s.frame, s.box, TiePointsAt(plain, s.frame, outside));
+    EXPECT_TRUE(w.disparity.widened);
+    ASSERT_FALSE(w.warnings.empty());
+    EXPECT_NE(w.warnings.back().find("widened"), std::string::npos) << w.warnings.back();
+    const double d = DisparityOf(w, s.frame, outside.back());
+    EXPECT_GE(d, w.disparity.min);
+    EXPECT_LE(d, w.disparity.max);
+    EXPECT_TRUE(d < w.disparity.altitude_min || d > w.disparity.altitude_max);
+  }
 }
 
 TEST(Rectify, RowRegistrationFromTiePointsAndOutlierRejection) {
