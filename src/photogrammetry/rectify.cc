@@ -275,6 +275,52 @@ Rectification RectifyPair(const StereoView& left, const StereoView& right, const
   return r;
 }
 
+namespace {
+
+void Subdivide(const StereoView& left, const StereoView& right, const geo::TileFrame& frame, const geo::Box3& box,
+               const std::vector<PixelMatch>& tie_points, const RectificationOptions& options, int depth_left,
+               std::vector<RectifiedPiece>& out) {
+  // The tie points of this piece: left pixels inside the bounding box of the piece's corners in the left image.
+  Eigen::Vector2d lo = Eigen::Vector2d::Constant(INFINITY), hi = Eigen::Vector2d::Constant(-INFINITY);
+  for (int k = 0; k < 8; ++k) {
+    const Eigen::Vector3d corner((k & 1) ? box.max.x() : box.min.x(), (k & 2) ? box.max.y() : box.min.y(),
+                                 (k & 4) ? box.max.z() : box.min.z());
+    const Eigen::Vector2d px = left.rpc.Project(frame.LonLatHFromTile(corner));
+    lo = lo.cwiseMin(px);
+    hi = hi.cwiseMax(px);
+  }
+  std::vector<PixelMatch> ties;
+  for (const auto& t : tie_points) {
+    if ((t.left.array() >= lo.array()).all() && (t.left.array() <= hi.array()).all()) ties.push_back(t);
+  }
+  RectificationOptions o = options;
+  o.residual_policy = depth_left > 0 ? ResidualPolicy::kReport : ResidualPolicy::kFail;
+  Rectification r = RectifyPair(left, right, frame, box, ties, o);
+  if (!r.needs_subdivision) {
+    out.push_back({box, std::move(r)});
+    return;
+  }
+  const Eigen::Vector3d mid = 0.5 * (box.min + box.max);
+  for (int q = 0; q < 4; ++q) {
+    geo::Box3 b = box;
+    (q & 1 ? b.min : b.max).x() = mid.x();
+    (q & 2 ? b.min : b.max).y() = mid.y();
+    Subdivide(left, right, frame, b, tie_points, options, depth_left - 1, out);
+  }
+}
+
+}  // namespace
+
+std::vector<RectifiedPiece> RectifySubdivided(const StereoView& left, const StereoView& right,
+                                              const geo::TileFrame& frame, const geo::Box3& box,
+                                              const std::vector<PixelMatch>& tie_points,
+                                              const RectificationOptions& options, int max_depth) {
+  SATSPLAT_CHECK(max_depth >= 0, "max_depth must be >= 0, got {}", max_depth);
+  std::vector<RectifiedPiece> out;
+  Subdivide(left, right, frame, box, tie_points, options, max_depth, out);
+  return out;
+}
+
 double DisparityOf(const Rectification& r, const geo::TileFrame& frame, const Eigen::Vector3d& p_tile) {
   const Eigen::Vector3d llh = frame.LonLatHFromTile(p_tile);
   return r.RightToRectified(r.right.rpc.Project(llh)).x() - r.LeftToRectified(r.left.rpc.Project(llh)).x();

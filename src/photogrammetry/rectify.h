@@ -130,6 +130,26 @@ Rectification RectifyPair(const StereoView& left, const StereoView& right, const
                           const geo::Box3& box, const std::vector<PixelMatch>& tie_points = {},
                           const RectificationOptions& options = {});
 
+// Quadrant splits RectifySubdivided may make. The residual grows with the square of the box's size (on the JAX
+// fixture with a 20 deg partner: 0.05 px at 270 m, 0.18 px at 560 m, 0.69 px at 1.1 km), so 3 halvings bring a
+// box of a kilometre or two, far more than a tile, below 0.1 px.
+inline constexpr int kMaxSubdivisionDepth = 3;
+
+struct RectifiedPiece {
+  geo::Box3 box;  // the piece of the box (all heights)
+  Rectification rect;
+};
+
+// Rectifies over `box`, splitting it into quadrants (halves in x and y) wherever the residual exceeds
+// options.max_residual_px, at most max_depth times. Each piece gets the tie points whose left pixel falls in the
+// piece's projection into the left image. The pieces tile the box. Throws satsplat::Error when a piece still
+// exceeds the limit after max_depth splits.
+std::vector<RectifiedPiece> RectifySubdivided(const StereoView& left, const StereoView& right,
+                                              const geo::TileFrame& frame, const geo::Box3& box,
+                                              const std::vector<PixelMatch>& tie_points = {},
+                                              const RectificationOptions& options = {},
+                                              int max_depth = kMaxSubdivisionDepth);
+
 // Disparity (right col - left col, rectified) of a tile-frame point seen through both RPCs.
 double DisparityOf(const Rectification& r, const geo::TileFrame& frame, const Eigen::Vector3d& p_tile);
 

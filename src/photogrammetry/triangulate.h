@@ -57,6 +57,8 @@ struct TriangulatedPoint {
 };
 
 // Triangulates the matches of one rectified pair. Keeps references to `rect` and `frame`: they must outlive it.
+// Not thread-safe, since the frame's PROJ object is not (geo/frame.h): give each thread its own TileFrame and
+// Triangulator.
 class Triangulator {
  public:
   Triangulator(const Rectification& rect, const geo::TileFrame& frame, const geo::Box3& box,

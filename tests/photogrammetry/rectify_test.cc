@@ -74,6 +74,25 @@ TEST(Rectify, RealJaxRpcResidualBelowATenthOfAPixel) {
   EXPECT_LT(CheckRows(swapped, s.frame, RandomPoints(s.box, 200, 2)).max_px, kMaxRectificationResidualPx);
 }
 
+TEST(Rectify, RealJaxRpcPairedWithATiltedCopyOfItself) {
+  // Both views carry the real RPC's higher-order terms: the second is the fixture with its line of sight tilted
+  // by changing the height terms of the numerators (+0.35 px/m in columns, -0.25 px/m in rows, about 12 deg).
+  const JaxScene s = MakeJaxScene();
+  StereoView tilted = ViewOf(s.image);
+  tilted.name = "tilted";
+  geo::RpcModel& m = tilted.rpc;
+  m.col_num[3] += 0.35 * m.alt_scale / m.col_scale;
+  m.row_num[3] += -0.25 * m.alt_scale / m.row_scale;
+  const Rectification r = RectifyPair(ViewOf(s.image), tilted, s.frame, s.box);
+  const RowCheck c = CheckRows(r, s.frame, RandomPoints(s.box, 500, 11));
+  std::printf("JAX fixture + tilted copy: residual max %.4f px, rms %.4f px, off-grid %.4f px\n",
+              r.residual_max_px, r.residual_rms_px, c.max_px);
+  EXPECT_LT(r.residual_max_px, kMaxRectificationResidualPx);
+  EXPECT_LT(c.max_px, kMaxRectificationResidualPx);
+  EXPECT_TRUE(c.inside);
+  EXPECT_GT(r.disparity.altitude_max - r.disparity.altitude_min, 10.0);  // 57 m of heights, ~0.4 px/m
+}
+
 TEST(Rectify, SyntheticRpcsResidualBelowATenthOfAPixel) {
   const SyntheticScene s;
   struct Geometry {
@@ -266,6 +285,47 @@ TEST(Rectify, ResidualAboveTheLimitFailsOrAsksForSubdivision) {
   EXPECT_TRUE(r.needs_subdivision);
   EXPECT_FALSE(r.warnings.empty());
   EXPECT_FALSE(RectifyPair(l, rv, s.frame, s.box).needs_subdivision);
+}
+
+TEST(Rectify, SubdividesABoxTooLargeForOneAffineMap) {
+  // The JAX fixture over twice its footprint (about 560 x 510 m): one affine map leaves more than 0.1 px.
+  const JaxScene s = MakeJaxScene();
+  geo::Box3 big = s.box;
+  const Eigen::Vector3d c = 0.5 * (s.box.min + s.box.max), h = 0.5 * (s.box.max - s.box.min);
+  big.min.head<2>() = (c - 2 * h).head<2>();
+  big.max.head<2>() = (c + 2 * h).head<2>();
+  const StereoView jax = ViewOf(s.image);
+  const StereoView other = SyntheticView("synthetic", s.frame, big, 20.0, 225.0, 7.0);
+  RectificationOptions report;
+  report.residual_policy = ResidualPolicy::kReport;
+  const Rectification whole = RectifyPair(jax, other, s.frame, big, {}, report);
+  std::printf("JAX over 2x its footprint: residual %.4f px in one piece\n", whole.residual_max_px);
+  ASSERT_TRUE(whole.needs_subdivision);
+  EXPECT_THROW(RectifyPair(jax, other, s.frame, big), Error);
+  EXPECT_THROW(RectifySubdivided(jax, other, s.frame, big, {}, {}, 0), Error);
+
+  // Tie points spread over the box: each piece keeps those it sees.
+  std::vector<PixelMatch> ties;
+  for (const auto& p : RandomPoints(big, 200, 12)) {
+    const Eigen::Vector3d llh = s.frame.LonLatHFromTile(p);
+    ties.push_back({jax.rpc.Project(llh), other.rpc.Project(llh)});
+  }
+  const std::vector<RectifiedPiece> pieces = RectifySubdivided(jax, other, s.frame, big, ties);
+  ASSERT_GE(pieces.size(), 4u);
+  double area = 0, worst = 0;
+  int with_ties = 0;
+  for (const auto& p : pieces) {
+    worst = std::max(worst, p.rect.residual_max_px);
+    EXPECT_LT(p.rect.residual_max_px, kMaxRectificationResidualPx);
+    EXPECT_LT(CheckRows(p.rect, s.frame, RandomPoints(p.box, 100, 13)).max_px, kMaxRectificationResidualPx);
+    area += (p.box.max.x() - p.box.min.x()) * (p.box.max.y() - p.box.min.y());
+    EXPECT_EQ(p.box.min.z(), big.min.z());
+    EXPECT_EQ(p.box.max.z(), big.max.z());
+    with_ties += p.rect.tie_points_used > 0;
+  }
+  std::printf("  %zu pieces, worst residual %.4f px\n", pieces.size(), worst);
+  EXPECT_NEAR(area, (big.max.x() - big.min.x()) * (big.max.y() - big.min.y()), 1e-6);
+  EXPECT_EQ(with_ties, int(pieces.size()));
 }
 
 TEST(Rectify, ParallelViewsAreRefused) {
