@@ -81,7 +81,11 @@ std::vector<StereoPair> SelectPairs(const std::vector<io::SatImage>& images, con
       unseen.push_back(im.name);
       continue;
     }
-    views.push_back({int(i), im.rpc.ViewVectorEnu(llh), SunOf(im, llh)});
+    try {
+      views.push_back({int(i), im.rpc.ViewVectorEnu(llh), SunOf(im, llh)});
+    } catch (const Error& e) {
+      Fail("{}: no view direction at the tile centre: {}", im.name, e.what());
+    }
   }
   if (views.size() < 2) {
     Fail("stereo needs at least 2 images over the tile centre (lon {:.6f}, lat {:.6f}), found {} of {}{}", llh.x(),

@@ -190,7 +190,8 @@ Rectification RectifyPair(const StereoView& left, const StereoView& right, const
     }
     std::vector<double> dcol;
     for (std::size_t k = 0; k < tie_points.size(); ++k) {
-      if (std::abs(drow[k] - med) > options.tie_max_row_error_px) {
+      // Rows apart after the registration (the raw difference without it).
+      if (std::abs(drow[k] - r.row_offset_px) > options.tie_max_row_error_px) {
         ++r.tie_points_rejected;
         continue;
       }

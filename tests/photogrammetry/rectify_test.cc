@@ -254,6 +254,18 @@ TEST(Rectify, RowRegistrationFromTiePointsAndOutlierRejection) {
   const Eigen::Vector2d shift = r.left_map.col(2) - plain.left_map.col(2);
   EXPECT_LT((shift - shift.array().round().matrix()).norm(), 1e-9);
 
+  // Without the row registration the biased tie points are off their epipolar lines: none is used, and the range
+  // falls back on the altitude bounds.
+  RectificationOptions no_rows;
+  no_rows.register_rows = false;
+  std::vector<PixelMatch> far(ties.begin(), ties.begin() + 40);  // without the two outliers
+  for (auto& t : far) t.right += Eigen::Vector2d(0, 2.0);
+  const Rectification u = RectifyPair(l, rv, s.frame, s.box, far, no_rows);
+  EXPECT_EQ(u.row_offset_px, 0.0);
+  EXPECT_EQ(u.tie_points_used, 0);
+  EXPECT_FALSE(u.disparity.tie_min.has_value());
+  EXPECT_EQ(u.disparity.min, u.disparity.altitude_min);
+
   // Columns: registered to a median disparity of zero when asked.
   RectificationOptions o;
   o.register_columns = true;
