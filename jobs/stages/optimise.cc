@@ -5,12 +5,14 @@
 #include <spdlog/spdlog.h>
 
 #include <nlohmann/json.hpp>
+#include <optional>
 
 #include "io/model_store.h"
 #include "jobs/checkpoint.h"
 #include "jobs/stages/registry.h"
 #include "optim/trainer.h"
 #include "util/atomic_file.h"
+#include "util/error.h"
 #include "util/timer.h"
 
 namespace satsplat::jobs {
@@ -18,6 +20,37 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 
 namespace {
+
+// The last checkpoint, and the one before it, kept until the last has been written and read back: a checkpoint
+// that is corrupt (a disk fault, a file truncated by a full disk) falls back to the one before.
+constexpr const char* kCheckpoint = "optimise/checkpoint.h5";
+constexpr const char* kPreviousCheckpoint = "optimise/checkpoint.prev.h5";
+
+// Writes the trainer's state as the new last checkpoint, keeping the previous one, and reads it back.
+void SaveCheckpoint(const JobContext& ctx, const optim::Trainer& trainer) {
+  const fs::path last = ctx.Out(kCheckpoint), previous = ctx.Out(kPreviousCheckpoint);
+  if (fs::exists(last)) fs::rename(last, previous);
+  WriteCheckpoint(last, trainer.SaveState());
+  (void)ReadCheckpoint(last);  // a checkpoint that does not read back is an error now, not at the resume
+}
+
+// The state of the newest checkpoint that reads back; none when there is none (with a warning when some
+// checkpoint could not be read: the stage then starts from its beginning).
+std::optional<optim::TrainerState> ReadNewestCheckpoint(const JobContext& ctx) {
+  for (const char* rel : {kCheckpoint, kPreviousCheckpoint}) {
+    const fs::path p = ctx.Out(rel);
+    if (!fs::exists(p)) continue;
+    try {
+      return ReadCheckpoint(p);
+    } catch (const Error& e) {
+      spdlog::warn("optimise: {} does not read back ({}); trying the checkpoint before it", p.string(), e.what());
+    }
+  }
+  if (fs::exists(ctx.Out(kCheckpoint)) || fs::exists(ctx.Out(kPreviousCheckpoint))) {
+    spdlog::warn("optimise: no checkpoint reads back; the stage starts from its beginning");
+  }
+  return std::nullopt;
+}
 
 double MeanPsnr(const optim::Trainer& t) {
   double s = 0;
@@ -42,7 +75,7 @@ class OptimiseStage : public Stage {
   std::vector<std::string> option_keys() const override {
     return {"optimise.", "job.seed", "job.checkpoint_every"};
   }
-  std::vector<std::string> state_files() const override { return {"optimise/checkpoint.h5"}; }
+  std::vector<std::string> state_files() const override { return {kCheckpoint, kPreviousCheckpoint}; }
   StageStatus Run(JobContext& ctx) override {
     const JobConfig& cfg = ctx.options.config;
     optim::SceneModel init = FromStored(io::ReadModelHdf5(ctx.LatestModel().model));
@@ -51,12 +84,10 @@ class OptimiseStage : public Stage {
     optim::Trainer trainer(ctx.views, init, oo, ctx.HalfExtent(), ctx.source_gsd_m);
     if (oo.distortion_ndc)
       spdlog::info("optimise: distortion on NDC depth, one unit {:.2f} m", trainer.depth_unit_m());
-    const fs::path ckpt = ctx.Out("optimise/checkpoint.h5");
     fs::create_directories(ctx.Out("optimise"));
-    json info;
-    if (fs::exists(ckpt)) {
-      trainer.LoadState(ReadCheckpoint(ckpt));
-      spdlog::info("optimise: resuming at iteration {} from {}", trainer.iteration(), ckpt.string());
+    if (auto state = ReadNewestCheckpoint(ctx)) {
+      trainer.LoadState(*state);
+      spdlog::info("optimise: resuming at iteration {} from its checkpoint", trainer.iteration());
     } else {
       const double psnr = MeanPsnr(trainer);
       WriteTextAtomically(ctx.Out("optimise/start.json"), json{{"psnr_before_db", psnr}}.dump(2) + "\n");
@@ -66,14 +97,14 @@ class OptimiseStage : public Stage {
     optim::StepStats last;
     while (trainer.iteration() < oo.iterations) {
       if (ctx.options.stop_after_iterations >= 0 && run >= ctx.options.stop_after_iterations) {
-        WriteCheckpoint(ckpt, trainer.SaveState());
+        SaveCheckpoint(ctx, trainer);
         return StageStatus::kStopped;
       }
       last = trainer.Step();
       ++run;
       if (ctx.options.on_step) ctx.options.on_step(last, oo.iterations);
       if (trainer.iteration() % cfg.job.checkpoint_every == 0 && trainer.iteration() < oo.iterations) {
-        WriteCheckpoint(ckpt, trainer.SaveState());
+        SaveCheckpoint(ctx, trainer);
       }
     }
     const double psnr_after = MeanPsnr(trainer);

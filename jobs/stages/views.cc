@@ -104,6 +104,16 @@ void ViewsStage::Ready(JobContext& ctx) {
   for (const auto& im : ctx.dataset.images) {
     if (im.image_path.empty()) FailFile(im.metadata_path.string(), "has no image file beside it");
   }
+  // The images the job was told to use (a plan's choice per tile) must all be in the dataset: a plan made from
+  // another dataset, or one whose images went missing, is refused rather than run on what is left.
+  for (const auto& name : ctx.options.images) {
+    const bool found = std::any_of(ctx.dataset.images.begin(), ctx.dataset.images.end(),
+                                   [&](const io::SatImage& im) { return im.name == name; });
+    if (!found) {
+      FailFile(ctx.options.dataset.string(), "has no image '{}', which the job was told to use (the plan's)",
+               name);
+    }
+  }
   if (cfg.initialise.dsm.empty()) {
     Fail(
         "no initial DSM: pass --init-dsm DSM.tif or --set initialise.dsm=PATH (stereo initialisation is planned)");

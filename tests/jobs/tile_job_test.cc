@@ -114,6 +114,28 @@ TEST(TileJob, StoppedAndResumedRunMatchesAnUninterruptedOne) {
   EXPECT_TRUE(a.radiometry[3].gain == b.radiometry[3].gain);
 }
 
+// A corrupt last checkpoint falls back to the one before it (kept until the last one read back): the resumed run
+// still matches the uninterrupted one bit for bit.
+TEST(TileJob, ACorruptCheckpointFallsBackToThePreviousOne) {
+  TileJobOptions full = Options("satsplat_job_ckpt_full", 40);
+  full.config.exports.renders = false;
+  RunTileJob(full);
+  TileJobOptions part = Options("satsplat_job_ckpt_part", 40);
+  part.config.exports.renders = false;
+  part.stop_after_iterations = 30;  // a checkpoint at 20, then the stop's at 30
+  RunTileJob(part);
+  const fs::path last = part.out / "optimise" / "checkpoint.h5";
+  ASSERT_TRUE(fs::exists(part.out / "optimise" / "checkpoint.prev.h5"));
+  fs::resize_file(last, fs::file_size(last) / 2);
+  part.stop_after_iterations = -1;
+  ASSERT_TRUE(RunTileJob(part).complete);
+  const io::StoredModel a = io::ReadModelHdf5(full.out / "model.h5");
+  const io::StoredModel b = io::ReadModelHdf5(part.out / "model.h5");
+  ASSERT_EQ(a.surfels.size(), b.surfels.size());
+  EXPECT_TRUE(a.surfels.means_in_tile == b.surfels.means_in_tile);
+  EXPECT_TRUE(a.surfels.opacity_logits == b.surfels.opacity_logits);
+}
+
 // A stage from outside the built-in table: keeps every second surfel of the latest model. Registered at run
 // time and listed in job.stages between optimise and export, it runs with no change to the runner or to export,
 // and export writes its model.
@@ -193,17 +215,17 @@ TEST(TileJob, AFailedStartDoesNotClaimTheFolder) {
 // --restart discards the folder's job, its checkpoint included: the result is that of a fresh run, not a resume
 // from the other configuration's state.
 TEST(TileJob, RestartDiscardsTheEarlierJobAndItsCheckpoint) {
-  TileJobOptions o = Options("satsplat_job_restart", 40);
+  TileJobOptions o = Options("satsplat_job_restart", 30);
   o.config.exports.renders = false;
-  o.stop_after_iterations = 20;
+  o.stop_after_iterations = 10;
   RunTileJob(o);
   ASSERT_TRUE(fs::exists(o.out / "optimise" / "checkpoint.h5"));
   o.stop_after_iterations = -1;
-  o.config.optimise.iterations = 30;
+  o.config.optimise.iterations = 20;
   EXPECT_NE(Message([&] { RunTileJob(o); }).find("--restart to discard that job"), std::string::npos);
   o.restart = true;
   ASSERT_TRUE(RunTileJob(o).complete);
-  TileJobOptions fresh = Options("satsplat_job_restart_fresh", 30);
+  TileJobOptions fresh = Options("satsplat_job_restart_fresh", 20);
   fresh.config.exports.renders = false;
   RunTileJob(fresh);
   const io::StoredModel a = io::ReadModelHdf5(o.out / "model.h5");
@@ -239,6 +261,13 @@ TEST(TileJob, ImagesWithoutSunRunWithTheShadowsOff) {
   EXPECT_NE(m.find("optimise.shadows=false"), std::string::npos) << m;
   o.config.optimise.shadows = false;
   EXPECT_TRUE(RunTileJob(o).complete);
+}
+
+TEST(TileJobBadInput, AnImageTheDatasetLacks) {
+  TileJobOptions o = Options("satsplat_job_missing_image", 5);
+  o.images = {"SYN_011_001_RGB", "SYN_011_099_RGB"};
+  const std::string m = Message([&] { RunTileJob(o); });
+  EXPECT_NE(m.find(TinyScene().string() + ": has no image 'SYN_011_099_RGB'"), std::string::npos) << m;
 }
 
 TEST(TileJobBadInput, InitDsmInAnotherCrs) {
