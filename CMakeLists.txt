@@ -53,6 +53,8 @@ find_package(PROJ REQUIRED CONFIG)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(ERFA REQUIRED IMPORTED_TARGET erfa)
 find_package(tomlplusplus REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc features2d)
+find_package(Ceres REQUIRED)
 
 # ---------------------------------------------------------------------------------------------------------------
 # Helpers: one CMake target per module (satsplat_<name>), tests labelled by module.
