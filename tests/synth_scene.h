@@ -20,13 +20,17 @@ struct SynthScene {
 
 // `satsplat synth --preset <preset> --seed <seed>` into <tmp>/satsplat_<suite>_<preset>_<seed>_<pid>/<preset>
 // (made afresh; the folder above it is free for the suite's other files). Per process, since ctest runs the
-// tests of one binary in parallel processes: call it once from a function-local static.
-inline SynthScene MakeSynthScene(const std::string& suite, const std::string& preset, std::uint64_t seed) {
+// tests of one binary in parallel processes: call it once from a function-local static. `rpc_bias_px` > 0 offsets
+// each image's RPC by that many pixels (`satsplat synth --rpc-bias-px`; the truth is in synth_truth.json).
+inline SynthScene MakeSynthScene(const std::string& suite, const std::string& preset, std::uint64_t seed,
+                                 double rpc_bias_px = 0) {
+  const std::string bias = rpc_bias_px > 0 ? "_bias" + std::to_string(rpc_bias_px) : "";
   const std::filesystem::path root =
-      FreshDir(suite, preset + "_" + std::to_string(seed) + "_" + std::to_string(::getpid()));
+      FreshDir(suite, preset + "_" + std::to_string(seed) + bias + "_" + std::to_string(::getpid()));
   synth::SynthOptions o;
   o.preset = preset;
   o.seed = seed;
+  o.rpc_bias_px = rpc_bias_px;
   o.out = root / preset;
   const synth::SynthSummary r = synth::Synthesize(o);
   return {o.out, o.out / "init" / (r.aoi + "_DSM_init.tif"), r.aoi};
