@@ -347,7 +347,9 @@ BiasAdjustmentReport AdjustBiases(const std::vector<io::SatImage>& images, const
   std::vector<double> before2(n_images, 0), after2(n_images, 0);
   double sb = 0, sa = 0;
   rep.points_lon_lat_h.assign(tracks.size(), Eigen::Vector3d::Constant(std::nan("")));
+  rep.used.resize(tracks.size());
   for (std::size_t k = 0; k < tracks.size(); ++k) {
+    rep.used[k].assign(used[k].begin(), used[k].end());
     bool any = false;
     for (std::size_t j = 0; j < tracks[k].observations.size(); ++j) {
       if (!used[k][j]) continue;

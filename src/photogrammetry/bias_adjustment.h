@@ -31,9 +31,9 @@ struct BiasAdjustmentOptions {
   RobustLoss loss = RobustLoss::kHuber;
   double loss_scale_px = 1.0;
   // After the robust solve, observations with a reprojection error above this are dropped (k px) and tracks left
-  // with fewer than 2 observations go; then a final solve with squared loss. 2 px: three times the 1 px RANSAC
-  // threshold of the tie points less the bias they were matched under.
-  double outlier_threshold_px = 2.0;
+  // with fewer than 2 observations go; then a final solve with squared loss. 1 px: about three times the
+  // reprojection RMS of refined tie points after the adjustment (0.3 px on the synthetic scenes).
+  double outlier_threshold_px = 1.0;
   // Weight of each point's prior towards its initial RPC intersection, pixels per metre; fixes the gauge's
   // remaining freedom (ASP bundle_adjust --tri-weight, default 0.1). Small beside the ~2 px/m of every
   // observation at 0.5 m GSD, so it moves the solution by a negligible amount.
@@ -81,6 +81,8 @@ struct BiasAdjustmentReport {
   int observations = 0, observations_rejected = 0;
   // Per track: the adjusted point (lon, lat, h), NaN for a track that was dropped.
   std::vector<Eigen::Vector3d> points_lon_lat_h;
+  // Per track and observation: kept in the final solve (false for the rejected and for dropped tracks).
+  std::vector<std::vector<bool>> used;
 };
 
 // The least-squares intersection of a track through the RPCs (Gauss-Newton on the reprojection error, started

@@ -31,6 +31,8 @@ constexpr double kDegenerateSingularRatio = 1e-9;
 constexpr int kRansacRefits = 3;
 
 struct ImageFeatures {
+  PixelWindow window;
+  io::Image gray;                       // the window's band mean, for the refinement
   std::vector<Eigen::Vector2d> pixels;  // full-image pixels
   cv::Mat descriptors;                  // CV_32F, one row per feature
   // Localisations of each feature at the box's lowest and highest altitudes (lon, lat); NaN when they fail.
@@ -47,6 +49,18 @@ ImageFeatures DetectFeatures(const io::SatImage& image, const PixelWindow& w, co
   const std::vector<int> bands = raster.bands() >= 3 ? std::vector<int>{1, 2, 3} : std::vector<int>{1};
   const io::Image window = raster.ReadWindow(w.col0, w.row0, w.width, w.height, bands);
   const Stretched s = StretchTo8Bit(window, raster.nodata(), o.stretch_low_percent, o.stretch_high_percent);
+  f.window = w;
+  f.gray = io::Image(w.width, w.height, 1);
+  for (std::size_t i = 0; i < s.pixels.size(); ++i) f.gray.data[i] = s.valid[i] ? float(s.pixels[i]) : NAN;
+  if (o.refine_patch_radius_px > 0) {
+    // Full precision for the correlation: the band mean itself.
+    for (std::size_t i = 0; i < s.pixels.size(); ++i) {
+      if (!s.valid[i]) continue;
+      float m = 0;
+      for (int b = 0; b < window.bands; ++b) m += window.plane(b)[i] / float(window.bands);
+      f.gray.data[i] = m;
+    }
+  }
   const cv::Mat img(s.height, s.width, CV_8UC1, const_cast<std::uint8_t*>(s.pixels.data()));
   const cv::Mat mask(s.height, s.width, CV_8UC1, const_cast<std::uint8_t*>(s.valid.data()));
   cv::Ptr<cv::SIFT> sift = cv::SIFT::create(0, 3, o.sift_contrast_threshold);
@@ -239,6 +253,91 @@ std::vector<char> RansacAffineF(const std::vector<Eigen::Vector2d>& pa, const st
   return best;
 }
 
+// Bilinear sample of an image window at a full-image pixel; NaN outside or on nodata.
+double Sample(const ImageFeatures& f, const Eigen::Vector2d& px) {
+  const double x = px.x() - f.window.col0, y = px.y() - f.window.row0;
+  const double fx = std::floor(x), fy = std::floor(y);
+  const int c = int(fx), r = int(fy);
+  if (c < 0 || r < 0 || c + 1 >= f.gray.width || r + 1 >= f.gray.height) return std::nan("");
+  const double ax = x - fx, ay = y - fy;
+  return (1 - ay) * ((1 - ax) * f.gray.at(0, r, c) + ax * f.gray.at(0, r, c + 1)) +
+         ay * ((1 - ax) * f.gray.at(0, r + 1, c) + ax * f.gray.at(0, r + 1, c + 1));
+}
+
+// Normalised cross-correlation of two equal-length sample vectors; -1 when either is flat or has NaN.
+double Ncc(const std::vector<double>& a, const std::vector<double>& b) {
+  double sa = 0, sb = 0, saa = 0, sbb = 0, sab = 0;
+  const double n = double(a.size());
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    if (!std::isfinite(b[i])) return -1;
+    sa += a[i], sb += b[i], saa += a[i] * a[i], sbb += b[i] * b[i], sab += a[i] * b[i];
+  }
+  const double va = saa - sa * sa / n, vb = sbb - sb * sb / n;
+  if (!(va > 0) || !(vb > 0)) return -1;
+  return (sab - sa * sb / n) / std::sqrt(va * vb);
+}
+
+// Step of the correlation grid over the search area, pixels; the peak is then refined by a parabola through its
+// neighbours (to a few hundredths of a pixel on smooth correlation surfaces).
+constexpr double kRefineStepPx = 0.25;
+
+// Refines the observation of `to` against the reference observation of `ref` (see TiePointOptions). Returns
+// false when the observation is to be dropped.
+bool RefineObservation(const ImageFeatures& ref, const Eigen::Vector2d& x_ref, const geo::RpcModel& rpc_ref,
+                       const ImageFeatures& to, const geo::RpcModel& rpc_to, double h, const TiePointOptions& o,
+                       Eigen::Vector2d* x_to) {
+  // The local affine map from the reference image to the other at height h, by differences of one pixel.
+  Eigen::Matrix2d A;
+  try {
+    const Eigen::Vector2d ll0 = rpc_ref.Localize(x_ref, h);
+    const Eigen::Vector2d p0 = rpc_to.Project({ll0.x(), ll0.y(), h});
+    for (int k = 0; k < 2; ++k) {
+      const Eigen::Vector2d ll = rpc_ref.Localize(x_ref + Eigen::Vector2d::Unit(k), h);
+      A.col(k) = rpc_to.Project({ll.x(), ll.y(), h}) - p0;
+    }
+  } catch (const Error&) {
+    return false;
+  }
+  const int R = o.refine_patch_radius_px;
+  std::vector<Eigen::Vector2d> offsets;
+  std::vector<double> a;
+  for (int v = -R; v <= R; ++v) {
+    for (int u = -R; u <= R; ++u) {
+      offsets.emplace_back(u, v);
+      a.push_back(Sample(ref, x_ref + Eigen::Vector2d(u, v)));
+      if (!std::isfinite(a.back())) return false;
+    }
+  }
+  std::vector<Eigen::Vector2d> warped;
+  for (const Eigen::Vector2d& d : offsets) warped.push_back(A * d);
+  const int n = int(std::lround(o.refine_search_px / kRefineStepPx));
+  const int side = 2 * n + 1;
+  std::vector<double> score(std::size_t(side) * side, -1);
+  std::vector<double> b(offsets.size());
+  int best = -1;
+  for (int j = -n; j <= n; ++j) {
+    for (int i = -n; i <= n; ++i) {
+      const Eigen::Vector2d c = *x_to + kRefineStepPx * Eigen::Vector2d(i, j);
+      for (std::size_t k = 0; k < warped.size(); ++k) b[k] = Sample(to, c + warped[k]);
+      const int idx = (j + n) * side + (i + n);
+      score[std::size_t(idx)] = Ncc(a, b);
+      if (best < 0 || score[std::size_t(idx)] > score[std::size_t(best)]) best = idx;
+    }
+  }
+  const int bi = best % side, bj = best / side;
+  if (score[std::size_t(best)] < o.refine_min_ncc || bi == 0 || bj == 0 || bi == side - 1 || bj == side - 1)
+    return false;
+  auto vertex = [](double l, double m, double r) {
+    const double den = l - 2 * m + r;
+    return den < 0 ? std::clamp(0.5 * (l - r) / den, -0.5, 0.5) : 0.0;
+  };
+  const double dx = vertex(score[std::size_t(best - 1)], score[std::size_t(best)], score[std::size_t(best + 1)]);
+  const double dy =
+      vertex(score[std::size_t(best - side)], score[std::size_t(best)], score[std::size_t(best + side)]);
+  *x_to += kRefineStepPx * Eigen::Vector2d(bi - n + dx, bj - n + dy);
+  return true;
+}
+
 // Union-find over (image, feature) nodes.
 struct UnionFind {
   std::vector<int> parent;
@@ -274,6 +373,10 @@ void TiePointOptions::Check() const {
   SATSPLAT_CHECK_OPTION_GE(ransac_max_iterations, 1);
   SATSPLAT_CHECK_OPTION((ransac_confidence > 0 && ransac_confidence < 1), ransac_confidence, "must be in (0, 1)");
   SATSPLAT_CHECK_OPTION_GE(min_pair_inliers, 4);
+  SATSPLAT_CHECK_OPTION_RANGE(refine_patch_radius_px, 0, 50);
+  SATSPLAT_CHECK_OPTION((std::isfinite(refine_search_px) && refine_search_px >= 2 * kRefineStepPx),
+                        refine_search_px, fmt::format("must be finite and >= {}", 2 * kRefineStepPx));
+  SATSPLAT_CHECK_OPTION_RANGE(refine_min_ncc, -1, 1);
 }
 
 PixelWindow TileWindow(const io::SatImage& image, const geo::TileFrame& frame, const geo::Box3& box,
@@ -444,6 +547,11 @@ TiePointResult FindTiePoints(const std::vector<io::SatImage>& images, const geo:
     }
   }
 
+  // View zenith of each image at the box's centre, for the refinement's reference.
+  std::vector<double> zenith;
+  for (const io::SatImage& im : images)
+    zenith.push_back(im.rpc.IncidenceAt(frame.LonLatHFromTile(0.5 * (box.min + box.max))).zenith_deg);
+
   // Components of the union-find; node ids grow with the image index, so observations come out sorted.
   std::vector<std::vector<int>> comps(std::size_t(offset.back()));
   for (int node = 0; node < offset.back(); ++node) comps[std::size_t(uf.Find(node))].push_back(node);
@@ -465,6 +573,31 @@ TiePointResult FindTiePoints(const std::vector<io::SatImage>& images, const geo:
       ++result.dropped_tracks;
       continue;
     }
+    if (options.refine_patch_radius_px > 0) {
+      // The reference: the observation of the most nadir image (the least foreshortened patch).
+      std::size_t r = 0;
+      for (std::size_t j = 1; j < t.observations.size(); ++j)
+        if (zenith[std::size_t(t.observations[j].image)] < zenith[std::size_t(t.observations[r].image)]) r = j;
+      const Observation ref = t.observations[r];
+      std::vector<Observation> kept;
+      for (std::size_t j = 0; j < t.observations.size(); ++j) {
+        Observation ob = t.observations[j];
+        if (j == r) {
+          kept.push_back(ob);
+          continue;
+        }
+        if (RefineObservation(feats[std::size_t(ref.image)], ref.pixel, images[std::size_t(ref.image)].rpc,
+                              feats[std::size_t(ob.image)], images[std::size_t(ob.image)].rpc, 0.5 * (h_lo + h_hi),
+                              options, &ob.pixel)) {
+          kept.push_back(ob);
+          ++result.refined_observations;
+        } else {
+          ++result.rejected_observations;
+        }
+      }
+      if (kept.size() < 2) continue;
+      t.observations = std::move(kept);
+    }
     for (const Observation& ob : t.observations) ++result.observations[std::size_t(ob.image)];
     result.tracks.push_back(std::move(t));
   }
@@ -479,8 +612,12 @@ TiePointResult FindTiePoints(const std::vector<io::SatImage>& images, const geo:
   }
   int pairs_used = 0;
   for (const PairStats& p : result.pairs) pairs_used += p.inliers > 0;
-  spdlog::info("tie points: tile {}: {} tracks from {} of {} pairs ({} dropped for two features in one image)",
-               tile, result.tracks.size(), pairs_used, result.pairs.size(), result.dropped_tracks);
+  spdlog::info(
+      "tie points: tile {}: {} tracks from {} of {} pairs ({} dropped for two features in one image; {} "
+      "observations "
+      "refined, {} rejected by the refinement)",
+      tile, result.tracks.size(), pairs_used, result.pairs.size(), result.dropped_tracks,
+      result.refined_observations, result.rejected_observations);
   return result;
 }
 

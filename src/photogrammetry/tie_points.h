@@ -57,6 +57,17 @@ struct TiePointOptions {
   // A pair with fewer RANSAC inliers contributes no matches: 4 points fit the affine F exactly, so a handful more
   // are needed before the consensus means anything.
   int min_pair_inliers = 10;
+  // Sub-pixel refinement of every track: each observation is moved to the peak of the normalised cross-correlation
+  // with the track's first observation, the reference patch warped by the local affine map between the two
+  // images that the RPCs predict for a horizontal surface (area-based refinement of feature matches, as least-
+  // squares matching, Gruen 1985). SIFT places the same blob a few tenths of a pixel apart in views of other
+  // scale, rotation and illumination; correlation is good to a few hundredths. Patch radius in pixels (0 turns the
+  // refinement off; 7: 15 x 15 px patches, the middle of the 11-21 px usual for area-based matching), the search
+  // radius around the SIFT position (pixels, at least the SIFT error), and the lowest correlation kept (an
+  // observation below it, or with its peak on the search border, leaves its track).
+  int refine_patch_radius_px = 7;
+  double refine_search_px = 1.5;
+  double refine_min_ncc = 0.7;
   std::uint64_t seed = 1;
 
   void Check() const;
@@ -93,6 +104,8 @@ struct TiePointResult {
   std::vector<int> observations;     // track observations per image
   std::vector<PairStats> pairs;      // every pair tried, (a, b) with a < b
   int dropped_tracks = 0;            // tracks with two features of one image
+  int refined_observations = 0;      // moved by the sub-pixel refinement
+  int rejected_observations = 0;     // left out by the refinement (low correlation, peak on the search border)
 };
 
 // The window of `image` that holds the projection of `box` (tile frame) with `margin_px` around it, clamped to

@@ -1,4 +1,6 @@
-satsplat_add_test(photogrammetry dsm_to_surfels
-  SOURCES
-    dsm_to_surfels_test.cc
-  DEPS satsplat::photogrammetry)
+satsplat_add_test(photogrammetry dsm_to_surfels SOURCES dsm_to_surfels_test.cc DEPS satsplat::photogrammetry)
+    satsplat_add_test(photogrammetry tie_points SOURCES tie_points_test.cc DEPS satsplat::photogrammetry
+                          satsplat::synth satsplat::io spdlog::spdlog nlohmann_json::nlohmann_json)
+        satsplat_add_test(
+            photogrammetry bias_adjustment SOURCES bias_adjustment_test.cc DEPS
+                satsplat::photogrammetry satsplat::synth satsplat::io spdlog::spdlog nlohmann_json::nlohmann_json)

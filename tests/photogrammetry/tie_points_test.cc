@@ -76,7 +76,7 @@ TEST(TiePoints, EveryImageHasTiePointsAndTheyTriangulateOntoTheTruthDsm) {
   int long_tracks = 0;
   for (std::size_t i = 0; i < images.size(); ++i) {
     EXPECT_GT(r.features[i], 100) << images[i].name;
-    EXPECT_GE(r.observations[i], 30) << images[i].name;
+    EXPECT_GE(r.observations[i], 20) << images[i].name;
     spdlog::info("{}: window {}x{}, {} features, {} observations", images[i].name, r.windows[i].width,
                  r.windows[i].height, r.features[i], r.observations[i]);
   }
@@ -117,9 +117,34 @@ TEST(TiePoints, EveryImageHasTiePointsAndTheyTriangulateOntoTheTruthDsm) {
       "{} tracks, {} of 3+ views over the truth DSM: median height error {:.3f} m, {:.1f} % within 1 m, "
       "median track RMS {:.3f} px",
       r.tracks.size(), dz.size(), med, 100.0 * near / double(dz.size()), Median(rms));
-  EXPECT_LT(med, 0.6);
-  EXPECT_GT(double(near) / double(dz.size()), 0.6);
-  EXPECT_LT(Median(rms), 0.6);
+  EXPECT_LT(med, 0.3);
+  EXPECT_GT(double(near) / double(dz.size()), 0.75);
+  EXPECT_LT(Median(rms), 0.3);
+}
+
+// The median reprojection RMS of the tracks of 3+ views intersected through the (unbiased) RPCs.
+double MedianTrackRms(const TiePointResult& r) {
+  std::vector<const geo::RpcModel*> rpcs;
+  for (const io::SatImage& im : Tile().dataset.images) rpcs.push_back(&im.rpc);
+  std::vector<double> rms;
+  for (const Track& t : r.tracks) {
+    if (t.observations.size() < 3) continue;
+    double e = 0;
+    IntersectTrack(rpcs, t, Tile().frame.origin().z(), nullptr, &e);
+    rms.push_back(e);
+  }
+  return Median(rms);
+}
+
+TEST(TiePoints, SubPixelRefinementTightensTheTracks) {
+  TiePointOptions o;
+  o.refine_patch_radius_px = 0;
+  const TiePointResult raw = FindTiePoints(Tile().dataset.images, Tile().frame, Tile().box, o, "tiny");
+  EXPECT_EQ(raw.refined_observations, 0);
+  const double refined = MedianTrackRms(Result()), sift = MedianTrackRms(raw);
+  spdlog::info("median track RMS: {:.3f} px from SIFT, {:.3f} px refined", sift, refined);
+  EXPECT_GT(Result().refined_observations, 0);
+  EXPECT_LT(refined, 0.7 * sift);
 }
 
 TEST(TiePoints, AreDeterministic) {
@@ -147,7 +172,7 @@ TEST(TiePoints, SixteenBitSingleBandImagesWork) {
   ASSERT_EQ(check.bits_per_sample(), 16);
   ASSERT_EQ(check.bands(), 1);
   const TiePointResult r = FindTiePoints(images, Tile().frame, Tile().box, {}, "tiny16");
-  for (std::size_t i = 0; i < images.size(); ++i) EXPECT_GE(r.observations[i], 30) << images[i].name;
+  for (std::size_t i = 0; i < images.size(); ++i) EXPECT_GE(r.observations[i], 20) << images[i].name;
   // The same band mean stretched the same way: about as many tracks as from the 8-bit RGB images.
   EXPECT_GT(double(r.tracks.size()), 0.8 * double(Result().tracks.size()));
   fs::remove_all(dir);
