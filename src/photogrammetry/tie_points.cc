@@ -50,15 +50,13 @@ ImageFeatures DetectFeatures(const io::SatImage& image, const PixelWindow& w, co
   const io::Image window = raster.ReadWindow(w.col0, w.row0, w.width, w.height, bands);
   const Stretched s = StretchTo8Bit(window, raster.nodata(), o.stretch_low_percent, o.stretch_high_percent);
   f.window = w;
-  f.gray = io::Image(w.width, w.height, 1);
-  for (std::size_t i = 0; i < s.pixels.size(); ++i) f.gray.data[i] = s.valid[i] ? float(s.pixels[i]) : NAN;
   if (o.refine_patch_radius_px > 0) {
-    // Full precision for the correlation: the band mean itself.
+    // The correlation of the refinement runs on the band mean at full precision, NaN on nodata.
+    f.gray = io::Image(w.width, w.height, 1);
     for (std::size_t i = 0; i < s.pixels.size(); ++i) {
-      if (!s.valid[i]) continue;
       float m = 0;
       for (int b = 0; b < window.bands; ++b) m += window.plane(b)[i] / float(window.bands);
-      f.gray.data[i] = m;
+      f.gray.data[i] = s.valid[i] ? m : std::numeric_limits<float>::quiet_NaN();
     }
   }
   const cv::Mat img(s.height, s.width, CV_8UC1, const_cast<std::uint8_t*>(s.pixels.data()));

@@ -8,7 +8,9 @@
 // each feature's search area predicted through the RPCs (the segment between its projections at the box's lowest
 // and highest altitudes, widened by a margin), Lowe's ratio test within that area, mutual best matches, RANSAC
 // on the affine fundamental matrix. Matches join into tracks by union-find; a track that holds two different
-// features of one image is dropped. Everything is deterministic: RANSAC draws from a seeded generator per pair.
+// features of one image is dropped; each track's observations are then refined to sub-pixel accuracy by
+// correlation with its most nadir observation. Everything is deterministic: RANSAC draws from a seeded generator
+// per pair.
 
 #include <Eigen/Core>
 #include <cstdint>
