@@ -12,6 +12,7 @@
 #include "util/atomic_file.h"
 #include "util/error.h"
 #include "util/options.h"
+#include "util/quantile.h"
 
 namespace satsplat::photogrammetry {
 namespace {
@@ -21,6 +22,8 @@ using json = nlohmann::json;
 // Gauss-Newton of IntersectTrack: at most this many iterations, stopping when the step is below the tolerance.
 constexpr int kIntersectMaxIterations = 20;
 constexpr double kIntersectToleranceM = 1e-6;
+// The median of the norm of a 2D isotropic Gaussian of unit per-axis deviation: sqrt(2 ln 2) (Rayleigh).
+constexpr double kMedianNormPerSigma = 1.1774100225154747;
 
 // A point's prior towards its initial intersection, in pixels: weight (px / m) times the offset (m).
 struct PointPrior {
@@ -78,6 +81,8 @@ void BiasAdjustmentOptions::Check() const {
   SATSPLAT_CHECK_OPTION(std::isfinite(loss_scale_px) && loss_scale_px > 0, loss_scale_px,
                         "must be finite and > 0");
   SATSPLAT_CHECK_OPTION(std::isfinite(outlier_threshold_px) && outlier_threshold_px > 0, outlier_threshold_px,
+                        "must be finite and > 0");
+  SATSPLAT_CHECK_OPTION(std::isfinite(outlier_sigmas) && outlier_sigmas > 0, outlier_sigmas,
                         "must be finite and > 0");
   SATSPLAT_CHECK_OPTION(std::isfinite(point_prior_px_per_m) && point_prior_px_per_m > 0, point_prior_px_per_m,
                         "must be finite and > 0");
@@ -326,10 +331,17 @@ BiasAdjustmentReport AdjustBiases(const std::vector<io::SatImage>& images, const
 
   solve(true);
   // Outlier rejection, then the final solve.
+  std::vector<double> norms;
+  for (std::size_t k = 0; k < tracks.size(); ++k)
+    for (std::size_t j = 0; j < tracks[k].observations.size(); ++j)
+      if (used[k][j]) norms.push_back(residual_of(k, j).norm());
+  if (norms.empty()) Fail("bias adjustment: no observation to adjust");
+  const double sigma = QuantileInPlace(norms, 0.5) / kMedianNormPerSigma;
+  rep.outlier_threshold_px = std::min(options.outlier_threshold_px, options.outlier_sigmas * sigma);
   for (std::size_t k = 0; k < tracks.size(); ++k) {
     if (!alive[k]) continue;
     for (std::size_t j = 0; j < tracks[k].observations.size(); ++j) {
-      if (used[k][j] && residual_of(k, j).norm() > options.outlier_threshold_px) {
+      if (used[k][j] && residual_of(k, j).norm() > rep.outlier_threshold_px) {
         used[k][j] = 0;
         ++rep.observations_rejected;
       }
@@ -389,9 +401,11 @@ BiasAdjustmentReport AdjustBiases(const std::vector<io::SatImage>& images, const
                   c.rms_after_px);
   }
   spdlog::info(
-      "bias adjustment ({}): {} of {} tracks, {} observations ({} rejected), RMS {:.3f} -> {:.3f} px, gauge {}",
+      "bias adjustment ({}): {} of {} tracks, {} observations ({} rejected above {:.3f} px), RMS {:.3f} -> {:.3f} "
+      "px, "
+      "gauge {}",
       CorrectionModelName(options.model), rep.tracks_used, rep.tracks, rep.observations, rep.observations_rejected,
-      rep.rms_before_px, rep.rms_after_px, images[std::size_t(rep.gauge_image)].name);
+      rep.outlier_threshold_px, rep.rms_before_px, rep.rms_after_px, images[std::size_t(rep.gauge_image)].name);
   return rep;
 }
 

@@ -30,10 +30,13 @@ struct BiasAdjustmentOptions {
   // residuals beyond 1 px are down-weighted (ASP bundle_adjust's default robust threshold is 0.5 px, Cauchy).
   RobustLoss loss = RobustLoss::kHuber;
   double loss_scale_px = 1.0;
-  // After the robust solve, observations with a reprojection error above this are dropped (k px) and tracks left
-  // with fewer than 2 observations go; then a final solve with squared loss. 1 px: about three times the
-  // reprojection RMS of refined tie points after the adjustment (0.3 px on the synthetic scenes).
+  // After the robust solve, observations whose reprojection error exceeds the threshold k are dropped and tracks
+  // left with fewer than 2 observations go; then a final solve with squared loss. k = min(outlier_threshold_px,
+  // outlier_sigmas * sigma), sigma the robust per-axis spread of the residuals (their median norm / 1.1774, the
+  // median of a 2D Gaussian's norm): the 3-sigma rule on a MAD-type estimate (Rousseeuw & Leroy 1987), capped at
+  // 1 px, about three times the reprojection RMS of refined tie points (0.3 px on the synthetic scenes).
   double outlier_threshold_px = 1.0;
+  double outlier_sigmas = 3.0;
   // Weight of each point's prior towards its initial RPC intersection, pixels per metre; fixes the gauge's
   // remaining freedom (ASP bundle_adjust --tri-weight, default 0.1). Small beside the ~2 px/m of every
   // observation at 0.5 m GSD, so it moves the solution by a negligible amount.
@@ -79,6 +82,7 @@ struct BiasAdjustmentReport {
   double rms_after_px = 0;   // over the same observations after the final solve
   int tracks = 0, tracks_used = 0;
   int observations = 0, observations_rejected = 0;
+  double outlier_threshold_px = 0;  // the threshold k used
   // Per track: the adjusted point (lon, lat, h), NaN for a track that was dropped.
   std::vector<Eigen::Vector3d> points_lon_lat_h;
   // Per track and observation: kept in the final solve (false for the rejected and for dropped tracks).
