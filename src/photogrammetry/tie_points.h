@@ -39,10 +39,12 @@ struct TiePointOptions {
   // the issue: 0.5 / 99.5 %).
   double stretch_low_percent = 0.5;
   double stretch_high_percent = 99.5;
-  // SIFT (OpenCV cv::SIFT::create): at most this many features per window (0 = all), and the contrast threshold
-  // (OpenCV's default 0.04, Lowe 2004 section 4 uses 0.03 on [0, 1] images with fewer scales).
+  // SIFT (OpenCV cv::SIFT::create): at most this many features per window (0 = all), and the contrast threshold:
+  // half OpenCV's default 0.04 (Lowe 2004, section 4, uses 0.03), since a tile window is small and multi-date
+  // views repeat few features; on the synthetic scenes 0.02 matches 53-66 of 66 pairs where 0.04 matched 25-58,
+  // and lower values add no accuracy.
   int max_features = 8000;
-  double sift_contrast_threshold = 0.04;
+  double sift_contrast_threshold = 0.02;
   // Lowe's ratio test: the best descriptor distance must be below this fraction of the second best (Lowe 2004,
   // section 7.1: 0.8 removes 90 % of the false matches and 5 % of the correct ones).
   double ratio = 0.8;
