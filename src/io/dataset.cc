@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <regex>
 #include <sstream>
 
@@ -146,11 +147,42 @@ Dataset ReadDataset(const fs::path& dir) {
     if (HasExtension(f, {".json"})) jsons.push_back(f);
     if (HasExtension(f, {".tif", ".tiff"})) tifs.push_back(f);
   }
-  // Sat-NeRF JSONs are recognised by their "rpc" field; other JSON files (reports) are ignored.
-  std::vector<fs::path> satnerf;
+  // Sat-NeRF JSONs are recognised by their "rpc" field; other JSON files (reports) are ignored, unless they look
+  // like a member of the dataset: train.txt or test.txt names them, or an image of their name lies beside them.
+  // Such a file that cannot be read is an error naming it: leaving the dataset one image short in silence would
+  // hide it.
+  std::vector<fs::path> satnerf, unreadable;
   for (const auto& j : jsons) {
     const std::string text = ReadTextFile(j);
-    if (text.find("\"rpc\"") != std::string::npos) satnerf.push_back(j);
+    if (text.find("\"rpc\"") != std::string::npos) {
+      satnerf.push_back(j);
+    } else {
+      unreadable.push_back(j);
+    }
+  }
+  {
+    std::vector<std::string> listed;
+    for (const char* list : {"train.txt", "test.txt"}) {
+      if (fs::exists(dir / list)) {
+        for (auto& n : ReadNameList(dir / list)) listed.push_back(std::move(n));
+      }
+    }
+    // Only in a Sat-NeRF folder (some JSON has an RPC, or a train/test list exists): a GeoTIFF folder's other
+    // JSON files (a STAC item beside its image) are not metadata of this kind.
+    if (satnerf.empty() && listed.empty()) unreadable.clear();
+    for (const auto& j : unreadable) {
+      const std::string stem = j.stem().string();
+      const bool named = std::find(listed.begin(), listed.end(), stem) != listed.end();
+      const bool beside =
+          fs::exists(j.parent_path() / (stem + ".tif")) || fs::exists(j.parent_path() / (stem + ".tiff"));
+      if (!named && !beside) continue;
+      const std::string text = ReadTextFile(j);
+      const std::string why = text.empty()                    ? "is empty"
+                              : !nlohmann::json::accept(text) ? "is not valid JSON"
+                                                              : "has no 'rpc' field";
+      FailFile(j.string(), "{}, but {} (a Sat-NeRF image's metadata needs its RPC)", why,
+               named ? "train.txt or test.txt lists it" : "an image of its name lies beside it");
+    }
   }
 
   static const std::regex kDfcImage(R"(^(.+)_(\d{3})_RGB\.tiff?$)", std::regex::icase);

@@ -75,6 +75,42 @@ TEST(SatNerfJson, WriteReadRoundTrip) {
   EXPECT_EQ(back.footprint_lonlat.size(), 4u);
 }
 
+// A JSON that looks like a member of a Sat-NeRF dataset (train.txt lists it, or its image lies beside it) and
+// cannot be read is an error naming it, not an image fewer in silence; other JSON files are left alone.
+TEST(DatasetBadInput, UnreadableSatNerfMembersAreErrors) {
+  const fs::path d = FreshDir("satnerf_bad_member");
+  fs::copy_file(kFixture, d / "JAX_068_001_RGB.json");
+  WriteTextAtomically(d / "notes.json", "{\"comment\": \"not an image\"}");  // ignored: nothing names it
+  EXPECT_EQ(ReadDataset(d).images.size(), 1u);
+  const std::pair<std::string, std::string> cases[] = {
+      {"", "is empty, but train.txt or test.txt lists it"},
+      {std::string("\x89PNG\r\n\x1a\n\x00\xff", 10), "is not valid JSON"},
+      {std::string(100000, '[') + std::string(100000, ']'), "has no 'rpc' field"},
+      {"{\"img\": \"JAX_068_002_RGB.tif\"}", "has no 'rpc' field"},
+  };
+  for (const auto& [text, expected] : cases) {
+    WriteTextAtomically(d / "JAX_068_002_RGB.json", text);
+    WriteTextAtomically(d / "train.txt", "JAX_068_001_RGB.json\nJAX_068_002_RGB.json\n");
+    try {
+      ReadDataset(d);
+      ADD_FAILURE() << "no error for " << expected;
+    } catch (const FileError& e) {
+      EXPECT_EQ(e.path(), (d / "JAX_068_002_RGB.json").string());
+      EXPECT_NE(std::string(e.what()).find(expected), std::string::npos) << e.what();
+    }
+  }
+  // Not listed, but its image lies beside it.
+  fs::remove(d / "train.txt");
+  WriteTextAtomically(d / "JAX_068_002_RGB.tif", "x");
+  WriteTextAtomically(d / "JAX_068_002_RGB.json", "{}");
+  try {
+    ReadDataset(d);
+    ADD_FAILURE() << "no error";
+  } catch (const FileError& e) {
+    EXPECT_NE(std::string(e.what()).find("an image of its name lies beside it"), std::string::npos) << e.what();
+  }
+}
+
 TEST(Dataset, MetadataOnlySatNerfFolderAndItsReport) {
   const fs::path d = FreshDir("satnerf");
   fs::copy_file(kFixture, d / "JAX_068_001_RGB.json");
