@@ -10,6 +10,7 @@
 
 #include "geo/affine.h"
 #include "geo/sun.h"
+#include "geo/wgs84.h"
 #include "io/raster.h"
 #include "jobs/stages/registry.h"
 #include "util/atomic_file.h"
@@ -154,6 +155,12 @@ void ViewsStage::Ready(JobContext& ctx) {
   if (valid.empty()) FailFile(dsm_path.string(), "holds no valid heights");
   std::sort(valid.begin(), valid.end());
   const double lo = valid.front(), hi = valid.back();
+  if (!geo::PlausibleHeight(lo) || !geo::PlausibleHeight(hi)) {
+    FailFile(dsm_path.string(),
+             "holds heights from {} to {} m, outside the plausible range for the Earth [{}, {}] m (a unit or "
+             "an unflagged nodata value?)",
+             lo, hi, geo::kMinPlausibleHeightM, geo::kMaxPlausibleHeightM);
+  }
   // The frame's height origin at ground level: the rasterizer's altitude maps are blended values (sum w_i z_i),
   // so where coverage is partial they shrink towards z = 0; with z measured from the ground that error is a
   // fraction of a building's height rather than of the ellipsoidal height (-25 m at Jacksonville).

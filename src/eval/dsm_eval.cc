@@ -10,6 +10,7 @@
 #include <memory>
 #include <sstream>
 
+#include "geo/wgs84.h"
 #include "io/dataset.h"
 #include "io/quicklook.h"
 #include "util/error.h"
@@ -341,6 +342,18 @@ DsmPair LoadDsmPair(const DsmEvalInputs& in, const DsmScoreOptions& options, Dsm
   if (inside == 0) FailFile(in.pred.string(), "does not overlap the ground-truth box of {}", in.gt.string());
   if (valid_over_gt == 0) {
     FailFile(in.pred.string(), "has only nodata over the valid ground truth of {}", in.gt.string());
+  }
+  // Heights no place on the Earth has (a unit or an unflagged fill value) would give a score that means nothing.
+  for (const auto& [path, values] : {std::pair<const std::filesystem::path*, const std::vector<float>*>{&in.gt, &pair.gt},
+                                     {&in.pred, &pair.pred}}) {
+    for (float v : *values) {
+      if (std::isfinite(v) && !geo::PlausibleHeight(v)) {
+        FailFile(path->string(),
+                 "holds a height of {} m, outside the plausible range for the Earth [{}, {}] m (a unit or an "
+                 "unflagged nodata value?)",
+                 v, geo::kMinPlausibleHeightM, geo::kMaxPlausibleHeightM);
+      }
+    }
   }
 
   // Classes onto the box, nearest neighbour.

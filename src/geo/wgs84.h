@@ -11,6 +11,13 @@ namespace satsplat::geo {
 inline constexpr double kWgs84SemiMajorM = 6378137.0;
 inline constexpr double kWgs84Flattening = 1.0 / 298.257223563;
 
+// Plausible surface heights on the Earth, metres, ellipsoidal or orthometric: the Dead Sea shore (-430 m) and
+// Everest's summit (8,849 m), widened by the geoid's undulation (-106 to +85 m) and a margin. A DSM outside them
+// is a unit or nodata mistake (feet, millimetres, an unflagged fill value), refused naming the file.
+inline constexpr double kMinPlausibleHeightM = -700.0;
+inline constexpr double kMaxPlausibleHeightM = 9500.0;
+inline bool PlausibleHeight(double h) { return h >= kMinPlausibleHeightM && h <= kMaxPlausibleHeightM; }
+
 // Metres per degree of longitude and of latitude at a geodetic latitude and ellipsoidal height.
 inline Eigen::Vector2d MetresPerDegree(double lat_deg, double height_m) {
   const double e2 = kWgs84Flattening * (2.0 - kWgs84Flattening);

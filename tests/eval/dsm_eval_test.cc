@@ -184,6 +184,13 @@ TEST(DsmEval, BadPredictionsNameThePrediction) {
   msg = FileErrorOf([&] { EvaluateDsmFiles({f.pred, f.dir / "missing_gt.tif", f.gt_txt, std::nullopt}, {}); });
   EXPECT_TRUE(Contains(msg, "missing_gt.tif")) << msg;
 
+  // Heights no place on the Earth has (geo/wgs84.h): a unit or an unflagged fill value, not a score.
+  const fs::path huge = f.dir / "huge.tif";
+  WriteGrid(huge, kBoxPx + 40, kBoxPx + 40, kBoxEasting - 10, kBoxNorthingTop + 10, kBoxGsd,
+            [](double, double) { return 1e30; });
+  msg = FileErrorOf([&] { EvaluateDsmFiles({huge, f.gt, f.gt_txt, std::nullopt}, {}); });
+  EXPECT_TRUE(Contains(msg, huge.string()) && Contains(msg, "outside the plausible range for the Earth")) << msg;
+
   const fs::path degenerate = f.dir / "degenerate.tif";
   {
     io::Image img(16, 16, 1, 5.0f);

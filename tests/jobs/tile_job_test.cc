@@ -287,6 +287,23 @@ TEST(TileJobBadInput, InitDsmInAnotherCrs) {
   EXPECT_NE(Message([&] { RunTileJob(o); }).find("must be in a UTM zone"), std::string::npos);
 }
 
+TEST(TileJobBadInput, InitDsmWithImplausibleHeights) {
+  TileJobOptions o = Options("satsplat_job_huge_dsm", 5);
+  io::RasterFile f(InitDsm());
+  io::GeoTiffOptions g;
+  g.georeference = f.georeference();
+  g.nodata = f.nodata();
+  io::Image heights = f.Read();
+  heights.at(0, 3, 3) = 1e30f;
+  heights.at(0, 4, 4) = -1e30f;
+  const fs::path huge = o.out.parent_path() / "satsplat_dsm_huge.tif";
+  io::WriteGeoTiff(huge, heights, g);
+  o.config.initialise.dsm = huge.string();
+  const std::string m = Message([&] { RunTileJob(o); });
+  EXPECT_EQ(m.rfind(huge.string() + ": holds heights from", 0), 0u) << m;
+  EXPECT_NE(m.find("outside the plausible range for the Earth"), std::string::npos) << m;
+}
+
 TEST(TileJobBadInput, InitDsmNotCoveringTheImages) {
   TileJobOptions o = Options("satsplat_job_cover", 5);
   io::RasterFile f(InitDsm());
