@@ -53,6 +53,7 @@ find_package(PROJ REQUIRED CONFIG)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(ERFA REQUIRED IMPORTED_TARGET erfa)
 find_package(tomlplusplus REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc calib3d)
 
 # ---------------------------------------------------------------------------------------------------------------
 # Helpers: one CMake target per module (satsplat_<name>), tests labelled by module.

@@ -14,3 +14,7 @@ satsplat_add_test(photogrammetry pairs
   SOURCES
     pairs_test.cc
   DEPS satsplat::photogrammetry satsplat::synth)
+satsplat_add_test(photogrammetry matcher
+  SOURCES
+    matcher_test.cc
+  DEPS satsplat::photogrammetry)
