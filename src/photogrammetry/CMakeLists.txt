@@ -3,6 +3,7 @@
 satsplat_add_library(photogrammetry
   SOURCES
     dsm_to_surfels.cc
+    fusion.cc
     matcher.cc
     pairs.cc
     rectify.cc

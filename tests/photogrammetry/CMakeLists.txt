@@ -18,3 +18,7 @@ satsplat_add_test(photogrammetry matcher
   SOURCES
     matcher_test.cc
   DEPS satsplat::photogrammetry)
+satsplat_add_test(photogrammetry fusion
+  SOURCES
+    fusion_test.cc
+  DEPS satsplat::photogrammetry)
