@@ -67,6 +67,10 @@ cv::Mat Quantise(const std::vector<float>& g, int width, int height, double lo, 
 
 }  // namespace
 
+int PadColumns(const SgbmPlan& plan) {
+  return std::max(std::abs(plan.min_disparity), std::abs(plan.min_disparity + plan.num_disparities)) + 1;
+}
+
 std::int64_t DisparityMap::ValidCount() const {
   return std::count_if(d.begin(), d.end(), [](float v) { return std::isfinite(v); });
 }
@@ -142,8 +146,9 @@ SgbmPlan PlanSgbm(int width, int height, const DisparityRange& range, const Sgbm
   SgbmPlan plan;
   OpenCvDisparityWindow(range, &plan.min_disparity, &plan.num_disparities);
   const double budget = options.max_memory_mb * kMb;
+  const int padded = width + 2 * PadColumns(plan);
   const auto bytes = [&](SgbmMode m) {
-    return SgbmMemoryBytes(m, width, height, plan.num_disparities, options.block_size);
+    return SgbmMemoryBytes(m, padded, height, plan.num_disparities, options.block_size);
   };
   if (options.mode == SgbmMode::kAuto) {
     plan.mode = bytes(SgbmMode::kFull8Path) <= budget ? SgbmMode::kFull8Path : options.fallback_mode;
@@ -200,18 +205,31 @@ DisparityMap SgbmMatcher::Match(const io::Image& left, const io::Image& right, c
                                      options_.p1_per_area * area, options_.p2_per_area * area, disp12_max_diff,
                                      options_.prefilter_cap, options_.uniqueness_ratio, options_.speckle_window_px,
                                      options_.speckle_range_px, CvMode(plan.mode));
+  // OpenCV leaves the left columns whose whole window does not fall in the right image without a disparity
+  // (numDisparities columns, a quarter of a small tile): both images are widened by replicated border columns
+  // so that every column is searched, and matches into the border are rejected below.
+  const int pad = PadColumns(plan);
+  cv::Mat l8p, r8p;
+  cv::copyMakeBorder(l8, l8p, 0, 0, pad, pad, cv::BORDER_REPLICATE);
+  cv::copyMakeBorder(r8, r8p, 0, 0, pad, pad, cv::BORDER_REPLICATE);
+  const cv::Rect inside(pad, 0, w, h);
   cv::Mat disp_l;
-  sgbm->compute(l8, r8, disp_l);  // CV_16S, (left - right) * 16
+  {
+    cv::Mat full;
+    sgbm->compute(l8p, r8p, full);  // CV_16S, (left - right) * 16
+    disp_l = full(inside).clone();
+  }
   const int invalid_below = plan.min_disparity * kDispScale;
   cv::Mat disp_r;
   if (options_.left_right_check) {
     // The right image's disparities: match the mirrored pair (mirrored right as left). A right pixel xr then gets
     // xl - xr, the same sign and window as the left pass.
     cv::Mat lf, rf, df;
-    cv::flip(r8, lf, 1);
-    cv::flip(l8, rf, 1);
+    cv::flip(r8p, lf, 1);
+    cv::flip(l8p, rf, 1);
     sgbm->compute(lf, rf, df);
-    cv::flip(df, disp_r, 1);
+    cv::flip(df, lf, 1);
+    disp_r = lf(inside).clone();
   }
 
   // Local standard deviation of the left image over the matching window.

@@ -108,13 +108,17 @@ struct SgbmPlan {
   SgbmMode mode = SgbmMode::kFull8Path;
   double memory_mb = 0;
 };
+// Columns added on each side of both images before matching (replicated borders), so that OpenCV searches the
+// whole window for every column: the window's largest |disparity| plus one.
+int PadColumns(const SgbmPlan& plan);
 // OpenCV's window for `range` (rectify.h convention).
 void OpenCvDisparityWindow(const DisparityRange& range, int* min_disparity, int* num_disparities);
 // Estimated bytes of one SGM pass of `mode` (after OpenCV's calcBuffers: cost and aggregate volumes of all rows
 // for the full mode, of a few rows for the others).
 double SgbmMemoryBytes(SgbmMode mode, int width, int height, int num_disparities, int block_size);
-// The plan for a width x height pair; throws satsplat::Error naming the image size, the number of disparities
-// and the memory needed and allowed when even the fallback mode exceeds options.max_memory_mb.
+// The plan for a width x height pair (its memory for the padded width); throws satsplat::Error naming the image
+// size, the number of disparities and the memory needed and allowed when even the fallback mode exceeds
+// options.max_memory_mb.
 SgbmPlan PlanSgbm(int width, int height, const DisparityRange& range, const SgbmOptions& options);
 
 // What the last Match() did.

@@ -124,6 +124,12 @@ TEST(SgbmMatcher, RecoversASubPixelStepWithTheRectifyConvention) {
   EXPECT_GT(near.valid_fraction, 0.9);
   EXPECT_GT(far.valid_fraction, 0.9);
   EXPECT_EQ(m.report().plan.mode, SgbmMode::kFull8Path);
+  // The first columns are searched too (OpenCV alone leaves its window's width of them without disparity).
+  const Accuracy border = Score(d, truth, [](int c) { return c >= 4 && c < 24; });
+  std::printf("left border columns: median error %.3f px, valid %.3f\n", border.median_error,
+              border.valid_fraction);
+  EXPECT_GT(border.valid_fraction, 0.9);
+  EXPECT_LT(border.median_error, 0.25);
 }
 
 TEST(SgbmMatcher, NegativeDisparitiesAndTheRowWiseModes) {
