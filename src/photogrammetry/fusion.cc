@@ -54,6 +54,8 @@ void Components(int w, int h, In&& in, Joined&& joined, Visit&& visit) {
 
 void FusionOptions::Check() const {
   SATSPLAT_CHECK_OPTION(std::isfinite(gsd_m) && gsd_m > 0, gsd_m, "must be finite and > 0");
+  SATSPLAT_CHECK_OPTION(std::isfinite(search_radius_m) && search_radius_m <= 10 * gsd_m, search_radius_m,
+                        "must be finite and at most 10 cells (negative: one cell)");
   SATSPLAT_CHECK_OPTION(std::isfinite(agree_m) && agree_m > 0, agree_m, "must be finite and > 0");
   SATSPLAT_CHECK_OPTION_RANGE(min_pairs, 1, 255);
   SATSPLAT_CHECK_OPTION_GE(min_blob_cells, 0);
@@ -95,23 +97,41 @@ FusedDsm FuseDsm(const std::vector<PairPoints>& pairs, const Eigen::AlignedBox2d
         pairs[0].name, options.min_pairs));
   }
 
-  // Per pair: the mean height per cell.
+  // Per pair: the (weighted) mean height per cell.
+  const double radius_cells =
+      (options.search_radius_m < 0 ? kFusionSearchRadiusCells * g : options.search_radius_m) / g;
   std::vector<std::vector<float>> means(pairs.size());
   for (std::size_t p = 0; p < pairs.size(); ++p) {
-    std::vector<double> sum(n, 0.0);
-    std::vector<int> hits(n, 0);
+    std::vector<double> sum(n, 0.0), weight(n, 0.0);
     std::int64_t on_grid = 0;
     for (const Eigen::Vector3d& q : pairs[p].points) {
       if (!q.allFinite()) continue;
-      const double fc = std::floor((q.x() - x0) / g), fr = std::floor((y1 - q.y()) / g);
-      if (fc < 0 || fr < 0 || fc >= w || fr >= h) continue;
-      const std::size_t i = std::size_t(fr) * std::size_t(w) + std::size_t(fc);
-      sum[i] += q.z(), ++hits[i], ++on_grid;
+      // Continuous cell coordinates: cell (row, col) spans [col, col + 1) x [row, row + 1).
+      const double u = (q.x() - x0) / g, v = (y1 - q.y()) / g;
+      if (u >= 0 && v >= 0 && u < w && v < h) ++on_grid;
+      if (radius_cells <= 0) {
+        if (u < 0 || v < 0 || u >= w || v >= h) continue;
+        const std::size_t i = std::size_t(v) * std::size_t(w) + std::size_t(u);
+        sum[i] += q.z(), weight[i] += 1.0;
+        continue;
+      }
+      const int c0 = std::max(0, int(std::ceil(u - 0.5 - radius_cells)));
+      const int c1 = std::min(w - 1, int(std::floor(u - 0.5 + radius_cells)));
+      const int r0 = std::max(0, int(std::ceil(v - 0.5 - radius_cells)));
+      const int r1 = std::min(h - 1, int(std::floor(v - 0.5 + radius_cells)));
+      for (int r = r0; r <= r1; ++r)
+        for (int c = c0; c <= c1; ++c) {
+          const double du = c + 0.5 - u, dv = r + 0.5 - v, d2 = du * du + dv * dv;
+          if (d2 > radius_cells * radius_cells) continue;
+          const double wt = std::exp(-kFusionGaussianFactor * d2);
+          const std::size_t i = std::size_t(r) * std::size_t(w) + std::size_t(c);
+          sum[i] += wt * q.z(), weight[i] += wt;
+        }
     }
     means[p].assign(n, nan);
     std::int64_t cells = 0;
     for (std::size_t i = 0; i < n; ++i)
-      if (hits[i] > 0) means[p][i] = float(sum[i] / hits[i]), ++cells;
+      if (weight[i] > 0) means[p][i] = float(sum[i] / weight[i]), ++cells;
     st.pair_cells.push_back(cells);
     st.pair_points.push_back(on_grid);
   }

@@ -1,9 +1,10 @@
 #pragma once
 // Fusion of the triangulated points of several stereo pairs into the tile's DSM (paper, "Photogrammetric
-// initialization"; issue 13). Each pair's points are averaged per cell; across pairs the cell takes the median
-// of the pair values that agree with their median (so one wrong pair is outvoted, as in s2p's and ASP's
-// multi-pair fusion), small isolated blobs are removed and holes are filled, with a per-cell count layer that
-// tells measured cells (the number of agreeing pairs) from filled ones (0).
+// initialization"; issue 13). Each pair's points are averaged per cell (Gaussian-weighted within about a cell of
+// its centre, as ASP's point2dem does); across pairs the cell takes the median of the pair values that agree with
+// their median (so one wrong pair is outvoted, as in s2p's and ASP's multi-pair fusion), small isolated blobs are
+// removed and holes are filled, with a per-cell count layer that tells measured cells (the number of agreeing
+// pairs) from filled ones (0).
 //
 // The grid is the one of eval and of the model DSM export (jobs/model_dsm.cc): over the tile box [x0, x1] x
 // [y0, y1] (tile frame), lround((x1 - x0) / gsd) columns and lround((y1 - y0) / gsd) rows, north-up, cell
@@ -44,11 +45,20 @@ inline constexpr double kFusionBlobStepM = kFusionAgreeM;
 // Holes (8-connected unmeasured cells) up to this size are small, larger ones (water, occlusions, shadows)
 // large: 25 cells (a 2.5 x 2.5 m gap) is what the matcher's window smooths over anyway.
 inline constexpr int kFusionSmallHoleCells = 25;
+// Per pair, a cell takes the Gaussian-weighted mean of the pair's points within search_radius_m of its centre,
+// weight exp(-s (distance / gsd)^2) with s = ln 4 (0.25 at one cell): ASP point2dem's defaults
+// (--search-radius-factor about 1 cell, --gaussian-sigma-factor -log(0.25)). Triangulated points come at about
+// one per cell at the images' GSD, unevenly: binning alone leaves a fifth of the cells of each pair empty, and
+// requiring two pairs compounds it. 0 radius: the plain mean of the points inside the cell.
+inline constexpr double kFusionSearchRadiusCells = 1.0;
+inline constexpr double kFusionGaussianFactor = 1.3862943611198906;  // ln 4
 // No-data value of the written height GeoTIFF (the model DSM export's, jobs/model_dsm.h).
 inline constexpr float kFusedDsmNodata = -9999.0f;
 
 struct FusionOptions {
   double gsd_m = kFusionGsdM;
+  // Negative: kFusionSearchRadiusCells * gsd_m; 0: binning (mean of the points inside each cell).
+  double search_radius_m = -1.0;
   double agree_m = kFusionAgreeM;
   int min_pairs = kFusionMinPairs;
   int min_blob_cells = kFusionMinBlobCells;  // 0 or 1: no blob removal
@@ -74,7 +84,7 @@ struct FusionStats {
   std::int64_t small_hole_cells = 0;      // cells filled in small holes
   std::int64_t large_hole_cells = 0;      // cells filled in large holes
   std::int64_t unfilled_cells = 0;        // no data in the result
-  std::vector<std::int64_t> pair_cells;   // cells each pair has points in (in the order of the input)
+  std::vector<std::int64_t> pair_cells;   // cells each pair gave a value (in the order of the input)
   std::vector<std::int64_t> pair_points;  // points of each pair that fell on the grid
   int min_pairs_used = 0;                 // options.min_pairs, or 1 with only one pair
   double completeness = 0;                // measured_cells / cells

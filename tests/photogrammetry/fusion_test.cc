@@ -48,11 +48,18 @@ PairPoints Points(const std::string& name, const std::function<double(int, int)>
 
 bool All(int, int) { return true; }
 
+// Binning: each cell the mean of its own points, so that the values below are exact.
+FusionOptions Binning() {
+  FusionOptions o;
+  o.search_radius_m = 0;
+  return o;
+}
+
 double Truth(int r, int c) { return Ground((c + 0.5) * kG, 10.0 - (r + 0.5) * kG); }
 
 TEST(FuseDsm, GridFollowsTheDsmExportConvention) {
   PairPoints a{"a", {{0.26, 9.74, 1.0}, {19.99, 0.01, 2.0}, {20.01, 5.0, 9.0}, {-0.01, 5.0, 9.0}}};
-  FusionOptions o;
+  FusionOptions o = Binning();
   o.min_pairs = 1;
   o.fill_small_holes = o.fill_large_holes = false;
   o.min_blob_cells = 0;
@@ -78,7 +85,7 @@ TEST(FuseDsm, MedianOfAgreeingPairsRejectsAnOutlierPair) {
                                              "b", [](int, int) { return -0.1; }, All, 2),
                                          Points(
                                              "outlier", [](int, int) { return 10.0; }, All, 3)};
-  const FusedDsm f = FuseDsm(pairs, kBox);
+  const FusedDsm f = FuseDsm(pairs, kBox, Binning());
   double worst = 0;
   for (int r = 0; r < kRows; ++r)
     for (int c = 0; c < kCols; ++c) {
@@ -101,7 +108,7 @@ TEST(FuseDsm, CellsOfOnePairAreDroppedUnlessThereIsOnlyOnePair) {
                                          Points(
                                              "b", [&](int r, int c) { return in_disagree(r, c) ? 7.0 : 0.0; },
                                              [&](int r, int c) { return !in_square(r, c); }, 2)};
-  FusionOptions o;
+  FusionOptions o = Binning();
   o.fill_small_holes = o.fill_large_holes = false;
   o.min_blob_cells = 0;  // b's 7 m square would be a blob alone
   const FusedDsm f = FuseDsm(pairs, kBox, o);
@@ -129,7 +136,7 @@ TEST(FuseDsm, SmallBlobsAreRemovedAndRefilledBuildingsKept) {
   const auto building = [](int r, int c) { return r >= 8 && r < 16 && c >= 20 && c < 28; };
   const auto offset = [&](int r, int c) { return spike(r, c) || building(r, c) ? 20.0 : 0.0; };
   const std::vector<PairPoints> pairs = {Points("a", offset, All, 1), Points("b", offset, All, 2)};
-  const FusedDsm f = FuseDsm(pairs, kBox);
+  const FusedDsm f = FuseDsm(pairs, kBox, Binning());
   EXPECT_EQ(f.stats.blob_removed_cells, 4);
   EXPECT_EQ(f.stats.small_hole_cells, 4);
   EXPECT_EQ(f.stats.large_hole_cells, 0);
@@ -158,7 +165,7 @@ TEST(FuseDsm, HolesAreFilledAndMarkedInTheCountLayer) {
                                              "b", [](int, int) { return 0.0; }, has, 2),
                                          Points(
                                              "c", [](int, int) { return 0.0; }, has, 3)};
-  const FusedDsm f = FuseDsm(pairs, kBox);
+  const FusedDsm f = FuseDsm(pairs, kBox, Binning());
   EXPECT_EQ(f.stats.small_hole_cells, 9);
   EXPECT_EQ(f.stats.large_hole_cells, 40);
   EXPECT_EQ(f.stats.unfilled_cells, 0);
@@ -171,7 +178,7 @@ TEST(FuseDsm, HolesAreFilledAndMarkedInTheCountLayer) {
       EXPECT_NEAR(f.grid.dsm.at(0, r, c), Truth(r, c), 0.5);  // the ground plane, also across the holes
     }
   // Without filling the large holes they stay no data; the small one is still filled.
-  FusionOptions o;
+  FusionOptions o = Binning();
   o.fill_large_holes = false;
   const FusedDsm g = FuseDsm(pairs, kBox, o);
   EXPECT_EQ(g.stats.large_hole_cells, 0);
@@ -186,7 +193,7 @@ TEST(FuseDsm, WritesAGeoTiffThatReadsBackOnTheSameGrid) {
                                              "a", [](int, int) { return 0.0; }, All, 1),
                                          Points(
                                              "b", [](int, int) { return 0.0; }, All, 2)};
-  const FusedDsm f = FuseDsm(pairs, kBox);
+  const FusedDsm f = FuseDsm(pairs, kBox, Binning());
   const geo::TileFrame frame(geo::UtmZone{17, true}, Eigen::Vector3d(436500.0, 3354000.0, 25.0));
   const auto dir = testing::FreshDir("FuseDsm", "WritesAGeoTiff");
   WriteFusedDsm(f, frame, dir / "dsm.tif", dir / "count.tif");
@@ -201,11 +208,38 @@ TEST(FuseDsm, WritesAGeoTiffThatReadsBackOnTheSameGrid) {
   EXPECT_EQ(count.Read().at(0, 7, 9), 2.0f);
 }
 
+TEST(FuseDsm, SearchRadiusGivesEveryCellAValueFromSparsePoints) {
+  // One point every 0.7 m on a plane: binning leaves about half the 0.5 m cells empty, a one-cell Gaussian
+  // search none (every cell centre is within 0.5 m of a point of a or b), and a plane stays a plane.
+  PairPoints a{"a", {}}, b{"b", {}};
+  for (double y = -0.3; y < 10.4; y += 0.7)
+    for (double x = -0.3; x < 20.4; x += 0.7) {
+      a.points.emplace_back(x, y, Ground(x, y));
+      b.points.emplace_back(x + 0.1, y - 0.1, Ground(x + 0.1, y - 0.1));
+    }
+  FusionOptions o;
+  o.fill_small_holes = o.fill_large_holes = false;
+  const FusedDsm f = FuseDsm({a, b}, kBox, o);
+  const FusedDsm binned = FuseDsm({a, b}, kBox, [] {
+    FusionOptions ob = Binning();
+    ob.fill_small_holes = ob.fill_large_holes = false;
+    return ob;
+  }());
+  EXPECT_EQ(f.stats.measured_cells, 800);
+  EXPECT_LT(binned.stats.completeness, 0.8);
+  for (int r = 0; r < kRows; ++r)
+    for (int c = 0; c < kCols; ++c) {
+      // The weighted centroid of a cell's points is within the 0.5 m radius of its centre: at most 0.056 m of
+      // height on this plane (gradient 0.112).
+      EXPECT_NEAR(f.grid.dsm.at(0, r, c), Truth(r, c), 0.06) << r << " " << c;
+    }
+}
+
 TEST(FuseDsm, BadInputs) {
   EXPECT_THROW(FuseDsm({}, kBox), Error);
   EXPECT_THROW(FuseDsm({PairPoints{}}, Eigen::AlignedBox2d(Eigen::Vector2d(0, 0), Eigen::Vector2d(0.1, 5))),
                Error);
-  FusionOptions o;
+  FusionOptions o = Binning();
   o.agree_m = 0;
   EXPECT_THROW(o.Check(), OptionError);
   o = {};
