@@ -22,3 +22,7 @@ satsplat_add_test(photogrammetry fusion
   SOURCES
     fusion_test.cc
   DEPS satsplat::photogrammetry)
+satsplat_add_test(photogrammetry stereo_dsm
+  SOURCES
+    stereo_dsm_test.cc
+  DEPS satsplat::photogrammetry satsplat::synth)
