@@ -18,6 +18,9 @@ constexpr int kDispScale = 16;
 // Rows of the cost volume that the row-wise modes keep (after OpenCV's calcBuffers: the block's running sums,
 // the current row's cost and aggregate, and the path buffers of two rows for up to 8 directions), rounded up.
 constexpr int kRowBuffersBeyondBlock = 40;
+// OpenCV's disparities are 16-bit with 4 fraction bits (+-2048 px); a margin for the window's rounding and its
+// invalid value.
+constexpr double kMaxAbsDisparityPx = 2000.0;
 // disp12MaxDiff beyond any disparity: disables OpenCV's internal left-right test.
 constexpr int kNoDisp12Check = 1 << 20;
 
@@ -52,14 +55,15 @@ double Quantile(std::vector<float>* v, double q) {
   return (*v)[k];
 }
 
-cv::Mat Quantise(const std::vector<float>& g, int width, int height, double lo, double hi) {
+// NaN pixels take grey level `fill`.
+cv::Mat Quantise(const std::vector<float>& g, int width, int height, double lo, double hi, std::uint8_t fill) {
   cv::Mat out(height, width, CV_8U);
   const double scale = hi > lo ? 255.0 / (hi - lo) : 0.0;
   for (int r = 0; r < height; ++r) {
     auto* row = out.ptr<std::uint8_t>(r);
     for (int c = 0; c < width; ++c) {
       const float v = g[std::size_t(r) * std::size_t(width) + std::size_t(c)];
-      row[c] = std::isfinite(v) ? std::uint8_t(std::clamp((v - lo) * scale + 0.5, 0.0, 255.0)) : 0;
+      row[c] = std::isfinite(v) ? std::uint8_t(std::clamp((v - lo) * scale + 0.5, 0.0, 255.0)) : fill;
     }
   }
   return out;
@@ -144,6 +148,9 @@ SgbmPlan PlanSgbm(int width, int height, const DisparityRange& range, const Sgbm
   if (!(std::isfinite(range.min) && std::isfinite(range.max)) || range.min > range.max)
     Fail("disparity range [{}, {}] is empty or not finite", range.min, range.max);
   SgbmPlan plan;
+  if (std::max(std::abs(range.min), std::abs(range.max)) > kMaxAbsDisparityPx)
+    Fail("disparity range [{}, {}] px exceeds the {} px that OpenCV's 16-bit fixed-point disparities hold",
+         range.min, range.max, kMaxAbsDisparityPx);
   OpenCvDisparityWindow(range, &plan.min_disparity, &plan.num_disparities);
   const double budget = options.max_memory_mb * kMb;
   const int padded = width + 2 * PadColumns(plan);
@@ -193,8 +200,14 @@ DisparityMap SgbmMatcher::Match(const io::Image& left, const io::Image& right, c
   if (pooled.empty()) return out;
   report_.quantise_low = Quantile(&pooled, options_.quantile_low);
   report_.quantise_high = Quantile(&pooled, options_.quantile_high);
-  const cv::Mat l8 = Quantise(gl, w, h, report_.quantise_low, report_.quantise_high);
-  const cv::Mat r8 = Quantise(gr, w, h, report_.quantise_low, report_.quantise_high);
+  // No-data pixels (outside the source window) take the median grey: a flat area without matches and without
+  // the strong edge that black would put into its neighbours' costs.
+  const double median = Quantile(&pooled, 0.5);
+  const double span = report_.quantise_high - report_.quantise_low;
+  const auto fill =
+      std::uint8_t(span > 0 ? std::clamp((median - report_.quantise_low) * 255.0 / span + 0.5, 0.0, 255.0) : 0.0);
+  const cv::Mat l8 = Quantise(gl, w, h, report_.quantise_low, report_.quantise_high, fill);
+  const cv::Mat r8 = Quantise(gr, w, h, report_.quantise_low, report_.quantise_high, fill);
 
   const int area = options_.block_size * options_.block_size;  // one channel
   // OpenCV's own left-right test (from the left pass's cost volume, whole pixels; a non-positive value means 1,

@@ -263,6 +263,7 @@ TEST(SgbmMatcher, BadInputsAndOptions) {
   SgbmMatcher m;
   EXPECT_THROW(m.Match(io::Image(10, 10, 1), io::Image(11, 10, 1), Range(0, 1)), Error);
   EXPECT_THROW(m.Match(io::Image(10, 10, 1), io::Image(10, 10, 1), Range(3, 1)), Error);
+  EXPECT_THROW(PlanSgbm(100, 100, Range(-10, 2500), SgbmOptions{}), Error);
 }
 
 }  // namespace
