@@ -2,7 +2,7 @@
 // Fusion of the triangulated points of several stereo pairs into the tile's DSM (paper, "Photogrammetric
 // initialization"; issue 13). Each pair's points are averaged per cell (Gaussian-weighted within about a cell of
 // its centre, as ASP's point2dem does); across pairs the cell takes the median of the pair values that agree with
-// their median (so one wrong pair is outvoted, as in s2p's and ASP's multi-pair fusion), small isolated blobs are
+// their median (a robust vote: one wrong pair is outvoted), small isolated blobs are
 // removed and holes are filled, with a per-cell count layer that tells measured cells (the number of agreeing
 // pairs) from filled ones (0).
 //

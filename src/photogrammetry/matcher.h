@@ -67,7 +67,9 @@ inline constexpr double kLeftRightMaxDiffPx = 1.0;
 // textureThreshold, which StereoSGBM lacks).
 inline constexpr double kMinTextureStd = 1.0;
 // Memory budget of one SGM pass. The full 8-path mode keeps the cost volume and its aggregate for the whole
-// image (4 bytes per pixel and disparity); 2 GB holds a 1000 x 1000 window with 512 disparities.
+// image (4 bytes per pixel and disparity, over the padded width, PadColumns); 2 GB holds a 1000 x 1000 window
+// with about 300 disparities, far more than a tile needs (a 128 m tile with its margin at 0.5 m GSD is about
+// 400 x 400 px with a hundred disparities: about 0.1 GB).
 inline constexpr double kSgbmMaxMemoryMb = 2048.0;
 
 enum class SgbmMode {
