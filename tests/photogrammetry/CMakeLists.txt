@@ -22,3 +22,15 @@ satsplat_add_test(photogrammetry bias_adjustment
   SOURCES
     bias_adjustment_test.cc
   DEPS satsplat::photogrammetry satsplat::synth satsplat::io spdlog::spdlog nlohmann_json::nlohmann_json)
+satsplat_add_test(photogrammetry matcher
+  SOURCES
+    matcher_test.cc
+  DEPS satsplat::photogrammetry)
+satsplat_add_test(photogrammetry fusion
+  SOURCES
+    fusion_test.cc
+  DEPS satsplat::photogrammetry)
+satsplat_add_test(photogrammetry stereo_dsm
+  SOURCES
+    stereo_dsm_test.cc
+  DEPS satsplat::photogrammetry satsplat::synth)
