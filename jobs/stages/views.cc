@@ -15,6 +15,7 @@
 #include "jobs/stages/registry.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "util/quantile.h"
 
 namespace satsplat::jobs {
 namespace fs = std::filesystem;
@@ -33,28 +34,31 @@ constexpr double kMaskInsetM = 1.0;
 constexpr double kGroundPercentile = 0.1;
 // A tile's extent may pass the init DSM's edge by this fraction of a cell (rounding of UTM coordinates).
 constexpr double kTileEdgeSlackCells = 1e-3;
+// Quantile of a 16-bit window's values taken as its white (the brightest 0.1 % saturate).
+constexpr double kWhitePercentile = 0.999;
 // Minimum number of images for a tile.
 constexpr int kMinImages = 2;
 
-// Reads an image as 3 x H x W floats in [0, 1]: 8-bit over 255, 16-bit over the 99.9th percentile (pan-sharpened
-// or raw DNs have no fixed white), single bands repeated.
+// Reads the window of an image as 3 x H x W floats in [0, 1]: 8-bit over 255, 16-bit over the window's
+// kWhitePercentile (pan-sharpened or raw DNs have no fixed white), single bands repeated.
 splat::Image<float> ReadTarget(const io::SatImage& im, int c0, int r0, int w, int h) {
   io::RasterFile f(im.image_path);
-  const io::Image all = f.Read();
+  // Only the tile's window is read: deliveries are 40,000 pixels a side and more.
+  std::vector<int> bands;
+  for (int b = 1; b <= std::min(3, f.bands()); ++b) bands.push_back(b);
+  const io::Image win = f.ReadWindow(c0, r0, w, h, bands);
   splat::Image<float> t(3, h, w);
   double white = 255.0;
   if (f.bits_per_sample() > 8) {
-    std::vector<float> v(all.data);
-    std::nth_element(v.begin(), v.begin() + std::ptrdiff_t(v.size() * 999 / 1000), v.end());
-    white = std::max(1.0f, v[v.size() * 999 / 1000]);
+    // 16-bit: the white point of the window (kWhitePercentile of its values), not of the whole image.
+    std::vector<float> v(win.data);
+    white = std::max(1.0, double(QuantileInPlace(v, kWhitePercentile)));
   }
   for (int c = 0; c < 3; ++c) {
-    const int band = std::min(c, all.bands - 1);
+    const int band = std::min(c, win.bands - 1);
     for (int r = 0; r < h; ++r)
-      for (int col = 0; col < w; ++col) {
-        const int rr = std::clamp(r0 + r, 0, all.height - 1), cc = std::clamp(c0 + col, 0, all.width - 1);
-        t.at(c, r, col) = float(std::clamp(all.at(band, rr, cc) / white, 0.0, 1.0));
-      }
+      for (int col = 0; col < w; ++col)
+        t.at(c, r, col) = float(std::clamp(win.at(band, r, col) / white, 0.0, 1.0));
   }
   return t;
 }

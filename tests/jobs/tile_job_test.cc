@@ -270,6 +270,35 @@ TEST(TileJobBadInput, AnImageTheDatasetLacks) {
   EXPECT_NE(m.find(TinyScene().string() + ": has no image 'SYN_011_099_RGB'"), std::string::npos) << m;
 }
 
+// 16-bit deliveries: each view's window is stretched by its own white point, so the training views look like the
+// 8-bit ones (the initial PSNR stays close; with an 8-bit white of 255 every pixel would saturate).
+TEST(TileJob, SixteenBitImagesAreStretchedByTheirWindow) {
+  const fs::path copy = fs::temp_directory_path() / ("satsplat_job_16bit_scene_" + std::to_string(::getpid()));
+  fs::remove_all(copy);
+  fs::copy(TinyScene(), copy, fs::copy_options::recursive);
+  for (const auto& e : fs::directory_iterator(copy)) {
+    const std::string name = e.path().filename().string();
+    if (name.size() < 8 || name.substr(name.size() - 8) != "_RGB.tif") continue;
+    io::RasterFile f(e.path());
+    io::GeoTiffOptions g;
+    g.type = io::SampleType::kUInt16;
+    g.rpc = f.ReadRpc();
+    g.georeference = f.georeference();
+    g.metadata = f.Metadata();
+    io::Image pixels = f.Read();
+    for (float& v : pixels.data) v *= 37.0f;  // DNs up to about 9,400, as an 11-bit sensor's
+    io::WriteGeoTiff(e.path(), pixels, g);
+  }
+  TileJobOptions eight = Options("satsplat_job_8bit", 0);
+  eight.config.exports.renders = false;
+  TileJobOptions sixteen = Options("satsplat_job_16bit", 0);
+  sixteen.dataset = copy;
+  sixteen.config.exports.renders = false;
+  const auto a = nlohmann::json::parse(ReadTextFile(RunTileJob(eight).metrics_json));
+  const auto b = nlohmann::json::parse(ReadTextFile(RunTileJob(sixteen).metrics_json));
+  EXPECT_NEAR(b["psnr_before_db"].get<double>(), a["psnr_before_db"].get<double>(), 3.0);
+}
+
 TEST(TileJobBadInput, InitDsmInAnotherCrs) {
   TileJobOptions o = Options("satsplat_job_crs", 5);
   io::RasterFile f(InitDsm());
