@@ -18,16 +18,7 @@ using testing::MakeJaxScene;
 using testing::SyntheticScene;
 using testing::SyntheticView;
 
-// Random tile-frame points of the box, off the virtual-match grid.
-std::vector<Eigen::Vector3d> RandomPoints(const geo::Box3& box, int n, unsigned seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
-  std::vector<Eigen::Vector3d> out;
-  for (int i = 0; i < n; ++i) {
-    out.push_back(box.min + Eigen::Vector3d(u(rng), u(rng), u(rng)).cwiseProduct(box.max - box.min));
-  }
-  return out;
-}
+using testing::RandomPoints;
 
 struct RowCheck {
   double max_px = 0;

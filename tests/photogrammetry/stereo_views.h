@@ -3,7 +3,9 @@
 // and synthetic pushbroom-like views (a perspective camera at orbit distance, the RPC fitted to it as a provider
 // would, synth/camera.h) at chosen incidences over the same box.
 
+#include <random>
 #include <string>
+#include <vector>
 
 #include "../geo/fixture.h"
 #include "geo/affine.h"
@@ -64,5 +66,16 @@ struct SyntheticScene {
   geo::TileFrame frame = geo::TileFrame::AtLonLat(-81.66, 30.35, 0.0);
   geo::Box3 box{Eigen::Vector3d(-100, -100, 0), Eigen::Vector3d(100, 100, 40)};
 };
+
+// n random tile-frame points of the box (off the virtual-match grid), reproducible for a seed.
+inline std::vector<Eigen::Vector3d> RandomPoints(const geo::Box3& box, int n, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::vector<Eigen::Vector3d> out;
+  for (int i = 0; i < n; ++i) {
+    out.push_back(box.min + Eigen::Vector3d(u(rng), u(rng), u(rng)).cwiseProduct(box.max - box.min));
+  }
+  return out;
+}
 
 }  // namespace satsplat::testing
