@@ -10,6 +10,7 @@
 #include "jobs/stages/registry.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "util/folder_lock.h"
 
 namespace satsplat::jobs {
 namespace fs = std::filesystem;
@@ -41,6 +42,7 @@ TileJobResult RunTileJob(const TileJobOptions& options) {
   JobContext ctx;
   ctx.options = options;
   fs::create_directories(options.out);
+  const FolderLock lock(options.out);  // one job per folder
   std::vector<std::unique_ptr<Stage>> stages;
   for (const auto& name : options.config.job.Pipeline()) stages.push_back(MakeStage(name));
   const std::string toml = options.config.ToToml();

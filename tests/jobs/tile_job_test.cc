@@ -304,6 +304,7 @@ TEST(TileJobBadInput, InitDsmInAnotherCrs) {
   io::RasterFile f(InitDsm());
   io::GeoTiffOptions g;
   g.georeference = f.georeference();
+  g.nodata = f.nodata();
   g.georeference->epsg = 32618;
   g.georeference->wkt.clear();
   const fs::path moved = o.out.parent_path() / "satsplat_dsm_18n.tif";
@@ -338,6 +339,7 @@ TEST(TileJobBadInput, InitDsmNotCoveringTheImages) {
   io::RasterFile f(InitDsm());
   io::GeoTiffOptions g;
   g.georeference = f.georeference();
+  g.nodata = f.nodata();
   g.georeference->geotransform[0] += 5000.0;  // 5 km east
   const fs::path moved = o.out.parent_path() / "satsplat_dsm_far.tif";
   io::WriteGeoTiff(moved, f.Read(), g);
