@@ -9,6 +9,7 @@ satsplat_add_library(photogrammetry
     matcher.cc
     pairs.cc
     rectify.cc
+    stereo.cc
     tie_points.cc
     triangulate.cc
   PUBLIC_DEPS satsplat::io satsplat::geo satsplat::splat satsplat::util

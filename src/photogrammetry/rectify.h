@@ -23,6 +23,7 @@
 #include "geo/affine.h"
 #include "io/dataset.h"
 #include "io/raster.h"
+#include "photogrammetry/pixel_window.h"
 #include "splat/camera.h"
 
 namespace satsplat::geo {
@@ -152,12 +153,6 @@ std::vector<RectifiedPiece> RectifySubdivided(const StereoView& left, const Ster
 
 // Disparity (right col - left col, rectified) of a tile-frame point seen through both RPCs.
 double DisparityOf(const Rectification& r, const geo::TileFrame& frame, const Eigen::Vector3d& p_tile);
-
-// A window of an image's pixels: columns [col0, col0 + width), rows [row0, row0 + height).
-struct PixelWindow {
-  int col0 = 0, row0 = 0, width = 0, height = 0;
-  bool empty() const { return width <= 0 || height <= 0; }
-};
 
 // The window of an image (image_width x image_height) that the rectified image of `map` (out_width x
 // out_height) samples, with one pixel to spare for the interpolation, clipped to the image (empty when

@@ -21,6 +21,7 @@
 #include "geo/affine.h"
 #include "io/dataset.h"
 #include "io/raster.h"
+#include "photogrammetry/pixel_window.h"
 
 namespace satsplat::geo {
 class TileFrame;
@@ -90,9 +91,6 @@ struct Track {
 };
 
 // The pixel window of an image read for a tile: [col0, col0 + width) x [row0, row0 + height).
-struct PixelWindow {
-  int col0 = 0, row0 = 0, width = 0, height = 0;
-};
 
 struct PairStats {
   int image_a = 0, image_b = 0;

@@ -34,3 +34,7 @@ satsplat_add_test(photogrammetry stereo_dsm
   SOURCES
     stereo_dsm_test.cc
   DEPS satsplat::photogrammetry satsplat::synth)
+satsplat_add_test(photogrammetry stereo
+  SOURCES
+    stereo_test.cc
+  DEPS satsplat::photogrammetry satsplat::synth satsplat::io nlohmann_json::nlohmann_json)
