@@ -26,10 +26,12 @@ add_executable(satsplat
   commands/plan.cc
   commands/reconstruct.cc
   commands/run.cc
+  commands/stereo.cc
   commands/synth.cc)
 target_include_directories(satsplat PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(satsplat PRIVATE satsplat::io satsplat::geo satsplat::util CLI11::CLI11 spdlog::spdlog
                                        nlohmann_json::nlohmann_json satsplat::cluster satsplat::tiling
-                                       satsplat::splat satsplat::eval satsplat::synth satsplat::jobs)
+                                       satsplat::splat satsplat::eval satsplat::synth satsplat::jobs
+                                       satsplat::photogrammetry)
 satsplat_warnings(satsplat)
 install(TARGETS satsplat RUNTIME DESTINATION bin)

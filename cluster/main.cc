@@ -26,6 +26,7 @@ int main(int argc, char** argv) {
   satsplat::cli::RegisterEvalCommand(app);
   satsplat::cli::RegisterReconstructCommand(app);
   satsplat::cli::RegisterDemoCommand(app);
+  satsplat::cli::RegisterStereoCommand(app);
   satsplat::cli::RegisterPlanCommand(app);
   satsplat::cli::RegisterRunCommand(app);
   satsplat::cli::RegisterMosaicCommand(app);

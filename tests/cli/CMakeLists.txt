@@ -9,3 +9,7 @@ satsplat_add_test(cli reconstruct_cli SOURCES reconstruct_cli_test.cc DEPS satsp
                   LABELS e2e)
 target_compile_definitions(cli_reconstruct_cli_test PRIVATE SATSPLAT_EXE="$<TARGET_FILE:satsplat>")
 add_dependencies(cli_reconstruct_cli_test satsplat)
+satsplat_add_test(cli stereo_cli SOURCES stereo_cli_test.cc DEPS satsplat::util nlohmann_json::nlohmann_json fmt::fmt
+                  LABELS e2e)
+target_compile_definitions(cli_stereo_cli_test PRIVATE SATSPLAT_EXE="$<TARGET_FILE:satsplat>")
+add_dependencies(cli_stereo_cli_test satsplat)
