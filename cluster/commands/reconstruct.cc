@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include "commands/commands.h"
+#include "commands/stereo_command.h"
 #include "eval/dsm_eval.h"
 #include "jobs/tile_job.h"
 #include "synth/synth.h"
@@ -97,7 +98,8 @@ void RegisterReconstructCommand(CLI::App& app) {
 }
 
 void RegisterDemoCommand(CLI::App& app) {
-  CLI::App* cmd = app.add_subcommand("demo", "Synthesise the `small` scene, reconstruct it and score the DSM");
+  CLI::App* cmd = app.add_subcommand(
+      "demo", "Synthesise the `small` scene, make its DSM by stereo, reconstruct it and score the DSM");
   struct Args {
     std::string out = "satsplat-demo";
     std::string preset = "small";
@@ -127,7 +129,22 @@ void RegisterDemoCommand(CLI::App& app) {
     jobs::TileJobOptions o;
     o.dataset = scene;
     o.out = out / "reconstruction";
-    o.config.initialise.dsm = (scene / "init" / (aoi + "_DSM_init.tif")).string();
+    // The initial DSM from the images alone (satsplat stereo over the scene's AOI and altitude range).
+    StereoArgs st;
+    st.dataset = scene.string();
+    st.out = (out / "stereo" / "dsm.tif").string();
+    st.json = (out / "stereo" / "report.json").string();
+    {
+      const double half = truth["aoi_m"].get<double>() / 2;
+      const auto& origin = truth["tile_origin_utm"];
+      const double e = origin[0], n = origin[1];
+      st.aoi = fmt::format("{},{},{},{}", e - half, n - half, e + half, n + half);
+      st.heights = fmt::format("{},{}", truth["altitude_range_m"][0].get<double>(),
+                               truth["altitude_range_m"][1].get<double>());
+      st.epsg = truth["utm_epsg"].get<int>();
+    }
+    if (!fs::exists(st.out)) RunStereoCommand(st);
+    o.config.initialise.dsm = fs::absolute(st.out).string();
     o.config.optimise.iterations = a->iterations > 0 ? a->iterations : kDemoIterations;
     o.on_step = ProgressPrinter(o.config.job.log_every);
     const jobs::TileJobResult r = jobs::RunTileJob(o);
@@ -138,8 +155,17 @@ void RegisterDemoCommand(CLI::App& app) {
     in.gt_txt = scene / (aoi + "_DSM.txt");
     in.cls = scene / (aoi + "_CLS.tif");
     const auto looks = eval::WriteDsmQuicklooks(eval::EvaluateDsmFiles(in, {}), o.out / "quicklooks", "dsm");
+    {
+      eval::DsmEvalInputs synthetic = in;
+      synthetic.pred = scene / "init" / (aoi + "_DSM_init.tif");
+      std::cout << fmt::format(
+          "demo: stereo DSM from the images MAE_reg {:.3f} m (the scene's synthetic "
+          "photogrammetry-like DSM: {:.3f} m)\n",
+          m["init_mae_reg_m"].get<double>(), eval::EvaluateDsmFiles(synthetic, {}).evaluation.scene.mae_reg_m);
+    }
     std::cout << fmt::format(
-        "demo: DSM MAE_reg {:.3f} m (initial DSM {:.3f} m), training-view PSNR {:.2f} -> {:.2f} dB, {} surfels, "
+        "demo: DSM MAE_reg {:.3f} m (initial stereo DSM {:.3f} m), training-view PSNR {:.2f} -> {:.2f} dB, {} "
+        "surfels, "
         "{:.0f} s\n",
         m["mae_reg_m"].get<double>(), m["init_mae_reg_m"].get<double>(), m["psnr_before_db"].get<double>(),
         m["psnr_after_db"].get<double>(), m["surfels"].get<int>(), timer.Seconds());
@@ -147,9 +173,9 @@ void RegisterDemoCommand(CLI::App& app) {
       // The stages as the runner recorded them (OUT/stages.json, docs/formats.md "Stage records").
       const auto records = nlohmann::json::parse(ReadTextFile(o.out / "stages.json"));
       std::string line;
-      for (const auto& st : records["stages"]) {
-        line += fmt::format("{}{} {:.1f} s", line.empty() ? "" : ", ", st["name"].get<std::string>(),
-                            st["seconds"].get<double>());
+      for (const auto& rec : records["stages"]) {
+        line += fmt::format("{}{} {:.1f} s", line.empty() ? "" : ", ", rec["name"].get<std::string>(),
+                            rec["seconds"].get<double>());
       }
       std::cout << "demo: stages " << line << "\n";
     }
