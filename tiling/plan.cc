@@ -23,7 +23,7 @@ namespace {
 constexpr double kCellSlack = 1e-6;
 constexpr const char* kPlanFormatName = "satsplat-plan";
 
-bool IsUtm(int epsg) { return (epsg > 32600 && epsg <= 32660) || (epsg > 32700 && epsg <= 32760); }
+bool IsUtm(int epsg) { return geo::UtmZoneOfEpsg(epsg).has_value(); }
 
 struct DsmFacts {
   int epsg = 0;
@@ -141,8 +141,9 @@ Plan MakePlan(const io::Dataset& dataset, const PlanOptions& options) {
     } else {
       off /= double(dataset.images.size());
       plan.h_min = off - kDefaultHeightHalfRangeM, plan.h_max = off + kDefaultHeightHalfRangeM;
-      spdlog::warn("plan: heights {:.0f}..{:.0f} m from the RPC offset; pass --dsm or --heights for the real range",
-                   plan.h_min, plan.h_max);
+      spdlog::warn(
+          "plan: heights {:.0f}..{:.0f} m from the RPC offset; pass --dsm or --heights for the real range",
+          plan.h_min, plan.h_max);
     }
   }
 
@@ -199,7 +200,8 @@ Plan MakePlan(const io::Dataset& dataset, const PlanOptions& options) {
                      std::min(cells_x, cx1 + half_overlap), std::min(cells_y, cy1 + half_overlap));
       t.centre_e = 0.5 * (t.core.e0 + t.core.e1), t.centre_n = 0.5 * (t.core.n0 + t.core.n1);
 
-      const geo::TileFrame frame(zone, Eigen::Vector3d(std::round(t.centre_e), std::round(t.centre_n), plan.h_min));
+      const geo::TileFrame frame(zone,
+                                 Eigen::Vector3d(std::round(t.centre_e), std::round(t.centre_n), plan.h_min));
       const Eigen::Vector3d o = frame.origin();
       const geo::Box3 box3{{t.extent.e0 - o.x(), t.extent.n0 - o.y(), 0.0},
                            {t.extent.e1 - o.x(), t.extent.n1 - o.y(), plan.h_max - plan.h_min}};
@@ -236,7 +238,8 @@ void WritePlan(const fs::path& path, const Plan& plan) {
   for (const Tile& t : plan.tiles) {
     json images = json::array();
     for (const auto& im : t.images) {
-      images.push_back({{"name", im.name}, {"affine_rms_px", im.affine_rms_px}, {"affine_max_px", im.affine_max_px}});
+      images.push_back(
+          {{"name", im.name}, {"affine_rms_px", im.affine_rms_px}, {"affine_max_px", im.affine_max_px}});
     }
     tiles.push_back({{"id", t.id},
                      {"row", t.row},

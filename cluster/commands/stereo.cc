@@ -2,6 +2,7 @@
 //                 [--max-pairs N] [--json R.json]
 
 #include "photogrammetry/stereo.h"
+#include "tiling/plan.h"
 
 #include <spdlog/spdlog.h>
 
@@ -26,9 +27,9 @@ using nlohmann::json;
 
 namespace {
 
-// Without --heights or the images' min/max altitude metadata, the RPC height offset +- this (as `satsplat
-// plan`; docs/architecture.md, "Distribution: plan, run, mosaic").
-constexpr double kDefaultHalfHeightRangeM = 100.0;
+// Without --heights or the images' min/max altitude metadata: the RPC height offset +- the plan's default
+// (tiling::kDefaultHeightHalfRangeM), as `satsplat plan` does.
+constexpr double kDefaultHalfHeightRangeM = tiling::kDefaultHeightHalfRangeM;
 
 std::vector<double> ParseNumbers(const std::string& text, std::size_t n, const char* option) {
   std::vector<double> v;
@@ -61,10 +62,9 @@ StereoSummary RunStereoCommand(const StereoArgs& args) {
   }
   geo::UtmZone zone;
   if (a->epsg > 0) {
-    if (!((a->epsg > 32600 && a->epsg <= 32660) || (a->epsg > 32700 && a->epsg <= 32760))) {
-      Fail("--epsg {} is not a UTM zone (326zz or 327zz)", a->epsg);
-    }
-    zone = geo::UtmZone{a->epsg % 100, a->epsg < 32700};
+    const std::optional<geo::UtmZone> utm = geo::UtmZoneOfEpsg(a->epsg);
+    if (!utm) Fail("--epsg {} is not a UTM zone (326zz or 327zz)", a->epsg);
+    zone = *utm;
   } else {
     zone = geo::UtmZoneOf(ds.images.front().rpc.lon_offset, ds.images.front().rpc.lat_offset);
   }

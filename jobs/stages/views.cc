@@ -128,11 +128,12 @@ void ViewsStage::Ready(JobContext& ctx) {
   const auto georef = dsm_file.georeference();
   if (!georef) FailFile(dsm_path.string(), "has no georeferencing");
   const int epsg = georef->epsg;
-  if (!((epsg > 32600 && epsg <= 32660) || (epsg > 32700 && epsg <= 32760))) {
+  const std::optional<geo::UtmZone> utm = geo::UtmZoneOfEpsg(epsg);
+  if (!utm) {
     FailFile(dsm_path.string(), "is in EPSG:{}; the initial DSM must be in a UTM zone (EPSG 326zz or 327zz)",
              epsg);
   }
-  const geo::UtmZone zone{epsg % 100, epsg < 32700};
+  const geo::UtmZone zone = *utm;
   const auto& gt = georef->geotransform;
   double e0 = gt[0], n0 = gt[3], e1 = gt[0] + gt[1] * dsm_file.width(), n1 = gt[3] + gt[5] * dsm_file.height();
   int win_c0 = 0, win_r0 = 0, win_w = dsm_file.width(), win_h = dsm_file.height();

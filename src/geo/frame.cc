@@ -10,6 +10,11 @@ namespace satsplat::geo {
 
 std::string UtmZone::Name() const { return fmt::format("{}{}", zone, north ? 'N' : 'S'); }
 
+std::optional<UtmZone> UtmZoneOfEpsg(int epsg) {
+  if ((epsg > 32600 && epsg <= 32660) || (epsg > 32700 && epsg <= 32760)) return UtmZone{epsg % 100, epsg < 32700};
+  return std::nullopt;
+}
+
 UtmZone UtmZoneOf(double lon_deg, double lat_deg) {
   SATSPLAT_CHECK(std::isfinite(lon_deg) && std::isfinite(lat_deg) && lat_deg >= -80.0 && lat_deg <= 84.0,
                  "UTM is defined for latitudes in [-80, 84], got ({}, {})", lon_deg, lat_deg);
@@ -21,10 +26,14 @@ UtmZone UtmZoneOf(double lon_deg, double lat_deg) {
   if (lat_deg >= 56.0 && lat_deg < 64.0 && lon_deg >= 3.0 && lon_deg < 12.0) zone = 32;
   // Svalbard: zones 31, 33, 35, 37 between 72 and 84 N.
   if (lat_deg >= 72.0) {
-    if (lon_deg >= 0.0 && lon_deg < 9.0) zone = 31;
-    else if (lon_deg >= 9.0 && lon_deg < 21.0) zone = 33;
-    else if (lon_deg >= 21.0 && lon_deg < 33.0) zone = 35;
-    else if (lon_deg >= 33.0 && lon_deg < 42.0) zone = 37;
+    if (lon_deg >= 0.0 && lon_deg < 9.0)
+      zone = 31;
+    else if (lon_deg >= 9.0 && lon_deg < 21.0)
+      zone = 33;
+    else if (lon_deg >= 21.0 && lon_deg < 33.0)
+      zone = 35;
+    else if (lon_deg >= 33.0 && lon_deg < 42.0)
+      zone = 37;
   }
   return {zone, lat_deg >= 0.0};
 }

@@ -3,8 +3,8 @@
 // in the UTM zone of the area's centre (EPSG 326zz north, 327zz south). Conversions go through PROJ.
 
 #include <Eigen/Core>
-
 #include <memory>
+#include <optional>
 #include <string>
 
 namespace satsplat::geo {
@@ -18,6 +18,8 @@ struct UtmZone {
 
 // The UTM zone of a point, with the Norway (32V) and Svalbard (31X-37X) exceptions. Latitude 0 is north.
 UtmZone UtmZoneOf(double lon_deg, double lat_deg);
+// The zone of a UTM EPSG code (326zz north, 327zz south, zz in 1..60); nullopt for any other code.
+std::optional<UtmZone> UtmZoneOfEpsg(int epsg);
 
 // WGS84 lon/lat <-> UTM easting/northing through PROJ (one transformation object; not thread-safe: use one
 // per thread).
@@ -29,7 +31,7 @@ class UtmProjection {
   UtmProjection& operator=(UtmProjection&&) noexcept;
 
   const UtmZone& zone() const { return zone_; }
-  Eigen::Vector2d Forward(const Eigen::Vector2d& lon_lat) const;   // -> (easting, northing)
+  Eigen::Vector2d Forward(const Eigen::Vector2d& lon_lat) const;     // -> (easting, northing)
   Eigen::Vector2d Inverse(const Eigen::Vector2d& east_north) const;  // -> (lon, lat)
 
  private:

@@ -39,6 +39,28 @@ TileJobOptions Options(const std::string& out_name, int iterations) {
   return o;
 }
 
+// A copy of the tiny scene whose images are rewritten as `type` with their pixels times `scale`, their RPCs and
+// georeference, and their metadata items (sun, time) only when `keep_metadata`.
+fs::path CopyTinyScene(const std::string& name, io::SampleType type, bool keep_metadata, float scale = 1.0f) {
+  const fs::path copy = fs::temp_directory_path() / (name + "_" + std::to_string(::getpid()));
+  fs::remove_all(copy);
+  fs::copy(TinyScene(), copy, fs::copy_options::recursive);
+  for (const auto& e : fs::directory_iterator(copy)) {
+    const std::string file = e.path().filename().string();
+    if (file.size() < 8 || file.substr(file.size() - 8) != "_RGB.tif") continue;
+    io::RasterFile f(e.path());
+    io::GeoTiffOptions g;
+    g.type = type;
+    g.rpc = f.ReadRpc();
+    g.georeference = f.georeference();
+    if (keep_metadata) g.metadata = f.Metadata();
+    io::Image pixels = f.Read();
+    for (float& v : pixels.data) v *= scale;
+    io::WriteGeoTiff(e.path(), pixels, g);
+  }
+  return copy;
+}
+
 std::string Message(const std::function<void()>& f) {
   try {
     f();
@@ -237,22 +259,7 @@ TEST(TileJob, RestartDiscardsTheEarlierJobAndItsCheckpoint) {
 // Images without sun angles or acquisition time (as real crops often come): an error naming the image while the
 // shadows need the sun; with optimise.shadows = false the job runs, in the same folder.
 TEST(TileJob, ImagesWithoutSunRunWithTheShadowsOff) {
-  const fs::path copy = fs::temp_directory_path() / ("satsplat_job_no_sun_scene_" + std::to_string(::getpid()));
-  fs::remove_all(copy);
-  fs::copy(TinyScene(), copy, fs::copy_options::recursive);
-  fs::path first;
-  for (const auto& e : fs::directory_iterator(copy)) {
-    const std::string name = e.path().filename().string();
-    if (name.size() < 8 || name.substr(name.size() - 8) != "_RGB.tif") continue;
-    io::RasterFile f(e.path());
-    io::GeoTiffOptions g;
-    g.type = io::SampleType::kByte;
-    g.rpc = f.ReadRpc();
-    g.georeference = f.georeference();
-    const io::Image pixels = f.Read();
-    io::WriteGeoTiff(e.path(), pixels, g);  // no metadata items: no sun, no time
-    if (first.empty() || e.path() < first) first = e.path();
-  }
+  const fs::path copy = CopyTinyScene("satsplat_job_no_sun_scene", io::SampleType::kByte, /*keep_metadata=*/false);
   TileJobOptions o = Options("satsplat_job_no_sun", 5);
   o.dataset = copy;
   o.config.exports.renders = false;
@@ -273,22 +280,8 @@ TEST(TileJobBadInput, AnImageTheDatasetLacks) {
 // 16-bit deliveries: each view's window is stretched by its own white point, so the training views look like the
 // 8-bit ones (the initial PSNR stays close; with an 8-bit white of 255 every pixel would saturate).
 TEST(TileJob, SixteenBitImagesAreStretchedByTheirWindow) {
-  const fs::path copy = fs::temp_directory_path() / ("satsplat_job_16bit_scene_" + std::to_string(::getpid()));
-  fs::remove_all(copy);
-  fs::copy(TinyScene(), copy, fs::copy_options::recursive);
-  for (const auto& e : fs::directory_iterator(copy)) {
-    const std::string name = e.path().filename().string();
-    if (name.size() < 8 || name.substr(name.size() - 8) != "_RGB.tif") continue;
-    io::RasterFile f(e.path());
-    io::GeoTiffOptions g;
-    g.type = io::SampleType::kUInt16;
-    g.rpc = f.ReadRpc();
-    g.georeference = f.georeference();
-    g.metadata = f.Metadata();
-    io::Image pixels = f.Read();
-    for (float& v : pixels.data) v *= 37.0f;  // DNs up to about 9,400, as an 11-bit sensor's
-    io::WriteGeoTiff(e.path(), pixels, g);
-  }
+  // DNs up to about 9,400, as an 11-bit sensor's.
+  const fs::path copy = CopyTinyScene("satsplat_job_16bit_scene", io::SampleType::kUInt16, true, 37.0f);
   TileJobOptions eight = Options("satsplat_job_8bit", 0);
   eight.config.exports.renders = false;
   TileJobOptions sixteen = Options("satsplat_job_16bit", 0);
