@@ -9,6 +9,7 @@ satsplat_add_library(jobs
     stages/initialise.cc
     stages/optimise.cc
     stages/registry.cc
+    stages/stereo.cc
     stages/views.cc
     tile_job.cc
   PUBLIC_DEPS satsplat::optim satsplat::io satsplat::geo satsplat::util

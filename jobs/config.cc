@@ -3,10 +3,12 @@
 #include <fmt/format.h>
 #include <toml++/toml.h>
 
+#include <algorithm>
 #include <limits>
 #include <sstream>
 #include <variant>
 
+#include "geo/wgs84.h"
 #include "jobs/stages/registry.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
@@ -79,6 +81,16 @@ Field MakeNestedInt(std::string key, std::string doc, S optim::OptimiseOptions::
           [=](const JobConfig& c) { return Value(std::int64_t((c.optimise.*sub).*member)); }};
 }
 
+Field MakeString(std::string key, std::string doc, std::function<std::string&(JobConfig&)> member) {
+  return {std::move(key), std::move(doc),
+          [=](JobConfig& c, const Value& v) {
+            auto* s = std::get_if<std::string>(&v);
+            if (!s) Fail("expects a string");
+            member(c) = *s;
+          },
+          [=](const JobConfig& c) { return Value(member(const_cast<JobConfig&>(c))); }};
+}
+
 const std::vector<Field>& Fields() {
   using O = optim::OptimiseOptions;
   using W = optim::LossWeights;
@@ -86,15 +98,15 @@ const std::vector<Field>& Fields() {
   using D = optim::DensifyOptions;
   using M = optim::MultiscaleOptions;
   static const std::vector<Field> fields = {
-      {"initialise.dsm",
-       "initial DSM GeoTIFF (photogrammetric; ASP/s2p or synth's init/); relative to the TOML file that sets it, "
-       "or to the working directory on the command line",
-       [](JobConfig& c, const Value& v) {
-         auto* s = std::get_if<std::string>(&v);
-         if (!s) Fail("expects a string");
-         c.initialise.dsm = *s;
-       },
-       [](const JobConfig& c) { return Value(c.initialise.dsm); }},
+      MakeString(
+          "initialise.method",
+          "initial DSM: stereo (the stereo stage, from the images), dsm (initialise.dsm) or auto (stereo when "
+          "initialise.dsm is empty)",
+          [](JobConfig& c) -> std::string& { return c.initialise.method; }),
+      MakeString("initialise.dsm",
+                 "initial DSM GeoTIFF (photogrammetric; ASP/s2p or synth's init/); relative to the TOML file that "
+                 "sets it, or to the working directory on the command line",
+                 [](JobConfig& c) -> std::string& { return c.initialise.dsm; }),
       Make("initialise.samples_per_flat_cell", "surfels per flat DSM cell (area-weighted sampling)",
            &JobConfig::initialise, &InitialiseConfig::samples_per_flat_cell),
       Make("initialise.scale_per_spacing", "surfel std over the sample spacing", &JobConfig::initialise,
@@ -114,6 +126,24 @@ const std::vector<Field>& Fields() {
            &JobConfig::initialise, &InitialiseConfig::ground_candidate_min_slope_deg),
       MakeInt("initialise.max_samples_per_cell", "cap of surfels per steep DSM cell", &JobConfig::initialise,
               &InitialiseConfig::max_samples_per_cell),
+      MakeInt("stereo.max_pairs", "stereo pairs at most per tile (issue 13: 10)", &JobConfig::stereo,
+              &StereoConfig::max_pairs),
+      Make("stereo.gsd_m", "stereo DSM cell, metres (the DFC2019 grid: 0.5)", &JobConfig::stereo,
+           &StereoConfig::gsd_m),
+      Make("stereo.margin_m", "the stereo DSM covers the tile grown by this on each side, metres (satsplat)",
+           &JobConfig::stereo, &StereoConfig::margin_m),
+      Make("stereo.heights_lo_m",
+           "lowest ellipsoidal height of the scene, metres; with stereo.heights_hi_m both 0: the plan's, else the "
+           "metadata's, else the RPC offset +- 100 m",
+           &JobConfig::stereo, &StereoConfig::heights_lo_m),
+      Make("stereo.heights_hi_m", "highest ellipsoidal height of the scene, metres (see stereo.heights_lo_m)",
+           &JobConfig::stereo, &StereoConfig::heights_hi_m),
+      Make("stereo.min_intersection_deg", "smallest intersection angle of a stereo pair, deg (paper: 5)",
+           &JobConfig::stereo, &StereoConfig::min_intersection_deg),
+      Make("stereo.max_intersection_deg", "largest intersection angle of a stereo pair, deg (paper: 30)",
+           &JobConfig::stereo, &StereoConfig::max_intersection_deg),
+      MakeBool("stereo.adjust_biases", "RPC bias adjustment from the tie points before matching",
+               &JobConfig::stereo, &StereoConfig::adjust_biases),
       MakeInt("optimise.iterations", "iterations of the geometric optimisation (paper: 12,000)",
               &JobConfig::optimise, &O::iterations),
       MakeBool("optimise.shadows", "shadow casting (paper: on from the start)", &JobConfig::optimise, &O::shadows),
@@ -328,6 +358,8 @@ std::string AbsolutePath(const std::string& path) {
 }
 
 void InitialiseConfig::Check() const {
+  SATSPLAT_CHECK_OPTION(method == "auto" || method == "stereo" || method == "dsm", method,
+                        "must be auto, stereo or dsm");
   SATSPLAT_CHECK_OPTION_RANGE(samples_per_flat_cell, 0.01, 16.0);
   SATSPLAT_CHECK_OPTION_RANGE(max_samples_per_cell, 1, 64);
   SATSPLAT_CHECK_OPTION_RANGE(scale_per_spacing, 0.05, 4.0);
@@ -335,6 +367,21 @@ void InitialiseConfig::Check() const {
   SATSPLAT_CHECK_OPTION_RANGE(ground_candidate_opacity, 0.01, 0.99);
   SATSPLAT_CHECK_OPTION_RANGE(ground_candidate_min_slope_deg, 0.0, 89.0);
   SATSPLAT_CHECK_OPTION_RANGE(ground_upper_opacity, 0.01, 0.99);
+}
+
+void StereoConfig::Check() const {
+  SATSPLAT_CHECK_OPTION_RANGE(max_pairs, 1, 255);  // the count layer is a byte
+  SATSPLAT_CHECK_OPTION_RANGE(gsd_m, 0.05, 10.0);
+  SATSPLAT_CHECK_OPTION_RANGE(margin_m, 0.0, 1000.0);
+  SATSPLAT_CHECK_OPTION_RANGE(min_intersection_deg, 0.5, 60.0);
+  SATSPLAT_CHECK_OPTION_RANGE(max_intersection_deg, 0.5, 90.0);
+  SATSPLAT_CHECK_OPTION(max_intersection_deg > min_intersection_deg, max_intersection_deg,
+                        "must exceed stereo.min_intersection_deg");
+  if (heights_lo_m != 0 || heights_hi_m != 0) {
+    SATSPLAT_CHECK_OPTION_RANGE(heights_lo_m, geo::kMinPlausibleHeightM, geo::kMaxPlausibleHeightM);
+    SATSPLAT_CHECK_OPTION_RANGE(heights_hi_m, geo::kMinPlausibleHeightM, geo::kMaxPlausibleHeightM);
+    SATSPLAT_CHECK_OPTION(heights_hi_m > heights_lo_m, heights_hi_m, "must exceed stereo.heights_lo_m");
+  }
 }
 
 void ExportConfig::Check() const { SATSPLAT_CHECK_OPTION_RANGE(dsm_gsd_m, 0.01, 100.0); }
@@ -355,15 +402,33 @@ void JobSettings::Check() const {
       }
     }
   }
-  SATSPLAT_CHECK_OPTION(pipeline.front() == "views", stages, "must start with the views stage");
+  const std::size_t views = pipeline.front() == "stereo" ? 1 : 0;
+  SATSPLAT_CHECK_OPTION(pipeline.size() > views && pipeline[views] == "views", stages,
+                        "must start with the views stage (after the stereo stage when it runs)");
+  SATSPLAT_CHECK_OPTION(
+      std::find(pipeline.begin() + std::ptrdiff_t(views), pipeline.end(), "stereo") == pipeline.end(), stages,
+      "may name the stereo stage only first");
   SATSPLAT_CHECK_OPTION(pipeline.back() == "export", stages, "must end with the export stage");
 }
 
 void JobConfig::Check() const {
   SATSPLAT_CHECK_NESTED(initialise);
+  SATSPLAT_CHECK_NESTED(stereo);
   SATSPLAT_CHECK_NESTED(optimise);
   CheckNestedOptions("export", [&] { exports.Check(); });  // `export` is a C++ keyword
   SATSPLAT_CHECK_NESTED(job);
+  if (initialise.method == "dsm") {
+    SATSPLAT_CHECK_OPTIONS_AGREE(!initialise.dsm.empty(), initialise.dsm,
+                                 "must name the initial DSM when initialise.method = dsm (--init-dsm DSM.tif)");
+  }
+  if (initialise.UsesStereo()) {
+    const auto pipeline = job.Pipeline();
+    SATSPLAT_CHECK_OPTIONS_AGREE(
+        pipeline.front() == "stereo", job.stages,
+        fmt::format("must start with the stereo stage: the initial DSM comes from stereo "
+                    "(initialise.method = {}{})",
+                    initialise.method, initialise.method == "auto" ? " and no initialise.dsm" : ""));
+  }
   // Checkpoints fall on densification steps, so that a resumed run is bit-identical to an uninterrupted one.
   SATSPLAT_CHECK_OPTIONS_AGREE(job.checkpoint_every % optimise.densification.every == 0, job.checkpoint_every,
                                fmt::format("must be a multiple of optimise.densification.every ({}) so that "

@@ -11,11 +11,16 @@
 
 #include "optim/trainer.h"
 #include "photogrammetry/dsm_to_surfels.h"
+#include "photogrammetry/fusion.h"
+#include "photogrammetry/pairs.h"
 
 namespace satsplat::jobs {
 
 struct InitialiseConfig {
-  std::string dsm;                     // initial DSM GeoTIFF (until the stereo initialisation exists)
+  // Where the initial DSM comes from: "stereo" (the stereo stage, from the images), "dsm" (the file `dsm`), or
+  // "auto" (the default: stereo when `dsm` is empty, the file otherwise).
+  std::string method = "auto";
+  std::string dsm;                     // initial DSM GeoTIFF (method dsm)
   double samples_per_flat_cell = 1.0;  // DSM -> surfels: expected surfels per flat DSM cell
   int max_samples_per_cell = 8;        // cap on steep (facade) cells
   // Surfel scale (Gaussian std) over the local sample spacing. 0.5 keeps a nadir render of the initial surfels
@@ -33,6 +38,25 @@ struct InitialiseConfig {
   double ground_candidate_min_slope_deg = photogrammetry::kDefaultCandidateMinSlopeDeg;
   double ground_upper_opacity = photogrammetry::kDefaultUpperOpacity;  // the DSM surfels over the candidates
   void Check() const;  // OptionError naming the field (util/options.h)
+  // The method in effect: true when the stereo stage makes the initial DSM.
+  bool UsesStereo() const { return method == "stereo" || (method == "auto" && dsm.empty()); }
+};
+
+// The stereo stage (photogrammetry/stereo.h): the initial DSM from the images alone.
+struct StereoConfig {
+  int max_pairs = photogrammetry::kDefaultMaxPairs;
+  double gsd_m = photogrammetry::kFusionGsdM;
+  // The stereo DSM covers the tile grown by this much on each side, so that the matcher's edge effects and the
+  // fusion's hole filling stay outside the tile and neighbouring tiles agree in their overlap (satsplat's choice).
+  double margin_m = kDefaultStereoMarginM;
+  // Ellipsoidal height range of the scene; both 0: the plan's, else the images' metadata (min_alt / max_alt),
+  // else the RPC height offset +- photogrammetry::kDefaultHeightHalfRangeM.
+  double heights_lo_m = 0, heights_hi_m = 0;
+  double min_intersection_deg = geo::kStereoMinIntersectionDeg;  // paper: 5-30 deg pairs
+  double max_intersection_deg = geo::kStereoMaxIntersectionDeg;
+  bool adjust_biases = true;  // RPC bias adjustment before matching (photogrammetry/bias_adjustment.h)
+  void Check() const;
+  static constexpr double kDefaultStereoMarginM = 8.0;
 };
 
 struct ExportConfig {
@@ -44,7 +68,7 @@ struct ExportConfig {
 
 struct JobSettings {
   // The tile job's stages in order, by registered name (jobs/stages/registry.h), comma-separated.
-  std::string stages = "views,initialise,optimise,export";
+  std::string stages = "stereo,views,initialise,optimise,export";
   std::uint64_t seed = 1;
   int checkpoint_every =
       500;             // iterations between optimise checkpoints (a multiple of optimise.densification.every)
@@ -56,6 +80,7 @@ struct JobSettings {
 
 struct JobConfig {
   InitialiseConfig initialise;
+  StereoConfig stereo;
   optim::OptimiseOptions optimise;
   ExportConfig exports;
   JobSettings job;

@@ -30,9 +30,14 @@ struct TileJobOptions {
   int stop_after_iterations = -1;
   // Discard the folder's earlier job (stage records, checkpoints) and run every stage anew (`--restart`).
   bool restart = false;
-  // The tile's extent in UTM metres, in the init DSM's zone; the init DSM is cropped to it. Unset: the init
-  // DSM's extent (one tile, `satsplat reconstruct`).
+  // The tile's extent in UTM metres, in the init DSM's zone (or tile_epsg's); the init DSM is cropped to it.
+  // Unset: the init DSM's extent (one tile, `satsplat reconstruct`), which stereo takes from the images'
+  // common coverage.
   std::optional<geo::UtmBox> tile_utm;
+  // The UTM zone (EPSG 326zz / 327zz) of tile_utm for the stereo stage; 0: the zone of the images' centre.
+  int tile_epsg = 0;
+  // The scene's ellipsoidal height range (the plan's) for the stereo stage, unless stereo.heights_* are set.
+  std::optional<std::pair<double, double>> heights;
   // When not empty, only these images (by name) are used; others are left out (the plan's choice per tile).
   std::vector<std::string> images;
 };
@@ -53,6 +58,9 @@ struct JobContext {
   double z_min = 0, z_max = 0;            // altitude range in the tile frame
   double source_gsd_m = 0.5;
   std::vector<optim::TrainingView> views;
+  // The initial DSM the views and initialise stages read: initialise.dsm, or the stereo stage's DSM; and the RPC
+  // corrections the views apply (empty: none), both set by the stereo stage's Ready.
+  std::filesystem::path init_dsm, rpc_corrections;
   // The models of the stages run or skipped so far, in pipeline order (the runner appends each stage's model);
   // and the stages' summaries (JSON files whose keys the export merges into metrics.json).
   std::vector<ModelRecord> models;

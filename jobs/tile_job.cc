@@ -51,8 +51,8 @@ TileJobResult RunTileJob(const TileJobOptions& options) {
     spdlog::warn("{}: discarding the earlier job (--restart)", options.out.string());
     DiscardJob(options.out, stages);
   } else if (fs::exists(job_toml) && ReadTextFile(job_toml) != toml) {
-    // A job that completed no stage with a model owns nothing worth keeping (a failed start): the new
-    // configuration takes the folder.
+    // A job that completed no stage with a model (a failed start, or one that stopped after stereo) is not a
+    // result to protect: the new configuration takes the folder, and the stage hashes tell what to redo.
     const std::string claimed = StageThatClaimsFolder(options.out);
     if (!claimed.empty()) {
       FailFile(job_toml.string(),
@@ -60,8 +60,8 @@ TileJobResult RunTileJob(const TileJobOptions& options) {
                "--restart to discard that job",
                claimed);
     }
+    // The records stay: a stage whose options did not change (the stereo stage's DSM) is not redone.
     spdlog::warn("{}: replacing the configuration of a job that completed no model stage", job_toml.string());
-    DiscardJob(options.out, stages);
   }
   WriteTextAtomically(job_toml, toml);
   TileJobResult result;

@@ -3,4 +3,4 @@
 satsplat_add_library(tiling
   SOURCES plan.cc
   PUBLIC_DEPS satsplat::io satsplat::geo satsplat::util
-  PRIVATE_DEPS nlohmann_json::nlohmann_json spdlog::spdlog)
+  PRIVATE_DEPS satsplat::photogrammetry nlohmann_json::nlohmann_json spdlog::spdlog)

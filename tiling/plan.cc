@@ -10,6 +10,7 @@
 #include "geo/affine.h"
 #include "geo/frame.h"
 #include "io/raster.h"
+#include "photogrammetry/coverage.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
 
@@ -100,79 +101,12 @@ void PlanOptions::Check() const {
   if (epsg && !IsUtm(*epsg)) Fail("--epsg {} is not a UTM zone (326zz or 327zz)", *epsg);
 }
 
-Plan MakePlan(const io::Dataset& dataset, const PlanOptions& options) {
-  options.Check();
-  if (dataset.images.empty()) FailFile(dataset.root.string(), "holds no images to plan with");
-  Plan plan;
-  plan.dataset = fs::absolute(dataset.root);
-  plan.grid_step_m = options.grid_step_m;
-  plan.tile_size_m = options.tile_size_m;
-  plan.overlap_m = options.overlap_m;
-  plan.min_images = options.min_images;
-  plan.max_affine_residual_px = options.max_affine_residual_px;
+namespace {
 
-  std::optional<DsmFacts> dsm;
-  if (!options.dsm.empty()) dsm = ReadDsmFacts(options.dsm);
-
-  // Zone.
-  double lon = 0, lat = 0;
-  for (const auto& im : dataset.images) lon += im.rpc.lon_offset, lat += im.rpc.lat_offset;
-  lon /= double(dataset.images.size()), lat /= double(dataset.images.size());
-  plan.epsg = options.epsg ? *options.epsg : dsm ? dsm->epsg : geo::UtmZoneOf(lon, lat).Epsg();
-  if (dsm && dsm->epsg != plan.epsg) {
-    FailFile(options.dsm.string(), "is in EPSG:{}, the plan's zone is EPSG:{}", dsm->epsg, plan.epsg);
-  }
-  const geo::UtmZone zone{plan.epsg % 100, plan.epsg < 32700};
-
-  // Heights.
-  if (options.heights) {
-    plan.h_min = options.heights->first, plan.h_max = options.heights->second;
-  } else if (dsm) {
-    plan.h_min = dsm->lo - kDsmHeightMarginM, plan.h_max = dsm->hi + kDsmHeightMarginM;
-  } else {
-    double lo = 1e300, hi = -1e300, off = 0;
-    for (const auto& im : dataset.images) {
-      if (im.min_alt_m) lo = std::min(lo, *im.min_alt_m);
-      if (im.max_alt_m) hi = std::max(hi, *im.max_alt_m);
-      off += im.rpc.alt_offset;
-    }
-    if (lo < hi) {
-      plan.h_min = lo, plan.h_max = hi;
-    } else {
-      off /= double(dataset.images.size());
-      plan.h_min = off - kDefaultHeightHalfRangeM, plan.h_max = off + kDefaultHeightHalfRangeM;
-      spdlog::warn(
-          "plan: heights {:.0f}..{:.0f} m from the RPC offset; pass --dsm or --heights for the real range",
-          plan.h_min, plan.h_max);
-    }
-  }
-
-  // AOI: given, the DSM's extent, or the images' common footprint.
-  const geo::TileFrame zone_frame(zone, Eigen::Vector3d::Zero());
-  if (options.aoi) {
-    plan.aoi = *options.aoi;
-  } else if (dsm) {
-    plan.aoi = dsm->extent;
-  } else {
-    UtmBox common{-1e300, -1e300, 1e300, 1e300};
-    for (const auto& im : dataset.images) {
-      UtmBox fp{1e300, 1e300, -1e300, -1e300};
-      for (double h : {plan.h_min, plan.h_max})
-        for (int k = 0; k < 4; ++k) {
-          const Eigen::Vector2d px((k & 1) ? im.width - 1 : 0, (k & 2) ? im.height - 1 : 0);
-          const Eigen::Vector2d ll = im.rpc.Localize(px, h);
-          const Eigen::Vector3d en = zone_frame.TileFromLonLatH({ll.x(), ll.y(), h});
-          fp.e0 = std::min(fp.e0, en.x()), fp.e1 = std::max(fp.e1, en.x());
-          fp.n0 = std::min(fp.n0, en.y()), fp.n1 = std::max(fp.n1, en.y());
-        }
-      common = {std::max(common.e0, fp.e0), std::max(common.n0, fp.n0), std::min(common.e1, fp.e1),
-                std::min(common.n1, fp.n1)};
-    }
-    if (!(common.e0 < common.e1 && common.n0 < common.n1)) {
-      FailFile(dataset.root.string(), "the images share no common footprint; pass --aoi");
-    }
-    plan.aoi = common;
-  }
+// Snaps plan->aoi to whole cells and cuts it into tiles, each with the images that see it and their residuals.
+void CutTiles(const io::Dataset& dataset, const geo::UtmZone& zone, Plan* out) {
+  Plan& plan = *out;
+  plan.tiles.clear();
   // Whole cells from the north-west corner (inwards, so that a DSM's extent stays covered).
   const double g = plan.grid_step_m;
   const int cells_x = int(std::floor(plan.aoi.Width() / g + kCellSlack));
@@ -230,6 +164,81 @@ Plan MakePlan(const io::Dataset& dataset, const PlanOptions& options) {
       }
       plan.tiles.push_back(std::move(t));
     }
+}
+
+}  // namespace
+
+Plan MakePlan(const io::Dataset& dataset, const PlanOptions& options) {
+  options.Check();
+  if (dataset.images.empty()) FailFile(dataset.root.string(), "holds no images to plan with");
+  Plan plan;
+  plan.dataset = fs::absolute(dataset.root);
+  plan.grid_step_m = options.grid_step_m;
+  plan.tile_size_m = options.tile_size_m;
+  plan.overlap_m = options.overlap_m;
+  plan.min_images = options.min_images;
+  plan.max_affine_residual_px = options.max_affine_residual_px;
+
+  std::optional<DsmFacts> dsm;
+  if (!options.dsm.empty()) dsm = ReadDsmFacts(options.dsm);
+
+  // Zone.
+  double lon = 0, lat = 0;
+  for (const auto& im : dataset.images) lon += im.rpc.lon_offset, lat += im.rpc.lat_offset;
+  lon /= double(dataset.images.size()), lat /= double(dataset.images.size());
+  plan.epsg = options.epsg ? *options.epsg : dsm ? dsm->epsg : geo::UtmZoneOf(lon, lat).Epsg();
+  if (dsm && dsm->epsg != plan.epsg) {
+    FailFile(options.dsm.string(), "is in EPSG:{}, the plan's zone is EPSG:{}", dsm->epsg, plan.epsg);
+  }
+  const geo::UtmZone zone{plan.epsg % 100, plan.epsg < 32700};
+
+  // Heights.
+  if (options.heights) {
+    plan.h_min = options.heights->first, plan.h_max = options.heights->second;
+  } else if (dsm) {
+    plan.h_min = dsm->lo - kDsmHeightMarginM, plan.h_max = dsm->hi + kDsmHeightMarginM;
+  } else {
+    const photogrammetry::HeightRange h = photogrammetry::HeightRangeOf(dataset.images);
+    plan.h_min = h.lo, plan.h_max = h.hi;
+    if (!h.from_metadata) {
+      spdlog::warn(
+          "plan: heights {:.0f}..{:.0f} m from the RPC offset; pass --dsm or --heights for the real range",
+          plan.h_min, plan.h_max);
+    }
+  }
+
+  // AOI: given, the DSM's extent, or the largest area on the grid that enough images see at every planned
+  // height. In that last case, a tile needs min_images images that see all of it, not only each of its cells:
+  // where images drop out at staggered edges, the count of images each cell needs is raised until every tile has
+  // its images (at worst every image sees every cell, and so every tile).
+  if (options.aoi) {
+    plan.aoi = *options.aoi;
+  } else if (dsm) {
+    plan.aoi = dsm->extent;
+  } else {
+    const photogrammetry::CoverageGrid coverage(dataset.images, zone, plan.h_min, plan.h_max, plan.grid_step_m);
+    const auto lacks_images = [&](const Tile& t) { return int(t.images.size()) < plan.min_images; };
+    for (int k = plan.min_images; k <= coverage.images(); ++k) {
+      const auto area = coverage.LargestAreaSeenBy(k);
+      if (!area) break;
+      Plan trial = plan;
+      trial.aoi = *area;
+      CutTiles(dataset, zone, &trial);
+      const bool last = k == coverage.images();
+      if (std::none_of(trial.tiles.begin(), trial.tiles.end(), lacks_images) || last) {
+        if (k > plan.min_images) {
+          spdlog::info(
+              "plan: the AOI is the area {} images see at every height, so that every tile has {} images "
+              "that see all of it",
+              k, plan.min_images);
+        }
+        return trial;
+      }
+    }
+    FailFile(dataset.root.string(), "no area is seen by {} images at every height of {:.0f}..{:.0f} m; pass --aoi",
+             plan.min_images, plan.h_min, plan.h_max);
+  }
+  CutTiles(dataset, zone, &plan);
   return plan;
 }
 

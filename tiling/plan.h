@@ -34,8 +34,7 @@ inline constexpr int kDefaultMinImages = 2;
 // exceeds this flags the tile.
 inline constexpr double kDefaultMaxAffineResidualPx = 0.5;
 // Without a DSM or --heights, heights are taken from the images' metadata (min_alt / max_alt) or, failing
-// that, the RPC's height offset plus or minus this (a city's relief; the RPC's own scale is often +-500 m).
-inline constexpr double kDefaultHeightHalfRangeM = 100.0;
+// that, the RPC's height offset +- photogrammetry::kDefaultHeightHalfRangeM (photogrammetry/coverage.h).
 // Height margin around a DSM's range, as the tile job's affine fits (jobs/tile_job.cc kAltitudeMarginM).
 inline constexpr double kDsmHeightMarginM = 5.0;
 // Version of the plan file (`format` "satsplat-plan"); readers accept exactly this version.
@@ -79,10 +78,12 @@ struct PlanOptions {
   double grid_step_m = kDefaultGridStepM;
   int min_images = kDefaultMinImages;
   double max_affine_residual_px = kDefaultMaxAffineResidualPx;
-  std::optional<UtmBox> aoi;                      // default: the DSM's extent, else the images' common footprint
+  // Default: the DSM's extent, else the largest area on the grid that min_images images see at every planned
+  // height (photogrammetry::CommonCoverage).
+  std::optional<UtmBox> aoi;
   std::optional<std::pair<double, double>> heights;  // default: the DSM's range, else the metadata's
-  std::filesystem::path dsm;                      // optional initial DSM: AOI, heights and zone
-  std::optional<int> epsg;                        // default: the DSM's zone, else the zone of the images' centre
+  std::filesystem::path dsm;                         // optional initial DSM: AOI, heights and zone
+  std::optional<int> epsg;  // default: the DSM's zone, else the zone of the images' centre
 
   // Throws satsplat::Error naming the option for a non-positive tile size or grid step, an overlap outside
   // [0, tile size), a min_images below 1 or a non-positive residual.

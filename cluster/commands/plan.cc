@@ -1,5 +1,7 @@
 // satsplat plan DATASET --out plan.json [--tile-size M] [--overlap M] [--aoi E0,N0,E1,N1] [--dsm DSM.tif] ...
 
+#include "tiling/plan.h"
+
 #include <fmt/format.h>
 
 #include <CLI/CLI.hpp>
@@ -7,35 +9,11 @@
 #include <memory>
 
 #include "commands/commands.h"
+#include "commands/parse.h"
 #include "io/dataset.h"
-#include "tiling/plan.h"
 #include "util/error.h"
 
 namespace satsplat::cli {
-
-namespace {
-
-std::vector<double> ParseNumbers(const std::string& text, std::size_t count, const std::string& option) {
-  std::vector<double> v;
-  std::size_t pos = 0;
-  while (pos <= text.size()) {
-    const std::size_t comma = text.find(',', pos);
-    const std::string part = text.substr(pos, comma == std::string::npos ? std::string::npos : comma - pos);
-    try {
-      std::size_t used = 0;
-      v.push_back(std::stod(part, &used));
-      if (used != part.size()) throw std::invalid_argument(part);
-    } catch (const std::exception&) {
-      Fail("{} '{}': '{}' is not a number", option, text, part);
-    }
-    if (comma == std::string::npos) break;
-    pos = comma + 1;
-  }
-  if (v.size() != count) Fail("{} '{}' needs {} comma-separated numbers", option, text, count);
-  return v;
-}
-
-}  // namespace
 
 void RegisterPlanCommand(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand("plan", "Cut the area of interest into overlapping tiles for `satsplat run`");
@@ -47,14 +25,17 @@ void RegisterPlanCommand(CLI::App& app) {
   auto a = std::make_shared<Args>();
   cmd->add_option("DATASET", a->dataset, "Dataset folder (DFC2019, Sat-NeRF or GeoTIFF+RPC)")->required();
   cmd->add_option("--out", a->out, "Plan file to write (JSON)")->required();
-  cmd->add_option("--tile-size", a->options.tile_size_m, "Tile size, metres")->default_val(tiling::kDefaultTileSizeM);
+  cmd->add_option("--tile-size", a->options.tile_size_m, "Tile size, metres")
+      ->default_val(tiling::kDefaultTileSizeM);
   cmd->add_option("--overlap", a->options.overlap_m, "Overlap of neighbouring tiles, metres")
       ->default_val(tiling::kDefaultOverlapM);
-  cmd->add_option("--aoi", a->aoi, "Area E0,N0,E1,N1 in UTM metres (default: the DSM's extent, else the images' "
-                                   "common footprint)");
+  cmd->add_option("--aoi", a->aoi,
+                  "Area E0,N0,E1,N1 in UTM metres (default: the DSM's extent, else the largest "
+                  "area on the grid that --min-images images see at every height)");
   cmd->add_option("--dsm", a->dsm, "Initial DSM (UTM GeoTIFF): default AOI, heights and zone");
-  cmd->add_option("--heights", a->heights, "Ellipsoidal height range LO,HI, metres (default: the DSM's, else the "
-                                           "images' metadata)");
+  cmd->add_option("--heights", a->heights,
+                  "Ellipsoidal height range LO,HI, metres (default: the DSM's, else the "
+                  "images' metadata)");
   cmd->add_option("--epsg", a->epsg, "UTM zone as EPSG code (default: the DSM's, else the images' centre)");
   cmd->add_option("--min-images", a->options.min_images, "Images a tile needs")
       ->default_val(tiling::kDefaultMinImages);
@@ -91,8 +72,9 @@ void RegisterPlanCommand(CLI::App& app) {
         "heights {:.1f}..{:.1f} m\n",
         plan.tiles.size(), plan.rows, plan.cols, plan.tile_size_m, plan.overlap_m, plan.aoi.e0, plan.aoi.e1,
         plan.aoi.n0, plan.aoi.n1, plan.epsg, plan.h_min, plan.h_max);
-    std::cout << fmt::format("plan: {} runnable, {} flagged; {}..{} images per tile; worst affine residual {:.3f} px\n",
-                             runnable, plan.tiles.size() - std::size_t(runnable), min_images, max_images, worst);
+    std::cout << fmt::format(
+        "plan: {} runnable, {} flagged; {}..{} images per tile; worst affine residual {:.3f} px\n", runnable,
+        plan.tiles.size() - std::size_t(runnable), min_images, max_images, worst);
     for (const auto& t : plan.tiles) {
       for (const auto& f : t.flags) std::cout << "plan: tile " << t.id << " flagged: " << f << "\n";
     }

@@ -1,4 +1,5 @@
 // satsplat reconstruct DATASET --out OUT [--config job.toml] [--set key=value ...] [--init-dsm DSM.tif]
+//                      [--aoi E0,N0,E1,N1 [--epsg N]] [--restart]
 // satsplat demo [--out DIR] [--iterations N]
 
 #include <spdlog/spdlog.h>
@@ -11,8 +12,9 @@
 #include <nlohmann/json.hpp>
 
 #include "commands/commands.h"
-#include "commands/stereo_command.h"
+#include "commands/parse.h"
 #include "eval/dsm_eval.h"
+#include "geo/frame.h"
 #include "jobs/tile_job.h"
 #include "synth/synth.h"
 #include "util/atomic_file.h"
@@ -58,7 +60,8 @@ void RegisterReconstructCommand(CLI::App& app) {
   CLI::App* cmd =
       app.add_subcommand("reconstruct", "Run the tile job (initialise, optimise, export) on a dataset");
   struct Args {
-    std::string dataset, out, config, init_dsm;
+    std::string dataset, out, config, init_dsm, aoi;
+    int epsg = 0;
     std::vector<std::string> sets;
     bool help_config = false;
     bool restart = false;
@@ -69,6 +72,12 @@ void RegisterReconstructCommand(CLI::App& app) {
   cmd->add_option("--config", a->config, "Job configuration (TOML)");
   cmd->add_option("--set", a->sets, "Override one configuration key, e.g. optimise.iterations=1500")->take_all();
   cmd->add_option("--init-dsm", a->init_dsm, "Initial DSM GeoTIFF in UTM (same as --set initialise.dsm=PATH)");
+  cmd->add_option(
+      "--aoi", a->aoi,
+      "The tile E0,N0,E1,N1 in UTM metres (default: the initial DSM's extent, or without one the largest "
+      "area on the grid that 2 or more images see at every height)");
+  cmd->add_option("--epsg", a->epsg,
+                  "UTM zone of --aoi as EPSG code (default: the DSM's, else the images' centre)");
   cmd->add_flag("--help-config", a->help_config, "List every configuration key with its default and exit");
   cmd->add_flag("--restart", a->restart,
                 "Discard the job already in --out (its stage records and checkpoints) and run every stage anew");
@@ -83,7 +92,18 @@ void RegisterReconstructCommand(CLI::App& app) {
     o.out = a->out;
     o.restart = a->restart;
     o.config = jobs::LoadJobConfig(a->config, a->sets);
-    if (!a->init_dsm.empty()) o.config.initialise.dsm = jobs::AbsolutePath(a->init_dsm);
+    if (!a->init_dsm.empty()) {
+      o.config.initialise.dsm = jobs::AbsolutePath(a->init_dsm);
+      o.config.Check();  // initialise.method agrees with the DSM
+    }
+    if (!a->aoi.empty()) {
+      const std::vector<double> v = ParseNumbers(a->aoi, 4, "--aoi");
+      if (!(v[2] > v[0] && v[3] > v[1])) Fail("--aoi must be E0,N0,E1,N1 with E0 < E1 and N0 < N1");
+      o.tile_utm = geo::UtmBox{v[0], v[1], v[2], v[3]};
+    }
+    if (a->epsg != 0 && !geo::UtmZoneOfEpsg(a->epsg))
+      Fail("--epsg {} is not a UTM zone (326zz or 327zz)", a->epsg);
+    o.tile_epsg = a->epsg;
     o.on_step = ProgressPrinter(o.config.job.log_every);
     const jobs::TileJobResult r = jobs::RunTileJob(o);
     const auto m = nlohmann::json::parse(ReadTextFile(r.metrics_json));
@@ -129,22 +149,17 @@ void RegisterDemoCommand(CLI::App& app) {
     jobs::TileJobOptions o;
     o.dataset = scene;
     o.out = out / "reconstruction";
-    // The initial DSM from the images alone (satsplat stereo over the scene's AOI and altitude range).
-    StereoArgs st;
-    st.dataset = scene.string();
-    st.out = (out / "stereo" / "dsm.tif").string();
-    st.json = (out / "stereo" / "report.json").string();
+    // The whole pipeline from the images: the stereo stage makes the initial DSM over the scene's AOI (and a
+    // margin) in the scene's altitude range.
     {
       const double half = truth["aoi_m"].get<double>() / 2;
       const auto& origin = truth["tile_origin_utm"];
       const double e = origin[0], n = origin[1];
-      st.aoi = fmt::format("{},{},{},{}", e - half, n - half, e + half, n + half);
-      st.heights = fmt::format("{},{}", truth["altitude_range_m"][0].get<double>(),
-                               truth["altitude_range_m"][1].get<double>());
-      st.epsg = truth["utm_epsg"].get<int>();
+      o.tile_utm = geo::UtmBox{e - half, n - half, e + half, n + half};
+      o.tile_epsg = truth["utm_epsg"].get<int>();
+      o.heights =
+          std::make_pair(truth["altitude_range_m"][0].get<double>(), truth["altitude_range_m"][1].get<double>());
     }
-    if (!fs::exists(st.out)) RunStereoCommand(st);
-    o.config.initialise.dsm = fs::absolute(st.out).string();
     o.config.optimise.iterations = a->iterations > 0 ? a->iterations : kDemoIterations;
     o.on_step = ProgressPrinter(o.config.job.log_every);
     const jobs::TileJobResult r = jobs::RunTileJob(o);
@@ -159,7 +174,7 @@ void RegisterDemoCommand(CLI::App& app) {
       eval::DsmEvalInputs synthetic = in;
       synthetic.pred = scene / "init" / (aoi + "_DSM_init.tif");
       std::cout << fmt::format(
-          "demo: stereo DSM from the images MAE_reg {:.3f} m (the scene's synthetic "
+          "demo: stereo DSM from the images (stereo stage) MAE_reg {:.3f} m (the scene's synthetic "
           "photogrammetry-like DSM: {:.3f} m)\n",
           m["init_mae_reg_m"].get<double>(), eval::EvaluateDsmFiles(synthetic, {}).evaluation.scene.mae_reg_m);
     }
@@ -180,6 +195,8 @@ void RegisterDemoCommand(CLI::App& app) {
       std::cout << "demo: stages " << line << "\n";
     }
     std::cout << "demo: outputs\n"
+              << "  stereo DSM   " << (o.out / "stereo" / "dsm.tif").string() << " (report "
+              << (o.out / "stereo" / "report.json").string() << ")\n"
               << "  DSM          " << r.dsm.string() << "\n"
               << "  model        " << r.model_h5.string() << " and " << r.model_ply.string() << "\n"
               << "  renders      " << (o.out / "renders").string() << "\n"

@@ -94,6 +94,8 @@ Outcome RunTile(const tiling::Plan& plan, int index, const RunOptions& options, 
     jo.out = TileDir(options.out, t);
     jo.config = options.config;
     jo.tile_utm = t.extent;
+    jo.tile_epsg = plan.epsg;
+    jo.heights = std::make_pair(plan.h_min, plan.h_max);
     for (const auto& im : t.images) jo.images.push_back(im.name);
     const int every = options.config.job.log_every;
     jo.on_step = [&t, rank, every](const optim::StepStats& s, int total) {
@@ -143,10 +145,14 @@ class Status {
   void Write() const {
     json counts = json::object();
     for (const char* s : {"pending", "running", "done", "failed", "skipped"}) counts[s] = Count(s);
-    const json j = {{"format", "satsplat-run-status"}, {"version", kStatusFormatVersion},
-                    {"updated", NowIso()},             {"elapsed_s", timer_.Seconds()},
-                    {"ranks", ranks_},                 {"tiles_total", tiles_.size()},
-                    {"counts", counts},                {"tiles", tiles_}};
+    const json j = {{"format", "satsplat-run-status"},
+                    {"version", kStatusFormatVersion},
+                    {"updated", NowIso()},
+                    {"elapsed_s", timer_.Seconds()},
+                    {"ranks", ranks_},
+                    {"tiles_total", tiles_.size()},
+                    {"counts", counts},
+                    {"tiles", tiles_}};
     WriteTextAtomically(path_, j.dump(2) + "\n");
   }
 
@@ -171,13 +177,14 @@ std::deque<int> Prepare(const tiling::Plan& plan, const RunOptions& options, Sta
     bool same = previous.tiles.size() == plan.tiles.size() && previous.epsg == plan.epsg;
     for (std::size_t i = 0; same && i < plan.tiles.size(); ++i) {
       const auto &a = previous.tiles[i].extent, &b = plan.tiles[i].extent;
-      same = previous.tiles[i].id == plan.tiles[i].id && a.e0 == b.e0 && a.n0 == b.n0 && a.e1 == b.e1 &&
-             a.n1 == b.n1;
+      same =
+          previous.tiles[i].id == plan.tiles[i].id && a.e0 == b.e0 && a.n0 == b.n0 && a.e1 == b.e1 && a.n1 == b.n1;
     }
     if (!same) FailFile(plan_copy.string(), "the folder's run has another plan than {}", options.plan.string());
   }
   if (options.resume && fs::exists(toml_path) && ReadTextFile(toml_path) != toml) {
-    FailFile(toml_path.string(), "the folder's run has another configuration; resume with the same --config/--set");
+    FailFile(toml_path.string(),
+             "the folder's run has another configuration; resume with the same --config/--set");
   }
   fs::create_directories(out / "tiles");
   tiling::WritePlan(plan_copy, plan);
@@ -212,7 +219,7 @@ void Coordinate(const tiling::Plan& plan, const RunOptions& options, std::deque<
                 RunSummary* summary, MPI_Comm comm, int size) {
   std::mutex mu;
   std::vector<std::pair<int, std::optional<Outcome>>> events;  // (rank 0's started tile, finished outcome)
-  bool local_finished = false;                                  // rank 0's worker has taken kStop
+  bool local_finished = false;                                 // rank 0's worker has taken kStop
   auto take = [&]() -> int {
     std::lock_guard<std::mutex> lock(mu);
     if (queue.empty()) {
@@ -313,8 +320,8 @@ RunSummary RunPlan(const RunOptions& options, MPI_Comm comm) {
   if (!error.empty()) throw Error(error);
 
   if (rank == 0) {
-    spdlog::info("run: {} tiles on {} rank(s): {} to run, {} reused, {} skipped", summary.tiles, size, queue.size(),
-                 summary.reused, summary.skipped);
+    spdlog::info("run: {} tiles on {} rank(s): {} to run, {} reused, {} skipped", summary.tiles, size,
+                 queue.size(), summary.reused, summary.skipped);
     Coordinate(*plan, options, std::move(queue), &*status, &summary, comm, size);
     status->Write();
   } else {
@@ -332,7 +339,8 @@ RunSummary RunPlan(const RunOptions& options, MPI_Comm comm) {
 
 int MosaicRun(const fs::path& out, double blend_band_m) {
   const fs::path plan_path = out / "plan.json", toml_path = out / "job.toml";
-  if (!fs::exists(plan_path)) FailFile(out.string(), "is not a run folder (no plan.json); run `satsplat run` first");
+  if (!fs::exists(plan_path))
+    FailFile(out.string(), "is not a run folder (no plan.json); run `satsplat run` first");
   const tiling::Plan plan = tiling::ReadPlan(plan_path);
   jobs::JobConfig config;
   if (fs::exists(toml_path)) config.LoadToml(toml_path);
@@ -349,8 +357,10 @@ int MosaicRun(const fs::path& out, double blend_band_m) {
   }
   if (tiles.empty()) FailFile(out.string(), "has no complete tile to mosaic");
   if (!missing.empty()) {
-    spdlog::warn("mosaic: {} of {} tiles are incomplete and left out (their cells come from the neighbours or are "
-                 "nodata): {}", missing.size(), plan.tiles.size(), fmt::join(missing, ", "));
+    spdlog::warn(
+        "mosaic: {} of {} tiles are incomplete and left out (their cells come from the neighbours or are "
+        "nodata): {}",
+        missing.size(), plan.tiles.size(), fmt::join(missing, ", "));
   }
   const fs::path dir = out / "mosaic";
   fs::create_directories(dir);
@@ -371,18 +381,20 @@ int MosaicRun(const fs::path& out, double blend_band_m) {
                        {"tiles_used", tiles.size()},
                        {"tiles_missing", missing},
                        {"blend_band_m", blend_band_m},
-                       {"dsm", {{"path", (dir / "dsm.tif").string()},
-                                {"width", grid.width},
-                                {"height", grid.height},
-                                {"gsd_m", grid.gsd},
-                                {"valid_cells", ds.valid_cells},
-                                {"seconds", ds.seconds}}},
-                       {"gaussians", {{"h5", (dir / "gaussians.h5").string()},
-                                      {"ply", (dir / "gaussians.ply").string()},
-                                      {"read", gs.read},
-                                      {"kept", gs.kept},
-                                      {"origin_utm_h", {origin.x(), origin.y(), origin.z()}},
-                                      {"seconds", gs.seconds}}}};
+                       {"dsm",
+                        {{"path", (dir / "dsm.tif").string()},
+                         {"width", grid.width},
+                         {"height", grid.height},
+                         {"gsd_m", grid.gsd},
+                         {"valid_cells", ds.valid_cells},
+                         {"seconds", ds.seconds}}},
+                       {"gaussians",
+                        {{"h5", (dir / "gaussians.h5").string()},
+                         {"ply", (dir / "gaussians.ply").string()},
+                         {"read", gs.read},
+                         {"kept", gs.kept},
+                         {"origin_utm_h", {origin.x(), origin.y(), origin.z()}},
+                         {"seconds", gs.seconds}}}};
   WriteTextAtomically(dir / "mosaic.json", report.dump(2) + "\n");
   spdlog::info("mosaic: {} tiles -> {} ({}x{}, {} valid cells, {:.1f} s); {} of {} Gaussians kept -> {}",
                tiles.size(), (dir / "dsm.tif").string(), grid.width, grid.height, ds.valid_cells, ds.seconds,

@@ -39,7 +39,9 @@ class ExportStage : public Stage {
     return io;
   }
   // The renders use the image formation's options; the scores use the init DSM.
-  std::vector<std::string> option_keys() const override { return {"export.", "optimise.", "initialise.dsm"}; }
+  std::vector<std::string> option_keys() const override {
+    return {"export.", "optimise.", "initialise.dsm", "initialise.method"};
+  }
   StageStatus Run(JobContext& ctx) override {
     const JobConfig& cfg = ctx.options.config;
     const io::StoredModel stored = io::ReadModelHdf5(ctx.LatestModel().model);
@@ -81,14 +83,14 @@ class ExportStage : public Stage {
                                    : fmt::format("{} of {} views with depth maps, first {} iterations", with_depth,
                                                  ctx.views.size(), o.depth_prior_iterations);
     }
-    if (ctx.dataset.truth_dsm && !cfg.initialise.dsm.empty()) {
+    if (ctx.dataset.truth_dsm && !ctx.init_dsm.empty()) {
       eval::DsmEvalInputs in;
       in.gt = *ctx.dataset.truth_dsm;
       in.gt_txt = ctx.dataset.truth_dsm_txt;
       in.cls = ctx.dataset.truth_cls;
       in.pred = ctx.Out("dsm.tif");
       const auto after = eval::EvaluateDsmFiles(in, {});
-      in.pred = cfg.initialise.dsm;
+      in.pred = ctx.init_dsm;
       const auto before = eval::EvaluateDsmFiles(in, {});
       in.pred = ctx.FirstModel().dsm;
       SATSPLAT_CHECK(!in.pred.empty(), "the first model stage ({}) writes a DSM", ctx.FirstModel().stage);

@@ -36,7 +36,7 @@ class InitialiseStage : public Stage {
     std::optional<Eigen::AlignedBox2d> box;
     if (ctx.options.tile_utm)
       box = Eigen::AlignedBox2d(Eigen::Vector2d(ctx.x0, ctx.y0), Eigen::Vector2d(ctx.x1, ctx.y1));
-    photogrammetry::DsmGrid grid = photogrammetry::ReadDsmInTileFrame(cfg.initialise.dsm, *ctx.frame, box);
+    photogrammetry::DsmGrid grid = photogrammetry::ReadDsmInTileFrame(ctx.init_dsm, *ctx.frame, box);
     if (cfg.initialise.fill_holes) {
       const int filled = photogrammetry::FillDsmHoles(&grid);
       spdlog::info("initialise: filled {} of {} DSM cells ({:.1f} %) from the holes' rims", filled,
@@ -95,7 +95,7 @@ class InitialiseStage : public Stage {
     io::WriteModelHdf5(ctx.Out("initialise/model.h5"), ctx.ToStored(m));
     // The initial model's DSM, the "before" of the export's scores.
     WriteModelDsm(ctx, m, ctx.Out("initialise/dsm.tif"));
-    spdlog::info("initialise: {} surfels from {}", n, cfg.initialise.dsm);
+    spdlog::info("initialise: {} surfels from {}", n, ctx.init_dsm.string());
     return StageStatus::kDone;
   }
 };

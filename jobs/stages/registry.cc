@@ -12,6 +12,10 @@ namespace {
 // The built-in stages, an explicit table.
 std::vector<StageFactory> BuiltinStages() {
   return {
+      {"stereo",
+       "the initial DSM from the images alone: tie points, RPC bias adjustment, pairs, SGM, fusion (paper: "
+       "photogrammetric initialization); nothing with initialise.method = dsm",
+       MakeStereoStage},
       {"views", "tile frame and box from the initial DSM, one training view per image that sees the tile",
        MakeViewsStage},
       {"initialise",
@@ -36,7 +40,7 @@ Registry& TheRegistry() {
 }  // namespace
 
 const std::vector<std::string>& DefaultPipeline() {
-  static const std::vector<std::string> pipeline = {"views", "initialise", "optimise", "export"};
+  static const std::vector<std::string> pipeline = {"stereo", "views", "initialise", "optimise", "export"};
   return pipeline;
 }
 

@@ -18,7 +18,7 @@ struct StageFactory {
   std::function<std::unique_ptr<Stage>()> make;
 };
 
-// The default pipeline: views, initialise, optimise, export.
+// The default pipeline: stereo, views, initialise, optimise, export.
 const std::vector<std::string>& DefaultPipeline();
 // Adds a stage (a test's, a plugin's) to the registry; Error when the name is taken. Thread-safe.
 void RegisterStage(StageFactory factory);
@@ -28,6 +28,7 @@ bool IsRegisteredStage(const std::string& name);
 std::vector<StageFactory> RegisteredStages();
 
 // The built-in stages (jobs/stages/<name>.cc).
+std::unique_ptr<Stage> MakeStereoStage();
 std::unique_ptr<Stage> MakeViewsStage();
 std::unique_ptr<Stage> MakeInitialiseStage();
 std::unique_ptr<Stage> MakeOptimiseStage();

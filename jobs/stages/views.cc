@@ -13,6 +13,7 @@
 #include "geo/wgs84.h"
 #include "io/raster.h"
 #include "jobs/stages/registry.h"
+#include "photogrammetry/stereo.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
 #include "util/quantile.h"
@@ -119,11 +120,21 @@ void ViewsStage::Ready(JobContext& ctx) {
                name);
     }
   }
-  if (cfg.initialise.dsm.empty()) {
+  if (ctx.init_dsm.empty()) ctx.init_dsm = cfg.initialise.dsm;
+  if (ctx.init_dsm.empty()) {
     Fail(
-        "no initial DSM: pass --init-dsm DSM.tif or --set initialise.dsm=PATH (stereo initialisation is planned)");
+        "no initial DSM: pass --init-dsm DSM.tif, or leave initialise.dsm empty and keep the stereo stage first "
+        "in "
+        "job.stages");
   }
-  const fs::path dsm_path = cfg.initialise.dsm;
+  if (!ctx.rpc_corrections.empty()) {
+    // The stereo stage's bias adjustment: every camera of the job is the corrected one.
+    const auto corrections = photogrammetry::ImageCorrections::Read(ctx.rpc_corrections);
+    for (auto& im : ctx.dataset.images) {
+      if (const auto* c = corrections.Find(im.name)) im.rpc = photogrammetry::CorrectedRpc(im.rpc, *c);
+    }
+  }
+  const fs::path dsm_path = ctx.init_dsm;
   io::RasterFile dsm_file(dsm_path);
   const auto georef = dsm_file.georeference();
   if (!georef) FailFile(dsm_path.string(), "has no georeferencing");
@@ -132,6 +143,9 @@ void ViewsStage::Ready(JobContext& ctx) {
   if (!utm) {
     FailFile(dsm_path.string(), "is in EPSG:{}; the initial DSM must be in a UTM zone (EPSG 326zz or 327zz)",
              epsg);
+  }
+  if (ctx.options.tile_epsg != 0 && ctx.options.tile_epsg != epsg) {
+    FailFile(dsm_path.string(), "is in EPSG:{}; the tile is given in EPSG:{}", epsg, ctx.options.tile_epsg);
   }
   const geo::UtmZone zone = *utm;
   const auto& gt = georef->geotransform;

@@ -4,12 +4,14 @@
 satsplat_add_library(photogrammetry
   SOURCES
     bias_adjustment.cc
+    coverage.cc
     dsm_to_surfels.cc
     fusion.cc
     matcher.cc
     pairs.cc
     rectify.cc
     stereo.cc
+    stereo_area.cc
     tie_points.cc
     triangulate.cc
   PUBLIC_DEPS satsplat::io satsplat::geo satsplat::splat satsplat::util

@@ -55,8 +55,14 @@ StereoResult RunStereo(const std::vector<io::SatImage>& images_in, const geo::Ti
   options.Check();
   StereoResult result;
   Timer timer;
+  Timer step;
+  auto lap = [&](const char* name) {
+    result.step_seconds.emplace_back(name, step.Seconds());
+    step.Restart();
+  };
   result.tie_points = FindTiePoints(images_in, frame, box, options.tie_points);
   spdlog::info("stereo: {} tie point tracks in {:.1f} s", result.tie_points.tracks.size(), timer.Seconds());
+  lap("tie_points");
   std::vector<io::SatImage> images = images_in;
   if (options.adjust_biases) {
     result.bias = AdjustBiases(images, result.tie_points.tracks, options.bias);
@@ -66,6 +72,7 @@ StereoResult RunStereo(const std::vector<io::SatImage>& images_in, const geo::Ti
     spdlog::info("stereo: RPC bias adjustment, RMS {:.3f} -> {:.3f} px", result.bias.rms_before_px,
                  result.bias.rms_after_px);
   }
+  lap("bias_adjustment");
   const std::vector<StereoPair> pairs = SelectPairs(images, frame, box, options.pairs);
   std::vector<PairPoints> points;
   for (const StereoPair& pair : pairs) {
@@ -81,6 +88,7 @@ StereoResult RunStereo(const std::vector<io::SatImage>& images_in, const geo::Ti
       }
       if (oa && ob) ties.push_back({oa->pixel, ob->pixel});
     }
+    const Timer pair_timer;
     StereoPairReport report;
     report.left = a.name, report.right = b.name, report.intersection_angle_deg = pair.intersection_angle_deg;
     PairPoints pp;
@@ -114,13 +122,16 @@ StereoResult RunStereo(const std::vector<io::SatImage>& images_in, const geo::Ti
     }
     report.points = std::int64_t(pp.points.size());
     report.valid_fraction = pixels > 0 ? double(valid) / double(pixels) : 0.0;
+    report.seconds = pair_timer.Seconds();
     spdlog::info("stereo: pair {} ({:.1f} deg): {:.0f} % matched, {} points", pp.name, pair.intersection_angle_deg,
                  100.0 * report.valid_fraction, report.points);
     result.pairs.push_back(report);
     points.push_back(std::move(pp));
   }
+  lap("pairs");
   const Eigen::AlignedBox2d box2(box.min.head<2>(), box.max.head<2>());
   result.dsm = FuseDsm(points, box2, options.fusion);
+  lap("fusion");
   spdlog::info("stereo: fused DSM {} x {} cells, completeness {:.1f} % before filling, {:.1f} s",
                result.dsm.grid.dsm.width, result.dsm.grid.dsm.height, 100.0 * result.dsm.stats.completeness,
                timer.Seconds());

@@ -5,6 +5,7 @@
 // points on the DSM grid. Each step is its own module; this file only chains them.
 
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "geo/affine.h"
@@ -40,6 +41,7 @@ struct StereoPairReport {
   double valid_fraction = 0;  // of the rectified pixels with a disparity, over the pieces
   std::int64_t points = 0;    // triangulated points kept
   std::int64_t rejected = 0;  // triangulated points rejected (epipolar error, altitude bounds)
+  double seconds = 0;         // rectification, matching and triangulation of the pair
 };
 
 struct StereoResult {
@@ -47,6 +49,9 @@ struct StereoResult {
   BiasAdjustmentReport bias;
   TiePointResult tie_points;
   std::vector<StereoPairReport> pairs;
+  // Wall time of each step in order: tie_points, bias_adjustment, pairs (selection, rectification, matching,
+  // triangulation of every pair), fusion.
+  std::vector<std::pair<std::string, double>> step_seconds;
 };
 
 // Throws satsplat::Error (naming the images or the tile) when fewer than 2 images see the box, no tie points

@@ -64,7 +64,7 @@ TEST(StereoCli, BadAreasAreOneLineAndExitOne) {
   CommandResult r =
       RunSatsplat("stereo " + s.dir.string() + " --out " + (s.dir / "x.tif").string() + " --aoi 1,2,3");
   EXPECT_EQ(r.status, 1);
-  EXPECT_NE(r.err.find("--aoi expects 4 comma-separated numbers"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("needs 4 comma-separated numbers"), std::string::npos) << r.err;
   r = RunSatsplat("stereo " + s.dir.string() + " --out " + (s.dir / "x.tif").string() +
                   " --aoi 500000,3000000,500064,3000064");
   EXPECT_EQ(r.status, 1) << r.out;

@@ -153,12 +153,12 @@ TEST(Runner, OutputReadsBackByKind) {
 
 TEST(StageRegistry, BuiltinsByNameAndExtensions) {
   EXPECT_EQ(MakeStage("optimise")->name(), "optimise");
-  EXPECT_EQ(DefaultPipeline(), (std::vector<std::string>{"views", "initialise", "optimise", "export"}));
+  EXPECT_EQ(DefaultPipeline(), (std::vector<std::string>{"stereo", "views", "initialise", "optimise", "export"}));
   try {
     MakeStage("stereo-someday");
     ADD_FAILURE() << "no error";
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("unknown stage 'stereo-someday' (known: views, initialise"),
+    EXPECT_NE(std::string(e.what()).find("unknown stage 'stereo-someday' (known: stereo, views, initialise"),
               std::string::npos)
         << e.what();
   }
@@ -174,7 +174,7 @@ TEST(StageRegistry, BuiltinsByNameAndExtensions) {
 TEST(StageRegistry, TheConfigurationChecksThePipeline) {
   JobConfig c;
   EXPECT_EQ(c.job.Pipeline(), DefaultPipeline());
-  c.Set("job.stages=\"views, initialise ,optimise,export\"");
+  c.Set("job.stages=\"stereo, views, initialise ,optimise,export\"");
   EXPECT_EQ(c.job.Pipeline(), DefaultPipeline());
   auto message = [&c](const std::string& set) {
     try {
@@ -190,7 +190,12 @@ TEST(StageRegistry, TheConfigurationChecksThePipeline) {
   m = message("job.stages=\"views,initialise,optimise,optimise,export\"");
   EXPECT_NE(m.find("'optimise' twice"), std::string::npos) << m;
   m = message("job.stages=\"initialise,optimise,export\"");
-  EXPECT_NE(m.find("must start with the views stage, got initialise,optimise,export"), std::string::npos) << m;
+  EXPECT_NE(m.find("must start with the views stage (after the stereo stage when it runs), got initialise,"
+                   "optimise,export"),
+            std::string::npos)
+      << m;
+  m = message("job.stages=\"views,stereo,initialise,optimise,export\"");
+  EXPECT_NE(m.find("may name the stereo stage only first"), std::string::npos) << m;
   m = message("job.stages=\"views,initialise,optimise\"");
   EXPECT_NE(m.find("must end with the export stage"), std::string::npos) << m;
   EXPECT_EQ(c.job.Pipeline(), DefaultPipeline());  // a refused value leaves the configuration as it was

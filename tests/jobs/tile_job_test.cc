@@ -40,8 +40,10 @@ TileJobOptions Options(const std::string& out_name, int iterations) {
 }
 
 // A copy of the tiny scene whose images are rewritten as `type` with their pixels times `scale`, their RPCs and
-// georeference, and their metadata items (sun, time) only when `keep_metadata`.
-fs::path CopyTinyScene(const std::string& name, io::SampleType type, bool keep_metadata, float scale = 1.0f) {
+// georeference, their metadata items (sun, time) only when `keep_metadata`, and only their first band when
+// `single_band` (a panchromatic delivery).
+fs::path CopyTinyScene(const std::string& name, io::SampleType type, bool keep_metadata, float scale = 1.0f,
+                       bool single_band = false) {
   const fs::path copy = fs::temp_directory_path() / (name + "_" + std::to_string(::getpid()));
   fs::remove_all(copy);
   fs::copy(TinyScene(), copy, fs::copy_options::recursive);
@@ -55,6 +57,7 @@ fs::path CopyTinyScene(const std::string& name, io::SampleType type, bool keep_m
     g.georeference = f.georeference();
     if (keep_metadata) g.metadata = f.Metadata();
     io::Image pixels = f.Read();
+    if (single_band) pixels.data.resize(std::size_t(pixels.width) * pixels.height), pixels.bands = 1;
     for (float& v : pixels.data) v *= scale;
     io::WriteGeoTiff(e.path(), pixels, g);
   }
@@ -270,6 +273,26 @@ TEST(TileJob, ImagesWithoutSunRunWithTheShadowsOff) {
   EXPECT_TRUE(RunTileJob(o).complete);
 }
 
+// A delivery as Pleiades and WorldView crops often come: 16-bit, one band, RPC tags and no sun or time. Stereo
+// makes the DSM from such images; the shadows then ask for the sun, naming the image, and run without them.
+TEST(TileJob, SixteenBitSingleBandImagesWithoutSunRunFromTheImagesAlone) {
+  const fs::path copy = CopyTinyScene("satsplat_job_pan_scene", io::SampleType::kUInt16, /*keep_metadata=*/false,
+                                      37.0f, /*single_band=*/true);
+  TileJobOptions o = Options("satsplat_job_pan", 5);
+  o.dataset = copy;
+  o.config.initialise.dsm.clear();
+  o.config.exports.renders = false;
+  const std::string m = Message([&] { RunTileJob(o); });
+  EXPECT_NE(m.find("has neither sun angles nor an acquisition time"), std::string::npos) << m;
+  ASSERT_TRUE(fs::exists(o.out / "stereo" / "dsm.tif"));  // stereo needs no sun
+  const auto dsm_time = fs::last_write_time(o.out / "stereo" / "dsm.tif");
+  o.config.optimise.shadows = false;
+  ASSERT_TRUE(RunTileJob(o).complete);
+  EXPECT_EQ(fs::last_write_time(o.out / "stereo" / "dsm.tif"), dsm_time);  // kept: its configuration is the same
+  const auto metrics = nlohmann::json::parse(ReadTextFile(o.out / "metrics.json"));
+  EXPECT_LT(metrics["init_mae_reg_m"].get<double>(), 2.0);
+}
+
 TEST(TileJobBadInput, AnImageTheDatasetLacks) {
   TileJobOptions o = Options("satsplat_job_missing_image", 5);
   o.images = {"SYN_011_001_RGB", "SYN_011_099_RGB"};
@@ -376,7 +399,62 @@ TEST(TileJobBadInput, FewerThanTwoImagesAndNoDsm) {
   EXPECT_NE(Message([&] { RunTileJob(o); }).find("at least 2"), std::string::npos);
   o = Options("satsplat_job_nodsm", 5);
   o.config.initialise.dsm.clear();
-  EXPECT_NE(Message([&] { RunTileJob(o); }).find("no initial DSM"), std::string::npos);
+  o.config.initialise.method = "dsm";
+  EXPECT_NE(Message([&] { RunTileJob(o); }).find("must name the initial DSM"), std::string::npos);
+  // Stereo from the images needs two that see the tile; the message says how many the tile has.
+  o = Options("satsplat_job_one_stereo", 5);
+  o.config.initialise.dsm.clear();
+  o.images = {"SYN_011_001_RGB"};
+  EXPECT_NE(Message([&] { RunTileJob(o); }).find("stereo needs at least 2"), std::string::npos);
+  // A pipeline without the stereo stage cannot start from the images.
+  o = Options("satsplat_job_no_stereo_stage", 5);
+  o.config.initialise.dsm.clear();
+  o.config.job.stages = "views,initialise,optimise,export";
+  EXPECT_NE(Message([&] { RunTileJob(o); }).find("must start with the stereo stage"), std::string::npos);
+}
+
+// The whole pipeline from the images alone: the stereo stage makes the DSM the views and initialise stages read,
+// a rerun skips it, and a stereo key's change reruns it and every stage after it.
+TEST(TileJob, FromTheImagesAloneTheStereoStageMakesTheInitialDsm) {
+  TileJobOptions o = Options("satsplat_job_stereo", 20);
+  o.config.initialise.dsm.clear();
+  const TileJobResult r = RunTileJob(o);
+  ASSERT_TRUE(r.complete);
+  for (const char* f : {"stereo/dsm.tif", "stereo/dsm_count.tif", "stereo/dsm.png", "stereo/report.json",
+                        "stereo/rpc_corrections.json"}) {
+    EXPECT_TRUE(fs::exists(o.out / f)) << f;
+  }
+  const auto report = nlohmann::json::parse(ReadTextFile(o.out / "stereo" / "report.json"));
+  EXPECT_GE(report["pairs"].size(), 1u);
+  EXPECT_TRUE(report.contains("step_seconds"));
+  // The views stage read the stereo DSM: the tile frame's box is the DSM's extent, on the 0.5 m grid.
+  const auto views = nlohmann::json::parse(ReadTextFile(o.out / "views.json"));
+  const auto& box = views["box_in_tile"];
+  const auto& origin = views["origin_utm_h"];
+  for (int k : {0, 1, 3, 4}) {
+    const double utm = box[k].get<double>() + origin[k % 3].get<double>();
+    EXPECT_NEAR(utm / 0.5, std::round(utm / 0.5), 1e-6) << k;
+  }
+  const auto m = nlohmann::json::parse(ReadTextFile(r.metrics_json));
+  ASSERT_TRUE(m.contains("init_mae_reg_m"));  // the stereo DSM, scored against the truth
+  const double stereo = m["init_mae_reg_m"], after = m["mae_reg_m"];
+  std::cerr << "MAE_reg: stereo DSM " << stereo << " m, exported " << after << " m\n";
+  EXPECT_LT(stereo, 1.5);
+  EXPECT_LT(after, stereo + 0.1);
+  const auto records = nlohmann::json::parse(ReadTextFile(o.out / "stages.json"));
+  ASSERT_EQ(records["stages"][0]["name"], "stereo");
+  const std::string first_run = records["stages"][0]["completed_utc"];
+  const auto dsm_time = fs::last_write_time(o.out / "stereo" / "dsm.tif");
+  // A rerun finds every stage complete.
+  ASSERT_TRUE(RunTileJob(o).complete);
+  EXPECT_EQ(fs::last_write_time(o.out / "stereo" / "dsm.tif"), dsm_time);
+  // Another stereo configuration is another job: refused in the same folder unless restarted.
+  o.config.stereo.max_pairs = 1;
+  EXPECT_NE(Message([&] { RunTileJob(o); }).find("another configuration"), std::string::npos);
+  o.restart = true;
+  ASSERT_TRUE(RunTileJob(o).complete);
+  const auto again = nlohmann::json::parse(ReadTextFile(o.out / "stereo" / "report.json"));
+  EXPECT_EQ(again["pairs"].size(), 1u);
 }
 
 TEST(TileJobBadInput, AnotherConfigurationInTheSameFolder) {

@@ -38,3 +38,7 @@ satsplat_add_test(photogrammetry stereo
   SOURCES
     stereo_test.cc
   DEPS satsplat::photogrammetry satsplat::synth satsplat::io nlohmann_json::nlohmann_json)
+satsplat_add_test(photogrammetry coverage
+  SOURCES
+    coverage_test.cc
+  DEPS satsplat::photogrammetry satsplat::synth satsplat::io nlohmann_json::nlohmann_json)

@@ -115,16 +115,26 @@ TEST(Plan, TilesOutsideTheImagesOrWithLargeResidualsAreFlagged) {
   }
 }
 
-TEST(Plan, WithoutADsmTheAoiIsTheImagesCommonFootprint) {
+TEST(Plan, WithoutADsmTheAoiIsWhatEnoughImagesSeeAtEveryHeightOnTheGrid) {
   PlanOptions o;
-  o.tile_size_m = 64;
-  o.overlap_m = 8;
+  o.tile_size_m = 24;
+  o.overlap_m = 4;
   const Plan p = MakePlan(TinyScene().dataset, o);
   const Plan with_dsm = MakePlan(TinyScene().dataset, Small());
-  // The images see the scene and its margin: their common footprint contains the DSM's extent.
-  EXPECT_LE(p.aoi.e0, with_dsm.aoi.e0 + 1);
-  EXPECT_GE(p.aoi.e1, with_dsm.aoi.e1 - 1);
+  // The images see the scene and its margin: the area they all see contains most of the DSM's extent.
   EXPECT_LT(p.h_min, p.h_max);
+  EXPECT_GT(p.aoi.Width(), 0.8 * with_dsm.aoi.Width());
+  EXPECT_GT(p.aoi.Height(), 0.8 * with_dsm.aoi.Height());
+  // On the grid: every edge a whole number of cells.
+  for (double v : {p.aoi.e0, p.aoi.n0, p.aoi.e1, p.aoi.n1}) {
+    EXPECT_NEAR(v / p.grid_step_m, std::round(v / p.grid_step_m), 1e-6) << v;
+  }
+  // No border ring of tiles that too few images see (the AOI used to come from the footprints' bounding boxes
+  // at one height while each tile was tested at both).
+  ASSERT_GT(p.tiles.size(), 1u);
+  for (const Tile& t : p.tiles) {
+    EXPECT_TRUE(t.Runnable()) << t.id << ": " << (t.flags.empty() ? "" : t.flags.front());
+  }
 }
 
 TEST(Plan, RoundTripsThroughItsFile) {
