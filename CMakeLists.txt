@@ -53,7 +53,7 @@ find_package(PROJ REQUIRED CONFIG)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(ERFA REQUIRED IMPORTED_TARGET erfa)
 find_package(tomlplusplus REQUIRED)
-find_package(OpenCV REQUIRED COMPONENTS core imgproc features2d calib3d)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc features2d calib3d photo)
 find_package(Ceres REQUIRED)
 
 # ---------------------------------------------------------------------------------------------------------------
