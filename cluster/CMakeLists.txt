@@ -27,11 +27,12 @@ add_executable(satsplat
   commands/reconstruct.cc
   commands/run.cc
   commands/stereo.cc
-  commands/synth.cc)
+  commands/synth.cc
+  commands/worker.cc)
 target_include_directories(satsplat PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(satsplat PRIVATE satsplat::io satsplat::geo satsplat::util CLI11::CLI11 spdlog::spdlog
                                        nlohmann_json::nlohmann_json satsplat::cluster satsplat::tiling
                                        satsplat::splat satsplat::eval satsplat::synth satsplat::jobs
-                                       satsplat::photogrammetry)
+                                       satsplat::photogrammetry satsplat::worker)
 satsplat_warnings(satsplat)
 install(TARGETS satsplat RUNTIME DESTINATION bin)

@@ -31,6 +31,7 @@ int main(int argc, char** argv) {
   satsplat::cli::RegisterRunCommand(app);
   satsplat::cli::RegisterMosaicCommand(app);
   satsplat::cli::RegisterBenchCommand(app);
+  satsplat::cli::RegisterWorkerCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -7,14 +7,15 @@ class App;
 }
 
 namespace satsplat::cli {
-void RegisterDatasetCommand(CLI::App& app);  // satsplat dataset info DIR [--json]
-void RegisterBenchCommand(CLI::App& app);    // satsplat bench raster [--json]
-void RegisterEvalCommand(CLI::App& app);     // satsplat eval dsm --pred P.tif --gt G.tif ...
-void RegisterSynthCommand(CLI::App& app);    // satsplat synth --preset P --seed N --out DIR
+void RegisterDatasetCommand(CLI::App& app);      // satsplat dataset info DIR [--json]
+void RegisterBenchCommand(CLI::App& app);        // satsplat bench raster [--json]
+void RegisterEvalCommand(CLI::App& app);         // satsplat eval dsm --pred P.tif --gt G.tif ...
+void RegisterSynthCommand(CLI::App& app);        // satsplat synth --preset P --seed N --out DIR
 void RegisterReconstructCommand(CLI::App& app);  // satsplat reconstruct DATASET --out OUT ...
 void RegisterDemoCommand(CLI::App& app);         // satsplat demo
 void RegisterStereoCommand(CLI::App& app);       // satsplat stereo DATASET --out DSM.tif --aoi ...
 void RegisterPlanCommand(CLI::App& app);         // satsplat plan DATASET --out plan.json ...
 void RegisterRunCommand(CLI::App& app);          // satsplat run plan.json --out OUT ... (MPI)
 void RegisterMosaicCommand(CLI::App& app);       // satsplat mosaic OUT
+void RegisterWorkerCommand(CLI::App& app);       // satsplat worker --backend B [--model DIR]
 }  // namespace satsplat::cli
