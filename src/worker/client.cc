@@ -200,7 +200,12 @@ WorkerClient::Outcome WorkerClient::Call(Request request,
       request.id = ++next_id_;
       if (!child_->WriteLine(ToLine(request))) throw TransportFailure("it closed its stdin");
       std::string line;
-      const ReadResult r = child_->ReadLine(&line, options_.request_timeout_s);
+      ReadResult r;
+      try {
+        r = child_->ReadLine(&line, options_.request_timeout_s);
+      } catch (const Error& e) {  // a line over kMaxLineBytes, a failing pipe: the stream is out of step
+        throw TransportFailure(e.what());
+      }
       if (r == ReadResult::kTimeout)
         throw TransportFailure(
             fmt::format("no reply within {} s (request_timeout_s)", options_.request_timeout_s));
@@ -313,12 +318,22 @@ void WorkerClient::Shutdown() {
   if (!child->WaitFor(kDefaultShutdownSeconds)) child->Kill();
 }
 
+std::vector<std::string> InTreeWorkerCommand(const std::string& backend) {
+  std::error_code ec;
+  const fs::path self = fs::read_symlink("/proc/self/exe", ec);
+  if (ec) Fail("cannot find the running executable (/proc/self/exe): {}", ec.message());
+  return {self.string(), "worker", "--backend", backend};
+}
+
 std::vector<std::pair<std::string, std::string>> CudaVisibleDevices(int device, const char* ours) {
   if (device < 0) return {};
   if (ours == nullptr || std::string(ours).empty()) return {{"CUDA_VISIBLE_DEVICES", std::to_string(device)}};
   std::vector<std::string> listed;
   std::stringstream ss(ours);
-  for (std::string item; std::getline(ss, item, ',');) listed.push_back(item);
+  for (std::string item; std::getline(ss, item, ',');) {
+    const std::size_t first = item.find_first_not_of(" \t"), last = item.find_last_not_of(" \t");
+    listed.push_back(first == std::string::npos ? "" : item.substr(first, last - first + 1));
+  }
   if (device >= static_cast<int>(listed.size()))
     Fail("GPU {} is past the end of CUDA_VISIBLE_DEVICES={} ({} devices)", device, ours, listed.size());
   return {{"CUDA_VISIBLE_DEVICES", listed[device]}};

@@ -137,6 +137,11 @@ class WorkerClient {
   int restarts_ = 0;
 };
 
+// The in-tree worker of the running executable: {<this executable>, "worker", "--backend", backend}, the
+// executable read from /proc/self/exe. Right inside `satsplat` (the default worker of a stage); a test binary
+// names SATSPLAT_EXE instead.
+std::vector<std::string> InTreeWorkerCommand(const std::string& backend);
+
 // CUDA_VISIBLE_DEVICES for a worker that is to use `device`, numbered as this process sees its devices (the
 // rank's binding, cluster/run/gpu_binding.h): when our own CUDA_VISIBLE_DEVICES (`ours`, null when unset)
 // lists devices, the worker gets the device-th entry of that list, otherwise the number itself. device < 0

@@ -11,6 +11,7 @@
 #include <cerrno>
 #include <chrono>
 #include <cstring>
+#include <string_view>
 #include <thread>
 
 #include "util/error.h"
@@ -102,9 +103,54 @@ std::string JoinCommand(const std::vector<std::string>& argv) {
   for (const std::string& a : argv) {
     if (!out.empty()) out += ' ';
     const bool plain = !a.empty() && a.find_first_of(" \t\"'\\$") == std::string::npos;
-    out += plain ? a : "'" + a + "'";
+    if (plain) {
+      out += a;
+      continue;
+    }
+    out += '\'';
+    for (const char ch : a) out += ch == '\'' ? std::string("'\\''") : std::string(1, ch);
+    out += '\'';
   }
   return out;
+}
+
+std::vector<std::string> SplitCommand(const std::string& command) {
+  std::vector<std::string> argv;
+  std::string word;
+  bool in_word = false;
+  char quote = 0;
+  for (std::size_t i = 0; i < command.size(); ++i) {
+    const char ch = command[i];
+    if (quote == '\'') {
+      if (ch == '\'')
+        quote = 0;
+      else
+        word += ch;
+    } else if (ch == '\\' && i + 1 < command.size() &&
+               (quote == 0 || std::string_view("\"\\$`").find(command[i + 1]) != std::string_view::npos)) {
+      word += command[++i];
+      in_word = true;
+    } else if (quote == '"') {
+      if (ch == '"')
+        quote = 0;
+      else
+        word += ch;
+    } else if (ch == '\'' || ch == '"') {
+      quote = ch;
+      in_word = true;
+    } else if (ch == ' ' || ch == '\t' || ch == '\n') {
+      if (in_word) argv.push_back(word);
+      word.clear();
+      in_word = false;
+    } else {
+      word += ch;
+      in_word = true;
+    }
+  }
+  if (quote != 0) Fail("the worker command '{}' has an unclosed {} quote", command, quote);
+  if (in_word) argv.push_back(word);
+  if (argv.empty()) Fail("the worker command is empty");
+  return argv;
 }
 
 ChildProcess::ChildProcess(const ProcessOptions& options) : command_(JoinCommand(options.argv)) {

@@ -75,5 +75,10 @@ class ChildProcess {
 
 // The command line as the shell would show it, for messages ("python3 worker.py --backend x").
 std::string JoinCommand(const std::vector<std::string>& argv);
+// Splits a command line written as one string (a configuration value such as
+// "python3 -m satsplat_worker --backend 'flux2-klein'") into argv: words separated by blanks, single quotes
+// taken literally, double quotes and backslashes as in the shell; no expansion. Throws Error on an unclosed
+// quote or an empty command.
+std::vector<std::string> SplitCommand(const std::string& command);
 
 }  // namespace satsplat::worker

@@ -11,6 +11,7 @@
 
 #include "test_util.h"
 #include "util/atomic_file.h"
+#include "worker/backends.h"
 #include "worker/files.h"
 
 namespace satsplat::worker {
@@ -163,6 +164,7 @@ TEST(CudaVisibleDevices, MapsOurDeviceNumbersThroughOurList) {
   EXPECT_EQ(CudaVisibleDevices(2, nullptr), (Env{{"CUDA_VISIBLE_DEVICES", "2"}}));
   EXPECT_EQ(CudaVisibleDevices(0, ""), (Env{{"CUDA_VISIBLE_DEVICES", "0"}}));
   EXPECT_EQ(CudaVisibleDevices(0, "GPU-8a1f,GPU-77c2"), (Env{{"CUDA_VISIBLE_DEVICES", "GPU-8a1f"}}));
+  EXPECT_EQ(CudaVisibleDevices(1, "2, 3"), (Env{{"CUDA_VISIBLE_DEVICES", "3"}}));
   EXPECT_HAS(ErrorOf([] { CudaVisibleDevices(2, "3,4"); }), "GPU 2 is past the end of CUDA_VISIBLE_DEVICES=3,4");
 }
 
@@ -321,6 +323,13 @@ TEST_F(WorkerClientTest, MissingInputOrOutputFolderFailsBeforeTheWorker) {
   RefineParams p;
   p.width = 10;
   EXPECT_THROW(client.Refine(input_, output_, p), Error);
+}
+
+TEST(InTreeWorkerCommand, NamesThisExecutable) {
+  const std::vector<std::string> argv = InTreeWorkerCommand("classical");
+  ASSERT_EQ(argv.size(), 4u);
+  EXPECT_EQ(fs::path(argv[0]).filename(), "worker_client_test");
+  EXPECT_EQ(argv[3], "classical");
 }
 
 TEST(WorkerOptions, CheckNamesTheField) {

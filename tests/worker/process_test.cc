@@ -106,5 +106,17 @@ TEST(ChildProcess, ALongLineIsAnError) {
   EXPECT_THROW(child.ReadLine(&line, 10), Error);
 }
 
+TEST(SplitCommand, SplitsLikeTheShellWithoutExpansion) {
+  using Argv = std::vector<std::string>;
+  EXPECT_EQ(SplitCommand("satsplat worker  --backend classical"),
+            (Argv{"satsplat", "worker", "--backend", "classical"}));
+  EXPECT_EQ(SplitCommand(R"(python3 -m w --prompt 'a "sharp" $image' --dir "my models/flux" a\ b "")"),
+            (Argv{"python3", "-m", "w", "--prompt", "a \"sharp\" $image", "--dir", "my models/flux", "a b", ""}));
+  const Argv odd{"a b", "c'd", "", "$x"};
+  EXPECT_EQ(SplitCommand(JoinCommand(odd)), odd);
+  EXPECT_THROW(SplitCommand("python3 'unclosed"), Error);
+  EXPECT_THROW(SplitCommand("   "), Error);
+}
+
 }  // namespace
 }  // namespace satsplat::worker
