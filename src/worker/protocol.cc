@@ -8,6 +8,8 @@ namespace satsplat::worker {
 namespace {
 
 using nlohmann::json;
+// Messages are written with their fields in the documented order (docs/formats.md), read in any order.
+using ordered_json = nlohmann::ordered_json;
 
 constexpr std::array<std::pair<Op, std::string_view>, 4> kOpNames{
     {{Op::kRefine, "refine"}, {Op::kDepth, "depth"}, {Op::kEmbed, "embed"}, {Op::kShutdown, "shutdown"}}};
@@ -75,13 +77,13 @@ bool Handshake::Has(Op op) const {
 }
 
 std::string ToLine(const Handshake& h) {
-  return json{
+  return ordered_json{
       {"protocol", h.protocol}, {"version", h.version}, {"backend", h.backend}, {"capabilities", h.capabilities}}
       .dump();
 }
 
 std::string ToLine(const Request& r) {
-  json j{{"id", r.id}, {"op", std::string(OpName(r.op))}};
+  ordered_json j{{"id", r.id}, {"op", std::string(OpName(r.op))}};
   if (r.op != Op::kShutdown) {
     j["input"] = r.input;
     j["output"] = r.output;
@@ -98,7 +100,7 @@ std::string ToLine(const Request& r) {
 }
 
 std::string ToLine(const Reply& r) {
-  json j{{"id", r.id ? json(*r.id) : json(nullptr)}, {"ok", r.ok}};
+  ordered_json j{{"id", r.id ? ordered_json(*r.id) : ordered_json(nullptr)}, {"ok", r.ok}};
   if (r.ok) {
     if (!r.output.empty()) j["output"] = r.output;
     j["seconds"] = r.seconds;
@@ -107,7 +109,7 @@ std::string ToLine(const Reply& r) {
     j["error"] = r.error;
   }
   // Replacement of invalid UTF-8 (a path or an error message in another encoding) keeps the line valid JSON.
-  return j.dump(-1, ' ', false, json::error_handler_t::replace);
+  return j.dump(-1, ' ', false, ordered_json::error_handler_t::replace);
 }
 
 Handshake ParseHandshake(const std::string& line) {

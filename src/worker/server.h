@@ -18,7 +18,9 @@ Handshake HandshakeOf(const Backend& backend);
 // writes the output. Never throws: failures become ok = false replies.
 Reply Answer(Backend& backend, const Request& request);
 
-// The loop; returns the process exit status (0, or 1 when the output stream failed).
+// The loop; returns the process exit status (0, or 1 when the output stream failed). `out` must be the only
+// writer of the process's stdout: the loop logs through spdlog's default logger, which must write to stderr
+// (SetupLogging in src/util/logging.h; spdlog's own default writes to stdout).
 int Serve(Backend& backend, std::istream& in, std::ostream& out);
 
 }  // namespace satsplat::worker

@@ -27,6 +27,7 @@
 #include <string>
 #include <thread>
 
+#include "util/logging.h"
 #include "worker/files.h"
 #include "worker/protocol.h"
 #include "worker/server.h"
@@ -137,6 +138,7 @@ int Misbehave(const std::string& mode) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  satsplat::SetupLogging(satsplat::LogLevel::kWarn);  // stderr: stdout carries the protocol only
   std::string mode = argc > 1 ? argv[1] : "good";
   const fs::path state = argc > 2 ? argv[2] : "fake_worker_state";
   if (mode == "crash-then-exit") mode = fs::exists(state) ? "exit-at-start" : "crash-once";
