@@ -231,6 +231,10 @@ WorkerClient::Outcome WorkerClient::Call(Request request,
         throw TransportFailure(fmt::format("it wrote '{}', asked for '{}'", reply.output, request.output));
       try {
         validate(tmp, reply);
+      } catch (const FileError& e) {  // about the temporary file, which is removed: name the output instead
+        RemoveTemporaries(tmp);
+        Fail("{} returned an invalid output for '{}' of {}: {}: {}", Describe(), OpName(request.op), request.input,
+             output.string(), e.problem());
       } catch (const Error& e) {
         RemoveTemporaries(tmp);
         Fail("{} returned an invalid output for '{}' of {}: {}", Describe(), OpName(request.op), request.input,

@@ -267,7 +267,7 @@ TEST_F(WorkerClientTest, WrongSizeIsAClearErrorWithoutRestart) {
   p.height = 48;
   const std::string e = ErrorOf([&] { client.Refine(input_, output_, p); });
   EXPECT_HAS(e, "returned an invalid output for 'refine' of " + input_.string());
-  EXPECT_HAS(e, "is 32x24, expected the requested 64x48");
+  EXPECT_HAS(e, output_.string() + ": is 32x24, expected the requested 64x48");
   EXPECT_EQ(client.restarts(), 0);
   EXPECT_HAS(ErrorOf([&] { client.Depth(input_, dir_ / "d.tif"); }), "is 16x12, expected the requested 32x24");
   ExpectOnly(dir_, {"in.tif"});
