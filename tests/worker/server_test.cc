@@ -74,6 +74,17 @@ TEST(WorkerServer, PrintsTheHandshakeAnswersInOrderAndStopsAtShutdown) {
   EXPECT_EQ(r4.id, 4);
 }
 
+TEST(WorkerServer, EndOfInputEndsTheLoopCleanly) {
+  auto backend = BuiltinBackends().Make("identity", {});
+  std::istringstream in("");
+  std::ostringstream out;
+  EXPECT_EQ(Serve(*backend, in, out), 0);
+  const std::vector<std::string> lines = Lines(out.str());
+  ASSERT_EQ(lines.size(), 1u);
+  EXPECT_EQ(lines[0],
+            R"({"protocol":"satsplat-worker","version":1,"backend":"identity","capabilities":["refine"]})");
+}
+
 TEST(WorkerServer, AnUnreadableInputIsAnErrorReplyAndNothingIsWritten) {
   const fs::path dir = testing::FreshDir("worker", "serve_bad");
   auto backend = BuiltinBackends().Make("identity", {});
