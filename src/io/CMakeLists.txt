@@ -21,6 +21,7 @@ satsplat_add_library(io
     model_ply.cc
     model_schema.cc
     model_stream.cc
+    npy.cc
     quicklook.cc
     raster.cc
     satnerf_json.cc

@@ -5,3 +5,4 @@ satsplat_add_test(io model_store
     model_arrays_test.cc
     model_store_test.cc
   DEPS satsplat::io)
+satsplat_add_test(io npy SOURCES npy_test.cc DEPS satsplat::io)
