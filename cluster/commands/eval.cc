@@ -1,4 +1,5 @@
 // satsplat eval dsm --pred P.tif --gt G.tif [--gt-txt T.txt] [--cls C.tif] [--json R.json] [--out-dir DIR] ...
+// satsplat eval images --pred DIR --ref DIR [--json R.json] [--mask DIR] [--pred-features P.npy ...]
 
 #include <CLI/CLI.hpp>
 #include <filesystem>
@@ -9,6 +10,7 @@
 
 #include "commands/commands.h"
 #include "eval/dsm_eval.h"
+#include "eval/image_eval.h"
 #include "util/atomic_file.h"
 
 namespace satsplat::cli {
@@ -52,6 +54,29 @@ void RunEvalDsm(const DsmArgs& a) {
   std::cout << text;
 }
 
+struct ImagesArgs {
+  std::string pred, ref, json, mask, pred_features, ref_features;
+  bool unbiased_mmd = false;
+};
+
+void RunEvalImages(const ImagesArgs& a) {
+  eval::ImageEvalInputs in;
+  in.pred_dir = a.pred;
+  in.ref_dir = a.ref;
+  if (!a.mask.empty()) in.mask_dir = fs::path(a.mask);
+  if (!a.pred_features.empty()) in.pred_features = fs::path(a.pred_features);
+  if (!a.ref_features.empty()) in.ref_features = fs::path(a.ref_features);
+  eval::MmdOptions mmd;
+  if (a.unbiased_mmd) mmd.estimator = eval::MmdEstimator::kUnbiased;
+  const eval::ImageEvalReport report = eval::EvaluateImageFolders(in, {}, mmd);
+  std::string line = eval::ToSummary(report);
+  if (!a.json.empty()) {
+    WriteTextAtomically(a.json, eval::ToJson(report).dump(2) + "\n");
+    line += "; report " + a.json;
+  }
+  std::cout << line << "\n";
+}
+
 }  // namespace
 
 void RegisterEvalCommand(CLI::App& app) {
@@ -92,6 +117,24 @@ void RegisterEvalCommand(CLI::App& app) {
                   "Score non-building pixels within this many metres of a building apart (0: off)")
       ->capture_default_str();
   dsm->callback([a] { RunEvalDsm(*a); });
+
+  CLI::App* images = ev->add_subcommand(
+      "images",
+      "Rendered images against reference images, paired by file name: PSNR, PSNR after histogram matching, "
+      "SSIM and CW-SSIM per image and averaged; FID-CLIP and CMMD from embedding files. A one-line summary on "
+      "stdout, JSON with --json. See docs/eval.md.");
+  auto ia = std::make_shared<ImagesArgs>();
+  images->add_option("--pred", ia->pred, "Folder of predicted images (PNG 8/16-bit or GeoTIFF)")->required();
+  images->add_option("--ref", ia->ref, "Folder of reference images with the same file names")->required();
+  images->add_option("--json", ia->json, "Write the report as JSON here (atomically)");
+  images->add_option("--mask", ia->mask,
+                     "Folder of masks with the same file names: pixels with a non-zero first band are scored");
+  images->add_option("--pred-features", ia->pred_features,
+                     "Embeddings of the predicted images (.npy, N x D float32/float64): FID-CLIP and CMMD");
+  images->add_option("--ref-features", ia->ref_features, "Embeddings of the reference images (.npy, M x D)");
+  images->add_flag("--unbiased-mmd", ia->unbiased_mmd,
+                   "CMMD with the unbiased MMD estimator (default: the biased one, as CMMD's code computes it)");
+  images->callback([ia] { RunEvalImages(*ia); });
 }
 
 }  // namespace satsplat::cli

@@ -1,6 +1,7 @@
 satsplat_add_test(eval eval SOURCES dsm_metrics_test.cc dsm_eval_test.cc DEPS satsplat::eval GDAL::GDAL)
 satsplat_add_test(eval image_metrics SOURCES image_metrics_test.cc DEPS satsplat::eval)
-satsplat_add_test(eval cli SOURCES eval_cli_test.cc DEPS satsplat::eval nlohmann_json::nlohmann_json)
+satsplat_add_test(eval image_eval SOURCES image_eval_test.cc DEPS satsplat::eval GDAL::GDAL)
+satsplat_add_test(eval cli SOURCES eval_cli_test.cc eval_images_cli_test.cc DEPS satsplat::eval nlohmann_json::nlohmann_json GDAL::GDAL)
 target_include_directories(eval_cli_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/../cli)
 target_compile_definitions(eval_cli_test PRIVATE SATSPLAT_EXE="$<TARGET_FILE:satsplat>")
 add_dependencies(eval_cli_test satsplat)

@@ -1,0 +1,165 @@
+// `satsplat eval images` end to end: the executable, its JSON and summary, and its one-line errors.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "cli_helpers.h"
+#include "image_files.h"
+#include "io/npy.h"
+#include "util/atomic_file.h"
+
+namespace satsplat::eval {
+namespace {
+namespace fs = std::filesystem;
+using satsplat::testing::CommandResult;
+using satsplat::testing::RunSatsplat;
+using testing::FreshImageDir;
+using testing::TextureImage;
+using testing::WriteFloatTiff;
+using testing::WritePngImage;
+
+// <dir>/pred and <dir>/ref with `count` RGB PNG pairs a.png, b.png, ...: the prediction darker than the reference.
+fs::path ImageFolders(const std::string& name, int count = 2, int size = 40) {
+  const fs::path dir = FreshImageDir("cli_" + name);
+  fs::create_directories(dir / "pred");
+  fs::create_directories(dir / "ref");
+  for (int i = 0; i < count; ++i) {
+    const io::Image ref = TextureImage(size, size, 3, 100 + static_cast<std::uint64_t>(i));
+    io::Image pred = ref;
+    for (float& v : pred.data) v *= 0.9f;
+    const std::string file = std::string(1, static_cast<char>('a' + i)) + ".png";
+    WritePngImage(dir / "ref" / file, ref);
+    WritePngImage(dir / "pred" / file, pred);
+  }
+  return dir;
+}
+
+std::string Args(const fs::path& dir) {
+  return "eval images --pred " + (dir / "pred").string() + " --ref " + (dir / "ref").string();
+}
+
+// Exit status 1, one line on stderr naming `file`, and no report.
+void ExpectOneLineError(const CommandResult& r, const std::string& file, const fs::path& json) {
+  EXPECT_EQ(r.status, 1) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  EXPECT_NE(r.err.find(file), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(json));
+  for (const auto& e : fs::directory_iterator(json.parent_path())) {
+    EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos) << e.path();
+  }
+}
+
+TEST(EvalImagesCli, JsonAndSummary) {
+  const fs::path dir = ImageFolders("json");
+  const fs::path json = dir / "R.json";
+  const CommandResult r = RunSatsplat(Args(dir) + " --json " + json.string());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 1) << r.out;
+  EXPECT_NE(r.out.find("2 images"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("CW-SSIM"), std::string::npos) << r.out;
+  const auto j = nlohmann::json::parse(ReadTextFile(json));
+  ASSERT_EQ(j["images"].size(), 2u);
+  EXPECT_EQ(j["images"][0]["name"], "a.png");
+  for (const char* key : {"psnr_db", "psnr_hist_db", "ssim", "cw_ssim"}) {
+    EXPECT_TRUE(j["images"][1][key].is_number()) << key;
+    EXPECT_NEAR(j["mean"][key].get<double>(),
+                (j["images"][0][key].get<double>() + j["images"][1][key].get<double>()) / 2, 1e-9)
+        << key;
+  }
+  EXPECT_GT(j["mean"]["psnr_hist_db"].get<double>(), j["mean"]["psnr_db"].get<double>());
+  for (const char* key : {"lpips", "fid_clip", "cmmd"}) {
+    EXPECT_FALSE(j.contains(key)) << key;
+    EXPECT_FALSE(j["mean"].contains(key)) << key;
+  }
+}
+
+TEST(EvalImagesCli, MasksNodataAndFeatures) {
+  const fs::path dir = FreshImageDir("cli_mask");
+  for (const char* sub : {"pred", "ref", "mask"}) fs::create_directories(dir / sub);
+  io::Image ref = TextureImage(40, 40, 1, 7);
+  io::Image pred = ref;
+  for (int r = 0; r < 40; ++r) pred.at(0, r, 0) = -1.f;  // nodata column
+  WriteFloatTiff(dir / "pred" / "v.tif", pred, -1.0);
+  WriteFloatTiff(dir / "ref" / "v.tif", ref);
+  io::Image mask(40, 40, 1, 1.f);
+  for (int c = 0; c < 40; ++c) mask.at(0, 39, c) = 0.f;  // last row masked out
+  io::GeoTiffOptions o;
+  o.type = io::SampleType::kByte;
+  io::WriteGeoTiff(dir / "mask" / "v.tif", mask, o);
+  io::NpyMatrix x, y;
+  x.rows = y.rows = 3;
+  x.cols = y.cols = 2;
+  x.data = {0, 0, 1, 0, 0, 1};
+  y.data = {0.5, 0, 1, 1, 0, 2};
+  io::WriteNpyMatrix(dir / "p.npy", x);
+  io::WriteNpyMatrix(dir / "r.npy", y, /*float32=*/true);
+  const fs::path json = dir / "R.json";
+  const CommandResult r = RunSatsplat(Args(dir) + " --mask " + (dir / "mask").string() + " --pred-features " +
+                                      (dir / "p.npy").string() + " --ref-features " + (dir / "r.npy").string() +
+                                      " --json " + json.string());
+  ASSERT_EQ(r.status, 0) << r.err;
+  const auto j = nlohmann::json::parse(ReadTextFile(json));
+  EXPECT_EQ(j["images"][0]["valid_pixels"], 39 * 39);
+  EXPECT_TRUE(j["images"][0]["psnr_db"].is_null());  // identical on the valid pixels
+  EXPECT_TRUE(j["fid_clip"].is_number());
+  EXPECT_GT(j["cmmd"].get<double>(), 0.0);
+  EXPECT_NE(r.out.find("FID-CLIP"), std::string::npos) << r.out;
+  const CommandResult u = RunSatsplat(Args(dir) + " --pred-features " + (dir / "p.npy").string() +
+                                      " --ref-features " + (dir / "r.npy").string() + " --unbiased-mmd");
+  ASSERT_EQ(u.status, 0) << u.err;
+}
+
+TEST(EvalImagesCli, BadInputsAreOneLineErrorsNamingTheFile) {
+  const fs::path dir = ImageFolders("bad");
+  const fs::path json = dir / "R.json";
+  const std::string out = " --json " + json.string();
+  // A prediction without its reference.
+  WritePngImage(dir / "pred" / "lonely.png", TextureImage(40, 40, 3, 1));
+  ExpectOneLineError(RunSatsplat(Args(dir) + out), (dir / "ref" / "lonely.png").string(), json);
+  fs::remove(dir / "pred" / "lonely.png");
+  // Size mismatch.
+  WritePngImage(dir / "pred" / "c.png", TextureImage(40, 40, 3, 2));
+  WritePngImage(dir / "ref" / "c.png", TextureImage(41, 40, 3, 2));
+  ExpectOneLineError(RunSatsplat(Args(dir) + out), (dir / "pred" / "c.png").string(), json);
+  // An unreadable image.
+  std::ofstream(dir / "ref" / "c.png", std::ios::trunc) << "not a png";
+  ExpectOneLineError(RunSatsplat(Args(dir) + out), (dir / "ref" / "c.png").string(), json);
+  fs::remove(dir / "pred" / "c.png");
+  // Feature dimensions that differ, one feature file alone, a feature file that is not .npy.
+  io::NpyMatrix x, y;
+  x.rows = y.rows = 3;
+  x.cols = 2;
+  y.cols = 3;
+  x.data.assign(6, 0.5);
+  y.data.assign(9, 0.25);
+  io::WriteNpyMatrix(dir / "p.npy", x);
+  io::WriteNpyMatrix(dir / "r.npy", y);
+  const std::string feats =
+      " --pred-features " + (dir / "p.npy").string() + " --ref-features " + (dir / "r.npy").string();
+  ExpectOneLineError(RunSatsplat(Args(dir) + feats + out), (dir / "p.npy").string(), json);
+  ExpectOneLineError(RunSatsplat(Args(dir) + " --pred-features " + (dir / "p.npy").string() + out),
+                     "--ref-features", json);
+  std::ofstream(dir / "r.npy", std::ios::trunc) << "text";
+  ExpectOneLineError(RunSatsplat(Args(dir) + feats + out), (dir / "r.npy").string(), json);
+  // An empty prediction folder, a missing one.
+  const fs::path empty = dir / "empty";
+  fs::create_directories(empty);
+  ExpectOneLineError(
+      RunSatsplat("eval images --pred " + empty.string() + " --ref " + (dir / "ref").string() + out),
+      empty.string(), json);
+  ExpectOneLineError(
+      RunSatsplat("eval images --pred " + (dir / "nope").string() + " --ref " + (dir / "ref").string() + out),
+      (dir / "nope").string(), json);
+  // A mask folder without the image's mask.
+  fs::create_directories(dir / "masks");
+  ExpectOneLineError(RunSatsplat(Args(dir) + " --mask " + (dir / "masks").string() + out),
+                     (dir / "masks" / "a.png").string(), json);
+  // A required option missing is a usage error.
+  EXPECT_NE(RunSatsplat("eval images --pred " + (dir / "pred").string()).status, 0);
+}
+
+}  // namespace
+}  // namespace satsplat::eval
