@@ -159,8 +159,9 @@ std::vector<T> BoxMean(const std::vector<T>& in, int w, int h, int r, const Pixe
   return out;
 }
 
-// Sum of the CW-SSIM band means of one level and the number of bands with a valid window.
-void CwSsimLevel(const Level& level, const CwSsimOptions& o, double* band_sum, int* bands) {
+// Sum of the CW-SSIM band means of one level and the number of bands with a valid window: the plain version,
+// complex filters applied by the generic separable correlation.
+void CwSsimLevelReference(const Level& level, const CwSsimOptions& o, double* band_sum, int* bands) {
   const double sigma = o.sigma_times_frequency / o.frequency;
   const int radius = static_cast<int>(std::ceil(3.0 * sigma));
   const int half_window = o.window / 2;
@@ -202,6 +203,171 @@ void CwSsimLevel(const Level& level, const CwSsimOptions& o, double* band_sum, i
     *band_sum += sum / static_cast<double>(count);
     ++*bands;
   }
+}
+
+// The fast version of CwSsimLevelReference: planes padded once (edges replicated, as the clamped reference),
+// the symmetric envelope folded (g(t) e^{iut} x(c + t) + g(t) e^{-iut} x(c - t) = g(t) [cos(ut) (x+ + x-) +
+// i sin(ut) (x+ - x-)]), real and imaginary parts in separate arrays so the inner loops vectorise, and the
+// orientations in parallel (each band's mean is kept apart and summed in order: the result does not depend on
+// the number of threads).
+struct ComplexPlane {
+  std::vector<double> re, im;
+};
+
+// (w + 2 p) x (h + 2 p) copy of a w x h plane with replicated edges.
+std::vector<double> PadReplicate(const std::vector<double>& in, int w, int h, int p) {
+  const int pw = w + 2 * p;
+  std::vector<double> out(static_cast<std::size_t>(pw) * (h + 2 * p));
+  for (int r = 0; r < h + 2 * p; ++r) {
+    const double* src = in.data() + static_cast<std::size_t>(std::clamp(r - p, 0, h - 1)) * w;
+    double* dst = out.data() + static_cast<std::size_t>(r) * pw;
+    for (int c = 0; c < pw; ++c) dst[c] = src[std::clamp(c - p, 0, w - 1)];
+  }
+  return out;
+}
+
+// Row pass on a padded real plane: out(r, c) = sum_t g(t) e^{i u t} x(r, c + t) for every padded row r and the
+// w unpadded columns; out is w x (h + 2 p).
+ComplexPlane RowPass(const std::vector<double>& padded, int w, int h, int p, const std::vector<double>& gc,
+                     const std::vector<double>& gs) {
+  const int pw = w + 2 * p, rows = h + 2 * p, radius = static_cast<int>(gc.size()) - 1;
+  ComplexPlane out;
+  out.re.assign(static_cast<std::size_t>(w) * rows, 0.0);
+  out.im.assign(static_cast<std::size_t>(w) * rows, 0.0);
+  for (int r = 0; r < rows; ++r) {
+    const double* x = padded.data() + static_cast<std::size_t>(r) * pw + p;
+    double* re = out.re.data() + static_cast<std::size_t>(r) * w;
+    double* im = out.im.data() + static_cast<std::size_t>(r) * w;
+    for (int c = 0; c < w; ++c) re[c] = gc[0] * x[c];
+    for (int t = 1; t <= radius; ++t) {
+      const double a = gc[static_cast<std::size_t>(t)], b = gs[static_cast<std::size_t>(t)];
+      for (int c = 0; c < w; ++c) {
+        re[c] += a * (x[c + t] + x[c - t]);
+        im[c] += b * (x[c + t] - x[c - t]);
+      }
+    }
+  }
+  return out;
+}
+
+// Column pass of a row-passed plane (w x (h + 2 p)): out(r, c) = sum_t g(t) e^{i v t} z(r + t, c); w x h.
+ComplexPlane ColumnPass(const ComplexPlane& z, int w, int h, int p, const std::vector<double>& gc,
+                        const std::vector<double>& gs) {
+  const int radius = static_cast<int>(gc.size()) - 1;
+  ComplexPlane out;
+  out.re.assign(static_cast<std::size_t>(w) * h, 0.0);
+  out.im.assign(static_cast<std::size_t>(w) * h, 0.0);
+  for (int r = 0; r < h; ++r) {
+    double* re = out.re.data() + static_cast<std::size_t>(r) * w;
+    double* im = out.im.data() + static_cast<std::size_t>(r) * w;
+    const std::size_t mid = static_cast<std::size_t>(r + p) * w;
+    for (int c = 0; c < w; ++c) {
+      re[c] = gc[0] * z.re[mid + c];
+      im[c] = gc[0] * z.im[mid + c];
+    }
+    for (int t = 1; t <= radius; ++t) {
+      const double a = gc[static_cast<std::size_t>(t)], b = gs[static_cast<std::size_t>(t)];
+      const double* pr = z.re.data() + mid + static_cast<std::size_t>(t) * w;
+      const double* pi = z.im.data() + mid + static_cast<std::size_t>(t) * w;
+      const double* mr = z.re.data() + mid - static_cast<std::size_t>(t) * w;
+      const double* mi = z.im.data() + mid - static_cast<std::size_t>(t) * w;
+      for (int c = 0; c < w; ++c) {
+        // g [cos (z+ + z-) + i sin (z+ - z-)]
+        re[c] += a * (pr[c] + mr[c]) - b * (pi[c] - mi[c]);
+        im[c] += a * (pi[c] + mi[c]) + b * (pr[c] - mr[c]);
+      }
+    }
+  }
+  return out;
+}
+
+// gc(t) = g(t) cos(k t), gs(t) = g(t) sin(k t) for t = 0..radius.
+void FoldedKernel(const std::vector<double>& g, int radius, double k, std::vector<double>* gc,
+                  std::vector<double>* gs) {
+  gc->resize(static_cast<std::size_t>(radius) + 1);
+  gs->resize(static_cast<std::size_t>(radius) + 1);
+  for (int t = 0; t <= radius; ++t) {
+    (*gc)[static_cast<std::size_t>(t)] = g[static_cast<std::size_t>(t + radius)] * std::cos(k * t);
+    (*gs)[static_cast<std::size_t>(t)] = g[static_cast<std::size_t>(t + radius)] * std::sin(k * t);
+  }
+}
+
+void CwSsimLevelFast(const Level& level, const CwSsimOptions& o, double* band_sum, int* bands) {
+  const double sigma = o.sigma_times_frequency / o.frequency;
+  const int radius = static_cast<int>(std::ceil(3.0 * sigma));
+  const int half_window = o.window / 2;
+  const int w = level.w, h = level.h;
+  const PixelMask where = ErodeSquare(level.valid, w, h, radius + half_window);
+  const std::int64_t count = std::count(where.begin(), where.end(), 1);
+  if (count == 0) return;
+  const std::vector<double> g = GaussianKernel(radius, sigma);
+  const std::vector<double> px = PadReplicate(level.x, w, h, radius), py = PadReplicate(level.y, w, h, radius);
+  std::vector<double> g0, zero;
+  FoldedKernel(g, radius, 0.0, &g0, &zero);
+  const std::vector<double> blur_x = ColumnPass(RowPass(px, w, h, radius, g0, zero), w, h, radius, g0, zero).re;
+  const std::vector<double> blur_y = ColumnPass(RowPass(py, w, h, radius, g0, zero), w, h, radius, g0, zero).re;
+  std::vector<double> band_mean(static_cast<std::size_t>(o.orientations), 0.0);
+#pragma omp parallel for schedule(dynamic)
+  for (int k = 0; k < o.orientations; ++k) {
+    const double theta = kPi * k / o.orientations;
+    const double u = 2 * kPi * o.frequency * std::cos(theta), v = 2 * kPi * o.frequency * std::sin(theta);
+    std::vector<double> ucos, usin, vcos, vsin;
+    FoldedKernel(g, radius, u, &ucos, &usin);
+    FoldedKernel(g, radius, v, &vcos, &vsin);
+    // The DC response (sum_t g e^{iut}) (sum_t g e^{ivt}) is real: the sine sums cancel.
+    double dc_x = ucos[0], dc_y = vcos[0];
+    for (int t = 1; t <= radius; ++t) {
+      dc_x += 2 * ucos[static_cast<std::size_t>(t)];
+      dc_y += 2 * vcos[static_cast<std::size_t>(t)];
+    }
+    const double dc = dc_x * dc_y;
+    const ComplexPlane cx = ColumnPass(RowPass(px, w, h, radius, ucos, usin), w, h, radius, vcos, vsin);
+    const ComplexPlane cy = ColumnPass(RowPass(py, w, h, radius, ucos, usin), w, h, radius, vcos, vsin);
+    const std::size_t n = cx.re.size();
+    std::vector<double> corr_re(n), corr_im(n), energy(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      const double ar = cx.re[i] - dc * blur_x[i], ai = cx.im[i];
+      const double br = cy.re[i] - dc * blur_y[i], bi = cy.im[i];
+      corr_re[i] = ar * br + ai * bi;  // a conj(b)
+      corr_im[i] = ai * br - ar * bi;
+      energy[i] = ar * ar + ai * ai + br * br + bi * bi;
+    }
+    const std::vector<double> mr = BoxMean(corr_re, w, h, half_window, where);
+    const std::vector<double> mi = BoxMean(corr_im, w, h, half_window, where);
+    const std::vector<double> me = BoxMean(energy, w, h, half_window, where);
+    double sum = 0;
+    for (std::size_t i = 0; i < n; ++i)
+      if (where[i]) sum += (2 * std::sqrt(mr[i] * mr[i] + mi[i] * mi[i]) + o.k) / (me[i] + o.k);
+    band_mean[static_cast<std::size_t>(k)] = sum / static_cast<double>(count);
+  }
+  for (const double m : band_mean) *band_sum += m;
+  *bands += o.orientations;
+}
+
+using CwSsimLevelFn = void (*)(const Level&, const CwSsimOptions&, double*, int*);
+
+double CwSsimPyramid(const io::Image& pred, const io::Image& ref, const PixelMask& valid,
+                     const CwSsimOptions& options, CwSsimLevelFn score_level) {
+  CheckPair(pred, ref, valid);
+  options.Check();
+  double channel_sum = 0;
+  for (int b = 0; b < pred.bands; ++b) {
+    Level level;
+    level.w = pred.width;
+    level.h = pred.height;
+    level.x = Plane(pred, b, valid);
+    level.y = Plane(ref, b, valid);
+    level.valid = valid.empty() ? PixelMask(static_cast<std::size_t>(level.w) * level.h, 1) : valid;
+    double band_sum = 0;
+    int bands = 0;
+    for (int l = 0; l < options.levels; ++l) {
+      if (l > 0) level = Downsample(level);
+      score_level(level, options, &band_sum, &bands);
+    }
+    if (bands == 0) return kNaN;
+    channel_sum += band_sum / bands;
+  }
+  return channel_sum / pred.bands;
 }
 
 }  // namespace
@@ -376,26 +542,12 @@ void CwSsimOptions::Check() const {
 }
 
 double CwSsim(const io::Image& pred, const io::Image& ref, const PixelMask& valid, const CwSsimOptions& options) {
-  CheckPair(pred, ref, valid);
-  options.Check();
-  double channel_sum = 0;
-  for (int b = 0; b < pred.bands; ++b) {
-    Level level;
-    level.w = pred.width;
-    level.h = pred.height;
-    level.x = Plane(pred, b, valid);
-    level.y = Plane(ref, b, valid);
-    level.valid = valid.empty() ? PixelMask(static_cast<std::size_t>(level.w) * level.h, 1) : valid;
-    double band_sum = 0;
-    int bands = 0;
-    for (int l = 0; l < options.levels; ++l) {
-      if (l > 0) level = Downsample(level);
-      CwSsimLevel(level, options, &band_sum, &bands);
-    }
-    if (bands == 0) return kNaN;
-    channel_sum += band_sum / bands;
-  }
-  return channel_sum / pred.bands;
+  return CwSsimPyramid(pred, ref, valid, options, CwSsimLevelFast);
+}
+
+double CwSsimReference(const io::Image& pred, const io::Image& ref, const PixelMask& valid,
+                       const CwSsimOptions& options) {
+  return CwSsimPyramid(pred, ref, valid, options, CwSsimLevelReference);
 }
 
 void ImageMetricOptions::Check() const {

@@ -104,6 +104,10 @@ struct CwSsimOptions {
 // without a valid window are skipped. NaN when no band has a valid window (an image under about 25 px).
 double CwSsim(const io::Image& pred, const io::Image& ref, const PixelMask& valid,
               const CwSsimOptions& options = {});
+// The same with the complex filters applied by a plain clamped separable correlation, one orientation after the
+// other (the reference of the tests; CwSsim folds the symmetric kernels and runs the orientations in parallel).
+double CwSsimReference(const io::Image& pred, const io::Image& ref, const PixelMask& valid,
+                       const CwSsimOptions& options = {});
 
 // Per-image scores of the paper's image metrics.
 struct ImageScores {

@@ -218,6 +218,26 @@ TEST(ImageMetrics, CwSsimReadsOnlyTheMask) {
   EXPECT_TRUE(std::isnan(CwSsim(Constant(12, 12, 1, 0.5f), Constant(12, 12, 1, 0.5f), {})));
 }
 
+TEST(ImageMetrics, CwSsimEqualsThePlainReference) {
+  const std::uint64_t seed = satsplat::testing::TestSeed();
+  const io::Image ref = Texture(90, 77, 2, seed, 1);
+  io::Image pred = Texture(90, 77, 2, seed + 1, 1);
+  for (std::size_t i = 0; i < pred.data.size(); ++i) pred.data[i] = 0.7f * ref.data[i] + 0.3f * pred.data[i];
+  EXPECT_NEAR(CwSsim(pred, ref, {}), CwSsimReference(pred, ref, {}), 1e-12);
+  PixelMask valid(90 * 77, 1);
+  for (int r = 30; r < 40; ++r)
+    for (int c = 5; c < 50; ++c) {
+      valid[static_cast<std::size_t>(r) * 90 + c] = 0;
+      pred.at(0, r, c) = kNaN;
+    }
+  CwSsimOptions other;
+  other.levels = 2;
+  other.orientations = 5;
+  other.window = 5;
+  EXPECT_NEAR(CwSsim(pred, ref, valid), CwSsimReference(pred, ref, valid), 1e-12);
+  EXPECT_NEAR(CwSsim(pred, ref, valid, other), CwSsimReference(pred, ref, valid, other), 1e-12);
+}
+
 // n samples in d dimensions whose sample mean and covariance (divisor n - 1) are exactly mean and cov.
 Eigen::MatrixXd SamplesWith(const Eigen::VectorXd& mean, const Eigen::MatrixXd& cov, int n, std::uint64_t seed) {
   std::mt19937_64 rng(seed);
