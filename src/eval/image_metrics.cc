@@ -163,7 +163,7 @@ std::vector<T> BoxMean(const std::vector<T>& in, int w, int h, int r, const Pixe
 // complex filters applied by the generic separable correlation.
 void CwSsimLevelReference(const Level& level, const CwSsimOptions& o, double* band_sum, int* bands) {
   const double sigma = o.sigma_times_frequency / o.frequency;
-  const int radius = static_cast<int>(std::ceil(3.0 * sigma));
+  const int radius = static_cast<int>(std::ceil(kCwSsimKernelRadiusSigmas * sigma));
   const int half_window = o.window / 2;
   const PixelMask where = ErodeSquare(level.valid, level.w, level.h, radius + half_window);
   const std::int64_t count = std::count(where.begin(), where.end(), 1);
@@ -294,7 +294,7 @@ void FoldedKernel(const std::vector<double>& g, int radius, double k, std::vecto
 
 void CwSsimLevelFast(const Level& level, const CwSsimOptions& o, double* band_sum, int* bands) {
   const double sigma = o.sigma_times_frequency / o.frequency;
-  const int radius = static_cast<int>(std::ceil(3.0 * sigma));
+  const int radius = static_cast<int>(std::ceil(kCwSsimKernelRadiusSigmas * sigma));
   const int half_window = o.window / 2;
   const int w = level.w, h = level.h;
   const PixelMask where = ErodeSquare(level.valid, w, h, radius + half_window);

@@ -48,6 +48,8 @@ inline constexpr int kCwSsimLevels = 4;
 inline constexpr int kCwSsimOrientations = 8;
 inline constexpr double kCwSsimFrequency = 0.25;              // cycles / px: a 4 px wavelength at every level
 inline constexpr double kCwSsimSigmaTimesFrequency = 0.5622;  // 3 sqrt(2 ln 2) / (2 pi): one octave
+// The Gaussian envelope is cut at 3 sigma (99.7 % of its mass; radius 7 px at the default frequency).
+inline constexpr double kCwSsimKernelRadiusSigmas = 3.0;
 inline constexpr int kCwSsimWindow = 7;
 inline constexpr double kCwSsimK = 1e-4;
 

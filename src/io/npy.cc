@@ -143,6 +143,11 @@ NpyMatrix ReadNpyMatrix(const std::filesystem::path& path) {
   m.rows = (*shape)[0];
   m.cols = (*shape)[1];
   const std::size_t count = static_cast<std::size_t>(m.rows) * static_cast<std::size_t>(m.cols);
+  // The size is checked before anything is allocated, so a corrupt shape cannot ask for terabytes.
+  const std::uintmax_t data_bytes = std::filesystem::file_size(path) - static_cast<std::uintmax_t>(in.tellg());
+  if (m.cols != 0 &&
+      (static_cast<std::uintmax_t>(m.rows) > data_bytes / item / static_cast<std::uintmax_t>(m.cols)))
+    FailFile(p, "truncated .npy data: {} bytes for shape {} of {}-byte values", data_bytes, *shape_text, item);
   std::vector<char> raw(count * item);
   in.read(raw.data(), static_cast<std::streamsize>(raw.size()));
   if (static_cast<std::size_t>(in.gcount()) != raw.size())

@@ -120,6 +120,9 @@ TEST(Npy, AnythingElseIsAFileErrorNamingTheFile) {
   WriteRaw(dir / "short.npy", 1, "{'descr': '<f8', 'fortran_order': False, 'shape': (2, 2), }",
            Payload<double>({1.0, 2.0, 3.0}));
   ExpectFileError(dir / "short.npy", "truncated");
+  WriteRaw(dir / "huge.npy", 1, "{'descr': '<f8', 'fortran_order': False, 'shape': (4000000000, 4000000000), }",
+           Payload<double>({1.0}));
+  ExpectFileError(dir / "huge.npy", "truncated");
   WriteRaw(dir / "v9.npy", 9, "{}", "");
   ExpectFileError(dir / "v9.npy", "version 9");
   WriteRaw(dir / "nodict.npy", 1, "{'descr': '<f8'}", "");
