@@ -103,7 +103,7 @@ struct CwSsimOptions {
 
 // Mean CW-SSIM over bands (level x orientation) and channels, as described above. A coefficient is valid where
 // its filter's support lies inside the level and on valid pixels (the mask is eroded down the pyramid); levels
-// without a valid window are skipped. NaN when no band has a valid window (an image under about 25 px).
+// without a valid window are skipped. NaN when no band has a valid window (under 21 x 21 px at the defaults).
 double CwSsim(const io::Image& pred, const io::Image& ref, const PixelMask& valid,
               const CwSsimOptions& options = {});
 // The same with the complex filters applied by a plain clamped separable correlation, one orientation after the
