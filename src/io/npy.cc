@@ -91,7 +91,10 @@ T ByteSwapped(T v) {
 
 }  // namespace
 
-NpyMatrix ReadNpyMatrix(const std::filesystem::path& path) {
+namespace {
+
+// The array of a .npy file; `vector`: a 1-D (D,) array or a (1, D) one, returned as 1 x D.
+NpyMatrix ReadNpyArray(const std::filesystem::path& path, bool vector) {
   const std::string p = path.string();
   std::ifstream in(path, std::ios::binary);
   if (!in) FailFile(p, "cannot open the feature file");
@@ -124,9 +127,15 @@ NpyMatrix ReadNpyMatrix(const std::filesystem::path& path) {
   const std::optional<std::string> shape_text = DictValue(header, "shape");
   if (!descr || !fortran || !shape_text) FailFile(p, "cannot parse the .npy header '{}'", header);
   if (*fortran != "False") FailFile(p, "Fortran-order .npy arrays are not supported (save it C-contiguous)");
-  const std::optional<std::vector<std::int64_t>> shape = ParseShape(*shape_text);
+  std::optional<std::vector<std::int64_t>> shape = ParseShape(*shape_text);
   if (!shape) FailFile(p, "cannot parse the .npy shape {}", *shape_text);
-  if (shape->size() != 2) FailFile(p, "expected a 2-D array (N images x D features), got shape {}", *shape_text);
+  if (vector) {
+    if (!(shape->size() == 1 || (shape->size() == 2 && (*shape)[0] == 1)) || shape->back() == 0)
+      FailFile(p, "expected a feature vector of shape (D,), got shape {}", *shape_text);
+    if (shape->size() == 1) shape->insert(shape->begin(), std::int64_t{1});
+  } else if (shape->size() != 2) {
+    FailFile(p, "expected a 2-D array (N images x D features), got shape {}", *shape_text);
+  }
 
   bool big_endian = false;
   std::size_t item = 0;
@@ -167,13 +176,15 @@ NpyMatrix ReadNpyMatrix(const std::filesystem::path& path) {
   return m;
 }
 
-void WriteNpyMatrix(const std::filesystem::path& path, const NpyMatrix& matrix, bool float32) {
+// Writes rows x cols values; `vector` writes the shape (cols,) of a 1-row matrix.
+void WriteNpyArray(const std::filesystem::path& path, const NpyMatrix& matrix, bool float32, bool vector) {
   SATSPLAT_CHECK(static_cast<std::int64_t>(matrix.data.size()) == matrix.rows * matrix.cols,
                  "{} values for a {} x {} matrix", matrix.data.size(), matrix.rows, matrix.cols);
   static_assert(std::endian::native == std::endian::little, "WriteNpyMatrix writes native little-endian values");
-  std::string dict = "{'descr': '" + std::string(float32 ? "<f4" : "<f8") +
-                     "', 'fortran_order': False, 'shape': (" + std::to_string(matrix.rows) + ", " +
-                     std::to_string(matrix.cols) + "), }";
+  const std::string shape = vector ? std::to_string(matrix.cols) + ","
+                                   : std::to_string(matrix.rows) + ", " + std::to_string(matrix.cols);
+  std::string dict = "{'descr': '" + std::string(float32 ? "<f4" : "<f8") + "', 'fortran_order': False, 'shape': (" +
+                     shape + "), }";
   const std::size_t prefix = kMagic.size() + 2 + 2;
   std::size_t total = prefix + dict.size() + 1;  // + the newline
   const std::size_t padded = (total + kHeaderAlignment - 1) / kHeaderAlignment * kHeaderAlignment;
@@ -198,6 +209,27 @@ void WriteNpyMatrix(const std::filesystem::path& path, const NpyMatrix& matrix, 
     out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
     if (!out) FailFile(tmp.string(), "cannot write the .npy file");
   });
+}
+
+}  // namespace
+
+NpyMatrix ReadNpyMatrix(const std::filesystem::path& path) { return ReadNpyArray(path, /*vector=*/false); }
+
+void WriteNpyMatrix(const std::filesystem::path& path, const NpyMatrix& matrix, bool float32) {
+  WriteNpyArray(path, matrix, float32, /*vector=*/false);
+}
+
+std::vector<float> ReadNpyVector(const std::filesystem::path& path) {
+  const NpyMatrix m = ReadNpyArray(path, /*vector=*/true);
+  return std::vector<float>(m.data.begin(), m.data.end());
+}
+
+void WriteNpyVector(const std::filesystem::path& path, const std::vector<float>& values) {
+  NpyMatrix m;
+  m.rows = 1;
+  m.cols = std::int64_t(values.size());
+  m.data.assign(values.begin(), values.end());
+  WriteNpyArray(path, m, /*float32=*/true, /*vector=*/true);
 }
 
 }  // namespace satsplat::io

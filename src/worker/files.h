@@ -32,9 +32,10 @@ std::vector<unsigned char> HoleMask(const io::Image& input);
 // [0, 1]. Throws FileError naming the path and the first problem.
 void ValidateImage(const std::filesystem::path& path, int bands, int width, int height, bool unit_range);
 
-// .npy of a float32 vector; written atomically.
+// .npy of a float32 vector of shape (D,); written atomically (io::WriteNpyVector).
 void WriteNpy(const std::filesystem::path& path, const std::vector<float>& values);
-// Reads a .npy of shape (D,) or (1, D), dtype '<f4', C order; throws FileError otherwise.
+// Reads a .npy of shape (D,) or (1, D), float32 or float64, C order, every value finite (io::ReadNpyVector);
+// throws FileError otherwise.
 std::vector<float> ReadNpy(const std::filesystem::path& path);
 
 }  // namespace satsplat::worker

@@ -38,7 +38,7 @@ TEST(WorkerFiles, NpyRoundTripIsNumpyFormat1) {
 TEST(WorkerFiles, NpyErrorsNameTheProblem) {
   const fs::path dir = testing::FreshDir("worker", "npy_bad");
   WriteTextAtomically(dir / "text.npy", "hello");
-  EXPECT_NE(ErrorOf([&] { ReadNpy(dir / "text.npy"); }).find("is not a .npy file"), std::string::npos);
+  EXPECT_NE(ErrorOf([&] { ReadNpy(dir / "text.npy"); }).find("not a NumPy .npy file"), std::string::npos);
   std::string bytes = std::string("\x93NUMPY\x01\x00", 8);
   std::string header = "{'descr': '<f8', 'fortran_order': False, 'shape': (2,), }";
   header.append(64 - (10 + header.size() + 1) % 64, ' ');
@@ -47,11 +47,11 @@ TEST(WorkerFiles, NpyErrorsNameTheProblem) {
   bytes += '\0';
   bytes += header + std::string(16, '\0');
   WriteTextAtomically(dir / "f8.npy", bytes);
-  EXPECT_NE(ErrorOf([&] { ReadNpy(dir / "f8.npy"); }).find("is not float32"), std::string::npos);
+  EXPECT_EQ(ReadNpy(dir / "f8.npy"), (std::vector<float>{0.f, 0.f}));  // float64 is widened as float32 is
   WriteNpy(dir / "nan.npy", {1.f, std::numeric_limits<float>::quiet_NaN()});
   EXPECT_NE(ErrorOf([&] { ReadNpy(dir / "nan.npy"); }).find("non-finite value at index 1"), std::string::npos);
   WriteNpy(dir / "empty.npy", {});
-  EXPECT_NE(ErrorOf([&] { ReadNpy(dir / "empty.npy"); }).find("expected (D,)"), std::string::npos);
+  EXPECT_NE(ErrorOf([&] { ReadNpy(dir / "empty.npy"); }).find("expected a feature vector of shape (D,)"), std::string::npos);
 }
 
 TEST(WorkerFiles, ValidateImageChecksBandsSizeFinitenessAndRange) {
