@@ -16,8 +16,8 @@
 
 #include "io/model_store.h"
 #include "io/raster.h"
-#include "jobs/config.h"
 #include "jobs/checkpoint.h"
+#include "jobs/config.h"
 #include "jobs/tile_job.h"
 #include "synth_scene.h"
 #include "test_util.h"
@@ -115,6 +115,54 @@ TEST(MpiRun, ThreeRanksGiveTheSameMosaicAsOne) {
   EXPECT_EQ(mj["tiles_used"], 9);
   EXPECT_EQ(mj["dsm"]["width"], 128);
   EXPECT_GT(mj["dsm"]["valid_cells"].get<int>(), 128 * 128 / 2);
+}
+
+// A regional run from the images alone: a plan without a DSM, every tile its own stereo DSM over its extent and a
+// margin, and neighbouring tiles that agree where they overlap (no seams from missing overlap).
+TEST(MpiRun, FromTheImagesAloneEveryTileMakesItsStereoDsmAndNeighboursAgree) {
+  const Scene& s = TinyPlan();
+  const fs::path dir = testing::FreshDir("mpi", "stereo_" + std::to_string(::getpid()));
+  tiling::PlanOptions po;
+  po.tile_size_m = 32;
+  po.overlap_m = 8;
+  const fs::path plan_path = dir / "plan.json";
+  const tiling::Plan plan = tiling::MakePlan(io::ReadDataset(s.data), po);
+  tiling::WritePlan(plan_path, plan);
+  ASSERT_GE(plan.tiles.size(), 4u);
+  for (const auto& t : plan.tiles) ASSERT_TRUE(t.Runnable()) << t.id << ": " << t.flags.front();
+  const fs::path out = dir / "run";
+  ASSERT_EQ(Shell(Mpiexec(2) + SATSPLAT_EXE + " run " + plan_path.string() + " --out " + out.string() +
+                      " --set optimise.iterations=5 --set export.renders=false",
+                  out.string() + ".log"),
+            0)
+      << Log(out);
+  const json st = Status(out);
+  EXPECT_EQ(st["counts"]["done"].get<std::size_t>(), plan.tiles.size());
+  // Each tile's stereo DSM covers its extent; where two neighbours overlap, their stereo DSMs agree.
+  for (const auto& t : plan.tiles) EXPECT_TRUE(fs::exists(out / "tiles" / t.id / "stereo" / "dsm.tif")) << t.id;
+  const auto& a = plan.tiles[0];
+  const auto& b = plan.tiles[1];  // its eastern neighbour
+  io::RasterFile fa(out / "tiles" / a.id / "stereo" / "dsm.tif");
+  io::RasterFile fb(out / "tiles" / b.id / "stereo" / "dsm.tif");
+  const auto ga = fa.georeference()->geotransform, gb = fb.georeference()->geotransform;
+  const io::Image ia = fa.Read(), ib = fb.Read();
+  std::vector<double> diffs;
+  for (double e = b.extent.e0 + 0.25; e < a.extent.e1; e += 0.5)
+    for (double n = a.extent.n0 + 0.25; n < a.extent.n1; n += 0.5) {
+      const int ca = int((e - ga[0]) / ga[1]), ra = int((n - ga[3]) / ga[5]);
+      const int cb = int((e - gb[0]) / gb[1]), rb = int((n - gb[3]) / gb[5]);
+      const float va = ia.at(0, ra, ca), vb = ib.at(0, rb, cb);
+      if (va > -9000 && vb > -9000) diffs.push_back(std::abs(double(va) - double(vb)));
+    }
+  ASSERT_GT(diffs.size(), 100u);
+  std::nth_element(diffs.begin(), diffs.begin() + std::ptrdiff_t(diffs.size() / 2), diffs.end());
+  EXPECT_LT(diffs[diffs.size() / 2], 0.3)
+      << "median height difference in the overlap of " << a.id << " and " << b.id;
+  // The mosaic covers the AOI.
+  const json mj = json::parse(ReadTextFile(out / "mosaic/mosaic.json"));
+  EXPECT_EQ(mj["tiles_used"].get<std::size_t>(), plan.tiles.size());
+  EXPECT_GT(mj["dsm"]["valid_cells"].get<double>(),
+            0.9 * mj["dsm"]["width"].get<double>() * mj["dsm"]["height"].get<double>());
 }
 
 TEST(MpiRun, ACorruptTileFailsAloneAndResumeRedoesOnlyIt) {
