@@ -50,7 +50,7 @@ struct StereoConfig {
   // fusion's hole filling stay outside the tile and neighbouring tiles agree in their overlap (satsplat's choice).
   double margin_m = kDefaultStereoMarginM;
   // Ellipsoidal height range of the scene; both 0: the plan's, else the images' metadata (min_alt / max_alt),
-  // else the RPC height offset +- photogrammetry::kDefaultHeightHalfRangeM.
+  // else the RPC height offset +- io::kDefaultHeightHalfRangeM.
   double heights_lo_m = 0, heights_hi_m = 0;
   double min_intersection_deg = geo::kStereoMinIntersectionDeg;  // paper: 5-30 deg pairs
   double max_intersection_deg = geo::kStereoMaxIntersectionDeg;

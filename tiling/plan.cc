@@ -198,7 +198,7 @@ Plan MakePlan(const io::Dataset& dataset, const PlanOptions& options) {
   } else if (dsm) {
     plan.h_min = dsm->lo - kDsmHeightMarginM, plan.h_max = dsm->hi + kDsmHeightMarginM;
   } else {
-    const photogrammetry::HeightRange h = photogrammetry::HeightRangeOf(dataset.images);
+    const io::HeightRange h = io::HeightRangeOf(dataset.images);
     plan.h_min = h.lo, plan.h_max = h.hi;
     if (!h.from_metadata) {
       spdlog::warn(

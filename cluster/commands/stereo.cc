@@ -59,13 +59,13 @@ StereoSummary RunStereoCommand(const StereoArgs& args) {
     area.lo = h[0], area.hi = h[1];
     if (!(area.hi > area.lo)) Fail("--heights must be LO,HI with LO < HI");
   } else {
-    const photogrammetry::HeightRange h = photogrammetry::HeightRangeOf(ds.images);
+    const io::HeightRange h = io::HeightRangeOf(ds.images);
     area.lo = h.lo, area.hi = h.hi;
     if (!h.from_metadata) {
       spdlog::warn(
           "stereo: no height range in the metadata; using {:.0f}..{:.0f} m, the RPC height offset +- {} m "
           "(--heights)",
-          h.lo, h.hi, photogrammetry::kDefaultHeightHalfRangeM);
+          h.lo, h.hi, io::kDefaultHeightHalfRangeM);
     }
   }
   if (!a->aoi.empty()) {

@@ -76,13 +76,13 @@ StageStatus StereoStage::Run(JobContext& ctx) {
   } else if (ctx.options.heights) {
     area.lo = ctx.options.heights->first, area.hi = ctx.options.heights->second;
   } else {
-    const photogrammetry::HeightRange h = photogrammetry::HeightRangeOf(images);
+    const io::HeightRange h = io::HeightRangeOf(images);
     area.lo = h.lo, area.hi = h.hi;
     if (!h.from_metadata) {
       spdlog::warn(
           "stereo: no height range in the metadata; using {:.0f}..{:.0f} m (the RPC offset +- {} m; set "
           "stereo.heights_lo_m / stereo.heights_hi_m)",
-          h.lo, h.hi, photogrammetry::kDefaultHeightHalfRangeM);
+          h.lo, h.hi, io::kDefaultHeightHalfRangeM);
     }
   }
   const double g = s.gsd_m;

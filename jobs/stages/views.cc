@@ -234,8 +234,9 @@ void ViewsStage::Ready(JobContext& ctx) {
       az = s.azimuth_deg, el = s.elevation_deg;
     } else if (cfg.optimise.shadows) {
       FailFile(im.metadata_path.string(),
-               "has neither sun angles nor an acquisition time; shadows need the sun (or run without them: "
-               "--set optimise.shadows=false)");
+               "has neither sun angles nor an acquisition time; shadows need the sun (give them in the dataset's "
+               "{}, or run without shadows: --set optimise.shadows=false)",
+               io::kMetadataSidecarName);
     } else {
       // Only the shadows use the sun; without them the view's sun is never read.
       spdlog::warn("{}: no sun angles or acquisition time; not needed with optimise.shadows = false", im.name);

@@ -1,11 +1,13 @@
 #include "io/dataset.h"
 
 #include <algorithm>
+#include <cmath>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <regex>
 #include <sstream>
 
+#include "geo/wgs84.h"
 #include "io/raster.h"
 #include "io/satnerf_json.h"
 #include "util/atomic_file.h"
@@ -110,7 +112,102 @@ std::vector<std::string> ReadNameList(const fs::path& path) {
   return names;
 }
 
+// Applies the dataset's metadata sidecar (kMetadataSidecarName) to its images: every field it gives replaces the
+// image's own. FileError naming the sidecar for a file that is not one, an image the dataset lacks, an unknown
+// field or a value of the wrong type or range.
+void ApplyMetadataSidecar(const fs::path& path, Dataset* ds) {
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(ReadTextFile(path));
+  } catch (const nlohmann::json::exception& e) {
+    FailFile(path.string(), "is not valid JSON: {}", e.what());
+  }
+  if (!j.is_object() || j.value("format", "") != kMetadataSidecarFormat) {
+    FailFile(path.string(), "is not a satsplat metadata sidecar (format \"{}\")", kMetadataSidecarFormat);
+  }
+  if (j.value("version", 0) != kMetadataSidecarVersion) {
+    FailFile(path.string(), "has version {}; this satsplat reads version {}", j.value("version", 0),
+             kMetadataSidecarVersion);
+  }
+  if (!j.contains("images") || !j["images"].is_object()) FailFile(path.string(), "needs an object 'images'");
+  for (const auto& [name, fields] : j["images"].items()) {
+    auto it =
+        std::find_if(ds->images.begin(), ds->images.end(), [&](const SatImage& im) { return im.name == name; });
+    if (it == ds->images.end()) FailFile(path.string(), "names the image '{}', which the dataset lacks", name);
+    if (!fields.is_object()) FailFile(path.string(), "images.{} must be an object", name);
+    for (const auto& [key, value] : fields.items()) {
+      const std::string where = "images." + name + "." + key;
+      if (key == "acquisition_time") {
+        if (!value.is_string()) FailFile(path.string(), "{} must be a UTC time string", where);
+        it->acquisition_time = ParseUtcTime(value.get<std::string>());
+        if (!it->acquisition_time) {
+          FailFile(path.string(), "{} is not a UTC time (YYYY-MM-DDThh:mm:ssZ): '{}'", where,
+                   value.get<std::string>());
+        }
+        continue;
+      }
+      if (!value.is_number()) FailFile(path.string(), "{} must be a number", where);
+      const double v = value.get<double>();
+      if (key == "sun_azimuth_deg") {
+        it->sun_azimuth_deg = v;
+      } else if (key == "sun_elevation_deg") {
+        it->sun_elevation_deg = v;
+      } else if (key == "min_alt_m") {
+        it->min_alt_m = v;
+      } else if (key == "max_alt_m") {
+        it->max_alt_m = v;
+      } else {
+        FailFile(path.string(),
+                 "{} is not a field of the sidecar (sun_azimuth_deg, sun_elevation_deg, acquisition_time, "
+                 "min_alt_m, max_alt_m)",
+                 where);
+      }
+    }
+    it->metadata_sidecar = path;
+  }
+}
+
+// Sun angles and height ranges a scene can have, naming the file they came from (a sun elevation of 999 deg
+// would otherwise fail later in a check that names nothing).
+void CheckImageMetadata(const SatImage& im) {
+  const fs::path& from = im.metadata_sidecar.empty() ? im.metadata_path : im.metadata_sidecar;
+  if (im.sun_azimuth_deg && !(std::isfinite(*im.sun_azimuth_deg) && std::abs(*im.sun_azimuth_deg) <= 360.0)) {
+    FailFile(from.string(), "gives {} a sun azimuth of {} deg, outside [-360, 360]", im.name, *im.sun_azimuth_deg);
+  }
+  if (im.sun_elevation_deg && !(std::isfinite(*im.sun_elevation_deg) && std::abs(*im.sun_elevation_deg) <= 90.0)) {
+    FailFile(from.string(), "gives {} a sun elevation of {} deg, outside [-90, 90]", im.name,
+             *im.sun_elevation_deg);
+  }
+  for (const auto& h : {im.min_alt_m, im.max_alt_m}) {
+    if (h && !geo::PlausibleHeight(*h)) {
+      FailFile(from.string(), "gives {} an altitude bound of {} m, outside the plausible range [{}, {}] m",
+               im.name, *h, geo::kMinPlausibleHeightM, geo::kMaxPlausibleHeightM);
+    }
+  }
+  if (im.min_alt_m && im.max_alt_m && !(*im.min_alt_m < *im.max_alt_m)) {
+    FailFile(from.string(), "gives {} a min altitude {} m not below its max altitude {} m", im.name, *im.min_alt_m,
+             *im.max_alt_m);
+  }
+}
+
 }  // namespace
+
+HeightRange HeightRangeOf(const std::vector<io::SatImage>& images) {
+  SATSPLAT_CHECK(!images.empty(), "a height range needs at least one image");
+  HeightRange r;
+  double lo = 1e300, hi = -1e300, offset = 0;
+  for (const auto& im : images) {
+    if (im.min_alt_m && im.max_alt_m) lo = std::min(lo, *im.min_alt_m), hi = std::max(hi, *im.max_alt_m);
+    offset += im.rpc.alt_offset;
+  }
+  if (lo < hi) {
+    r.lo = lo, r.hi = hi, r.from_metadata = true;
+  } else {
+    offset /= double(images.size());
+    r.lo = offset - kDefaultHeightHalfRangeM, r.hi = offset + kDefaultHeightHalfRangeM;
+  }
+  return r;
+}
 
 DsmGridInfo ReadDsmTxt(const fs::path& path) {
   std::istringstream in(ReadTextFile(path));
@@ -239,6 +336,8 @@ Dataset ReadDataset(const fs::path& dir) {
     const std::string prefix = ds.images.front().name;
     if (std::regex_match(prefix, m, std::regex(R"(^(.+)_(\d{3})_RGB$)", std::regex::icase))) ds.aoi = m[1];
   }
+  if (const fs::path sidecar = dir / kMetadataSidecarName; fs::exists(sidecar)) ApplyMetadataSidecar(sidecar, &ds);
+  for (const auto& im : ds.images) CheckImageMetadata(im);
   for (const char* ext : {".tif", ".tiff"}) {
     if (!ds.truth_dsm && fs::exists(dir / (ds.aoi + "_DSM" + ext))) ds.truth_dsm = dir / (ds.aoi + "_DSM" + ext);
     if (!ds.truth_cls && fs::exists(dir / (ds.aoi + "_CLS" + ext))) ds.truth_cls = dir / (ds.aoi + "_CLS" + ext);

@@ -47,7 +47,16 @@ struct SatImage {
   // A monocular depth map of the image when the dataset has one: <root>/depth/<name>.tif (or depth/ beside the
   // image), one band, the image's size, relative depth (larger = further; invert a network's disparity first).
   std::filesystem::path depth_path;
+  // The dataset's metadata sidecar when it gave this image fields (empty otherwise).
+  std::filesystem::path metadata_sidecar;
 };
+
+// A dataset's metadata sidecar (docs/formats.md, "Image metadata sidecar"): sun angles, acquisition times and
+// altitude bounds for images whose files lack them (crops of Pleiades and WorldView deliveries often do). Its
+// fields replace the images' own.
+inline constexpr const char* kMetadataSidecarName = "satsplat_metadata.json";
+inline constexpr const char* kMetadataSidecarFormat = "satsplat-image-metadata";
+inline constexpr int kMetadataSidecarVersion = 1;
 
 // <AOI>_DSM.txt of DFC2019: the lower-left corner (easting, northing), the size in pixels and the GSD.
 struct DsmGridInfo {
@@ -68,8 +77,24 @@ struct Dataset {
   const SatImage& Find(const std::string& name) const;
 };
 
-// Reads a dataset folder, detecting its layout. Throws FileError naming the file and the problem (empty or
-// unreadable folder, missing RPC, bad JSON field, truncated image, a depth map of another size, ...).
+// Without a DSM or a user's range, and without min_alt / max_alt in the metadata: the images' mean RPC height
+// offset plus or minus this (a city's relief; the RPC's own height scale is often +-500 m, far too wide for the
+// affine fits and the disparity range).
+inline constexpr double kDefaultHeightHalfRangeM = 100.0;
+
+struct HeightRange {
+  double lo = 0, hi = 0;       // ellipsoidal heights, metres
+  bool from_metadata = false;  // false: the RPC offset +- kDefaultHeightHalfRangeM
+};
+
+// The lowest min_alt and highest max_alt of the images' metadata, or (when no image has both) the mean RPC
+// height offset +- kDefaultHeightHalfRangeM. Error for an empty list. The range `plan`, `stereo` and the stereo
+// stage match and plan in when the user gives none.
+HeightRange HeightRangeOf(const std::vector<SatImage>& images);
+
+// Reads a dataset folder, detecting its layout, then applies its metadata sidecar when it has one. Throws
+// FileError naming the file and the problem (empty or unreadable folder, missing RPC, bad JSON field, truncated
+// image, a depth map of another size, a sun elevation outside [-90, 90], a bad sidecar, ...).
 Dataset ReadDataset(const std::filesystem::path& dir);
 
 }  // namespace satsplat::io

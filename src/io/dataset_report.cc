@@ -38,7 +38,7 @@ std::optional<AltitudeRange> TruthDsmRange(const Dataset& ds) {
 AltitudeRange RangeOf(const SatImage& im, const std::optional<AltitudeRange>& truth) {
   if (im.min_alt_m && im.max_alt_m) return {*im.min_alt_m, *im.max_alt_m, "metadata"};
   if (truth) return *truth;
-  return {im.rpc.alt_offset - kDefaultAltitudeHalfRangeM, im.rpc.alt_offset + kDefaultAltitudeHalfRangeM,
+  return {im.rpc.alt_offset - kDefaultHeightHalfRangeM, im.rpc.alt_offset + kDefaultHeightHalfRangeM,
           "RPC default"};
 }
 
@@ -129,16 +129,18 @@ DatasetReport BuildDatasetReport(const Dataset& ds) {
     }
   }
   if (int(r.images.size()) < kMinImagesForStableReconstruction) {
-    r.warnings.push_back(fmt::format("only {} image(s): the paper finds at least {} needed for a stable "
-                                     "reconstruction",
-                                     r.images.size(), kMinImagesForStableReconstruction));
+    r.warnings.push_back(
+        fmt::format("only {} image(s): the paper finds at least {} needed for a stable "
+                    "reconstruction",
+                    r.images.size(), kMinImagesForStableReconstruction));
   }
   for (const auto& ir : r.images) {
     if (!ir.acquisition_time) r.warnings.push_back(ir.name + ": no acquisition time in the metadata");
     if (!ir.sun_azimuth_deg || !ir.sun_elevation_deg) {
-      r.warnings.push_back(ir.name + (ir.acquisition_time ? ": no sun angles in the metadata (computed from the time)"
-                                                          : ": no sun angles in the metadata and no time to compute "
-                                                            "them"));
+      r.warnings.push_back(ir.name + (ir.acquisition_time
+                                          ? ": no sun angles in the metadata (computed from the time)"
+                                          : ": no sun angles in the metadata and no time to compute "
+                                            "them"));
     }
   }
   return r;
@@ -215,7 +217,8 @@ std::string ToText(const DatasetReport& r) {
                      geo::kStereoMaxIntersectionDeg);
     constexpr std::size_t kMaxPairsShown = 30;
     for (std::size_t i = 0; i < r.pairs.size() && i < kMaxPairsShown; ++i) {
-      s += fmt::format("  {:<24} {:<24} {:>7.2f}\n", r.pairs[i].a, r.pairs[i].b, r.pairs[i].intersection_angle_deg);
+      s +=
+          fmt::format("  {:<24} {:<24} {:>7.2f}\n", r.pairs[i].a, r.pairs[i].b, r.pairs[i].intersection_angle_deg);
     }
     if (r.pairs.size() > kMaxPairsShown) {
       s += fmt::format("  ... {} more (all in --json)\n", r.pairs.size() - kMaxPairsShown);

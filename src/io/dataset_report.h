@@ -3,7 +3,6 @@
 // footprint and affine-fit residual; per pair the intersection angle of the views.
 
 #include <nlohmann/json_fwd.hpp>
-
 #include <optional>
 #include <string>
 #include <vector>
@@ -15,9 +14,8 @@ namespace satsplat::io {
 // The paper's practical minimum number of images for a stable reconstruction ("Practical considerations").
 inline constexpr int kMinImagesForStableReconstruction = 12;
 
-// Altitude range used when neither the metadata nor a truth DSM gives one: the RPC's height offset
-// +- kDefaultAltitudeHalfRangeM (RPC height scales of +-500 m are far wider than any city).
-inline constexpr double kDefaultAltitudeHalfRangeM = 50.0;
+// Per image, the altitude range is the metadata's, else the truth DSM's, else the RPC's height offset +-
+// kDefaultHeightHalfRangeM (io/dataset.h).
 
 struct ImageReport {
   std::string name;
@@ -28,7 +26,7 @@ struct ImageReport {
   double incidence_zenith_deg = 0, incidence_azimuth_deg = 0;
   double footprint_height_m = 0;
   double min_alt_m = 0, max_alt_m = 0;
-  std::string altitude_source;  // "metadata", "truth DSM" or "RPC default"
+  std::string altitude_source;                    // "metadata", "truth DSM" or "RPC default"
   std::vector<Eigen::Vector2d> footprint_lonlat;  // corners localized at footprint_height_m
   double affine_rms_px = 0, affine_max_px = 0;
 };

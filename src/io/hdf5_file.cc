@@ -559,10 +559,10 @@ std::int64_t Hdf5File::ReadInt64Attribute(const std::string& object_path, const 
   return ReadNumericAttribute<std::int64_t>(id_, object_path, name, [this](const std::string& m) { Fail(m); });
 }
 
-#define SATSPLAT_HDF5_INSTANTIATE(T)                                                            \
-  template void Hdf5File::WriteDataset<T>(const std::string&, const std::vector<std::int64_t>&, \
-                                          const std::vector<T>&);                               \
-  template Hdf5Array<T> Hdf5File::ReadDataset<T>(const std::string&) const;                   \
+#define SATSPLAT_HDF5_INSTANTIATE(T)                                                              \
+  template void Hdf5File::WriteDataset<T>(const std::string&, const std::vector<std::int64_t>&,   \
+                                          const std::vector<T>&);                                 \
+  template Hdf5Array<T> Hdf5File::ReadDataset<T>(const std::string&) const;                       \
   template void Hdf5File::CreateDataset<T>(const std::string&, const std::vector<std::int64_t>&); \
   template void Hdf5File::WriteRows<T>(const std::string&, std::int64_t, const std::vector<T>&);
 SATSPLAT_HDF5_INSTANTIATE(float)

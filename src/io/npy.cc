@@ -183,8 +183,8 @@ void WriteNpyArray(const std::filesystem::path& path, const NpyMatrix& matrix, b
   static_assert(std::endian::native == std::endian::little, "WriteNpyMatrix writes native little-endian values");
   const std::string shape = vector ? std::to_string(matrix.cols) + ","
                                    : std::to_string(matrix.rows) + ", " + std::to_string(matrix.cols);
-  std::string dict = "{'descr': '" + std::string(float32 ? "<f4" : "<f8") + "', 'fortran_order': False, 'shape': (" +
-                     shape + "), }";
+  std::string dict = "{'descr': '" + std::string(float32 ? "<f4" : "<f8") +
+                     "', 'fortran_order': False, 'shape': (" + shape + "), }";
   const std::size_t prefix = kMagic.size() + 2 + 2;
   std::size_t total = prefix + dict.size() + 1;  // + the newline
   const std::size_t padded = (total + kHeaderAlignment - 1) / kHeaderAlignment * kHeaderAlignment;

@@ -31,11 +31,16 @@ std::string LastGdalError() {
 
 GDALDataType ToGdal(SampleType t) {
   switch (t) {
-    case SampleType::kByte: return GDT_Byte;
-    case SampleType::kUInt16: return GDT_UInt16;
-    case SampleType::kInt16: return GDT_Int16;
-    case SampleType::kFloat64: return GDT_Float64;
-    default: return GDT_Float32;
+    case SampleType::kByte:
+      return GDT_Byte;
+    case SampleType::kUInt16:
+      return GDT_UInt16;
+    case SampleType::kInt16:
+      return GDT_Int16;
+    case SampleType::kFloat64:
+      return GDT_Float64;
+    default:
+      return GDT_Float32;
   }
 }
 
@@ -70,12 +75,18 @@ int RasterFile::bands() const { return ds_->GetRasterCount(); }
 
 SampleType RasterFile::sample_type() const {
   switch (ds_->GetRasterBand(1)->GetRasterDataType()) {
-    case GDT_Byte: return SampleType::kByte;
-    case GDT_UInt16: return SampleType::kUInt16;
-    case GDT_Int16: return SampleType::kInt16;
-    case GDT_Float32: return SampleType::kFloat32;
-    case GDT_Float64: return SampleType::kFloat64;
-    default: return SampleType::kOther;
+    case GDT_Byte:
+      return SampleType::kByte;
+    case GDT_UInt16:
+      return SampleType::kUInt16;
+    case GDT_Int16:
+      return SampleType::kInt16;
+    case GDT_Float32:
+      return SampleType::kFloat32;
+    case GDT_Float64:
+      return SampleType::kFloat64;
+    default:
+      return SampleType::kOther;
   }
 }
 
@@ -167,8 +178,8 @@ namespace {
 
 // Creates a tiled GeoTIFF at `tmp` with the options' type, compression, CRS, RPC tag, metadata and nodata.
 std::unique_ptr<GDALDataset, void (*)(GDALDataset*)> CreateGeoTiff(const fs::path& path, const fs::path& tmp,
-                                                                    int width, int height, int bands,
-                                                                    const GeoTiffOptions& options, int block) {
+                                                                   int width, int height, int bands,
+                                                                   const GeoTiffOptions& options, int block) {
   InitGdal();
   SATSPLAT_CHECK(width > 0 && height > 0 && bands > 0, "empty image for {}", path.string());
   GDALDriver* drv = GetGDALDriverManager()->GetDriverByName("GTiff");
@@ -226,8 +237,9 @@ void WriteBands(GDALDataset* ds, const fs::path& path, int col0, int row0, const
       }
       src = plane.data();
     }
-    if (ds->GetRasterBand(b + 1)->RasterIO(GF_Write, col0, row0, image.width, image.height, const_cast<float*>(src),
-                                           image.width, image.height, GDT_Float32, 0, 0, nullptr) != CE_None) {
+    if (ds->GetRasterBand(b + 1)->RasterIO(GF_Write, col0, row0, image.width, image.height,
+                                           const_cast<float*>(src), image.width, image.height, GDT_Float32, 0, 0,
+                                           nullptr) != CE_None) {
       FailFile(path.string(), "cannot write band {}: {}", b + 1, LastGdalError());
     }
   }

@@ -27,7 +27,9 @@ struct Image {
   Image() = default;
   Image(int w, int h, int b, float fill = 0.0f)
       : width(w), height(h), bands(b), data(static_cast<std::size_t>(w) * h * b, fill) {}
-  float& at(int band, int row, int col) { return data[(static_cast<std::size_t>(band) * height + row) * width + col]; }
+  float& at(int band, int row, int col) {
+    return data[(static_cast<std::size_t>(band) * height + row) * width + col];
+  }
   float at(int band, int row, int col) const {
     return data[(static_cast<std::size_t>(band) * height + row) * width + col];
   }
@@ -85,7 +87,7 @@ struct GeoTiffOptions {
   SampleType type = SampleType::kFloat32;
   std::optional<double> nodata;
   std::optional<GeoReference> georeference;
-  std::optional<geo::RpcModel> rpc;              // written as TIFF RPC tag (GDAL "RPC" domain)
+  std::optional<geo::RpcModel> rpc;             // written as TIFF RPC tag (GDAL "RPC" domain)
   std::map<std::string, std::string> metadata;  // default-domain metadata items
   bool compress = true;                         // DEFLATE, with a predictor for floats
 };

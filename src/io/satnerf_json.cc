@@ -155,8 +155,8 @@ void WriteSatNerfJson(const fs::path& path, const SatImage& img) {
   if (img.sun_azimuth_deg) j["sun_azimuth"] = fmt::format("{:.6f}", *img.sun_azimuth_deg);
   if (img.acquisition_time) {
     const UtcTime& t = *img.acquisition_time;
-    j["acquisition_date"] =
-        fmt::format("{:04d}{:02d}{:02d}{:02d}{:02d}{:02d}", t.year, t.month, t.day, t.hour, t.minute, int(t.second));
+    j["acquisition_date"] = fmt::format("{:04d}{:02d}{:02d}{:02d}{:02d}{:02d}", t.year, t.month, t.day, t.hour,
+                                        t.minute, int(t.second));
   }
   if (!img.footprint_lonlat.empty()) {
     json ring = json::array();

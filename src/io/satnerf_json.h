@@ -1,9 +1,8 @@
 #pragma once
 // The Sat-NeRF / EOGS per-image JSON and the rpcm RPC dictionary inside it.
 
-#include <nlohmann/json_fwd.hpp>
-
 #include <filesystem>
+#include <nlohmann/json_fwd.hpp>
 
 #include "geo/rpc.h"
 #include "io/dataset.h"

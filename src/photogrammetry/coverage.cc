@@ -7,23 +7,6 @@
 
 namespace satsplat::photogrammetry {
 
-HeightRange HeightRangeOf(const std::vector<io::SatImage>& images) {
-  SATSPLAT_CHECK(!images.empty(), "a height range needs at least one image");
-  HeightRange r;
-  double lo = 1e300, hi = -1e300, offset = 0;
-  for (const auto& im : images) {
-    if (im.min_alt_m && im.max_alt_m) lo = std::min(lo, *im.min_alt_m), hi = std::max(hi, *im.max_alt_m);
-    offset += im.rpc.alt_offset;
-  }
-  if (lo < hi) {
-    r.lo = lo, r.hi = hi, r.from_metadata = true;
-  } else {
-    offset /= double(images.size());
-    r.lo = offset - kDefaultHeightHalfRangeM, r.hi = offset + kDefaultHeightHalfRangeM;
-  }
-  return r;
-}
-
 CellRect LargestTrueRectangle(const std::vector<char>& mask, int rows, int cols) {
   SATSPLAT_CHECK(rows >= 0 && cols >= 0 && mask.size() == std::size_t(rows) * std::size_t(cols),
                  "mask of {} cells for {} x {}", mask.size(), rows, cols);

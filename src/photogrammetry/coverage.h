@@ -1,6 +1,6 @@
 #pragma once
-// What a set of images covers: the height range to plan and match with, and the area of interest that enough
-// images see at every height of that range (docs/architecture.md, "Distribution: plan, run, mosaic (tiling,
+// What a set of images covers: the area of interest that enough images see at every height of a range
+// (io::HeightRangeOf gives the default range) (docs/architecture.md, "Distribution: plan, run, mosaic (tiling,
 // cluster, mosaic)"). `satsplat plan`, `satsplat stereo` and the tile job's stereo stage take their area from
 // here when the user names none.
 
@@ -14,22 +14,9 @@
 
 namespace satsplat::photogrammetry {
 
-// Without a DSM or a user's range, and without min_alt / max_alt in the metadata: the images' mean RPC height
-// offset plus or minus this (a city's relief; the RPC's own height scale is often +-500 m, far too wide for the
-// affine fits and the disparity range).
-inline constexpr double kDefaultHeightHalfRangeM = 100.0;
 // The coverage grid has at most this many cells along the longer side of the images' union (its cells are
 // whole multiples of the grid step, so the area it returns lies on the step's grid).
 inline constexpr int kCoverageGridCells = 256;
-
-struct HeightRange {
-  double lo = 0, hi = 0;       // ellipsoidal heights, metres
-  bool from_metadata = false;  // false: the RPC offset +- kDefaultHeightHalfRangeM
-};
-
-// The lowest min_alt and highest max_alt of the images' metadata, or (when no image has both) the mean RPC
-// height offset +- kDefaultHeightHalfRangeM. Error for an empty list.
-HeightRange HeightRangeOf(const std::vector<io::SatImage>& images);
 
 // Which images see each cell of a grid over the images' union, in `zone`: a cell is seen by an image when each
 // of its corners, at both heights lo and hi, projects inside the image. Cells are whole multiples of

@@ -217,6 +217,59 @@ TEST(Dataset, MonocularDepthMapsAreFoundInDepthFolder) {
 
 // --- the bad-input corpus: each gives one line naming the file and the problem ---
 
+// Crops without sun or time metadata: the dataset's sidecar gives them, and replaces what the files say.
+TEST(Dataset, TheMetadataSidecarGivesSunAndTimeTheFilesLack) {
+  const fs::path d = FreshDir("sidecar");
+  WriteRpcTiff(d / "a.tif", 20, 20);
+  WriteRpcTiff(d / "b.tif", 20, 20, true, {{"SUN_ELEVATION", "40"}, {"SUN_AZIMUTH", "120"}});
+  WriteTextAtomically(d / kMetadataSidecarName, R"({"format": "satsplat-image-metadata", "version": 1, "images": {
+      "a": {"acquisition_time": "2019-06-01T16:05:00Z", "min_alt_m": -20, "max_alt_m": 40},
+      "b": {"sun_elevation_deg": 55.5}}})");
+  const Dataset ds = ReadDataset(d);
+  const SatImage& a = ds.Find("a");
+  ASSERT_TRUE(a.acquisition_time.has_value());
+  EXPECT_EQ(a.acquisition_time->Iso8601(), "2019-06-01T16:05:00Z");
+  EXPECT_FALSE(a.sun_elevation_deg.has_value());
+  EXPECT_EQ(*a.min_alt_m, -20);
+  EXPECT_EQ(a.metadata_sidecar, d / kMetadataSidecarName);
+  const SatImage& b = ds.Find("b");
+  EXPECT_EQ(*b.sun_elevation_deg, 55.5);  // the sidecar's, not the file's 40
+  EXPECT_EQ(*b.sun_azimuth_deg, 120);     // the file's: the sidecar does not give it
+}
+
+TEST(DatasetBadInput, BadMetadataSidecarsNameTheSidecarAndTheField) {
+  const fs::path d = FreshDir("sidecar_bad");
+  WriteRpcTiff(d / "a.tif", 20, 20);
+  const fs::path sidecar = d / kMetadataSidecarName;
+  const std::string head = R"({"format": "satsplat-image-metadata", "version": 1, "images": )";
+  WriteTextAtomically(sidecar, "{not json");
+  ExpectDatasetError(d, sidecar, "is not valid JSON");
+  WriteTextAtomically(sidecar, R"({"format": "other", "version": 1, "images": {}})");
+  ExpectDatasetError(d, sidecar, "is not a satsplat metadata sidecar");
+  WriteTextAtomically(sidecar, R"({"format": "satsplat-image-metadata", "version": 7, "images": {}})");
+  ExpectDatasetError(d, sidecar, "has version 7");
+  WriteTextAtomically(sidecar, head + R"({"zz": {"sun_elevation_deg": 50}}})");
+  ExpectDatasetError(d, sidecar, "names the image 'zz', which the dataset lacks");
+  WriteTextAtomically(sidecar, head + R"({"a": {"sun_elev": 50}}})");
+  ExpectDatasetError(d, sidecar, "images.a.sun_elev is not a field of the sidecar");
+  WriteTextAtomically(sidecar, head + R"({"a": {"sun_elevation_deg": "high"}}})");
+  ExpectDatasetError(d, sidecar, "images.a.sun_elevation_deg must be a number");
+  WriteTextAtomically(sidecar, head + R"({"a": {"acquisition_time": "yesterday"}}})");
+  ExpectDatasetError(d, sidecar, "is not a UTC time");
+  WriteTextAtomically(sidecar, head + R"({"a": {"sun_elevation_deg": 999}}})");
+  ExpectDatasetError(d, sidecar, "gives a a sun elevation of 999 deg, outside [-90, 90]");
+  WriteTextAtomically(sidecar, head + R"({"a": {"min_alt_m": 50, "max_alt_m": 10}}})");
+  ExpectDatasetError(d, sidecar, "min altitude 50 m not below its max altitude 10 m");
+}
+
+// A sun elevation of 999 in an image's own metadata is refused naming the image's file (it used to pass
+// `dataset info` and fail later in a check that named nothing).
+TEST(DatasetBadInput, ImpossibleSunAnglesNameTheFile) {
+  const fs::path d = FreshDir("bad_sun");
+  WriteRpcTiff(d / "a.tif", 20, 20, true, {{"SUN_ELEVATION", "999"}, {"SUN_AZIMUTH", "120"}});
+  ExpectDatasetError(d, d / "a.tif", "sun elevation of 999 deg, outside [-90, 90]");
+}
+
 TEST(DatasetBadInput, MissingRpc) {
   const fs::path d = FreshDir("bad_norpc");
   WriteRpcTiff(d / "a.tif", 16, 16, false);

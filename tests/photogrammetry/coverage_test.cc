@@ -91,16 +91,16 @@ TEST(Coverage, TheCommonAreaIsOnTheGridAndSeenByEnoughImagesAtBothHeights) {
 TEST(Coverage, HeightRangeFromTheMetadataOrTheRpcOffset) {
   std::vector<io::SatImage> images = Tiny().dataset.images;
   for (auto& im : images) im.min_alt_m.reset(), im.max_alt_m.reset();
-  const HeightRange fallback = HeightRangeOf(images);
+  const io::HeightRange fallback = io::HeightRangeOf(images);
   EXPECT_FALSE(fallback.from_metadata);
-  EXPECT_NEAR(fallback.hi - fallback.lo, 2 * kDefaultHeightHalfRangeM, 1e-9);
+  EXPECT_NEAR(fallback.hi - fallback.lo, 2 * io::kDefaultHeightHalfRangeM, 1e-9);
   images[0].min_alt_m = -20, images[0].max_alt_m = 30;
   images[1].min_alt_m = -25, images[1].max_alt_m = 10;
-  const HeightRange meta = HeightRangeOf(images);
+  const io::HeightRange meta = io::HeightRangeOf(images);
   EXPECT_TRUE(meta.from_metadata);
   EXPECT_EQ(meta.lo, -25);
   EXPECT_EQ(meta.hi, 30);
-  EXPECT_THROW(HeightRangeOf({}), Error);
+  EXPECT_THROW(io::HeightRangeOf({}), Error);
 }
 
 }  // namespace
