@@ -4,7 +4,7 @@
 // 1e-3). Moments are kept per element so densification can select, append and prune them with the surfels.
 
 #include <Eigen/Core>
-
+#include <cmath>
 #include <map>
 #include <string>
 #include <vector>
@@ -12,7 +12,7 @@
 namespace satsplat::optim {
 
 struct AdamOptions {
-  double beta1 = 0.9;    // Kingma & Ba defaults, as 3DGS
+  double beta1 = 0.9;  // Kingma & Ba defaults, as 3DGS
   double beta2 = 0.999;
   double epsilon = 1e-15;  // 3DGS's epsilon (gradients of mean losses are tiny)
 };
@@ -27,6 +27,12 @@ struct AdamGroup {
   // p -= lr * m_hat / (sqrt(v_hat) + eps) for the `n` values at `param` with gradient `grad`.
   template <typename P, typename G>
   void Update(P* param, const G* grad, std::size_t n, const AdamOptions& o);
+  // The same over `rows` rows of `width` values, for the rows where active[r] only: their moments and values take
+  // the step, the others keep both (no momentum for a row the step's loss does not reach, as in the sparse Adam
+  // of 3DGS's successors). The step count, and with it the bias correction, advances once per call.
+  template <typename P, typename G>
+  void UpdateRows(P* param, const G* grad, std::size_t rows, int width, const std::vector<char>& active,
+                  const AdamOptions& o);
   // Keeps the moments of `rows` (each `width` values wide), in that order.
   void Select(const std::vector<int>& rows, int width);
   // Appends zero moments for `count` rows of `width`.
@@ -47,6 +53,28 @@ void AdamGroup::Update(P* param, const G* grad, std::size_t n, const AdamOptions
     v[i] = o.beta2 * v[i] + (1 - o.beta2) * g * g;
     const double mh = m[i] / c1, vh = v[i] / c2;
     param[i] = P(double(param[i]) - learning_rate * mh / (std::sqrt(vh) + o.epsilon));
+  }
+}
+
+template <typename P, typename G>
+void AdamGroup::UpdateRows(P* param, const G* grad, std::size_t rows, int width, const std::vector<char>& active,
+                           const AdamOptions& o) {
+  const std::size_t n = rows * std::size_t(width);
+  if (m.size() != n) {
+    m.assign(n, 0.0);
+    v.assign(n, 0.0);
+  }
+  ++step;
+  const double c1 = 1.0 - std::pow(o.beta1, double(step)), c2 = 1.0 - std::pow(o.beta2, double(step));
+  for (std::size_t r = 0; r < rows; ++r) {
+    if (!active[r]) continue;
+    for (std::size_t i = r * std::size_t(width); i < (r + 1) * std::size_t(width); ++i) {
+      const double g = double(grad[i]);
+      m[i] = o.beta1 * m[i] + (1 - o.beta1) * g;
+      v[i] = o.beta2 * v[i] + (1 - o.beta2) * g * g;
+      const double mh = m[i] / c1, vh = v[i] / c2;
+      param[i] = P(double(param[i]) - learning_rate * mh / (std::sqrt(vh) + o.epsilon));
+    }
   }
 }
 

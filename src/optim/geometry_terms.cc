@@ -14,9 +14,10 @@ inline constexpr double kMinViewDirectionZ2 = 1e-6;
 
 }  // namespace
 
-double GeometryTerms(const splat::Surfels<float>& surfels, const splat::AffineCamera& cam,
-                     const OptimiseOptions& opt, double depth_unit_m, const GeometryWeights& weights,
-                     const Image<float>* mono_depth, const Image<float>* mask, splat::Surfels<float>* grad_surfels,
+template <typename T>
+double GeometryTerms(const splat::Surfels<T>& surfels, const splat::AffineCamera& cam, const OptimiseOptions& opt,
+                     double depth_unit_m, const GeometryWeights& weights, const NonDeduced<Image<T>>* mono_depth,
+                     const NonDeduced<Image<T>>* mask, NonDeduced<splat::Surfels<T>>* grad_surfels,
                      Eigen::Vector2d* grad_offset, GeometryLosses* losses) {
   GeometryLosses values;
   const double w_norm = weights.norm, w_dist = weights.dist, w_depth = weights.depth;
@@ -28,25 +29,25 @@ double GeometryTerms(const splat::Surfels<float>& surfels, const splat::AffineCa
   ro.features = false;
   ro.depth = ro.alpha = ro.normal = ro.distortion = true;
   ro.depth_measure = splat::DepthMeasure::kAltitude;
-  splat::RenderState<float> state;
-  const auto out = splat::Render<float>(surfels, cam, ro, &state);
-  splat::OutputGrads<float> og;
-  og.depth = splat::Image<float>(1, cam.height, cam.width);
-  og.alpha = splat::Image<float>(1, cam.height, cam.width);
-  og.normal = splat::Image<float>(3, cam.height, cam.width);
-  og.distortion = splat::Image<float>(1, cam.height, cam.width);
+  splat::RenderState<T> state;
+  const auto out = splat::Render<T>(surfels, cam, ro, &state);
+  splat::OutputGrads<T> og;
+  og.depth = splat::Image<T>(1, cam.height, cam.width);
+  og.alpha = splat::Image<T>(1, cam.height, cam.width);
+  og.normal = splat::Image<T>(3, cam.height, cam.width);
+  og.distortion = splat::Image<T>(1, cam.height, cam.width);
   // The altitude map the normal and depth terms read: the surface's (blend / alpha) or the raw blend.
-  const Image<float> altitude = opt.normalise_altitude ? SurfaceAltitude(out.depth, out.alpha) : out.depth;
-  Image<float> g_altitude(1, cam.height, cam.width);
+  const Image<T> altitude = opt.normalise_altitude ? SurfaceAltitude(out.depth, out.alpha) : out.depth;
+  Image<T> g_altitude(1, cam.height, cam.width);
   double total = 0;
   if (w_norm > 0) {
-    Image<float> gn, ga, gd;
-    const double l = NormalConsistencyLoss<float>(out.normal, out.alpha, altitude, cam, mask, &gn, &ga, &gd);
+    Image<T> gn, ga, gd;
+    const double l = NormalConsistencyLoss<T>(out.normal, out.alpha, altitude, cam, mask, &gn, &ga, &gd);
     values.norm = l;
     total += w_norm * l;
-    for (std::size_t k = 0; k < gn.data.size(); ++k) og.normal.data[k] += float(w_norm * gn.data[k]);
-    for (std::size_t k = 0; k < ga.data.size(); ++k) og.alpha.data[k] += float(w_norm * ga.data[k]);
-    for (std::size_t k = 0; k < gd.data.size(); ++k) g_altitude.data[k] += float(w_norm * gd.data[k]);
+    for (std::size_t k = 0; k < gn.data.size(); ++k) og.normal.data[k] += T(w_norm * gn.data[k]);
+    for (std::size_t k = 0; k < ga.data.size(); ++k) og.alpha.data[k] += T(w_norm * ga.data[k]);
+    for (std::size_t k = 0; k < gd.data.size(); ++k) g_altitude.data[k] += T(w_norm * gd.data[k]);
   }
   if (w_dist > 0) {
     // The rasterizer's distortion is on altitude; along one ray altitude = const + t d_z, so dividing by d_z^2
@@ -54,27 +55,26 @@ double GeometryTerms(const splat::Surfels<float>& surfels, const splat::AffineCa
     const double dz = cam.ViewDirection().z();
     double scale = 1.0 / std::max(kMinViewDirectionZ2, dz * dz);
     if (opt.distortion_ndc) scale /= depth_unit_m * depth_unit_m;
-    Image<float> gdist;
-    const double l = scale * DistortionLoss<float>(out.distortion, mask, &gdist);
+    Image<T> gdist;
+    const double l = scale * DistortionLoss<T>(out.distortion, mask, &gdist);
     values.dist = l;
     total += w_dist * l;
-    for (std::size_t k = 0; k < gdist.data.size(); ++k)
-      og.distortion.data[k] += float(w_dist * scale * gdist.data[k]);
+    for (std::size_t k = 0; k < gdist.data.size(); ++k) og.distortion.data[k] += T(w_dist * scale * gdist.data[k]);
   }
   if (mono_depth && w_depth > 0 && !mono_depth->empty()) {
     // View depth from the altitude map: p = [W; e_z]^-1 [x - b; A], t = d . p = c . (x - b) + c_A A.
     Eigen::Matrix3d M;
     M << cam.W, Eigen::RowVector3d(0, 0, 1);
     const Eigen::RowVector3d c = cam.ViewDirection().transpose() * M.inverse();
-    Image<float> t(1, cam.height, cam.width), gt;
+    Image<T> t(1, cam.height, cam.width), gt;
     for (int r = 0; r < cam.height; ++r)
       for (int col = 0; col < cam.width; ++col) {
-        t.at(0, r, col) = float(c[0] * (col - cam.b.x()) + c[1] * (r - cam.b.y()) + c[2] * altitude.at(0, r, col));
+        t.at(0, r, col) = T(c[0] * (col - cam.b.x()) + c[1] * (r - cam.b.y()) + c[2] * altitude.at(0, r, col));
       }
-    const double l = PearsonDepthLoss<float>(t, *mono_depth, mask, &gt);
+    const double l = PearsonDepthLoss<T>(t, *mono_depth, mask, &gt);
     values.depth = l;
     total += w_depth * l;
-    for (std::size_t k = 0; k < gt.data.size(); ++k) g_altitude.data[k] += float(w_depth * c[2] * gt.data[k]);
+    for (std::size_t k = 0; k < gt.data.size(); ++k) g_altitude.data[k] += T(w_depth * c[2] * gt.data[k]);
   }
   // Chain the altitude map's gradient to the raw blend and alpha.
   if (opt.normalise_altitude) {
@@ -82,12 +82,41 @@ double GeometryTerms(const splat::Surfels<float>& surfels, const splat::AffineCa
   } else {
     for (std::size_t k = 0; k < g_altitude.data.size(); ++k) og.depth.data[k] += g_altitude.data[k];
   }
-  splat::RenderGrads<float> rg;
-  splat::RenderBackward<float>(surfels, cam, ro, state, og, &rg, nullptr);
+  splat::RenderGrads<T> rg;
+  splat::RenderBackward<T>(surfels, cam, ro, state, og, &rg, nullptr);
   AddSurfels(rg.surfels, grad_surfels);
   if (grad_offset) *grad_offset += rg.b;
   if (losses) *losses = values;
   return total;
+}
+
+template double GeometryTerms<float>(const splat::Surfels<float>&, const splat::AffineCamera&,
+                                     const OptimiseOptions&, double, const GeometryWeights&, const Image<float>*,
+                                     const Image<float>*, splat::Surfels<float>*, Eigen::Vector2d*,
+                                     GeometryLosses*);
+template double GeometryTerms<double>(const splat::Surfels<double>&, const splat::AffineCamera&,
+                                      const OptimiseOptions&, double, const GeometryWeights&, const Image<double>*,
+                                      const Image<double>*, splat::Surfels<double>*, Eigen::Vector2d*,
+                                      GeometryLosses*);
+
+std::vector<char> ReachedSurfels(const splat::Surfels<float>& grad) {
+  std::vector<char> reached(std::size_t(grad.size()), 0);
+  for (int i = 0; i < grad.size(); ++i) {
+    reached[std::size_t(i)] = !grad.means_in_tile.row(i).isZero(0) || !grad.quats.row(i).isZero(0) ||
+                              !grad.log_scales.row(i).isZero(0) || grad.opacity_logits(i) != 0.0f ||
+                              !grad.features.row(i).isZero(0);
+  }
+  return reached;
+}
+
+double AddReachedOpacityEntropy(double weight, const Eigen::VectorXf& logits, const std::vector<char>& reached,
+                                Eigen::VectorXf* grad_logits) {
+  Eigen::VectorXf go;
+  const double l = OpacityEntropyLoss<float>(logits, &go);
+  for (Eigen::Index i = 0; i < logits.size(); ++i) {
+    if (reached[std::size_t(i)]) (*grad_logits)(i) += float(weight) * go(i);
+  }
+  return l;
 }
 
 }  // namespace satsplat::optim

@@ -6,6 +6,7 @@
 // step (optim/multiscale.h) both use it.
 
 #include <Eigen/Core>
+#include <vector>
 
 #include "optim/losses.h"
 #include "optim/trainer.h"
@@ -29,9 +30,25 @@ struct GeometryLosses {
 // *grad_surfels (sized like `surfels`) and, when grad_offset is not null, with respect to the camera's b into
 // *grad_offset; writes the values into *losses when not null. Reads opt.normalise_altitude and
 // opt.distortion_ndc; depth_unit_m is DepthUnitM of the model the optimisation started from.
-double GeometryTerms(const splat::Surfels<float>& surfels, const splat::AffineCamera& cam,
-                     const OptimiseOptions& opt, double depth_unit_m, const GeometryWeights& weights,
-                     const Image<float>* mono_depth, const Image<float>* mask, splat::Surfels<float>* grad_surfels,
+// Instantiated for float (the trainer) and double (the end-to-end gradient check, tests/optim).
+template <typename T>
+double GeometryTerms(const splat::Surfels<T>& surfels, const splat::AffineCamera& cam, const OptimiseOptions& opt,
+                     double depth_unit_m, const GeometryWeights& weights, const NonDeduced<Image<T>>* mono_depth,
+                     const NonDeduced<Image<T>>* mask, NonDeduced<splat::Surfels<T>>* grad_surfels,
                      Eigen::Vector2d* grad_offset, GeometryLosses* losses);
+
+// The surfels a step's terms reach: 1 for the rows of `grad` with a non-zero entry (means, rotation, scales,
+// opacity or features), 0 for the others (outside the view, occluded, or zero weight).
+std::vector<char> ReachedSurfels(const splat::Surfels<float>& grad);
+
+// The opacity entropy L_ent (OpacityEntropyLoss, the mean over all surfels) as a regulariser of one step: returns
+// its value and adds weight dL_ent/dl into (*grad_logits)[i] for the reached surfels only. Adam divides each
+// element's step by its own gradient's magnitude, so the entropy's 1 / N gradient alone, on a surfel no image
+// or geometric term of the step reaches, moved its logit by the full opacity rate (7.5e-2) towards 0 or 1 at
+// every step: the ground candidates' upper layer at 0.3 (photogrammetry/dsm_to_surfels.h) was pruned within
+// ~60 iterations whatever the images said. On a reached surfel Adam sees the sum of the terms, as the paper's
+// single backward per step gives it. satsplat's reading of the paper's L_ent under Adam.
+double AddReachedOpacityEntropy(double weight, const Eigen::VectorXf& logits, const std::vector<char>& reached,
+                                Eigen::VectorXf* grad_logits);
 
 }  // namespace satsplat::optim

@@ -2,6 +2,7 @@
 
 #include "optim/geometry_terms.h"
 #include "optim/losses.h"
+#include "optim/model.h"
 
 namespace satsplat::optim {
 
@@ -10,28 +11,53 @@ bool RefinementEnabled(const OptimiseOptions& options) {
   return options.multiscale && (w.refine_norm > 0 || w.refine_dist > 0 || w.refine_ent > 0);
 }
 
+double NovelSceneScale(const MultiscaleOptions& m, double half_extent_m) {
+  return double(m.image_size) / (2.0 * half_extent_m);
+}
+
 splat::AffineCamera SampleNovelCamera(const MultiscaleOptions& m, double half_extent_m, double target_altitude_m,
-                                    double source_gsd_m, Rng* rng) {
+                                      Rng* rng) {
   const double grid[3] = {-m.target_grid, 0.0, m.target_grid};
-  const double y = grid[rng->Integer(0, 2)] * 2 * half_extent_m;
-  const double x = grid[rng->Integer(0, 2)] * 2 * half_extent_m;
+  const double y = grid[rng->Integer(0, 2)] * half_extent_m;
+  const double x = grid[rng->Integer(0, 2)] * half_extent_m;
   const double zoom = rng->Uniform(m.zoom_min, m.zoom_max);
   const double elevation_deg = rng->Uniform(m.elevation_min_deg, m.elevation_max_deg);
   const double azimuth_deg = rng->Uniform(0, 360);
   return geo::NovelCamera(Eigen::Vector3d(x, y, target_altitude_m), azimuth_deg, elevation_deg, zoom,
-                          1.0 / source_gsd_m, m.image_size, m.image_size);
+                          NovelSceneScale(m, half_extent_m), m.image_size, m.image_size);
 }
 
 double RefineLoss(const splat::Surfels<float>& surfels, const splat::AffineCamera& cam,
                   const OptimiseOptions& options, double depth_unit_m, splat::Surfels<float>* grad) {
   const LossWeights& w = options.weights;
+  splat::Surfels<float> g(surfels.size(), surfels.channels());
+  g.SetZero();
   double l = GeometryTerms(surfels, cam, options, depth_unit_m, {w.refine_norm, w.refine_dist, 0.0}, nullptr,
-                           nullptr, grad, nullptr, nullptr);
+                           nullptr, &g, nullptr, nullptr);
   if (w.refine_ent > 0) {
-    Eigen::VectorXf go;
-    l += w.refine_ent * OpacityEntropyLoss<float>(surfels.opacity_logits, &go);
-    grad->opacity_logits += float(w.refine_ent) * go;
+    l += w.refine_ent *
+         AddReachedOpacityEntropy(w.refine_ent, surfels.opacity_logits, ReachedSurfels(g), &g.opacity_logits);
   }
+  AddSurfels(g, grad);
+  return l;
+}
+
+double RefineStep(const splat::AffineCamera& cam, const OptimiseOptions& options, double depth_unit_m,
+                  double means_lr, const AdamOptions& adam, RefineOptimiser* opt, splat::Surfels<float>* surfels) {
+  splat::Surfels<float>& s = *surfels;
+  splat::Surfels<float> g(s.size(), s.channels());
+  g.SetZero();
+  const double l = RefineLoss(s, cam, options, depth_unit_m, &g);
+  const std::vector<char> reached = ReachedSurfels(g);
+  const std::size_t n = std::size_t(s.size());
+  opt->means.learning_rate = means_lr;
+  opt->quats.learning_rate = options.lr.rotations;
+  opt->scales.learning_rate = options.lr.scales;
+  opt->opacities.learning_rate = options.lr.opacities;
+  opt->means.UpdateRows(s.means_in_tile.data(), g.means_in_tile.data(), n, 3, reached, adam);
+  opt->quats.UpdateRows(s.quats.data(), g.quats.data(), n, 4, reached, adam);
+  opt->scales.UpdateRows(s.log_scales.data(), g.log_scales.data(), n, 2, reached, adam);
+  opt->opacities.UpdateRows(s.opacity_logits.data(), g.opacity_logits.data(), n, 1, reached, adam);
   return l;
 }
 

@@ -112,12 +112,11 @@ Trainer::Trainer(std::vector<TrainingView> views, SceneModel model, const Optimi
               DefaultDensifyStrategy(options)) {}
 
 Trainer::Trainer(std::vector<TrainingView> views, SceneModel model, const OptimiseOptions& options,
-                 double scene_half_extent_m, double source_gsd_m, std::unique_ptr<DensifyStrategy> densify)
+                 double scene_half_extent_m, double /*source_gsd_m*/, std::unique_ptr<DensifyStrategy> densify)
     : views_(std::move(views)),
       model_(std::move(model)),
       opt_(options),
       half_extent_(scene_half_extent_m),
-      source_gsd_(source_gsd_m),
       rng_(options.seed),
       densify_(std::move(densify)) {
   opt_.Check();
@@ -275,10 +274,10 @@ StepStats Trainer::Step() {
   st.loss_norm += geometry.norm;
   st.loss_dist += geometry.dist;
   st.loss_depth += geometry.depth;
+  // The opacity entropy on the surfels the view's terms reach (AddReachedOpacityEntropy, optim/geometry_terms.h).
   if (w.ent > 0) {
-    Eigen::VectorXf go;
-    st.loss_ent = OpacityEntropyLoss<float>(model_.surfels.opacity_logits, &go);
-    g.surfels.opacity_logits += float(w.ent) * go;
+    st.loss_ent = AddReachedOpacityEntropy(w.ent, model_.surfels.opacity_logits, ReachedSurfels(g.surfels),
+                                           &g.surfels.opacity_logits);
   }
   st.loss_total = w.img * st.loss_img + w.shadow * st.loss_shadow + w.norm * st.loss_norm + w.dist * st.loss_dist +
                   w.ent * st.loss_ent + (depth_on ? w.depth * st.loss_depth : 0.0);
@@ -292,13 +291,16 @@ StepStats Trainer::Step() {
     offsets_[std::size_t(vi)].Update(model_.camera_offsets_px[std::size_t(vi)].data(), g.offset.data(), 2, adam_);
   }
 
-  // Multi-scale geometric refinement: one more step of L_refine on a random novel camera.
+  // Multi-scale geometric refinement: one more step of L_refine on a random novel camera, with its own moments
+  // (RefineOptimiser, optim/multiscale.h). The camera is drawn also during the appearance warm-up, so that the
+  // random sequence does not depend on it.
   if (RefinementEnabled(opt_)) {
     const double mean_z = model_.surfels.means_in_tile.col(2).cast<double>().mean();
-    const splat::AffineCamera novel = SampleNovelCamera(opt_.refine, half_extent_, mean_z, source_gsd_, &rng_);
-    Grads g2(model_.surfels.size(), model_.surfels.channels());
-    st.loss_refine = RefineLoss(model_.surfels, novel, opt_, depth_unit_m_, &g2.surfels);
-    ApplySurfelStep(g2, true);
+    const splat::AffineCamera novel = SampleNovelCamera(opt_.refine, half_extent_, mean_z, &rng_);
+    if (iteration_ >= opt_.appearance_warmup) {
+      st.loss_refine =
+          RefineStep(novel, opt_, depth_unit_m_, means_.learning_rate, adam_, &refine_, &model_.surfels);
+    }
   }
 
   ++iteration_;
@@ -309,7 +311,11 @@ StepStats Trainer::Step() {
                                 {&quats_, int(s.quats.cols())},
                                 {&scales_, int(s.log_scales.cols())},
                                 {&opacities_, 1},
-                                {&features_, s.channels()}},
+                                {&features_, s.channels()},
+                                {&refine_.means, int(s.means_in_tile.cols())},
+                                {&refine_.quats, int(s.quats.cols())},
+                                {&refine_.scales, int(s.log_scales.cols())},
+                                {&refine_.opacities, 1}},
                                initial_surfels_,
                                &rng_};
     densify_->StepEnd(iteration_, target);
@@ -325,7 +331,11 @@ auto Trainer::NamedGroups(Self& self) {
                                                         {"quats", &self.quats_},
                                                         {"scales", &self.scales_},
                                                         {"opacities", &self.opacities_},
-                                                        {"features", &self.features_}};
+                                                        {"features", &self.features_},
+                                                        {"refine/means", &self.refine_.means},
+                                                        {"refine/quats", &self.refine_.quats},
+                                                        {"refine/scales", &self.refine_.scales},
+                                                        {"refine/opacities", &self.refine_.opacities}};
   for (std::size_t i = 0; i < self.views_.size(); ++i) {
     groups.emplace_back(fmt::format("{}/{}", kGainGroup, i), &self.gains_[i]);
     groups.emplace_back(fmt::format("{}/{}", kBiasGroup, i), &self.biases_[i]);

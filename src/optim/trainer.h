@@ -52,7 +52,7 @@ struct LearningRates {
   double rotations = 0.0;
   double scales = 1e-3;
   double camera_offsets = 1e-2;  // pixels; satsplat's choice (the paper does not optimise them)
-  void Check() const;  // OptionError naming the field (util/options.h)
+  void Check() const;            // OptionError naming the field (util/options.h)
 };
 
 struct DensifyOptions {
@@ -75,11 +75,20 @@ struct DensifyOptions {
   void Check() const;
 };
 
+// The novel cameras of the multi-scale refinement (paper, "Multi-scale geometric refinement" and the
+// Implementation section; optim/multiscale.h, SampleNovelCamera). The paper works in the scene's NDC, where the
+// scene spans [-1, 1] and a training view maps it onto the image's [-1, 1]: its targets t on
+// {-0.25, 0, 0.25}^2 are fractions of the scene's half extent, and its zoom s multiplies that scene scale sigma,
+// so a view at zoom s sees 1 / s of the scene's side (a nadir view: a square of side 2 h / s around t).
+// satsplat's scene is the tile: sigma = image_size / (2 h) pixels per metre.
 struct MultiscaleOptions {
-  int image_size = 96;                                       // novel view size in pixels (square)
-  double zoom_min = 4.0, zoom_max = 6.0;                     // paper: s ~ U(4, 6)
+  // Novel view size in pixels (square). The paper renders its novel views at the training images' size;
+  // satsplat renders the same footprint on fewer pixels (the step is a CPU render with backward): 96 px over a
+  // 2 h / s footprint.
+  int image_size = 96;
+  double zoom_min = 4.0, zoom_max = 6.0;                     // paper: s ~ U(4, 6), relative to sigma
   double elevation_min_deg = 5.0, elevation_max_deg = 86.0;  // paper
-  double target_grid = 0.25;  // paper: targets on {-0.25, 0, 0.25}^2 of the tile's half extent
+  double target_grid = 0.25;  // paper: targets on {-0.25, 0, 0.25}^2 in NDC, i.e. x the tile's half extent h
   void Check() const;
 };
 
@@ -139,14 +148,25 @@ struct TrainerState {
 };
 
 class DensifyStrategy;  // optim/densify.h
+// The refinement step's own optimiser state: Adam moments of the surfels' geometry apart from the main step's.
+// The paper says "an additional optimization step" and no more; a second step on the main step's moments
+// re-applies most of the main loss's momentum (beta1 = 0.9), also to the surfels the novel view never sees, so
+// that L_refine's own gradient is a tenth of its update. satsplat gives L_refine its own moments and updates
+// only the surfels its loss reaches (AdamGroup::UpdateRows; optim/multiscale.h, RefineStep). Checkpointed as
+// refine/means, refine/quats, refine/scales, refine/opacities; densification selects and appends them with the
+// main groups.
+struct RefineOptimiser {
+  AdamGroup means, quats, scales, opacities;
+};
 
 // The options of the shadowed image formation (splat/image_formation.h) that the optimisation renders with.
 splat::ImageFormationOptions ImageFormationOptionsOf(const OptimiseOptions& options);
 
 class Trainer {
  public:
-  // scene_half_extent_m: half the side of the tile (novel-camera targets); source_gsd_m: the images' GSD
-  // (novel-camera scale sigma = 1 / GSD). Densifies with DefaultDensifyStrategy(options) (optim/densify.h).
+  // scene_half_extent_m: half the side of the tile, the NDC unit of the novel cameras (targets, scene scale;
+  // optim/multiscale.h); source_gsd_m: the images' GSD (kept for the callers; the novel cameras no longer read
+  // it). Densifies with DefaultDensifyStrategy(options) (optim/densify.h).
   Trainer(std::vector<TrainingView> views, SceneModel model, const OptimiseOptions& options,
           double scene_half_extent_m, double source_gsd_m);
   // The same with another densification strategy (nullptr: none); options.densify is then not read.
@@ -182,7 +202,7 @@ class Trainer {
   std::vector<TrainingView> views_;
   SceneModel model_;
   OptimiseOptions opt_;
-  double half_extent_, source_gsd_;
+  double half_extent_;
   double depth_unit_m_ = 1.0;
   Rng rng_;
   int iteration_ = 0;
@@ -191,6 +211,7 @@ class Trainer {
   int initial_surfels_ = 0;
   AdamOptions adam_;
   AdamGroup means_, quats_, scales_, opacities_, features_;
+  RefineOptimiser refine_;  // the refinement step's own moments (optim/multiscale.h)
   std::vector<AdamGroup> gains_, biases_, ambients_, offsets_;
   std::unique_ptr<DensifyStrategy> densify_;  // nullptr: no densification
   std::vector<double> loss_pixels_;           // per view: the weight of its loss's mean (mask sum, or H x W)

@@ -23,10 +23,44 @@ TEST(TrainerState, NamesTheOptimiserGroupsAsCheckpointsDo) {
   const Trainer t = TinyTrainer(2);
   std::vector<std::string> names;
   for (const auto& [name, g] : t.SaveState().groups) names.push_back(name);
-  const std::vector<std::string> expected = {"means",  "quats",     "scales",    "opacities", "features",
-                                             "gain/0", "bias/0",    "ambient/0", "offset/0",  "gain/1",
-                                             "bias/1", "ambient/1", "offset/1"};
+  const std::vector<std::string> expected = {
+      "means",        "quats",         "scales",           "opacities", "features", "refine/means",
+      "refine/quats", "refine/scales", "refine/opacities", "gain/0",    "bias/0",   "ambient/0",
+      "offset/0",     "gain/1",        "bias/1",           "ambient/1", "offset/1"};
   EXPECT_EQ(names, expected);
+}
+
+// The refinement step keeps its own moments: after one iteration the main groups' moments are those of a run
+// without refinement, and the refine groups hold the refinement's.
+TEST(TrainerState, RefineStepLeavesTheMainMomentsAlone) {
+  SceneModel model;
+  model.surfels = tiny::TinySurfels();
+  OptimiseOptions o = tiny::TinyOptions();
+  o.densify = false;
+  o.lr.rotations = 1e-3;
+  Trainer plain({tiny::TinyView()}, model, o, 3.0, 0.5);
+  o.multiscale = true;
+  Trainer refined({tiny::TinyView()}, model, o, 3.0, 0.5);
+  EXPECT_EQ(plain.Step().loss_refine, 0.0);
+  EXPECT_GT(refined.Step().loss_refine, 0.0);
+  const TrainerState a = plain.SaveState(), b = refined.SaveState();
+  ASSERT_EQ(b.groups.size(), a.groups.size());
+  int refine_groups = 0;
+  for (std::size_t k = 0; k < a.groups.size(); ++k) {
+    const auto& [name, ga] = a.groups[k];
+    const AdamGroup& gb = b.groups[k].second;
+    if (name.rfind("refine/", 0) == 0) {
+      EXPECT_TRUE(ga.m.empty()) << name;
+      EXPECT_FALSE(gb.m.empty()) << name;
+      EXPECT_EQ(gb.step, 1) << name;
+      ++refine_groups;
+      continue;
+    }
+    EXPECT_EQ(ga.m, gb.m) << name;
+    EXPECT_EQ(ga.v, gb.v) << name;
+    EXPECT_EQ(ga.step, gb.step) << name;
+  }
+  EXPECT_EQ(refine_groups, 4);
 }
 
 TEST(TrainerState, LoadsEveryGroupByName) {

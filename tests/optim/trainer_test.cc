@@ -201,6 +201,40 @@ TEST(Trainer, ResumedRunMatchesAnUninterruptedOneBitForBit) {
   EXPECT_TRUE(a.model().radiometry[1].ambient == b.model().radiometry[1].ambient);
 }
 
+// The opacity entropy pushes only the surfels the step's terms reach: a surfel at the candidates' upper-layer
+// opacity (0.3) that no view sees keeps it (Adam would move it by the full opacity rate per step on the entropy
+// alone, and prune it in ~60 iterations), while the seen surfels' opacities move.
+TEST(Trainer, OpacityEntropyLeavesUnreachedSurfelsAlone) {
+  SceneModel model;
+  model.surfels = Patch(false, 3);
+  const int n = model.surfels.size();
+  splat::Surfels<float> far = Patch(false, 4);
+  far = SelectSurfels(far, {0});
+  far.means_in_tile.row(0) << 200.0f, 200.0f, 0.0f;  // outside every view
+  far.opacity_logits(0) = float(std::log(0.3 / 0.7));
+  AppendSurfels(far, &model.surfels);
+  OptimiseOptions o;
+  o.iterations = 5;
+  o.shadows = false;
+  o.multiscale = false;
+  o.densify = false;
+  ASSERT_GT(o.weights.ent, 0.0);
+  std::vector<TrainingView> views;
+  for (double az : {0.0, 120.0}) {
+    TrainingView v;
+    v.camera = View(az);
+    v.target = splat::Render<float>(Patch(true, 3), v.camera, splat::RenderOptions{}).features;
+    views.push_back(v);
+  }
+  Trainer t(views, model, o, 6.0, 0.5);
+  for (int k = 0; k < 5; ++k) t.Step();
+  EXPECT_EQ(t.model().surfels.opacity_logits(n), model.surfels.opacity_logits(n));
+  EXPECT_EQ(t.model().surfels.means_in_tile.row(n), model.surfels.means_in_tile.row(n));
+  int moved = 0;
+  for (int i = 0; i < n; ++i) moved += t.model().surfels.opacity_logits(i) != model.surfels.opacity_logits(i);
+  EXPECT_GT(moved, n / 2);
+}
+
 TEST(Trainer, DepthUnitIsTheRobustHalfRangeOfTheAltitudes) {
   splat::RowsOf<float, 3> m(1001, 3);
   m.setZero();
