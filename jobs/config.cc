@@ -205,6 +205,9 @@ const std::vector<Field>& Fields() {
       MakeBool("export.ply", "write the model as PLY for splat viewers", &JobConfig::exports, &ExportConfig::ply),
       MakeBool("export.renders", "write PNG renders of the training views", &JobConfig::exports,
                &ExportConfig::renders),
+      MakeBool("export.fill_holes",
+               "fill the model DSM's holes (alpha <= 0.5) from the measured neighbours, flagged in dsm_mask.tif",
+               &JobConfig::exports, &ExportConfig::fill_holes),
       {"job.stages", "the tile job's stages in order, comma-separated registered names (jobs/stages/registry.h)",
        [](JobConfig& c, const Value& v) {
          auto* str = std::get_if<std::string>(&v);

@@ -39,6 +39,10 @@ struct ExportConfig {
   double dsm_gsd_m = 0.5;  // DFC2019 truth grid
   bool ply = true;
   bool renders = true;  // PNG renders of the training views
+  // Fill the model DSMs' holes (cells with alpha <= 0.5) from their measured neighbours and flag them in the
+  // mask layer (jobs/model_dsm.h, kDsmFillMethod; docs/formats.md). satsplat's choice: the DFC2019 scoring of
+  // the paper assumes a complete DSM, and MAE over the measured cells alone rewards a sparser DSM.
+  bool fill_holes = true;
   void Check() const;
 };
 

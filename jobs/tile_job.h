@@ -6,11 +6,13 @@
 // OUT/job.toml                  effective configuration (a rerun with another configuration is refused)
 // OUT/views.json                the training views: cameras over the tile, windows, sun directions
 // OUT/initialise/model.h5       surfels from the initial DSM, albedo from the images
-// OUT/initialise/dsm.tif        the initial model's DSM
+// OUT/initialise/dsm.tif        the initial model's DSM (and dsm_mask.tif: measured / filled cells)
 // OUT/optimise/checkpoint.h5    model, optimiser state, iteration and RNG, every job.checkpoint_every
 // OUT/optimise/model.h5         the optimised model
 // OUT/optimise/summary.json     PSNR before and after, iterations, the last losses
-// OUT/dsm.tif                   nadir median-altitude render of the latest model on the DSM grid, UTM, -9999
+// OUT/dsm.tif                   nadir median-altitude render of the latest model on the DSM grid, UTM, -9999,
+//                               holes filled (export.fill_holes)
+// OUT/dsm_mask.tif              its mask layer: 0 measured, 1 filled, 255 no value (docs/formats.md)
 // OUT/model.h5, OUT/model.ply   the latest model (docs/formats.md)
 // OUT/renders/<image>.png       the training views as the model renders them
 // OUT/stages.json               per completed stage: configuration hash, seconds, time (written after it)

@@ -30,7 +30,7 @@ class ExportStage : public Stage {
   StageIo io(const JobContext& ctx) const override {
     StageIo io;
     io.reads_model = true;
-    io.outputs = {"dsm.tif", "model.h5"};
+    io.outputs = {"dsm.tif", "dsm_mask.tif", "model.h5"};
     if (ctx.config().exports.ply) io.outputs.push_back("model.ply");
     if (ctx.config().exports.renders) {
       for (const auto& v : ctx.views) io.outputs.push_back("renders/" + v.name + ".png");
@@ -44,7 +44,7 @@ class ExportStage : public Stage {
     const JobConfig& cfg = ctx.options.config;
     const io::StoredModel stored = io::ReadModelHdf5(ctx.LatestModel().model);
     const optim::SceneModel model = FromStored(stored);
-    WriteModelDsm(ctx, model, ctx.Out("dsm.tif"));
+    const ModelDsmStats dsm = WriteModelDsm(ctx, model, ctx.Out("dsm.tif"));
     io::WriteModelHdf5(ctx.Out("model.h5"), stored);
     if (cfg.exports.ply) io::WriteModelPly(ctx.Out("model.ply"), stored);
     if (cfg.exports.renders) {
@@ -69,6 +69,11 @@ class ExportStage : public Stage {
     metrics["format"] = "satsplat-metrics";
     metrics["version"] = 1;
     metrics["dsm"] = ctx.Out("dsm.tif").string();
+    metrics["dsm_mask"] = ModelDsmMaskPath(ctx.Out("dsm.tif")).string();
+    // The share of the DSM the model measured (alpha > 0.5), and what became of the rest.
+    metrics["dsm_measured_fraction"] = dsm.measured_fraction();
+    metrics["dsm_filled_cells"] = dsm.filled;
+    metrics["dsm_fill"] = cfg.exports.fill_holes ? std::string(kDsmFillMethod) : std::string("none (holes left)");
     metrics["model_h5"] = ctx.Out("model.h5").string();
     metrics["images"] = ctx.views.size();
     {
@@ -96,9 +101,18 @@ class ExportStage : public Stage {
       metrics["dsm_eval"] = {{"exported", eval::ToJson(after)},
                              {"initial_dsm", eval::ToJson(before)},
                              {"initial_model", eval::ToJson(initial_model)}};
-      metrics["mae_reg_m"] = after.evaluation.scene.mae_reg_m;
-      metrics["init_mae_reg_m"] = before.evaluation.scene.mae_reg_m;
-      metrics["initial_model_mae_reg_m"] = initial_model.evaluation.scene.mae_reg_m;
+      // Every MAE with its completeness (the fraction of the truth's pixels within 1 m, eval/dsm_metrics.h)
+      // and the fraction of them the DSM scored at all: a DSM with holes cannot hide them.
+      const auto put = [&](const std::string& key, const eval::DsmReport& r) {
+        const eval::DsmScore& s = r.evaluation.scene;
+        metrics[key + "mae_reg_m"] = s.mae_reg_m;
+        metrics[key + "completeness"] = s.completeness;
+        metrics[key + "scored_fraction"] =
+            s.evaluated_pixels > 0 ? double(s.scored_pixels) / double(s.evaluated_pixels) : 0.0;
+      };
+      put("", after);
+      put("init_", before);
+      put("initial_model_", initial_model);
     }
     WriteTextAtomically(ctx.Out("metrics.json"), metrics.dump(2) + "\n");
     return StageStatus::kDone;

@@ -25,12 +25,14 @@ class InitialiseStage : public Stage {
   std::string name() const override { return "initialise"; }
   StageIo io(const JobContext&) const override {
     StageIo io;
-    io.outputs = {"initialise/model.h5", "initialise/dsm.tif"};
+    io.outputs = {"initialise/model.h5", "initialise/dsm.tif", "initialise/dsm_mask.tif"};
     io.model = "initialise/model.h5";
     io.dsm = "initialise/dsm.tif";
     return io;
   }
-  std::vector<std::string> option_keys() const override { return {"initialise.", "job.seed", "export.dsm_gsd_m"}; }
+  std::vector<std::string> option_keys() const override {
+    return {"initialise.", "job.seed", "export.dsm_gsd_m", "export.fill_holes"};
+  }
   StageStatus Run(JobContext& ctx) override {
     const JobConfig& cfg = ctx.options.config;
     std::optional<Eigen::AlignedBox2d> box;
@@ -93,8 +95,10 @@ class InitialiseStage : public Stage {
     m.camera_offsets_px.assign(ctx.views.size(), Eigen::Vector2d::Zero());
     fs::create_directories(ctx.Out("initialise"));
     io::WriteModelHdf5(ctx.Out("initialise/model.h5"), ctx.ToStored(m));
-    // The initial model's DSM, the "before" of the export's scores.
-    WriteModelDsm(ctx, m, ctx.Out("initialise/dsm.tif"));
+    // The initial model's DSM, the "before" of the export's scores (filled like the export's).
+    const ModelDsmStats dsm = WriteModelDsm(ctx, m, ctx.Out("initialise/dsm.tif"));
+    spdlog::info("initialise: the model's DSM measured on {:.1f} % of its cells, {} filled",
+                 100 * dsm.measured_fraction(), dsm.filled);
     spdlog::info("initialise: {} surfels from {}", n, cfg.initialise.dsm);
     return StageStatus::kDone;
   }

@@ -3,3 +3,4 @@ satsplat_add_test(jobs tile_job SOURCES tile_job_test.cc DEPS satsplat::jobs sat
                   nlohmann_json::nlohmann_json LABELS e2e)
 satsplat_add_test(jobs checkpoint SOURCES checkpoint_test.cc DEPS satsplat::jobs)
 satsplat_add_test(jobs runner SOURCES runner_test.cc DEPS satsplat::jobs nlohmann_json::nlohmann_json)
+satsplat_add_test(jobs model_dsm SOURCES model_dsm_test.cc DEPS satsplat::jobs satsplat::io)

@@ -60,6 +60,10 @@ TEST(JobConfig, SetOverridesAndValidates) {
   EXPECT_NE(Message([&] { c.Set("optimise.iterations=-5"); }).find("optimise.iterations"), std::string::npos);
   EXPECT_NE(Message([&] { c.Set("optimise.weights.ssim=1.5"); }).find("must be in [0, 1]"), std::string::npos);
   EXPECT_NE(Message([&] { c.Set("optimise.shadows=3"); }).find("expects true or false"), std::string::npos);
+  EXPECT_TRUE(c.exports.fill_holes);  // the model DSMs' holes are filled by default (jobs/model_dsm.h)
+  c.Set("export.fill_holes=false");
+  EXPECT_FALSE(c.exports.fill_holes);
+  EXPECT_NE(Message([&] { c.Set("export.fill_holes=nearest"); }).find("expects true or false"), std::string::npos);
   EXPECT_NE(Message([&] { c.Set("noequals"); }).find("key=value"), std::string::npos);
   c.Set("job.checkpoint_every=150");
   EXPECT_NE(Message([&] { c.Check(); }).find("multiple of optimise.densification.every"), std::string::npos);

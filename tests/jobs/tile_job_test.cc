@@ -105,6 +105,18 @@ TEST(TileJob, ShortRunLowersTheDsmErrorBelowTheInitialDsm) {
     EXPECT_GT(upper, candidates);  // steep cells carry several DSM samples each
     EXPECT_LT(candidates + upper, init.surfels.size() / 2);
   }
+  // The exported DSM's holes are filled (export.fill_holes) and flagged in its mask layer; every MAE comes with
+  // its completeness and the fraction of the truth it scored, and the filled DSM scores all of it.
+  EXPECT_TRUE(fs::exists(o.out / "dsm_mask.tif"));
+  EXPECT_TRUE(fs::exists(o.out / "initialise" / "dsm_mask.tif"));
+  EXPECT_GT(m["dsm_measured_fraction"].get<double>(), 0.5);
+  EXPECT_LE(m["dsm_measured_fraction"].get<double>(), 1.0);
+  for (const std::string prefix : {"", "init_", "initial_model_"}) {
+    EXPECT_GT(m[prefix + "completeness"].get<double>(), 0.0) << prefix;
+    EXPECT_LE(m[prefix + "completeness"].get<double>(), 1.0) << prefix;
+    EXPECT_GT(m[prefix + "scored_fraction"].get<double>(), 0.0) << prefix;
+  }
+  EXPECT_GT(m["scored_fraction"].get<double>(), 0.9);
   io::RasterFile dsm(r.dsm);
   EXPECT_EQ(dsm.georeference()->epsg, 32617);
   EXPECT_EQ(dsm.width(), 128);
