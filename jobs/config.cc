@@ -79,6 +79,17 @@ Field MakeNestedInt(std::string key, std::string doc, S optim::OptimiseOptions::
           [=](const JobConfig& c) { return Value(std::int64_t((c.optimise.*sub).*member)); }};
 }
 
+template <typename S>
+Field MakeNestedBool(std::string key, std::string doc, S optim::OptimiseOptions::*sub, bool S::*member) {
+  return {std::move(key), std::move(doc),
+          [=](JobConfig& c, const Value& v) {
+            auto* b = std::get_if<bool>(&v);
+            if (!b) Fail("expects true or false");
+            (c.optimise.*sub).*member = *b;
+          },
+          [=](const JobConfig& c) { return Value((c.optimise.*sub).*member); }};
+}
+
 const std::vector<Field>& Fields() {
   using O = optim::OptimiseOptions;
   using W = optim::LossWeights;
@@ -194,6 +205,9 @@ const std::vector<Field>& Fields() {
       MakeNested("optimise.densification.max_growth", "surfel cap over the initial count", &O::densification,
                  &D::max_growth),
       MakeNestedInt("optimise.refine.image_size", "novel view size, pixels", &O::refine, &M::image_size),
+      MakeNestedBool("optimise.refine.own_step",
+                     "L_refine as its own Adam step with its own moments (true) or folded into the main step",
+                     &O::refine, &M::own_step),
       MakeNested("optimise.refine.zoom_min", "novel view zoom, lower (paper: 4)", &O::refine, &M::zoom_min),
       MakeNested("optimise.refine.zoom_max", "novel view zoom, upper (paper: 6)", &O::refine, &M::zoom_max),
       MakeNested("optimise.refine.elevation_min_deg", "novel view elevation, lower (paper: 5)", &O::refine,

@@ -282,6 +282,16 @@ StepStats Trainer::Step() {
   st.loss_total = w.img * st.loss_img + w.shadow * st.loss_shadow + w.norm * st.loss_norm + w.dist * st.loss_dist +
                   w.ent * st.loss_ent + (depth_on ? w.depth * st.loss_depth : 0.0);
 
+  // Multi-scale refinement folded into this step (MultiscaleOptions::own_step false): L_refine's gradient on a
+  // random novel camera joins the main gradient, and Adam takes one step on the sum.
+  const bool refine = RefinementEnabled(opt_);
+  if (refine && !opt_.refine.own_step) {
+    const double mean_z = model_.surfels.means_in_tile.col(2).cast<double>().mean();
+    const splat::AffineCamera novel = SampleNovelCamera(opt_.refine, half_extent_, mean_z, &rng_);
+    if (iteration_ >= opt_.appearance_warmup) {
+      st.loss_refine = RefineLoss(model_.surfels, novel, opt_, depth_unit_m_, &g.surfels);
+    }
+  }
   ApplySurfelStep(g, false);
   gains_[std::size_t(vi)].Update(rad.gain.data(), g.gain.data(), 9, adam_);
   biases_[std::size_t(vi)].Update(rad.bias.data(), g.bias.data(), 3, adam_);
@@ -294,7 +304,7 @@ StepStats Trainer::Step() {
   // Multi-scale geometric refinement: one more step of L_refine on a random novel camera, with its own moments
   // (RefineOptimiser, optim/multiscale.h). The camera is drawn also during the appearance warm-up, so that the
   // random sequence does not depend on it.
-  if (RefinementEnabled(opt_)) {
+  if (refine && opt_.refine.own_step) {
     const double mean_z = model_.surfels.means_in_tile.col(2).cast<double>().mean();
     const splat::AffineCamera novel = SampleNovelCamera(opt_.refine, half_extent_, mean_z, &rng_);
     if (iteration_ >= opt_.appearance_warmup) {

@@ -89,6 +89,10 @@ struct MultiscaleOptions {
   double zoom_min = 4.0, zoom_max = 6.0;                     // paper: s ~ U(4, 6), relative to sigma
   double elevation_min_deg = 5.0, elevation_max_deg = 86.0;  // paper
   double target_grid = 0.25;  // paper: targets on {-0.25, 0, 0.25}^2 in NDC, i.e. x the tile's half extent h
+  // true: L_refine takes "an additional optimization step" (paper) with its own moments (RefineOptimiser);
+  // false: its gradient joins the main step's and Adam takes one step on the sum, so the paper's weights
+  // (lambda = 0.05) set its share of the update. docs/benchmarks.md ("Multi-scale refinement") compares them.
+  bool own_step = true;
   void Check() const;
 };
 

@@ -1,6 +1,8 @@
 // The trainer's checkpoint state by optimiser group, and the image-formation options it renders with.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -16,6 +18,16 @@ Trainer TinyTrainer(int views) {
   model.surfels = tiny::TinySurfels();
   return Trainer(std::vector<TrainingView>(std::size_t(views), tiny::TinyView()), model, tiny::TinyOptions(), 3.0,
                  0.5);
+}
+
+// The tiny scene's surfels, uneven and tilted, so that L_refine has a gradient (on the flat grid it has none).
+splat::Surfels<float> UnevenTinySurfels() {
+  splat::Surfels<float> s = tiny::TinySurfels();
+  for (int k = 0; k < s.size(); ++k) {
+    s.means_in_tile(k, 2) = float(0.4 * std::sin(1.7 * k));
+    s.quats.row(k) << 1.0f, float(0.2 * std::cos(k)), float(0.2 * std::sin(k)), 0.0f;
+  }
+  return s;
 }
 
 // The names are the checkpoint schema's (jobs/checkpoint.h): per-surfel groups, then four groups per image.
@@ -34,7 +46,7 @@ TEST(TrainerState, NamesTheOptimiserGroupsAsCheckpointsDo) {
 // without refinement, and the refine groups hold the refinement's.
 TEST(TrainerState, RefineStepLeavesTheMainMomentsAlone) {
   SceneModel model;
-  model.surfels = tiny::TinySurfels();
+  model.surfels = UnevenTinySurfels();
   OptimiseOptions o = tiny::TinyOptions();
   o.densify = false;
   o.lr.rotations = 1e-3;
@@ -51,7 +63,7 @@ TEST(TrainerState, RefineStepLeavesTheMainMomentsAlone) {
     const AdamGroup& gb = b.groups[k].second;
     if (name.rfind("refine/", 0) == 0) {
       EXPECT_TRUE(ga.m.empty()) << name;
-      EXPECT_FALSE(gb.m.empty()) << name;
+      EXPECT_TRUE(std::any_of(gb.m.begin(), gb.m.end(), [](double x) { return x != 0; })) << name;
       EXPECT_EQ(gb.step, 1) << name;
       ++refine_groups;
       continue;
@@ -61,6 +73,32 @@ TEST(TrainerState, RefineStepLeavesTheMainMomentsAlone) {
     EXPECT_EQ(ga.step, gb.step) << name;
   }
   EXPECT_EQ(refine_groups, 4);
+}
+
+// Folded into the main step (refine.own_step = false), L_refine's gradient goes through the main moments and the
+// refine groups stay empty.
+TEST(TrainerState, FoldedRefineStepUsesTheMainMomentsOnly) {
+  SceneModel model;
+  model.surfels = UnevenTinySurfels();
+  OptimiseOptions o = tiny::TinyOptions();
+  o.densify = false;
+  Trainer plain({tiny::TinyView()}, model, o, 3.0, 0.5);
+  o.multiscale = true;
+  o.refine.own_step = false;
+  Trainer folded({tiny::TinyView()}, model, o, 3.0, 0.5);
+  plain.Step();
+  EXPECT_GT(folded.Step().loss_refine, 0.0);
+  const TrainerState a = plain.SaveState(), b = folded.SaveState();
+  bool geometry_differs = false;
+  for (std::size_t k = 0; k < b.groups.size(); ++k) {
+    const auto& [name, g] = b.groups[k];
+    if (name.rfind("refine/", 0) == 0) {
+      EXPECT_TRUE(g.m.empty()) << name;
+    }
+    if (name == "means" || name == "quats" || name == "scales" || name == "opacities")
+      geometry_differs = geometry_differs || g.m != a.groups[k].second.m;
+  }
+  EXPECT_TRUE(geometry_differs);
 }
 
 TEST(TrainerState, LoadsEveryGroupByName) {
