@@ -2,7 +2,8 @@
 // The multi-scale geometric refinement step (paper section "Multi-scale geometric refinement";
 // docs/architecture.md, "The optimisation (src/optim) and the tile job (jobs)"): after each training step, one
 // more step of L_refine = refine_norm L_norm + refine_dist L_dist + refine_ent L_ent on a novel camera from the
-// paper's sampler. The trainer takes the Adam step on the surfels' geometry.
+// paper's sampler, an Adam step on the surfels' geometry with its own moments (RefineStep, RefineOptimiser in
+// optim/trainer.h), or folded into the training step (MultiscaleOptions::own_step).
 
 #include "geo/affine.h"
 #include "optim/adam.h"
