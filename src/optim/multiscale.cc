@@ -27,19 +27,33 @@ splat::AffineCamera SampleNovelCamera(const MultiscaleOptions& m, double half_ex
                           NovelSceneScale(m, half_extent_m), m.image_size, m.image_size);
 }
 
-double RefineLoss(const splat::Surfels<float>& surfels, const splat::AffineCamera& cam,
-                  const OptimiseOptions& options, double depth_unit_m, splat::Surfels<float>* grad) {
+namespace {
+
+// L_refine's value and gradient (added into *grad), and the surfels its geometric terms reach.
+double RefineLossAndReach(const splat::Surfels<float>& surfels, const splat::AffineCamera& cam,
+                          const OptimiseOptions& options, double depth_unit_m, splat::Surfels<float>* grad,
+                          std::vector<char>* reached) {
   const LossWeights& w = options.weights;
   splat::Surfels<float> g(surfels.size(), surfels.channels());
   g.SetZero();
   double l = GeometryTerms(surfels, cam, options, depth_unit_m, {w.refine_norm, w.refine_dist, 0.0}, nullptr,
                            nullptr, &g, nullptr, nullptr);
+  *reached = ReachedSurfels(g);
   if (w.refine_ent > 0) {
-    l += w.refine_ent *
-         AddReachedOpacityEntropy(w.refine_ent, surfels.opacity_logits, ReachedSurfels(g), &g.opacity_logits);
+    const std::vector<char> all(std::size_t(surfels.size()), 1);
+    l += w.refine_ent * AddReachedOpacityEntropy(w.refine_ent, surfels.opacity_logits,
+                                                 options.refine.entropy_all ? all : *reached, &g.opacity_logits);
   }
   AddSurfels(g, grad);
   return l;
+}
+
+}  // namespace
+
+double RefineLoss(const splat::Surfels<float>& surfels, const splat::AffineCamera& cam,
+                  const OptimiseOptions& options, double depth_unit_m, splat::Surfels<float>* grad) {
+  std::vector<char> reached;
+  return RefineLossAndReach(surfels, cam, options, depth_unit_m, grad, &reached);
 }
 
 double RefineStep(const splat::AffineCamera& cam, const OptimiseOptions& options, double depth_unit_m,
@@ -47,8 +61,8 @@ double RefineStep(const splat::AffineCamera& cam, const OptimiseOptions& options
   splat::Surfels<float>& s = *surfels;
   splat::Surfels<float> g(s.size(), s.channels());
   g.SetZero();
-  const double l = RefineLoss(s, cam, options, depth_unit_m, &g);
-  const std::vector<char> reached = ReachedSurfels(g);
+  std::vector<char> reached;
+  const double l = RefineLossAndReach(s, cam, options, depth_unit_m, &g, &reached);
   const std::size_t n = std::size_t(s.size());
   opt->means.learning_rate = means_lr;
   opt->quats.learning_rate = options.lr.rotations;
@@ -57,7 +71,10 @@ double RefineStep(const splat::AffineCamera& cam, const OptimiseOptions& options
   opt->means.UpdateRows(s.means_in_tile.data(), g.means_in_tile.data(), n, 3, reached, adam);
   opt->quats.UpdateRows(s.quats.data(), g.quats.data(), n, 4, reached, adam);
   opt->scales.UpdateRows(s.log_scales.data(), g.log_scales.data(), n, 2, reached, adam);
-  opt->opacities.UpdateRows(s.opacity_logits.data(), g.opacity_logits.data(), n, 1, reached, adam);
+  // With the entropy on every surfel, every opacity takes the step; the geometry only where the view reaches.
+  const bool all_opacities = options.refine.entropy_all && options.weights.refine_ent > 0;
+  opt->opacities.UpdateRows(s.opacity_logits.data(), g.opacity_logits.data(), n, 1,
+                            all_opacities ? std::vector<char>(n, 1) : reached, adam);
   return l;
 }
 

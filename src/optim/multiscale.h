@@ -31,14 +31,15 @@ splat::AffineCamera SampleNovelCamera(const MultiscaleOptions& m, double half_ex
 double NovelSceneScale(const MultiscaleOptions& m, double half_extent_m);
 
 // L_refine of `surfels` on `cam` (all pixels): returns its value and adds its gradient with respect to the
-// surfels into *grad (sized like `surfels`): normal consistency and distortion, and the opacity entropy on the
-// surfels those two reach (AddReachedOpacityEntropy, optim/geometry_terms.h). depth_unit_m as for
-// GeometryTerms.
+// surfels into *grad (sized like `surfels`): normal consistency and distortion, and the opacity entropy on every
+// surfel (MultiscaleOptions::entropy_all, the paper's sum over all Gaussians) or on the surfels those two reach
+// (AddReachedOpacityEntropy, optim/geometry_terms.h). depth_unit_m as for GeometryTerms.
 double RefineLoss(const splat::Surfels<float>& surfels, const splat::AffineCamera& cam,
                   const OptimiseOptions& options, double depth_unit_m, splat::Surfels<float>* grad);
 
 // One refinement step on `cam`: L_refine's gradient (RefineLoss), then an Adam step of `opt`'s groups on the
-// reached surfels (ReachedSurfels of that gradient), means at means_lr (the main step's current, decayed rate)
+// reached surfels (ReachedSurfels of the geometric terms' gradient; every opacity with entropy_all), means at
+// means_lr (the main step's current, decayed rate)
 // and the other groups at their own rates. Returns L_refine.
 double RefineStep(const splat::AffineCamera& cam, const OptimiseOptions& options, double depth_unit_m,
                   double means_lr, const AdamOptions& adam, RefineOptimiser* opt, splat::Surfels<float>* surfels);

@@ -93,6 +93,11 @@ struct MultiscaleOptions {
   // false: its gradient joins the main step's and Adam takes one step on the sum, so the paper's weights
   // (lambda = 0.05) set its share of the update. docs/benchmarks.md ("Multi-scale refinement") compares them.
   bool own_step = true;
+  // L_refine's opacity entropy on every surfel (true: the paper's L_ent = sum_i H(alpha_i) over all Gaussians,
+  // which under Adam fades every faint surfel at the full opacity rate once per iteration) or only on those its
+  // geometric terms reach (false). Measured on small (docs/benchmarks.md): the global push is what made the
+  // refinement pay (0.749 -> 0.697 m beside the ground candidates' upper layer, 200 iterations).
+  bool entropy_all = true;
   void Check() const;
 };
 

@@ -184,6 +184,7 @@ splat::AffineCamera Nadir16() {
 TEST(Multiscale, RefineLossEntropyActsOnlyOnReachedSurfels) {
   const splat::Surfels<float> s = ThreeInViewOneOutside();
   OptimiseOptions o;
+  o.refine.entropy_all = false;
   o.weights.refine_ent = 0;
   splat::Surfels<float> g0(4, 3), g1(4, 3);
   g0.SetZero();
@@ -208,6 +209,7 @@ TEST(Multiscale, RefineStepUpdatesOnlyReachedSurfels) {
   splat::Surfels<float> s = ThreeInViewOneOutside();
   const splat::Surfels<float> before = s;
   OptimiseOptions o;
+  o.refine.entropy_all = false;
   o.lr.rotations = 1e-3;
   RefineOptimiser opt;
   for (AdamGroup* g : {&opt.means, &opt.quats, &opt.scales, &opt.opacities}) {
@@ -234,6 +236,16 @@ TEST(Multiscale, RefineStepUpdatesOnlyReachedSurfels) {
     EXPECT_NE(opt.opacities.m[std::size_t(i)], moments_before.opacities.m[std::size_t(i)]) << i;
   }
   EXPECT_EQ(s.features, before.features);  // geometry only
+  // With the entropy on every surfel (the paper's L_ent, the default) the unreached surfel's opacity takes the
+  // step too, its geometry still does not.
+  o.refine.entropy_all = true;
+  splat::Surfels<float> s2 = before;
+  RefineOptimiser opt2 = moments_before;
+  RefineStep(Nadir16(), o, 1.0, 1e-2, AdamOptions{}, &opt2, &s2);
+  EXPECT_NE(s2.opacity_logits(3), before.opacity_logits(3));
+  EXPECT_EQ(s2.means_in_tile.row(3), before.means_in_tile.row(3));
+  EXPECT_EQ(s2.quats.row(3), before.quats.row(3));
+  EXPECT_EQ(opt2.means.m[9], moments_before.means.m[9]);
 }
 
 }  // namespace
