@@ -95,8 +95,9 @@ struct MultiscaleOptions {
   bool own_step = true;
   // L_refine's opacity entropy on every surfel (true: the paper's L_ent = sum_i H(alpha_i) over all Gaussians,
   // which under Adam fades every faint surfel at the full opacity rate once per iteration) or only on those its
-  // geometric terms reach (false). Measured on small (docs/benchmarks.md): the global push is what made the
-  // refinement pay (0.749 -> 0.697 m beside the ground candidates' upper layer, 200 iterations).
+  // geometric terms reach (false). Measured on small (docs/benchmarks.md, 200 iterations): the global push is
+  // what made the old refinement pay (0.749 -> 0.697 m, beside the ground candidates' upper layer); here
+  // 0.712 m with it, 0.757 m without (roofs sink with it: open).
   bool entropy_all = true;
   void Check() const;
 };
@@ -161,9 +162,10 @@ class DensifyStrategy;  // optim/densify.h
 // The paper says "an additional optimization step" and no more; a second step on the main step's moments
 // re-applies most of the main loss's momentum (beta1 = 0.9), also to the surfels the novel view never sees, so
 // that L_refine's own gradient is a tenth of its update. satsplat gives L_refine its own moments and updates
-// only the surfels its loss reaches (AdamGroup::UpdateRows; optim/multiscale.h, RefineStep). Checkpointed as
-// refine/means, refine/quats, refine/scales, refine/opacities; densification selects and appends them with the
-// main groups.
+// the geometry only of the surfels its geometric terms reach (AdamGroup::UpdateRows; optim/multiscale.h,
+// RefineStep); the opacities all take the step while the entropy covers all (MultiscaleOptions::entropy_all).
+// Checkpointed as refine/means, refine/quats, refine/scales, refine/opacities; densification selects and
+// appends them with the main groups.
 struct RefineOptimiser {
   AdamGroup means, quats, scales, opacities;
 };
