@@ -91,6 +91,17 @@ Field MakeString(std::string key, std::string doc, std::function<std::string&(Jo
           [=](const JobConfig& c) { return Value(member(const_cast<JobConfig&>(c))); }};
 }
 
+template <typename S>
+Field MakeNestedBool(std::string key, std::string doc, S optim::OptimiseOptions::*sub, bool S::*member) {
+  return {std::move(key), std::move(doc),
+          [=](JobConfig& c, const Value& v) {
+            auto* b = std::get_if<bool>(&v);
+            if (!b) Fail("expects true or false");
+            (c.optimise.*sub).*member = *b;
+          },
+          [=](const JobConfig& c) { return Value((c.optimise.*sub).*member); }};
+}
+
 const std::vector<Field>& Fields() {
   using O = optim::OptimiseOptions;
   using W = optim::LossWeights;
@@ -224,6 +235,12 @@ const std::vector<Field>& Fields() {
       MakeNested("optimise.densification.max_growth", "surfel cap over the initial count", &O::densification,
                  &D::max_growth),
       MakeNestedInt("optimise.refine.image_size", "novel view size, pixels", &O::refine, &M::image_size),
+      MakeNestedBool("optimise.refine.own_step",
+                     "L_refine as its own Adam step with its own moments (true) or folded into the main step",
+                     &O::refine, &M::own_step),
+      MakeNestedBool("optimise.refine.entropy_all",
+                     "L_refine's opacity entropy on every surfel (paper) or on the surfels the novel view reaches",
+                     &O::refine, &M::entropy_all),
       MakeNested("optimise.refine.zoom_min", "novel view zoom, lower (paper: 4)", &O::refine, &M::zoom_min),
       MakeNested("optimise.refine.zoom_max", "novel view zoom, upper (paper: 6)", &O::refine, &M::zoom_max),
       MakeNested("optimise.refine.elevation_min_deg", "novel view elevation, lower (paper: 5)", &O::refine,
@@ -235,6 +252,9 @@ const std::vector<Field>& Fields() {
       MakeBool("export.ply", "write the model as PLY for splat viewers", &JobConfig::exports, &ExportConfig::ply),
       MakeBool("export.renders", "write PNG renders of the training views", &JobConfig::exports,
                &ExportConfig::renders),
+      MakeBool("export.fill_holes",
+               "fill the model DSM's holes (alpha <= 0.5) from the measured neighbours, flagged in dsm_mask.tif",
+               &JobConfig::exports, &ExportConfig::fill_holes),
       {"job.stages", "the tile job's stages in order, comma-separated registered names (jobs/stages/registry.h)",
        [](JobConfig& c, const Value& v) {
          auto* str = std::get_if<std::string>(&v);
