@@ -163,9 +163,43 @@ int Trainer::NextView() {
     order_.resize(views_.size());
     std::iota(order_.begin(), order_.end(), 0);
     std::shuffle(order_.begin(), order_.end(), rng_.engine());
+    if (!extra_.empty()) {
+      // round(w N) originals: whole passes over the shuffled originals, then a prefix of them.
+      const int n = int(views_.size());
+      const int picks = int(std::lround(original_weight_ * n));
+      std::vector<int> epoch;
+      for (int k = 0; k < picks; ++k) epoch.push_back(order_[std::size_t(k % n)]);
+      for (int k = 0; k < int(extra_.size()); ++k) epoch.push_back(n + k);
+      std::shuffle(epoch.begin(), epoch.end(), rng_.engine());
+      order_ = std::move(epoch);
+    }
     order_pos_ = 0;
   }
   return order_[std::size_t(order_pos_++)];
+}
+
+void Trainer::SetExtraViews(std::vector<FixedRadiometryView> extra, double original_weight) {
+  SATSPLAT_CHECK(std::isfinite(original_weight) && original_weight >= 0, "original_weight must be >= 0, got {}",
+                 original_weight);
+  SATSPLAT_CHECK(!extra.empty() || original_weight > 0, "an epoch needs views");
+  loss_pixels_.resize(views_.size());
+  for (const auto& e : extra) {
+    const TrainingView& v = e.view;
+    SATSPLAT_CHECK(
+        v.target.channels == 3 && v.target.width == v.camera.width && v.target.height == v.camera.height,
+        "extra view {}: target must be 3 x {} x {}", v.name, v.camera.height, v.camera.width);
+    double w = 0;
+    if (v.mask.empty()) {
+      w = double(v.camera.width) * v.camera.height;
+    } else {
+      for (float m : v.mask.data) w += std::max(0.0f, m);
+    }
+    loss_pixels_.push_back(std::max(1.0, w));
+  }
+  extra_ = std::move(extra);
+  original_weight_ = original_weight;
+  order_.clear();
+  order_pos_ = 0;
 }
 
 splat::AffineCamera Trainer::CameraOf(int i) const {
@@ -174,10 +208,12 @@ splat::AffineCamera Trainer::CameraOf(int i) const {
   return c;
 }
 
+splat::AffineCamera Trainer::SunCameraFor(const splat::AffineCamera& cam, const Eigen::Vector3d& sun_dir) const {
+  return geo::MakeSunCamera(cam, sun_dir, {opt_.sun_margin_factor}).camera;
+}
+
 splat::AffineCamera Trainer::SunCameraOf(int i) const {
-  const splat::SunCamera sun =
-      geo::MakeSunCamera(CameraOf(i), views_[std::size_t(i)].sun_dir_in_tile, {opt_.sun_margin_factor});
-  return sun.camera;
+  return SunCameraFor(CameraOf(i), views_[std::size_t(i)].sun_dir_in_tile);
 }
 
 splat::Image<float> Trainer::RenderView(int i) const {
@@ -219,9 +255,14 @@ StepStats Trainer::Step() {
   st.iteration = iteration_;
   const int vi = NextView();
   st.view = vi;
-  const TrainingView& view = views_[std::size_t(vi)];
-  const splat::AffineCamera cam = CameraOf(vi);
-  splat::Radiometry& rad = model_.radiometry[std::size_t(vi)];
+  // An extra view (index past the originals) has its own camera and its radiometry held fixed.
+  const int n_original = int(views_.size());
+  const bool extra = vi >= n_original;
+  const TrainingView& view = extra ? extra_[std::size_t(vi - n_original)].view : views_[std::size_t(vi)];
+  const splat::AffineCamera cam = extra ? view.camera : CameraOf(vi);
+  splat::Radiometry fixed_rad;
+  if (extra) fixed_rad = extra_[std::size_t(vi - n_original)].radiometry;
+  splat::Radiometry& rad = extra ? fixed_rad : model_.radiometry[std::size_t(vi)];
   const LossWeights& w = opt_.weights;
   const Image<float>* mask = view.mask.empty() ? nullptr : &view.mask;
   Grads g(model_.surfels.size(), model_.surfels.channels());
@@ -230,7 +271,7 @@ StepStats Trainer::Step() {
   // Image term through the shadowed image formation (or plain albedo under C, c without shadows).
   if (opt_.shadows) {
     const splat::ImageFormationOptions fo = ImageFormationOptionsOf(opt_);
-    const splat::AffineCamera sun = SunCameraOf(vi);
+    const splat::AffineCamera sun = SunCameraFor(cam, view.sun_dir_in_tile);
     const auto sv = splat::RenderSatelliteView<float>(model_.surfels, cam, sun, rad, fo);
     Image<float> dR, dV;
     st.loss_img = ImageLoss<float>(sv.rendered, view.target, mask, w.ssim, &dR);
@@ -284,11 +325,13 @@ StepStats Trainer::Step() {
                   w.ent * st.loss_ent + (depth_on ? w.depth * st.loss_depth : 0.0);
 
   ApplySurfelStep(g, false);
-  gains_[std::size_t(vi)].Update(rad.gain.data(), g.gain.data(), 9, adam_);
-  biases_[std::size_t(vi)].Update(rad.bias.data(), g.bias.data(), 3, adam_);
-  ambients_[std::size_t(vi)].Update(rad.ambient.data(), g.ambient.data(), 3, adam_);
-  rad.ambient = rad.ambient.cwiseMax(0.0).cwiseMin(1.0);
-  if (opt_.camera_offsets) {
+  if (!extra) {
+    gains_[std::size_t(vi)].Update(rad.gain.data(), g.gain.data(), 9, adam_);
+    biases_[std::size_t(vi)].Update(rad.bias.data(), g.bias.data(), 3, adam_);
+    ambients_[std::size_t(vi)].Update(rad.ambient.data(), g.ambient.data(), 3, adam_);
+    rad.ambient = rad.ambient.cwiseMax(0.0).cwiseMin(1.0);
+  }
+  if (opt_.camera_offsets && !extra) {
     offsets_[std::size_t(vi)].Update(model_.camera_offsets_px[std::size_t(vi)].data(), g.offset.data(), 2, adam_);
   }
 
@@ -367,6 +410,11 @@ void Trainer::LoadState(const TrainerState& t) {
   rng_.SetState(t.rng_state);
   order_ = t.order;
   order_pos_ = t.order_pos;
+  for (int k : order_) {
+    SATSPLAT_CHECK(k >= 0 && k < int(views_.size() + extra_.size()),
+                   "checkpoint's epoch names view {}; the trainer has {} (set its extra views before LoadState)",
+                   k, views_.size() + extra_.size());
+  }
   initial_surfels_ = t.initial_surfels;
   if (densify_) densify_->Reset(model_.surfels.size());
 }

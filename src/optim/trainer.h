@@ -31,6 +31,15 @@ struct TrainingView {
   splat::Image<float> mask;
 };
 
+// A training view whose radiometry is held fixed: the refine stage's pseudo views (paper, "Novel View Sampling":
+// rendered with the colours already in a colour space, C a + c folded into the albedo), each with its own camera,
+// sun (view.sun_dir_in_tile) and target. Its C, c and L_a are `radiometry`, never optimised, and it has no
+// camera offset.
+struct FixedRadiometryView {
+  TrainingView view;
+  splat::Radiometry radiometry;
+};
+
 // Learning rates per parameter group (paper, Implementation section).
 struct LearningRates {
   double color_correction = 1e-4;  // C and c
@@ -52,7 +61,7 @@ struct LearningRates {
   double rotations = 0.0;
   double scales = 1e-3;
   double camera_offsets = 1e-2;  // pixels; satsplat's choice (the paper does not optimise them)
-  void Check() const;  // OptionError naming the field (util/options.h)
+  void Check() const;            // OptionError naming the field (util/options.h)
 };
 
 struct DensifyOptions {
@@ -156,6 +165,13 @@ class Trainer {
   Trainer& operator=(Trainer&&) noexcept;
   ~Trainer();
 
+  // Adds views with fixed radiometry to the training set (paper, "Diffusion-based refinement": N_pseudo refined
+  // views mixed with the N_original images). Each epoch then visits every extra view once and
+  // round(original_weight N_original) original images (each once at 1, the paper's plain union; twice at 2; a
+  // random subset below 1), in a shuffled order. Call before Step() and before LoadState().
+  void SetExtraViews(std::vector<FixedRadiometryView> extra, double original_weight);
+  const std::vector<FixedRadiometryView>& extra_views() const { return extra_; }
+
   StepStats Step();
   int iteration() const { return iteration_; }
   const SceneModel& model() const { return model_; }
@@ -173,6 +189,7 @@ class Trainer {
   struct Grads;
   int NextView();
   splat::AffineCamera CameraOf(int i) const;
+  splat::AffineCamera SunCameraFor(const splat::AffineCamera& cam, const Eigen::Vector3d& sun_dir) const;
   void ApplySurfelStep(const Grads& g, bool geometry_only);
   // The optimiser's groups under their checkpoint names, in the checkpoint's order: pairs of name and
   // AdamGroup* (const AdamGroup* for a const Self).
@@ -180,6 +197,8 @@ class Trainer {
   static auto NamedGroups(Self& self);
 
   std::vector<TrainingView> views_;
+  std::vector<FixedRadiometryView> extra_;  // indices views_.size() + k in the epochs
+  double original_weight_ = 1.0;
   SceneModel model_;
   OptimiseOptions opt_;
   double half_extent_, source_gsd_;
