@@ -8,9 +8,10 @@ satsplat_add_library(jobs
     stages/export.cc
     stages/initialise.cc
     stages/optimise.cc
+    stages/refine.cc
     stages/registry.cc
     stages/views.cc
     tile_job.cc
-  PUBLIC_DEPS satsplat::optim satsplat::io satsplat::geo satsplat::util
+  PUBLIC_DEPS satsplat::optim satsplat::refine satsplat::worker satsplat::io satsplat::geo satsplat::util
   PRIVATE_DEPS satsplat::photogrammetry satsplat::eval satsplat::splat spdlog::spdlog tomlplusplus::tomlplusplus
                OpenMP::OpenMP_CXX nlohmann_json::nlohmann_json)

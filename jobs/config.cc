@@ -79,7 +79,33 @@ Field MakeNestedInt(std::string key, std::string doc, S optim::OptimiseOptions::
           [=](const JobConfig& c) { return Value(std::int64_t((c.optimise.*sub).*member)); }};
 }
 
+template <typename T>
+Field MakeString(std::string key, std::string doc, T JobConfig::*section, std::string T::*member) {
+  return {std::move(key), std::move(doc),
+          [=](JobConfig& c, const Value& v) {
+            auto* str = std::get_if<std::string>(&v);
+            if (!str) Fail("expects a string");
+            (c.*section).*member = *str;
+          },
+          [=](const JobConfig& c) { return Value((c.*section).*member); }};
+}
+
+// The refine stage's sampler fields (refine.*).
+Field MakeSampler(std::string key, std::string doc, double refine::SamplerOptions::*member) {
+  return {std::move(key), std::move(doc),
+          [=](JobConfig& c, const Value& v) { c.refine.sampler.*member = Number(v); },
+          [=](const JobConfig& c) { return Value(c.refine.sampler.*member); }};
+}
+
+Field MakeSamplerInt(std::string key, std::string doc, int refine::SamplerOptions::*member) {
+  return {std::move(key), std::move(doc),
+          [=](JobConfig& c, const Value& v) { c.refine.sampler.*member = Integer(v); },
+          [=](const JobConfig& c) { return Value(std::int64_t(c.refine.sampler.*member)); }};
+}
+
 const std::vector<Field>& Fields() {
+  using R = refine::RefineOptions;
+  using S = refine::SamplerOptions;
   using O = optim::OptimiseOptions;
   using W = optim::LossWeights;
   using L = optim::LearningRates;
@@ -200,6 +226,54 @@ const std::vector<Field>& Fields() {
                  &M::elevation_min_deg),
       MakeNested("optimise.refine.elevation_max_deg", "novel view elevation, upper (paper: 86)", &O::refine,
                  &M::elevation_max_deg),
+      MakeBool("refine.enabled", "the refine stage's generative refinement (false: it passes the model on)",
+               &JobConfig::refine, &R::enabled),
+      MakeInt("refine.cycles", "refinement cycles (paper: 5)", &JobConfig::refine, &R::cycles),
+      MakeInt("refine.iterations", "iterations per refinement cycle (paper: 10,000)", &JobConfig::refine,
+              &R::iterations),
+      MakeInt("refine.pseudo_views", "pseudo views refined per cycle (paper: N_pseudo = 180)", &JobConfig::refine,
+              &R::pseudo_views),
+      MakeString("refine.worker",
+                 "the worker's command line (docs/formats.md, \"The worker protocol\"); \"\": this satsplat's "
+                 "`worker --backend classical`",
+                 &JobConfig::refine, &R::worker),
+      MakeString("refine.model_dir", "the worker's model folder, passed as --model (\"\": none)",
+                 &JobConfig::refine, &R::model_dir),
+      Make("refine.request_timeout_s", "seconds the worker may take per view", &JobConfig::refine,
+           &R::request_timeout_s),
+      Make("refine.mix_ratio",
+           "original images per epoch over their count, each pseudo view once (1: the paper's union of both)",
+           &JobConfig::refine, &R::mix_ratio),
+      MakeString("refine.colour_reference",
+                 "colour space C a + c of the pseudo views: \"mean\" of the images' or an image's name (satsplat)",
+                 &JobConfig::refine, &R::colour_reference),
+      Make("refine.lr_means", "means learning rate in the refine stage, metres (paper: 2.5e-2 -> 1e-2, x 0.4)",
+           &JobConfig::refine, &R::lr_means),
+      MakeInt("refine.densification.start", "first densification of a cycle (paper: 2,000)", &JobConfig::refine,
+              &R::densify_start),
+      MakeInt("refine.densification.every", "iterations between densifications (paper: 2,000)", &JobConfig::refine,
+              &R::densify_every),
+      MakeBool("refine.multiscale", "the multi-scale step in the refine stage too (paper: geometric stage only)",
+               &JobConfig::refine, &R::multiscale),
+      {"refine.azimuth_sampling",
+       "pseudo view azimuths: \"stepped\" (paper, Implementation: fixed increments) or \"random\" (U(-180, 180))",
+       [](JobConfig& c, const Value& v) {
+         auto* str = std::get_if<std::string>(&v);
+         if (!str) Fail("expects a string");
+         c.refine.sampler.azimuth = refine::ParseAzimuthSampling(*str);
+       },
+       [](const JobConfig& c) { return Value(refine::ToString(c.refine.sampler.azimuth)); }},
+      MakeSampler("refine.target_grid", "pseudo view targets on {-g, 0, g}^2 in NDC (paper: 0.25)",
+                  &S::target_grid),
+      MakeSampler("refine.zoom_min", "pseudo view zoom, lower (paper: 4)", &S::zoom_min),
+      MakeSampler("refine.zoom_max", "pseudo view zoom, upper (paper: 6)", &S::zoom_max),
+      MakeSampler("refine.elevation_min_deg", "pseudo view elevation, lower (paper: 5)", &S::elevation_min_deg),
+      MakeSampler("refine.elevation_max_deg", "pseudo view elevation, upper (paper: 86)", &S::elevation_max_deg),
+      MakeSamplerInt("refine.image_size", "pseudo view size, pixels (paper: 1024)", &S::image_size),
+      MakeSampler("refine.sun_min_elevation_deg", "lowest sun of a pseudo view, deg (paper: 45)",
+                  &S::sun_min_elevation_deg),
+      MakeSampler("refine.sun_window_years", "years of the sun's time window around the acquisitions (paper: 10)",
+                  &S::sun_window_years),
       Make("export.dsm_gsd_m", "DSM grid spacing, metres (DFC2019: 0.5)", &JobConfig::exports,
            &ExportConfig::dsm_gsd_m),
       MakeBool("export.ply", "write the model as PLY for splat viewers", &JobConfig::exports, &ExportConfig::ply),
@@ -362,6 +436,7 @@ void JobSettings::Check() const {
 void JobConfig::Check() const {
   SATSPLAT_CHECK_NESTED(initialise);
   SATSPLAT_CHECK_NESTED(optimise);
+  SATSPLAT_CHECK_NESTED(refine);
   CheckNestedOptions("export", [&] { exports.Check(); });  // `export` is a C++ keyword
   SATSPLAT_CHECK_NESTED(job);
   // Checkpoints fall on densification steps, so that a resumed run is bit-identical to an uninterrupted one.

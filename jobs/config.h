@@ -11,6 +11,7 @@
 
 #include "optim/trainer.h"
 #include "photogrammetry/dsm_to_surfels.h"
+#include "refine/refine.h"
 
 namespace satsplat::jobs {
 
@@ -44,7 +45,7 @@ struct ExportConfig {
 
 struct JobSettings {
   // The tile job's stages in order, by registered name (jobs/stages/registry.h), comma-separated.
-  std::string stages = "views,initialise,optimise,export";
+  std::string stages = "views,initialise,optimise,refine,export";
   std::uint64_t seed = 1;
   int checkpoint_every =
       500;             // iterations between optimise checkpoints (a multiple of optimise.densification.every)
@@ -57,6 +58,7 @@ struct JobSettings {
 struct JobConfig {
   InitialiseConfig initialise;
   optim::OptimiseOptions optimise;
+  refine::RefineOptions refine;  // the refine stage (paper: shadow-guided generative refinement)
   ExportConfig exports;
   JobSettings job;
 

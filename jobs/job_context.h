@@ -43,6 +43,7 @@ struct ModelRecord {
   std::string stage;
   std::filesystem::path model;
   std::filesystem::path dsm;
+  std::filesystem::path dsm_before;  // the DSM of the model the stage read (StageIo::dsm_before), or empty
 };
 
 struct JobContext {

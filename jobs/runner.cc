@@ -175,7 +175,10 @@ bool RunStages(JobContext& ctx, const std::vector<std::unique_ptr<Stage>>& stage
                            {"completed_utc", UtcTime::FromPosixSeconds(double(std::time(nullptr))).Iso8601()}});
       WriteTextAtomically(records_path, records.dump(2) + "\n");
     }
-    if (!io.model.empty()) ctx.models.push_back({name, ctx.Out(io.model), io.dsm.empty() ? "" : ctx.Out(io.dsm)});
+    if (!io.model.empty()) {
+      ctx.models.push_back({name, ctx.Out(io.model), io.dsm.empty() ? "" : ctx.Out(io.dsm),
+                            io.dsm_before.empty() ? "" : ctx.Out(io.dsm_before)});
+    }
     if (!io.summary.empty()) ctx.summaries.push_back(ctx.Out(io.summary));
   }
   return true;

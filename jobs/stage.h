@@ -28,6 +28,8 @@ struct StageIo {
   // the DSM rendered from it, when the stage writes one.
   std::string model;
   std::string dsm;
+  // The DSM of the model the stage read, when it writes one (the export's before/after scores of the stage).
+  std::string dsm_before;
   // A JSON output whose keys the export merges into metrics.json, in pipeline order ("" for none).
   std::string summary;
 };

@@ -99,6 +99,16 @@ class ExportStage : public Stage {
       metrics["mae_reg_m"] = after.evaluation.scene.mae_reg_m;
       metrics["init_mae_reg_m"] = before.evaluation.scene.mae_reg_m;
       metrics["initial_model_mae_reg_m"] = initial_model.evaluation.scene.mae_reg_m;
+      // The stages that record the DSM of the model they read (the refine stage): their before/after scores.
+      for (const auto& m : ctx.models) {
+        if (m.dsm.empty() || m.dsm_before.empty()) continue;
+        in.pred = m.dsm_before;
+        const double mae_before = eval::EvaluateDsmFiles(in, {}).evaluation.scene.mae_reg_m;
+        in.pred = m.dsm;
+        const double mae_after = eval::EvaluateDsmFiles(in, {}).evaluation.scene.mae_reg_m;
+        metrics[m.stage + "_mae_reg_before_m"] = mae_before;
+        metrics[m.stage + "_mae_reg_after_m"] = mae_after;
+      }
     }
     WriteTextAtomically(ctx.Out("metrics.json"), metrics.dump(2) + "\n");
     return StageStatus::kDone;

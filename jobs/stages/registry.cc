@@ -19,6 +19,8 @@ std::vector<StageFactory> BuiltinStages() {
        MakeInitialiseStage},
       {"optimise", "geometric optimisation with shadows, depth prior, multi-scale refinement (paper)",
        MakeOptimiseStage},
+      {"refine", "shadow-guided generative refinement: pseudo views refined by a worker, then fine-tuning (paper)",
+       MakeRefineStage},
       {"export", "DSM, model (HDF5, PLY), renders and metrics.json of the latest model", MakeExportStage},
   };
 }
@@ -36,7 +38,7 @@ Registry& TheRegistry() {
 }  // namespace
 
 const std::vector<std::string>& DefaultPipeline() {
-  static const std::vector<std::string> pipeline = {"views", "initialise", "optimise", "export"};
+  static const std::vector<std::string> pipeline = {"views", "initialise", "optimise", "refine", "export"};
   return pipeline;
 }
 

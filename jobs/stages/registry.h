@@ -18,7 +18,7 @@ struct StageFactory {
   std::function<std::unique_ptr<Stage>()> make;
 };
 
-// The default pipeline: views, initialise, optimise, export.
+// The default pipeline: views, initialise, optimise, refine, export.
 const std::vector<std::string>& DefaultPipeline();
 // Adds a stage (a test's, a plugin's) to the registry; Error when the name is taken. Thread-safe.
 void RegisterStage(StageFactory factory);
@@ -31,6 +31,7 @@ std::vector<StageFactory> RegisteredStages();
 std::unique_ptr<Stage> MakeViewsStage();
 std::unique_ptr<Stage> MakeInitialiseStage();
 std::unique_ptr<Stage> MakeOptimiseStage();
+std::unique_ptr<Stage> MakeRefineStage();
 std::unique_ptr<Stage> MakeExportStage();
 
 }  // namespace satsplat::jobs

@@ -153,7 +153,7 @@ TEST(Runner, OutputReadsBackByKind) {
 
 TEST(StageRegistry, BuiltinsByNameAndExtensions) {
   EXPECT_EQ(MakeStage("optimise")->name(), "optimise");
-  EXPECT_EQ(DefaultPipeline(), (std::vector<std::string>{"views", "initialise", "optimise", "export"}));
+  EXPECT_EQ(DefaultPipeline(), (std::vector<std::string>{"views", "initialise", "optimise", "refine", "export"}));
   try {
     MakeStage("stereo-someday");
     ADD_FAILURE() << "no error";
@@ -174,7 +174,7 @@ TEST(StageRegistry, BuiltinsByNameAndExtensions) {
 TEST(StageRegistry, TheConfigurationChecksThePipeline) {
   JobConfig c;
   EXPECT_EQ(c.job.Pipeline(), DefaultPipeline());
-  c.Set("job.stages=\"views, initialise ,optimise,export\"");
+  c.Set("job.stages=\"views, initialise ,optimise, refine,export\"");
   EXPECT_EQ(c.job.Pipeline(), DefaultPipeline());
   auto message = [&c](const std::string& set) {
     try {
