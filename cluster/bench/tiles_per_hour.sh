@@ -16,7 +16,7 @@ cd "$scratch"
 [ -d tiny ] || "$exe" synth --preset tiny --seed 1 --out tiny > /dev/null
 "$exe" plan tiny --out plan.json --dsm tiny/init/SYN_001_DSM_init.tif --tile-size 24 --overlap 4 > /dev/null
 sets=(--set "initialise.dsm=$PWD/tiny/init/SYN_001_DSM_init.tif" --set "optimise.iterations=$iterations"
-      --set export.renders=false --no-mosaic)
+      --set refine.enabled=false --set export.renders=false --no-mosaic)
 for cfg in "1 1" "1 2" "2 1"; do
   read -r np threads <<< "$cfg"
   out=run_np${np}_omp${threads}

@@ -27,6 +27,13 @@ namespace {
 // Iterations of `satsplat demo`: the paper's 12,000 take hours on a 2-core CPU; the demo runs a short schedule
 // that still shows the DSM improving (docs/benchmarks.md has the full-schedule figures).
 constexpr int kDemoIterations = 200;
+// The demo's refine stage: the in-tree classical worker on a short schedule (the paper's is 5 cycles of 10,000
+// iterations on 180 views of 1024 px; docs/benchmarks.md times this one).
+constexpr int kDemoRefineCycles = 1;
+constexpr int kDemoRefineViews = 9;  // one per target cell of the stepped sampler
+constexpr int kDemoRefineIterations = 100;
+constexpr int kDemoRefineImagePx = 128;
+constexpr int kDemoRefineDensifyEvery = 50;
 
 // Progress: a rewritten status line on a terminal, plain log lines every `log_every` iterations otherwise.
 std::function<void(const optim::StepStats&, int)> ProgressPrinter(int log_every) {
@@ -146,6 +153,12 @@ void RegisterDemoCommand(CLI::App& app) {
     if (!fs::exists(st.out)) RunStereoCommand(st);
     o.config.initialise.dsm = fs::absolute(st.out).string();
     o.config.optimise.iterations = a->iterations > 0 ? a->iterations : kDemoIterations;
+    // refine.worker stays "": this satsplat's `worker --backend classical`.
+    o.config.refine.cycles = kDemoRefineCycles;
+    o.config.refine.pseudo_views = kDemoRefineViews;
+    o.config.refine.iterations = kDemoRefineIterations;
+    o.config.refine.sampler.image_size = kDemoRefineImagePx;
+    o.config.refine.densify_start = o.config.refine.densify_every = kDemoRefineDensifyEvery;
     o.on_step = ProgressPrinter(o.config.job.log_every);
     const jobs::TileJobResult r = jobs::RunTileJob(o);
     const auto m = nlohmann::json::parse(ReadTextFile(r.metrics_json));
@@ -169,6 +182,13 @@ void RegisterDemoCommand(CLI::App& app) {
         "{:.0f} s\n",
         m["mae_reg_m"].get<double>(), m["init_mae_reg_m"].get<double>(), m["psnr_before_db"].get<double>(),
         m["psnr_after_db"].get<double>(), m["surfels"].get<int>(), timer.Seconds());
+    if (m.contains("refine_mae_reg_before_m")) {
+      std::cout << fmt::format(
+          "demo: refine ({} worker, {} cycle(s) of {} views) DSM MAE_reg {:.3f} -> {:.3f} m\n",
+          m["refine"]["worker_backend"].get<std::string>(), m["refine"]["cycles"].get<int>(),
+          m["refine"]["pseudo_views"].get<int>(), m["refine_mae_reg_before_m"].get<double>(),
+          m["refine_mae_reg_after_m"].get<double>());
+    }
     {
       // The stages as the runner recorded them (OUT/stages.json, docs/formats.md "Stage records").
       const auto records = nlohmann::json::parse(ReadTextFile(o.out / "stages.json"));

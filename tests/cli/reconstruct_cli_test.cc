@@ -24,10 +24,10 @@ const fs::path& Scene() {
 TEST(ReconstructCli, RunsTheTileJobWithSetOverrides) {
   const fs::path out = fs::temp_directory_path() / ("satsplat_cli_rec_out_" + std::to_string(::getpid()));
   fs::remove_all(out);
-  const CommandResult r =
-      RunSatsplat("reconstruct " + Scene().string() + " --out " + out.string() + " --init-dsm " +
-                  (Scene() / "init" / "SYN_005_DSM_init.tif").string() +
-                  " --set optimise.iterations=4 --set export.renders=false --set job.log_every=2");
+  const CommandResult r = RunSatsplat(
+      "reconstruct " + Scene().string() + " --out " + out.string() + " --init-dsm " +
+      (Scene() / "init" / "SYN_005_DSM_init.tif").string() +
+      " --set optimise.iterations=4 --set refine.enabled=false --set export.renders=false --set job.log_every=2");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_NE(r.out.find("MAE_reg"), std::string::npos) << r.out;
   EXPECT_NE(r.err.find("optimise      4/4"), std::string::npos) << r.err;  // plain progress lines off a terminal
@@ -40,8 +40,8 @@ TEST(ReconstructCli, RunsTheTileJobWithSetOverrides) {
 TEST(ReconstructCli, BadConfigurationIsOneLineAndExitOne) {
   const fs::path out = fs::temp_directory_path() / ("satsplat_cli_rec_bad_" + std::to_string(::getpid()));
   fs::remove_all(out);
-  const CommandResult r = RunSatsplat("reconstruct " + Scene().string() + " --out " + out.string() +
-                                      " --set optimise.iterashuns=3");
+  const CommandResult r =
+      RunSatsplat("reconstruct " + Scene().string() + " --out " + out.string() + " --set optimise.iterashuns=3");
   EXPECT_EQ(r.status, 1);
   EXPECT_NE(r.err.find("unknown configuration key 'optimise.iterashuns'"), std::string::npos) << r.err;
   EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;

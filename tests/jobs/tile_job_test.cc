@@ -36,6 +36,7 @@ TileJobOptions Options(const std::string& out_name, int iterations) {
   o.config.optimise.densification.start = 20;
   o.config.optimise.densification.stop = std::max(20, iterations / 2);
   o.config.job.checkpoint_every = 20;
+  o.config.refine.enabled = false;  // the refine stage has its own tests (tests/jobs/refine_stage_test.cc)
   return o;
 }
 

@@ -16,8 +16,8 @@
 
 #include "io/model_store.h"
 #include "io/raster.h"
-#include "jobs/config.h"
 #include "jobs/checkpoint.h"
+#include "jobs/config.h"
 #include "jobs/tile_job.h"
 #include "synth_scene.h"
 #include "test_util.h"
@@ -54,7 +54,7 @@ const Scene& TinyPlan() {
 
 std::string Sets(const fs::path& dsm, int iterations) {
   return "--set initialise.dsm=" + dsm.string() + " --set optimise.iterations=" + std::to_string(iterations) +
-         " --set export.renders=false";
+         " --set refine.enabled=false --set export.renders=false";
 }
 
 std::string Mpiexec(int ranks) {
@@ -257,6 +257,7 @@ TEST(MpiRun, AKilledRankThenResumeCompletesWithoutRedoingFinishedTiles) {
   jobs::JobConfig config;
   config.Set("initialise.dsm=\"" + s.dsm.string() + "\"");
   config.Set("optimise.iterations=" + std::to_string(iterations));
+  config.Set("refine.enabled=false");
   config.Set("export.renders=false");
   ExpectNothingHalfWritten(out, config.ToToml());
   const json killed_status = Status(out);

@@ -250,7 +250,7 @@ submit() {  # NAME VAR=VALUE...
   local name=$1 out rc=0 t=$SECONDS
   shift
   out=$(env SATSPLAT="$SATSPLAT" SATSPLAT_PLAN="$PLAN" SATSPLAT_OUT="$OUT" \
-        SATSPLAT_SET="initialise.dsm=$DSM optimise.iterations=5 export.renders=false" "$@" \
+        SATSPLAT_SET="initialise.dsm=$DSM optimise.iterations=5 refine.enabled=false export.renders=false" "$@" \
         timeout -k 10 "$JOB_TIMEOUT" sbatch --parsable --wait --job-name="$name" --chdir="$SCR" \
           --nodes=1 --ntasks=2 --ntasks-per-node=2 --cpus-per-task=1 --time=15:00 \
           --output="$SCR/logs/%x-%j.out" --error="$SCR/logs/%x-%j.err" "$TEMPLATE") || rc=$?
