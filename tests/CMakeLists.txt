@@ -38,6 +38,7 @@ add_subdirectory(cli)
 add_subdirectory(eval)
 add_subdirectory(synth)
 add_subdirectory(optim)
+add_subdirectory(refine)
 add_subdirectory(photogrammetry)
 add_subdirectory(jobs)
 # Suites of the distribution layer (tiling, mosaic, MPI runs, Slurm) land with their folders.
