@@ -3,3 +3,8 @@ satsplat_add_test(jobs tile_job SOURCES tile_job_test.cc DEPS satsplat::jobs sat
                   nlohmann_json::nlohmann_json LABELS e2e)
 satsplat_add_test(jobs checkpoint SOURCES checkpoint_test.cc DEPS satsplat::jobs)
 satsplat_add_test(jobs runner SOURCES runner_test.cc DEPS satsplat::jobs nlohmann_json::nlohmann_json)
+# The refine stage on tiny with the in-tree identity and classical workers (this build's satsplat).
+satsplat_add_test(jobs refine_stage SOURCES refine_stage_test.cc DEPS satsplat::jobs satsplat::synth satsplat::io
+                  nlohmann_json::nlohmann_json LABELS e2e)
+target_compile_definitions(jobs_refine_stage_test PRIVATE SATSPLAT_EXE="$<TARGET_FILE:satsplat>")
+add_dependencies(jobs_refine_stage_test satsplat)

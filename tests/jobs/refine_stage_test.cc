@@ -1,0 +1,163 @@
+// The refine stage (jobs/stages/refine.cc) on the tiny scene with this build's in-tree workers, on a tiny
+// schedule: its outputs, the before/after DSM scores in metrics.json, a resume that asks the worker nothing, and
+// a worker that cannot start.
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "io/model_store.h"
+#include "jobs/tile_job.h"
+#include "synth_scene.h"
+#include "util/atomic_file.h"
+#include "util/error.h"
+#include "util/options.h"
+
+namespace satsplat::jobs {
+namespace {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+const testing::SynthScene& Tiny() {
+  static const testing::SynthScene scene = testing::MakeSynthScene("refine_stage", "tiny", 11);
+  return scene;
+}
+
+std::string InTreeWorker(const std::string& backend) {
+  return std::string(SATSPLAT_EXE) + " --log-level warn worker --backend " + backend;
+}
+
+// A short geometric stage, then `cycles` refinement cycles of 3 views of 64 px and 10 iterations.
+TileJobOptions Options(const std::string& name, const std::string& worker, int cycles) {
+  TileJobOptions o;
+  o.dataset = Tiny().dir;
+  o.out = fs::temp_directory_path() / (name + "_" + std::to_string(::getpid()));
+  fs::remove_all(o.out);
+  o.config.initialise.dsm = Tiny().init_dsm.string();
+  o.config.optimise.iterations = 10;
+  o.config.optimise.densification.every = 10;
+  o.config.optimise.densification.start = 10;
+  o.config.optimise.densification.stop = 10;
+  o.config.job.checkpoint_every = 10;
+  o.config.exports.renders = false;
+  o.config.exports.ply = false;
+  o.config.refine.worker = worker;
+  o.config.refine.cycles = cycles;
+  o.config.refine.pseudo_views = 3;
+  o.config.refine.iterations = 10;
+  o.config.refine.sampler.image_size = 64;
+  o.config.refine.densify_start = 5;
+  o.config.refine.densify_every = 5;
+  return o;
+}
+
+json ReadJson(const fs::path& p) { return json::parse(ReadTextFile(p)); }
+
+TEST(RefineStage, IdentityWorkerRunsResumesWithoutTheWorkerAndKeepsTheDsm) {
+  const TileJobOptions o = Options("satsplat_refine_identity", InTreeWorker("identity"), 2);
+  const TileJobResult r = RunTileJob(o);
+  ASSERT_TRUE(r.complete);
+  for (const char* f : {"refine/model.h5", "refine/dsm.tif", "refine/dsm_before.tif", "refine/summary.json",
+                        "refine/cycle_0/manifest.json", "refine/cycle_1/model.h5", "refine/cycle_1/view_0002.tif",
+                        "refine/cycle_1/input_0002.tif"}) {
+    EXPECT_TRUE(fs::exists(o.out / f)) << f;
+  }
+  const json summary = ReadJson(o.out / "refine/summary.json")["refine"];
+  EXPECT_EQ(summary["worker_backend"], "identity");
+  EXPECT_EQ(summary["worker_requests_this_run"], 6);
+  const json manifest = ReadJson(o.out / "refine/cycle_1/manifest.json");
+  EXPECT_EQ(manifest["views"].size(), 3u);
+  EXPECT_TRUE(manifest["complete"].get<bool>());
+  EXPECT_GE(manifest["views"][0]["sun"]["elevation_deg"].get<double>(), 45.0);
+  // metrics.json: the DSM's MAE_reg before and after the stage; identity (self-distillation) keeps it.
+  const json m = ReadJson(r.metrics_json);
+  ASSERT_TRUE(m.contains("refine_mae_reg_before_m")) << m.dump();
+  const double before = m["refine_mae_reg_before_m"], after = m["refine_mae_reg_after_m"];
+  EXPECT_LE(after, before + 0.02) << before << " -> " << after;
+  EXPECT_DOUBLE_EQ(m["mae_reg_m"].get<double>(), after);  // the exported model is the refine stage's
+  const io::StoredModel first = io::ReadModelHdf5(o.out / "refine/model.h5");
+
+  // Killed during cycle 1's training: its model and the stage's outputs are gone, its views are on disk.
+  fs::remove(o.out / "refine/cycle_1/model.h5");
+  fs::remove(o.out / "refine/model.h5");
+  const TileJobResult again = RunTileJob(o);
+  ASSERT_TRUE(again.complete);
+  const json resumed = ReadJson(o.out / "refine/summary.json")["refine"];
+  EXPECT_EQ(resumed["worker_requests_this_run"], 0);  // the views of the cycle were not refined again
+  EXPECT_EQ(resumed["views_reused_this_run"], 3);
+  EXPECT_EQ(resumed["cycles_reused"], 1);
+  // And the resumed cycle trains to the same model.
+  const io::StoredModel second = io::ReadModelHdf5(o.out / "refine/model.h5");
+  ASSERT_EQ(second.surfels.size(), first.surfels.size());
+  EXPECT_EQ(second.surfels.means_in_tile, first.surfels.means_in_tile);
+}
+
+TEST(RefineStage, ClassicalWorkerRunsOnATinySchedule) {
+  const TileJobOptions o = Options("satsplat_refine_classical", InTreeWorker("classical"), 1);
+  const TileJobResult r = RunTileJob(o);
+  ASSERT_TRUE(r.complete);
+  const json summary = ReadJson(o.out / "refine/summary.json")["refine"];
+  EXPECT_EQ(summary["worker_backend"], "classical");
+  EXPECT_EQ(summary["worker_requests_this_run"], 3);
+  const json m = ReadJson(r.metrics_json);
+  EXPECT_TRUE(std::isfinite(m["refine_mae_reg_after_m"].get<double>()));
+  EXPECT_TRUE(fs::exists(o.out / "refine/cycle_0/view_0000.tif"));
+}
+
+TEST(RefineStage, AWorkerThatDoesNotExistIsAClearErrorBeforeAnyRefinement) {
+  TileJobOptions o = Options("satsplat_refine_noworker", "/nonexistent/satsplat-worker --backend x", 1);
+  o.config.optimise.iterations = 1;
+  try {
+    RunTileJob(o);
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("refine.worker"), std::string::npos) << m;
+    EXPECT_NE(m.find("cannot start"), std::string::npos) << m;
+    EXPECT_NE(m.find("/nonexistent/satsplat-worker"), std::string::npos) << m;
+  }
+  EXPECT_FALSE(fs::exists(o.out / "refine/cycle_0"));
+  EXPECT_FALSE(fs::exists(o.out / "refine/dsm_before.tif"));
+}
+
+TEST(RefineStage, SwitchedOffItPassesTheOptimisedModelOn) {
+  TileJobOptions o = Options("satsplat_refine_off", InTreeWorker("identity"), 1);
+  o.config.optimise.iterations = 1;
+  o.config.refine.enabled = false;
+  const TileJobResult r = RunTileJob(o);
+  ASSERT_TRUE(r.complete);
+  EXPECT_FALSE(fs::exists(o.out / "refine/model.h5"));
+  EXPECT_FALSE(ReadJson(r.metrics_json).contains("refine_mae_reg_after_m"));
+}
+
+TEST(RefineStage, KeysAreChecked) {
+  JobConfig c;
+  EXPECT_TRUE(c.refine.enabled);
+  EXPECT_EQ(c.job.Pipeline(), (std::vector<std::string>{"views", "initialise", "optimise", "refine", "export"}));
+  auto message = [&](const std::string& set) {
+    try {
+      c.Set(set);
+      c.Check();
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(message("refine.cycles=-1").find("'refine.cycles'"), std::string::npos);
+  EXPECT_NE(message("refine.azimuth_sampling=\"zigzag\"").find("refine.azimuth_sampling"), std::string::npos);
+  EXPECT_NE(message("refine.densification.every=0").find("'refine.densification.every'"), std::string::npos);
+  EXPECT_NE(message("refine.sun_min_elevation_deg=95").find("'refine.sun_min_elevation_deg'"), std::string::npos);
+  c = JobConfig{};
+  c.Set("refine.zoom_min=7");
+  EXPECT_THROW(c.Check(), OptionError);  // above zoom_max, joint: reported by the whole configuration's check
+  c.Set("refine.zoom_max=8");
+  EXPECT_NO_THROW(c.Check());
+  c.Set("refine.azimuth_sampling=\"random\"");
+  EXPECT_NE(c.ToToml().find("azimuth_sampling = 'random'"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace satsplat::jobs
