@@ -137,7 +137,7 @@ std::string StageThatClaimsFolder(const fs::path& out) {
 void DiscardJob(const fs::path& out, const std::vector<std::unique_ptr<Stage>>& stages) {
   fs::remove(out / kStageRecordsFile);
   for (const auto& stage : stages) {
-    for (const auto& f : stage->state_files()) fs::remove(out / f);
+    for (const auto& f : stage->state_files()) fs::remove_all(out / f);  // a file or a folder
   }
 }
 

@@ -44,8 +44,8 @@ class Stage {
   virtual std::vector<std::string> option_keys() const = 0;
   // Runs on every run of the job, before the completeness check: state the later stages need in memory.
   virtual void Ready(JobContext& /*ctx*/) {}
-  // Files that hold the stage's resumable state (a checkpoint): never outputs, removed when the folder's job is
-  // discarded (a new configuration, --restart).
+  // Files or folders that hold the stage's resumable state (a checkpoint): never outputs, removed when the
+  // folder's job is discarded (a new configuration, --restart).
   virtual std::vector<std::string> state_files() const { return {}; }
   virtual StageStatus Run(JobContext& ctx) = 0;
 };

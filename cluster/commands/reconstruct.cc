@@ -31,9 +31,9 @@ constexpr int kDemoIterations = 200;
 // iterations on 180 views of 1024 px; docs/benchmarks.md times this one).
 constexpr int kDemoRefineCycles = 1;
 constexpr int kDemoRefineViews = 9;  // one per target cell of the stepped sampler
-constexpr int kDemoRefineIterations = 100;
+constexpr int kDemoRefineIterations = 60;
 constexpr int kDemoRefineImagePx = 128;
-constexpr int kDemoRefineDensifyEvery = 50;
+constexpr int kDemoRefineDensifyEvery = 30;
 
 // Progress: a rewritten status line on a terminal, plain log lines every `log_every` iterations otherwise.
 std::function<void(const optim::StepStats&, int)> ProgressPrinter(int log_every) {

@@ -219,6 +219,13 @@ class RefineStage : public Stage {
   std::vector<std::string> option_keys() const override {
     return {"refine.", "optimise.", "job.seed", "job.checkpoint_every", "export.dsm_gsd_m"};
   }
+  // The cycle folders (pseudo views, manifests, checkpoints, cycle models): discarded with the job
+  // (--restart), so that a restarted job asks the worker again.
+  std::vector<std::string> state_files() const override {
+    std::vector<std::string> dirs;
+    for (int k = 0; k < refine::kMaxCycles; ++k) dirs.push_back(CycleDir(k));
+    return dirs;
+  }
   StageStatus Run(JobContext& ctx) override {
     const JobConfig& cfg = ctx.options.config;
     const refine::RefineOptions& r = cfg.refine;

@@ -9,7 +9,6 @@
 
 namespace satsplat::refine {
 namespace {
-constexpr int kMaxCycles = 1000;
 constexpr int kMaxPseudoViews = 100000;
 constexpr int kMaxIterations = 1 << 30;
 constexpr double kMaxLearningRate = 10.0;

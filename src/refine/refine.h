@@ -39,6 +39,9 @@ inline constexpr const char* kPaperPrompt =
 inline constexpr int kPaperCycles = 5;
 inline constexpr int kPaperIterationsPerCycle = 10000;
 inline constexpr int kPaperPseudoViews = 180;
+// The most cycles refine.cycles accepts (a typo guard; the refine stage lists this many cycle folders as its
+// state, removed when the job is discarded).
+inline constexpr int kMaxCycles = 100;
 // Densification in the refine stage starts at iteration 2,000 and runs every 2,000 iterations (Implementation).
 inline constexpr int kPaperDensifyStart = 2000;
 inline constexpr int kPaperDensifyEvery = 2000;
