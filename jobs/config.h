@@ -13,6 +13,7 @@
 #include "photogrammetry/dsm_to_surfels.h"
 #include "photogrammetry/fusion.h"
 #include "photogrammetry/pairs.h"
+#include "refine/refine.h"
 
 namespace satsplat::jobs {
 
@@ -72,7 +73,7 @@ struct ExportConfig {
 
 struct JobSettings {
   // The tile job's stages in order, by registered name (jobs/stages/registry.h), comma-separated.
-  std::string stages = "stereo,views,initialise,optimise,export";
+  std::string stages = "stereo,views,initialise,optimise,refine,export";
   std::uint64_t seed = 1;
   int checkpoint_every =
       500;             // iterations between optimise checkpoints (a multiple of optimise.densification.every)
@@ -86,6 +87,7 @@ struct JobConfig {
   InitialiseConfig initialise;
   StereoConfig stereo;
   optim::OptimiseOptions optimise;
+  refine::RefineOptions refine;  // the refine stage (paper: shadow-guided generative refinement)
   ExportConfig exports;
   JobSettings job;
 

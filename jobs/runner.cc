@@ -137,7 +137,7 @@ std::string StageThatClaimsFolder(const fs::path& out) {
 void DiscardJob(const fs::path& out, const std::vector<std::unique_ptr<Stage>>& stages) {
   fs::remove(out / kStageRecordsFile);
   for (const auto& stage : stages) {
-    for (const auto& f : stage->state_files()) fs::remove(out / f);
+    for (const auto& f : stage->state_files()) fs::remove_all(out / f);  // a file or a folder
   }
 }
 
@@ -175,7 +175,10 @@ bool RunStages(JobContext& ctx, const std::vector<std::unique_ptr<Stage>>& stage
                            {"completed_utc", UtcTime::FromPosixSeconds(double(std::time(nullptr))).Iso8601()}});
       WriteTextAtomically(records_path, records.dump(2) + "\n");
     }
-    if (!io.model.empty()) ctx.models.push_back({name, ctx.Out(io.model), io.dsm.empty() ? "" : ctx.Out(io.dsm)});
+    if (!io.model.empty()) {
+      ctx.models.push_back({name, ctx.Out(io.model), io.dsm.empty() ? "" : ctx.Out(io.dsm),
+                            io.dsm_before.empty() ? "" : ctx.Out(io.dsm_before)});
+    }
     if (!io.summary.empty()) ctx.summaries.push_back(ctx.Out(io.summary));
   }
   return true;

@@ -28,6 +28,8 @@ struct StageIo {
   // the DSM rendered from it, when the stage writes one.
   std::string model;
   std::string dsm;
+  // The DSM of the model the stage read, when it writes one (the export's before/after scores of the stage).
+  std::string dsm_before;
   // A JSON output whose keys the export merges into metrics.json, in pipeline order ("" for none).
   std::string summary;
 };
@@ -42,8 +44,8 @@ class Stage {
   virtual std::vector<std::string> option_keys() const = 0;
   // Runs on every run of the job, before the completeness check: state the later stages need in memory.
   virtual void Ready(JobContext& /*ctx*/) {}
-  // Files that hold the stage's resumable state (a checkpoint): never outputs, removed when the folder's job is
-  // discarded (a new configuration, --restart).
+  // Files or folders that hold the stage's resumable state (a checkpoint): never outputs, removed when the
+  // folder's job is discarded (a new configuration, --restart).
   virtual std::vector<std::string> state_files() const { return {}; }
   virtual StageStatus Run(JobContext& ctx) = 0;
 };

@@ -115,6 +115,16 @@ class ExportStage : public Stage {
       put("", after);
       put("init_", before);
       put("initial_model_", initial_model);
+      // The stages that record the DSM of the model they read (the refine stage): their before/after scores.
+      for (const auto& m : ctx.models) {
+        if (m.dsm.empty() || m.dsm_before.empty()) continue;
+        in.pred = m.dsm_before;
+        const double mae_before = eval::EvaluateDsmFiles(in, {}).evaluation.scene.mae_reg_m;
+        in.pred = m.dsm;
+        const double mae_after = eval::EvaluateDsmFiles(in, {}).evaluation.scene.mae_reg_m;
+        metrics[m.stage + "_mae_reg_before_m"] = mae_before;
+        metrics[m.stage + "_mae_reg_after_m"] = mae_after;
+      }
     }
     WriteTextAtomically(ctx.Out("metrics.json"), metrics.dump(2) + "\n");
     return StageStatus::kDone;

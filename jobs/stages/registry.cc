@@ -23,6 +23,8 @@ std::vector<StageFactory> BuiltinStages() {
        MakeInitialiseStage},
       {"optimise", "geometric optimisation with shadows, depth prior, multi-scale refinement (paper)",
        MakeOptimiseStage},
+      {"refine", "shadow-guided generative refinement: pseudo views refined by a worker, then fine-tuning (paper)",
+       MakeRefineStage},
       {"export", "DSM, model (HDF5, PLY), renders and metrics.json of the latest model", MakeExportStage},
   };
 }
@@ -40,7 +42,8 @@ Registry& TheRegistry() {
 }  // namespace
 
 const std::vector<std::string>& DefaultPipeline() {
-  static const std::vector<std::string> pipeline = {"stereo", "views", "initialise", "optimise", "export"};
+  static const std::vector<std::string> pipeline = {"stereo", "views", "initialise", "optimise", "refine",
+                                                     "export"};
   return pipeline;
 }
 

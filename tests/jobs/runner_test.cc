@@ -153,7 +153,8 @@ TEST(Runner, OutputReadsBackByKind) {
 
 TEST(StageRegistry, BuiltinsByNameAndExtensions) {
   EXPECT_EQ(MakeStage("optimise")->name(), "optimise");
-  EXPECT_EQ(DefaultPipeline(), (std::vector<std::string>{"stereo", "views", "initialise", "optimise", "export"}));
+  EXPECT_EQ(DefaultPipeline(),
+            (std::vector<std::string>{"stereo", "views", "initialise", "optimise", "refine", "export"}));
   try {
     MakeStage("stereo-someday");
     ADD_FAILURE() << "no error";
@@ -174,7 +175,7 @@ TEST(StageRegistry, BuiltinsByNameAndExtensions) {
 TEST(StageRegistry, TheConfigurationChecksThePipeline) {
   JobConfig c;
   EXPECT_EQ(c.job.Pipeline(), DefaultPipeline());
-  c.Set("job.stages=\"stereo, views, initialise ,optimise,export\"");
+  c.Set("job.stages=\"stereo, views, initialise ,optimise, refine,export\"");
   EXPECT_EQ(c.job.Pipeline(), DefaultPipeline());
   auto message = [&c](const std::string& set) {
     try {

@@ -54,7 +54,7 @@ const Scene& TinyPlan() {
 
 std::string Sets(const fs::path& dsm, int iterations) {
   return "--set initialise.dsm=" + dsm.string() + " --set optimise.iterations=" + std::to_string(iterations) +
-         " --set export.renders=false";
+         " --set refine.enabled=false --set export.renders=false";
 }
 
 std::string Mpiexec(int ranks) {
@@ -132,7 +132,7 @@ TEST(MpiRun, FromTheImagesAloneEveryTileMakesItsStereoDsmAndNeighboursAgree) {
   for (const auto& t : plan.tiles) ASSERT_TRUE(t.Runnable()) << t.id << ": " << t.flags.front();
   const fs::path out = dir / "run";
   ASSERT_EQ(Shell(Mpiexec(2) + SATSPLAT_EXE + " run " + plan_path.string() + " --out " + out.string() +
-                      " --set optimise.iterations=5 --set export.renders=false",
+                      " --set optimise.iterations=5 --set export.renders=false --set refine.enabled=false",
                   out.string() + ".log"),
             0)
       << Log(out);
@@ -305,6 +305,7 @@ TEST(MpiRun, AKilledRankThenResumeCompletesWithoutRedoingFinishedTiles) {
   jobs::JobConfig config;
   config.Set("initialise.dsm=\"" + s.dsm.string() + "\"");
   config.Set("optimise.iterations=" + std::to_string(iterations));
+  config.Set("refine.enabled=false");
   config.Set("export.renders=false");
   ExpectNothingHalfWritten(out, config.ToToml());
   const json killed_status = Status(out);
