@@ -25,6 +25,7 @@ add_executable(satsplat
   commands/eval.cc
   commands/plan.cc
   commands/reconstruct.cc
+  commands/render.cc
   commands/run.cc
   commands/stereo.cc
   commands/synth.cc
@@ -33,6 +34,6 @@ target_include_directories(satsplat PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(satsplat PRIVATE satsplat::io satsplat::geo satsplat::util CLI11::CLI11 spdlog::spdlog
                                        nlohmann_json::nlohmann_json satsplat::cluster satsplat::tiling
                                        satsplat::splat satsplat::eval satsplat::synth satsplat::jobs
-                                       satsplat::photogrammetry satsplat::worker)
+                                       satsplat::photogrammetry satsplat::worker satsplat::render)
 satsplat_warnings(satsplat)
 install(TARGETS satsplat RUNTIME DESTINATION bin)

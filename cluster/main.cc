@@ -32,6 +32,7 @@ int main(int argc, char** argv) {
   satsplat::cli::RegisterMosaicCommand(app);
   satsplat::cli::RegisterBenchCommand(app);
   satsplat::cli::RegisterWorkerCommand(app);
+  satsplat::cli::RegisterRenderCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

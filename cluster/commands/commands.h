@@ -18,4 +18,5 @@ void RegisterPlanCommand(CLI::App& app);         // satsplat plan DATASET --out 
 void RegisterRunCommand(CLI::App& app);          // satsplat run plan.json --out OUT ... (MPI)
 void RegisterMosaicCommand(CLI::App& app);       // satsplat mosaic OUT
 void RegisterWorkerCommand(CLI::App& app);       // satsplat worker --backend B [--model DIR]
+void RegisterRenderCommand(CLI::App& app);       // satsplat render MODEL --out DIR [--view AZ,EL,ZOOM] ...
 }  // namespace satsplat::cli
