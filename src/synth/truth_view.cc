@@ -44,7 +44,7 @@ TruthView RenderTruthView(const Scene& scene, const splat::AffineCamera& cam, co
           const double lit =
               o.sun_dir_in_tile && surface.height.Occluded(hit->point, *o.sun_dir_in_tile) ? 0.0 : 1.0;
           const Eigen::Vector3d a = SurfaceAlbedo(scene, surface, *hit, o.winter).cast<double>();
-          sum += a * (lit + o.ambient * (1 - lit));
+          sum += (o.gain.cwiseProduct(a) + o.bias) * (lit + o.ambient * (1 - lit));
         }
       const double inv = 1.0 / (n * n);
       for (int b = 0; b < 3; ++b) out.rgb.at(b, row, col) = float(sum[b] * inv);

@@ -2,7 +2,8 @@
 // Truth views of a synthetic scene: the true surface (no cars, no sensor noise) ray-cast through any affine camera
 // under any sun, with the paper's image formation and the true albedo, R = albedo (lit + L_a (1 - lit)). They
 // stand in for the oblique reference imagery that real benchmarks take from elsewhere, so that novel views of a
-// model have a reference on every preset (`satsplat render --truth`, docs/eval.md).
+// model have a reference on every preset (`satsplat render --truth`). With a training image's gain, bias, ambient
+// and sun it is that image without its cars and noise: R = (gain albedo + bias) (lit + L_a (1 - lit)).
 
 #include <Eigen/Core>
 #include <cstdint>
@@ -22,8 +23,10 @@ inline constexpr double kTruthAmbient = 0.35;
 struct TruthViewOptions {
   std::optional<Eigen::Vector3d> sun_dir_in_tile;  // towards the sun, scene frame; none: everything lit
   double ambient = kTruthAmbient;
-  double winter = 0;         // 0: high summer (synth/render.h ViewConditions::winter)
-  int samples_per_axis = 2;  // n x n rays per pixel (box filter), as the presets' images
+  Eigen::Vector3d gain = Eigen::Vector3d::Ones();  // per channel (synth's per-image gain); truth views: 1
+  Eigen::Vector3d bias = Eigen::Vector3d::Zero();  // truth views: 0
+  double winter = 0;                               // 0: high summer (synth/render.h ViewConditions::winter)
+  int samples_per_axis = 2;                        // n x n rays per pixel (box filter), as the presets' images
 };
 
 struct TruthView {

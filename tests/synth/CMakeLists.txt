@@ -1,2 +1,4 @@
 satsplat_add_test(synth synth SOURCES heightfield_test.cc synth_test.cc
                   DEPS satsplat::synth satsplat::io nlohmann_json::nlohmann_json)
+satsplat_add_test(synth truth_view SOURCES truth_view_test.cc
+                  DEPS satsplat::synth satsplat::eval satsplat::io nlohmann_json::nlohmann_json)

@@ -1,0 +1,138 @@
+// satsplat render: ortho and orbit views of a model, a training image, the truth of a synthetic scene, and bad
+// inputs (one clear error, exit 1, nothing written).
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "cli_helpers.h"
+#include "io/model_store.h"
+#include "io/raster.h"
+#include "render_scene.h"
+#include "test_util.h"
+#include "util/atomic_file.h"
+
+namespace satsplat {
+namespace {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+const Eigen::Vector3d kOrigin(436568, 3357754, -25);
+
+// A model of the textured plane with a block, and a views.json with one training view "img".
+fs::path WriteModel(const fs::path& dir) {
+  io::StoredModel m;
+  m.utm_epsg = 32617;
+  m.origin_utm_h = kOrigin;
+  m.surfels = testing::TexturedPlane(8.0, true);
+  m.image_names = {"img"};
+  m.radiometry = {splat::Radiometry{}};
+  m.camera_offsets_px = {Eigen::Vector2d(0.2, 0.1)};
+  io::WriteModelHdf5(dir / "model.h5", m);
+  const json views = {{"format", "satsplat-views"},
+                      {"version", 1},
+                      {"utm_epsg", 32617},
+                      {"origin_utm_h", {kOrigin.x(), kOrigin.y(), kOrigin.z()}},
+                      {"box_in_tile", {-8, -8, -1, 8, 8, 5}},
+                      {"source_gsd_m", 0.5},
+                      {"views",
+                       {{{"name", "img"},
+                         {"width", 30},
+                         {"height", 28},
+                         {"W", {{1.9, 0.3, 0.2}, {0.3, -1.9, -0.6}}},
+                         {"b", {15, 14}},
+                         {"sun_dir_in_tile", {0.5, 0.3, 0.81}},
+                         {"depth_map", false}}}}};
+  WriteTextAtomically(dir / "views.json", views.dump());
+  return dir / "model.h5";
+}
+
+TEST(RenderCli, OrthoViewWritesPngAndAltitude) {
+  const fs::path dir = testing::FreshDir("render_cli", "ortho");
+  const fs::path model = WriteModel(dir);
+  const auto r =
+      testing::RunSatsplat(fmt::format("render {} --out {} --view 0,90,1 --sun 135,50 --target "
+                                       "436568,3357754,-25 --size 32,32 --tile-px 16",
+                                       model.string(), (dir / "ortho").string()));
+  ASSERT_EQ(r.status, 0) << r.err;
+  ASSERT_TRUE(fs::exists(dir / "ortho" / "view_000.png"));
+  const io::RasterFile alt(dir / "ortho" / "view_000_altitude.tif");
+  const auto gr = alt.georeference();
+  ASSERT_TRUE(gr.has_value());
+  EXPECT_EQ(gr->epsg, 32617);
+  EXPECT_NEAR(gr->geotransform[0], kOrigin.x() - 8, 1e-6);
+  EXPECT_NEAR(gr->geotransform[3], kOrigin.y() + 8, 1e-6);
+  EXPECT_NEAR(gr->geotransform[1], 0.5, 1e-9);
+  EXPECT_NEAR(gr->geotransform[5], -0.5, 1e-9);
+  const io::Image a = alt.Read();
+  EXPECT_NEAR(a.at(0, 24, 8), -25.0, 1e-3);  // (-3.75, -4.25): the plane
+  EXPECT_NEAR(a.at(0, 11, 21), -21.0, 0.1);  // (2.75, 2.25): the block's roof (the plane shows through 2 %)
+  const json report = json::parse(ReadTextFile(dir / "ortho" / "render.json"));
+  EXPECT_EQ(report.at("views").size(), 1u);
+  EXPECT_DOUBLE_EQ(report.at("sun").at("elevation_deg").get<double>(), 50.0);
+}
+
+TEST(RenderCli, OrbitZoomImageAndTruth) {
+  const fs::path dir = testing::FreshDir("render_cli", "orbit");
+  const fs::path model = WriteModel(dir);
+  auto r =
+      testing::RunSatsplat(fmt::format("render {} --out {} --orbit 3 --elevation 45 --sun-time "
+                                       "2019-06-01T16:00:00 --size 24",
+                                       model.string(), (dir / "orbit").string()));
+  ASSERT_EQ(r.status, 0) << r.err;
+  for (int k = 0; k < 3; ++k) EXPECT_TRUE(fs::exists(dir / "orbit" / fmt::format("view_{:03d}.png", k)));
+  EXPECT_FALSE(fs::exists(dir / "orbit" / "view_000_altitude.tif"));  // oblique: no altitude GeoTIFF
+  const json orbit = json::parse(ReadTextFile(dir / "orbit" / "render.json"));
+  EXPECT_DOUBLE_EQ(orbit.at("views").at(1).at("azimuth_deg").get<double>(), 120.0);
+  r = testing::RunSatsplat(
+      fmt::format("render {} --out {} --view 10,60,4 --zoom-steps 3", model.string(), (dir / "zoom").string()));
+  ASSERT_EQ(r.status, 0) << r.err;
+  const json zoom = json::parse(ReadTextFile(dir / "zoom" / "render.json"));
+  EXPECT_NEAR(zoom.at("views").at(1).at("zoom").get<double>(), 2.0, 1e-12);
+  r = testing::RunSatsplat(fmt::format("render {} --out {} --image img", model.string(), (dir / "img").string()));
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_TRUE(fs::exists(dir / "img" / "img.png"));
+}
+
+TEST(RenderCli, BadInputsAreOneErrorAndWriteNothing) {
+  const fs::path dir = testing::FreshDir("render_cli", "bad");
+  const fs::path model = WriteModel(dir);
+  const std::string m = model.string(), out = (dir / "out").string();
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {fmt::format("render {} --out {} --view 0,45,1", (dir / "missing.h5").string(), out), "no model file"},
+      {fmt::format("render {} --out {} --view 0,45", m, out), "needs 3 comma-separated numbers"},
+      {fmt::format("render {} --out {} --view a,45,1", m, out), "is not a number"},
+      {fmt::format("render {} --out {} --view 0,45,0", m, out), "zoom must be positive"},
+      {fmt::format("render {} --out {} --view 0,45,-1", m, out), "zoom must be positive"},
+      {fmt::format("render {} --out {} --view 0,0,1", m, out), "elevation must be in (0, 90]"},
+      {fmt::format("render {} --out {} --view 0,91,1", m, out), "elevation must be in (0, 90]"},
+      {fmt::format("render {} --out {} --orbit 3", m, out), "needs --elevation"},
+      {fmt::format("render {} --out {} --orbit 3 --elevation 0", m, out), "elevation must be in (0, 90]"},
+      {fmt::format("render {} --out {} --sun-time yesterday", m, out), "is not a UTC date"},
+      {fmt::format("render {} --out {} --sun 0,-5", m, out), "above the horizon"},
+      {fmt::format("render {} --out {} --image nope", m, out), "no training image 'nope'"},
+      {fmt::format("render --truth {} --out {}", dir.string(), out), "synth_truth.json"},
+      {fmt::format("render --out {}", out), "either MODEL or --truth"},
+  };
+  for (const auto& [args, expect] : cases) {
+    const auto r = testing::RunSatsplat(args);
+    EXPECT_EQ(r.status, 1) << args << "\n" << r.err;
+    EXPECT_NE(r.err.find(expect), std::string::npos) << args << "\n" << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << args << "\n" << r.err;
+    EXPECT_FALSE(fs::exists(out)) << args;
+  }
+  // Nothing half-written beside the output either.
+  for (const auto& e : fs::directory_iterator(dir)) {
+    EXPECT_EQ(e.path().filename().string().find(".out.partial"), std::string::npos) << e.path();
+  }
+  // An output folder that holds something is refused.
+  fs::create_directories(out);
+  WriteTextAtomically(fs::path(out) / "keep.txt", "x");
+  const auto r = testing::RunSatsplat(fmt::format("render {} --out {} --view 0,45,1", m, out));
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.err.find("not an empty folder"), std::string::npos) << r.err;
+}
+
+}  // namespace
+}  // namespace satsplat
