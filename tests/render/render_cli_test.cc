@@ -10,6 +10,7 @@
 #include "io/model_store.h"
 #include "io/raster.h"
 #include "render_scene.h"
+#include "synth_scene.h"
 #include "test_util.h"
 #include "util/atomic_file.h"
 
@@ -93,6 +94,23 @@ TEST(RenderCli, OrbitZoomImageAndTruth) {
   r = testing::RunSatsplat(fmt::format("render {} --out {} --image img", model.string(), (dir / "img").string()));
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_TRUE(fs::exists(dir / "img" / "img.png"));
+}
+
+TEST(RenderCli, TruthOrthoViewIsTheTruthDsm) {
+  const testing::SynthScene scene = testing::MakeSynthScene("render_cli", "tiny", 1);
+  const fs::path out = scene.dir.parent_path() / "truth";
+  const auto r = testing::RunSatsplat(
+      fmt::format("render --truth {} --out {} --view 0,90,1 --sun 120,60", scene.dir.string(), out.string()));
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_TRUE(fs::exists(out / "view_000.png"));
+  // At zoom 1 and 0.5 m the default ortho view's pixels are the truth DSM's (pixel centres on cell centres).
+  const io::Image view = io::RasterFile(out / "view_000_altitude.tif").Read();
+  const io::Image dsm = io::RasterFile(scene.dir / (scene.aoi + "_DSM.tif")).Read();
+  ASSERT_EQ(view.width, dsm.width);
+  ASSERT_EQ(view.height, dsm.height);
+  int equal = 0;
+  for (std::size_t i = 0; i < dsm.data.size(); ++i) equal += std::abs(view.data[i] - dsm.data[i]) < 1e-3 ? 1 : 0;
+  EXPECT_GT(equal, int(0.9 * double(dsm.data.size())));  // all but the pixels on walls and gables
 }
 
 TEST(RenderCli, BadInputsAreOneErrorAndWriteNothing) {
