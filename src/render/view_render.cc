@@ -14,8 +14,8 @@ using Img = splat::Image<float>;
 // Reach of a surfel's support beyond its centre in units of its larger scale: the rasterizer skips alpha below
 // 1/255, so a surfel of opacity <= 1 draws within sqrt(2 ln 255) = 3.33 sigma; 3.5 rounds it up.
 constexpr double kSupportSigmas = 3.5;
-// Pixels added to the shadow reach of a tile's sun image: one for the bilinear sample's second tap, one for
-// rounding.
+// Pixels added each side to the shadow reach of a tile's sun image: one for the bilinear sample's second tap, one
+// for rounding.
 constexpr int kSunTileSlackPx = 2;
 
 // The view without shadows: R = C albedo + c, A = blend / (alpha + eps) (as the image formation normalises it).
@@ -78,17 +78,22 @@ RenderedModelView RenderModelView(const splat::Surfels<float>& surfels, const sp
     return sun ? RenderShadowed(surfels, camera, sun->camera, light, st)
                : RenderUnshadowed(surfels, camera, light, st);
   }
-  // The longest shadow in sun-image pixels: |z| W (s_x / s_z, s_y / s_z, 1) for the highest or lowest surface.
-  int reach_px = 0;
+  // Where the sun pixels of a tile can fall: q(x) = x + offset - A(x) v with v = W (s_x / s_z, s_y / s_z, 1) and
+  // A(x) within [z_lo, z_hi], the altitudes the surfels' supports span (and 0: the raw or normalised blend
+  // shrinks towards the frame's z = 0 where alpha < 1).
+  Eigen::Vector2d shift_lo = Eigen::Vector2d::Zero(), shift_hi = Eigen::Vector2d::Zero();
   if (sun) {
-    double z_abs = 0;
+    double z_lo = 0, z_hi = 0;
     for (int i = 0; i < surfels.size(); ++i) {
       const double sigma = std::exp(double(surfels.log_scales.row(i).maxCoeff()));
-      z_abs = std::max(z_abs, std::abs(double(surfels.means_in_tile(i, 2))) + kSupportSigmas * sigma);
+      const double z = surfels.means_in_tile(i, 2);
+      z_lo = std::min(z_lo, z - kSupportSigmas * sigma);
+      z_hi = std::max(z_hi, z + kSupportSigmas * sigma);
     }
     const Eigen::Vector3d& sd = *light.sun_dir_in_tile;
-    const Eigen::Vector2d shift = camera.W * Eigen::Vector3d(sd.x() / sd.z(), sd.y() / sd.z(), 1.0);
-    reach_px = int(std::ceil(z_abs * shift.cwiseAbs().maxCoeff())) + kSunTileSlackPx;
+    const Eigen::Vector2d v = camera.W * Eigen::Vector3d(sd.x() / sd.z(), sd.y() / sd.z(), 1.0);
+    shift_lo = (-z_lo * v).cwiseMin(-z_hi * v) - Eigen::Vector2d::Constant(kSunTileSlackPx);
+    shift_hi = (-z_lo * v).cwiseMax(-z_hi * v) + Eigen::Vector2d::Constant(kSunTileSlackPx);
   }
   RenderedModelView full{Img(3, camera.height, camera.width), Img(1, camera.height, camera.width),
                          Img(1, camera.height, camera.width)};
@@ -102,9 +107,9 @@ RenderedModelView RenderModelView(const splat::Surfels<float>& surfels, const sp
       if (sun) {
         // The tile's part of the one-shot sun image, on the same pixel grid (integer offsets only).
         const splat::AffineCamera& s = sun->camera;
-        const Eigen::Vector2d lo = Eigen::Vector2d(c0, r0) + sun->offset_px - Eigen::Vector2d::Constant(reach_px);
-        const Eigen::Vector2d hi = Eigen::Vector2d(c0 + tile.width - 1, r0 + tile.height - 1) + sun->offset_px +
-                                   Eigen::Vector2d::Constant(reach_px);
+        const Eigen::Vector2d lo = Eigen::Vector2d(c0, r0) + sun->offset_px + shift_lo;
+        const Eigen::Vector2d hi =
+            Eigen::Vector2d(c0 + tile.width - 1, r0 + tile.height - 1) + sun->offset_px + shift_hi;
         const int sc0 = std::max(0, int(std::floor(lo.x()))), sr0 = std::max(0, int(std::floor(lo.y())));
         const int sc1 = std::min(s.width - 1, int(std::ceil(hi.x())));
         const int sr1 = std::min(s.height - 1, int(std::ceil(hi.y())));

@@ -39,8 +39,8 @@ struct RenderedModelView {
 
 // Renders the view. One shot, it is exactly what the tile job computes for a training view
 // (optim::Trainer::RenderView: sun camera geo::MakeSunCamera with the margin factor). In tiles, each tile renders
-// its own part of the one-shot sun image, grown by the longest shadow any surfel can cast into it (the sun
-// pixel of a surface at altitude z is displaced by z W (s_x / s_z, s_y / s_z, 1) from the main pixel): the
+// its own part of the one-shot sun image: the tile moved by every displacement -z W (s_x / s_z, s_y / s_z, 1) of
+// a sun pixel from its main pixel over the altitudes z that the surfels span (view_render.cc): the
 // result equals the one-shot render up to float rounding. Throws satsplat::Error for a camera that is not valid,
 // surfels with fewer than 3 channels or a sun below the horizon.
 RenderedModelView RenderModelView(const splat::Surfels<float>& surfels, const splat::AffineCamera& camera,
