@@ -113,6 +113,28 @@ TEST(RenderCli, TruthOrthoViewIsTheTruthDsm) {
   EXPECT_GT(equal, int(0.9 * double(dsm.data.size())));  // all but the pixels on walls and gables
 }
 
+// A training view rendered by `render --image` is byte for byte the tile job's renders/<image>.png.
+TEST(RenderCli, TrainingImageIsTheTileJobsRender) {
+  const testing::SynthScene scene = testing::MakeSynthScene("render_cli_job", "tiny", 2);
+  const fs::path job = scene.dir.parent_path() / "job";
+  auto r =
+      testing::RunSatsplat(fmt::format("--log-level warn reconstruct {} --out {} --init-dsm {} --set "
+                                       "optimise.iterations=4 --set export.renders=true",
+                                       scene.dir.string(), job.string(), scene.init_dsm.string()));
+  ASSERT_EQ(r.status, 0) << r.err;
+  int compared = 0;
+  for (const auto& e : fs::directory_iterator(job / "renders")) {
+    const std::string name = e.path().stem().string();
+    const fs::path out = scene.dir.parent_path() / ("img_" + name);
+    r = testing::RunSatsplat(
+        fmt::format("render {} --out {} --image {}", (job / "model.h5").string(), out.string(), name));
+    ASSERT_EQ(r.status, 0) << r.err;
+    EXPECT_EQ(ReadTextFile(out / (name + ".png")), ReadTextFile(e.path())) << name;
+    if (++compared == 3) break;
+  }
+  EXPECT_EQ(compared, 3);
+}
+
 TEST(RenderCli, BadInputsAreOneErrorAndWriteNothing) {
   const fs::path dir = testing::FreshDir("render_cli", "bad");
   const fs::path model = WriteModel(dir);
