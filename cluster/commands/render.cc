@@ -281,12 +281,15 @@ void RunRender(const RenderArgs& a) {
       }
       render::WriteViewPng(tmp / (p.name + ".png"), rgb);
       const bool ortho = p.angles && p.angles->elevation_deg == 90;
-      if (ortho)
-        render::WriteOrthoAltitude(tmp / (p.name + "_altitude.tif"), p.camera, altitude, alpha, epsg, origin);
+      if (ortho) {
+        // In a folder of their own, so that `eval images --pred DIR` pairs only the PNGs.
+        fs::create_directories(tmp / "altitude");
+        render::WriteOrthoAltitude(tmp / "altitude" / (p.name + ".tif"), p.camera, altitude, alpha, epsg, origin);
+      }
       const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       json v = {{"name", p.name},
                 {"png", p.name + ".png"},
-                {"altitude_tif", ortho ? json(p.name + "_altitude.tif") : json(nullptr)},
+                {"altitude_tif", ortho ? json("altitude/" + p.name + ".tif") : json(nullptr)},
                 {"width", p.camera.width},
                 {"height", p.camera.height},
                 {"W",

@@ -58,7 +58,7 @@ TEST(RenderCli, OrthoViewWritesPngAndAltitude) {
                                        model.string(), (dir / "ortho").string()));
   ASSERT_EQ(r.status, 0) << r.err;
   ASSERT_TRUE(fs::exists(dir / "ortho" / "view_000.png"));
-  const io::RasterFile alt(dir / "ortho" / "view_000_altitude.tif");
+  const io::RasterFile alt(dir / "ortho" / "altitude" / "view_000.tif");
   const auto gr = alt.georeference();
   ASSERT_TRUE(gr.has_value());
   EXPECT_EQ(gr->epsg, 32617);
@@ -83,7 +83,7 @@ TEST(RenderCli, OrbitZoomImageAndTruth) {
                                        model.string(), (dir / "orbit").string()));
   ASSERT_EQ(r.status, 0) << r.err;
   for (int k = 0; k < 3; ++k) EXPECT_TRUE(fs::exists(dir / "orbit" / fmt::format("view_{:03d}.png", k)));
-  EXPECT_FALSE(fs::exists(dir / "orbit" / "view_000_altitude.tif"));  // oblique: no altitude GeoTIFF
+  EXPECT_FALSE(fs::exists(dir / "orbit" / "altitude"));  // oblique: no altitude GeoTIFF
   const json orbit = json::parse(ReadTextFile(dir / "orbit" / "render.json"));
   EXPECT_DOUBLE_EQ(orbit.at("views").at(1).at("azimuth_deg").get<double>(), 120.0);
   r = testing::RunSatsplat(
@@ -104,7 +104,7 @@ TEST(RenderCli, TruthOrthoViewIsTheTruthDsm) {
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_TRUE(fs::exists(out / "view_000.png"));
   // At zoom 1 and 0.5 m the default ortho view's pixels are the truth DSM's (pixel centres on cell centres).
-  const io::Image view = io::RasterFile(out / "view_000_altitude.tif").Read();
+  const io::Image view = io::RasterFile(out / "altitude" / "view_000.tif").Read();
   const io::Image dsm = io::RasterFile(scene.dir / (scene.aoi + "_DSM.tif")).Read();
   ASSERT_EQ(view.width, dsm.width);
   ASSERT_EQ(view.height, dsm.height);
