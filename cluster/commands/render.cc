@@ -1,6 +1,7 @@
 // satsplat render MODEL --out DIR [--view AZ,EL,ZOOM] [--target E,N[,H]] [--orbit N --elevation EL]
 //                 [--zoom-steps K] [--sun AZ,EL | --sun-time UTC] [--image NAME] [--size W,H] [--gsd M]
 //                 [--radiometry mean|identity] [--tile-px N]
+// satsplat render MODEL --out DIR --cameras OTHER/render.json     (the views of an earlier render)
 // satsplat render --truth SCENE_DIR --out DIR ...   (the true synthetic scene at the same cameras)
 //
 // Every input is checked before anything is written; the views are rendered into a folder beside DIR that is
@@ -43,7 +44,7 @@ using nlohmann::json;
 namespace {
 
 struct RenderArgs {
-  std::string model, truth, out, view, target, sun, sun_time, image, size, gsd, radiometry = "mean";
+  std::string model, truth, out, view, target, sun, sun_time, image, size, gsd, radiometry = "mean", cameras;
   int orbit = 0, zoom_steps = 0, tile_px = render::kRenderTilePx;
   std::string elevation;
 };
@@ -73,6 +74,11 @@ void RunRender(const RenderArgs& a) {
     Fail("render: --image renders the training image's own camera; it takes no --view, --orbit or --zoom-steps");
   }
   if (truth && !a.image.empty()) Fail("render: --image needs a MODEL (its views.json and radiometry)");
+  if (!a.cameras.empty() &&
+      (!a.view.empty() || a.orbit > 0 || a.zoom_steps > 0 || !a.image.empty() || !a.target.empty() ||
+       !a.size.empty() || !a.gsd.empty() || !a.sun.empty() || !a.sun_time.empty())) {
+    Fail("render: --cameras takes the views, target, size and sun from its file; give none of them besides");
+  }
   if (a.orbit < 0) Fail("render: --orbit must be >= 1, got {}", a.orbit);
   if (a.orbit > 0 && a.elevation.empty()) Fail("render: --orbit needs --elevation EL");
   if (a.orbit == 0 && !a.elevation.empty()) Fail("render: --elevation goes with --orbit N");
@@ -222,7 +228,49 @@ void RunRender(const RenderArgs& a) {
 
   // The views.
   std::vector<PlannedView> planned;
-  if (!a.image.empty()) {
+  if (!a.cameras.empty()) {
+    // An earlier render's cameras (its frame's W, b), moved into this frame: p_file = p + (origin - origin_file).
+    try {
+      const json j = json::parse(ReadTextFile(a.cameras));
+      if (j.at("format").get<std::string>() != "satsplat-render" || j.at("version").get<int>() != 1) {
+        FailFile(a.cameras, "not a satsplat-render file of version 1");
+      }
+      if (j.at("utm_epsg").get<int>() != epsg) {
+        FailFile(a.cameras, "its cameras are in EPSG {}, the views here in EPSG {}", j.at("utm_epsg").get<int>(),
+                 epsg);
+      }
+      Eigen::Vector3d file_origin;
+      for (int k = 0; k < 3; ++k) file_origin[k] = j.at("origin_utm_h").at(k).get<double>();
+      for (const json& v : j.at("views")) {
+        PlannedView p;
+        p.name = v.at("name").get<std::string>();
+        p.camera.width = v.at("width").get<int>();
+        p.camera.height = v.at("height").get<int>();
+        for (int r = 0; r < 2; ++r) {
+          for (int c = 0; c < 3; ++c) p.camera.W(r, c) = v.at("W").at(r).at(c).get<double>();
+          p.camera.b[r] = v.at("b").at(r).get<double>();
+        }
+        p.camera.b += p.camera.W * (origin - file_origin);
+        if (v.contains("elevation_deg")) {
+          p.angles = render::ViewAngles{v.at("azimuth_deg").get<double>(), v.at("elevation_deg").get<double>(),
+                                        v.at("zoom").get<double>()};
+        }
+        if (v.contains("sun_dir_in_tile")) {
+          p.sun_dir = Eigen::Vector3d(v.at("sun_dir_in_tile").at(0).get<double>(),
+                                      v.at("sun_dir_in_tile").at(1).get<double>(),
+                                      v.at("sun_dir_in_tile").at(2).get<double>());
+        }
+        p.radiometry = novel_rad;
+        planned.push_back(p);
+      }
+      sun_json = j.at("sun");
+      for (int k = 0; k < 3; ++k) target[k] = j.at("target_utm_h").at(k).get<double>() - origin[k];
+      gsd = j.at("gsd_m").get<double>();
+    } catch (const json::exception& e) {
+      FailFile(a.cameras, "malformed render file: {}", e.what());
+    }
+    if (planned.empty()) FailFile(a.cameras, "lists no views");
+  } else if (!a.image.empty()) {
     const auto& names = model->image_names;
     const auto it = std::find(names.begin(), names.end(), a.image);
     if (it == names.end()) Fail("render: {} has no training image '{}'", a.model, a.image);
@@ -348,6 +396,8 @@ void RegisterRenderCommand(CLI::App& app) {
   cmd->add_option("--size", a->size, "W[,H] pixels (default: the extent at --gsd)");
   cmd->add_option("--gsd", a->gsd, "Metres per pixel at zoom 1 (default 0.5)");
   cmd->add_option("--radiometry", a->radiometry, "Novel views: mean (of the training images) or identity");
+  cmd->add_option("--cameras", a->cameras,
+                  "render.json of an earlier render: the same views (cameras, sun), e.g. a model's for --truth");
   cmd->add_option("--tile-px", a->tile_px, "Render in tiles of this many pixels (0: one shot)");
   cmd->callback([a] { RunRender(*a); });
 }

@@ -86,6 +86,17 @@ TEST(RenderCli, OrbitZoomImageAndTruth) {
   EXPECT_FALSE(fs::exists(dir / "orbit" / "altitude"));  // oblique: no altitude GeoTIFF
   const json orbit = json::parse(ReadTextFile(dir / "orbit" / "render.json"));
   EXPECT_DOUBLE_EQ(orbit.at("views").at(1).at("azimuth_deg").get<double>(), 120.0);
+  // The same views again from the orbit's render.json: the same cameras and sun, the same pixels.
+  r = testing::RunSatsplat(fmt::format("render {} --out {} --cameras {}", model.string(), (dir / "again").string(),
+                                       (dir / "orbit" / "render.json").string()));
+  ASSERT_EQ(r.status, 0) << r.err;
+  for (int k = 0; k < 3; ++k) {
+    const std::string png = fmt::format("view_{:03d}.png", k);
+    EXPECT_EQ(ReadTextFile(dir / "again" / png), ReadTextFile(dir / "orbit" / png)) << png;
+  }
+  const json again = json::parse(ReadTextFile(dir / "again" / "render.json"));
+  EXPECT_EQ(again.at("views").at(2).at("W"), orbit.at("views").at(2).at("W"));
+  EXPECT_EQ(again.at("sun"), orbit.at("sun"));
   r = testing::RunSatsplat(
       fmt::format("render {} --out {} --view 10,60,4 --zoom-steps 3", model.string(), (dir / "zoom").string()));
   ASSERT_EQ(r.status, 0) << r.err;
@@ -154,6 +165,10 @@ TEST(RenderCli, BadInputsAreOneErrorAndWriteNothing) {
       {fmt::format("render {} --out {} --image nope", m, out), "no training image 'nope'"},
       {fmt::format("render --truth {} --out {}", dir.string(), out), "synth_truth.json"},
       {fmt::format("render --out {}", out), "either MODEL or --truth"},
+      {fmt::format("render {} --out {} --cameras {} --view 0,45,1", m, out, (dir / "views.json").string()),
+       "--cameras takes the views"},
+      {fmt::format("render {} --out {} --cameras {}", m, out, (dir / "views.json").string()),
+       "not a satsplat-render file"},
   };
   for (const auto& [args, expect] : cases) {
     const auto r = testing::RunSatsplat(args);
