@@ -130,7 +130,7 @@ TEST(RenderCli, TrainingImageIsTheTileJobsRender) {
   const fs::path job = scene.dir.parent_path() / "job";
   auto r =
       testing::RunSatsplat(fmt::format("--log-level warn reconstruct {} --out {} --init-dsm {} --set "
-                                       "optimise.iterations=4 --set export.renders=true",
+                                       "optimise.iterations=4 --set refine.enabled=false --set export.renders=true",
                                        scene.dir.string(), job.string(), scene.init_dsm.string()));
   ASSERT_EQ(r.status, 0) << r.err;
   int compared = 0;
