@@ -8,6 +8,7 @@
 #include <cmath>
 #include <iostream>
 #include <memory>
+#include <tuple>
 
 #include "commands/commands.h"
 #include "commands/parse.h"
@@ -59,14 +60,7 @@ StereoSummary RunStereoCommand(const StereoArgs& args) {
     area.lo = h[0], area.hi = h[1];
     if (!(area.hi > area.lo)) Fail("--heights must be LO,HI with LO < HI");
   } else {
-    const io::HeightRange h = io::HeightRangeOf(ds.images);
-    area.lo = h.lo, area.hi = h.hi;
-    if (!h.from_metadata) {
-      spdlog::warn(
-          "stereo: no height range in the metadata; using {:.0f}..{:.0f} m, the RPC height offset +- {} m "
-          "(--heights)",
-          h.lo, h.hi, io::kDefaultHeightHalfRangeM);
-    }
+    std::tie(area.lo, area.hi) = photogrammetry::DefaultStereoHeights(ds.images, "--heights");
   }
   if (!a->aoi.empty()) {
     const std::vector<double> aoi = ParseNumbers(a->aoi, 4, "--aoi");

@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <tuple>
 
 #include "jobs/stages/registry.h"
 #include "photogrammetry/coverage.h"
@@ -76,14 +77,8 @@ StageStatus StereoStage::Run(JobContext& ctx) {
   } else if (ctx.options.heights) {
     area.lo = ctx.options.heights->first, area.hi = ctx.options.heights->second;
   } else {
-    const io::HeightRange h = io::HeightRangeOf(images);
-    area.lo = h.lo, area.hi = h.hi;
-    if (!h.from_metadata) {
-      spdlog::warn(
-          "stereo: no height range in the metadata; using {:.0f}..{:.0f} m (the RPC offset +- {} m; set "
-          "stereo.heights_lo_m / stereo.heights_hi_m)",
-          h.lo, h.hi, io::kDefaultHeightHalfRangeM);
-    }
+    std::tie(area.lo, area.hi) =
+        photogrammetry::DefaultStereoHeights(images, "stereo.heights_lo_m / stereo.heights_hi_m");
   }
   const double g = s.gsd_m;
   if (const auto& t = ctx.options.tile_utm) {

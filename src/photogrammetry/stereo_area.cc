@@ -26,6 +26,17 @@ bool OnGrid(double v, double gsd) {
 
 }  // namespace
 
+std::pair<double, double> DefaultStereoHeights(const std::vector<io::SatImage>& images,
+                                               const std::string& how_to_set) {
+  const io::HeightRange h = io::HeightRangeOf(images);
+  if (!h.from_metadata) {
+    spdlog::warn(
+        "stereo: no height range in the metadata; using {:.0f}..{:.0f} m, the RPC height offset +- {} m ({})",
+        h.lo, h.hi, io::kDefaultHeightHalfRangeM, how_to_set);
+  }
+  return {h.lo, h.hi};
+}
+
 StereoDsm RunStereoOverArea(const std::vector<io::SatImage>& images, const StereoArea& area,
                             const StereoOptions& options) {
   const geo::UtmBox& a = area.area;

@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "geo/frame.h"
@@ -29,6 +30,11 @@ struct StereoDsm {
   StereoResult result;
   double seconds = 0;
 };
+
+// The images' default height range (io::HeightRangeOf), with a warning naming `how_to_set` (the option that
+// sets it) when the metadata had none and the range is the RPC offset's.
+std::pair<double, double> DefaultStereoHeights(const std::vector<io::SatImage>& images,
+                                               const std::string& how_to_set);
 
 // Throws satsplat::Error for an empty area, one off the DSM grid, an empty height range, and what RunStereo
 // refuses (fewer than 2 images over the area, no tie points, no pair within the angle range, ...).

@@ -136,7 +136,8 @@ TEST(RefineStage, SwitchedOffItPassesTheOptimisedModelOn) {
 TEST(RefineStage, KeysAreChecked) {
   JobConfig c;
   EXPECT_TRUE(c.refine.enabled);
-  EXPECT_EQ(c.job.Pipeline(), (std::vector<std::string>{"views", "initialise", "optimise", "refine", "export"}));
+  EXPECT_EQ(c.job.Pipeline(),
+            (std::vector<std::string>{"stereo", "views", "initialise", "optimise", "refine", "export"}));
   auto message = [&](const std::string& set) {
     try {
       c.Set(set);
