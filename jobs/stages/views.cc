@@ -45,8 +45,7 @@ constexpr int kMinImages = 2;
 splat::Image<float> ReadTarget(const io::SatImage& im, int c0, int r0, int w, int h) {
   io::RasterFile f(im.image_path);
   // Only the tile's window is read: deliveries are 40,000 pixels a side and more.
-  std::vector<int> bands;
-  for (int b = 1; b <= std::min(3, f.bands()); ++b) bands.push_back(b);
+  const std::vector<int> bands = f.VisibleBands();
   const io::Image win = f.ReadWindow(c0, r0, w, h, bands);
   splat::Image<float> t(3, h, w);
   double white = 255.0;

@@ -79,6 +79,7 @@ SatImage ReadGeoTiffImage(const fs::path& path) {
   img.bits_per_sample = f.bits_per_sample();
   img.rpc = f.ReadRpc();
   f.CheckReadable();
+  (void)f.VisibleBands();  // an ambiguous band layout fails here, naming the file, not in a later stage
   auto md = f.Metadata();
   for (const auto& [k, v] : f.Metadata("IMD")) md.emplace(k, v);
   if (auto s = FirstOf(md, kSunAzimuthKeys)) {

@@ -73,6 +73,36 @@ int RasterFile::width() const { return ds_->GetRasterXSize(); }
 int RasterFile::height() const { return ds_->GetRasterYSize(); }
 int RasterFile::bands() const { return ds_->GetRasterCount(); }
 
+std::vector<int> RasterFile::VisibleBands() const {
+  const int n = bands();
+  auto interp = [&](int b) { return ds_->GetRasterBand(b)->GetColorInterpretation(); };
+  int red = 0, green = 0, blue = 0, alpha = 0;
+  for (int b = 1; b <= n; ++b) {
+    const GDALColorInterp ci = interp(b);
+    if (ci == GCI_RedBand && !red) red = b;
+    if (ci == GCI_GreenBand && !green) green = b;
+    if (ci == GCI_BlueBand && !blue) blue = b;
+    if (ci == GCI_AlphaBand) ++alpha;
+  }
+  if (n == 1) return {1};
+  if (n == 2) {
+    if (interp(2) == GCI_AlphaBand) return {1};
+    FailFile(path_.string(),
+             "has 2 bands without an alpha band: neither one panchromatic band nor red, green, blue");
+  }
+  if (red && green && blue) return {red, green, blue};
+  if (n == 3) return {1, 2, 3};
+  bool rest_alpha = true;
+  for (int b = 4; b <= n; ++b) rest_alpha = rest_alpha && interp(b) == GCI_AlphaBand;
+  if (rest_alpha) return {1, 2, 3};
+  FailFile(
+      path_.string(),
+      "has {} bands and no red, green and blue colour interpretations to pick the visible ones from (a 4-band "
+      "Pleiades product is blue, green, red, NIR): give a 3-band RGB, one panchromatic band, or set the bands' "
+      "colour interpretation",
+      n);
+}
+
 SampleType RasterFile::sample_type() const {
   switch (ds_->GetRasterBand(1)->GetRasterDataType()) {
     case GDT_Byte:

@@ -58,6 +58,12 @@ class RasterFile {
   int width() const;
   int height() const;
   int bands() const;
+  // The bands that make the image's visible picture, 1-based, in red, green, blue order (or the one band of a
+  // panchromatic image): 1 band -> {1}; 2 bands with the second an alpha band -> {1}; 3 bands -> by their red,
+  // green and blue colour interpretations when set, else {1, 2, 3}; 4 or more -> by those interpretations, or
+  // {1, 2, 3} when the bands after the third are alpha. FileError for what is ambiguous (2 bands without alpha; 4
+  // or more without red, green and blue interpretations: a 4-band Pleiades product is blue, green, red, NIR).
+  std::vector<int> VisibleBands() const;
   SampleType sample_type() const;  // of band 1
   int bits_per_sample() const;
   std::optional<double> nodata() const;  // of band 1

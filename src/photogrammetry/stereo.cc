@@ -11,12 +11,11 @@
 namespace satsplat::photogrammetry {
 namespace {
 
-// The image's first band over `where`, or the mean of its first three bands (the matcher takes one band).
+// The image's panchromatic band over `where`, or the mean of its red, green and blue (the matcher takes one
+// band; io::RasterFile::VisibleBands).
 io::Image ReadGrey(const io::SatImage& im, const PixelWindow& where) {
   io::RasterFile f(im.image_path);
-  std::vector<int> bands;
-  for (int b = 1; b <= std::min(3, f.bands()); ++b) bands.push_back(b);
-  const io::Image w = f.ReadWindow(where.col0, where.row0, where.width, where.height, bands);
+  const io::Image w = f.ReadWindow(where.col0, where.row0, where.width, where.height, f.VisibleBands());
   io::Image grey(w.width, w.height, 1);
   for (int r = 0; r < w.height; ++r)
     for (int c = 0; c < w.width; ++c) {

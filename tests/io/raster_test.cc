@@ -1,9 +1,12 @@
 #include "io/raster.h"
 
+#include <gdal_priv.h>
 #include <gtest/gtest.h>
 
 #include <filesystem>
 #include <fstream>
+#include <string>
+#include <vector>
 
 #include "io/satnerf_json.h"
 #include "test_util.h"
@@ -78,6 +81,55 @@ TEST(Raster, OpenErrorsNameTheFile) {
   } catch (const FileError& e) {
     EXPECT_EQ(e.path(), (d / "junk.tif").string());
   }
+}
+
+}  // namespace
+}  // namespace satsplat::io
+
+namespace satsplat::io {
+namespace {
+
+// A `bands`-band GeoTIFF whose bands carry the given GDAL colour interpretations (GCI_Undefined: none).
+std::filesystem::path BandsFile(const std::string& name, const std::vector<GDALColorInterp>& interps) {
+  const std::filesystem::path p = testing::FreshDir("raster", "bands") / (name + ".tif");
+  Image img(8, 6, int(interps.size()), 7.0f);
+  GeoTiffOptions o;
+  o.type = SampleType::kByte;
+  WriteGeoTiff(p, img, o);
+  GDALDataset* ds = GDALDataset::Open(p.c_str(), GDAL_OF_RASTER | GDAL_OF_UPDATE);
+  for (std::size_t b = 0; b < interps.size(); ++b)
+    ds->GetRasterBand(int(b) + 1)->SetColorInterpretation(interps[b]);
+  GDALClose(ds);
+  return p;
+}
+
+std::string VisibleBandsError(const std::filesystem::path& p) {
+  try {
+    RasterFile(p).VisibleBands();
+  } catch (const FileError& e) {
+    EXPECT_EQ(e.path(), p.string());
+    return e.what();
+  }
+  return "";
+}
+
+// Which bands make the picture: by colour interpretation where the file says, never a silent guess where it is
+// ambiguous (2 bands used to become b1, b2, b2 and a 4-band B, G, R, NIR product blue, green, red as RGB).
+TEST(Raster, VisibleBandsFollowTheColourInterpretationAndRefuseAmbiguousLayouts) {
+  const auto u = GCI_Undefined;
+  EXPECT_EQ(RasterFile(BandsFile("pan", {GCI_GrayIndex})).VisibleBands(), (std::vector<int>{1}));
+  EXPECT_EQ(RasterFile(BandsFile("pan_alpha", {GCI_GrayIndex, GCI_AlphaBand})).VisibleBands(),
+            (std::vector<int>{1}));
+  EXPECT_EQ(RasterFile(BandsFile("rgb", {u, u, u})).VisibleBands(), (std::vector<int>{1, 2, 3}));
+  EXPECT_EQ(RasterFile(BandsFile("bgr", {GCI_BlueBand, GCI_GreenBand, GCI_RedBand})).VisibleBands(),
+            (std::vector<int>{3, 2, 1}));
+  EXPECT_EQ(RasterFile(BandsFile("bgrn", {GCI_BlueBand, GCI_GreenBand, GCI_RedBand, u})).VisibleBands(),
+            (std::vector<int>{3, 2, 1}));
+  EXPECT_EQ(RasterFile(BandsFile("rgba", {u, u, u, GCI_AlphaBand})).VisibleBands(), (std::vector<int>{1, 2, 3}));
+  EXPECT_NE(VisibleBandsError(BandsFile("two", {u, u})).find("has 2 bands without an alpha band"),
+            std::string::npos);
+  EXPECT_NE(VisibleBandsError(BandsFile("four", {u, u, u, u})).find("has 4 bands and no red, green and blue"),
+            std::string::npos);
 }
 
 }  // namespace
