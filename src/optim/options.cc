@@ -5,6 +5,7 @@
 
 #include <cmath>
 
+#include "optim/novel_view_ranges.h"
 #include "optim/trainer.h"
 
 namespace satsplat::optim {
@@ -43,6 +44,11 @@ void DensifyOptions::Check() const {
 
 void MultiscaleOptions::Check() const {
   SATSPLAT_CHECK_OPTION_RANGE(image_size, kMinRefineImagePx, kMaxRefineImagePx);
+  CheckNovelViewRanges(target_grid, zoom_min, zoom_max, elevation_min_deg, elevation_max_deg);
+}
+
+void CheckNovelViewRanges(double target_grid, double zoom_min, double zoom_max, double elevation_min_deg,
+                          double elevation_max_deg) {
   SATSPLAT_CHECK_OPTION_RANGE(zoom_min, 0.01, 100.0);
   SATSPLAT_CHECK_OPTION_RANGE(zoom_max, 0.01, 100.0);
   SATSPLAT_CHECK_OPTIONS_AGREE(zoom_max >= zoom_min, zoom_max, fmt::format("must be >= zoom_min ({})", zoom_min));

@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "geo/affine.h"
+#include "optim/novel_view_ranges.h"
 #include "splat/sun_camera.h"
 #include "util/error.h"
 #include "util/options.h"
@@ -34,15 +35,7 @@ AzimuthSampling ParseAzimuthSampling(const std::string& name) {
 std::string ToString(AzimuthSampling s) { return s == AzimuthSampling::kStepped ? "stepped" : "random"; }
 
 void SamplerOptions::Check() const {
-  SATSPLAT_CHECK_OPTION_RANGE(target_grid, 0.0, 1.0);
-  SATSPLAT_CHECK_OPTION_RANGE(zoom_min, 0.01, 100.0);
-  SATSPLAT_CHECK_OPTION_RANGE(zoom_max, 0.01, 100.0);
-  SATSPLAT_CHECK_OPTIONS_AGREE(zoom_max >= zoom_min, zoom_max, fmt::format("must be >= zoom_min ({})", zoom_min));
-  // Below 90 deg: the novel camera's f x up vanishes at nadir (geo/affine.h, NovelCamera).
-  SATSPLAT_CHECK_OPTION_RANGE(elevation_min_deg, 0.1, 89.9);
-  SATSPLAT_CHECK_OPTION_RANGE(elevation_max_deg, 0.1, 89.9);
-  SATSPLAT_CHECK_OPTIONS_AGREE(elevation_max_deg >= elevation_min_deg, elevation_max_deg,
-                               fmt::format("must be >= elevation_min_deg ({})", elevation_min_deg));
+  optim::CheckNovelViewRanges(target_grid, zoom_min, zoom_max, elevation_min_deg, elevation_max_deg);
   SATSPLAT_CHECK_OPTION_RANGE(image_size, 16, 8192);
   SATSPLAT_CHECK_OPTION_RANGE(sun_min_elevation_deg, 0.1, 89.0);
   SATSPLAT_CHECK_OPTION_RANGE(sun_window_years, 0.0, 100.0);
