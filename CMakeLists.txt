@@ -10,6 +10,7 @@ set_property(CACHE SATSPLAT_CUDA PROPERTY STRINGS AUTO ON OFF)
 option(SATSPLAT_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(SATSPLAT_BUILD_BENCHMARKS "Build the Google Benchmark binaries" ON)
 option(SATSPLAT_WERROR "Treat warnings in satsplat's own code as errors" ON)
+option(SATSPLAT_FUZZ "Build the fuzz targets against libFuzzer, everything with ASan + UBSan (clang only; tests/fuzz/run_fuzzers.sh)" OFF)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -78,6 +79,15 @@ function(satsplat_add_library name)
   set_target_properties(satsplat_${name} PROPERTIES POSITION_INDEPENDENT_CODE ON)
   satsplat_warnings(satsplat_${name})
 endfunction()
+
+# Fuzzing (tests/fuzz): every library instrumented for libFuzzer's coverage and the sanitizers.
+if(SATSPLAT_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "SATSPLAT_FUZZ=ON needs clang (-DCMAKE_CXX_COMPILER=clang++): libFuzzer is clang's")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 add_subdirectory(src)
 add_subdirectory(jobs)

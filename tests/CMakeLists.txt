@@ -42,6 +42,7 @@ add_subdirectory(optim)
 add_subdirectory(refine)
 add_subdirectory(photogrammetry)
 add_subdirectory(jobs)
+add_subdirectory(fuzz)
 # Suites of the distribution layer (tiling, mosaic, MPI runs, Slurm) land with their folders.
 foreach(dir tiling mosaic mpi slurm)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)

@@ -281,7 +281,7 @@ Plan ReadPlan(const fs::path& path) {
   json j;
   try {
     j = json::parse(ReadTextFile(path));
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {
     FailFile(file, "is not valid JSON: {}", e.what());
   }
   if (!j.is_object() || j.value("format", "") != kPlanFormatName) FailFile(file, "is not a satsplat plan");

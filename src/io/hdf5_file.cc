@@ -1,8 +1,10 @@
 #include "io/hdf5_file.h"
 
+#include <fmt/ranges.h>
 #include <hdf5.h>
 
 #include <algorithm>
+#include <cstdint>
 #include <functional>
 #include <type_traits>
 #include <utility>
@@ -113,10 +115,63 @@ Handle VariableStringType() {
   return t;
 }
 
+// satsplat writes strings fixed-length (NUL-terminated, UTF-8), one record of `bytes` bytes per value: reading
+// them back never goes through the file's global heap, where variable-length strings live and where libhdf5
+// 1.10 (Debian 12) crashes or loops forever on some corrupt heaps (docs/reliability.md, "Fuzzing"). Variable-
+// length strings, as other writers and earlier satsplat files have, are still read.
+Handle FixedStringType(std::size_t bytes) {
+  Handle t(H5Tcopy(H5T_C_S1), H5Tclose);
+  H5Tset_size(t.get(), std::max<std::size_t>(1, bytes));
+  H5Tset_strpad(t.get(), H5T_STR_NULLTERM);
+  H5Tset_cset(t.get(), H5T_CSET_UTF8);
+  return t;
+}
+
+// The most bytes one dataset may ask to be read into memory: far above a city tile's model (10 million surfels
+// of 16 floats are 640 MB), far below what a corrupt header can claim (dimensions of 2^60).
+constexpr std::uint64_t kMaxDatasetReadBytes = std::uint64_t(16) << 30;
+// A fixed-length string attribute lives in its object's header (at most 64 KiB); a larger record size is corrupt.
+constexpr std::size_t kMaxFixedStringRecordBytes = std::size_t(1) << 16;
+
+// An attribute lives in its object's header, which holds at most 64 KiB: longer string values (a long
+// configuration) are written variable-length, in the global heap.
+constexpr std::size_t kMaxFixedStringAttributeBytes = 60000;
+
 std::int64_t Product(const std::vector<std::int64_t>& dims) {
   std::int64_t n = 1;
   for (const std::int64_t d : dims) n *= d;
   return n;
+}
+
+// Refuses to read a dataset whose shape asks for more memory than any satsplat file needs
+// (kMaxDatasetReadBytes), or, stored without filters, more bytes than the file holds for it: a corrupt header,
+// not data (an unfiltered dataset's storage is exactly its elements, `file_element_bytes` each; 0: variable-
+// length elements, whose storage is not known here). Reports through `fail`, naming the dataset.
+template <typename FailFn>
+void CheckReadSize(hid_t dset, const std::string& path, const std::vector<std::int64_t>& dims,
+                   std::size_t file_element_bytes, std::size_t memory_element_bytes, FailFn&& fail) {
+  std::uint64_t count = 1;
+  for (const std::int64_t d : dims) {
+    if (d < 0 || (d > 0 && count > kMaxDatasetReadBytes / static_cast<std::uint64_t>(d))) count = UINT64_MAX;
+    if (count != UINT64_MAX) count *= static_cast<std::uint64_t>(d);
+  }
+  const auto shape = [&] { return fmt::format("{}", fmt::join(dims, " x ")); };
+  if (count == UINT64_MAX || count * std::max<std::size_t>(1, memory_element_bytes) > kMaxDatasetReadBytes) {
+    fail(
+        fmt::format("dataset {} claims a shape of {}, more than the {} GiB a dataset may be read into: the file "
+                    "is corrupt",
+                    Quoted(path), shape(), kMaxDatasetReadBytes >> 30));
+  }
+  if (file_element_bytes == 0 || count == 0) return;
+  Handle dcpl(H5Dget_create_plist(dset), H5Pclose);
+  if (dcpl.valid() && H5Pget_nfilters(dcpl.get()) > 0) return;  // compressed: the storage can be smaller
+  const std::uint64_t stored = H5Dget_storage_size(dset);
+  if (stored < count * file_element_bytes) {
+    fail(
+        fmt::format("dataset {} of shape {} needs {} bytes but the file holds {} for it: the file is truncated "
+                    "or corrupt",
+                    Quoted(path), shape(), count * file_element_bytes, stored));
+  }
 }
 
 }  // namespace
@@ -344,6 +399,8 @@ Hdf5Array<T> Hdf5File::ReadDataset(const std::string& dataset_path) const {
   Handle type(H5Dget_type(dset.get()), H5Tclose);
   const H5T_class_t cls = H5Tget_class(type.get());
   if (cls != H5T_FLOAT && cls != H5T_INTEGER) Fail("dataset " + Quoted(p) + " is not numeric");
+  CheckReadSize(dset.get(), p, out.dims, H5Tget_size(type.get()), sizeof(T),
+                [this](const std::string& m) { Fail(m); });
   out.values.resize(static_cast<std::size_t>(Product(out.dims)));
   if (!out.values.empty() &&
       H5Dread(dset.get(), NativeType<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, out.values.data()) < 0) {
@@ -359,15 +416,18 @@ void Hdf5File::WriteStrings(const std::string& dataset_path, const std::vector<s
   if (Exists(p)) Fail("dataset " + Quoted(p) + " exists already");
   const hsize_t n = values.size();
   Handle space(H5Screate_simple(1, &n, nullptr), H5Sclose);
-  Handle type = VariableStringType();
+  std::size_t longest = 0;
+  for (const std::string& v : values) longest = std::max(longest, v.size());
+  const std::size_t record = longest + 1;  // room for the terminating NUL
+  Handle type = FixedStringType(record);
   Handle lcpl(H5Pcreate(H5P_LINK_CREATE), H5Pclose);
   H5Pset_create_intermediate_group(lcpl.get(), 1);
   Handle dset(H5Dcreate2(id_, p.c_str(), type.get(), space.get(), lcpl.get(), H5P_DEFAULT, H5P_DEFAULT), H5Dclose);
   if (!dset.valid()) Fail("cannot create dataset " + Quoted(p));
-  std::vector<const char*> pointers;
-  pointers.reserve(values.size());
-  for (const std::string& v : values) pointers.push_back(v.c_str());
-  if (!values.empty() && H5Dwrite(dset.get(), type.get(), H5S_ALL, H5S_ALL, H5P_DEFAULT, pointers.data()) < 0) {
+  std::vector<char> buffer(values.size() * record, '\0');
+  for (std::size_t i = 0; i < values.size(); ++i)
+    std::copy(values[i].begin(), values[i].end(), &buffer[i * record]);
+  if (!values.empty() && H5Dwrite(dset.get(), type.get(), H5S_ALL, H5S_ALL, H5P_DEFAULT, buffer.data()) < 0) {
     Fail("cannot write dataset " + Quoted(p));
   }
 }
@@ -380,10 +440,16 @@ std::vector<std::string> Hdf5File::ReadStrings(const std::string& dataset_path) 
   Handle type(H5Dget_type(dset.get()), H5Tclose);
   if (H5Tget_class(type.get()) != H5T_STRING) Fail("dataset " + Quoted(p) + " does not hold strings");
   const std::size_t n = static_cast<std::size_t>(dims[0]);
+  const bool variable = H5Tis_variable_str(type.get()) > 0;
+  const std::size_t record = variable ? sizeof(char*) : H5Tget_size(type.get());
+  if (!variable && record > kMaxFixedStringRecordBytes) {
+    Fail(fmt::format("dataset {} claims strings of {} bytes each: the file is corrupt", Quoted(p), record));
+  }
+  CheckReadSize(dset.get(), p, dims, variable ? 0 : record, record, [this](const std::string& m) { Fail(m); });
   std::vector<std::string> out;
   out.reserve(n);
   if (n == 0) return out;
-  if (H5Tis_variable_str(type.get()) > 0) {
+  if (variable) {
     Handle mem = VariableStringType();
     std::vector<char*> pointers(n, nullptr);
     if (H5Dread(dset.get(), mem.get(), H5S_ALL, H5S_ALL, H5P_DEFAULT, pointers.data()) < 0) {
@@ -426,11 +492,13 @@ void Hdf5File::WriteAttribute(const std::string& object_path, const std::string&
   SilenceHdf5();
   Handle obj = OpenObject(id_, object_path, [this](const std::string& m) { Fail(m); });
   if (H5Aexists(obj.get(), name.c_str()) > 0) H5Adelete(obj.get(), name.c_str());
-  Handle type = VariableStringType();
+  const bool fixed = value.size() + 1 <= kMaxFixedStringAttributeBytes;
+  Handle type = fixed ? FixedStringType(value.size() + 1) : VariableStringType();
   Handle space(H5Screate(H5S_SCALAR), H5Sclose);
   Handle attr(H5Acreate2(obj.get(), name.c_str(), type.get(), space.get(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
   const char* data = value.c_str();
-  if (!attr.valid() || H5Awrite(attr.get(), type.get(), &data) < 0) {
+  const void* buffer = fixed ? static_cast<const void*>(data) : static_cast<const void*>(&data);
+  if (!attr.valid() || H5Awrite(attr.get(), type.get(), buffer) < 0) {
     Fail("cannot write attribute '" + name + "' of " + Quoted(object_path));
   }
 }
@@ -527,6 +595,10 @@ std::string Hdf5File::ReadStringAttribute(const std::string& object_path, const 
     return out;
   }
   const std::size_t size = H5Tget_size(a.type.get());
+  if (size > kMaxFixedStringRecordBytes) {
+    Fail(
+        fmt::format("attribute '{}' of {} claims {} bytes: the file is corrupt", name, Quoted(object_path), size));
+  }
   std::string out(size, '\0');
   if (H5Aread(a.attr.get(), a.type.get(), out.data()) < 0) Fail("cannot read attribute '" + name + "'");
   out.erase(std::find(out.begin(), out.end(), '\0'), out.end());

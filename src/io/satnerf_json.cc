@@ -93,7 +93,7 @@ SatImage ReadSatNerfJson(const fs::path& path) {
   json j;
   try {
     j = json::parse(text);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {
     FailFile(path.string(), "invalid JSON: {}", e.what());
   }
   try {

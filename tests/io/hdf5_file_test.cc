@@ -58,6 +58,27 @@ TEST(Hdf5File, DatasetsOfEveryTypeAndAttributesRoundTrip) {
   EXPECT_EQ(f.ListDatasets("a"), (std::vector<std::string>{"b/floats", "bytes", "ints"}));
 }
 
+// Strings are written fixed-length (no global heap), except an attribute too long for an object header, which is
+// written variable-length: both read back, with UTF-8 and empty values.
+TEST(Hdf5File, ShortAndLongStringAttributesRoundTrip) {
+  const fs::path path = FreshDir("strings") / "s.h5";
+  std::string long_value(70000, 'x');
+  long_value[123] = '\n';
+  {
+    Hdf5File f = Hdf5File::Create(path);
+    f.WriteAttribute("/", "empty", "");
+    f.WriteAttribute("/", "utf8", "drei é");
+    f.WriteAttribute("/", "long", long_value);
+    f.WriteStrings("one_empty", {""});
+    f.Close();
+  }
+  const Hdf5File f = Hdf5File::OpenReadOnly(path);
+  EXPECT_EQ(f.ReadStringAttribute("/", "empty"), "");
+  EXPECT_EQ(f.ReadStringAttribute("/", "utf8"), "drei é");
+  EXPECT_EQ(f.ReadStringAttribute("/", "long"), long_value);
+  EXPECT_EQ(f.ReadStrings("one_empty"), std::vector<std::string>{""});
+}
+
 TEST(Hdf5File, ErrorsNameTheFileAndTheObject) {
   const fs::path dir = FreshDir("errors");
   const fs::path path = dir / "e.h5";
