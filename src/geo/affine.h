@@ -9,7 +9,7 @@
 
 namespace satsplat::geo {
 
-class RpcModel;
+struct RpcModel;
 class TileFrame;
 
 // Axis-aligned box in the tile frame.
