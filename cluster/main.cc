@@ -1,6 +1,8 @@
 // The satsplat executable: one binary, one sub-command per stage of the workflow (docs/architecture.md,
-// "Modules and layering"). Errors print one line naming the file and the problem and exit with status 1.
+// "Modules and layering"). Errors print one line naming the file and the problem and exit with status 1; a job
+// stopped by SIGTERM or SIGINT after saving its state exits with satsplat::kExitInterrupted (75).
 
+#include <fmt/ranges.h>
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
@@ -9,6 +11,7 @@
 
 #include "commands/commands.h"
 #include "util/error.h"
+#include "util/interrupt.h"
 #include "util/logging.h"
 #include "util/memory.h"
 
@@ -16,6 +19,11 @@ int main(int argc, char** argv) {
   satsplat::KeepFreedMemoryForReuse();  // per-step buffers reuse the heap (src/util/memory.h)
   CLI::App app{"satsplat: city-scale 3D reconstruction from multi-date satellite images (SatSplatDiff)"};
   app.require_subcommand(1);
+  app.footer(fmt::format(
+      "Exit status: 0 success; 1 an error (one line naming the file and the problem); {} interrupted by SIGTERM "
+      "or SIGINT after saving a checkpoint (reconstruct, run, demo: rerun the same command, `run --resume`, to "
+      "continue); other values are CLI11's for a bad command line.",
+      satsplat::kExitInterrupted));
   std::string log_level = "info";
   app.add_option("--log-level", log_level, "debug, info, warn or error")->default_val("info");
   app.set_version_flag("--version", "satsplat 0.1.0");
@@ -37,6 +45,9 @@ int main(int argc, char** argv) {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
+  } catch (const satsplat::Interrupted& e) {
+    std::fprintf(stderr, "satsplat: interrupted: %s\n", e.what());
+    return satsplat::kExitInterrupted;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "satsplat: error: %s\n", e.what());
     return 1;

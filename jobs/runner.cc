@@ -11,6 +11,7 @@
 #include "io/raster.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "util/interrupt.h"
 #include "util/time.h"
 #include "util/timer.h"
 
@@ -141,13 +142,17 @@ void DiscardJob(const fs::path& out, const std::vector<std::unique_ptr<Stage>>& 
   }
 }
 
-bool RunStages(JobContext& ctx, const std::vector<std::unique_ptr<Stage>>& stages) {
+StageStatus RunStages(JobContext& ctx, const std::vector<std::unique_ptr<Stage>>& stages) {
   const fs::path records_path = ctx.Out(kStageRecordsFile);
   json records = ReadRecords(records_path);
   std::string previous_hash;
   bool earlier_ran = false;  // a stage that ran makes every later one run: their outputs derive from its
   for (const auto& stage : stages) {
     const std::string name = stage->name();
+    if (InterruptRequested()) {
+      spdlog::warn("{}: not started: {} arrived; rerun to continue", name, InterruptSignalName());
+      return StageStatus::kInterrupted;
+    }
     Timer t;  // Ready and Run: the views stage does its work in Ready
     stage->Ready(ctx);
     const StageIo io = stage->io(ctx);
@@ -162,9 +167,14 @@ bool RunStages(JobContext& ctx, const std::vector<std::unique_ptr<Stage>>& stage
         if (!fs::exists(ctx.Out(in))) Fail("stage '{}' needs {} which no earlier stage wrote", name, in);
       }
       spdlog::info("{}: running ({})", name, why);
-      if (stage->Run(ctx) == StageStatus::kStopped) {
+      const StageStatus status = stage->Run(ctx);
+      if (status == StageStatus::kStopped) {
         spdlog::info("{}: stopped early at the requested point; rerun to resume", name);
-        return false;
+        return status;
+      }
+      if (status == StageStatus::kInterrupted) {
+        spdlog::warn("{}: stopped by {}, its state saved; rerun to resume", name, InterruptSignalName());
+        return status;
       }
       spdlog::info("{}: done in {:.1f} s", name, t.Seconds());
       earlier_ran = true;
@@ -181,7 +191,7 @@ bool RunStages(JobContext& ctx, const std::vector<std::unique_ptr<Stage>>& stage
     }
     if (!io.summary.empty()) ctx.summaries.push_back(ctx.Out(io.summary));
   }
-  return true;
+  return StageStatus::kDone;
 }
 
 }  // namespace satsplat::jobs

@@ -31,8 +31,9 @@ std::string StageThatClaimsFolder(const std::filesystem::path& out);
 // runs again and none resumes from the earlier job's state. Outputs are left to be overwritten atomically.
 void DiscardJob(const std::filesystem::path& out, const std::vector<std::unique_ptr<Stage>>& stages);
 
-// Runs the stages in order. Returns false when a stage stopped early (the job is incomplete), true when every
-// stage is complete.
-bool RunStages(JobContext& ctx, const std::vector<std::unique_ptr<Stage>>& stages);
+// Runs the stages in order. Returns kDone when every stage is complete, or the status of the stage that stopped
+// early (kStopped on request, kInterrupted on SIGTERM / SIGINT; the job is incomplete). An interrupt that arrives
+// between stages stops the job before the next stage that would run.
+StageStatus RunStages(JobContext& ctx, const std::vector<std::unique_ptr<Stage>>& stages);
 
 }  // namespace satsplat::jobs

@@ -15,6 +15,9 @@ namespace satsplat::jobs {
 enum class StageStatus {
   kDone,     // outputs written
   kStopped,  // stopped on request before its end (a checkpoint holds its state); the job stops here
+  // stopped by SIGTERM or SIGINT (util/interrupt.h) at a step boundary, its state saved (a checkpoint at the
+  // iteration reached, the refine stage's finished views); the job stops here and a rerun continues it
+  kInterrupted,
 };
 
 struct StageIo {

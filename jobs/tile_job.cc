@@ -65,7 +65,9 @@ TileJobResult RunTileJob(const TileJobOptions& options) {
   }
   WriteTextAtomically(job_toml, toml);
   TileJobResult result;
-  result.complete = RunStages(ctx, stages);
+  const StageStatus status = RunStages(ctx, stages);
+  result.complete = status == StageStatus::kDone;
+  result.interrupted = status == StageStatus::kInterrupted;
   if (!result.complete) return result;
   result.dsm = ctx.Out("dsm.tif");
   result.model_h5 = ctx.Out("model.h5");

@@ -27,11 +27,15 @@ namespace satsplat::jobs {
 
 struct TileJobResult {
   std::filesystem::path dsm, model_h5, model_ply, metrics_json;
-  bool complete = false;  // false when stopped early (stop_after_iterations)
+  bool complete = false;  // false when stopped early (stop_after_iterations) or interrupted
+  // Stopped by SIGTERM or SIGINT (util/interrupt.h) with its state saved: a rerun continues it.
+  bool interrupted = false;
 };
 
-// Runs the job. Throws satsplat::Error / FileError on bad input (fewer than 2 images, an init DSM in another
-// CRS or not covering the images, a bad configuration).
+// Runs the job. An interrupt (SIGTERM, SIGINT; the caller installs the handlers, util/interrupt.h) stops it at the
+// next step boundary with a checkpoint: the result is incomplete and interrupted. Throws satsplat::Error /
+// FileError on bad input (fewer than 2 images, an init DSM in another CRS or not covering the images, a bad
+// configuration).
 TileJobResult RunTileJob(const TileJobOptions& options);
 
 // True when `out` holds a complete tile job of configuration `config_toml` whose outputs read back: metrics.json

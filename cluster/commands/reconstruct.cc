@@ -19,6 +19,7 @@
 #include "synth/synth.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "util/interrupt.h"
 #include "util/timer.h"
 
 namespace satsplat::cli {
@@ -112,7 +113,14 @@ void RegisterReconstructCommand(CLI::App& app) {
       Fail("--epsg {} is not a UTM zone (326zz or 327zz)", a->epsg);
     o.tile_epsg = a->epsg;
     o.on_step = ProgressPrinter(o.config.job.log_every);
+    InstallInterruptHandlers();  // SIGTERM / SIGINT: a checkpoint at the next step, exit kExitInterrupted
     const jobs::TileJobResult r = jobs::RunTileJob(o);
+    if (r.interrupted) {
+      throw Interrupted(
+          fmt::format("{}: reconstruct stopped by {} with its state saved; rerun the same command "
+                      "to continue",
+                      o.out.string(), InterruptSignalName()));
+    }
     const auto m = nlohmann::json::parse(ReadTextFile(r.metrics_json));
     std::cout << fmt::format("reconstruct: {} iterations, {} surfels; DSM {}, model {}, metrics {}\n",
                              m.value("iterations", 0), m.value("surfels", 0), r.dsm.string(), r.model_h5.string(),
@@ -175,7 +183,14 @@ void RegisterDemoCommand(CLI::App& app) {
     o.config.refine.sampler.image_size = kDemoRefineImagePx;
     o.config.refine.densify_start = o.config.refine.densify_every = kDemoRefineDensifyEvery;
     o.on_step = ProgressPrinter(o.config.job.log_every);
+    InstallInterruptHandlers();  // SIGTERM / SIGINT: a checkpoint at the next step, exit kExitInterrupted
     const jobs::TileJobResult r = jobs::RunTileJob(o);
+    if (r.interrupted) {
+      throw Interrupted(
+          fmt::format("{}: demo stopped by {} with its state saved; rerun the same command "
+                      "to continue",
+                      o.out.string(), InterruptSignalName()));
+    }
     const auto m = nlohmann::json::parse(ReadTextFile(r.metrics_json));
     eval::DsmEvalInputs in;
     in.pred = r.dsm;

@@ -16,6 +16,7 @@
 #include "commands/commands.h"
 #include "mosaic/mosaic.h"
 #include "util/error.h"
+#include "util/interrupt.h"
 
 namespace satsplat::cli {
 namespace fs = std::filesystem;
@@ -64,6 +65,7 @@ void RegisterRunCommand(CLI::App& app) {
   cmd->callback([a] {
     int exit_code = 0;
     std::string error;
+    bool interrupted = false;
     {
       MpiSession mpi;
       try {
@@ -73,14 +75,25 @@ void RegisterRunCommand(CLI::App& app) {
         o.resume = a->resume;
         o.blend_band_m = a->blend_band_m;
         o.config = jobs::LoadJobConfig(a->config, a->sets);
+        InstallInterruptHandlers();  // SIGTERM / SIGINT: tiles checkpoint and stop, exit kExitInterrupted
         const cluster::GpuBinding gpu = cluster::BindGpu(MPI_COMM_WORLD);
         spdlog::info("rank {} of {}: {}", mpi.rank(), mpi.size(), gpu.Describe());
         const cluster::RunSummary s = cluster::RunPlan(o, MPI_COMM_WORLD);
         if (mpi.rank() == 0) {
           std::cout << fmt::format(
-              "run: {} tiles: {} done ({} reused from an earlier run), {} failed, {} skipped; "
+              "run: {} tiles: {} done ({} reused from an earlier run), {} failed, {} interrupted, {} skipped; "
               "status {}\n",
-              s.tiles, s.done + s.reused, s.reused, s.failed, s.skipped, (o.out / "status.json").string());
+              s.tiles, s.done + s.reused, s.reused, s.failed, s.interrupted, s.skipped,
+              (o.out / "status.json").string());
+        }
+        if (s.interrupted > 0 || s.pending > 0) {
+          interrupted = true;
+          Fail(
+              "{}: run stopped by a signal ({} tile(s) interrupted with their checkpoints, {} not started); "
+              "`run --resume` continues it",
+              o.out.string(), s.interrupted, s.pending);
+        }
+        if (mpi.rank() == 0) {
           if (!a->no_mosaic && s.done + s.reused > 0) {
             cluster::MosaicRun(o.out, o.blend_band_m);
             std::cout << "run: mosaic in " << (o.out / "mosaic").string() << "\n";
@@ -103,6 +116,10 @@ void RegisterRunCommand(CLI::App& app) {
         spdlog::debug("rank {}: {}", mpi.rank(), error);
         error.clear();
       }
+    }
+    if (interrupted) {
+      if (!error.empty()) throw Interrupted(error);
+      std::exit(kExitInterrupted);
     }
     if (!error.empty()) throw Error(error);
     if (exit_code != 0) std::exit(exit_code);

@@ -17,6 +17,8 @@
 #include "tiling/plan.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "util/folder_lock.h"
+#include "util/interrupt.h"
 #include "util/time.h"
 #include "util/timer.h"
 
@@ -62,12 +64,17 @@ void ShareOutcome(std::string* error, int rank, MPI_Comm comm) {
 struct Outcome {
   int tile = kStop;
   bool ok = false;
+  bool interrupted = false;  // stopped by SIGTERM / SIGINT with its checkpoint: "interrupted", not failed
   double seconds = 0;
   std::string message;
 };
 
 json OutcomeJson(const Outcome& o) {
-  return {{"tile", o.tile}, {"ok", o.ok}, {"seconds", o.seconds}, {"message", o.message}};
+  return {{"tile", o.tile},
+          {"ok", o.ok},
+          {"interrupted", o.interrupted},
+          {"seconds", o.seconds},
+          {"message", o.message}};
 }
 
 Outcome OutcomeFromJson(const std::string& s) {
@@ -75,6 +82,7 @@ Outcome OutcomeFromJson(const std::string& s) {
   Outcome o;
   o.tile = j.value("tile", kStop);
   o.ok = j.value("ok", false);
+  o.interrupted = j.value("interrupted", false);
   o.seconds = j.value("seconds", 0.0);
   o.message = j.value("message", "");
   return o;
@@ -106,7 +114,12 @@ Outcome RunTile(const tiling::Plan& plan, int index, const RunOptions& options, 
     };
     const jobs::TileJobResult r = jobs::RunTileJob(jo);
     o.ok = r.complete;
-    if (!r.complete) o.message = "stopped before completion";
+    o.interrupted = r.interrupted;
+    if (r.interrupted) {
+      o.message = "stopped by " + InterruptSignalName() + " with its checkpoint; run --resume continues it";
+    } else if (!r.complete) {
+      o.message = "stopped before completion";
+    }
   } catch (const std::exception& e) {
     o.ok = false;
     o.message = e.what();
@@ -114,6 +127,8 @@ Outcome RunTile(const tiling::Plan& plan, int index, const RunOptions& options, 
   o.seconds = timer.Seconds();
   if (o.ok) {
     spdlog::info("rank {} tile {}: done in {:.1f} s", rank, t.id, o.seconds);
+  } else if (o.interrupted) {
+    spdlog::warn("rank {} tile {}: interrupted after {:.1f} s: {}", rank, t.id, o.seconds, o.message);
   } else {
     spdlog::error("rank {} tile {}: failed after {:.1f} s: {}", rank, t.id, o.seconds, o.message);
   }
@@ -135,7 +150,7 @@ class Status {
     t["state"] = state;
     // Seconds since the run started, for timelines (the ISO times have whole seconds only).
     if (state == "running") t["started_s"] = timer_.Seconds();
-    if (state == "done" || state == "failed") t["finished_s"] = timer_.Seconds();
+    if (state == "done" || state == "failed" || state == "interrupted") t["finished_s"] = timer_.Seconds();
     for (auto it = extra.begin(); it != extra.end(); ++it) t[it.key()] = it.value();
     Write();
   }
@@ -144,7 +159,7 @@ class Status {
   }
   void Write() const {
     json counts = json::object();
-    for (const char* s : {"pending", "running", "done", "failed", "skipped"}) counts[s] = Count(s);
+    for (const char* s : {"pending", "running", "done", "failed", "interrupted", "skipped"}) counts[s] = Count(s);
     const json j = {{"format", "satsplat-run-status"},
                     {"version", kStatusFormatVersion},
                     {"updated", NowIso()},
@@ -220,9 +235,13 @@ void Coordinate(const tiling::Plan& plan, const RunOptions& options, std::deque<
   std::mutex mu;
   std::vector<std::pair<int, std::optional<Outcome>>> events;  // (rank 0's started tile, finished outcome)
   bool local_finished = false;                                 // rank 0's worker has taken kStop
+  // After an interrupt (this rank's signal, or a tile interrupted on any rank) no tile starts: the rest stay
+  // pending for `run --resume`.
+  bool stopping = false;
   auto take = [&]() -> int {
     std::lock_guard<std::mutex> lock(mu);
-    if (queue.empty()) {
+    if (InterruptRequested()) stopping = true;
+    if (queue.empty() || stopping) {
       local_finished = true;
       return kStop;
     }
@@ -243,6 +262,14 @@ void Coordinate(const tiling::Plan& plan, const RunOptions& options, std::deque<
     if (o.ok) {
       ++summary->done;
       status->Set(o.tile, "done", {{"rank", rank}, {"seconds", o.seconds}, {"finished", NowIso()}});
+    } else if (o.interrupted) {
+      ++summary->interrupted;
+      {
+        std::lock_guard<std::mutex> lock(mu);
+        stopping = true;
+      }
+      status->Set(o.tile, "interrupted",
+                  {{"rank", rank}, {"seconds", o.seconds}, {"finished", NowIso()}, {"message", o.message}});
     } else {
       ++summary->failed;
       status->Set(o.tile, "failed",
@@ -280,7 +307,8 @@ void Coordinate(const tiling::Plan& plan, const RunOptions& options, std::deque<
         int next = kStop;
         {
           std::lock_guard<std::mutex> lock(mu);
-          if (!queue.empty()) next = queue.front(), queue.pop_front();
+          if (InterruptRequested()) stopping = true;
+          if (!queue.empty() && !stopping) next = queue.front(), queue.pop_front();
         }
         if (next != kStop) status->Set(next, "running", {{"rank", worker}, {"started", NowIso()}});
         MPI_Send(&next, 1, MPI_INT, worker, kTagAssign, comm);
@@ -294,6 +322,7 @@ void Coordinate(const tiling::Plan& plan, const RunOptions& options, std::deque<
     if (!busy) std::this_thread::sleep_for(kPollInterval);
   }
   local.join();
+  summary->pending = int(queue.size());  // tiles no rank took: the run stopped on a signal
 }
 
 }  // namespace
@@ -307,9 +336,11 @@ RunSummary RunPlan(const RunOptions& options, MPI_Comm comm) {
   std::optional<tiling::Plan> plan;
   std::optional<Status> status;
   std::deque<int> queue;
+  std::optional<FolderLock> lock;  // rank 0 holds the run folder; each tile job locks its own tile folder
   try {
     plan = tiling::ReadPlan(options.plan);
     if (rank == 0) {
+      lock.emplace(options.out);
       status.emplace(*plan, options, size);
       queue = Prepare(*plan, options, &*status, &summary);
     }
@@ -334,6 +365,9 @@ RunSummary RunPlan(const RunOptions& options, MPI_Comm comm) {
       last = RunTile(*plan, tile, options, rank);
     }
   }
+  // Every rank exits with the interrupted status when rank 0's run stopped on a signal.
+  MPI_Bcast(&summary.interrupted, 1, MPI_INT, 0, comm);
+  MPI_Bcast(&summary.pending, 1, MPI_INT, 0, comm);
   return summary;
 }
 

@@ -7,7 +7,8 @@
 //
 // OUT/plan.json       the plan (copied at the first run; a resumed run must bring the same plan)
 // OUT/job.toml        the effective job configuration, shared by every tile
-// OUT/status.json     rewritten atomically after every event (tile started, done or failed)
+// OUT/.satsplat.lock  rank 0's lock on the folder (util/folder_lock.h): one run per folder
+// OUT/status.json     rewritten atomically after every event (tile started, done, failed or interrupted)
 // OUT/tiles/<id>/     the tile jobs (jobs/tile_job.h)
 // OUT/mosaic/         dsm.tif (COG), gaussians.h5, gaussians.ply, mosaic.json
 
@@ -32,10 +33,13 @@ struct RunOptions {
 };
 
 struct RunSummary {
-  int tiles = 0, done = 0, failed = 0, skipped = 0, reused = 0;
+  // interrupted: tiles stopped by SIGTERM / SIGINT with their checkpoints (util/interrupt.h); after a signal no
+  // tile starts, and `pending` counts those left for `run --resume`. Both are broadcast to every rank.
+  int tiles = 0, done = 0, failed = 0, skipped = 0, reused = 0, interrupted = 0, pending = 0;
 };
 
-// Runs the plan on the ranks of `comm` (every rank calls it; MPI is initialised by the caller). Returns the
+// Runs the plan on the ranks of `comm` (every rank calls it; MPI is initialised by the caller, and the interrupt
+// handlers installed by it). Returns the
 // summary on every rank (rank 0's counts are authoritative). Throws Error on every rank, with rank 0's message,
 // when the run cannot start (a bad plan, OUT holding another run, ...).
 RunSummary RunPlan(const RunOptions& options, MPI_Comm comm);

@@ -27,8 +27,11 @@
 #   Site-specific options (uncomment and edit as needed):
 ##SBATCH --partition=gpu
 ##SBATCH --account=myproject
-##SBATCH --requeue
-##SBATCH --signal=B:TERM@120
+#   Time limit and preemption: Slurm sends SIGTERM to this script 120 s before the end (B: the batch shell only);
+#   the script passes it to the ranks, which checkpoint at their next step and exit 75 (satsplat's "interrupted"
+#   status), and the script then requeues the job, which resumes the run (SLURM_RESTART_COUNT > 0: --resume).
+#SBATCH --requeue
+#SBATCH --signal=B:TERM@120
 
 set -euo pipefail
 
@@ -59,6 +62,14 @@ SATSPLAT_OVERSUBSCRIBE=${SATSPLAT_OVERSUBSCRIBE:-0} # 1: mpirun --oversubscribe 
 # mpirun's --bind-to. OpenMPI binds each rank to one core by default, which would squeeze a rank's
 # OMP_NUM_THREADS threads onto one core; `none` leaves the placement to the allocation's cpuset.
 SATSPLAT_MPIRUN_BIND=${SATSPLAT_MPIRUN_BIND:-none}
+# Seconds mpirun waits after passing SIGTERM to the ranks before it kills them (OpenMPI's
+# odls_base_sigkill_timeout, 1 s by default: too short for a rank to write its checkpoint).
+SATSPLAT_MPIRUN_KILL_WAIT=${SATSPLAT_MPIRUN_KILL_WAIT:-60}
+# 1 (default): when satsplat exits with the interrupted status, `scontrol requeue` the job; 0: just exit.
+SATSPLAT_REQUEUE=${SATSPLAT_REQUEUE:-1}
+# satsplat's exit status after SIGTERM / SIGINT with its state saved (satsplat::kExitInterrupted, sysexits'
+# EX_TEMPFAIL; `satsplat --help` lists the exit statuses).
+SATSPLAT_EXIT_INTERRUPTED=75
 
 die() { echo "satsplat-run.sbatch: $*" >&2; exit 2; }
 
@@ -101,6 +112,7 @@ case "$SATSPLAT_LAUNCHER" in
     [ "$(id -u)" -ne 0 ] || launch+=(--allow-run-as-root)
     [ "$SATSPLAT_OVERSUBSCRIBE" != 1 ] || launch+=(--oversubscribe)
     [ -z "$SATSPLAT_MPIRUN_BIND" ] || launch+=(--bind-to "$SATSPLAT_MPIRUN_BIND")
+    launch+=(--mca odls_base_sigkill_timeout "$SATSPLAT_MPIRUN_KILL_WAIT")
     launch+=(-x OMP_NUM_THREADS)
     words "$SATSPLAT_MPIRUN_ARGS"; launch+=("${_words[@]}")
     ;;
@@ -118,9 +130,31 @@ echo "satsplat-run.sbatch: job ${SLURM_JOB_ID:-?} (${SLURM_JOB_NAME:-?}) on ${SL
 echo "satsplat-run.sbatch: started $(date -u +%Y-%m-%dT%H:%M:%SZ); OMP_NUM_THREADS=$OMP_NUM_THREADS"
 echo "satsplat-run.sbatch: ${launch[*]:+${launch[*]} }${cmd[*]}"
 
+# The step runs in the background so that this shell can take Slurm's SIGTERM (--signal=B:TERM@...) or a SIGINT
+# and pass it on: srun forwards it to every task, mpirun to its ranks, `none` is satsplat itself.
+child=
+forward() {
+  echo "satsplat-run.sbatch: $1 at $(date -u +%Y-%m-%dT%H:%M:%SZ); passing it to the step" >&2
+  [ -z "$child" ] || kill -"$1" "$child" 2>/dev/null || true
+}
+trap 'forward TERM' TERM
+trap 'forward INT' INT
+"${launch[@]}" "${cmd[@]}" &
+child=$!
 status=0
-"${launch[@]}" "${cmd[@]}" || status=$?
+wait "$child" || status=$?
+# A trapped signal ends `wait` early (status 128 + signal): wait on until the step itself has exited.
+while kill -0 "$child" 2>/dev/null; do
+  status=0
+  wait "$child" || status=$?
+done
+trap - TERM INT
 
 echo "satsplat-run.sbatch: finished $(date -u +%Y-%m-%dT%H:%M:%SZ) with exit status $status" \
      "(status file: $SATSPLAT_OUT/status.json)"
+if [ "$status" -eq "$SATSPLAT_EXIT_INTERRUPTED" ] && [ "$SATSPLAT_REQUEUE" = 1 ] && [ -n "${SLURM_JOB_ID:-}" ]; then
+  # Interrupted with its checkpoints written: back into the queue; the requeued job resumes the run.
+  echo "satsplat-run.sbatch: interrupted; requeueing job $SLURM_JOB_ID (scontrol requeue)"
+  scontrol requeue "$SLURM_JOB_ID" || echo "satsplat-run.sbatch: scontrol requeue $SLURM_JOB_ID failed" >&2
+fi
 exit "$status"

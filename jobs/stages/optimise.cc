@@ -13,6 +13,7 @@
 #include "optim/trainer.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "util/interrupt.h"
 #include "util/timer.h"
 
 namespace satsplat::jobs {
@@ -99,6 +100,12 @@ class OptimiseStage : public Stage {
       if (ctx.options.stop_after_iterations >= 0 && run >= ctx.options.stop_after_iterations) {
         SaveCheckpoint(ctx, trainer);
         return StageStatus::kStopped;
+      }
+      if (InterruptRequested()) {  // SIGTERM / SIGINT: no iteration since the last checkpoint is lost
+        SaveCheckpoint(ctx, trainer);
+        spdlog::warn("optimise: {} at iteration {}: checkpoint written", InterruptSignalName(),
+                     trainer.iteration());
+        return StageStatus::kInterrupted;
       }
       last = trainer.Step();
       ++run;

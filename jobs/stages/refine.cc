@@ -31,6 +31,7 @@
 #include "refine/sampler.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "util/interrupt.h"
 #include "util/timer.h"
 #include "worker/client.h"
 #include "worker/files.h"
@@ -286,6 +287,11 @@ class RefineStage : public Stage {
         if (files) {
           ++reused;
         } else {
+          if (InterruptRequested()) {  // the manifest holds the views refined so far; a rerun reuses them
+            spdlog::warn("refine: {} in cycle {} before view {}: the views refined so far are kept",
+                         InterruptSignalName(), k, v.index);
+            return StageStatus::kInterrupted;  // the client's destructor ends the worker
+          }
           io::Image input = refine::RenderPseudoInput(model.surfels, reference, v, oo);
           const fs::path in = ctx.Out(CycleFile(k, InputName(v.index)));
           const fs::path out = ctx.Out(CycleFile(k, ViewName(v.index)));
@@ -295,7 +301,15 @@ class RefineStage : public Stage {
           params.seed = refine::WorkerSeed(cfg.job.seed, k, v.index);
           params.width = v.camera.width;
           params.height = v.camera.height;
-          const worker::CallInfo info = client.Refine(in, out, params);
+          worker::CallInfo info;
+          try {
+            info = client.Refine(in, out, params);
+          } catch (const Error&) {
+            // The signal reached the worker too (Ctrl-C to the process group, Slurm's SIGTERM to the job's
+            // processes): an interrupt, not a failure; the manifest keeps the views done.
+            if (InterruptRequested()) return StageStatus::kInterrupted;
+            throw;
+          }
           ++cycle_requests;
           cycle_worker_seconds += info.worker_seconds;
           auto& list = manifest["views"];
@@ -329,6 +343,14 @@ class RefineStage : public Stage {
       Timer train_timer;
       optim::StepStats last;
       while (trainer.iteration() < co.iterations) {
+        if (InterruptRequested()) {
+          // A checkpoint at the iteration reached: no iteration is lost. Off a densification step the resumed
+          // cycle restarts the densification statistics of the interval (docs/reliability.md).
+          WriteCheckpoint(checkpoint, trainer.SaveState());
+          spdlog::warn("refine: {} in cycle {} at iteration {}: checkpoint written", InterruptSignalName(), k,
+                       trainer.iteration());
+          return StageStatus::kInterrupted;  // the client's destructor ends the worker
+        }
         last = trainer.Step();
         if (ctx.options.on_step) ctx.options.on_step(last, co.iterations);
         const int it = trainer.iteration();

@@ -5,7 +5,7 @@ satsplat_add_test(cli synth_cli SOURCES synth_cli_test.cc DEPS satsplat::util nl
                   LABELS slow)
 target_compile_definitions(cli_synth_cli_test PRIVATE SATSPLAT_EXE="$<TARGET_FILE:satsplat>")
 add_dependencies(cli_synth_cli_test satsplat)
-satsplat_add_test(cli reconstruct_cli SOURCES reconstruct_cli_test.cc DEPS satsplat::util nlohmann_json::nlohmann_json
+satsplat_add_test(cli reconstruct_cli SOURCES reconstruct_cli_test.cc DEPS satsplat::util satsplat::io nlohmann_json::nlohmann_json
                   LABELS e2e)
 target_compile_definitions(cli_reconstruct_cli_test PRIVATE SATSPLAT_EXE="$<TARGET_FILE:satsplat>")
 add_dependencies(cli_reconstruct_cli_test satsplat)

@@ -1,5 +1,5 @@
 satsplat_add_test(jobs config SOURCES config_test.cc DEPS satsplat::jobs)
-satsplat_add_test(jobs tile_job SOURCES tile_job_test.cc DEPS satsplat::jobs satsplat::synth satsplat::io
+satsplat_add_test(jobs tile_job SOURCES tile_job_test.cc DEPS satsplat::jobs satsplat::synth satsplat::io GDAL::GDAL
                   nlohmann_json::nlohmann_json LABELS e2e)
 satsplat_add_test(jobs checkpoint SOURCES checkpoint_test.cc DEPS satsplat::jobs)
 satsplat_add_test(jobs runner SOURCES runner_test.cc DEPS satsplat::jobs nlohmann_json::nlohmann_json)

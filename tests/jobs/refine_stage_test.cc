@@ -6,14 +6,18 @@
 #include <unistd.h>
 
 #include <cmath>
+#include <csignal>
 #include <filesystem>
+#include <memory>
 #include <nlohmann/json.hpp>
 
 #include "io/model_store.h"
+#include "jobs/checkpoint.h"
 #include "jobs/tile_job.h"
 #include "synth_scene.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "util/interrupt.h"
 #include "util/options.h"
 
 namespace satsplat::jobs {
@@ -121,6 +125,32 @@ TEST(RefineStage, AWorkerThatDoesNotExistIsAClearErrorBeforeAnyRefinement) {
   }
   EXPECT_FALSE(fs::exists(o.out / "refine/cycle_0"));
   EXPECT_FALSE(fs::exists(o.out / "refine/dsm_before.tif"));
+}
+
+// SIGTERM in the middle of a refinement cycle's training: the cycle's checkpoint holds the iteration reached and
+// its manifest the views refined; the rerun resumes the cycle there and asks the worker for nothing.
+TEST(RefineStage, SigtermCheckpointsTheCycleAndTheRerunReusesItsViews) {
+  TileJobOptions o = Options("satsplat_refine_sigterm", InTreeWorker("identity"), 1);
+  constexpr int kOptimiseSteps = 10, kSignalAtCycleStep = 7;
+  auto steps = std::make_shared<int>(0);
+  o.on_step = [steps](const optim::StepStats&, int) {
+    if (++*steps == kOptimiseSteps + kSignalAtCycleStep) std::raise(SIGTERM);
+  };
+  ClearInterrupt();  // installs the handlers, as the commands do
+  const TileJobResult first = RunTileJob(o);
+  EXPECT_TRUE(first.interrupted);
+  EXPECT_FALSE(first.complete);
+  EXPECT_EQ(ReadCheckpoint(o.out / "refine/cycle_0/checkpoint.h5").iteration, kSignalAtCycleStep);
+  EXPECT_EQ(ReadJson(o.out / "refine/cycle_0/manifest.json")["views"].size(), 3u);
+  EXPECT_FALSE(fs::exists(o.out / "refine/model.h5"));
+  ClearInterrupt();
+  o.on_step = nullptr;
+  const TileJobResult second = RunTileJob(o);
+  ASSERT_TRUE(second.complete);
+  const json summary = ReadJson(o.out / "refine/summary.json")["refine"];
+  EXPECT_EQ(summary["worker_requests_this_run"], 0);
+  EXPECT_EQ(summary["views_reused_this_run"], 3);
+  EXPECT_FALSE(fs::exists(o.out / "refine/cycle_0/checkpoint.h5"));  // removed with the finished cycle
 }
 
 TEST(RefineStage, SwitchedOffItPassesTheOptimisedModelOn) {

@@ -3,12 +3,14 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <csignal>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
 #include "jobs/stages/registry.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "util/interrupt.h"
 
 namespace satsplat::jobs {
 namespace {
@@ -32,16 +34,19 @@ class CountingStage : public Stage {
       stop_once_ = false;
       return StageStatus::kStopped;
     }
+    if (signal_after_) std::raise(SIGTERM);  // as Slurm at the time limit, while the stage runs
     WriteTextAtomically(ctx.Out(name_ + ".json"), "{\"runs\": " + std::to_string(*runs_) + "}\n");
     return StageStatus::kDone;
   }
   void StopOnce() { stop_once_ = true; }
+  void SignalAfter(bool on) { signal_after_ = on; }
 
  private:
   std::string name_;
   std::vector<std::string> keys_;
   int* runs_;
   bool stop_once_ = false;
+  bool signal_after_ = false;
 };
 
 struct Pipeline {
@@ -68,8 +73,8 @@ JobContext Context(const std::string& name) {
 TEST(Runner, SkipsCompleteStagesAndRecordsEachOne) {
   JobContext ctx = Context("satsplat_runner_skip");
   Pipeline p;
-  EXPECT_TRUE(RunStages(ctx, p.stages));
-  EXPECT_TRUE(RunStages(ctx, p.stages));
+  EXPECT_EQ(RunStages(ctx, p.stages), StageStatus::kDone);
+  EXPECT_EQ(RunStages(ctx, p.stages), StageStatus::kDone);
   EXPECT_EQ(p.runs_a, 1);
   EXPECT_EQ(p.runs_b, 1);
   EXPECT_EQ(p.runs_c, 1);
@@ -112,12 +117,31 @@ TEST(Runner, AStoppedStageStopsTheJobAndResumes) {
   JobContext ctx = Context("satsplat_runner_stop");
   Pipeline p;
   p.b->StopOnce();
-  EXPECT_FALSE(RunStages(ctx, p.stages));
+  EXPECT_EQ(RunStages(ctx, p.stages), StageStatus::kStopped);
   EXPECT_EQ(p.runs_c, 0);
   EXPECT_FALSE(fs::exists(ctx.Out("c.json")));
-  EXPECT_TRUE(RunStages(ctx, p.stages));
+  EXPECT_EQ(RunStages(ctx, p.stages), StageStatus::kDone);
   EXPECT_EQ(p.runs_a, 1);
   EXPECT_EQ(p.runs_b, 2);
+  EXPECT_EQ(p.runs_c, 1);
+}
+
+// SIGTERM while a stage runs: that stage finishes (its own loop would checkpoint), no later stage starts, and the
+// job reports itself interrupted; the rerun skips the finished stages and runs the rest.
+TEST(Runner, AnInterruptBetweenStagesStopsTheJobBeforeTheNextOne) {
+  JobContext ctx = Context("satsplat_runner_interrupt");
+  Pipeline p;
+  ClearInterrupt();  // installs the handlers
+  p.b->SignalAfter(true);
+  EXPECT_EQ(RunStages(ctx, p.stages), StageStatus::kInterrupted);
+  EXPECT_TRUE(InterruptRequested());
+  EXPECT_EQ(p.runs_b, 1);
+  EXPECT_EQ(p.runs_c, 0);
+  p.b->SignalAfter(false);
+  ClearInterrupt();
+  EXPECT_EQ(RunStages(ctx, p.stages), StageStatus::kDone);
+  EXPECT_EQ(p.runs_a, 1);
+  EXPECT_EQ(p.runs_b, 1);
   EXPECT_EQ(p.runs_c, 1);
 }
 

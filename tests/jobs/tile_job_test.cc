@@ -4,15 +4,19 @@
 #include <unistd.h>
 
 #include <cmath>
+#include <csignal>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
 #include "io/model_store.h"
 #include "io/raster.h"
+#include "jobs/checkpoint.h"
 #include "jobs/stages/registry.h"
+#include "sparse_tiff.h"
 #include "synth_scene.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "util/interrupt.h"
 
 namespace satsplat::jobs {
 namespace {
@@ -144,6 +148,39 @@ TEST(TileJob, StoppedAndResumedRunMatchesAnUninterruptedOne) {
   part.stop_after_iterations = -1;
   const TileJobResult second = RunTileJob(part);
   ASSERT_TRUE(second.complete);
+  const io::StoredModel a = io::ReadModelHdf5(full.out / "model.h5");
+  const io::StoredModel b = io::ReadModelHdf5(part.out / "model.h5");
+  ASSERT_EQ(a.surfels.size(), b.surfels.size());
+  EXPECT_TRUE(a.surfels.means_in_tile == b.surfels.means_in_tile);
+  EXPECT_TRUE(a.surfels.opacity_logits == b.surfels.opacity_logits);
+  EXPECT_TRUE(a.radiometry[3].gain == b.radiometry[3].gain);
+}
+
+// SIGTERM in the middle of the optimise stage (as Slurm sends at the time limit): the stage writes a checkpoint at
+// the iteration it reached, the job reports itself interrupted, and the rerun resumes from that iteration and
+// ends bit for bit as the uninterrupted run (past the densification window, where every resume is exact).
+TEST(TileJob, SigtermCheckpointsAtTheNextStepAndTheRerunMatchesAnUninterruptedRun) {
+  TileJobOptions full = Options("satsplat_job_sig_full", 60);
+  full.config.exports.renders = false;
+  ASSERT_TRUE(RunTileJob(full).complete);
+  TileJobOptions part = Options("satsplat_job_sig_part", 60);
+  part.config.exports.renders = false;
+  constexpr int kSignalAt = 45;  // not a checkpoint iteration (job.checkpoint_every = 20)
+  part.on_step = [](const optim::StepStats& s, int) {
+    if (s.iteration + 1 == kSignalAt) std::raise(SIGTERM);
+  };
+  ClearInterrupt();  // installs the handlers, as the commands do
+  const TileJobResult first = RunTileJob(part);
+  EXPECT_TRUE(InterruptRequested());
+  EXPECT_FALSE(first.complete);
+  EXPECT_TRUE(first.interrupted);
+  EXPECT_FALSE(fs::exists(part.out / "metrics.json"));
+  EXPECT_EQ(ReadCheckpoint(part.out / "optimise" / "checkpoint.h5").iteration, kSignalAt);
+  ClearInterrupt();
+  part.on_step = nullptr;
+  const TileJobResult second = RunTileJob(part);
+  ASSERT_TRUE(second.complete);
+  EXPECT_FALSE(second.interrupted);
   const io::StoredModel a = io::ReadModelHdf5(full.out / "model.h5");
   const io::StoredModel b = io::ReadModelHdf5(part.out / "model.h5");
   ASSERT_EQ(a.surfels.size(), b.surfels.size());

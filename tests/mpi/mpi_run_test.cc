@@ -23,6 +23,7 @@
 #include "test_util.h"
 #include "tiling/plan.h"
 #include "util/atomic_file.h"
+#include "util/folder_lock.h"
 
 namespace satsplat {
 namespace {
@@ -325,6 +326,92 @@ TEST(MpiRun, AKilledRankThenResumeCompletesWithoutRedoingFinishedTiles) {
   }
   EXPECT_TRUE(fs::exists(out / "mosaic/dsm.tif"));
   ExpectNothingHalfWritten(out, config.ToToml());
+}
+
+// SIGTERM to every rank (as srun passes on Slurm's time-limit signal) while tiles run: each running tile writes
+// its checkpoint at the step it reached and is recorded "interrupted", not failed; no tile starts after it; the
+// run exits 75 (kExitInterrupted); --resume continues the interrupted tiles from their checkpoints' iterations.
+TEST(MpiRun, SigtermInterruptsTheRunningTilesAndResumeContinuesThem) {
+  const Scene& s = TinyPlan();
+  const fs::path dir = testing::FreshDir("mpi", "term_" + std::to_string(::getpid()));
+  const fs::path out = dir / "run";
+  const int iterations = 60;
+  const std::string cmd = Mpiexec(2) + SATSPLAT_EXE + " run " + s.plan.string() + " --out " + out.string() + " " +
+                          Sets(s.dsm, iterations);
+  const pid_t child = fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    setpgid(0, 0);
+    execl("/bin/sh", "sh", "-c", (cmd + " > " + (dir / "first.log").string() + " 2>&1").c_str(), nullptr);
+    _exit(127);
+  }
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(240);
+  bool signalled = false;
+  while (std::chrono::steady_clock::now() < deadline && !signalled) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    json st;
+    try {
+      st = Status(out);
+    } catch (const std::exception&) {
+      continue;
+    }
+    if (st["counts"]["done"].get<int>() >= 1 && st["counts"]["running"].get<int>() >= 1) {
+      const auto pids = RankPids(out);
+      if (pids.size() < 2) continue;
+      for (pid_t p : pids) ::kill(p, SIGTERM);
+      signalled = true;
+    }
+  }
+  ASSERT_TRUE(signalled) << ReadTextFile(dir / "first.log");
+  int raw = 0;
+  ASSERT_EQ(waitpid(child, &raw, 0), child);
+  const std::string first = ReadTextFile(dir / "first.log");
+  ASSERT_TRUE(WIFEXITED(raw)) << first;
+  EXPECT_EQ(WEXITSTATUS(raw), 75) << first;
+  const json st = Status(out);
+  EXPECT_EQ(st["counts"]["failed"], 0) << st.dump(2);
+  EXPECT_GE(st["counts"]["interrupted"].get<int>(), 1) << st.dump(2);
+  EXPECT_EQ(st["counts"]["running"], 0) << st.dump(2);
+  EXPECT_LT(st["counts"]["done"].get<int>(), 9) << st.dump(2);
+  EXPECT_FALSE(fs::exists(out / "mosaic" / "dsm.tif"));
+  std::vector<int> resume_at;  // the interrupted tiles' checkpoint iterations
+  for (const json& t : st["tiles"]) {
+    if (t["state"] != "interrupted") continue;
+    EXPECT_NE(t.value("message", "").find("SIGTERM"), std::string::npos) << t.dump();
+    const fs::path ck = out / "tiles" / t["id"].get<std::string>() / "optimise" / "checkpoint.h5";
+    if (fs::exists(ck)) resume_at.push_back(jobs::ReadCheckpoint(ck).iteration);
+  }
+  jobs::JobConfig config;
+  config.Set("initialise.dsm=\"" + s.dsm.string() + "\"");
+  config.Set("optimise.iterations=" + std::to_string(iterations));
+  config.Set("refine.enabled=false");
+  config.Set("export.renders=false");
+  ExpectNothingHalfWritten(out, config.ToToml());
+
+  ASSERT_EQ(Shell(cmd + " --resume", dir / "second.log"), 0) << ReadTextFile(dir / "second.log");
+  const std::string second = ReadTextFile(dir / "second.log");
+  EXPECT_EQ(Status(out)["counts"]["done"], 9);
+  for (int it : resume_at) {
+    EXPECT_GT(it, 0);
+    EXPECT_NE(second.find("resuming at iteration " + std::to_string(it) + " "), std::string::npos) << second;
+  }
+  EXPECT_TRUE(fs::exists(out / "mosaic/dsm.tif"));
+}
+
+// One run per folder: while another process holds the run folder's lock, `run` is refused naming its pid.
+TEST(RunCli, ASecondRunOnTheSameFolderIsRefusedNamingTheHolder) {
+  const Scene& s = TinyPlan();
+  const fs::path dir = testing::FreshDir("mpi", "lock_" + std::to_string(::getpid()));
+  const fs::path out = dir / "run";
+  const FolderLock held(out);
+  EXPECT_EQ(Shell(std::string(SATSPLAT_EXE) + " run " + s.plan.string() + " --out " + out.string() + " " +
+                      Sets(s.dsm, 2),
+                  dir / "a.log"),
+            1);
+  const std::string a = ReadTextFile(dir / "a.log");
+  EXPECT_NE(a.find("another satsplat process is writing here"), std::string::npos) << a;
+  EXPECT_NE(a.find("pid " + std::to_string(::getpid())), std::string::npos) << a;
+  EXPECT_FALSE(fs::exists(out / "status.json"));
 }
 
 TEST(RunCli, RefusesAFolderHoldingARunWithoutResumeAndAnotherConfigWithIt) {

@@ -1,9 +1,11 @@
 #include "util/folder_lock.h"
 
 #include <gtest/gtest.h>
+#include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <climits>
 #include <filesystem>
 #include <optional>
 
@@ -49,6 +51,48 @@ TEST(FolderLock, AChildProcessSeesTheLock) {
   ASSERT_EQ(::waitpid(child, &status, 0), child);
   EXPECT_TRUE(WIFEXITED(status));
   EXPECT_EQ(WEXITSTATUS(status), 0);
+}
+
+// A forked child holds the lock: the parent is refused with the child's host and pid named; once the child has
+// died (SIGKILL: no destructor runs), the kernel has released the lock and the parent takes it.
+TEST(FolderLock, HeldByAChildUntilItDies) {
+  const fs::path d = fs::temp_directory_path() / ("satsplat_lock_holder_" + std::to_string(::getpid()));
+  fs::remove_all(d);
+  int ready[2];
+  ASSERT_EQ(::pipe(ready), 0);
+  const pid_t child = ::fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    ::close(ready[0]);
+    try {
+      FolderLock held(d);
+      const char ok = 'k';
+      if (::write(ready[1], &ok, 1) != 1) ::_exit(2);
+      for (;;) ::pause();  // until killed
+    } catch (...) {
+      ::_exit(1);
+    }
+  }
+  ::close(ready[1]);
+  char got = 0;
+  ASSERT_EQ(::read(ready[0], &got, 1), 1);
+  ::close(ready[0]);
+  char host[HOST_NAME_MAX + 1] = {};
+  ::gethostname(host, sizeof(host) - 1);
+  try {
+    FolderLock refused(d);
+    ADD_FAILURE() << "the parent took a lock its child holds";
+  } catch (const FileError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("pid " + std::to_string(child)), std::string::npos) << m;
+    EXPECT_NE(m.find(std::string("host ") + host), std::string::npos) << m;
+    EXPECT_NE(m.find(d.string()), std::string::npos) << m;
+  }
+  ::kill(child, SIGKILL);
+  int status = 0;
+  ASSERT_EQ(::waitpid(child, &status, 0), child);
+  EXPECT_TRUE(WIFSIGNALED(status));
+  EXPECT_NO_THROW(FolderLock after(d));
 }
 
 }  // namespace
