@@ -336,6 +336,9 @@ const std::vector<Field>& Fields() {
       MakeInt("job.checkpoint_every", "iterations between checkpoints", &JobConfig::job,
               &JobSettings::checkpoint_every),
       MakeInt("job.log_every", "iterations between log lines", &JobConfig::job, &JobSettings::log_every),
+      MakeInt("job.max_alloc_mib",
+              "MiB one input-sized allocation (raster window, DSM grid) may take; larger is refused",
+              &JobConfig::job, &JobSettings::max_alloc_mib),
   };
   return fields;
 }
@@ -473,6 +476,7 @@ void ExportConfig::Check() const { SATSPLAT_CHECK_OPTION_RANGE(dsm_gsd_m, 0.01, 
 void JobSettings::Check() const {
   SATSPLAT_CHECK_OPTION_GE(checkpoint_every, 1);
   SATSPLAT_CHECK_OPTION_GE(log_every, 1);
+  SATSPLAT_CHECK_OPTION_GE(max_alloc_mib, 1);
   const std::vector<std::string> pipeline = Pipeline();
   for (std::size_t i = 0; i < pipeline.size(); ++i) {
     if (!IsRegisteredStage(pipeline[i])) {

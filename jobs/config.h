@@ -14,6 +14,7 @@
 #include "photogrammetry/fusion.h"
 #include "photogrammetry/pairs.h"
 #include "refine/refine.h"
+#include "util/memory.h"
 
 namespace satsplat::jobs {
 
@@ -78,6 +79,9 @@ struct JobSettings {
   int checkpoint_every =
       500;             // iterations between optimise checkpoints (a multiple of optimise.densification.every)
   int log_every = 50;  // iterations between progress log lines off a terminal
+  // The most one allocation whose size an input decides may take, MiB (util/memory.h: raster windows, DSM grids);
+  // a larger one is refused naming the file and the size.
+  int max_alloc_mib = int(kDefaultAllocationBudgetBytes >> 20);
   // `stages` split at the commas.
   std::vector<std::string> Pipeline() const;
   void Check() const;

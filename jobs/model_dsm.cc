@@ -9,6 +9,7 @@
 #include "io/raster.h"
 #include "photogrammetry/dsm_to_surfels.h"
 #include "splat/rasterizer.h"
+#include "util/memory.h"
 
 namespace satsplat::jobs {
 namespace fs = std::filesystem;
@@ -20,6 +21,11 @@ fs::path ModelDsmMaskPath(const fs::path& dsm_path) {
 ModelDsmStats WriteModelDsm(const JobContext& ctx, const optim::SceneModel& model, const fs::path& path) {
   const JobConfig& cfg = ctx.options.config;
   const double g = cfg.exports.dsm_gsd_m;
+  // Floats per cell the grid takes at once: the render's alpha, median and a working layer, the DSM, its mask.
+  constexpr double kFloatsPerCell = 5;
+  const double cells = std::round((ctx.x1 - ctx.x0) / g) * std::round((ctx.y1 - ctx.y0) / g);
+  CheckAllocation(path.string(), cells * kFloatsPerCell * sizeof(float),
+                  fmt::format("the model DSM grid of {:.0f} cells at {} m", cells, g));
   const int w = int(std::lround((ctx.x1 - ctx.x0) / g)), h = int(std::lround((ctx.y1 - ctx.y0) / g));
   splat::AffineCamera nadir;
   nadir.W << 1.0 / g, 0, 0, 0, -1.0 / g, 0;

@@ -11,6 +11,7 @@
 #include "util/atomic_file.h"
 #include "util/error.h"
 #include "util/folder_lock.h"
+#include "util/memory.h"
 
 namespace satsplat::jobs {
 namespace fs = std::filesystem;
@@ -39,6 +40,7 @@ bool TileOutputsValid(const fs::path& out, const std::string& config_toml, std::
 
 TileJobResult RunTileJob(const TileJobOptions& options) {
   options.config.Check();
+  SetAllocationBudgetBytes(std::size_t(options.config.job.max_alloc_mib) << 20);
   JobContext ctx;
   ctx.options = options;
   fs::create_directories(options.out);

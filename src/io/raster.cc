@@ -11,6 +11,7 @@
 
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "util/memory.h"
 
 namespace satsplat::io {
 namespace fs = std::filesystem;
@@ -179,6 +180,9 @@ Image RasterFile::Read(const std::vector<int>& band_list) const {
   if (bl.empty()) {
     for (int b = 1; b <= bands(); ++b) bl.push_back(b);
   }
+  CheckAllocation(
+      path_.string(), double(width()) * height() * double(bl.size()) * sizeof(float),
+      fmt::format("reading the whole {}x{} raster ({} bands as floats)", width(), height(), bl.size()));
   Image img(width(), height(), static_cast<int>(bl.size()));
   CPLErrorReset();
   for (std::size_t i = 0; i < bl.size(); ++i) {
@@ -362,6 +366,8 @@ Image RasterFile::ReadWindow(int col0, int row0, int w, int h, const std::vector
     FailFile(path_.string(), "window {}x{} at ({}, {}) lies outside the {}x{} raster", w, h, col0, row0, width(),
              height());
   }
+  CheckAllocation(path_.string(), double(w) * h * double(bl.size()) * sizeof(float),
+                  fmt::format("a {}x{} window of {} bands as floats", w, h, bl.size()));
   Image img(w, h, static_cast<int>(bl.size()));
   CPLErrorReset();
   for (std::size_t i = 0; i < bl.size(); ++i) {

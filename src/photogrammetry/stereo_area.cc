@@ -1,5 +1,6 @@
 #include "photogrammetry/stereo_area.h"
 
+#include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
 #include <cmath>
@@ -8,6 +9,7 @@
 #include "io/quicklook.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "util/memory.h"
 #include "util/timer.h"
 
 namespace satsplat::photogrammetry {
@@ -49,6 +51,12 @@ StereoDsm RunStereoOverArea(const std::vector<io::SatImage>& images, const Stere
     }
   }
   if (!(area.hi > area.lo)) Fail("the stereo height range {}..{} m is empty", area.lo, area.hi);
+  // The fused grid and its per-pair layers: a bound on the area before any of it is allocated.
+  constexpr double kFloatsPerCell = 8;
+  const double cells = std::round((a.e1 - a.e0) / gsd) * std::round((a.n1 - a.n0) / gsd);
+  CheckAllocation(fmt::format("stereo area E {}..{}, N {}..{}", a.e0, a.e1, a.n0, a.n1),
+                  cells * kFloatsPerCell * sizeof(float),
+                  fmt::format("its DSM grid of {:.0f} cells at {} m", cells, gsd));
   Timer timer;
   const Eigen::Vector3d origin(std::round(0.5 * (a.e0 + a.e1)), std::round(0.5 * (a.n0 + a.n1)),
                                std::round(area.lo));

@@ -4,7 +4,27 @@
 #include <malloc.h>
 #endif
 
+#include <atomic>
+
+#include "util/error.h"
+
 namespace satsplat {
+namespace {
+std::atomic<std::size_t> g_allocation_budget{kDefaultAllocationBudgetBytes};
+}  // namespace
+
+void SetAllocationBudgetBytes(std::size_t bytes) { g_allocation_budget = bytes; }
+
+std::size_t AllocationBudgetBytes() { return g_allocation_budget; }
+
+void CheckAllocation(const std::string& path, double bytes, const std::string& what) {
+  const double budget = double(AllocationBudgetBytes());
+  if (!(bytes <= budget)) {
+    constexpr double kMiB = 1024.0 * 1024.0;
+    FailFile(path, "{} needs {:.0f} MiB, more than the allocation budget of {:.0f} MiB (job.max_alloc_mib)", what,
+             bytes / kMiB, budget / kMiB);
+  }
+}
 
 bool KeepFreedMemoryForReuse() {
 #if defined(__GLIBC__)

@@ -9,8 +9,10 @@
 #include <vector>
 
 #include "io/satnerf_json.h"
+#include "sparse_tiff.h"
 #include "test_util.h"
 #include "util/error.h"
+#include "util/memory.h"
 
 namespace satsplat::io {
 namespace {
@@ -69,6 +71,47 @@ TEST(Raster, IntegerTypesAreRoundedAndClamped) {
   EXPECT_EQ(back.at(2, 0, 3), 255.f);
   EXPECT_FALSE(f.HasRpc());
   EXPECT_THROW(f.ReadRpc(), FileError);
+}
+
+// A delivery-sized header (60,000 x 60,000 RGB, sparse: only one block is on disk): a window reads, the whole
+// image (41 GiB as floats) is refused naming the file and the size instead of ending in std::bad_alloc, and a
+// window above a lowered budget is refused the same way.
+TEST(Raster, ReadsAreBoundByTheAllocationBudget) {
+  const fs::path d = FreshDir("budget");
+  const fs::path big = d / "huge.tif";
+  {
+    Image block(64, 64, 3, 7.0f);
+    GeoTiffOptions o;
+    o.type = SampleType::kByte;
+    WriteGeoTiff(d / "block.tif", block, o);
+  }
+  testing::WriteSparseCopy(d / "block.tif", big, 60000, 60000);
+  EXPECT_LT(fs::file_size(big), std::uintmax_t(1) << 20);
+  RasterFile f(big);
+  const Image win = f.ReadWindow(0, 0, 100, 80);
+  EXPECT_EQ(win.at(2, 63, 63), 7.0f);
+  EXPECT_EQ(win.at(0, 70, 90), 0.0f);  // a block never written
+  try {
+    f.Read();
+    ADD_FAILURE() << "the whole image was read";
+  } catch (const FileError& e) {
+    EXPECT_EQ(e.path(), big.string());
+    EXPECT_NE(
+        std::string(e.what()).find("reading the whole 60000x60000 raster (3 bands as floats) needs 41199 MiB, "
+                                   "more than the allocation budget of 16384 MiB"),
+        std::string::npos)
+        << e.what();
+  }
+  SetAllocationBudgetBytes(std::size_t(1) << 20);
+  try {
+    f.ReadWindow(0, 0, 1024, 1024);
+    ADD_FAILURE() << "a 12 MiB window passed a 1 MiB budget";
+  } catch (const FileError& e) {
+    EXPECT_NE(std::string(e.what()).find("a 1024x1024 window of 3 bands as floats needs 12 MiB"),
+              std::string::npos)
+        << e.what();
+  }
+  SetAllocationBudgetBytes(kDefaultAllocationBudgetBytes);
 }
 
 TEST(Raster, OpenErrorsNameTheFile) {

@@ -365,6 +365,35 @@ TEST(TileJob, SixteenBitImagesAreStretchedByTheirWindow) {
   EXPECT_NEAR(b["psnr_before_db"].get<double>(), a["psnr_before_db"].get<double>(), 3.0);
 }
 
+// A delivery as large as real ones (60,000 x 60,000 RGB; sparse on disk: only the scene's pixels are written,
+// at their place) goes through the views stage: only the tile's window is read (as a whole image it would need
+// 41 GiB and end in std::bad_alloc or the budget's refusal). No optimisation: the job reads the views and exports.
+TEST(TileJob, ADeliverySizedImageIsReadByItsWindowOnly) {
+  const fs::path copy = fs::temp_directory_path() / ("satsplat_job_huge_scene_" + std::to_string(::getpid()));
+  fs::remove_all(copy);
+  fs::copy(TinyScene(), copy, fs::copy_options::recursive);
+  fs::path huge;
+  for (const auto& e : fs::directory_iterator(copy)) {
+    const std::string file = e.path().filename().string();
+    if (file.size() >= 8 && file.substr(file.size() - 8) == "_RGB.tif") huge = e.path();
+  }
+  ASSERT_FALSE(huge.empty());
+  const fs::path small = huge.string() + ".small.tif";
+  fs::rename(huge, small);
+  testing::WriteSparseCopy(small, huge, 60000, 60000);
+  fs::remove(small);
+  // Its depth map has the small image's size, which the dataset would refuse: leave it out (others keep theirs).
+  fs::remove(copy / "depth" / huge.filename());
+  EXPECT_EQ(io::RasterFile(huge).width(), 60000);
+  TileJobOptions o = Options("satsplat_job_huge", 0);
+  o.dataset = copy;
+  o.config.exports.renders = false;
+  const TileJobResult r = RunTileJob(o);
+  EXPECT_TRUE(r.complete);
+  const auto views = nlohmann::json::parse(ReadTextFile(o.out / "views.json"));
+  EXPECT_EQ(views["views"].size(), 12u) << views.dump(2).substr(0, 400);
+}
+
 TEST(TileJobBadInput, InitDsmInAnotherCrs) {
   TileJobOptions o = Options("satsplat_job_crs", 5);
   io::RasterFile f(InitDsm());
