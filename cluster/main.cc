@@ -6,8 +6,11 @@
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <cstdio>
 #include <exception>
+#include <string>
+#include <vector>
 
 #include "commands/commands.h"
 #include "util/error.h"
@@ -41,6 +44,26 @@ int main(int argc, char** argv) {
   satsplat::cli::RegisterBenchCommand(app);
   satsplat::cli::RegisterWorkerCommand(app);
   satsplat::cli::RegisterRenderCommand(app);
+  // The command word, checked before CLI11 parses: with --help anywhere CLI11 would print the main help and exit 0
+  // for a misspelt command (`satsplat nosuchcommand --help`).
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    if (arg == "--log-level") {
+      ++i;  // its value
+      continue;
+    }
+    if (!arg.empty() && arg[0] == '-') continue;
+    std::vector<std::string> names;
+    for (const CLI::App* c : app.get_subcommands([](const CLI::App*) { return true; })) {
+      names.push_back(c->get_name());
+    }
+    if (std::find(names.begin(), names.end(), arg) == names.end()) {
+      std::fprintf(stderr, "satsplat: error: unknown command '%s' (commands: %s; see satsplat --help)\n",
+                   arg.c_str(), fmt::format("{}", fmt::join(names, ", ")).c_str());
+      return 1;
+    }
+    break;
+  }
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

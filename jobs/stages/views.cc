@@ -263,8 +263,18 @@ void ViewsStage::Ready(JobContext& ctx) {
     ctx.views.push_back(std::move(v));
   }
   if (covering < kMinImages) {
-    FailFile(dsm_path.string(), "does not cover the area the images see ({} of {} images see its centre)",
-             covering, ctx.dataset.images.size());
+    // A DSM of another UTM zone than the images' is the usual cause: name both zones.
+    double lon = 0, lat = 0;
+    for (const auto& im : ctx.dataset.images) lon += im.rpc.lon_offset, lat += im.rpc.lat_offset;
+    const double n = double(std::max<std::size_t>(1, ctx.dataset.images.size()));
+    const geo::UtmZone images_zone = geo::UtmZoneOf(lon / n, lat / n);
+    const std::string zones =
+        images_zone.Epsg() == zone.Epsg()
+            ? ""
+            : fmt::format("; the DSM is in UTM zone {} (EPSG:{}), the images lie in zone {} (EPSG:{})",
+                          zone.Name(), zone.Epsg(), images_zone.Name(), images_zone.Epsg());
+    FailFile(dsm_path.string(), "does not cover the area the images see ({} of {} images see its centre){}",
+             covering, ctx.dataset.images.size(), zones);
   }
   ctx.source_gsd_m = gsd_sum / covering;
 }

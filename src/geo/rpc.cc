@@ -1,9 +1,11 @@
 #include "geo/rpc.h"
 
 #include <Eigen/LU>
-
 #include <cmath>
+#include <cstdlib>
 #include <sstream>
+#include <string>
+#include <vector>
 
 #include "geo/wgs84.h"
 #include "util/error.h"
@@ -19,8 +21,9 @@ struct Terms {
 
 Terms EvalTerms(double l, double p, double h) {
   Terms r;
-  r.t = {1,         l,         p,         h,         l * p,     l * h,     p * h,     l * l,     p * p, h * h,
-         p * l * h, l * l * l, l * p * p, l * h * h, l * l * p, p * p * p, p * h * h, l * l * h, p * p * h, h * h * h};
+  r.t = {1,         l,         p,         h,         l * p,     l * h,     p * h,
+         l * l,     p * p,     h * h,     p * l * h, l * l * l, l * p * p, l * h * h,
+         l * l * p, p * p * p, p * h * h, l * l * h, p * p * h, h * h * h};
   r.dl = {0, 1, 0, 0, p, h, 0, 2 * l, 0, 0, p * h, 3 * l * l, p * p, h * h, 2 * l * p, 0, 0, 2 * l * h, 0, 0};
   r.dp = {0, 0, 1, 0, l, 0, h, 0, 2 * p, 0, l * h, 0, 2 * l * p, 0, l * l, 3 * p * p, h * h, 0, 2 * p * h, 0};
   r.dh = {0, 0, 0, 1, 0, l, p, 0, 0, 2 * h, p * l, 0, 0, 2 * l * h, 0, 0, 2 * p * h, l * l, p * p, 3 * h * h};
@@ -47,7 +50,8 @@ double ParseNumber(const std::map<std::string, std::string>& md, const std::stri
   char* end = nullptr;
   const double v = std::strtod(s.c_str(), &end);
   while (end && *end && std::isspace(static_cast<unsigned char>(*end))) ++end;
-  if (end == s.c_str() || (end && *end) || !std::isfinite(v)) Fail("RPC metadata {} is not a number: '{}'", key, s);
+  if (end == s.c_str() || (end && *end) || !std::isfinite(v))
+    Fail("RPC metadata {} is not a number: '{}'", key, s);
   return v;
 }
 
@@ -55,12 +59,17 @@ RpcPolynomial ParseCoeffs(const std::map<std::string, std::string>& md, const st
   const auto it = md.find(key);
   if (it == md.end()) Fail("RPC metadata has no {}", key);
   std::istringstream ss(it->second);
+  std::vector<std::string> words;
+  for (std::string w; ss >> w;) words.push_back(w);
+  if (words.size() != 20) Fail("RPC metadata {} must hold 20 numbers, it holds {} values", key, words.size());
   RpcPolynomial c{};
   for (int i = 0; i < 20; ++i) {
-    if (!(ss >> c[i]) || !std::isfinite(c[i])) Fail("RPC metadata {} must hold 20 numbers", key);
+    const std::string& w = words[std::size_t(i)];
+    char* end = nullptr;
+    c[i] = std::strtod(w.c_str(), &end);  // reads "nan" and "inf" too, told apart below
+    if (end == w.c_str() || *end) Fail("RPC metadata {}: value {} of 20 is not a number: '{}'", key, i + 1, w);
+    if (!std::isfinite(c[i])) Fail("RPC metadata {}: value {} of 20 is not finite: '{}'", key, i + 1, w);
   }
-  std::string rest;
-  if (ss >> rest) Fail("RPC metadata {} holds more than 20 values", key);
   return c;
 }
 
@@ -160,13 +169,20 @@ RpcModel RpcModel::FromGdalMetadata(const std::map<std::string, std::string>& md
 
 std::map<std::string, std::string> RpcModel::ToGdalMetadata() const {
   auto num = [](double v) { return fmt::format("{:.17g}", v); };
-  return {{"LINE_OFF", num(row_offset)},        {"SAMP_OFF", num(col_offset)},
-          {"LAT_OFF", num(lat_offset)},         {"LONG_OFF", num(lon_offset)},
-          {"HEIGHT_OFF", num(alt_offset)},      {"LINE_SCALE", num(row_scale)},
-          {"SAMP_SCALE", num(col_scale)},       {"LAT_SCALE", num(lat_scale)},
-          {"LONG_SCALE", num(lon_scale)},       {"HEIGHT_SCALE", num(alt_scale)},
-          {"LINE_NUM_COEFF", FormatCoeffs(row_num)}, {"LINE_DEN_COEFF", FormatCoeffs(row_den)},
-          {"SAMP_NUM_COEFF", FormatCoeffs(col_num)}, {"SAMP_DEN_COEFF", FormatCoeffs(col_den)}};
+  return {{"LINE_OFF", num(row_offset)},
+          {"SAMP_OFF", num(col_offset)},
+          {"LAT_OFF", num(lat_offset)},
+          {"LONG_OFF", num(lon_offset)},
+          {"HEIGHT_OFF", num(alt_offset)},
+          {"LINE_SCALE", num(row_scale)},
+          {"SAMP_SCALE", num(col_scale)},
+          {"LAT_SCALE", num(lat_scale)},
+          {"LONG_SCALE", num(lon_scale)},
+          {"HEIGHT_SCALE", num(alt_scale)},
+          {"LINE_NUM_COEFF", FormatCoeffs(row_num)},
+          {"LINE_DEN_COEFF", FormatCoeffs(row_den)},
+          {"SAMP_NUM_COEFF", FormatCoeffs(col_num)},
+          {"SAMP_DEN_COEFF", FormatCoeffs(col_den)}};
 }
 
 }  // namespace satsplat::geo

@@ -14,6 +14,10 @@ using nlohmann::json;
 
 namespace {
 
+// The largest image side (pixels) a Sat-NeRF JSON may declare: 2^20, far above today's deliveries (a WorldView
+// or Pleiades strip is about 60,000 pixels wide); a larger one is refused as implausible, naming the file.
+constexpr double kMaxImageSidePx = 1 << 20;
+
 // A number given as a JSON number or as a numeric string ("+50.8").
 std::optional<double> AsNumber(const json& v) {
   if (v.is_number()) return v.get<double>();
@@ -103,9 +107,16 @@ SatImage ReadSatNerfJson(const fs::path& path) {
     img.name = path.stem().string();
     if (!j.contains("rpc")) Fail("missing field 'rpc'");
     img.rpc = RpcFromJson(j.at("rpc"));
+    for (const char* key : {"width", "height"}) {
+      const double v = RequireNumber(j, key);
+      if (!(v > 0) || v != std::floor(v))
+        Fail("field '{}' must be a positive whole number of pixels, got {}", key, v);
+      if (v > kMaxImageSidePx) {
+        Fail("field '{}' of {} pixels is implausibly large (at most {} accepted)", key, v, kMaxImageSidePx);
+      }
+    }
     img.width = static_cast<int>(RequireNumber(j, "width"));
     img.height = static_cast<int>(RequireNumber(j, "height"));
-    if (img.width <= 0 || img.height <= 0) Fail("width and height must be positive");
     img.sun_elevation_deg = OptionalNumber(j, "sun_elevation");
     img.sun_azimuth_deg = OptionalNumber(j, "sun_azimuth");
     img.min_alt_m = OptionalNumber(j, "min_alt");

@@ -71,6 +71,17 @@ TEST(DatasetInfo, BadInputsGiveOneLineAndExitOne) {
 TEST(Cli, UnknownCommandIsAnError) {
   const CommandResult r = RunSatsplat("frobnicate");
   EXPECT_NE(r.status, 0);
+  // With --help too (it used to print the main help and exit 0), and after a global option.
+  for (const std::string args : {"nosuchcommand --help", "--log-level warn nosuchcommand -h"}) {
+    const CommandResult h = RunSatsplat(args);
+    EXPECT_EQ(h.status, 1) << args;
+    EXPECT_NE(h.err.find("unknown command 'nosuchcommand'"), std::string::npos) << h.err;
+    EXPECT_NE(h.err.find("reconstruct"), std::string::npos) << h.err;  // the commands are listed
+  }
+  // A real command's help still works.
+  const CommandResult ok = RunSatsplat("--log-level warn reconstruct --help");
+  EXPECT_EQ(ok.status, 0) << ok.err;
+  EXPECT_NE(ok.out.find("--restart"), std::string::npos) << ok.out;
 }
 
 }  // namespace

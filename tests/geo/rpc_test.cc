@@ -49,7 +49,8 @@ TEST(Rpc, PixelConventionIsGdalMinusHalfPixel) {
   void* tr = GDALCreateRPCTransformerV2(&info, FALSE, 0.0, nullptr);
   ASSERT_NE(tr, nullptr);
   for (int i = 0; i < 5; ++i) {
-    const Eigen::Vector3d llh(im.rpc.lon_offset + (i - 2) * 4e-4, im.rpc.lat_offset + (2 - i) * 3e-4, -10.0 + 8 * i);
+    const Eigen::Vector3d llh(im.rpc.lon_offset + (i - 2) * 4e-4, im.rpc.lat_offset + (2 - i) * 3e-4,
+                              -10.0 + 8 * i);
     double x = llh.x(), y = llh.y(), z = llh.z();
     int ok = 0;
     GDALRPCTransform(tr, TRUE, 1, &x, &y, &z, &ok);  // dst (lon, lat) -> src (pixel, line)
@@ -96,6 +97,29 @@ TEST(Rpc, GdalMetadataRoundTripAndErrors) {
   bad = md;
   bad["LAT_OFF"] = "north";
   EXPECT_THROW(RpcModel::FromGdalMetadata(bad), Error);
+}
+
+// Each bad coefficient list says what is wrong: a NaN is not finite (it used to read "must hold 20 numbers"), a
+// word is not a number, a short list says how many values it has.
+TEST(Rpc, BadCoefficientsAreNamedByTheirProblem) {
+  const io::SatImage im = testing::JaxFixture();
+  const auto md = im.rpc.ToGdalMetadata();
+  auto message = [&](const std::string& value) {
+    auto bad = md;
+    bad["SAMP_DEN_COEFF"] = value;
+    try {
+      RpcModel::FromGdalMetadata(bad);
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  std::string twenty = "1";
+  for (int i = 1; i < 20; ++i) twenty += i == 6 ? " nan" : " 0";
+  EXPECT_EQ(message(twenty), "RPC metadata SAMP_DEN_COEFF: value 7 of 20 is not finite: 'nan'");
+  EXPECT_EQ(message(twenty.replace(twenty.find("nan"), 3, "x2")),
+            "RPC metadata SAMP_DEN_COEFF: value 7 of 20 is not a number: 'x2'");
+  EXPECT_EQ(message("1 2 3"), "RPC metadata SAMP_DEN_COEFF must hold 20 numbers, it holds 3 values");
 }
 
 TEST(Rpc, IncidenceOfTheFixtureIsOffNadir) {

@@ -319,6 +319,24 @@ TEST(DatasetBadInput, JsonMissingField) {
   ExpectDatasetError(d, d / "x.json", "missing field 'width'");
 }
 
+// A width of 2^62 is implausible, not "not positive" (its cast to int used to wrap round); a fraction is no size;
+// a sun elevation of 999 in a Sat-NeRF JSON is refused naming that JSON.
+TEST(DatasetBadInput, JsonImplausibleSizeAndSun) {
+  const fs::path d = FreshDir("bad_json_size");
+  json j = json::parse(ReadTextFile(kFixture));
+  j["width"] = 4611686018427387904.0;  // 2^62
+  WriteTextAtomically(d / "x.json", j.dump());
+  ExpectDatasetError(d, d / "x.json", "field 'width' of 4.611686018427388e+18 pixels is implausibly large");
+  j = json::parse(ReadTextFile(kFixture));
+  j["height"] = 12.5;
+  WriteTextAtomically(d / "x.json", j.dump());
+  ExpectDatasetError(d, d / "x.json", "field 'height' must be a positive whole number of pixels, got 12.5");
+  j = json::parse(ReadTextFile(kFixture));
+  j["sun_elevation"] = 999;
+  WriteTextAtomically(d / "x.json", j.dump());
+  ExpectDatasetError(d, d / "x.json", "sun elevation of 999 deg, outside [-90, 90]");
+}
+
 TEST(DatasetBadInput, JsonNonNumericField) {
   const fs::path d = FreshDir("bad_json_nonnumeric");
   json j = json::parse(ReadTextFile(kFixture));

@@ -407,6 +407,10 @@ TEST(TileJobBadInput, InitDsmInAnotherCrs) {
   o.config.initialise.dsm = moved.string();
   const std::string m = Message([&] { RunTileJob(o); });
   EXPECT_NE(m.find(moved.string()), std::string::npos) << m;
+  // Both zones named, not only "does not cover".
+  EXPECT_NE(m.find("the DSM is in UTM zone 18N (EPSG:32618), the images lie in zone 17N (EPSG:32617)"),
+            std::string::npos)
+      << m;
   g.georeference->epsg = 4326;
   io::WriteGeoTiff(moved, f.Read(), g);
   EXPECT_NE(Message([&] { RunTileJob(o); }).find("must be in a UTM zone"), std::string::npos);
@@ -441,6 +445,7 @@ TEST(TileJobBadInput, InitDsmNotCoveringTheImages) {
   o.config.initialise.dsm = moved.string();
   const std::string m = Message([&] { RunTileJob(o); });
   EXPECT_NE(m.find("does not cover"), std::string::npos) << m;
+  EXPECT_EQ(m.find("UTM zone"), std::string::npos) << m;  // same zone: no zones named
 }
 
 TEST(TileJobBadInput, DepthMapWithoutValues) {
