@@ -11,6 +11,7 @@
 #include "util/atomic_file.h"
 #include "util/error.h"
 #include "util/folder_lock.h"
+#include "util/memory.h"
 
 namespace satsplat::jobs {
 namespace fs = std::filesystem;
@@ -39,6 +40,7 @@ bool TileOutputsValid(const fs::path& out, const std::string& config_toml, std::
 
 TileJobResult RunTileJob(const TileJobOptions& options) {
   options.config.Check();
+  SetAllocationBudgetBytes(std::size_t(options.config.job.max_alloc_mib) << 20);
   JobContext ctx;
   ctx.options = options;
   fs::create_directories(options.out);
@@ -65,7 +67,9 @@ TileJobResult RunTileJob(const TileJobOptions& options) {
   }
   WriteTextAtomically(job_toml, toml);
   TileJobResult result;
-  result.complete = RunStages(ctx, stages);
+  const StageStatus status = RunStages(ctx, stages);
+  result.complete = status == StageStatus::kDone;
+  result.interrupted = status == StageStatus::kInterrupted;
   if (!result.complete) return result;
   result.dsm = ctx.Out("dsm.tif");
   result.model_h5 = ctx.Out("model.h5");

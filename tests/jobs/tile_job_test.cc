@@ -4,15 +4,19 @@
 #include <unistd.h>
 
 #include <cmath>
+#include <csignal>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
 #include "io/model_store.h"
 #include "io/raster.h"
+#include "jobs/checkpoint.h"
 #include "jobs/stages/registry.h"
+#include "sparse_tiff.h"
 #include "synth_scene.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "util/interrupt.h"
 
 namespace satsplat::jobs {
 namespace {
@@ -144,6 +148,39 @@ TEST(TileJob, StoppedAndResumedRunMatchesAnUninterruptedOne) {
   part.stop_after_iterations = -1;
   const TileJobResult second = RunTileJob(part);
   ASSERT_TRUE(second.complete);
+  const io::StoredModel a = io::ReadModelHdf5(full.out / "model.h5");
+  const io::StoredModel b = io::ReadModelHdf5(part.out / "model.h5");
+  ASSERT_EQ(a.surfels.size(), b.surfels.size());
+  EXPECT_TRUE(a.surfels.means_in_tile == b.surfels.means_in_tile);
+  EXPECT_TRUE(a.surfels.opacity_logits == b.surfels.opacity_logits);
+  EXPECT_TRUE(a.radiometry[3].gain == b.radiometry[3].gain);
+}
+
+// SIGTERM in the middle of the optimise stage (as Slurm sends at the time limit): the stage writes a checkpoint at
+// the iteration it reached, the job reports itself interrupted, and the rerun resumes from that iteration and
+// ends bit for bit as the uninterrupted run (past the densification window, where every resume is exact).
+TEST(TileJob, SigtermCheckpointsAtTheNextStepAndTheRerunMatchesAnUninterruptedRun) {
+  TileJobOptions full = Options("satsplat_job_sig_full", 60);
+  full.config.exports.renders = false;
+  ASSERT_TRUE(RunTileJob(full).complete);
+  TileJobOptions part = Options("satsplat_job_sig_part", 60);
+  part.config.exports.renders = false;
+  constexpr int kSignalAt = 45;  // not a checkpoint iteration (job.checkpoint_every = 20)
+  part.on_step = [](const optim::StepStats& s, int) {
+    if (s.iteration + 1 == kSignalAt) std::raise(SIGTERM);
+  };
+  ClearInterrupt();  // installs the handlers, as the commands do
+  const TileJobResult first = RunTileJob(part);
+  EXPECT_TRUE(InterruptRequested());
+  EXPECT_FALSE(first.complete);
+  EXPECT_TRUE(first.interrupted);
+  EXPECT_FALSE(fs::exists(part.out / "metrics.json"));
+  EXPECT_EQ(ReadCheckpoint(part.out / "optimise" / "checkpoint.h5").iteration, kSignalAt);
+  ClearInterrupt();
+  part.on_step = nullptr;
+  const TileJobResult second = RunTileJob(part);
+  ASSERT_TRUE(second.complete);
+  EXPECT_FALSE(second.interrupted);
   const io::StoredModel a = io::ReadModelHdf5(full.out / "model.h5");
   const io::StoredModel b = io::ReadModelHdf5(part.out / "model.h5");
   ASSERT_EQ(a.surfels.size(), b.surfels.size());
@@ -328,6 +365,35 @@ TEST(TileJob, SixteenBitImagesAreStretchedByTheirWindow) {
   EXPECT_NEAR(b["psnr_before_db"].get<double>(), a["psnr_before_db"].get<double>(), 3.0);
 }
 
+// A delivery as large as real ones (60,000 x 60,000 RGB; sparse on disk: only the scene's pixels are written,
+// at their place) goes through the views stage: only the tile's window is read (as a whole image it would need
+// 41 GiB and end in std::bad_alloc or the budget's refusal). No optimisation: the job reads the views and exports.
+TEST(TileJob, ADeliverySizedImageIsReadByItsWindowOnly) {
+  const fs::path copy = fs::temp_directory_path() / ("satsplat_job_huge_scene_" + std::to_string(::getpid()));
+  fs::remove_all(copy);
+  fs::copy(TinyScene(), copy, fs::copy_options::recursive);
+  fs::path huge;
+  for (const auto& e : fs::directory_iterator(copy)) {
+    const std::string file = e.path().filename().string();
+    if (file.size() >= 8 && file.substr(file.size() - 8) == "_RGB.tif") huge = e.path();
+  }
+  ASSERT_FALSE(huge.empty());
+  const fs::path small = huge.string() + ".small.tif";
+  fs::rename(huge, small);
+  testing::WriteSparseCopy(small, huge, 60000, 60000);
+  fs::remove(small);
+  // Its depth map has the small image's size, which the dataset would refuse: leave it out (others keep theirs).
+  fs::remove(copy / "depth" / huge.filename());
+  EXPECT_EQ(io::RasterFile(huge).width(), 60000);
+  TileJobOptions o = Options("satsplat_job_huge", 0);
+  o.dataset = copy;
+  o.config.exports.renders = false;
+  const TileJobResult r = RunTileJob(o);
+  EXPECT_TRUE(r.complete);
+  const auto views = nlohmann::json::parse(ReadTextFile(o.out / "views.json"));
+  EXPECT_EQ(views["views"].size(), 12u) << views.dump(2).substr(0, 400);
+}
+
 TEST(TileJobBadInput, InitDsmInAnotherCrs) {
   TileJobOptions o = Options("satsplat_job_crs", 5);
   io::RasterFile f(InitDsm());
@@ -341,6 +407,10 @@ TEST(TileJobBadInput, InitDsmInAnotherCrs) {
   o.config.initialise.dsm = moved.string();
   const std::string m = Message([&] { RunTileJob(o); });
   EXPECT_NE(m.find(moved.string()), std::string::npos) << m;
+  // Both zones named, not only "does not cover".
+  EXPECT_NE(m.find("the DSM is in UTM zone 18N (EPSG:32618), the images lie in zone 17N (EPSG:32617)"),
+            std::string::npos)
+      << m;
   g.georeference->epsg = 4326;
   io::WriteGeoTiff(moved, f.Read(), g);
   EXPECT_NE(Message([&] { RunTileJob(o); }).find("must be in a UTM zone"), std::string::npos);
@@ -375,6 +445,7 @@ TEST(TileJobBadInput, InitDsmNotCoveringTheImages) {
   o.config.initialise.dsm = moved.string();
   const std::string m = Message([&] { RunTileJob(o); });
   EXPECT_NE(m.find("does not cover"), std::string::npos) << m;
+  EXPECT_EQ(m.find("UTM zone"), std::string::npos) << m;  // same zone: no zones named
 }
 
 TEST(TileJobBadInput, DepthMapWithoutValues) {
