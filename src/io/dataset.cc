@@ -132,9 +132,9 @@ void ApplyMetadataSidecar(const fs::path& path, Dataset* ds) {
   }
   if (!j.contains("images") || !j["images"].is_object()) FailFile(path.string(), "needs an object 'images'");
   for (const auto& [name, fields] : j["images"].items()) {
-    const std::string& key = name;  // clang 14 cannot capture a structured binding (C++20)
+    const std::string& image = name;  // clang 14 cannot capture a structured binding (C++20)
     auto it =
-        std::find_if(ds->images.begin(), ds->images.end(), [&](const SatImage& im) { return im.name == key; });
+        std::find_if(ds->images.begin(), ds->images.end(), [&](const SatImage& im) { return im.name == image; });
     if (it == ds->images.end()) FailFile(path.string(), "names the image '{}', which the dataset lacks", name);
     if (!fields.is_object()) FailFile(path.string(), "images.{} must be an object", name);
     for (const auto& [key, value] : fields.items()) {

@@ -10,6 +10,7 @@
 #include <utility>
 
 #include "util/error.h"
+#include "util/memory.h"
 
 namespace satsplat::io {
 namespace fs = std::filesystem;
@@ -127,9 +128,6 @@ Handle FixedStringType(std::size_t bytes) {
   return t;
 }
 
-// The most bytes one dataset may ask to be read into memory: far above a city tile's model (10 million surfels
-// of 16 floats are 640 MB), far below what a corrupt header can claim (dimensions of 2^60).
-constexpr std::uint64_t kMaxDatasetReadBytes = std::uint64_t(16) << 30;
 // A fixed-length string attribute lives in its object's header (at most 64 KiB); a larger record size is corrupt.
 constexpr std::size_t kMaxFixedStringRecordBytes = std::size_t(1) << 16;
 
@@ -143,25 +141,25 @@ std::int64_t Product(const std::vector<std::int64_t>& dims) {
   return n;
 }
 
-// Refuses to read a dataset whose shape asks for more memory than any satsplat file needs
-// (kMaxDatasetReadBytes), or, stored without filters, more bytes than the file holds for it: a corrupt header,
-// not data (an unfiltered dataset's storage is exactly its elements, `file_element_bytes` each; 0: variable-
-// length elements, whose storage is not known here). Reports through `fail`, naming the dataset.
+// Refuses to read a dataset whose shape asks for more memory than the allocation budget (util/memory.h: a city
+// tile's model of 10 million surfels of 16 floats is 640 MB; a corrupt header can claim 2^60 elements), or,
+// stored without filters, more bytes than the file holds for it: a corrupt header, not data (an unfiltered
+// dataset's storage is exactly its elements, `file_element_bytes` each; 0: variable-length elements, whose
+// storage is not known here). Reports through `fail`, naming the dataset.
 template <typename FailFn>
 void CheckReadSize(hid_t dset, const std::string& path, const std::vector<std::int64_t>& dims,
                    std::size_t file_element_bytes, std::size_t memory_element_bytes, FailFn&& fail) {
-  std::uint64_t count = 1;
-  for (const std::int64_t d : dims) {
-    if (d < 0 || (d > 0 && count > kMaxDatasetReadBytes / static_cast<std::uint64_t>(d))) count = UINT64_MAX;
-    if (count != UINT64_MAX) count *= static_cast<std::uint64_t>(d);
-  }
+  double elements = 1;  // a double: a product of header dimensions cannot overflow it
+  for (const std::int64_t d : dims) elements *= double(std::max<std::int64_t>(d, 0));
+  const double bytes = elements * double(std::max<std::size_t>(1, memory_element_bytes));
   const auto shape = [&] { return fmt::format("{}", fmt::join(dims, " x ")); };
-  if (count == UINT64_MAX || count * std::max<std::size_t>(1, memory_element_bytes) > kMaxDatasetReadBytes) {
+  if (bytes > double(AllocationBudgetBytes())) {
     fail(
-        fmt::format("dataset {} claims a shape of {}, more than the {} GiB a dataset may be read into: the file "
-                    "is corrupt",
-                    Quoted(path), shape(), kMaxDatasetReadBytes >> 30));
+        fmt::format("dataset {} claims a shape of {} ({:.0f} MiB), more than the allocation budget of {} MiB "
+                    "(job.max_alloc_mib)",
+                    Quoted(path), shape(), bytes / double(1 << 20), AllocationBudgetBytes() >> 20));
   }
+  const auto count = static_cast<std::uint64_t>(elements);
   if (file_element_bytes == 0 || count == 0) return;
   Handle dcpl(H5Dget_create_plist(dset), H5Pclose);
   if (dcpl.valid() && H5Pget_nfilters(dcpl.get()) > 0) return;  // compressed: the storage can be smaller

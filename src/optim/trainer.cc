@@ -417,7 +417,9 @@ void Trainer::LoadState(const TrainerState& t) {
   model_ = t.model;
   const auto groups = NamedGroups(*this);
   for (const auto& [name, group] : t.groups) {
-    const auto it = std::find_if(groups.begin(), groups.end(), [&](const auto& g) { return g.first == name; });
+    const std::string& group_name = name;  // clang 14 cannot capture a structured binding (C++20)
+    const auto it =
+        std::find_if(groups.begin(), groups.end(), [&](const auto& g) { return g.first == group_name; });
     if (it == groups.end()) {
       const std::string kind = name.substr(0, name.find('/'));
       const bool per_image = kind != name && (kind == kGainGroup || kind == kBiasGroup || kind == kAmbientGroup ||

@@ -8,13 +8,15 @@
 # key, slurm.conf passed through SLURM_CONF, ports off the default ones; /etc is left alone), synthesises the
 # tiny scene, runs `satsplat plan`, submits the sbatch template with two tasks (srun --mpi=pmix, the template's
 # default), checks the job's state, status.json and the mosaic, then resubmits with SATSPLAT_LAUNCHER=mpirun and
-# --resume (every tile must be skipped, the mosaic rebuilt). The daemons it started are always stopped (trap
+# --resume (every tile must be skipped, the mosaic rebuilt), then a third job that gets SIGTERM mid-optimisation
+# and must be requeued by the template and resume every tile where it stopped. The daemons it started are always stopped (trap
 # EXIT). Runs as root with no stdin; a second run on the same machine works (SCRATCH_DIR is recreated).
 #
 # Environment (all optional):
 #   SATSPLAT_SLURM_PORT           first of the two ports tried for slurmctld/slurmd (default 16817)
 #   SATSPLAT_SLURM_JOB_TIMEOUT    seconds one job may take before the test gives up (default 420)
 #   SATSPLAT_SLURM_SKIP_RESUME=1  skip the second (mpirun --resume) job
+#   SATSPLAT_SLURM_SKIP_REQUEUE=1 skip the third job (SIGTERM to the batch shell, requeue, resume)
 #   SATSPLAT_SLURM_KEEP=1         keep the cluster up at the end (prints how to stop it) - for debugging only
 # Exit status: 0 pass, 1 fail, 77 skipped (not root, or no apt-get to install the packages).
 set -euo pipefail
@@ -312,6 +314,48 @@ if [ "${SATSPLAT_SLURM_SKIP_RESUME:-0}" != 1 ]; then
   submit satsplat-mpirun-resume SATSPLAT_LAUNCHER=mpirun SATSPLAT_OVERSUBSCRIBE=1 SATSPLAT_RESUME=1
   check_run mpirun-resume resumed
   jobs_run+=", mpirun --resume job $JOB"
+fi
+
+if [ "${SATSPLAT_SLURM_SKIP_REQUEUE:-0}" != 1 ]; then
+  # Time limit / preemption: SIGTERM to the batch shell (as --signal=B:TERM does) while the tiles optimise. The
+  # ranks checkpoint at their next step and exit 75, the template requeues the job, and the requeued job resumes
+  # every interrupted tile at the iteration it was interrupted at (not at the last checkpoint interval).
+  OUT_RQ=$SCR/run-requeue
+  RQ_SET="initialise.dsm=$DSM optimise.iterations=600 job.checkpoint_every=100 refine.enabled=false"
+  RQ_SET+=" export.renders=false"
+  t=$SECONDS
+  JOB=$(env SATSPLAT="$SATSPLAT" SATSPLAT_PLAN="$PLAN" SATSPLAT_OUT="$OUT_RQ" SATSPLAT_SET="$RQ_SET" \
+        sbatch --parsable --job-name=satsplat-requeue --chdir="$SCR" --nodes=1 --ntasks=2 --ntasks-per-node=2 \
+          --cpus-per-task=1 --time=15:00 --open-mode=append --output="$SCR/logs/%x-%j.out" \
+          --error="$SCR/logs/%x-%j.err" "$TEMPLATE" | cut -d';' -f1) || fail "sbatch of the requeue job failed"
+  ckpt=
+  for _ in $(seq $((JOB_TIMEOUT * 5))); do
+    ckpt=$(ls "$OUT_RQ"/tiles/*/optimise/checkpoint.h5 2>/dev/null | head -1 || true)
+    [ -n "$ckpt" ] && break
+    sleep 0.2
+  done
+  [ -n "$ckpt" ] || fail "requeue job $JOB: no tile wrote a checkpoint within $JOB_TIMEOUT s"
+  scancel --signal=TERM --batch "$JOB" || fail "scancel --signal=TERM --batch $JOB failed"
+  log "requeue job $JOB: SIGTERM to its batch shell once $ckpt appeared, after $((SECONDS - t)) s"
+  info=
+  for _ in $(seq $((JOB_TIMEOUT * 2))); do
+    info=$(scontrol show job "$JOB" 2>/dev/null || true)
+    echo "$info" | grep -q 'JobState=COMPLETED' && echo "$info" | grep -q 'Restarts=[1-9]' && break
+    echo "$info" | grep -qE 'JobState=(FAILED|CANCELLED|TIMEOUT|NODE_FAIL|OUT_OF_MEMORY)' && break
+    sleep 0.5
+  done
+  echo "$info" | grep -q 'Restarts=[1-9]' || fail "requeue job $JOB was not requeued: $(echo "$info" | grep -o 'JobState=[A-Z_]*\|Restarts=[0-9]*' | tr '\n' ' ')"
+  echo "$info" | grep -q 'JobState=COMPLETED' || fail "requeue job $JOB did not complete after its requeue: $(echo "$info" | grep -o 'JobState=[A-Z_]*' )"
+  OUT=$OUT_RQ check_run requeue
+  rq_log=$(cat "$SCR"/logs/satsplat-requeue-"$JOB".out "$SCR"/logs/satsplat-requeue-"$JOB".err 2>/dev/null)
+  stopped=$(grep -oE 'optimise: SIG[A-Z]+ at iteration [0-9]+' <<<"$rq_log" | grep -oE '[0-9]+$' | sort -n | tr '\n' ' ')
+  resumed=$(grep -oE 'optimise: resuming at iteration [0-9]+' <<<"$rq_log" | grep -oE '[0-9]+$' | sort -n | tr '\n' ' ')
+  [ -n "$stopped" ] || fail "requeue job $JOB: no rank logged a checkpoint on SIGTERM"
+  [ "$stopped" = "$resumed" ] || fail "requeue job $JOB: tiles stopped at iterations [$stopped] but resumed at [$resumed]"
+  grep -q 'requeueing job' <<<"$rq_log" || fail "requeue job $JOB: the template did not requeue it"
+  log "requeue job $JOB: stopped at iterations [$stopped], requeued, resumed at the same iterations, done after" \
+      "$((SECONDS - t)) s"
+  jobs_run+=", SIGTERM + requeue job $JOB"
 fi
 
 log "PASS: $jobs_run; logs under $SCR/logs"
