@@ -1,0 +1,111 @@
+"""The Python worker through its real entry point (python -m satsplat_worker) on tiny random-weight models."""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import tifffile
+
+from conftest import TINY_CLIP_DIM, WORKER_ROOT, WORKER_TIMEOUT_S, write_render
+
+PROMPT = "Restored satellite photo"
+
+
+def outputs_in(folder):
+    return sorted(n for n in os.listdir(folder) if not n.endswith(".log"))
+
+
+def test_flux2_klein_handshake_and_refine(models, start_worker, tmp_path):
+    w = start_worker("--backend", "flux2-klein", "--model", models["flux2-klein"], "--device", "cpu",
+                     "--prompt-embeds", models["prompt_embeds"])
+    hs = w.line()
+    assert hs == {"protocol": "satsplat-worker", "version": 1, "backend": "flux2-klein",
+                  "capabilities": ["refine"]}
+    src = write_render(str(tmp_path / "v001.tif"), 72, 60)
+    # A size that is no multiple of 16 and below the pipeline's 64 px: generated larger, resampled back.
+    reply = w.request(op="refine", input=src, output=str(tmp_path / "r001.tif"), prompt=PROMPT, seed=7,
+                      width=50, height=40)
+    assert reply["ok"], reply
+    assert reply["output"] == str(tmp_path / "r001.tif") and reply["seconds"] >= 0
+    out = tifffile.imread(reply["output"])
+    assert out.shape == (40, 50, 3) and out.dtype == np.float32
+    assert np.isfinite(out).all() and out.min() >= 0 and out.max() <= 1
+    # The same seed gives the same image; another seed another one.
+    again = w.request(op="refine", input=src, output=str(tmp_path / "r002.tif"), prompt=PROMPT, seed=7,
+                      width=50, height=40)
+    other = w.request(op="refine", input=src, output=str(tmp_path / "r003.tif"), prompt=PROMPT, seed=8,
+                      width=50, height=40)
+    assert again["ok"] and other["ok"]
+    np.testing.assert_array_equal(tifffile.imread(again["output"]), out)
+    assert not np.array_equal(tifffile.imread(other["output"]), out)
+    # No temporary file is left beside the outputs.
+    assert outputs_in(tmp_path) == ["r001.tif", "r002.tif", "r003.tif", "v001.tif"]
+    # An op the backend lacks and an unreadable input: ok false, the worker goes on.
+    bad_op = w.request(op="depth", input=src, output=str(tmp_path / "d.tif"), width=50, height=40)
+    assert not bad_op["ok"] and "cannot 'depth'" in bad_op["error"]
+    missing = w.request(op="refine", input=str(tmp_path / "none.tif"), output=str(tmp_path / "r4.tif"),
+                        prompt=PROMPT, seed=1, width=50, height=40)
+    assert not missing["ok"] and "none.tif: does not exist" in missing["error"]
+    assert not os.path.exists(tmp_path / "r4.tif")
+    shutdown = w.request(op="shutdown")
+    assert shutdown["ok"]
+    assert w.close() == 0
+
+
+def test_depth_anything_v2_depth(models, start_worker, tmp_path):
+    w = start_worker("--backend", "depth-anything-v2", "--model", models["depth-anything-v2"])
+    assert w.line()["capabilities"] == ["depth"]
+    src = write_render(str(tmp_path / "v.tif"), 45, 33)
+    reply = w.request(op="depth", input=src, output=str(tmp_path / "d.tif"), width=45, height=33)
+    assert reply["ok"], reply
+    # Depth Anything V2's relative model predicts inverse depth.
+    assert reply["depth_kind"] == "disparity"
+    d = tifffile.imread(reply["output"])
+    assert d.shape == (33, 45) and d.dtype == np.float32 and np.isfinite(d).all()
+    assert d.std() > 0  # a map, not a constant
+    assert w.close() == 0
+
+
+def test_clip_embed(models, start_worker, tmp_path):
+    w = start_worker("--backend", "clip", "--model", models["clip"])
+    assert w.line()["capabilities"] == ["embed"]
+    a = w.request(op="embed", input=write_render(str(tmp_path / "a.tif"), 40, 40, seed=1),
+                  output=str(tmp_path / "a.npy"))
+    b = w.request(op="embed", input=write_render(str(tmp_path / "b.tif"), 40, 40, hole=False, seed=2),
+                  output=str(tmp_path / "b.npy"))
+    assert a["ok"] and b["ok"], (a, b)
+    fa, fb = np.load(a["output"]), np.load(b["output"])
+    assert fa.shape == (TINY_CLIP_DIM,) and fa.dtype == np.dtype("<f4") and np.isfinite(fa).all()
+    assert not np.allclose(fa, fb)  # the features depend on the image
+    assert w.close() == 0
+
+
+def run_worker(*args):
+    env = dict(os.environ, PYTHONPATH=WORKER_ROOT)
+    return subprocess.run([sys.executable, "-m", "satsplat_worker", *args], stdin=subprocess.DEVNULL,
+                          capture_output=True, text=True, env=env, timeout=WORKER_TIMEOUT_S)
+
+
+def test_missing_model_folder_is_a_clear_error_before_the_handshake(tmp_path):
+    missing = str(tmp_path / "no-such-model")
+    for backend in ("flux2-klein", "depth-anything-v2", "clip"):
+        r = run_worker("--backend", backend, "--model", missing)
+        assert r.returncode == 2
+        assert r.stdout == ""  # no handshake
+        assert r.stderr.strip().splitlines()[-1] == f"satsplat_worker: {missing}: the model folder does not exist"
+
+
+def test_a_folder_of_another_model_is_a_clear_error(models, tmp_path):
+    r = run_worker("--backend", "flux2-klein", "--model", models["clip"])
+    assert r.returncode == 2 and r.stdout == ""
+    assert "has no model_index.json" in r.stderr.strip().splitlines()[-1]
+    r = run_worker("--backend", "clip", "--model", models["depth-anything-v2"])
+    assert r.returncode == 2 and r.stdout == ""
+    assert "holds a 'depth_anything' model, not a CLIP model" in r.stderr.strip().splitlines()[-1]
+
+
+def test_flux2_klein_without_text_encoder_needs_prompt_embeds(models):
+    r = run_worker("--backend", "flux2-klein", "--model", models["flux2-klein"], "--device", "cpu")
+    assert r.returncode == 2 and r.stdout == ""
+    assert "give the prompt's embeddings with --prompt-embeds" in r.stderr.strip().splitlines()[-1]
