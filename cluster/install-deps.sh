@@ -1,7 +1,25 @@
 #!/usr/bin/env bash
 # Installs every Debian 12 package that satsplat's build, tests and tools need.
 # Non-interactive and idempotent; run as root (or through sudo) on a fresh machine.
+# --worker: then also the Python reference worker's environment (cluster/install-worker.sh, .venv-worker/); when
+# that fails (no access to the package index) this script still succeeds, and the tests that need the
+# environment report SKIPPED.
 set -euo pipefail
+
+worker=0
+for arg in "$@"; do
+  case "$arg" in
+    --worker) worker=1 ;;
+    *) echo "install-deps: unknown argument '$arg' (usage: install-deps.sh [--worker])" >&2; exit 2 ;;
+  esac
+done
+
+install_worker() {
+  [ "$worker" -eq 1 ] || return 0
+  if ! bash "$(dirname "$0")/install-worker.sh"; then
+    echo "install-deps: the worker environment is not installed; the tests labelled worker that need it are skipped" >&2
+  fi
+}
 
 packages=(
   # toolchain
@@ -25,6 +43,7 @@ done
 
 if [ ${#missing[@]} -eq 0 ]; then
   echo "install-deps: all ${#packages[@]} packages present"
+  install_worker
   exit 0
 fi
 
@@ -38,3 +57,4 @@ echo "install-deps: installing ${missing[*]}"
 export DEBIAN_FRONTEND=noninteractive
 apt-get update -qq
 apt-get install -y -qq --no-install-recommends "${missing[@]}"
+install_worker

@@ -8,6 +8,7 @@ the handshake.
 
 import json
 import os
+import sys
 
 import numpy as np
 
@@ -95,15 +96,6 @@ class Flux2KleinBackend:
     def __init__(self, model_dir, device=None, steps=FLUX_DEFAULT_STEPS, guidance=FLUX_DEFAULT_GUIDANCE,
                  prompt_embeds=None, keep_text_encoder=False):
         _check_folder(model_dir, "model_index.json")
-        import torch
-
-        try:
-            from diffusers import Flux2KleinPipeline
-        except ImportError as e:
-            raise ModelError(f"this diffusers has no Flux2KleinPipeline ({e})") from None
-        self.device = _torch_device(device)
-        # bf16 on a GPU (the model's own precision), fp32 on a CPU (bf16 matmuls are slow or missing there).
-        self.dtype = torch.bfloat16 if self.device.type == "cuda" else torch.float32
         absent = {}
         try:
             with open(os.path.join(model_dir, "model_index.json"), encoding="utf-8") as f:
@@ -114,6 +106,18 @@ class Flux2KleinBackend:
             entry = index.get(component)
             if entry is None or (isinstance(entry, list) and None in entry):
                 absent[component] = None
+        if absent and prompt_embeds is None:
+            raise ModelError(f"{model_dir}: has no " + " or ".join(absent) + "; give the prompt's embeddings "
+                             "with --prompt-embeds FILE")
+        import torch
+
+        try:
+            from diffusers import Flux2KleinPipeline
+        except ImportError as e:
+            raise ModelError(f"this diffusers has no Flux2KleinPipeline ({e})") from None
+        self.device = _torch_device(device)
+        # bf16 on a GPU (the model's own precision), fp32 on a CPU (bf16 matmuls are slow or missing there).
+        self.dtype = torch.bfloat16 if self.device.type == "cuda" else torch.float32
         try:
             pipe = Flux2KleinPipeline.from_pretrained(model_dir, torch_dtype=self.dtype, local_files_only=True,
                                                       **absent)
@@ -141,9 +145,6 @@ class Flux2KleinBackend:
                 embeds = embeds[None]
             self.fixed_embeds = embeds.to(self.device, self.dtype)
             self._free_text_encoder()
-        elif self.pipe.text_encoder is None or self.pipe.tokenizer is None:
-            raise ModelError(f"{model_dir}: has no text encoder or tokenizer; give the prompt's embeddings "
-                             "with --prompt-embeds FILE")
 
     def generation_size(self, width, height):
         """The size the pipeline generates for a request of width x height: the same aspect, at most
@@ -162,6 +163,8 @@ class Flux2KleinBackend:
 
         import torch
 
+        if self.pipe.text_encoder is None:
+            return
         self.pipe.text_encoder = None
         self.pipe.tokenizer = None
         gc.collect()
@@ -185,6 +188,7 @@ class Flux2KleinBackend:
         self.embeds, self.encoded_prompt = embeds, prompt
         if not self.keep_text_encoder:
             self._free_text_encoder()
+            print("satsplat_worker: the prompt is encoded; the text encoder is freed", file=sys.stderr, flush=True)
         return embeds
 
     def answer(self, request):

@@ -7,7 +7,8 @@ import sys
 import numpy as np
 import tifffile
 
-from conftest import TINY_CLIP_DIM, WORKER_ROOT, WORKER_TIMEOUT_S, write_render
+from conftest import WORKER_ROOT, WORKER_TIMEOUT_S, write_render
+from tiny_models import TINY_CLIP_DIM
 
 PROMPT = "Restored satellite photo"
 
@@ -17,8 +18,7 @@ def outputs_in(folder):
 
 
 def test_flux2_klein_handshake_and_refine(models, start_worker, tmp_path):
-    w = start_worker("--backend", "flux2-klein", "--model", models["flux2-klein"], "--device", "cpu",
-                     "--prompt-embeds", models["prompt_embeds"])
+    w = start_worker("--backend", "flux2-klein", "--model", models["flux2-klein"], "--device", "cpu")
     hs = w.line()
     assert hs == {"protocol": "satsplat-worker", "version": 1, "backend": "flux2-klein",
                   "capabilities": ["refine"]}
@@ -39,6 +39,11 @@ def test_flux2_klein_handshake_and_refine(models, start_worker, tmp_path):
     assert again["ok"] and other["ok"]
     np.testing.assert_array_equal(tifffile.imread(again["output"]), out)
     assert not np.array_equal(tifffile.imread(other["output"]), out)
+    # The prompt was encoded once and the text encoder freed: another prompt is refused.
+    assert "the text encoder is freed" in w.log_text()
+    changed = w.request(op="refine", input=src, output=str(tmp_path / "r9.tif"), prompt="another", seed=1,
+                        width=50, height=40)
+    assert not changed["ok"] and "--keep-text-encoder" in changed["error"]
     # No temporary file is left beside the outputs.
     assert outputs_in(tmp_path) == ["r001.tif", "r002.tif", "r003.tif", "v001.tif"]
     # An op the backend lacks and an unreadable input: ok false, the worker goes on.
@@ -50,6 +55,20 @@ def test_flux2_klein_handshake_and_refine(models, start_worker, tmp_path):
     assert not os.path.exists(tmp_path / "r4.tif")
     shutdown = w.request(op="shutdown")
     assert shutdown["ok"]
+    assert w.close() == 0
+
+
+def test_flux2_klein_with_prompt_embeds_needs_no_text_encoder(models, start_worker, tmp_path):
+    w = start_worker("--backend", "flux2-klein", "--model", models["flux2-klein-no-text-encoder"],
+                     "--prompt-embeds", models["prompt_embeds"])
+    assert w.line()["backend"] == "flux2-klein"
+    src = write_render(str(tmp_path / "v.tif"), 64, 64, hole=False)
+    # Any prompt: the embeddings given stand for it.
+    for n, prompt in enumerate(("one", "two")):
+        reply = w.request(op="refine", input=src, output=str(tmp_path / f"r{n}.tif"), prompt=prompt, seed=3,
+                          width=80, height=64)
+        assert reply["ok"], reply
+        assert tifffile.imread(reply["output"]).shape == (64, 80, 3)
     assert w.close() == 0
 
 
@@ -106,6 +125,8 @@ def test_a_folder_of_another_model_is_a_clear_error(models, tmp_path):
 
 
 def test_flux2_klein_without_text_encoder_needs_prompt_embeds(models):
-    r = run_worker("--backend", "flux2-klein", "--model", models["flux2-klein"], "--device", "cpu")
+    r = run_worker("--backend", "flux2-klein", "--model", models["flux2-klein-no-text-encoder"], "--device", "cpu")
     assert r.returncode == 2 and r.stdout == ""
-    assert "give the prompt's embeddings with --prompt-embeds" in r.stderr.strip().splitlines()[-1]
+    assert r.stderr.strip().splitlines()[-1] == (
+        f"satsplat_worker: {models['flux2-klein-no-text-encoder']}: has no text_encoder or tokenizer; give the "
+        "prompt's embeddings with --prompt-embeds FILE")
