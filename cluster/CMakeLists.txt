@@ -22,6 +22,7 @@ add_executable(satsplat
   main.cc
   commands/bench.cc
   commands/dataset.cc
+  commands/depth.cc
   commands/eval.cc
   commands/plan.cc
   commands/reconstruct.cc

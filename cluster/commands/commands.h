@@ -18,5 +18,7 @@ void RegisterPlanCommand(CLI::App& app);         // satsplat plan DATASET --out 
 void RegisterRunCommand(CLI::App& app);          // satsplat run plan.json --out OUT ... (MPI)
 void RegisterMosaicCommand(CLI::App& app);       // satsplat mosaic OUT
 void RegisterWorkerCommand(CLI::App& app);       // satsplat worker --backend B [--model DIR]
-void RegisterRenderCommand(CLI::App& app);       // satsplat render MODEL --out DIR [--view AZ,EL,ZOOM] ...
+void RegisterRenderCommand(CLI::App& app);
+void RegisterDepthCommand(CLI::App& app);  // satsplat depth DATASET --worker CMD [--model DIR] [--out DIR] //
+                                           // satsplat render MODEL --out DIR [--view AZ,EL,ZOOM] ...
 }  // namespace satsplat::cli

@@ -16,7 +16,6 @@
 #include "photogrammetry/stereo.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
-#include "util/quantile.h"
 
 namespace satsplat::jobs {
 namespace fs = std::filesystem;
@@ -35,31 +34,16 @@ constexpr double kMaskInsetM = 1.0;
 constexpr double kGroundPercentile = 0.1;
 // A tile's extent may pass the init DSM's edge by this fraction of a cell (rounding of UTM coordinates).
 constexpr double kTileEdgeSlackCells = 1e-3;
-// Quantile of a 16-bit window's values taken as its white (the brightest 0.1 % saturate).
-constexpr double kWhitePercentile = 0.999;
 // Minimum number of images for a tile.
 constexpr int kMinImages = 2;
 
-// Reads the window of an image as 3 x H x W floats in [0, 1]: 8-bit over 255, 16-bit over the window's
-// kWhitePercentile (pan-sharpened or raw DNs have no fixed white), single bands repeated.
+// Reads the window of an image as 3 x H x W floats in [0, 1] (io::ReadVisibleWindow).
 splat::Image<float> ReadTarget(const io::SatImage& im, int c0, int r0, int w, int h) {
-  io::RasterFile f(im.image_path);
-  // Only the tile's window is read: deliveries are 40,000 pixels a side and more.
-  const std::vector<int> bands = f.VisibleBands();
-  const io::Image win = f.ReadWindow(c0, r0, w, h, bands);
+  const io::Image win = io::ReadVisibleWindow(io::RasterFile(im.image_path), c0, r0, w, h);
   splat::Image<float> t(3, h, w);
-  double white = 255.0;
-  if (f.bits_per_sample() > 8) {
-    // 16-bit: the white point of the window (kWhitePercentile of its values), not of the whole image.
-    std::vector<float> v(win.data);
-    white = std::max(1.0, double(QuantileInPlace(v, kWhitePercentile)));
-  }
-  for (int c = 0; c < 3; ++c) {
-    const int band = std::min(c, win.bands - 1);
+  for (int c = 0; c < 3; ++c)
     for (int r = 0; r < h; ++r)
-      for (int col = 0; col < w; ++col)
-        t.at(c, r, col) = float(std::clamp(win.at(band, r, col) / white, 0.0, 1.0));
-  }
+      for (int col = 0; col < w; ++col) t.at(c, r, col) = win.at(c, r, col);
   return t;
 }
 

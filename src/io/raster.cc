@@ -11,6 +11,7 @@
 
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "util/quantile.h"
 
 namespace satsplat::io {
 namespace fs = std::filesystem;
@@ -372,6 +373,23 @@ Image RasterFile::ReadWindow(int col0, int row0, int w, int h, const std::vector
     }
   }
   return img;
+}
+
+Image ReadVisibleWindow(const RasterFile& file, int col0, int row0, int width, int height) {
+  // Only the window is read: deliveries are 40,000 pixels a side and more.
+  const Image win = file.ReadWindow(col0, row0, width, height, file.VisibleBands());
+  double white = 255.0;
+  if (file.bits_per_sample() > 8) {
+    std::vector<float> v(win.data);
+    white = std::max(1.0, double(QuantileInPlace(v, kVisibleWhiteQuantile)));
+  }
+  Image out(width, height, 3);
+  for (int b = 0; b < 3; ++b) {
+    const int band = std::min(b, win.bands - 1);
+    for (int r = 0; r < height; ++r)
+      for (int c = 0; c < width; ++c) out.at(b, r, c) = float(std::clamp(win.at(band, r, c) / white, 0.0, 1.0));
+  }
+  return out;
 }
 
 }  // namespace satsplat::io

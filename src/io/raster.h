@@ -89,6 +89,15 @@ class RasterFile {
   std::unique_ptr<GDALDataset, void (*)(GDALDataset*)> ds_;
 };
 
+// Quantile of a window's values taken as its white when the image has more than 8 bits per sample (the brightest
+// 0.1 % saturate): pan-sharpened or raw DNs have no fixed white.
+inline constexpr double kVisibleWhiteQuantile = 0.999;
+
+// Reads the window of an image's visible picture (VisibleBands) as 3 bands in [0, 1], the colours the views and
+// the workers see: 8-bit over 255, deeper samples over the window's kVisibleWhiteQuantile, a single (panchromatic)
+// band repeated. The window must lie inside the raster.
+Image ReadVisibleWindow(const RasterFile& file, int col0, int row0, int width, int height);
+
 struct GeoTiffOptions {
   SampleType type = SampleType::kFloat32;
   std::optional<double> nodata;

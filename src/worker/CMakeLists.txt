@@ -5,9 +5,10 @@ satsplat_add_library(worker
   SOURCES
     backends.cc
     client.cc
+    depth_maps.cc
     files.cc
     process.cc
     protocol.cc
     server.cc
   PUBLIC_DEPS satsplat::io satsplat::util nlohmann_json::nlohmann_json
-  PRIVATE_DEPS opencv_core opencv_imgproc opencv_photo spdlog::spdlog)
+  PRIVATE_DEPS opencv_core opencv_imgproc opencv_photo spdlog::spdlog fmt::fmt)

@@ -13,3 +13,8 @@ satsplat_add_test(cli stereo_cli SOURCES stereo_cli_test.cc DEPS satsplat::util 
                   LABELS e2e)
 target_compile_definitions(cli_stereo_cli_test PRIVATE SATSPLAT_EXE="$<TARGET_FILE:satsplat>")
 add_dependencies(cli_stereo_cli_test satsplat)
+
+satsplat_add_test(cli depth_cli SOURCES depth_cli_test.cc DEPS satsplat::io satsplat::util)
+target_compile_definitions(cli_depth_cli_test PRIVATE SATSPLAT_EXE="$<TARGET_FILE:satsplat>"
+                                                      FAKE_WORKER_EXE="$<TARGET_FILE:worker_fake_worker>")
+add_dependencies(cli_depth_cli_test satsplat worker_fake_worker)

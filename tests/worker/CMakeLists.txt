@@ -6,7 +6,7 @@ target_link_libraries(worker_fake_worker PRIVATE satsplat::worker)
 satsplat_warnings(worker_fake_worker)
 
 satsplat_add_test(worker worker SOURCES protocol_test.cc files_test.cc backends_test.cc server_test.cc
-                  process_test.cc DEPS satsplat::worker)
+                  process_test.cc depth_maps_test.cc DEPS satsplat::worker)
 satsplat_add_test(worker client SOURCES client_test.cc DEPS satsplat::worker)
 target_compile_definitions(worker_client_test PRIVATE SATSPLAT_EXE="$<TARGET_FILE:satsplat>"
                                                       FAKE_WORKER_EXE="$<TARGET_FILE:worker_fake_worker>")

@@ -1,0 +1,98 @@
+#include "worker/depth_maps.h"
+
+#include <spdlog/spdlog.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "util/error.h"
+#include "worker/client.h"
+#include "worker/files.h"
+
+namespace satsplat::worker {
+namespace fs = std::filesystem;
+
+io::Image ToSatsplatDepth(io::Image map, DepthKind kind) {
+  SATSPLAT_CHECK(map.bands == kDepthBands && !map.data.empty(), "a depth map has one band, got {} of {}x{}",
+                 map.bands, map.width, map.height);
+  for (float v : map.data) SATSPLAT_CHECK(std::isfinite(v), "a depth map has a non-finite value");
+  if (kind == DepthKind::kDisparity) {
+    const float top = *std::max_element(map.data.begin(), map.data.end());
+    for (float& v : map.data) v = top - v;
+  }
+  return map;
+}
+
+namespace {
+
+// Removes the staging folder unless released (the maps were moved out of it).
+class StagingDir {
+ public:
+  explicit StagingDir(fs::path path) : path_(std::move(path)) {
+    fs::remove_all(path_);
+    fs::create_directories(path_);
+  }
+  ~StagingDir() {
+    std::error_code ec;
+    fs::remove_all(path_, ec);
+  }
+  StagingDir(const StagingDir&) = delete;
+  StagingDir& operator=(const StagingDir&) = delete;
+  const fs::path& path() const { return path_; }
+
+ private:
+  fs::path path_;
+};
+
+}  // namespace
+
+DepthMapsResult WriteDepthMaps(const io::Dataset& dataset, WorkerClient& client, const fs::path& out_dir) {
+  if (dataset.images.empty()) FailFile(dataset.root.string(), "holds no image");
+  for (const io::SatImage& im : dataset.images) {
+    if (im.image_path.empty())
+      FailFile(im.metadata_path.string(), "has no image file beside it: a depth map is made from the image");
+  }
+  if (!client.handshake().Has(Op::kDepth))
+    Fail("worker backend '{}' cannot 'depth'; its capabilities: {}", client.handshake().backend,
+         fmt::join(client.handshake().capabilities, ", "));
+  const fs::path out = out_dir.lexically_normal();
+  const fs::path parent = out.has_parent_path() ? out.parent_path() : fs::path(".");
+  fs::create_directories(parent);
+  StagingDir staging(parent / fmt::format(".tmp-{}-{}", ::getpid(), out.filename().string()));
+
+  DepthMapsResult result;
+  std::vector<std::pair<fs::path, fs::path>> moves;  // staged -> final
+  for (std::size_t i = 0; i < dataset.images.size(); ++i) {
+    const io::SatImage& im = dataset.images[i];
+    const io::RasterFile file(im.image_path);
+    const fs::path input = staging.path() / ("input-" + im.name + ".tif");
+    const fs::path raw = staging.path() / ("worker-" + im.name + ".tif");
+    WriteImage(input, io::ReadVisibleWindow(file, 0, 0, file.width(), file.height()));
+    const DepthResult d = client.Depth(input, raw, {file.width(), file.height()});
+    fs::remove(input);
+    const fs::path staged = staging.path() / (im.name + ".tif");
+    io::GeoTiffOptions options;
+    options.type = io::SampleType::kFloat32;
+    try {
+      io::WriteGeoTiff(staged, ToSatsplatDepth(io::RasterFile(raw).Read(), d.kind), options);
+    } catch (const FileError&) {
+      throw;
+    } catch (const Error& e) {
+      FailFile(raw.string(), "{} (the worker's depth map of {})", e.what(), im.image_path.string());
+    }
+    fs::remove(raw);
+    result.worker_seconds += d.info.worker_seconds;
+    moves.emplace_back(staged, out / (im.name + ".tif"));
+    spdlog::info("depth {}/{}: {} ({}, {:.2f} s in the worker)", i + 1, dataset.images.size(), im.name,
+                 DepthKindName(d.kind), d.info.worker_seconds);
+  }
+  fs::create_directories(out);
+  for (const auto& [staged, final_path] : moves) {
+    fs::rename(staged, final_path);
+    result.written.push_back(final_path);
+  }
+  return result;
+}
+
+}  // namespace satsplat::worker

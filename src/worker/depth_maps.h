@@ -1,0 +1,39 @@
+#pragma once
+// Monocular depth maps for a dataset through a worker's `depth` op (`satsplat depth`, docs/formats.md, "Depth
+// maps from a worker"): for every image, its visible picture (io::ReadVisibleWindow, the colours the optimise
+// stage trains on) goes to the worker, and what comes back is written as <out>/<image name>.tif, one Float32 band
+// of the image's size holding relative depth (larger = further), the form the dataset reader finds in depth/ and
+// the optimise stage's Pearson term reads.
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "io/dataset.h"
+#include "io/raster.h"
+#include "worker/protocol.h"
+
+namespace satsplat::worker {
+
+class WorkerClient;
+
+// A worker's depth map in satsplat's convention (larger = further): depth as it is; disparity (larger = nearer,
+// Depth Anything V2's relative output) as max(disparity) - disparity. A relative network's disparity is known up
+// to a scale and a shift, so 1 / disparity is not depth; its negation is, up to the same affine map, wherever
+// the depth range of a view is small against its distance (an affine satellite camera's), and the Pearson term
+// is blind to that affine map. The map must be one finite band.
+io::Image ToSatsplatDepth(io::Image map, DepthKind kind);
+
+struct DepthMapsResult {
+  std::vector<std::filesystem::path> written;  // <out>/<name>.tif, in the dataset's order
+  double worker_seconds = 0.0;                 // the worker's own time, all images
+};
+
+// Writes the depth map of every image of `dataset` under `out_dir` (created when missing; maps already there
+// are replaced). All maps are made in a staging folder beside out_dir and moved in at the end: on any failure
+// (an image without its file, the worker failing) nothing is added to out_dir. `client` must be started and
+// have the `depth` capability.
+DepthMapsResult WriteDepthMaps(const io::Dataset& dataset, WorkerClient& client,
+                               const std::filesystem::path& out_dir);
+
+}  // namespace satsplat::worker
