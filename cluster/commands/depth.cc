@@ -58,7 +58,8 @@ void RegisterDepthCommand(CLI::App& app) {
       "depth",
       "Monocular depth maps of a dataset's images from a model worker's 'depth' op (e.g. python -m "
       "satsplat_worker --backend depth-anything-v2), written as OUT/<image>.tif in satsplat's convention "
-      "(larger = further; a worker's disparity is negated), the maps the optimise stage's depth prior reads");
+      "(larger = further; a worker's disparity d becomes max(d) - d), the maps the optimise stage's depth prior "
+      "reads");
   auto a = std::make_shared<DepthArgs>();
   cmd->add_option("DATASET", a->dataset, "Dataset folder (DFC2019, Sat-NeRF or GeoTIFF+RPC)")->required();
   cmd->add_option("--worker", a->worker,
