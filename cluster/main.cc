@@ -44,6 +44,7 @@ int main(int argc, char** argv) {
   satsplat::cli::RegisterBenchCommand(app);
   satsplat::cli::RegisterWorkerCommand(app);
   satsplat::cli::RegisterRenderCommand(app);
+  satsplat::cli::RegisterDepthCommand(app);
   // The command word, checked before CLI11 parses: with --help anywhere CLI11 would print the main help and exit 0
   // for a misspelt command (`satsplat nosuchcommand --help`).
   for (int i = 1; i < argc; ++i) {
