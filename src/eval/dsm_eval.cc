@@ -344,8 +344,9 @@ DsmPair LoadDsmPair(const DsmEvalInputs& in, const DsmScoreOptions& options, Dsm
     FailFile(in.pred.string(), "has only nodata over the valid ground truth of {}", in.gt.string());
   }
   // Heights no place on the Earth has (a unit or an unflagged fill value) would give a score that means nothing.
-  for (const auto& [path, values] : {std::pair<const std::filesystem::path*, const std::vector<float>*>{&in.gt, &pair.gt},
-                                     {&in.pred, &pair.pred}}) {
+  for (const auto& [path, values] :
+       {std::pair<const std::filesystem::path*, const std::vector<float>*>{&in.gt, &pair.gt},
+        {&in.pred, &pair.pred}}) {
     for (float v : *values) {
       if (std::isfinite(v) && !geo::PlausibleHeight(v)) {
         FailFile(path->string(),
@@ -482,7 +483,7 @@ DsmQuicklookPaths WriteDsmQuicklooks(const DsmReport& r, const fs::path& out_dir
   DsmQuicklookPaths paths{out_dir / (stem + "_error.png"), out_dir / (stem + "_dsm.png")};
   const DsmPair& p = r.pair;
   io::WritePng(paths.error_png,
-               io::DivergingMap(r.evaluation.registered_error, p.width, p.height, kErrorMapRangeM));
+               io::ErrorQuicklook(r.evaluation.registered_error, p.width, p.height, p.pixel_x_m, kErrorMapRangeM));
   std::vector<float> pred(p.gt.size());
   for (int row = 0; row < p.height; ++row) {
     for (int col = 0; col < p.width; ++col)
@@ -491,7 +492,7 @@ DsmQuicklookPaths WriteDsmQuicklooks(const DsmReport& r, const fs::path& out_dir
   io::ReliefOptions relief;
   relief.low_m = io::Percentile(p.gt, relief.low_percentile);
   relief.high_m = io::Percentile(p.gt, relief.high_percentile);
-  io::WritePng(paths.dsm_png, io::ShadedRelief(pred, p.width, p.height, p.pixel_x_m, p.pixel_y_m, relief));
+  io::WritePng(paths.dsm_png, io::HeightQuicklook(pred, p.width, p.height, p.pixel_x_m, p.pixel_y_m, relief));
   return paths;
 }
 

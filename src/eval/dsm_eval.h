@@ -55,8 +55,10 @@ nlohmann::json ToJson(const DsmReport& report);
 std::string ToText(const DsmReport& report);
 
 struct DsmQuicklookPaths {
-  std::filesystem::path error_png;  // registered signed error, DivergingMap over +-kErrorMapRangeM
-  std::filesystem::path dsm_png;    // the prediction over the box, colourised with the ground truth's stretch
+  // The registered signed error, io::ErrorQuicklook over +-kErrorMapRangeM (colour bar, north, scale bar).
+  std::filesystem::path error_png;
+  // The prediction over the box, io::HeightQuicklook with the ground truth's stretch (hill-shade, colour bar).
+  std::filesystem::path dsm_png;
 };
 // Writes <out_dir>/<stem>_error.png and <out_dir>/<stem>_dsm.png (atomically); creates out_dir.
 DsmQuicklookPaths WriteDsmQuicklooks(const DsmReport& report, const std::filesystem::path& out_dir,

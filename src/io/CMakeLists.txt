@@ -13,6 +13,7 @@ endif()
 satsplat_add_library(io
   SOURCES
     arrays_hdf5.cc
+    bitmap_font.cc
     dataset.cc
     dataset_report.cc
     hdf5_file.cc

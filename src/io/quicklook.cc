@@ -1,6 +1,7 @@
 #include "io/quicklook.h"
 
 #include <cpl_error.h>
+#include <fmt/format.h>
 #include <gdal_priv.h>
 
 #include <algorithm>
@@ -9,6 +10,7 @@
 #include <memory>
 #include <numbers>
 
+#include "io/bitmap_font.h"
 #include "io/raster.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
@@ -132,14 +134,15 @@ double Percentile(const std::vector<float>& values, double p) {
   return QuantileInPlace(v, p / 100);
 }
 
+std::pair<double, double> ReliefRange(const std::vector<float>& z, const ReliefOptions& options) {
+  if (options.low_m < options.high_m) return {options.low_m, options.high_m};
+  return {Percentile(z, options.low_percentile), Percentile(z, options.high_percentile)};
+}
+
 RgbImage ShadedRelief(const std::vector<float>& z, int width, int height, double pixel_x_m, double pixel_y_m,
                       const ReliefOptions& options) {
   const std::vector<float> shade = HillShade(z, width, height, pixel_x_m, pixel_y_m, options.light);
-  double lo = options.low_m, hi = options.high_m;
-  if (!(lo < hi)) {
-    lo = Percentile(z, options.low_percentile);
-    hi = Percentile(z, options.high_percentile);
-  }
+  const auto [lo, hi] = ReliefRange(z, options);
   const double span = (std::isfinite(lo) && std::isfinite(hi) && hi > lo) ? hi - lo : 1.0;
   RgbImage out(width, height);
   for (int r = 0; r < height; ++r) {
@@ -171,6 +174,129 @@ RgbImage DivergingMap(const std::vector<float>& values, int width, int height, d
     }
   }
   return out;
+}
+
+std::array<std::uint8_t, 3> RampColour(ColourRamp ramp, double t) {
+  t = std::clamp(t, 0.0, 1.0);
+  return ramp == ColourRamp::kSequential ? SequentialColour(t) : DivergingColour(2 * t - 1);
+}
+
+double RoundScaleLength(double max_m) {
+  SATSPLAT_CHECK(max_m > 0 && std::isfinite(max_m), "scale bar: the longest length must be positive, not {}",
+                 max_m);
+  const double decade = std::pow(10.0, std::floor(std::log10(max_m)));
+  for (const double step : {5.0, 2.0, 1.0}) {
+    if (step * decade <= max_m * (1 + 1e-12)) return step * decade;
+  }
+  return decade;
+}
+
+namespace {
+
+constexpr int kCharW = kGlyphWidth * kLegendTextScale;
+constexpr int kCharH = kGlyphHeight * kLegendTextScale;
+constexpr int kCharAdvance = (kGlyphWidth + kGlyphSpacing) * kLegendTextScale;
+// Gaps inside the legend, pixels: between the bar and its labels, between lines of text, the north arrow's size.
+constexpr int kLabelGapPx = 6;
+constexpr int kLineGapPx = 8;
+constexpr int kNorthArrowHalfWidthPx = 7;
+constexpr int kNorthArrowHeightPx = 20;
+// The labels' widest text, characters ("-1234.5 m"; the title "HEIGHT (m)").
+constexpr int kLabelChars = 10;
+
+std::string MetresLabel(double v) { return fmt::format("{:.1f} m", std::abs(v) < 0.05 ? 0.0 : v); }
+
+void FillRect(RgbImage& img, int x, int y, int w, int h, std::array<std::uint8_t, 3> colour) {
+  for (int r = std::max(0, y); r < std::min(img.height, y + h); ++r)
+    for (int c = std::max(0, x); c < std::min(img.width, x + w); ++c)
+      std::copy(colour.begin(), colour.end(), img.at(r, c));
+}
+
+}  // namespace
+
+MapLayout LegendLayout(int map_width, int map_height, double pixel_m) {
+  SATSPLAT_CHECK(map_width > 0 && map_height > 0, "legend: empty map");
+  SATSPLAT_CHECK(pixel_m > 0 && std::isfinite(pixel_m), "legend: the pixel size must be positive, not {}",
+                 pixel_m);
+  MapLayout l;
+  l.map_x = kLegendMarginPx;
+  l.map_y = kLegendMarginPx;
+  const int panel_x = l.map_x + map_width + kLegendMarginPx;
+  // The panel: "N" over the arrow, the title, then the bar with its labels on its right.
+  l.north_x = panel_x + kLegendBarWidthPx / 2;
+  l.north_y = kLegendMarginPx + kCharH + kLabelGapPx / 2;
+  const int title_y = l.north_y + kNorthArrowHeightPx + kLineGapPx;
+  l.bar_x = panel_x;
+  l.bar_y = title_y + kCharH + kLineGapPx;
+  l.bar_w = kLegendBarWidthPx;
+  l.bar_h = std::max(kLegendMinBarHeightPx, l.map_y + map_height - l.bar_y);
+  const int panel_w =
+      std::max(kLegendBarWidthPx + kLabelGapPx + kLabelChars * kCharAdvance, kLabelChars * kCharAdvance);
+  l.width = panel_x + panel_w + kLegendMarginPx;
+  // Under the map: the scale bar, its label beside it.
+  const int below = std::max(l.map_y + map_height, l.bar_y + l.bar_h);
+  l.scale_m = RoundScaleLength(map_width * pixel_m * kScaleBarMaxFraction);
+  l.scale_px = int(std::lround(l.scale_m / pixel_m));
+  l.scale_x = l.map_x;
+  l.scale_y = below + kLegendMarginPx + (kCharH - kScaleBarThicknessPx) / 2;
+  l.height = below + kLegendMarginPx + kCharH + kLegendMarginPx;
+  return l;
+}
+
+RgbImage AnnotateMap(const RgbImage& map, const MapLegend& legend) {
+  SATSPLAT_CHECK(map.rgb.size() == std::size_t(map.width) * map.height * 3, "legend: map buffer size mismatch");
+  const MapLayout l = LegendLayout(map.width, map.height, legend.pixel_m);
+  RgbImage out(l.width, l.height);
+  FillRect(out, 0, 0, l.width, l.height, kLegendPaperRgb);
+  for (int r = 0; r < map.height; ++r)
+    std::copy(map.at(r, 0), map.at(r, 0) + 3 * std::size_t(map.width), out.at(l.map_y + r, l.map_x));
+  // North: "N" over an arrow pointing up.
+  DrawText(out, l.north_x - kCharW / 2, kLegendMarginPx, "N", kLegendTextScale, kLegendInkRgb);
+  for (int dy = 0; dy < kNorthArrowHeightPx; ++dy) {
+    const int half = (dy * kNorthArrowHalfWidthPx + kNorthArrowHeightPx / 2) / kNorthArrowHeightPx;
+    FillRect(out, l.north_x - half, l.north_y + dy, 2 * half + 1, 1, kLegendInkRgb);
+  }
+  // The colour bar in a one-pixel frame, the title above it, its end values beside its ends.
+  DrawText(out, l.bar_x, l.bar_y - kLineGapPx - kCharH, legend.title, kLegendTextScale, kLegendInkRgb);
+  FillRect(out, l.bar_x - 1, l.bar_y - 1, l.bar_w + 2, l.bar_h + 2, kLegendInkRgb);
+  for (int r = 0; r < l.bar_h; ++r) {
+    const double t = 1.0 - (r + 0.5) / l.bar_h;
+    FillRect(out, l.bar_x, l.bar_y + r, l.bar_w, 1, RampColour(legend.ramp, t));
+  }
+  const int label_x = l.bar_x + l.bar_w + kLabelGapPx;
+  DrawText(out, label_x, l.bar_y, MetresLabel(legend.high), kLegendTextScale, kLegendInkRgb);
+  DrawText(out, label_x, l.bar_y + l.bar_h - kCharH, MetresLabel(legend.low), kLegendTextScale, kLegendInkRgb);
+  if (legend.ramp == ColourRamp::kDiverging) {
+    DrawText(out, label_x, l.bar_y + (l.bar_h - kCharH) / 2, MetresLabel((legend.low + legend.high) / 2),
+             kLegendTextScale, kLegendInkRgb);
+  }
+  // The scale bar and its length.
+  FillRect(out, l.scale_x, l.scale_y, l.scale_px, kScaleBarThicknessPx, kLegendInkRgb);
+  DrawText(out, l.scale_x + l.scale_px + kLabelGapPx, l.scale_y + (kScaleBarThicknessPx - kCharH) / 2,
+           fmt::format("{:g} m", l.scale_m), kLegendTextScale, kLegendInkRgb);
+  return out;
+}
+
+RgbImage HeightQuicklook(const std::vector<float>& z, int width, int height, double pixel_x_m, double pixel_y_m,
+                         const ReliefOptions& options) {
+  const auto [lo, hi] = ReliefRange(z, options);
+  MapLegend legend;
+  legend.ramp = ColourRamp::kSequential;
+  legend.low = std::isfinite(lo) ? lo : 0.0;
+  legend.high = std::isfinite(hi) ? hi : legend.low;
+  legend.title = "HEIGHT (m)";
+  legend.pixel_m = pixel_x_m;
+  return AnnotateMap(ShadedRelief(z, width, height, pixel_x_m, pixel_y_m, options), legend);
+}
+
+RgbImage ErrorQuicklook(const std::vector<float>& error_m, int width, int height, double pixel_m, double range_m) {
+  MapLegend legend;
+  legend.ramp = ColourRamp::kDiverging;
+  legend.low = -range_m;
+  legend.high = range_m;
+  legend.title = "ERROR (m)";
+  legend.pixel_m = pixel_m;
+  return AnnotateMap(DivergingMap(error_m, width, height, range_m), legend);
 }
 
 }  // namespace satsplat::io

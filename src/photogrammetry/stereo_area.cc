@@ -73,14 +73,14 @@ void WriteStereoDsm(const StereoDsm& dsm, const StereoFiles& files) {
   }
   const StereoResult& r = dsm.result;
   WriteFusedDsm(r.dsm, dsm.frame, files.dsm, files.count);
-  // The quicklook: shaded relief of the heights (filled cells included), no data black.
+  // The quicklook: shaded relief of the heights (filled cells included), no data black, with its legend.
   const DsmGrid& g = r.dsm.grid;
   std::vector<float> heights(std::size_t(g.dsm.width) * std::size_t(g.dsm.height), NAN);
   for (int row = 0; row < g.dsm.height; ++row)
     for (int col = 0; col < g.dsm.width; ++col) {
       if (g.Valid(row, col)) heights[std::size_t(row) * g.dsm.width + col] = g.dsm.at(0, row, col);
     }
-  io::WritePng(files.quicklook, io::ShadedRelief(heights, g.dsm.width, g.dsm.height, g.gsd, g.gsd));
+  io::WritePng(files.quicklook, io::HeightQuicklook(heights, g.dsm.width, g.dsm.height, g.gsd, g.gsd));
   if (files.report.empty()) return;
   json pairs = json::array();
   for (const auto& p : r.pairs) {

@@ -8,6 +8,7 @@
 #include <numbers>
 
 #include "dsm_files.h"
+#include "io/quicklook.h"
 #include "io/raster.h"
 #include "util/error.h"
 
@@ -263,16 +264,18 @@ TEST(DsmEval, QuicklooksAreWrittenAtomically) {
   EXPECT_EQ(p.error_png, out / "pred_dsm_error.png");
   EXPECT_EQ(p.dsm_png, out / "pred_dsm_dsm.png");
   EXPECT_EQ(std::distance(fs::directory_iterator(out), fs::directory_iterator()), 2) << "temporary left behind";
+  // The map with its legend (io::LegendLayout) at the box's size.
+  const io::MapLayout l = io::LegendLayout(kBoxPx, kBoxPx, kBoxGsd);
   for (const fs::path& png : {p.error_png, p.dsm_png}) {
     const io::RasterFile file(png);
-    EXPECT_EQ(file.width(), kBoxPx);
-    EXPECT_EQ(file.height(), kBoxPx);
+    EXPECT_EQ(file.width(), l.width);
+    EXPECT_EQ(file.height(), l.height);
     EXPECT_EQ(file.bands(), 3);
   }
   // Water is not scored: the error map shows no data there (black), a scored pixel is near white.
   const io::Image err = io::RasterFile(p.error_png).Read();
-  EXPECT_EQ(err.at(0, 64, kBoxPx - 1), 0.0f);
-  EXPECT_GT(err.at(1, 64, 40), 240.0f);
+  EXPECT_EQ(err.at(0, l.map_y + 64, l.map_x + kBoxPx - 1), 0.0f);
+  EXPECT_GT(err.at(1, l.map_y + 64, l.map_x + 40), 240.0f);
 }
 
 }  // namespace
