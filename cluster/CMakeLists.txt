@@ -26,6 +26,7 @@ add_executable(satsplat
   commands/plan.cc
   commands/reconstruct.cc
   commands/render.cc
+  commands/report.cc
   commands/run.cc
   commands/stereo.cc
   commands/synth.cc
@@ -34,6 +35,7 @@ target_include_directories(satsplat PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(satsplat PRIVATE satsplat::io satsplat::geo satsplat::util CLI11::CLI11 spdlog::spdlog
                                        nlohmann_json::nlohmann_json satsplat::cluster satsplat::tiling
                                        satsplat::splat satsplat::eval satsplat::synth satsplat::jobs
-                                       satsplat::photogrammetry satsplat::worker satsplat::render)
+                                       satsplat::photogrammetry satsplat::worker satsplat::render
+                                       satsplat::report)
 satsplat_warnings(satsplat)
 install(TARGETS satsplat RUNTIME DESTINATION bin)

@@ -14,6 +14,8 @@ packages=(
   libopenmpi-dev openmpi-bin
   # image output used by quicklooks and tests
   libpng-dev
+  # the report's browser test (tests/report/browser_test.cc): headless chromium takes a screenshot of the page
+  chromium
 )
 
 missing=()

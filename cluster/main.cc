@@ -33,6 +33,7 @@ int main(int argc, char** argv) {
   satsplat::cli::RegisterBenchCommand(app);
   satsplat::cli::RegisterWorkerCommand(app);
   satsplat::cli::RegisterRenderCommand(app);
+  satsplat::cli::RegisterReportCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

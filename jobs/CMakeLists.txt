@@ -14,5 +14,6 @@ satsplat_add_library(jobs
     stages/views.cc
     tile_job.cc
   PUBLIC_DEPS satsplat::optim satsplat::refine satsplat::worker satsplat::io satsplat::geo satsplat::util
-  PRIVATE_DEPS satsplat::photogrammetry satsplat::eval satsplat::splat spdlog::spdlog tomlplusplus::tomlplusplus
+  PRIVATE_DEPS satsplat::photogrammetry satsplat::eval satsplat::render satsplat::report satsplat::splat spdlog::spdlog
+               tomlplusplus::tomlplusplus
                OpenMP::OpenMP_CXX nlohmann_json::nlohmann_json)

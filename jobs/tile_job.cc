@@ -8,6 +8,7 @@
 #include "io/raster.h"
 #include "jobs/runner.h"
 #include "jobs/stages/registry.h"
+#include "report/report.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
 #include "util/folder_lock.h"
@@ -71,6 +72,14 @@ TileJobResult RunTileJob(const TileJobOptions& options) {
   result.model_h5 = ctx.Out("model.h5");
   result.model_ply = ctx.Out("model.ply");
   result.metrics_json = ctx.Out("metrics.json");
+  // The page a person reads (report/report.h), last; a job whose outputs are complete does not fail over it.
+  if (fs::exists(result.metrics_json)) {
+    try {
+      result.report = report::WriteTileReport(options.out);
+    } catch (const std::exception& e) {
+      spdlog::warn("{}: the report was not written: {}", options.out.string(), e.what());
+    }
+  }
   return result;
 }
 

@@ -15,8 +15,10 @@
 // OUT/dsm_mask.tif              its mask layer: 0 measured, 1 filled, 255 no value (docs/formats.md)
 // OUT/model.h5, OUT/model.ply   the latest model (docs/formats.md)
 // OUT/renders/<image>.png       the training views as the model renders them
+// OUT/views/<image>.png         the training images as the job read them (the renders' references)
 // OUT/stages.json               per completed stage: configuration hash, seconds, time (written after it)
-// OUT/metrics.json              written last: the job is complete when it exists
+// OUT/metrics.json              written last of the stages' outputs: the job is complete when it exists
+// OUT/report/index.html         the report (report/report.h), written after metrics.json
 
 #include <filesystem>
 #include <string>
@@ -27,7 +29,8 @@ namespace satsplat::jobs {
 
 struct TileJobResult {
   std::filesystem::path dsm, model_h5, model_ply, metrics_json;
-  bool complete = false;  // false when stopped early (stop_after_iterations)
+  std::filesystem::path report;  // OUT/report/index.html; empty when it could not be written (a warning says why)
+  bool complete = false;         // false when stopped early (stop_after_iterations)
 };
 
 // Runs the job. Throws satsplat::Error / FileError on bad input (fewer than 2 images, an init DSM in another

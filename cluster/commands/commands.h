@@ -19,4 +19,5 @@ void RegisterRunCommand(CLI::App& app);          // satsplat run plan.json --out
 void RegisterMosaicCommand(CLI::App& app);       // satsplat mosaic OUT
 void RegisterWorkerCommand(CLI::App& app);       // satsplat worker --backend B [--model DIR]
 void RegisterRenderCommand(CLI::App& app);       // satsplat render MODEL --out DIR [--view AZ,EL,ZOOM] ...
+void RegisterReportCommand(CLI::App& app);       // satsplat report OUT [--no-render]
 }  // namespace satsplat::cli

@@ -13,6 +13,7 @@
 
 #include "commands/commands.h"
 #include "commands/parse.h"
+#include "commands/report.h"
 #include "eval/dsm_eval.h"
 #include "geo/frame.h"
 #include "jobs/tile_job.h"
@@ -121,6 +122,7 @@ void RegisterReconstructCommand(CLI::App& app) {
       std::cout << fmt::format("reconstruct: MAE_reg {:.3f} m against the truth (initial DSM {:.3f} m)\n",
                                m["mae_reg_m"].get<double>(), m["init_mae_reg_m"].get<double>());
     }
+    if (!r.report.empty()) std::cout << "reconstruct: report " << r.report.string() << "\n";
   });
 }
 
@@ -214,6 +216,8 @@ void RegisterDemoCommand(CLI::App& app) {
       }
       std::cout << "demo: stages " << line << "\n";
     }
+    // The report again, now with novel views of the model and of the true scene (the tile job wrote it without).
+    const fs::path page = WriteReportWithViews(o.out);
     std::cout << "demo: outputs\n"
               << "  stereo DSM   " << (o.out / "stereo" / "dsm.tif").string() << " (report "
               << (o.out / "stereo" / "report.json").string() << ")\n"
@@ -222,7 +226,8 @@ void RegisterDemoCommand(CLI::App& app) {
               << "  renders      " << (o.out / "renders").string() << "\n"
               << "  quicklooks   " << looks.error_png.string() << ", " << looks.dsm_png.string() << "\n"
               << "  metrics      " << r.metrics_json.string() << "\n"
-              << "  truth        " << (scene / (aoi + "_DSM.tif")).string() << "\n";
+              << "  truth        " << (scene / (aoi + "_DSM.tif")).string() << "\n"
+              << "  report       " << page.string() << "\n";
   });
 }
 

@@ -7,6 +7,8 @@
 // Every input is checked before anything is written; the views are rendered into a folder beside DIR that is
 // renamed to DIR at the end, so a failed run leaves nothing (docs/user-guide in README, "satsplat render").
 
+#include "commands/render.h"
+
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 #include <unistd.h>
@@ -43,12 +45,6 @@ using nlohmann::json;
 
 namespace {
 
-struct RenderArgs {
-  std::string model, truth, out, view, target, sun, sun_time, image, size, gsd, radiometry = "mean", cameras;
-  int orbit = 0, zoom_steps = 0, tile_px = render::kRenderTilePx;
-  std::string elevation;
-};
-
 // One planned output: a camera over the frame of what is rendered, and how it was asked for.
 struct PlannedView {
   std::string name;
@@ -66,6 +62,8 @@ render::ViewAngles ParseView(const std::string& text) {
   render::CheckViewAngles(a);
   return a;
 }
+
+}  // namespace
 
 void RunRender(const RenderArgs& a) {
   const bool truth = !a.truth.empty();
@@ -376,8 +374,6 @@ void RunRender(const RenderArgs& a) {
     throw;
   }
 }
-
-}  // namespace
 
 void RegisterRenderCommand(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand("render", "Render novel, zoomed or training views of a model (or the truth)");

@@ -1,12 +1,9 @@
 // The export stage: the latest model's DSM (jobs/model_dsm.h), the model as HDF5 and PLY, renders of the
-// training views, and metrics.json (the stages' summaries, the DSM scores against the truth where the dataset
-// has one), written last.
+// training views beside the images they were trained on, and metrics.json (the stages' summaries, the DSM scores
+// against the truth where the dataset has one), written last.
 
 #include <fmt/format.h>
 
-#include <algorithm>
-#include <cmath>
-#include <cstdint>
 #include <nlohmann/json.hpp>
 
 #include "eval/dsm_eval.h"
@@ -15,6 +12,7 @@
 #include "jobs/model_dsm.h"
 #include "jobs/stages/registry.h"
 #include "optim/trainer.h"
+#include "render/view_output.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
 
@@ -33,7 +31,10 @@ class ExportStage : public Stage {
     io.outputs = {"dsm.tif", "dsm_mask.tif", "model.h5"};
     if (ctx.config().exports.ply) io.outputs.push_back("model.ply");
     if (ctx.config().exports.renders) {
-      for (const auto& v : ctx.views) io.outputs.push_back("renders/" + v.name + ".png");
+      for (const auto& v : ctx.views) {
+        io.outputs.push_back("renders/" + v.name + ".png");
+        io.outputs.push_back("views/" + v.name + ".png");
+      }
     }
     io.outputs.push_back("metrics.json");  // last: the job is complete when it exists
     return io;
@@ -51,17 +52,13 @@ class ExportStage : public Stage {
     if (cfg.exports.ply) io::WriteModelPly(ctx.Out("model.ply"), stored);
     if (cfg.exports.renders) {
       fs::create_directories(ctx.Out("renders"));
+      fs::create_directories(ctx.Out("views"));
       optim::Trainer view_renderer(ctx.views, model, cfg.optimise, ctx.HalfExtent(), ctx.source_gsd_m);
       for (int i = 0; i < int(ctx.views.size()); ++i) {
-        const splat::Image<float> img = view_renderer.RenderView(i);
-        io::RgbImage png(img.width, img.height);
-        for (int r = 0; r < img.height; ++r)
-          for (int c = 0; c < img.width; ++c)
-            for (int ch = 0; ch < 3; ++ch) {
-              png.rgb[(std::size_t(r) * img.width + c) * 3 + ch] =
-                  std::uint8_t(std::lround(255.0 * std::clamp(double(img.at(ch, r, c)), 0.0, 1.0)));
-            }
-        io::WritePng(ctx.Out("renders/" + ctx.views[std::size_t(i)].name + ".png"), png);
+        const optim::TrainingView& v = ctx.views[std::size_t(i)];
+        render::WriteViewPng(ctx.Out("renders/" + v.name + ".png"), view_renderer.RenderView(i));
+        // The image the job trained on (its window over the tile), the render's reference (the report).
+        render::WriteViewPng(ctx.Out("views/" + v.name + ".png"), v.target);
       }
     }
     // The stages' summaries in pipeline order: a later stage's key replaces an earlier one's.
@@ -78,6 +75,13 @@ class ExportStage : public Stage {
     metrics["dsm_fill"] = cfg.exports.fill_holes ? std::string(kDsmFillMethod) : std::string("none (holes left)");
     metrics["model_h5"] = ctx.Out("model.h5").string();
     metrics["images"] = ctx.views.size();
+    // What the DSMs were scored against and the initial DSM, for the report (report/report.h).
+    if (!ctx.init_dsm.empty()) metrics["init_dsm"] = ctx.init_dsm.string();
+    if (ctx.dataset.truth_dsm) {
+      metrics["truth"] = {{"dsm", ctx.dataset.truth_dsm->string()},
+                          {"dsm_txt", ctx.dataset.truth_dsm_txt ? ctx.dataset.truth_dsm_txt->string() : ""},
+                          {"cls", ctx.dataset.truth_cls ? ctx.dataset.truth_cls->string() : ""}};
+    }
     {
       int with_depth = 0;
       for (const auto& v : ctx.views) with_depth += v.mono_depth.empty() ? 0 : 1;
