@@ -1,13 +1,13 @@
 // satsplat dataset info DIR [--json]
 
-#include "io/dataset.h"
-
 #include <CLI/CLI.hpp>
+
 #include <iostream>
 #include <memory>
 #include <nlohmann/json.hpp>
 
 #include "commands/commands.h"
+#include "io/dataset.h"
 #include "io/dataset_report.h"
 
 namespace satsplat::cli {
