@@ -128,6 +128,15 @@ TEST(TileJob, ShortRunLowersTheDsmErrorBelowTheInitialDsm) {
   const io::StoredModel model = io::ReadModelHdf5(r.model_h5);
   EXPECT_EQ(model.image_names.size(), 12u);
   EXPECT_TRUE(fs::exists(o.out / "renders" / "SYN_011_001_RGB.png"));
+  // The image each render is compared with, as the job read it, and the report that pairs them.
+  const io::RasterFile view(o.out / "views" / "SYN_011_001_RGB.png");
+  EXPECT_EQ(view.width(), io::RasterFile(o.out / "renders" / "SYN_011_001_RGB.png").width());
+  EXPECT_EQ(r.report, o.out / "report" / "index.html");
+  EXPECT_TRUE(fs::exists(r.report));
+  EXPECT_TRUE(fs::exists(o.out / "report" / "view_SYN_011_001_RGB.png"));
+  EXPECT_TRUE(fs::exists(o.out / "report" / "final_error.png")) << "the truth's error map";
+  EXPECT_TRUE(fs::exists(m["truth"]["dsm"].get<std::string>()));
+  EXPECT_TRUE(fs::exists(m["init_dsm"].get<std::string>()));
 }
 
 TEST(TileJob, StoppedAndResumedRunMatchesAnUninterruptedOne) {
