@@ -59,6 +59,9 @@ struct JobContext {
   double z_min = 0, z_max = 0;            // altitude range in the tile frame
   double source_gsd_m = 0.5;
   std::vector<optim::TrainingView> views;
+  // The dataset's held-out images (test.txt) over the tile: never trained on; the export stage renders and
+  // scores them (docs/eval.md, "Held-out views").
+  std::vector<optim::TrainingView> heldout;
   // The initial DSM the views and initialise stages read: initialise.dsm, or the stereo stage's DSM; and the RPC
   // corrections the views apply (empty: none), both set by the stereo stage's Ready.
   std::filesystem::path init_dsm, rpc_corrections;

@@ -16,6 +16,8 @@
 // OUT/model.h5, OUT/model.ply   the latest model (docs/formats.md)
 // OUT/renders/<image>.png       the training views as the model renders them
 // OUT/views/<image>.png         the training images as the job read them (the renders' references)
+// OUT/masks/<image>.png         their pixels that see the tile (255), the ones the losses and the report score
+// OUT/heldout/{renders,views,masks}/<image>.png   the held-out (test.txt) images' renders, images, tile masks
 // OUT/stages.json               per completed stage: configuration hash, seconds, time (written after it)
 // OUT/metrics.json              written last of the stages' outputs: the job is complete when it exists
 // OUT/report/index.html         the report (report/report.h), written after metrics.json

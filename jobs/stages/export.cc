@@ -7,12 +7,14 @@
 #include <nlohmann/json.hpp>
 
 #include "eval/dsm_eval.h"
+#include "eval/image_eval.h"
 #include "io/model_store.h"
 #include "io/quicklook.h"
 #include "jobs/model_dsm.h"
 #include "jobs/stages/registry.h"
 #include "optim/trainer.h"
 #include "render/view_output.h"
+#include "render/view_render.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
 
@@ -21,6 +23,53 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 
 namespace {
+
+// The pixels of a view that see the tile (its mask, all of them without one) as a grey PNG: 255 in, 0 out; the
+// mask folder of `eval images --mask`.
+void WriteMaskPng(const fs::path& path, const optim::TrainingView& v) {
+  splat::Image<float> mask(3, v.camera.height, v.camera.width);
+  for (int ch = 0; ch < 3; ++ch)
+    for (int row = 0; row < v.camera.height; ++row)
+      for (int col = 0; col < v.camera.width; ++col)
+        mask.at(ch, row, col) = v.mask.empty() ? 1.0f : v.mask.at(0, row, col);
+  render::WriteViewPng(path, mask);
+}
+
+// The held-out views (test.txt; docs/eval.md "Held-out views"): their radiometry is unknown to the model, so each
+// renders with the mean of the training images' C, c and L_a, its own camera and sun; the scores are those of
+// `eval images` on the PNGs (PSNR, the histogram-matched PSNR the paper reports, SSIM, CW-SSIM) over the pixels
+// that see the tile. Null when there are none.
+json ScoreHeldOutViews(const JobContext& ctx, const optim::SceneModel& model) {
+  if (ctx.heldout.empty()) return nullptr;
+  const JobConfig& cfg = ctx.options.config;
+  render::ViewLighting lighting;
+  SATSPLAT_CHECK(!model.radiometry.empty(), "the model has no training images' radiometry");
+  lighting.radiometry = model.radiometry.front();
+  lighting.radiometry.gain.setZero(), lighting.radiometry.bias.setZero(), lighting.radiometry.ambient.setZero();
+  for (const auto& r : model.radiometry) {
+    lighting.radiometry.gain += r.gain, lighting.radiometry.bias += r.bias,
+        lighting.radiometry.ambient += r.ambient;
+  }
+  const double n = double(model.radiometry.size());
+  lighting.radiometry.gain /= n, lighting.radiometry.bias /= n, lighting.radiometry.ambient /= n;
+  render::RenderSettings settings;
+  settings.formation = optim::ImageFormationOptionsOf(cfg.optimise);
+  settings.sun_margin_factor = cfg.optimise.sun_margin_factor;
+  const fs::path renders = ctx.Out("heldout/renders"), views = ctx.Out("heldout/views"),
+                 masks = ctx.Out("heldout/masks");
+  for (const fs::path& d : {renders, views, masks}) fs::create_directories(d);
+  for (const optim::TrainingView& v : ctx.heldout) {
+    if (cfg.optimise.shadows) lighting.sun_dir_in_tile = v.sun_dir_in_tile;
+    const render::RenderedModelView r = render::RenderModelView(model.surfels, v.camera, lighting, settings);
+    render::WriteViewPng(renders / (v.name + ".png"), r.rgb);
+    render::WriteViewPng(views / (v.name + ".png"), v.target);
+    WriteMaskPng(masks / (v.name + ".png"), v);
+  }
+  json j = eval::ToJson(eval::EvaluateImageFolders({renders, views, masks, {}, {}}));
+  j["radiometry"] = "mean of the training images' C, c, L_a";
+  j["scored"] = "pixels that see the tile (heldout/masks)";
+  return j;
+}
 
 class ExportStage : public Stage {
  public:
@@ -34,7 +83,12 @@ class ExportStage : public Stage {
       for (const auto& v : ctx.views) {
         io.outputs.push_back("renders/" + v.name + ".png");
         io.outputs.push_back("views/" + v.name + ".png");
+        io.outputs.push_back("masks/" + v.name + ".png");
       }
+    }
+    for (const auto& v : ctx.heldout) {
+      for (const char* dir : {"heldout/renders/", "heldout/views/", "heldout/masks/"})
+        io.outputs.push_back(dir + v.name + ".png");
     }
     io.outputs.push_back("metrics.json");  // last: the job is complete when it exists
     return io;
@@ -53,14 +107,17 @@ class ExportStage : public Stage {
     if (cfg.exports.renders) {
       fs::create_directories(ctx.Out("renders"));
       fs::create_directories(ctx.Out("views"));
+      fs::create_directories(ctx.Out("masks"));
       optim::Trainer view_renderer(ctx.views, model, cfg.optimise, ctx.HalfExtent(), ctx.source_gsd_m);
       for (int i = 0; i < int(ctx.views.size()); ++i) {
         const optim::TrainingView& v = ctx.views[std::size_t(i)];
         render::WriteViewPng(ctx.Out("renders/" + v.name + ".png"), view_renderer.RenderView(i));
         // The image the job trained on (its window over the tile), the render's reference (the report).
         render::WriteViewPng(ctx.Out("views/" + v.name + ".png"), v.target);
+        WriteMaskPng(ctx.Out("masks/" + v.name + ".png"), v);  // the pixels the losses and the report score
       }
     }
+    const json heldout = ScoreHeldOutViews(ctx, model);
     // The stages' summaries in pipeline order: a later stage's key replaces an earlier one's.
     json metrics = json::object();
     for (const auto& path : ctx.summaries) metrics.update(json::parse(ReadTextFile(path)));
@@ -75,6 +132,7 @@ class ExportStage : public Stage {
     metrics["dsm_fill"] = cfg.exports.fill_holes ? std::string(kDsmFillMethod) : std::string("none (holes left)");
     metrics["model_h5"] = ctx.Out("model.h5").string();
     metrics["images"] = ctx.views.size();
+    if (!heldout.is_null()) metrics["heldout"] = heldout;
     // What the DSMs were scored against and the initial DSM, for the report (report/report.h).
     if (!ctx.init_dsm.empty()) metrics["init_dsm"] = ctx.init_dsm.string();
     if (ctx.dataset.truth_dsm) {

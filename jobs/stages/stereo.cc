@@ -55,6 +55,7 @@ StageStatus StereoStage::Run(JobContext& ctx) {
   for (const auto& im : ds.images) {
     const auto& only = ctx.options.images;
     if (!only.empty() && std::find(only.begin(), only.end(), im.name) == only.end()) continue;
+    if (ds.IsHeldOut(im.name)) continue;  // a held-out image informs nothing, the initial DSM included
     if (im.image_path.empty()) FailFile(im.metadata_path.string(), "has no image file beside it");
     images.push_back(im);
   }

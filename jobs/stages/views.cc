@@ -218,7 +218,8 @@ void ViewsStage::Ready(JobContext& ctx) {
       spdlog::warn("{}: does not see the tile; left out", im.name);
       continue;
     }
-    ++covering;
+    const bool held_out = ctx.dataset.IsHeldOut(im.name);
+    if (!held_out) ++covering;
     optim::TrainingView v;
     v.name = im.name;
     v.camera = fit.camera;
@@ -242,7 +243,7 @@ void ViewsStage::Ready(JobContext& ctx) {
     }
     v.sun_dir_in_tile = geo::SunDirection(az - convergence, el);
     v.target = ReadTarget(im, c0, r0, v.camera.width, v.camera.height);
-    if (cfg.optimise.depth_prior && !im.depth_path.empty()) {
+    if (cfg.optimise.depth_prior && !im.depth_path.empty() && !held_out) {
       v.mono_depth = ReadMonoDepth(im, c0, r0, v.camera.width, v.camera.height);
     }
     // Pixels whose line of sight at mid altitude falls inside the tile: the surfels cover only the tile.
@@ -259,6 +260,11 @@ void ViewsStage::Ready(JobContext& ctx) {
                                  ? 1.0f
                                  : 0.0f;
       }
+    if (held_out) {
+      spdlog::info("{}: held out (test.txt): not trained on, scored at the end", im.name);
+      ctx.heldout.push_back(std::move(v));
+      continue;
+    }
     gsd_sum += 1.0 / std::sqrt(std::abs(fit.camera.W.leftCols<2>().determinant()));
     ctx.views.push_back(std::move(v));
   }
@@ -282,13 +288,16 @@ StageStatus ViewsStage::Run(JobContext& ctx) {
                      {"sun_dir_in_tile", {v.sun_dir_in_tile.x(), v.sun_dir_in_tile.y(), v.sun_dir_in_tile.z()}},
                      {"depth_map", !v.mono_depth.empty()}});
   }
+  json heldout = json::array();
+  for (const auto& v : ctx.heldout) heldout.push_back(v.name);
   const json j = {{"format", "satsplat-views"},
                   {"version", 1},
                   {"utm_epsg", ctx.frame->zone().Epsg()},
                   {"origin_utm_h", {ctx.frame->origin().x(), ctx.frame->origin().y(), ctx.frame->origin().z()}},
                   {"box_in_tile", {ctx.x0, ctx.y0, ctx.z_min, ctx.x1, ctx.y1, ctx.z_max}},
                   {"source_gsd_m", ctx.source_gsd_m},
-                  {"views", views}};
+                  {"views", views},
+                  {"heldout", heldout}};
   WriteTextAtomically(ctx.Out("views.json"), j.dump(2) + "\n");
   return StageStatus::kDone;
 }

@@ -28,6 +28,10 @@ const char* LayoutName(DatasetLayout layout) {
   return "unknown";
 }
 
+bool Dataset::IsHeldOut(const std::string& name) const {
+  return std::find(test.begin(), test.end(), name) != test.end();
+}
+
 const SatImage& Dataset::Find(const std::string& name) const {
   for (const auto& im : images) {
     if (im.name == name) return im;
@@ -300,8 +304,6 @@ Dataset ReadDataset(const fs::path& dir) {
                  im.metadata_path.string(), im.width, im.height);
       }
     }
-    if (fs::exists(dir / "train.txt")) ds.train = ReadNameList(dir / "train.txt");
-    if (fs::exists(dir / "test.txt")) ds.test = ReadNameList(dir / "test.txt");
   } else {
     std::vector<fs::path> images;
     bool dfc = false;
@@ -330,6 +332,9 @@ Dataset ReadDataset(const fs::path& dir) {
     }
     for (const auto& t : images) ds.images.push_back(ReadGeoTiffImage(t));
   }
+  // Sat-NeRF's split, read in any layout: a DFC2019 or GeoTIFF folder holds images out the same way.
+  if (fs::exists(dir / "train.txt")) ds.train = ReadNameList(dir / "train.txt");
+  if (fs::exists(dir / "test.txt")) ds.test = ReadNameList(dir / "test.txt");
   if (ds.images.empty()) {
     FailFile(dir.string(), "holds no satellite images (expected *_RGB.tif, *.tif with RPCs, or Sat-NeRF *.json)");
   }

@@ -6,6 +6,8 @@
 //      YYYYMMDDhhmmss, geojson footprint, min_alt / max_alt), train.txt / test.txt when present; the image named
 //      by `img` is used when it lies beside the JSON, otherwise the dataset is metadata-only;
 //  (c) any folder of GeoTIFFs whose RPCs GDAL reads (TIFF tag, .RPB or _rpc.txt sidecars).
+// In every layout a train.txt / test.txt beside the images (one name a line, extension ignored) is read: the
+// test.txt images are held out of training (Dataset::IsHeldOut).
 
 #include <Eigen/Core>
 #include <filesystem>
@@ -75,6 +77,9 @@ struct Dataset {
   std::vector<std::string> train, test;  // image names listed by train.txt / test.txt
 
   const SatImage& Find(const std::string& name) const;
+  // Whether test.txt lists the image: a held-out view, left out of training and scored at the end (docs/eval.md,
+  // "Held-out views").
+  bool IsHeldOut(const std::string& name) const;
 };
 
 // Without a DSM or a user's range, and without min_alt / max_alt in the metadata: the images' mean RPC height

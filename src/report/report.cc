@@ -289,7 +289,12 @@ std::string ViewsSection(const fs::path& out, const json& m, const fs::path& dir
   if (PngNames(views).empty()) {
     s += Missing("No training images (views/) in this folder: the renders are shown alone, unscored.");
   } else {
-    s += ImageScoresTable(eval::EvaluateImageFolders({renders, views, {}, {}, {}}), "render vs training image");
+    // Over the pixels that see the tile (masks/, as the optimiser's losses), where the job wrote them.
+    const fs::path masks = out / "masks";
+    s += ImageScoresTable(
+        eval::EvaluateImageFolders(
+            {renders, views, fs::is_directory(masks) ? std::optional(masks) : std::nullopt, {}, {}}),
+        "render vs training image");
   }
   const int shown = std::min<int>(kMaxShownViews, int(rendered.size()));
   if (shown < int(rendered.size())) s += fmt::format("<p>The first {} of {} views:</p>\n", shown, rendered.size());
@@ -327,6 +332,28 @@ std::string NovelSection(const fs::path& out, const fs::path& dir) {
     s += Figure(CopyPicture(novel / png, dir, "novel_" + png), png + ": model, " + angles, "v");
     if (has_truth && fs::exists(truth / png))
       s += Figure(CopyPicture(truth / png, dir, "novel_truth_" + png), png + ": truth", "v");
+    s += "</div>\n";
+  }
+  return s;
+}
+
+std::string HeldOutSection(const fs::path& out, const fs::path& dir) {
+  std::string s = "<h2>Held-out views</h2>\n";
+  const fs::path renders = out / "heldout" / "renders", views = out / "heldout" / "views";
+  const std::vector<std::string> names = PngNames(renders);
+  if (names.empty()) return s + Missing("No held-out views (the dataset's test.txt lists none over this tile).");
+  s += "<p>Rendered with the training images' mean radiometry; scored over the pixels that see the tile "
+       "(the histogram-matched PSNR is the paper's figure).</p>\n";
+  const fs::path masks = out / "heldout" / "masks";
+  s += ImageScoresTable(
+      eval::EvaluateImageFolders(
+          {renders, views, fs::is_directory(masks) ? std::optional(masks) : std::nullopt, {}, {}}),
+      "held-out render vs image");
+  for (const std::string& name : names) {
+    s += "<div>";
+    if (fs::exists(views / name))
+      s += Figure(CopyPicture(views / name, dir, "heldout_view_" + name), name + ": held-out image", "v");
+    s += Figure(CopyPicture(renders / name, dir, "heldout_render_" + name), name + ": render", "v");
     s += "</div>\n";
   }
   return s;
@@ -401,7 +428,7 @@ fs::path WriteTileReport(const fs::path& out) {
     body += DsmSection(out, m, dir);
     body += ViewsSection(out, m, dir);
     body += NovelSection(out, dir);
-    body += Missing("Held-out views: not rendered by this version (every image trains).");
+    body += HeldOutSection(out, dir);
     body += StereoSection(out);
     body += TimingsSection(out);
     body += ConfigSection(out);

@@ -3,7 +3,7 @@
 // run (`satsplat run`'s OUT with status.json and tiles/), written to OUT/report/index.html with its pictures
 // beside it in OUT/report/ (relative links; no network, no external CSS, scripts or fonts). The whole folder is
 // written under a temporary name and renamed into place. What the run lacks (no ground truth, no refine stage, no
-// novel views) is left out with a line saying so (docs/formats.md, "The report").
+// novel views, no held-out views) is left out with a line saying so (docs/formats.md, "The report").
 
 #include <filesystem>
 #include <string>

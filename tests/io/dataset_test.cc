@@ -203,6 +203,20 @@ TEST(Dataset, GenericFolderOfRpcGeoTiffs16Bit) {
   EXPECT_EQ(ds.images[0].bands, 1);
 }
 
+TEST(Dataset, TestListHoldsImagesOutInEveryLayout) {
+  const fs::path d = FreshDir("dfc_heldout");
+  WriteRpcTiff(d / "JAX_068_001_RGB.tif", 64, 48);
+  WriteRpcTiff(d / "JAX_068_002_RGB.tif", 64, 48);
+  EXPECT_FALSE(ReadDataset(d).IsHeldOut("JAX_068_002_RGB")) << "no test.txt: every image trains";
+  WriteTextAtomically(d / "test.txt", "JAX_068_002_RGB.tif\r\n\n");
+  const Dataset ds = ReadDataset(d);
+  EXPECT_EQ(ds.layout, DatasetLayout::kDfc2019);
+  ASSERT_EQ(ds.images.size(), 2u) << "a held-out image is still an image of the dataset";
+  EXPECT_EQ(ds.test, std::vector<std::string>{"JAX_068_002_RGB"});
+  EXPECT_TRUE(ds.IsHeldOut("JAX_068_002_RGB"));
+  EXPECT_FALSE(ds.IsHeldOut("JAX_068_001_RGB"));
+}
+
 TEST(Dataset, MonocularDepthMapsAreFoundInDepthFolder) {
   const fs::path d = FreshDir("depth");
   WriteRpcTiff(d / "JAX_068_001_RGB.tif", 64, 48);

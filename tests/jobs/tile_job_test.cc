@@ -131,6 +131,7 @@ TEST(TileJob, ShortRunLowersTheDsmErrorBelowTheInitialDsm) {
   // The image each render is compared with, as the job read it, and the report that pairs them.
   const io::RasterFile view(o.out / "views" / "SYN_011_001_RGB.png");
   EXPECT_EQ(view.width(), io::RasterFile(o.out / "renders" / "SYN_011_001_RGB.png").width());
+  EXPECT_EQ(io::RasterFile(o.out / "masks" / "SYN_011_001_RGB.png").width(), view.width());
   EXPECT_EQ(r.report, o.out / "report" / "index.html");
   EXPECT_TRUE(fs::exists(r.report));
   EXPECT_TRUE(fs::exists(o.out / "report" / "view_SYN_011_001_RGB.png"));
@@ -244,6 +245,43 @@ TEST(TileJob, AStageRegisteredOutsideTheTableRunsBetweenOptimiseAndExport) {
   EXPECT_EQ(fs::file_size(r.dsm), dsm_bytes);
   EXPECT_NO_THROW(io::RasterFile(r.dsm).CheckReadable());
   EXPECT_EQ(HalveSurfelsStage::runs, 1);
+}
+
+// The images test.txt names are held out: not trained on (nor matched by stereo), rendered at the end with the
+// training images' mean radiometry and scored into metrics.json's heldout block and the report.
+TEST(TileJob, TestListImagesAreHeldOutRenderedAndScored) {
+  const fs::path copy = fs::temp_directory_path() / ("satsplat_job_heldout_scene_" + std::to_string(::getpid()));
+  fs::remove_all(copy);
+  fs::copy(TinyScene(), copy, fs::copy_options::recursive);
+  const std::string held = "SYN_011_003_RGB";
+  WriteTextAtomically(copy / "test.txt", held + ".tif\n");
+  TileJobOptions o = Options("satsplat_job_heldout", 5);
+  o.dataset = copy;
+  const TileJobResult r = RunTileJob(o);
+  ASSERT_TRUE(r.complete);
+  const io::StoredModel model = io::ReadModelHdf5(r.model_h5);
+  EXPECT_EQ(model.image_names.size(), 11u);
+  EXPECT_EQ(std::count(model.image_names.begin(), model.image_names.end(), held), 0);
+  const auto views = nlohmann::json::parse(ReadTextFile(o.out / "views.json"));
+  EXPECT_EQ(views["heldout"], nlohmann::json::array({held}));
+  for (const auto& v : views["views"]) EXPECT_NE(v["name"], held);
+  EXPECT_FALSE(fs::exists(o.out / "renders" / (held + ".png")));
+  const auto m = nlohmann::json::parse(ReadTextFile(r.metrics_json));
+  ASSERT_TRUE(m.contains("heldout")) << m.dump();
+  ASSERT_EQ(m["heldout"]["images"].size(), 1u);
+  const auto& s = m["heldout"]["images"][0];
+  EXPECT_EQ(s["name"], held + ".png");
+  // A short run on the true surface's DSM: the held-out view resembles its image, more so after histogram
+  // matching (which removes the unknown radiometry's global difference).
+  EXPECT_GT(s["psnr_db"].get<double>(), 10.0);
+  EXPECT_GE(s["psnr_hist_db"].get<double>(), s["psnr_db"].get<double>() - 0.5);
+  EXPECT_GT(s["ssim"].get<double>(), 0.0);
+  EXPECT_LE(s["ssim"].get<double>(), 1.0);
+  for (const char* dir : {"renders", "views", "masks"})
+    EXPECT_TRUE(fs::exists(o.out / "heldout" / dir / (held + ".png"))) << dir;
+  const std::string html = ReadTextFile(r.report);
+  EXPECT_NE(html.find("held-out render vs image"), std::string::npos);
+  EXPECT_TRUE(fs::exists(o.out / "report" / ("heldout_render_" + held + ".png")));
 }
 
 // A start that failed before any stage wrote a model does not own its folder: the retry with a corrected
