@@ -35,6 +35,10 @@ TEST(ReconstructCli, RunsTheTileJobWithSetOverrides) {
   EXPECT_EQ(m["iterations"], 4);
   EXPECT_TRUE(fs::exists(out / "dsm.tif"));
   EXPECT_NE(ReadTextFile(out / "job.toml").find("iterations = 4"), std::string::npos);
+  // The report, written at the end, and its path printed.
+  EXPECT_NE(r.out.find("reconstruct: report " + (out / "report" / "index.html").string()), std::string::npos)
+      << r.out;
+  EXPECT_TRUE(fs::exists(out / "report" / "index.html"));
 }
 
 TEST(ReconstructCli, BadConfigurationIsOneLineAndExitOne) {
