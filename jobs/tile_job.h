@@ -15,8 +15,12 @@
 // OUT/dsm_mask.tif              its mask layer: 0 measured, 1 filled, 255 no value (docs/formats.md)
 // OUT/model.h5, OUT/model.ply   the latest model (docs/formats.md)
 // OUT/renders/<image>.png       the training views as the model renders them
+// OUT/views/<image>.png         the training images as the job read them (the renders' references)
+// OUT/masks/<image>.png         their pixels that see the tile (255), the ones the losses and the report score
+// OUT/heldout/{renders,views,masks}/<image>.png   the held-out (test.txt) images' renders, images, tile masks
 // OUT/stages.json               per completed stage: configuration hash, seconds, time (written after it)
-// OUT/metrics.json              written last: the job is complete when it exists
+// OUT/metrics.json              written last of the stages' outputs: the job is complete when it exists
+// OUT/report/index.html         the report (report/report.h), written after metrics.json
 
 #include <filesystem>
 #include <string>
@@ -27,6 +31,7 @@ namespace satsplat::jobs {
 
 struct TileJobResult {
   std::filesystem::path dsm, model_h5, model_ply, metrics_json;
+  std::filesystem::path report;  // OUT/report/index.html; empty when it could not be written (a warning says why)
   bool complete = false;  // false when stopped early (stop_after_iterations) or interrupted
   // Stopped by SIGTERM or SIGINT (util/interrupt.h) with its state saved: a rerun continues it.
   bool interrupted = false;
