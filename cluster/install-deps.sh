@@ -34,6 +34,8 @@ packages=(
   libpng-dev
   # the report's browser test (tests/report/browser_test.cc): headless chromium takes a screenshot of the page
   chromium
+  # the Python reference worker's virtual environment (cluster/install-worker.sh)
+  python3 python3-venv
 )
 
 missing=()
