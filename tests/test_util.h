@@ -27,4 +27,15 @@ std::string FileErrorOf(Fn&& fn) {
   return "(no FileError)";
 }
 
+// The message of the satsplat::Error (FileError included) that fn throws, or "(no Error)".
+template <typename Fn>
+std::string AnyErrorOf(Fn&& fn) {
+  try {
+    fn();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "(no Error)";
+}
+
 }  // namespace satsplat::testing

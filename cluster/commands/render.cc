@@ -248,7 +248,7 @@ void RunRender(const RenderArgs& a) {
           for (int c = 0; c < 3; ++c) p.camera.W(r, c) = v.at("W").at(r).at(c).get<double>();
           p.camera.b[r] = v.at("b").at(r).get<double>();
         }
-        p.camera.b += p.camera.W * (origin - file_origin);
+        p.camera = splat::MovedToFrame(p.camera, file_origin, origin);
         if (v.contains("elevation_deg")) {
           p.angles = render::ViewAngles{v.at("azimuth_deg").get<double>(), v.at("elevation_deg").get<double>(),
                                         v.at("zoom").get<double>()};

@@ -1,5 +1,5 @@
-// satsplat worker --backend identity|classical [--model DIR]: the in-tree model worker (docs/formats.md, "The
-// worker protocol"), speaking JSON lines on stdin and stdout; its log goes to stderr.
+// satsplat worker --backend identity|classical|oracle [--model DIR]: the in-tree model worker (docs/formats.md,
+// "The worker protocol"), speaking JSON lines on stdin and stdout; its log goes to stderr.
 
 #include <CLI/CLI.hpp>
 #include <filesystem>
@@ -7,6 +7,7 @@
 #include <memory>
 
 #include "commands/commands.h"
+#include "synth/oracle_backend.h"
 #include "util/error.h"
 #include "worker/backends.h"
 #include "worker/server.h"
@@ -14,9 +15,12 @@
 namespace satsplat::cli {
 namespace {
 
-// The backends `satsplat worker` offers: the built-in ones, and where backends that need the layers above
-// src/worker (the synthetic scene's oracle) are added.
-worker::BackendRegistry WorkerBackends() { return worker::BuiltinBackends(); }
+// The backends `satsplat worker` offers: the built-in ones and the synthetic scene's oracle (src/synth).
+worker::BackendRegistry WorkerBackends() {
+  worker::BackendRegistry r = worker::BuiltinBackends();
+  synth::AddOracleBackend(&r);
+  return r;
+}
 
 struct WorkerArgs {
   std::string backend = "classical";

@@ -155,13 +155,11 @@ bool CycleComplete(const JobContext& ctx, int k, const std::string& hash) {
   return OutputReadsBack(ctx.Out(CycleFile(k, "model.h5")), nullptr);
 }
 
-json ViewEntry(const refine::PseudoViewSpec& v, std::uint64_t seed, const worker::CallInfo& info) {
+// The pseudo view's geometry: its sampler draws, camera (tile frame) and sun. Kept in the cycle's manifest and
+// sent to the worker as the request's "view" (with the frame: docs/formats.md, "The worker protocol").
+json ViewGeometry(const refine::PseudoViewSpec& v) {
   const auto& c = v.camera;
-  return {{"index", v.index},
-          {"input", InputName(v.index)},
-          {"view", ViewName(v.index)},
-          {"worker_seed", seed},
-          {"target_ndc", {v.target_ndc.x(), v.target_ndc.y()}},
+  return {{"target_ndc", {v.target_ndc.x(), v.target_ndc.y()}},
           {"azimuth_deg", v.azimuth_deg},
           {"elevation_deg", v.elevation_deg},
           {"zoom", v.zoom},
@@ -175,9 +173,15 @@ json ViewEntry(const refine::PseudoViewSpec& v, std::uint64_t seed, const worker
             {"azimuth_deg", v.sun.azimuth_deg},
             {"elevation_deg", v.sun.elevation_deg},
             {"draws", v.sun_draws},
-            {"dir_in_tile", {v.sun_dir_in_tile.x(), v.sun_dir_in_tile.y(), v.sun_dir_in_tile.z()}}}},
-          {"worker_seconds", info.worker_seconds},
-          {"attempts", info.attempts}};
+            {"dir_in_tile", {v.sun_dir_in_tile.x(), v.sun_dir_in_tile.y(), v.sun_dir_in_tile.z()}}}}};
+}
+
+json ViewEntry(const refine::PseudoViewSpec& v, std::uint64_t seed, const worker::CallInfo& info) {
+  json e = {{"index", v.index}, {"input", InputName(v.index)}, {"view", ViewName(v.index)}, {"worker_seed", seed}};
+  e.update(ViewGeometry(v));
+  e["worker_seconds"] = info.worker_seconds;
+  e["attempts"] = info.attempts;
+  return e;
 }
 
 const json* FindView(const json& manifest, int i) {
@@ -301,6 +305,11 @@ class RefineStage : public Stage {
           params.seed = refine::WorkerSeed(cfg.job.seed, k, v.index);
           params.width = v.camera.width;
           params.height = v.camera.height;
+          json view = ViewGeometry(v);
+          view["frame"] = {
+              {"utm_epsg", ctx.frame->zone().Epsg()},
+              {"origin_utm_h", {ctx.frame->origin().x(), ctx.frame->origin().y(), ctx.frame->origin().z()}}};
+          params.view = view.dump();
           worker::CallInfo info;
           try {
             info = client.Refine(in, out, params);

@@ -27,4 +27,14 @@ struct AffineCamera {
   void Check() const;
 };
 
+// The same camera in another frame of the same axes: a frame whose origin lies at `to_origin` instead of
+// `from_origin` (both in one outer frame, e.g. UTM + height), so p_from = p_to + (to_origin - from_origin) and
+// only b changes: b_to = b + W (to_origin - from_origin).
+inline AffineCamera MovedToFrame(const AffineCamera& camera, const Eigen::Vector3d& from_origin,
+                                 const Eigen::Vector3d& to_origin) {
+  AffineCamera out = camera;
+  out.b += camera.W * (to_origin - from_origin);
+  return out;
+}
+
 }  // namespace satsplat::splat

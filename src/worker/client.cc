@@ -272,6 +272,7 @@ CallInfo WorkerClient::Refine(const fs::path& input, const fs::path& output, con
   r.output = output.string();
   r.prompt = params.prompt;
   r.seed = params.seed;
+  r.view = params.view;
   std::tie(r.width, r.height) = params.width > 0 ? std::pair{params.width, params.height} : RasterSize(input);
   const int w = r.width, h = r.height;
   return Call(r,

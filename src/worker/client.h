@@ -66,6 +66,8 @@ struct RefineParams {
   std::uint64_t seed = 0;
   // Size of the refined image; 0 and 0: the input's size.
   int width = 0, height = 0;
+  // The pseudo view as a JSON object (Request::view); empty: not sent.
+  std::string view;
 };
 
 struct DepthParams {

@@ -91,6 +91,11 @@ std::string ToLine(const Request& r) {
   if (r.op == Op::kRefine) {
     j["prompt"] = r.prompt;
     j["seed"] = r.seed;
+    if (!r.view.empty()) {
+      ordered_json view = ordered_json::parse(r.view, nullptr, /*allow_exceptions=*/false);
+      if (!view.is_object()) throw ProtocolError("a refine request's view must be a JSON object: " + r.view);
+      j["view"] = std::move(view);
+    }
   }
   if (r.op == Op::kRefine || r.op == Op::kDepth) {
     j["width"] = r.width;

@@ -59,6 +59,9 @@ struct Request {
   std::uint64_t seed = 0;
   // refine and depth: the size of the output image, pixels.
   int width = 0, height = 0;
+  // refine, optional: the pseudo view as a JSON object (camera, sun, frame, tile box; docs/formats.md, "The
+  // worker protocol"), sent as the field "view" for backends that use the geometry (the oracle); empty: none.
+  std::string view;
   // The line the request was parsed from (ParseRequest): fields beyond these, which version 1 allows and a
   // worker that does not know them ignores, are read from it (e.g. an oracle backend's camera). Not sent.
   std::string line;

@@ -10,10 +10,14 @@
 #include <filesystem>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <vector>
 
 #include "io/model_store.h"
+#include "io/raster.h"
 #include "jobs/checkpoint.h"
 #include "jobs/tile_job.h"
+#include "splat/camera.h"
+#include "synth/truth_view.h"
 #include "synth_scene.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
@@ -109,6 +113,60 @@ TEST(RefineStage, ClassicalWorkerRunsOnATinySchedule) {
   const json m = ReadJson(r.metrics_json);
   EXPECT_TRUE(std::isfinite(m["refine_mae_reg_after_m"].get<double>()));
   EXPECT_TRUE(fs::exists(o.out / "refine/cycle_0/view_0000.tif"));
+}
+
+// Pearson correlation of two equally long sequences.
+double Pearson(const std::vector<double>& x, const std::vector<double>& y) {
+  const double n = double(x.size());
+  double mx = 0, my = 0;
+  for (std::size_t i = 0; i < x.size(); ++i) mx += x[i] / n, my += y[i] / n;
+  double sxy = 0, sxx = 0, syy = 0;
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    sxy += (x[i] - mx) * (y[i] - my), sxx += (x[i] - mx) * (x[i] - mx), syy += (y[i] - my) * (y[i] - my);
+  }
+  return sxy / std::sqrt(sxx * syy);
+}
+
+// The stage sends each pseudo view's camera, sun and frame with its request: the oracle's refined view is the
+// truth at the view the manifest records (an affine recolouring of it, so correlated 1 per channel), which it
+// could not be with a wrong camera or frame.
+TEST(RefineStage, TheOracleGetsEachViewsCameraAndSun) {
+  const TileJobOptions o =
+      Options("satsplat_refine_oracle", InTreeWorker("oracle") + " --model " + Tiny().dir.string(), 1);
+  const TileJobResult r = RunTileJob(o);
+  ASSERT_TRUE(r.complete);
+  const json summary = ReadJson(o.out / "refine/summary.json")["refine"];
+  EXPECT_EQ(summary["worker_backend"], "oracle");
+  EXPECT_EQ(summary["worker_requests_this_run"], 3);
+  const json manifest = ReadJson(o.out / "refine/cycle_0/manifest.json");
+  const synth::TruthScene truth = synth::LoadTruthScene(Tiny().dir);
+  const Eigen::Vector3d tile_origin = io::ReadModelHdf5(o.out / "model.h5").origin_utm_h;
+  for (const json& v : manifest["views"]) {
+    splat::AffineCamera cam;
+    for (int k = 0; k < 6; ++k) cam.W(k / 3, k % 3) = v["camera"]["W"][k].get<double>();
+    for (int k = 0; k < 2; ++k) cam.b[k] = v["camera"]["b"][k].get<double>();
+    cam.width = v["camera"]["width"];
+    cam.height = v["camera"]["height"];
+    synth::TruthViewOptions to;
+    to.sun_dir_in_tile =
+        Eigen::Vector3d(v["sun"]["dir_in_tile"][0].get<double>(), v["sun"]["dir_in_tile"][1].get<double>(),
+                        v["sun"]["dir_in_tile"][2].get<double>());
+    const synth::TruthView tv =
+        synth::RenderTruthView(truth.scene, splat::MovedToFrame(cam, tile_origin, truth.origin_utm_h), to);
+    const io::Image refined = io::RasterFile(o.out / "refine/cycle_0" / v["view"].get<std::string>()).Read();
+    ASSERT_EQ(refined.width, cam.width);
+    for (int ch = 0; ch < 3; ++ch) {
+      std::vector<double> a, b;
+      for (int row = 0; row < cam.height; ++row) {
+        for (int col = 0; col < cam.width; ++col) {
+          const double want = tv.rgb.at(ch, row, col), got = refined.at(ch, row, col);
+          if (got > 0.0 && got < 1.0) a.push_back(want), b.push_back(got);  // not clamped by the recolouring
+        }
+      }
+      ASSERT_GT(a.size(), std::size_t(cam.width * cam.height / 2));
+      EXPECT_GT(std::abs(Pearson(a, b)), 0.999) << "view " << v["index"] << " channel " << ch;
+    }
+  }
 }
 
 TEST(RefineStage, AWorkerThatDoesNotExistIsAClearErrorBeforeAnyRefinement) {
