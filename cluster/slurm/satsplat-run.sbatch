@@ -131,11 +131,18 @@ echo "satsplat-run.sbatch: started $(date -u +%Y-%m-%dT%H:%M:%SZ); OMP_NUM_THREA
 echo "satsplat-run.sbatch: ${launch[*]:+${launch[*]} }${cmd[*]}"
 
 # The step runs in the background so that this shell can take Slurm's SIGTERM (--signal=B:TERM@...) or a SIGINT
-# and pass it on: srun forwards it to every task, mpirun to its ranks, `none` is satsplat itself.
+# and pass it on. srun must not get it: srun takes SIGTERM as "cancel the step" and its tasks are killed at once
+# (seen on Slurm 22.05), so under srun the signal goes to the job's steps themselves (`scancel --signal`, which
+# leaves the batch step, this shell, alone); mpirun passes it to its ranks; `none` is satsplat itself.
 child=
 forward() {
   echo "satsplat-run.sbatch: $1 at $(date -u +%Y-%m-%dT%H:%M:%SZ); passing it to the step" >&2
-  [ -z "$child" ] || kill -"$1" "$child" 2>/dev/null || true
+  [ -n "$child" ] || return 0
+  if [ "$SATSPLAT_LAUNCHER" = srun ] && [ -n "${SLURM_JOB_ID:-}" ]; then
+    scancel --signal="$1" "$SLURM_JOB_ID" 2>/dev/null || kill -"$1" "$child" 2>/dev/null || true
+  else
+    kill -"$1" "$child" 2>/dev/null || true
+  fi
 }
 trap 'forward TERM' TERM
 trap 'forward INT' INT

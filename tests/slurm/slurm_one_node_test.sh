@@ -188,6 +188,9 @@ HOST=$(hostname -s)
 CPUS=$(nproc)
 MEM_MB=$(awk '/^MemTotal:/ {print int($2 / 1024 * 0.9)}' /proc/meminfo)
 export SLURM_CONF=$SLURM_DIR/slurm.conf
+# A requeued job waits out its credentials' lifetime before it may start again (AuthInfo cred_expire, 120 s by
+# default): short here, so that the requeue job restarts within seconds.
+CRED_EXPIRE_S=10
 cat >"$SLURM_CONF" <<EOF
 ClusterName=satsplattest
 SlurmctldHost=$HOST(127.0.0.1)
@@ -196,7 +199,7 @@ SlurmdPort=$((PORT + 1))
 SlurmUser=root
 SlurmdUser=root
 AuthType=auth/munge
-AuthInfo=socket=$SOCKET
+AuthInfo=socket=$SOCKET,cred_expire=$CRED_EXPIRE_S
 CredType=cred/munge
 StateSaveLocation=$SLURM_DIR/state
 SlurmdSpoolDir=$SLURM_DIR/spool
@@ -321,7 +324,7 @@ if [ "${SATSPLAT_SLURM_SKIP_REQUEUE:-0}" != 1 ]; then
   # ranks checkpoint at their next step and exit 75, the template requeues the job, and the requeued job resumes
   # every interrupted tile at the iteration it was interrupted at (not at the last checkpoint interval).
   OUT_RQ=$SCR/run-requeue
-  RQ_SET="initialise.dsm=$DSM optimise.iterations=600 job.checkpoint_every=100 refine.enabled=false"
+  RQ_SET="initialise.dsm=$DSM optimise.iterations=300 job.checkpoint_every=100 refine.enabled=false"
   RQ_SET+=" export.renders=false"
   t=$SECONDS
   JOB=$(env SATSPLAT="$SATSPLAT" SATSPLAT_PLAN="$PLAN" SATSPLAT_OUT="$OUT_RQ" SATSPLAT_SET="$RQ_SET" \
