@@ -3,6 +3,7 @@
 
 #include <filesystem>
 #include <string>
+#include <utility>
 
 #include "util/error.h"
 
@@ -16,26 +17,27 @@ inline std::filesystem::path FreshDir(const std::string& suite, const std::strin
   return d;
 }
 
+// The message of the exception of type E that fn throws, or `none`.
+template <typename E, typename Fn>
+std::string MessageOf(Fn&& fn, const char* none) {
+  try {
+    fn();
+  } catch (const E& e) {
+    return e.what();
+  }
+  return none;
+}
+
 // The message of the FileError that fn throws, or "(no FileError)".
 template <typename Fn>
 std::string FileErrorOf(Fn&& fn) {
-  try {
-    fn();
-  } catch (const FileError& e) {
-    return e.what();
-  }
-  return "(no FileError)";
+  return MessageOf<FileError>(std::forward<Fn>(fn), "(no FileError)");
 }
 
 // The message of the satsplat::Error (FileError included) that fn throws, or "(no Error)".
 template <typename Fn>
 std::string AnyErrorOf(Fn&& fn) {
-  try {
-    fn();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "(no Error)";
+  return MessageOf<Error>(std::forward<Fn>(fn), "(no Error)");
 }
 
 }  // namespace satsplat::testing

@@ -22,15 +22,6 @@ namespace fs = std::filesystem;
 // The hang and silence tests wait this long (short, and far above a healthy fake worker's few milliseconds).
 constexpr double kShortTimeoutSeconds = 1.0;
 
-std::string ErrorOf(const std::function<void()>& fn) {
-  try {
-    fn();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "(no error)";
-}
-
 #define EXPECT_HAS(text, part) EXPECT_NE(std::string(text).find(part), std::string::npos) << (text)
 
 WorkerOptions Fake(const std::string& mode, const std::vector<std::string>& extra = {}) {
@@ -135,7 +126,7 @@ TEST_F(WorkerClientTest, ClassicalLacksDepthAndStartSaysSo) {
   WorkerOptions o = InTree("classical");
   o.required_ops = {Op::kDepth};
   WorkerClient client(o);
-  EXPECT_HAS(ErrorOf([&] { client.Start(); }),
+  EXPECT_HAS(testing::AnyErrorOf([&] { client.Start(); }),
              "(backend 'classical') cannot 'depth'; its capabilities: refine, embed");
 }
 
@@ -165,7 +156,8 @@ TEST(CudaVisibleDevices, MapsOurDeviceNumbersThroughOurList) {
   EXPECT_EQ(CudaVisibleDevices(0, ""), (Env{{"CUDA_VISIBLE_DEVICES", "0"}}));
   EXPECT_EQ(CudaVisibleDevices(0, "GPU-8a1f,GPU-77c2"), (Env{{"CUDA_VISIBLE_DEVICES", "GPU-8a1f"}}));
   EXPECT_EQ(CudaVisibleDevices(1, "2, 3"), (Env{{"CUDA_VISIBLE_DEVICES", "3"}}));
-  EXPECT_HAS(ErrorOf([] { CudaVisibleDevices(2, "3,4"); }), "GPU 2 is past the end of CUDA_VISIBLE_DEVICES=3,4");
+  EXPECT_HAS(testing::AnyErrorOf([] { CudaVisibleDevices(2, "3,4"); }),
+             "GPU 2 is past the end of CUDA_VISIBLE_DEVICES=3,4");
 }
 
 // ---- Start() failures -------------------------------------------------------------------------------------
@@ -173,16 +165,17 @@ TEST(CudaVisibleDevices, MapsOurDeviceNumbersThroughOurList) {
 TEST_F(WorkerClientTest, NonexistentExecutableFailsInStart) {
   WorkerOptions o;
   o.command = {(dir_ / "no-such-worker").string(), "--backend", "x"};
-  EXPECT_HAS(ErrorOf([&] { WorkerClient(o).Start(); }), "the worker's executable does not exist");
+  EXPECT_HAS(testing::AnyErrorOf([&] { WorkerClient(o).Start(); }), "the worker's executable does not exist");
   o.command = {"satsplat-no-such-worker-in-path"};
-  EXPECT_HAS(ErrorOf([&] { WorkerClient(o).Start(); }),
+  EXPECT_HAS(testing::AnyErrorOf([&] { WorkerClient(o).Start(); }),
              "the worker's executable 'satsplat-no-such-worker-in-path' is not in PATH");
 }
 
 TEST_F(WorkerClientTest, NonexistentModelFolderFailsInStart) {
   WorkerOptions o = InTree("classical");
   o.model_dir = (dir_ / "models" / "flux2-klein").string();
-  EXPECT_EQ(ErrorOf([&] { WorkerClient(o).Start(); }), o.model_dir + ": the worker's model folder does not exist");
+  EXPECT_EQ(testing::AnyErrorOf([&] { WorkerClient(o).Start(); }),
+            o.model_dir + ": the worker's model folder does not exist");
   fs::create_directories(o.model_dir);
   WorkerClient client(o);  // an existing folder is passed as --model and accepted
   EXPECT_NO_THROW(client.Start());
@@ -191,29 +184,30 @@ TEST_F(WorkerClientTest, NonexistentModelFolderFailsInStart) {
 TEST_F(WorkerClientTest, ExitAtStartFailsInStartQuotingTheLog) {
   WorkerOptions o = Fake("exit-at-start");
   o.log_path = (dir_ / "logs" / "worker.log").string();
-  const std::string e = ErrorOf([&] { WorkerClient(o).Start(); });
+  const std::string e = testing::AnyErrorOf([&] { WorkerClient(o).Start(); });
   EXPECT_HAS(e, "exited with status 3 before its handshake");
   EXPECT_HAS(e, "ends: fake worker: cannot load the model (fake)");
 }
 
 TEST_F(WorkerClientTest, WrongProtocolVersionFailsInStart) {
-  EXPECT_HAS(ErrorOf([&] { WorkerClient(Fake("wrong-version")).Start(); }),
+  EXPECT_HAS(testing::AnyErrorOf([&] { WorkerClient(Fake("wrong-version")).Start(); }),
              "(backend 'fake') speaks protocol version 2, this satsplat speaks version 1");
-  EXPECT_HAS(ErrorOf([&] { WorkerClient(Fake("not-protocol")).Start(); }),
+  EXPECT_HAS(testing::AnyErrorOf([&] { WorkerClient(Fake("not-protocol")).Start(); }),
              "speaks protocol 'other-protocol', expected 'satsplat-worker'");
 }
 
 TEST_F(WorkerClientTest, SilenceFailsInStartAfterTheStartTimeout) {
   WorkerOptions o = Fake("silent");
   o.start_timeout_s = kShortTimeoutSeconds;
-  EXPECT_HAS(ErrorOf([&] { WorkerClient(o).Start(); }), "printed no handshake within 1 s (start_timeout_s)");
+  EXPECT_HAS(testing::AnyErrorOf([&] { WorkerClient(o).Start(); }),
+             "printed no handshake within 1 s (start_timeout_s)");
 }
 
 TEST_F(WorkerClientTest, GarbageBeforeTheHandshakeFailsInStart) {
   WorkerOptions o;
   o.command = {"/bin/sh", "-c", "echo 'Loading model...'; sleep 5"};
   EXPECT_HAS(
-      ErrorOf([&] { WorkerClient(o).Start(); }),
+      testing::AnyErrorOf([&] { WorkerClient(o).Start(); }),
       "does not speak the satsplat worker protocol: the worker's handshake is not JSON: 'Loading model...'");
 }
 
@@ -224,7 +218,7 @@ TEST_F(WorkerClientTest, CrashMidRequestIsAClearErrorAndLeavesNothing) {
   o.max_restarts = 1;
   WorkerClient client(o);
   client.Start();
-  const std::string e = ErrorOf([&] { client.Refine(input_, output_, {}); });
+  const std::string e = testing::AnyErrorOf([&] { client.Refine(input_, output_, {}); });
   EXPECT_HAS(e, "failed on 'refine' of " + input_.string() + " after 2 attempt(s): it was killed by signal 6");
   EXPECT_EQ(client.restarts(), 1);
   ExpectOnly(dir_, {"in.tif"});
@@ -245,7 +239,7 @@ TEST_F(WorkerClientTest, CrashOnceRecoversByARestart) {
 TEST_F(WorkerClientTest, GarbageReplyIsAClearError) {
   WorkerClient client(Fake("garbage"));
   client.Start();
-  EXPECT_HAS(ErrorOf([&] { client.Refine(input_, output_, {}); }),
+  EXPECT_HAS(testing::AnyErrorOf([&] { client.Refine(input_, output_, {}); }),
              "after 1 attempt(s): the worker's reply is not JSON: 'Loading pipeline components");
   ExpectOnly(dir_, {"in.tif"});
 }
@@ -253,7 +247,7 @@ TEST_F(WorkerClientTest, GarbageReplyIsAClearError) {
 TEST_F(WorkerClientTest, ReplyToAnotherIdIsAClearError) {
   WorkerClient client(Fake("wrong-id"));
   client.Start();
-  EXPECT_HAS(ErrorOf([&] { client.Refine(input_, output_, {}); }), "it answered id 101 to request 1");
+  EXPECT_HAS(testing::AnyErrorOf([&] { client.Refine(input_, output_, {}); }), "it answered id 101 to request 1");
   ExpectOnly(dir_, {"in.tif"});
 }
 
@@ -265,25 +259,26 @@ TEST_F(WorkerClientTest, WrongSizeIsAClearErrorWithoutRestart) {
   RefineParams p;
   p.width = 64;
   p.height = 48;
-  const std::string e = ErrorOf([&] { client.Refine(input_, output_, p); });
+  const std::string e = testing::AnyErrorOf([&] { client.Refine(input_, output_, p); });
   EXPECT_HAS(e, "returned an invalid output for 'refine' of " + input_.string());
   EXPECT_HAS(e, output_.string() + ": is 32x24, expected the requested 64x48");
   EXPECT_EQ(client.restarts(), 0);
-  EXPECT_HAS(ErrorOf([&] { client.Depth(input_, dir_ / "d.tif"); }), "is 16x12, expected the requested 32x24");
+  EXPECT_HAS(testing::AnyErrorOf([&] { client.Depth(input_, dir_ / "d.tif"); }),
+             "is 16x12, expected the requested 32x24");
   ExpectOnly(dir_, {"in.tif"});
 }
 
 TEST_F(WorkerClientTest, NonFiniteOutputIsAClearError) {
   WorkerClient client(Fake("nan"));
   client.Start();
-  EXPECT_HAS(ErrorOf([&] { client.Refine(input_, output_, {}); }), "has a non-finite value at pixel");
+  EXPECT_HAS(testing::AnyErrorOf([&] { client.Refine(input_, output_, {}); }), "has a non-finite value at pixel");
   ExpectOnly(dir_, {"in.tif"});
 }
 
 TEST_F(WorkerClientTest, ErrorReplyIsPassedOnAndTheWorkerKeepsRunning) {
   WorkerClient client(Fake("error-reply"));
   client.Start();
-  EXPECT_HAS(ErrorOf([&] { client.Refine(input_, output_, {}); }),
+  EXPECT_HAS(testing::AnyErrorOf([&] { client.Refine(input_, output_, {}); }),
              "(backend 'fake') could not 'refine' " + input_.string() + ": CUDA out of memory (fake)");
   EXPECT_TRUE(client.running());
   EXPECT_EQ(client.restarts(), 0);
@@ -295,7 +290,7 @@ TEST_F(WorkerClientTest, HangPastTheTimeoutIsAClearError) {
   o.request_timeout_s = kShortTimeoutSeconds;
   WorkerClient client(o);
   client.Start();
-  EXPECT_HAS(ErrorOf([&] { client.Refine(input_, output_, {}); }),
+  EXPECT_HAS(testing::AnyErrorOf([&] { client.Refine(input_, output_, {}); }),
              "after 1 attempt(s): no reply within 1 s (request_timeout_s)");
   EXPECT_FALSE(client.running());  // killed
   ExpectOnly(dir_, {"in.tif"});
@@ -306,7 +301,7 @@ TEST_F(WorkerClientTest, ExitAtRestartIsAClearError) {
   o.max_restarts = 2;
   WorkerClient client(o);
   client.Start();
-  const std::string e = ErrorOf([&] { client.Refine(input_, output_, {}); });
+  const std::string e = testing::AnyErrorOf([&] { client.Refine(input_, output_, {}); });
   EXPECT_HAS(e, "could not be restarted");
   EXPECT_HAS(e, "exited with status 3 before its handshake");
   EXPECT_HAS(e, "(the failure before: it was killed by signal 6");
@@ -316,9 +311,9 @@ TEST_F(WorkerClientTest, ExitAtRestartIsAClearError) {
 TEST_F(WorkerClientTest, MissingInputOrOutputFolderFailsBeforeTheWorker) {
   WorkerClient client(Fake("good"));
   client.Start();
-  EXPECT_EQ(ErrorOf([&] { client.Refine(dir_ / "none.tif", output_, {}); }),
+  EXPECT_EQ(testing::AnyErrorOf([&] { client.Refine(dir_ / "none.tif", output_, {}); }),
             (dir_ / "none.tif").string() + ": no such input file for the worker");
-  EXPECT_HAS(ErrorOf([&] { client.Refine(input_, dir_ / "no" / "out.tif", {}); }),
+  EXPECT_HAS(testing::AnyErrorOf([&] { client.Refine(input_, dir_ / "no" / "out.tif", {}); }),
              "the output's folder does not exist");
   RefineParams p;
   p.width = 10;
@@ -334,13 +329,13 @@ TEST(InTreeWorkerCommand, NamesThisExecutable) {
 
 TEST(WorkerOptions, CheckNamesTheField) {
   WorkerOptions o;
-  EXPECT_HAS(ErrorOf([&] { o.Check(); }), "configuration key 'command'");
+  EXPECT_HAS(testing::AnyErrorOf([&] { o.Check(); }), "configuration key 'command'");
   o.command = {"w"};
   o.request_timeout_s = 0;
-  EXPECT_HAS(ErrorOf([&] { o.Check(); }), "'request_timeout_s' must be finite and > 0");
+  EXPECT_HAS(testing::AnyErrorOf([&] { o.Check(); }), "'request_timeout_s' must be finite and > 0");
   o.request_timeout_s = 1;
   o.max_restarts = -1;
-  EXPECT_HAS(ErrorOf([&] { o.Check(); }), "'max_restarts' must be >= 0");
+  EXPECT_HAS(testing::AnyErrorOf([&] { o.Check(); }), "'max_restarts' must be >= 0");
 }
 
 }  // namespace

@@ -15,15 +15,6 @@ namespace fs = std::filesystem;
 
 io::Image Constant(int w, int h, int bands, float v) { return io::Image(w, h, bands, v); }
 
-std::string ErrorOf(const std::function<void()>& fn) {
-  try {
-    fn();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "(no error)";
-}
-
 TEST(WorkerFiles, NpyRoundTripIsNumpyFormat1) {
   const fs::path dir = testing::FreshDir("worker", "npy");
   const std::vector<float> values{0.f, 1.5f, -2.25f, 1e-7f};
@@ -38,7 +29,8 @@ TEST(WorkerFiles, NpyRoundTripIsNumpyFormat1) {
 TEST(WorkerFiles, NpyErrorsNameTheProblem) {
   const fs::path dir = testing::FreshDir("worker", "npy_bad");
   WriteTextAtomically(dir / "text.npy", "hello");
-  EXPECT_NE(ErrorOf([&] { ReadNpy(dir / "text.npy"); }).find("not a NumPy .npy file"), std::string::npos);
+  EXPECT_NE(testing::AnyErrorOf([&] { ReadNpy(dir / "text.npy"); }).find("not a NumPy .npy file"),
+            std::string::npos);
   std::string bytes = std::string("\x93NUMPY\x01\x00", 8);
   std::string header = "{'descr': '<f8', 'fortran_order': False, 'shape': (2,), }";
   header.append(64 - (10 + header.size() + 1) % 64, ' ');
@@ -49,34 +41,40 @@ TEST(WorkerFiles, NpyErrorsNameTheProblem) {
   WriteTextAtomically(dir / "f8.npy", bytes);
   EXPECT_EQ(ReadNpy(dir / "f8.npy"), (std::vector<float>{0.f, 0.f}));  // float64 is widened as float32 is
   WriteNpy(dir / "nan.npy", {1.f, std::numeric_limits<float>::quiet_NaN()});
-  EXPECT_NE(ErrorOf([&] { ReadNpy(dir / "nan.npy"); }).find("non-finite value at index 1"), std::string::npos);
+  EXPECT_NE(testing::AnyErrorOf([&] { ReadNpy(dir / "nan.npy"); }).find("non-finite value at index 1"),
+            std::string::npos);
   WriteNpy(dir / "empty.npy", {});
-  EXPECT_NE(ErrorOf([&] { ReadNpy(dir / "empty.npy"); }).find("expected a feature vector of shape (D,)"), std::string::npos);
+  EXPECT_NE(
+      testing::AnyErrorOf([&] { ReadNpy(dir / "empty.npy"); }).find("expected a feature vector of shape (D,)"),
+      std::string::npos);
 }
 
 TEST(WorkerFiles, ValidateImageChecksBandsSizeFinitenessAndRange) {
   const fs::path dir = testing::FreshDir("worker", "validate");
   WriteImage(dir / "ok.tif", Constant(8, 6, 3, 0.5f));
   EXPECT_NO_THROW(ValidateImage(dir / "ok.tif", 3, 8, 6, true));
-  EXPECT_NE(ErrorOf([&] {
+  EXPECT_NE(testing::AnyErrorOf([&] {
               ValidateImage(dir / "ok.tif", 3, 16, 12, true);
             }).find("is 8x6, expected the requested 16x12"),
             std::string::npos);
-  EXPECT_NE(ErrorOf([&] { ValidateImage(dir / "ok.tif", 1, 8, 6, true); }).find("has 3 bands, expected 1"),
-            std::string::npos);
+  EXPECT_NE(
+      testing::AnyErrorOf([&] { ValidateImage(dir / "ok.tif", 1, 8, 6, true); }).find("has 3 bands, expected 1"),
+      std::string::npos);
   io::Image bad = Constant(8, 6, 3, 0.5f);
   bad.at(1, 2, 3) = std::numeric_limits<float>::infinity();
   WriteImage(dir / "inf.tif", bad);
-  EXPECT_NE(ErrorOf([&] {
+  EXPECT_NE(testing::AnyErrorOf([&] {
               ValidateImage(dir / "inf.tif", 3, 8, 6, false);
             }).find("non-finite value at pixel (3, 2) of band 2"),
             std::string::npos);
   bad.at(1, 2, 3) = 1.25f;
   WriteImage(dir / "range.tif", bad);
   EXPECT_NO_THROW(ValidateImage(dir / "range.tif", 3, 8, 6, false));
-  EXPECT_NE(ErrorOf([&] { ValidateImage(dir / "range.tif", 3, 8, 6, true); }).find("outside [0, 1]"),
+  EXPECT_NE(testing::AnyErrorOf([&] { ValidateImage(dir / "range.tif", 3, 8, 6, true); }).find("outside [0, 1]"),
             std::string::npos);
-  EXPECT_NE(ErrorOf([&] { ValidateImage(dir / "none.tif", 3, 8, 6, true); }).find("the worker wrote no file"),
+  EXPECT_NE(testing::AnyErrorOf([&] {
+              ValidateImage(dir / "none.tif", 3, 8, 6, true);
+            }).find("the worker wrote no file"),
             std::string::npos);
 }
 
@@ -88,8 +86,9 @@ TEST(WorkerFiles, HolesAreNonFiniteOrLowAlpha) {
   EXPECT_EQ(HoleMask(rgba), (std::vector<unsigned char>{0, 1, 1, 0}));
   const fs::path dir = testing::FreshDir("worker", "input");
   WriteImage(dir / "two.tif", Constant(4, 4, 2, 0.f));
-  EXPECT_NE(ErrorOf([&] { ReadInputImage(dir / "two.tif"); }).find("has 2 bands, expected 3 (RGB) or 4"),
-            std::string::npos);
+  EXPECT_NE(
+      testing::AnyErrorOf([&] { ReadInputImage(dir / "two.tif"); }).find("has 2 bands, expected 3 (RGB) or 4"),
+      std::string::npos);
 }
 
 }  // namespace

@@ -33,15 +33,6 @@ bool VenvInstalled() {
   return fs::exists(kVenv / "bin" / "python") && fs::exists(kVenv / "satsplat-requirements.sha256");
 }
 
-std::string ErrorOf(const std::function<void()>& fn) {
-  try {
-    fn();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "(no error)";
-}
-
 #define EXPECT_HAS(text, part) EXPECT_NE(std::string(text).find(part), std::string::npos) << (text)
 
 // A 96 x 72 RGB input with a shadow band and an alpha hole.
@@ -155,12 +146,12 @@ TEST_F(PythonWorkerTest, FluxRefinesAndClipEmbeds) {
 }
 
 TEST_F(PythonWorkerTest, AMissingOrWrongModelFolderFailsAtStart) {
-  const std::string missing = ErrorOf([&] { WorkerClient(Python("clip", "no-such-model")).Start(); });
+  const std::string missing = testing::AnyErrorOf([&] { WorkerClient(Python("clip", "no-such-model")).Start(); });
   EXPECT_HAS(missing, "no-such-model: the worker's model folder does not exist");
   // A folder of another model: the worker exits before its handshake, and its message is quoted.
   WorkerOptions wrong_folder = Python("clip", "depth-anything-v2");
   wrong_folder.log_path = (dir_ / "worker.log").string();  // the error quotes its last line
-  const std::string wrong = ErrorOf([&] { WorkerClient(wrong_folder).Start(); });
+  const std::string wrong = testing::AnyErrorOf([&] { WorkerClient(wrong_folder).Start(); });
   EXPECT_HAS(wrong, "exited with status 2 before its handshake");
   EXPECT_HAS(wrong, "holds a 'depth_anything' model, not a CLIP model");
 }
