@@ -3,6 +3,7 @@
 // nothing behind.
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <filesystem>
@@ -15,8 +16,9 @@ namespace satsplat::testing {
 namespace {
 namespace fs = std::filesystem;
 
+// Per process: ctest runs this binary's tests in parallel processes, each making its own dataset.
 fs::path Fresh(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / name;
+  const fs::path d = fs::temp_directory_path() / (name + "_" + std::to_string(::getpid()));
   fs::remove_all(d);
   return d;
 }
