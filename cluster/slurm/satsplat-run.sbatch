@@ -146,6 +146,9 @@ forward() {
 }
 trap 'forward TERM' TERM
 trap 'forward INT' INT
+# A marker of this start: a run that exits 0 has written its status.json after it (see below).
+started_marker=$SATSPLAT_OUT/.satsplat-run.sbatch.${SLURM_JOB_ID:-$$}.started
+touch "$started_marker"
 "${launch[@]}" "${cmd[@]}" &
 child=$!
 status=0
@@ -156,6 +159,14 @@ while kill -0 "$child" 2>/dev/null; do
   wait "$child" || status=$?
 done
 trap - TERM INT
+# srun can exit 0 when its tasks failed to launch (seen on Slurm 22.05: "task 0 launch failed: Unspecified
+# error", exit 0): success counts only when satsplat wrote its status file during this step.
+if [ "$status" -eq 0 ] && { [ ! -f "$SATSPLAT_OUT/status.json" ] || [ "$started_marker" -nt "$SATSPLAT_OUT/status.json" ]; }; then
+  echo "satsplat-run.sbatch: the launcher exited 0 but satsplat wrote no $SATSPLAT_OUT/status.json:" \
+       "the ranks did not run (see the launcher's messages above)" >&2
+  status=1
+fi
+rm -f "$started_marker"
 
 echo "satsplat-run.sbatch: finished $(date -u +%Y-%m-%dT%H:%M:%SZ) with exit status $status" \
      "(status file: $SATSPLAT_OUT/status.json)"

@@ -355,7 +355,17 @@ TEST(MpiRun, SigtermInterruptsTheRunningTilesAndResumeContinuesThem) {
     } catch (const std::exception&) {
       continue;
     }
-    if (st["counts"]["done"].get<int>() >= 1 && st["counts"]["running"].get<int>() >= 1) {
+    // Signal just after a tile started (the status written at its start, less than a second ago): a tile
+    // found running in an older status may be past its last stage by the time the signal lands, and a tile
+    // that is past its last stage rightly finishes as done.
+    const double written_s = st.value("elapsed_s", 0.0);
+    const bool fresh = fs::file_time_type::clock::now() - fs::last_write_time(out / "status.json") <
+                       std::chrono::milliseconds(1000);
+    bool just_started = false;
+    for (const json& t : st["tiles"]) {
+      if (t["state"] == "running" && written_s - t.value("started_s", 0.0) < 0.2) just_started = true;
+    }
+    if (st["counts"]["done"].get<int>() >= 1 && just_started && fresh) {
       const auto pids = RankPids(out);
       if (pids.size() < 2) continue;
       for (pid_t p : pids) ::kill(p, SIGTERM);

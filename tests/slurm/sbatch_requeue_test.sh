@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # cluster/slurm/satsplat-run.sbatch without Slurm: a stub `satsplat` and a stub `scontrol` on PATH. The script
 # must pass SIGTERM (Slurm's --signal=B:TERM@120) on to the step, requeue the job when satsplat exits with the
-# interrupted status (75), not requeue on success or on an error, and add --resume to a requeued job's command.
+# interrupted status (75), not requeue on success or on an error, add --resume to a requeued job's command, and
+# not take a launcher's exit 0 for success when satsplat wrote no status file.
 # Usage: sbatch_requeue_test.sh SBATCH_SCRIPT WORK_DIR
 set -euo pipefail
 script=$1
@@ -15,6 +16,9 @@ fail() { echo "FAIL: $*" >&2; exit 1; }
 cat >"$work/bin/satsplat" <<'STUB'
 #!/usr/bin/env bash
 echo "$*" >"$STUB_DIR/args"
+# Like `satsplat run`, the status file in the --out folder (unless STUB_NO_STATUS=1: the ranks never ran).
+out=$(echo "$*" | sed -n 's/.* --out \([^ ]*\).*/\1/p')
+[ "${STUB_NO_STATUS:-0}" = 1 ] || echo '{}' >"$out/status.json"
 if [ "${STUB_WAIT_FOR_TERM:-0}" = 1 ]; then
   trap 'echo term >"$STUB_DIR/term"; exit 75' TERM
   touch "$STUB_DIR/started"
@@ -63,6 +67,14 @@ status=0
 wait "$pid" || status=$?
 [ "$status" = 1 ] || fail "exit status $status on an error, expected 1"
 [ ! -f "$work/error/scontrol" ] || fail "requeued a failed run"
+
+# 2b. A launcher that exits 0 without satsplat having run (srun after a failed task launch): an error.
+run_case nostatus STUB_EXIT=0 STUB_NO_STATUS=1
+status=0
+wait "$pid" || status=$?
+[ "$status" = 1 ] || fail "exit status $status when satsplat wrote no status file, expected 1: $(cat "$work/nostatus/log")"
+grep -q "the ranks did not run" "$work/nostatus/log" || fail "no message for the missing status: $(cat "$work/nostatus/log")"
+ls -A "$work/nostatus/out" | grep -q started && fail "the start marker was left in the run folder"
 
 # 3. The requeued job (SLURM_RESTART_COUNT > 0) resumes; SATSPLAT_REQUEUE=0 keeps it out of the queue.
 run_case requeued STUB_EXIT=75 SLURM_RESTART_COUNT=1 SATSPLAT_REQUEUE=0

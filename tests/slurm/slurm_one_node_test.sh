@@ -153,7 +153,7 @@ SCR=$(readlink -f "$SCR")
 MUNGE_DIR=$SCR/munge
 SLURM_DIR=$SCR/slurm
 PIDFILES=("$SLURM_DIR/slurmd.pid" "$SLURM_DIR/slurmctld.pid" "$MUNGE_DIR/munged.pid")
-mkdir -p "$MUNGE_DIR" "$SLURM_DIR"/{state,spool,log} "$SCR/logs"
+mkdir -p "$MUNGE_DIR" "$SLURM_DIR"/{state,spool,log,tmp} "$SCR/logs"
 chmod 755 "$SCR" "$MUNGE_DIR"
 trap cleanup EXIT
 trap 'exit 130' INT
@@ -207,6 +207,10 @@ SlurmctldPidFile=$SLURM_DIR/slurmctld.pid
 SlurmdPidFile=$SLURM_DIR/slurmd.pid
 SlurmctldLogFile=$SLURM_DIR/log/slurmctld.log
 SlurmdLogFile=$SLURM_DIR/log/slurmd.log
+# The job steps' temporary folders (the PMIx plugin's spmix_appdir_<uid>_<job>.<step>) under the test's folder:
+# in /tmp they outlive a killed test, and as every fresh cluster counts jobs from 1, a later job of the same
+# number fails to launch ("Cannot create directory ... File exists").
+TmpFS=$SLURM_DIR/tmp
 ProctrackType=proctrack/linuxproc
 TaskPlugin=task/none
 SchedulerType=sched/builtin
@@ -332,9 +336,14 @@ if [ "${SATSPLAT_SLURM_SKIP_REQUEUE:-0}" != 1 ]; then
           --cpus-per-task=1 --time=15:00 --open-mode=append --output="$SCR/logs/%x-%j.out" \
           --error="$SCR/logs/%x-%j.err" "$TEMPLATE" | cut -d';' -f1) || fail "sbatch of the requeue job failed"
   ckpt=
-  for _ in $(seq $((JOB_TIMEOUT * 5))); do
+  for i in $(seq $((JOB_TIMEOUT * 5))); do
     ckpt=$(ls "$OUT_RQ"/tiles/*/optimise/checkpoint.h5 2>/dev/null | head -1 || true)
     [ -n "$ckpt" ] && break
+    # A job that ended before any checkpoint (its step failed to launch, say) fails the test now, with its log.
+    if [ $((i % 10)) -eq 0 ] && [ -z "$(squeue -h -j "$JOB" -o %i 2>/dev/null || true)" ]; then
+      cat "$SCR"/logs/satsplat-requeue-"$JOB".out "$SCR"/logs/satsplat-requeue-"$JOB".err >&2 2>/dev/null || true
+      fail "requeue job $JOB ended before any tile wrote a checkpoint (its log above)"
+    fi
     sleep 0.2
   done
   [ -n "$ckpt" ] || fail "requeue job $JOB: no tile wrote a checkpoint within $JOB_TIMEOUT s"
