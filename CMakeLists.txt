@@ -12,6 +12,21 @@ option(SATSPLAT_BUILD_BENCHMARKS "Build the Google Benchmark binaries" ON)
 option(SATSPLAT_WERROR "Treat warnings in satsplat's own code as errors" ON)
 option(SATSPLAT_FUZZ "Build the fuzz targets against libFuzzer, everything with ASan + UBSan (clang only; tests/fuzz/run_fuzzers.sh)" OFF)
 
+option(SATSPLAT_CCACHE "Compile through ccache when it is installed" ON)
+
+# ccache, with the source folder as its base: a second clone of the repository (a CI checkout) hits the
+# cache that another clone filled, as the compiler's paths are rewritten relative to the source folder.
+if(SATSPLAT_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
+  find_program(SATSPLAT_CCACHE_PROGRAM ccache)
+  if(SATSPLAT_CCACHE_PROGRAM)
+    set(satsplat_launcher ${CMAKE_COMMAND} -E env CCACHE_BASEDIR=${CMAKE_SOURCE_DIR} CCACHE_NOHASHDIR=1
+                          ${SATSPLAT_CCACHE_PROGRAM})
+    set(CMAKE_C_COMPILER_LAUNCHER ${satsplat_launcher})
+    set(CMAKE_CXX_COMPILER_LAUNCHER ${satsplat_launcher})
+    message(STATUS "satsplat: compiling through ${SATSPLAT_CCACHE_PROGRAM} (SATSPLAT_CCACHE=OFF to stop)")
+  endif()
+endif()
+
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)

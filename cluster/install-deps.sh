@@ -24,6 +24,8 @@ install_worker() {
 packages=(
   # toolchain
   build-essential cmake ninja-build pkg-config git
+  # the compiler cache the build uses when present (CMakeLists.txt, SATSPLAT_CCACHE)
+  ccache
   # libraries (docs/architecture.md, "Modules and layering", names each module's; src/photogrammetry links
   # OpenCV for the tie points and Ceres for the RPC bias adjustment)
   libeigen3-dev libgdal-dev gdal-bin libproj-dev proj-bin libhdf5-dev hdf5-tools
