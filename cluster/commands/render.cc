@@ -226,6 +226,8 @@ void RunRender(const RenderArgs& a) {
 
   // The views.
   std::vector<PlannedView> planned;
+  // The truth of --cameras views is clipped to the box of the model that rendered them (frame coordinates).
+  std::optional<std::pair<Eigen::Vector3d, Eigen::Vector3d>> clip_box;
   if (!a.cameras.empty()) {
     // An earlier render's cameras (its frame's W, b), moved into this frame: p_file = p + (origin - origin_file).
     try {
@@ -263,6 +265,15 @@ void RunRender(const RenderArgs& a) {
       }
       sun_json = j.at("sun");
       for (int k = 0; k < 3; ++k) target[k] = j.at("target_utm_h").at(k).get<double>() - origin[k];
+      if (truth && j.contains("box_utm_h") && !j.at("truth").get<bool>()) {
+        Eigen::Vector3d bmin, bmax;
+        for (int k = 0; k < 3; ++k) {
+          bmin[k] = j.at("box_utm_h").at("min").at(k).get<double>() - origin[k];
+          bmax[k] = j.at("box_utm_h").at("max").at(k).get<double>() - origin[k];
+        }
+        clip_box.emplace(bmin, bmax);
+        lo = bmin, hi = bmax;
+      }
       gsd = j.at("gsd_m").get<double>();
     } catch (const json::exception& e) {
       FailFile(a.cameras, "malformed render file: {}", e.what());
@@ -313,6 +324,7 @@ void RunRender(const RenderArgs& a) {
     for (const PlannedView& p : planned) {
       const auto t0 = std::chrono::steady_clock::now();
       splat::Image<float> rgb, altitude, alpha;
+      std::optional<double> valid_fraction;
       if (truth) {
         synth::TruthViewOptions to;
         to.sun_dir_in_tile = p.sun_dir;
@@ -320,12 +332,18 @@ void RunRender(const RenderArgs& a) {
         rgb = std::move(tv.rgb);
         altitude = std::move(tv.altitude);
         alpha = splat::Image<float>(1, p.camera.height, p.camera.width, 1.0f);
+        if (clip_box) {
+          alpha = render::InsideBoxMask(p.camera, altitude, clip_box->first, clip_box->second);
+          double n = 0;
+          for (float x : alpha.data) n += x;
+          valid_fraction = n / double(alpha.data.size());
+        }
       } else {
         render::ViewLighting light{p.sun_dir, p.radiometry};
         render::RenderedModelView v = render::RenderModelView(model->surfels, p.camera, light, settings);
         rgb = std::move(v.rgb), altitude = std::move(v.altitude), alpha = std::move(v.alpha);
       }
-      render::WriteViewPng(tmp / (p.name + ".png"), rgb);
+      render::WriteViewPng(tmp / (p.name + ".png"), rgb, clip_box ? &alpha : nullptr);
       const bool ortho = p.angles && p.angles->elevation_deg == 90;
       if (ortho) {
         // In a folder of their own, so that `eval images --pred DIR` pairs only the PNGs.
@@ -349,6 +367,7 @@ void RunRender(const RenderArgs& a) {
         v["zoom"] = p.angles->zoom;
       }
       if (p.sun_dir) v["sun_dir_in_tile"] = {p.sun_dir->x(), p.sun_dir->y(), p.sun_dir->z()};
+      if (valid_fraction) v["inside_box_fraction"] = *valid_fraction;
       views.push_back(v);
       std::cout << fmt::format("render: {} {}x{} px in {:.2f} s\n", p.name, p.camera.width, p.camera.height,
                                seconds);
@@ -363,6 +382,11 @@ void RunRender(const RenderArgs& a) {
         {"target_utm_h", {target.x() + origin.x(), target.y() + origin.y(), target.z() + origin.z()}},
         {"gsd_m", gsd},
         {"sun", sun_json},
+        // The extent the views show: the model's tile box, the truth scene's, or the box the truth is clipped to.
+        {"box_utm_h",
+         {{"min", {lo.x() + origin.x(), lo.y() + origin.y(), lo.z() + origin.z()}},
+          {"max", {hi.x() + origin.x(), hi.y() + origin.y(), hi.z() + origin.z()}}}},
+        {"clipped_to_box", clip_box.has_value()},
         {"png_stretch", "byte = round(255 clamp(v, 0, 1)), v in digital number / 255"},
         {"views", views}};
     WriteTextAtomically(tmp / "render.json", report.dump(2) + "\n");
@@ -393,7 +417,9 @@ void RegisterRenderCommand(CLI::App& app) {
   cmd->add_option("--gsd", a->gsd, "Metres per pixel at zoom 1 (default 0.5)");
   cmd->add_option("--radiometry", a->radiometry, "Novel views: mean (of the training images) or identity");
   cmd->add_option("--cameras", a->cameras,
-                  "render.json of an earlier render: the same views (cameras, sun), e.g. a model's for --truth");
+                  "render.json of an earlier render: the same views (cameras, sun), e.g. a model's for --truth "
+                  "(the truth is then clipped to the model's box: pixels that see the scene outside the model's "
+                  "tile are transparent in the PNGs, and `eval images` leaves them out)");
   cmd->add_option("--tile-px", a->tile_px, "Render in tiles of this many pixels (0: one shot)");
   cmd->callback([a] { RunRender(*a); });
 }

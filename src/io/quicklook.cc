@@ -54,21 +54,32 @@ double Derivative(const std::vector<float>& z, int width, int height, int row, i
 
 }  // namespace
 
-void WritePng(const fs::path& path, const RgbImage& image) {
+void WritePng(const fs::path& path, const RgbImage& image, const std::vector<std::uint8_t>* alpha) {
   InitGdal();
   SATSPLAT_CHECK(image.width > 0 && image.height > 0, "empty quicklook for {}", path.string());
   SATSPLAT_CHECK(image.rgb.size() == static_cast<std::size_t>(image.width) * image.height * 3,
                  "quicklook buffer size mismatch for {}", path.string());
+  SATSPLAT_CHECK(!alpha || alpha->size() == static_cast<std::size_t>(image.width) * image.height,
+                 "quicklook alpha size mismatch for {}", path.string());
+  const int bands = alpha ? 4 : 3;
   GDALDriver* mem = GetGDALDriverManager()->GetDriverByName("MEM");
   GDALDriver* png = GetGDALDriverManager()->GetDriverByName("PNG");
   if (!mem || !png) FailFile(path.string(), "GDAL has no MEM or PNG driver");
   std::unique_ptr<GDALDataset, void (*)(GDALDataset*)> src(
-      mem->Create("", image.width, image.height, 3, GDT_Byte, nullptr), CloseDataset);
+      mem->Create("", image.width, image.height, bands, GDT_Byte, nullptr), CloseDataset);
   if (!src) FailFile(path.string(), "cannot create an in-memory image: {}", CPLGetLastErrorMsg());
   int band_map[3] = {1, 2, 3};
   if (src->RasterIO(GF_Write, 0, 0, image.width, image.height, const_cast<std::uint8_t*>(image.rgb.data()),
                     image.width, image.height, GDT_Byte, 3, band_map, 3, 3 * image.width, 1, nullptr) != CE_None) {
     FailFile(path.string(), "cannot fill the in-memory image: {}", CPLGetLastErrorMsg());
+  }
+  if (alpha) {
+    GDALRasterBand* a = src->GetRasterBand(4);
+    a->SetColorInterpretation(GCI_AlphaBand);
+    if (a->RasterIO(GF_Write, 0, 0, image.width, image.height, const_cast<std::uint8_t*>(alpha->data()),
+                    image.width, image.height, GDT_Byte, 0, 0, nullptr) != CE_None) {
+      FailFile(path.string(), "cannot fill the in-memory alpha band: {}", CPLGetLastErrorMsg());
+    }
   }
   WriteAtomically(path, [&](const fs::path& tmp) {
     CPLErrorReset();

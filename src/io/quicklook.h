@@ -37,8 +37,11 @@ struct RgbImage {
   }
 };
 
-// Writes an 8-bit RGB PNG; atomic (temporary name beside it, then rename). Throws FileError naming the path.
-void WritePng(const std::filesystem::path& path, const RgbImage& image);
+// Writes an 8-bit RGB PNG, or RGBA with `alpha` (one byte per pixel, row-major; 0 = transparent, which
+// `satsplat eval images` reads as no data); atomic (temporary name beside it, then rename). Throws FileError
+// naming the path.
+void WritePng(const std::filesystem::path& path, const RgbImage& image,
+              const std::vector<std::uint8_t>* alpha = nullptr);
 
 // Sequential map for t in [0, 1] (clamped): Green's (2011) cubehelix with start 0.5, -1.5 rotations, hue 1,
 // restricted to [0.15, 0.95] of its range so that it never reaches the no-data black; its luminance increases

@@ -15,15 +15,44 @@ namespace satsplat::render {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-void WriteViewPng(const fs::path& path, const splat::Image<float>& rgb) {
+void WriteViewPng(const fs::path& path, const splat::Image<float>& rgb, const splat::Image<float>* valid) {
   SATSPLAT_CHECK(rgb.channels == 3, "a view PNG needs 3 channels, got {}", rgb.channels);
+  SATSPLAT_CHECK(!valid || (valid->channels == 1 && valid->width == rgb.width && valid->height == rgb.height),
+                 "a view PNG's validity mask must be 1 x {} x {}", rgb.height, rgb.width);
   io::RgbImage png(rgb.width, rgb.height);
   for (int r = 0; r < rgb.height; ++r)
     for (int c = 0; c < rgb.width; ++c)
       for (int ch = 0; ch < 3; ++ch) {
         png.at(r, c)[ch] = std::uint8_t(std::lround(255.0 * std::clamp(double(rgb.at(ch, r, c)), 0.0, 1.0)));
       }
-  io::WritePng(path, png);
+  if (!valid) {
+    io::WritePng(path, png);
+    return;
+  }
+  std::vector<std::uint8_t> alpha(valid->data.size());
+  for (std::size_t k = 0; k < alpha.size(); ++k) alpha[k] = valid->data[k] > 0.5f ? 255 : 0;
+  io::WritePng(path, png, &alpha);
+}
+
+splat::Image<float> InsideBoxMask(const splat::AffineCamera& camera, const splat::Image<float>& altitude,
+                                  const Eigen::Vector3d& box_min, const Eigen::Vector3d& box_max) {
+  SATSPLAT_CHECK(altitude.channels == 1 && altitude.width == camera.width && altitude.height == camera.height,
+                 "InsideBoxMask: the altitude map must be 1 x {} x {}", camera.height, camera.width);
+  Eigen::Matrix3d m;
+  m.topRows<2>() = camera.W;
+  m.row(2) = Eigen::RowVector3d(0, 0, 1);
+  SATSPLAT_CHECK(std::abs(m.determinant()) > 1e-12 * camera.W.squaredNorm(),
+                 "InsideBoxMask: a horizontal camera does not resolve ground points");
+  const Eigen::Matrix3d inv = m.inverse();
+  splat::Image<float> mask(1, camera.height, camera.width);
+  for (int r = 0; r < camera.height; ++r)
+    for (int c = 0; c < camera.width; ++c) {
+      const Eigen::Vector3d p = inv * Eigen::Vector3d(c - camera.b.x(), r - camera.b.y(), altitude.at(0, r, c));
+      const bool inside =
+          p.x() >= box_min.x() && p.x() <= box_max.x() && p.y() >= box_min.y() && p.y() <= box_max.y();
+      mask.at(0, r, c) = inside ? 1.0f : 0.0f;
+    }
+  return mask;
 }
 
 void WriteOrthoAltitude(const fs::path& path, const splat::AffineCamera& cam, const splat::Image<float>& altitude,

@@ -19,8 +19,16 @@ inline constexpr float kAltitudeMinAlpha = 0.5f;
 
 // The 8-bit PNG stretch: byte = round(255 clamp(v, 0, 1)). The model renders in the source images' own scale
 // (digital number / 255 of 8-bit sources), so this is the identity on that scale and the same as the tile job's
-// renders/<image>.png. `rgb` is 3 x H x W. Written atomically.
-void WriteViewPng(const std::filesystem::path& path, const splat::Image<float>& rgb);
+// renders/<image>.png. `rgb` is 3 x H x W. With `valid` (1 x H x W) an RGBA PNG, transparent where valid <= 0.5
+// (the pixels `satsplat eval images` leaves out). Written atomically.
+void WriteViewPng(const std::filesystem::path& path, const splat::Image<float>& rgb,
+                  const splat::Image<float>* valid = nullptr);
+
+// 1 where the surface a pixel sees lies inside the box's x, y extent (frame coordinates), else 0: the point p with
+// W p + b = the pixel and p.z = its altitude. A truth render clipped by it shows what a tile's model can show (the
+// scene outside the tile neither scored nor missing). `altitude` is 1 x H x W, the camera's size.
+splat::Image<float> InsideBoxMask(const splat::AffineCamera& camera, const splat::Image<float>& altitude,
+                                  const Eigen::Vector3d& box_min, const Eigen::Vector3d& box_max);
 
 // The altitude of an ortho (elevation 90) view as a Float32 GeoTIFF in the model's UTM zone: ellipsoidal height
 // origin_h + A where alpha > kAltitudeMinAlpha, else kAltitudeNodata. The geotransform is the inverse of the

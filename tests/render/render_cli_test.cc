@@ -124,14 +124,46 @@ TEST(RenderCli, TruthOrthoViewIsTheTruthDsm) {
   EXPECT_GT(equal, int(0.9 * double(dsm.data.size())));  // all but the pixels on walls and gables
 }
 
+// The truth at a model's cameras is clipped to the model's box: transparent where a pixel sees the scene
+// outside the tile, so that `eval images` scores what the tile's model can show and nothing else.
+TEST(RenderCli, TruthAtAModelsCamerasIsClippedToItsBox) {
+  const testing::SynthScene scene = testing::MakeSynthScene("render_cli_clip", "tiny", 1);
+  const fs::path dir = scene.dir.parent_path();
+  const fs::path model = WriteModel(dir);  // box_in_tile x, y in [-8, 8] m
+  auto r = testing::RunSatsplat(fmt::format("render {} --out {} --view 0,90,1 --size 64 --gsd 0.5", model.string(),
+                                            (dir / "model_views").string()));
+  ASSERT_EQ(r.status, 0) << r.err;
+  const json views = json::parse(ReadTextFile(dir / "model_views" / "render.json"));
+  EXPECT_NEAR(views.at("box_utm_h").at("min").at(0).get<double>(), kOrigin.x() - 8, 1e-9);
+  EXPECT_FALSE(views.at("clipped_to_box").get<bool>());
+  r = testing::RunSatsplat(fmt::format("render --truth {} --out {} --cameras {}", scene.dir.string(),
+                                       (dir / "truth_views").string(),
+                                       (dir / "model_views" / "render.json").string()));
+  ASSERT_EQ(r.status, 0) << r.err;
+  const json truth = json::parse(ReadTextFile(dir / "truth_views" / "render.json"));
+  EXPECT_TRUE(truth.at("clipped_to_box").get<bool>());
+  // Ortho at 0.5 m around the box's centre: 32 x 32 of the 64 x 64 pixel centres lie inside +-8 m.
+  EXPECT_NEAR(truth.at("views").at(0).at("inside_box_fraction").get<double>(), 1024.0 / 4096.0, 1e-12);
+  const io::RasterFile png(dir / "truth_views" / "view_000.png");
+  ASSERT_EQ(png.bands(), 4);
+  const io::Image rgba = png.Read();
+  EXPECT_EQ(rgba.at(3, 32, 32), 255.0f);  // the centre: inside
+  EXPECT_EQ(rgba.at(3, 2, 2), 0.0f);      // a corner: outside the box
+  const fs::path report = dir / "scores.json";
+  r = testing::RunSatsplat(fmt::format("eval images --pred {} --ref {} --json {}", (dir / "model_views").string(),
+                                       (dir / "truth_views").string(), report.string()));
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(json::parse(ReadTextFile(report)).at("images").at(0).at("valid_pixels").get<int>(), 1024);
+}
+
 // A training view rendered by `render --image` is byte for byte the tile job's renders/<image>.png.
 TEST(RenderCli, TrainingImageIsTheTileJobsRender) {
   const testing::SynthScene scene = testing::MakeSynthScene("render_cli_job", "tiny", 2);
   const fs::path job = scene.dir.parent_path() / "job";
-  auto r =
-      testing::RunSatsplat(fmt::format("--log-level warn reconstruct {} --out {} --init-dsm {} --set "
-                                       "optimise.iterations=4 --set refine.enabled=false --set export.renders=true",
-                                       scene.dir.string(), job.string(), scene.init_dsm.string()));
+  auto r = testing::RunSatsplat(
+      fmt::format("--log-level warn reconstruct {} --out {} --init-dsm {} --set "
+                  "optimise.iterations=4 --set refine.enabled=false --set export.renders=true",
+                  scene.dir.string(), job.string(), scene.init_dsm.string()));
   ASSERT_EQ(r.status, 0) << r.err;
   int compared = 0;
   for (const auto& e : fs::directory_iterator(job / "renders")) {
