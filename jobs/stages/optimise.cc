@@ -10,6 +10,7 @@
 #include "io/model_store.h"
 #include "jobs/checkpoint.h"
 #include "jobs/stages/registry.h"
+#include "jobs/step_profile.h"
 #include "optim/trainer.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
@@ -96,6 +97,7 @@ class OptimiseStage : public Stage {
     Timer timer;
     int run = 0;
     optim::StepStats last;
+    StepProfile profile;
     while (trainer.iteration() < oo.iterations) {
       if (ctx.options.stop_after_iterations >= 0 && run >= ctx.options.stop_after_iterations) {
         SaveCheckpoint(ctx, trainer);
@@ -108,12 +110,14 @@ class OptimiseStage : public Stage {
         return StageStatus::kInterrupted;
       }
       last = trainer.Step();
+      profile.Add(last.seconds);
       ++run;
       if (ctx.options.on_step) ctx.options.on_step(last, oo.iterations);
       if (trainer.iteration() % cfg.job.checkpoint_every == 0 && trainer.iteration() < oo.iterations) {
         SaveCheckpoint(ctx, trainer);
       }
     }
+    if (profile.steps() > 0) spdlog::info("optimise: {}", profile.Line());
     const double psnr_after = MeanPsnr(trainer);
     io::StoredModel stored = ctx.ToStored(trainer.model());
     stored.attributes["iteration"] = std::to_string(trainer.iteration());
@@ -123,6 +127,7 @@ class OptimiseStage : public Stage {
     start["iterations"] = trainer.iteration();
     start["seconds_last_run"] = timer.Seconds();
     start["surfels"] = trainer.model().surfels.size();
+    start["step_profile_last_run"] = profile.ToJson();
     start["last_losses"] = {{"total", last.loss_total}, {"img", last.loss_img},      {"shadow", last.loss_shadow},
                             {"norm", last.loss_norm},   {"dist", last.loss_dist},    {"ent", last.loss_ent},
                             {"depth", last.loss_depth}, {"refine", last.loss_refine}};

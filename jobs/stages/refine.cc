@@ -27,6 +27,7 @@
 #include "jobs/model_dsm.h"
 #include "jobs/runner.h"
 #include "jobs/stages/registry.h"
+#include "jobs/step_profile.h"
 #include "optim/trainer.h"
 #include "refine/sampler.h"
 #include "util/atomic_file.h"
@@ -351,6 +352,7 @@ class RefineStage : public Stage {
       }
       Timer train_timer;
       optim::StepStats last;
+      StepProfile profile;
       while (trainer.iteration() < co.iterations) {
         if (InterruptRequested()) {
           // A checkpoint at the iteration reached: no iteration is lost. Off a densification step the resumed
@@ -361,6 +363,7 @@ class RefineStage : public Stage {
           return StageStatus::kInterrupted;  // the client's destructor ends the worker
         }
         last = trainer.Step();
+        profile.Add(last.seconds);
         if (ctx.options.on_step) ctx.options.on_step(last, co.iterations);
         const int it = trainer.iteration();
         // Checkpoints on densification steps only, so that a resumed cycle is the uninterrupted one.
@@ -382,6 +385,7 @@ class RefineStage : public Stage {
           "in {:.1f} s, {} surfels)",
           k, seconds, cycle_requests, cycle_worker_seconds, co.iterations, train_timer.Seconds(),
           model.surfels.size());
+      if (profile.steps() > 0) spdlog::info("refine: cycle {} {}", k, profile.Line());
       cycles.push_back(
           {{"cycle", k},
            {"seconds", seconds},
@@ -391,6 +395,7 @@ class RefineStage : public Stage {
            {"worker_seconds", cycle_worker_seconds},
            {"worker_seconds_per_view", cycle_requests > 0 ? cycle_worker_seconds / cycle_requests : 0.0},
            {"last_loss_img", last.loss_img},
+           {"step_profile", profile.ToJson()},
            {"surfels", model.surfels.size()}});
     }
 

@@ -4,6 +4,7 @@
 #include <algorithm>
 
 #include "optim/model.h"
+#include "util/error.h"
 
 namespace satsplat::optim {
 namespace {
@@ -12,25 +13,40 @@ namespace {
 // depth along the ray. Ours: 1e-6, far below any camera the optimisation sees (elevations of 5 deg and more).
 inline constexpr double kMinViewDirectionZ2 = 1e-6;
 
+// img += add (img allocated like `add` where it is empty); nothing for an empty `add`.
+template <typename T>
+void AddImage(Image<T>* img, const Image<T>& add) {
+  if (add.empty()) return;
+  if (img->empty()) {
+    *img = add;
+    return;
+  }
+  for (std::size_t k = 0; k < add.data.size(); ++k) img->data[k] += add.data[k];
+}
+
 }  // namespace
 
-template <typename T>
-double GeometryTerms(const splat::Surfels<T>& surfels, const splat::AffineCamera& cam, const OptimiseOptions& opt,
-                     double depth_unit_m, const GeometryWeights& weights, const NonDeduced<Image<T>>* mono_depth,
-                     const NonDeduced<Image<T>>* mask, NonDeduced<splat::Surfels<T>>* grad_surfels,
-                     Eigen::Vector2d* grad_offset, GeometryLosses* losses) {
-  GeometryLosses values;
-  const double w_norm = weights.norm, w_dist = weights.dist, w_depth = weights.depth;
-  if (w_norm <= 0 && w_dist <= 0 && w_depth <= 0) {
-    if (losses) *losses = values;
-    return 0;
-  }
+splat::RenderOptions GeometryRenderOptions() {
   splat::RenderOptions ro;
   ro.features = false;
   ro.depth = ro.alpha = ro.normal = ro.distortion = true;
   ro.depth_measure = splat::DepthMeasure::kAltitude;
-  splat::RenderState<T> state;
-  const auto out = splat::Render<T>(surfels, cam, ro, &state);
+  return ro;
+}
+
+template <typename T>
+double GeometryTermsOnOutputs(const splat::RenderOutputs<T>& out, const splat::AffineCamera& cam,
+                              const OptimiseOptions& opt, double depth_unit_m, const GeometryWeights& weights,
+                              const NonDeduced<Image<T>>* mono_depth, const NonDeduced<Image<T>>* mask,
+                              splat::OutputGrads<T>* output_grads, GeometryLosses* losses) {
+  GeometryLosses values;
+  const double w_norm = weights.norm, w_dist = weights.dist, w_depth = weights.depth;
+  if (!AnyGeometryTerm(weights)) {
+    if (losses) *losses = values;
+    return 0;
+  }
+  SATSPLAT_CHECK(!out.depth.empty() && !out.alpha.empty() && !out.normal.empty() && !out.distortion.empty(),
+                 "optim::GeometryTermsOnOutputs: the render lacks depth, alpha, normal or distortion");
   splat::OutputGrads<T> og;
   og.depth = splat::Image<T>(1, cam.height, cam.width);
   og.alpha = splat::Image<T>(1, cam.height, cam.width);
@@ -82,14 +98,44 @@ double GeometryTerms(const splat::Surfels<T>& surfels, const splat::AffineCamera
   } else {
     for (std::size_t k = 0; k < g_altitude.data.size(); ++k) og.depth.data[k] += g_altitude.data[k];
   }
-  splat::RenderGrads<T> rg;
-  splat::RenderBackward<T>(surfels, cam, ro, state, og, &rg, nullptr);
-  AddSurfels(rg.surfels, grad_surfels);
-  if (grad_offset) *grad_offset += rg.b;
+  AddImage(&output_grads->depth, og.depth);
+  AddImage(&output_grads->alpha, og.alpha);
+  AddImage(&output_grads->normal, og.normal);
+  AddImage(&output_grads->distortion, og.distortion);
   if (losses) *losses = values;
   return total;
 }
 
+template <typename T>
+double GeometryTerms(const splat::Surfels<T>& surfels, const splat::AffineCamera& cam, const OptimiseOptions& opt,
+                     double depth_unit_m, const GeometryWeights& weights, const NonDeduced<Image<T>>* mono_depth,
+                     const NonDeduced<Image<T>>* mask, NonDeduced<splat::Surfels<T>>* grad_surfels,
+                     Eigen::Vector2d* grad_offset, GeometryLosses* losses) {
+  if (!AnyGeometryTerm(weights)) {
+    if (losses) *losses = GeometryLosses{};
+    return 0;
+  }
+  const splat::RenderOptions ro = GeometryRenderOptions();
+  splat::RenderState<T> state;
+  const auto out = splat::Render<T>(surfels, cam, ro, &state);
+  splat::OutputGrads<T> og;
+  const double total =
+      GeometryTermsOnOutputs<T>(out, cam, opt, depth_unit_m, weights, mono_depth, mask, &og, losses);
+  splat::RenderGrads<T> rg;
+  splat::RenderBackward<T>(surfels, cam, ro, state, og, &rg, nullptr);
+  AddSurfels(rg.surfels, grad_surfels);
+  if (grad_offset) *grad_offset += rg.b;
+  return total;
+}
+
+template double GeometryTermsOnOutputs<float>(const splat::RenderOutputs<float>&, const splat::AffineCamera&,
+                                              const OptimiseOptions&, double, const GeometryWeights&,
+                                              const Image<float>*, const Image<float>*, splat::OutputGrads<float>*,
+                                              GeometryLosses*);
+template double GeometryTermsOnOutputs<double>(const splat::RenderOutputs<double>&, const splat::AffineCamera&,
+                                               const OptimiseOptions&, double, const GeometryWeights&,
+                                               const Image<double>*, const Image<double>*,
+                                               splat::OutputGrads<double>*, GeometryLosses*);
 template double GeometryTerms<float>(const splat::Surfels<float>&, const splat::AffineCamera&,
                                      const OptimiseOptions&, double, const GeometryWeights&, const Image<float>*,
                                      const Image<float>*, splat::Surfels<float>*, Eigen::Vector2d*,

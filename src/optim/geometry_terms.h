@@ -25,6 +25,23 @@ struct GeometryLosses {
   double norm = 0, dist = 0, depth = 0;
 };
 
+inline bool AnyGeometryTerm(const GeometryWeights& w) { return w.norm > 0 || w.dist > 0 || w.depth > 0; }
+
+// What the terms read from a render: the raw altitude blend (depth, DepthMeasure::kAltitude), alpha, normals and
+// distortion, no features.
+splat::RenderOptions GeometryRenderOptions();
+
+// The terms on the outputs of a render that already ran (`out` holds depth, alpha, normal and distortion as
+// GeometryRenderOptions asks; features may be there too): returns their weighted sum and adds its gradient with
+// respect to those outputs into *output_grads (images allocated where empty). GeometryTerms is this between a
+// render and its backward. The trainer calls it on the training view's main render itself, so that one forward
+// and one backward serve the image and the geometric terms, as 2DGS renders all its outputs in one pass.
+template <typename T>
+double GeometryTermsOnOutputs(const splat::RenderOutputs<T>& out, const splat::AffineCamera& cam,
+                              const OptimiseOptions& opt, double depth_unit_m, const GeometryWeights& weights,
+                              const NonDeduced<Image<T>>* mono_depth, const NonDeduced<Image<T>>* mask,
+                              splat::OutputGrads<T>* output_grads, GeometryLosses* losses);
+
 // Returns the weighted sum of the terms on `cam` over `mask` (nullptr: all pixels); the depth term needs
 // `mono_depth` (nullptr or empty: left out). Adds the sum's gradient with respect to the surfels into
 // *grad_surfels (sized like `surfels`) and, when grad_offset is not null, with respect to the camera's b into

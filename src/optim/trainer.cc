@@ -15,6 +15,7 @@
 #include "splat/image_formation.h"
 #include "util/error.h"
 #include "util/quantile.h"
+#include "util/timer.h"
 
 namespace satsplat::optim {
 namespace {
@@ -54,6 +55,13 @@ void CorrectedAlbedoBackward(const Image<float>& albedo, const splat::Radiometry
   }
 }
 
+// Seconds since the last lap, and a new lap.
+double Lap(Timer* t) {
+  const double s = t->Seconds();
+  t->Restart();
+  return s;
+}
+
 // The kinds of the optimiser's per-image groups, named "<kind>/<image index>" in checkpoints.
 constexpr const char* kGainGroup = "gain";
 constexpr const char* kBiasGroup = "bias";
@@ -61,6 +69,17 @@ constexpr const char* kAmbientGroup = "ambient";
 constexpr const char* kOffsetGroup = "offset";
 
 }  // namespace
+
+StepTimes& StepTimes::operator+=(const StepTimes& o) {
+  render += o.render;
+  losses += o.losses;
+  backward += o.backward;
+  geometry += o.geometry;
+  refine += o.refine;
+  update += o.update;
+  densify += o.densify;
+  return *this;
+}
 
 splat::ImageFormationOptions ImageFormationOptionsOf(const OptimiseOptions& options) {
   splat::ImageFormationOptions fo;
@@ -251,6 +270,8 @@ void Trainer::ApplySurfelStep(const Grads& g, bool geometry_only) {
 
 StepStats Trainer::Step() {
   StepStats st;
+  StepTimes& time = st.seconds;
+  Timer lap;
   st.iteration = iteration_;
   const int vi = NextView();
   st.view = vi;
@@ -266,12 +287,23 @@ StepStats Trainer::Step() {
   const Image<float>* mask = view.mask.empty() ? nullptr : &view.mask;
   Grads g(model_.surfels.size(), model_.surfels.channels());
   splat::DensifyStats* view_stats = densify_ ? densify_->BeforeBackward(model_.surfels.size()) : nullptr;
+  time.update += Lap(&lap);  // the gradient buffers' allocation
+
+  // The geometric regularisers on the training view (and the depth prior early on) read the same main render as
+  // the image term: one forward and one backward for both (GeometryTermsOnOutputs, optim/geometry_terms.h).
+  const bool depth_on = opt_.depth_prior && iteration_ < opt_.depth_prior_iterations;
+  const GeometryWeights geometry_weights{w.norm, w.dist, depth_on ? w.depth : 0.0};
+  const bool geometry_on = AnyGeometryTerm(geometry_weights);
+  GeometryLosses geometry;
+  splat::OutputGrads<float> geometry_grads;
 
   // Image term through the shadowed image formation (or plain albedo under C, c without shadows).
   if (opt_.shadows) {
-    const splat::ImageFormationOptions fo = ImageFormationOptionsOf(opt_);
+    splat::ImageFormationOptions fo = ImageFormationOptionsOf(opt_);
+    fo.geometry_outputs = geometry_on;
     const splat::AffineCamera sun = SunCameraFor(cam, view.sun_dir_in_tile);
     const auto sv = splat::RenderSatelliteView<float>(model_.surfels, cam, sun, rad, fo);
+    time.render += Lap(&lap);
     Image<float> dR, dV;
     st.loss_img = ImageLoss<float>(sv.rendered, view.target, mask, w.ssim, &dR);
     Scale(&dR, w.img);
@@ -279,39 +311,52 @@ StepStats Trainer::Step() {
       st.loss_shadow = ShadowEntropyLoss<float>(sv.visibility, mask, &dV);
       Scale(&dV, w.shadow);
     }
+    st.psnr = Psnr(sv.rendered, view.target, mask);
+    time.losses += Lap(&lap);
+    if (geometry_on) {
+      GeometryTermsOnOutputs<float>(sv.main_geometry, cam, opt_, depth_unit_m_, geometry_weights,
+                                    depth_on ? &view.mono_depth : nullptr, mask, &geometry_grads, &geometry);
+      time.geometry += Lap(&lap);
+    }
     splat::SatelliteViewGrads<float> vg;
-    splat::RenderSatelliteViewBackward<float>(model_.surfels, cam, sun, rad, fo, sv, dR, dV, &vg, view_stats);
+    splat::RenderSatelliteViewBackward<float>(model_.surfels, cam, sun, rad, fo, sv, dR, dV, &vg, view_stats,
+                                              geometry_on ? &geometry_grads : nullptr);
     AddSurfels(vg.surfels, &g.surfels);
     g.gain += vg.gain;
     g.bias += vg.bias;
     g.ambient += vg.ambient;
     g.offset += vg.b_main + vg.b_sun;
-    st.psnr = Psnr(sv.rendered, view.target, mask);
+    time.backward += Lap(&lap);
   } else {
-    splat::RenderOptions ro;
+    splat::RenderOptions ro = geometry_on ? GeometryRenderOptions() : splat::RenderOptions{};
+    ro.features = true;
     splat::RenderState<float> state;
     const auto out = splat::Render<float>(model_.surfels, cam, ro, &state);
     const Image<float> R = CorrectedAlbedo(out.features, rad);
+    time.render += Lap(&lap);
     Image<float> dR;
     st.loss_img = ImageLoss<float>(R, view.target, mask, w.ssim, &dR);
     Scale(&dR, w.img);
+    st.psnr = Psnr(R, view.target, mask);
+    time.losses += Lap(&lap);
     splat::OutputGrads<float> og;
+    if (geometry_on) {
+      GeometryTermsOnOutputs<float>(out, cam, opt_, depth_unit_m_, geometry_weights,
+                                    depth_on ? &view.mono_depth : nullptr, mask, &og, &geometry);
+      time.geometry += Lap(&lap);
+    }
     og.features = Image<float>(model_.surfels.channels(), cam.height, cam.width);
     CorrectedAlbedoBackward(out.features, rad, dR, &og.features, &g.gain, &g.bias);
     splat::RenderGrads<float> rg;
     splat::RenderBackward<float>(model_.surfels, cam, ro, state, og, &rg, view_stats);
     AddSurfels(rg.surfels, &g.surfels);
     g.offset += rg.b;
-    st.psnr = Psnr(R, view.target, mask);
+    time.backward += Lap(&lap);
   }
 
   if (densify_) densify_->AfterBackward({vi, loss_pixels_[std::size_t(vi)]});
+  time.densify += Lap(&lap);
 
-  // Geometric regularisers on the training view, and the depth prior early on.
-  const bool depth_on = opt_.depth_prior && iteration_ < opt_.depth_prior_iterations;
-  GeometryLosses geometry;
-  GeometryTerms(model_.surfels, cam, opt_, depth_unit_m_, {w.norm, w.dist, depth_on ? w.depth : 0.0},
-                depth_on ? &view.mono_depth : nullptr, mask, &g.surfels, &g.offset, &geometry);
   st.loss_norm += geometry.norm;
   st.loss_dist += geometry.dist;
   st.loss_depth += geometry.depth;
@@ -320,6 +365,7 @@ StepStats Trainer::Step() {
     st.loss_ent = AddReachedOpacityEntropy(w.ent, model_.surfels.opacity_logits, ReachedSurfels(g.surfels),
                                            &g.surfels.opacity_logits);
   }
+  time.geometry += Lap(&lap);
   st.loss_total = w.img * st.loss_img + w.shadow * st.loss_shadow + w.norm * st.loss_norm + w.dist * st.loss_dist +
                   w.ent * st.loss_ent + (depth_on ? w.depth * st.loss_depth : 0.0);
 
@@ -332,6 +378,7 @@ StepStats Trainer::Step() {
     if (iteration_ >= opt_.appearance_warmup) {
       st.loss_refine = RefineLoss(model_.surfels, novel, opt_, depth_unit_m_, &g.surfels);
     }
+    time.refine += Lap(&lap);
   }
   ApplySurfelStep(g, false);
   if (!extra) {
@@ -343,6 +390,7 @@ StepStats Trainer::Step() {
   if (opt_.camera_offsets && !extra) {
     offsets_[std::size_t(vi)].Update(model_.camera_offsets_px[std::size_t(vi)].data(), g.offset.data(), 2, adam_);
   }
+  time.update += Lap(&lap);
 
   // Multi-scale geometric refinement: one more step of L_refine on a random novel camera, with its own moments
   // (RefineOptimiser, optim/multiscale.h). The camera is drawn also during the appearance warm-up, so that the
@@ -354,6 +402,7 @@ StepStats Trainer::Step() {
       st.loss_refine =
           RefineStep(novel, opt_, depth_unit_m_, means_.learning_rate, adam_, &refine_, &model_.surfels);
     }
+    time.refine += Lap(&lap);
   }
 
   ++iteration_;
@@ -373,6 +422,7 @@ StepStats Trainer::Step() {
                                &rng_};
     densify_->StepEnd(iteration_, target);
   }
+  time.densify += Lap(&lap);
   st.surfels = model_.surfels.size();
   return st;
 }

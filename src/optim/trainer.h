@@ -146,6 +146,19 @@ struct OptimiseOptions {
   void Check() const;
 };
 
+// Wall seconds of one step's phases (the step profile the optimise stage logs and writes to its summary).
+struct StepTimes {
+  double render = 0;    // forward renders of the training view (main, sun, visibility)
+  double losses = 0;    // the image and shadow losses and their per-pixel gradients
+  double backward = 0;  // the training view's one backward (image formation, geometric terms, rasterizer)
+  double geometry = 0;  // normal consistency, distortion, the depth prior on the main render; opacity entropy
+  double refine = 0;    // the multi-scale refinement's novel view (render, L_refine, backward, its own step)
+  double update = 0;    // Adam on the surfels and the per-image groups
+  double densify = 0;   // densification's statistics and its prune / clone / split
+  double Total() const { return render + losses + backward + geometry + refine + update + densify; }
+  StepTimes& operator+=(const StepTimes& o);
+};
+
 struct StepStats {
   int iteration = 0;
   int view = 0;
@@ -153,6 +166,7 @@ struct StepStats {
          loss_refine = 0;
   double psnr = 0;  // of the training view rendered this step
   int surfels = 0;
+  StepTimes seconds;
 };
 
 // Everything a checkpoint needs to resume bit for bit.

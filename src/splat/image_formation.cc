@@ -83,6 +83,31 @@ void NormaliseByAlphaBackward(const Image<T>& normalised, const Image<T>& alpha,
   }
 }
 
+// img += add (img allocated like `add` where empty); nothing for an empty `add`.
+template <typename T>
+void AddImage(Image<T>* img, const Image<T>& add) {
+  if (add.empty()) return;
+  if (img->empty()) {
+    *img = add;
+    return;
+  }
+  if (img->data.size() != add.data.size()) {
+    throw std::invalid_argument("splat::RenderSatelliteViewBackward: a main output gradient of the wrong size");
+  }
+  for (std::size_t k = 0; k < add.data.size(); ++k) img->data[k] += add.data[k];
+}
+
+// The main render's options (forward and backward): albedo, altitude, alpha, and the geometry outputs on request.
+RenderOptions MainRenderOptions(const ImageFormationOptions& options) {
+  RenderOptions mo;
+  mo.features = mo.depth = mo.alpha = true;
+  mo.median = options.median_receiver;
+  mo.normal = mo.distortion = options.geometry_outputs;
+  mo.depth_measure = DepthMeasure::kAltitude;
+  mo.deterministic = options.deterministic;
+  return mo;
+}
+
 template <typename T>
 void CheckRadiometry(const Radiometry& r) {
   if (!r.gain.allFinite() || !r.bias.allFinite() || !r.ambient.allFinite()) {
@@ -103,12 +128,13 @@ SatelliteView<T> RenderSatelliteView(const Surfels<T>& surfels, const AffineCame
   CheckRadiometry<T>(radiometry);
   const SunMap map = MakeSunMap(main, sun);
   SatelliteView<T> v;
-  RenderOptions mo;
-  mo.features = mo.depth = mo.alpha = true;
-  mo.median = options.median_receiver;
-  mo.depth_measure = DepthMeasure::kAltitude;
-  mo.deterministic = options.deterministic;
-  RenderOutputs<T> m = Render(surfels, main, mo, &v.main_state);
+  RenderOutputs<T> m = Render(surfels, main, MainRenderOptions(options), &v.main_state);
+  if (options.geometry_outputs) {
+    v.main_geometry.depth = m.depth;  // before the normalisation below
+    v.main_geometry.alpha = m.alpha;
+    v.main_geometry.normal = std::move(m.normal);
+    v.main_geometry.distortion = std::move(m.distortion);
+  }
   RenderOptions so;
   so.features = false;
   so.depth = so.alpha = true;
@@ -168,7 +194,7 @@ void RenderSatelliteViewBackward(const Surfels<T>& surfels, const AffineCamera& 
                                  const Radiometry& radiometry, const ImageFormationOptions& options,
                                  const SatelliteView<T>& v, const Image<T>& grad_rendered,
                                  const Image<T>& grad_visibility, SatelliteViewGrads<T>* grads,
-                                 DensifyStats* stats) {
+                                 DensifyStats* stats, const OutputGrads<T>* main_output_grads) {
   const int h = main.height, w = main.width, channels = surfels.channels();
   if (grad_rendered.channels != 3 || grad_rendered.height != h || grad_rendered.width != w) {
     throw std::invalid_argument("splat::RenderSatelliteViewBackward: grad_rendered must be 3x" +
@@ -248,13 +274,18 @@ void RenderSatelliteViewBackward(const Surfels<T>& surfels, const AffineCamera& 
   }
   if (options.normalise_altitude)
     NormaliseByAlphaBackward(v.sun_altitude, v.sun_alpha, &sun_g.depth, &sun_g.alpha);
-  RenderOptions mo;
-  mo.features = mo.depth = mo.alpha = true;
-  mo.median = options.median_receiver;
-  mo.depth_measure = DepthMeasure::kAltitude;
-  mo.deterministic = options.deterministic;
+  if (main_output_grads != nullptr) {
+    if (!options.geometry_outputs) {
+      throw std::invalid_argument(
+          "splat::RenderSatelliteViewBackward: main_output_grads needs ImageFormationOptions::geometry_outputs");
+    }
+    AddImage(&main_g.depth, main_output_grads->depth);
+    AddImage(&main_g.alpha, main_output_grads->alpha);
+    AddImage(&main_g.normal, main_output_grads->normal);
+    AddImage(&main_g.distortion, main_output_grads->distortion);
+  }
   RenderGrads<T> gm;
-  RenderBackward(surfels, main, mo, v.main_state, main_g, &gm, stats);
+  RenderBackward(surfels, main, MainRenderOptions(options), v.main_state, main_g, &gm, stats);
   RenderOptions so;
   so.features = false;
   so.depth = so.alpha = true;
@@ -290,11 +321,12 @@ template SatelliteView<double> RenderSatelliteView<double>(const Surfels<double>
 template void RenderSatelliteViewBackward<float>(const Surfels<float>&, const AffineCamera&, const AffineCamera&,
                                                  const Radiometry&, const ImageFormationOptions&,
                                                  const SatelliteView<float>&, const Image<float>&,
-                                                 const Image<float>&, SatelliteViewGrads<float>*, DensifyStats*);
+                                                 const Image<float>&, SatelliteViewGrads<float>*, DensifyStats*,
+                                                 const OutputGrads<float>*);
 template void RenderSatelliteViewBackward<double>(const Surfels<double>&, const AffineCamera&, const AffineCamera&,
                                                   const Radiometry&, const ImageFormationOptions&,
                                                   const SatelliteView<double>&, const Image<double>&,
-                                                  const Image<double>&, SatelliteViewGrads<double>*,
-                                                  DensifyStats*);
+                                                  const Image<double>&, SatelliteViewGrads<double>*, DensifyStats*,
+                                                  const OutputGrads<double>*);
 
 }  // namespace satsplat::splat

@@ -56,6 +56,11 @@ struct ImageFormationOptions {
   bool receiver_gradient = true;
   bool caster_gradient = true;  // diagnostic, likewise: false drops the gradient through the sun render S
   bool deterministic = true;
+  // The main render also outputs normals and distortion, and SatelliteView::main_geometry keeps them with the
+  // raw altitude blend and alpha, for geometric terms on the same render (one forward and one backward for the
+  // image and the regularisers, as 2DGS; optim::GeometryTermsOnOutputs). Their gradients go to the backward's
+  // `main_output_grads`.
+  bool geometry_outputs = false;
 };
 
 template <typename T>
@@ -69,6 +74,9 @@ struct SatelliteView {
   Image<T> sun_pixel;              // q(x), 2 x H x W (sun-camera pixel coordinates)
   Image<T> sun_altitude_at_pixel;  // D_sun, 1 x H x W
   Image<T> visibility;             // V, 1 x H x W
+  // With ImageFormationOptions::geometry_outputs: the main render's raw altitude blend (depth), alpha, normal
+  // and distortion; otherwise empty.
+  RenderOutputs<T> main_geometry;
   RenderState<T> main_state;
   RenderState<T> sun_state;
 };
@@ -89,12 +97,15 @@ SatelliteView<T> RenderSatelliteView(const Surfels<T>& surfels, const AffineCame
                                      const Radiometry& radiometry, const ImageFormationOptions& options);
 
 // Backward for dL/dR (3 x H x W) and optionally dL/dV (1 x H x W, e.g. the shadow entropy loss; empty = zero).
-// Gradients are written into `grads`; `stats` (optional) accumulates the main view's densification statistics.
+// Gradients are written into `grads`; `stats` (optional) accumulates the main view's densification statistics
+// (of the whole loss through the main render, main_output_grads included). `main_output_grads` (optional, with
+// geometry_outputs only): gradients on main_geometry's outputs (depth: the raw blend), added to the image
+// formation's in the main render's one backward.
 template <typename T>
 void RenderSatelliteViewBackward(const Surfels<T>& surfels, const AffineCamera& main, const AffineCamera& sun,
                                  const Radiometry& radiometry, const ImageFormationOptions& options,
                                  const SatelliteView<T>& view, const Image<T>& grad_rendered,
                                  const Image<T>& grad_visibility, SatelliteViewGrads<T>* grads,
-                                 DensifyStats* stats = nullptr);
+                                 DensifyStats* stats = nullptr, const OutputGrads<T>* main_output_grads = nullptr);
 
 }  // namespace satsplat::splat
