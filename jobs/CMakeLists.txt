@@ -13,6 +13,7 @@ satsplat_add_library(jobs
     stages/stereo.cc
     stages/views.cc
     step_profile.cc
+    tile_depth.cc
     tile_job.cc
   PUBLIC_DEPS satsplat::optim satsplat::refine satsplat::worker satsplat::io satsplat::geo satsplat::util
   PRIVATE_DEPS satsplat::photogrammetry satsplat::eval satsplat::render satsplat::report satsplat::splat spdlog::spdlog

@@ -278,6 +278,14 @@ const std::vector<Field>& Fields() {
                  &JobConfig::refine, &R::model_dir),
       Make("refine.request_timeout_s", "seconds the worker may take per view", &JobConfig::refine,
            &R::request_timeout_s),
+      MakeString("depth.worker",
+                 "a worker with a `depth` op (e.g. \"python -m satsplat_worker --backend depth-anything-v2\") for "
+                 "the depth maps of the images without depth/<image>.tif; \"\": none",
+                 &JobConfig::depth, &DepthConfig::worker),
+      MakeString("depth.model_dir", "the depth worker's model folder, passed as --model (\"\": none)",
+                 &JobConfig::depth, &DepthConfig::model_dir),
+      Make("depth.request_timeout_s", "seconds the depth worker may take per view", &JobConfig::depth,
+           &DepthConfig::request_timeout_s),
       Make("refine.mix_ratio",
            "original images per epoch over their count, each pseudo view once (1: the paper's union of both)",
            &JobConfig::refine, &R::mix_ratio),
@@ -471,6 +479,10 @@ void StereoConfig::Check() const {
   }
 }
 
+void DepthConfig::Check() const {
+  SATSPLAT_CHECK_OPTION_RANGE(request_timeout_s, 1.0, worker::kMaxRequestTimeoutSeconds);
+}
+
 void ExportConfig::Check() const { SATSPLAT_CHECK_OPTION_RANGE(dsm_gsd_m, 0.01, 100.0); }
 
 void JobSettings::Check() const {
@@ -504,6 +516,7 @@ void JobConfig::Check() const {
   SATSPLAT_CHECK_NESTED(stereo);
   SATSPLAT_CHECK_NESTED(optimise);
   SATSPLAT_CHECK_NESTED(refine);
+  SATSPLAT_CHECK_NESTED(depth);
   CheckNestedOptions("export", [&] { exports.Check(); });  // `export` is a C++ keyword
   SATSPLAT_CHECK_NESTED(job);
   if (initialise.method == "dsm") {

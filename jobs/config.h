@@ -61,6 +61,16 @@ struct StereoConfig {
   static constexpr double kDefaultStereoMarginM = 8.0;
 };
 
+// Monocular depth maps from a model worker's `depth` op (docs/formats.md, "The worker protocol"), for the images
+// that have no depth/<image>.tif of their own: the views stage asks the worker for the depth of each view's window
+// (jobs/tile_depth.h). Off by default (no worker): the depth prior then uses the dataset's maps only.
+struct DepthConfig {
+  std::string worker;     // the worker's command line (worker::SplitCommand); "": none
+  std::string model_dir;  // the worker's model folder ("" for none); must exist
+  double request_timeout_s = worker::kDefaultRequestTimeoutSeconds;
+  void Check() const;
+};
+
 struct ExportConfig {
   double dsm_gsd_m = 0.5;  // DFC2019 truth grid
   bool ply = true;
@@ -92,6 +102,7 @@ struct JobConfig {
   StereoConfig stereo;
   optim::OptimiseOptions optimise;
   refine::RefineOptions refine;  // the refine stage (paper: shadow-guided generative refinement)
+  DepthConfig depth;             // monocular depth from a worker (the depth prior's maps)
   ExportConfig exports;
   JobSettings job;
 

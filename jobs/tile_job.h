@@ -32,7 +32,7 @@ namespace satsplat::jobs {
 struct TileJobResult {
   std::filesystem::path dsm, model_h5, model_ply, metrics_json;
   std::filesystem::path report;  // OUT/report/index.html; empty when it could not be written (a warning says why)
-  bool complete = false;  // false when stopped early (stop_after_iterations) or interrupted
+  bool complete = false;         // false when stopped early (stop_after_iterations) or interrupted
   // Stopped by SIGTERM or SIGINT (util/interrupt.h) with its state saved: a rerun continues it.
   bool interrupted = false;
 };

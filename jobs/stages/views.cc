@@ -13,6 +13,7 @@
 #include "geo/wgs84.h"
 #include "io/raster.h"
 #include "jobs/stages/registry.h"
+#include "jobs/tile_depth.h"
 #include "photogrammetry/stereo.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
@@ -64,6 +65,9 @@ splat::Image<float> ReadMonoDepth(const io::SatImage& im, int c0, int r0, int w,
   return t;
 }
 
+// The tile's depth maps from the depth worker and their records (jobs/tile_depth.h).
+constexpr const char* kTileDepthDir = "depth";
+
 }  // namespace
 
 // Sets up the frame, the tile box from the init DSM and the training views, on every run (the views are the
@@ -77,7 +81,7 @@ class ViewsStage : public Stage {
     return io;
   }
   std::vector<std::string> option_keys() const override {
-    return {"initialise.dsm", "optimise.depth_prior", "optimise.shadows"};
+    return {"initialise.dsm", "optimise.depth_prior", "optimise.shadows", "depth."};
   }
   void Ready(JobContext& ctx) override;
   StageStatus Run(JobContext& ctx) override;
@@ -179,6 +183,7 @@ void ViewsStage::Ready(JobContext& ctx) {
   geo::Box3 box{{ctx.x0, ctx.y0, ctx.z_min}, {ctx.x1, ctx.y1, ctx.z_max}};
   int covering = 0;
   double gsd_sum = 0;
+  TileDepth tile_depth(cfg.depth, ctx.Out(kTileDepthDir), ctx.Out(kTileDepthDir) / "worker.log");
   for (const auto& im : ctx.dataset.images) {
     const auto& only = ctx.options.images;
     if (!only.empty() && std::find(only.begin(), only.end(), im.name) == only.end()) continue;
@@ -227,8 +232,12 @@ void ViewsStage::Ready(JobContext& ctx) {
     }
     v.sun_dir_in_tile = geo::SunDirection(az - convergence, el);
     v.target = ReadTarget(im, c0, r0, v.camera.width, v.camera.height);
-    if (cfg.optimise.depth_prior && !im.depth_path.empty() && !held_out) {
-      v.mono_depth = ReadMonoDepth(im, c0, r0, v.camera.width, v.camera.height);
+    if (cfg.optimise.depth_prior && !held_out) {
+      if (!im.depth_path.empty()) {
+        v.mono_depth = ReadMonoDepth(im, c0, r0, v.camera.width, v.camera.height);
+      } else if (!cfg.depth.worker.empty()) {
+        v.mono_depth = tile_depth.Depth(im.name, v.target, c0, r0);
+      }
     }
     // Pixels whose line of sight at mid altitude falls inside the tile: the surfels cover only the tile.
     Eigen::Matrix3d M;
@@ -251,6 +260,11 @@ void ViewsStage::Ready(JobContext& ctx) {
     }
     gsd_sum += 1.0 / std::sqrt(std::abs(fit.camera.W.leftCols<2>().determinant()));
     ctx.views.push_back(std::move(v));
+  }
+  if (tile_depth.requests() + tile_depth.reused() > 0) {
+    spdlog::info(
+        "views: {} depth map(s) from the depth worker ({:.2f} s in the worker), {} kept from an earlier run",
+        tile_depth.requests(), tile_depth.worker_seconds(), tile_depth.reused());
   }
   if (covering < kMinImages) {
     // A DSM of another UTM zone than the images' is the usual cause: name both zones.

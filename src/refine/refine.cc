@@ -13,14 +13,13 @@ constexpr int kMaxPseudoViews = 100000;
 constexpr int kMaxIterations = 1 << 30;
 constexpr double kMaxLearningRate = 10.0;
 constexpr double kMaxMixRatio = 1000.0;
-constexpr double kMaxRequestTimeoutS = 86400.0;
 }  // namespace
 
 void RefineOptions::Check() const {
   SATSPLAT_CHECK_OPTION_RANGE(cycles, 0, kMaxCycles);
   SATSPLAT_CHECK_OPTION_RANGE(iterations, 0, kMaxIterations);
   SATSPLAT_CHECK_OPTION_RANGE(pseudo_views, 1, kMaxPseudoViews);
-  SATSPLAT_CHECK_OPTION_RANGE(request_timeout_s, 1.0, kMaxRequestTimeoutS);
+  SATSPLAT_CHECK_OPTION_RANGE(request_timeout_s, 1.0, worker::kMaxRequestTimeoutSeconds);
   SATSPLAT_CHECK_OPTION_RANGE(mix_ratio, 0.0, kMaxMixRatio);
   SATSPLAT_CHECK_OPTION(!colour_reference.empty(), colour_reference, "must be \"mean\" or an image's name");
   SATSPLAT_CHECK_OPTION_RANGE(lr_means, 0.0, kMaxLearningRate);

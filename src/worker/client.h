@@ -37,6 +37,8 @@ class ChildProcess;
 inline constexpr double kDefaultStartTimeoutSeconds = 600.0;
 // Time for one request (a FLUX.2 [klein] refine of a 1024^2 view takes seconds on a GPU, minutes on a CPU).
 inline constexpr double kDefaultRequestTimeoutSeconds = 600.0;
+// The longest per-request timeout a configuration may set (a day; satsplat's bound on a typo).
+inline constexpr double kMaxRequestTimeoutSeconds = 86400.0;
 // Restarts per request after a crash, garbage or a timeout.
 inline constexpr int kDefaultMaxRestarts = 2;
 // Time for the worker to answer "shutdown" and exit before it is killed.

@@ -47,6 +47,30 @@ class StagingDir {
 
 }  // namespace
 
+io::Image DepthOfPicture(WorkerClient& client, const io::Image& picture, const fs::path& scratch_dir,
+                         const std::string& name, double* worker_seconds, DepthKind* kind) {
+  const fs::path input = scratch_dir / ("input-" + name + ".tif");
+  const fs::path raw = scratch_dir / ("worker-" + name + ".tif");
+  WriteImage(input, picture);
+  const DepthResult d = client.Depth(input, raw, {picture.width, picture.height});
+  fs::remove(input);
+  io::Image map;
+  try {
+    map = ToSatsplatDepth(io::RasterFile(raw).Read(), d.kind);
+  } catch (const FileError&) {
+    throw;
+  } catch (const Error& e) {
+    FailFile(raw.string(), "{} (the worker's depth map of {})", e.what(), name);
+  }
+  SATSPLAT_CHECK(map.width == picture.width && map.height == picture.height,
+                 "the worker's depth map of {} is {}x{}, the picture {}x{}", name, map.width, map.height,
+                 picture.width, picture.height);
+  fs::remove(raw);
+  if (worker_seconds) *worker_seconds += d.info.worker_seconds;
+  if (kind) *kind = d.kind;
+  return map;
+}
+
 DepthMapsResult WriteDepthMaps(const io::Dataset& dataset, WorkerClient& client, const fs::path& out_dir) {
   if (dataset.images.empty()) FailFile(dataset.root.string(), "holds no image");
   for (const io::SatImage& im : dataset.images) {
@@ -66,26 +90,18 @@ DepthMapsResult WriteDepthMaps(const io::Dataset& dataset, WorkerClient& client,
   for (std::size_t i = 0; i < dataset.images.size(); ++i) {
     const io::SatImage& im = dataset.images[i];
     const io::RasterFile file(im.image_path);
-    const fs::path input = staging.path() / ("input-" + im.name + ".tif");
-    const fs::path raw = staging.path() / ("worker-" + im.name + ".tif");
-    WriteImage(input, io::ReadVisibleWindow(file, 0, 0, file.width(), file.height()));
-    const DepthResult d = client.Depth(input, raw, {file.width(), file.height()});
-    fs::remove(input);
     const fs::path staged = staging.path() / (im.name + ".tif");
+    double seconds = 0;
+    DepthKind kind = DepthKind::kDepth;
+    const io::Image map = DepthOfPicture(client, io::ReadVisibleWindow(file, 0, 0, file.width(), file.height()),
+                                         staging.path(), im.name, &seconds, &kind);
     io::GeoTiffOptions options;
     options.type = io::SampleType::kFloat32;
-    try {
-      io::WriteGeoTiff(staged, ToSatsplatDepth(io::RasterFile(raw).Read(), d.kind), options);
-    } catch (const FileError&) {
-      throw;
-    } catch (const Error& e) {
-      FailFile(raw.string(), "{} (the worker's depth map of {})", e.what(), im.image_path.string());
-    }
-    fs::remove(raw);
-    result.worker_seconds += d.info.worker_seconds;
+    io::WriteGeoTiff(staged, map, options);
+    result.worker_seconds += seconds;
     moves.emplace_back(staged, out / (im.name + ".tif"));
     spdlog::info("depth {}/{}: {} ({}, {:.2f} s in the worker)", i + 1, dataset.images.size(), im.name,
-                 DepthKindName(d.kind), d.info.worker_seconds);
+                 DepthKindName(kind), seconds);
   }
   fs::create_directories(out);
   for (const auto& [staged, final_path] : moves) {

@@ -24,6 +24,13 @@ class WorkerClient;
 // is blind to that affine map. The map must be one finite band.
 io::Image ToSatsplatDepth(io::Image map, DepthKind kind);
 
+// The depth map of one picture (its visible bands on [0, 1], as io::ReadVisibleWindow gives them) from the
+// worker, in satsplat's convention and the picture's size. The worker's input and output files live in
+// `scratch_dir` (which must exist) and are removed. `worker_seconds` (optional) is increased by the worker's
+// own time. Error naming the worker's output file when it is not a depth map; the client's errors otherwise.
+io::Image DepthOfPicture(WorkerClient& client, const io::Image& picture, const std::filesystem::path& scratch_dir,
+                         const std::string& name, double* worker_seconds = nullptr, DepthKind* kind = nullptr);
+
 struct DepthMapsResult {
   std::vector<std::filesystem::path> written;  // <out>/<name>.tif, in the dataset's order
   double worker_seconds = 0.0;                 // the worker's own time, all images

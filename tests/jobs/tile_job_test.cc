@@ -6,6 +6,7 @@
 #include <cmath>
 #include <csignal>
 #include <filesystem>
+#include <map>
 #include <nlohmann/json.hpp>
 
 #include "io/model_store.h"
@@ -21,6 +22,7 @@
 namespace satsplat::jobs {
 namespace {
 namespace fs = std::filesystem;
+using nlohmann::json;
 
 const testing::SynthScene& Tiny() {
   static const testing::SynthScene scene = testing::MakeSynthScene("job", "tiny", 11);
@@ -368,6 +370,50 @@ TEST(TileJob, ImagesWithoutSunRunWithTheShadowsOff) {
   EXPECT_NE(m.find("optimise.shadows=false"), std::string::npos) << m;
   o.config.optimise.shadows = false;
   EXPECT_TRUE(RunTileJob(o).complete);
+}
+
+// Images without depth maps of their own get them from the depth worker (depth.worker), one request per view
+// for the view's window, in satsplat's convention (the fake worker's disparity, the picture's red, reversed);
+// a rerun keeps them without a request; a worker that cannot start is one clear error.
+TEST(TileJob, TheDepthWorkerGivesTheViewsWithoutMapsTheirDepthAndARerunKeepsThem) {
+  const fs::path copy = CopyTinyScene("satsplat_job_depth_scene", io::SampleType::kByte, /*keep_metadata=*/true);
+  fs::remove_all(copy / "depth");
+  TileJobOptions o = Options("satsplat_job_depth_worker", 5);
+  o.dataset = copy;
+  o.config.exports.renders = false;
+  o.config.depth.worker = std::string(FAKE_WORKER_EXE) + " good";
+  ASSERT_TRUE(RunTileJob(o).complete);
+  const json views = json::parse(ReadTextFile(o.out / "views.json"));
+  std::map<std::string, fs::file_time_type> written;
+  for (const json& v : views.at("views")) {
+    const std::string name = v.at("name");
+    EXPECT_TRUE(v.at("depth_map").get<bool>()) << name;
+    const fs::path map_path = o.out / "depth" / (name + ".tif");
+    const json record = json::parse(ReadTextFile(o.out / "depth" / (name + ".json")));
+    const std::vector<int> win = record.at("window").get<std::vector<int>>();
+    ASSERT_EQ(win.size(), 4u);
+    EXPECT_EQ(win[2], v.at("width").get<int>());
+    EXPECT_EQ(win[3], v.at("height").get<int>());
+    const io::Image depth = io::RasterFile(map_path).Read();
+    const io::Image picture =
+        io::ReadVisibleWindow(io::RasterFile(copy / (name + ".tif")), win[0], win[1], win[2], win[3]);
+    ASSERT_EQ(depth.width, win[2]);
+    ASSERT_EQ(depth.height, win[3]);
+    const float top = *std::max_element(picture.data.begin(), picture.data.begin() + depth.data.size());
+    for (std::size_t k = 0; k < depth.data.size(); k += 97) ASSERT_FLOAT_EQ(depth.data[k], top - picture.data[k]);
+    written[name] = fs::last_write_time(map_path);
+  }
+  ASSERT_FALSE(written.empty());
+  // The rerun reads the kept maps: none is written again.
+  ASSERT_TRUE(RunTileJob(o).complete);
+  for (const auto& [name, time] : written) {
+    EXPECT_EQ(fs::last_write_time(o.out / "depth" / (name + ".tif")), time) << name << " was asked for again";
+  }
+  o.config.depth.worker = (copy / "no-such-worker").string();
+  o.restart = true;
+  const std::string m = Message([&] { RunTileJob(o); });
+  EXPECT_NE(m.find("the depth worker (depth.worker = "), std::string::npos) << m;
+  EXPECT_NE(m.find("no-such-worker"), std::string::npos) << m;
 }
 
 // A delivery as Pleiades and WorldView crops often come: 16-bit, one band, RPC tags and no sun or time. Stereo
