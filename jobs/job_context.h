@@ -40,6 +40,10 @@ struct TileJobOptions {
   std::optional<std::pair<double, double>> heights;
   // When not empty, only these images (by name) are used; others are left out (the plan's choice per tile).
   std::vector<std::string> images;
+  // The rank's GPU (cluster::BindGpu, an index into our CUDA_VISIBLE_DEVICES), given to the model workers as their
+  // CUDA_VISIBLE_DEVICES (worker::CudaVisibleDevices) so that each rank's worker uses the rank's GPU; -1: the
+  // workers inherit our environment.
+  int gpu_device = -1;
 };
 
 // A model written by a stage, with the DSM the stage rendered from it (empty when it wrote none). Paths are

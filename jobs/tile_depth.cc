@@ -4,6 +4,7 @@
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
+#include <cstdlib>
 #include <nlohmann/json.hpp>
 
 #include "io/raster.h"
@@ -24,8 +25,11 @@ constexpr int kRecordVersion = 1;
 
 }  // namespace
 
-TileDepth::TileDepth(DepthConfig config, fs::path dir, fs::path worker_log)
-    : config_(std::move(config)), dir_(std::move(dir)), worker_log_(std::move(worker_log)) {}
+TileDepth::TileDepth(DepthConfig config, fs::path dir, fs::path worker_log, int gpu_device)
+    : config_(std::move(config)),
+      dir_(std::move(dir)),
+      worker_log_(std::move(worker_log)),
+      gpu_device_(gpu_device) {}
 
 TileDepth::~TileDepth() {
   if (client_) {
@@ -43,6 +47,7 @@ worker::WorkerClient& TileDepth::Client() {
   wo.model_dir = config_.model_dir;
   wo.request_timeout_s = config_.request_timeout_s;
   wo.required_ops = {worker::Op::kDepth};
+  wo.environment = worker::CudaVisibleDevices(gpu_device_, std::getenv("CUDA_VISIBLE_DEVICES"));
   wo.log_path = worker_log_.string();
   auto client = std::make_unique<worker::WorkerClient>(wo);
   try {

@@ -23,7 +23,8 @@ namespace satsplat::jobs {
 class TileDepth {
  public:
   // `dir`: the folder of the maps and records (created on the first map); `worker_log`: the worker's stderr.
-  TileDepth(DepthConfig config, std::filesystem::path dir, std::filesystem::path worker_log);
+  // `gpu_device`: the rank's GPU for the worker (TileJobOptions::gpu_device).
+  TileDepth(DepthConfig config, std::filesystem::path dir, std::filesystem::path worker_log, int gpu_device = -1);
   ~TileDepth();
   TileDepth(const TileDepth&) = delete;
   TileDepth& operator=(const TileDepth&) = delete;
@@ -41,6 +42,7 @@ class TileDepth {
 
   DepthConfig config_;
   std::filesystem::path dir_, worker_log_;
+  int gpu_device_ = -1;
   std::unique_ptr<worker::WorkerClient> client_;
   int requests_ = 0, reused_ = 0;
   double worker_seconds_ = 0;

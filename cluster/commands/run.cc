@@ -78,6 +78,7 @@ void RegisterRunCommand(CLI::App& app) {
         InstallInterruptHandlers();  // SIGTERM / SIGINT: tiles checkpoint and stop, exit kExitInterrupted
         const cluster::GpuBinding gpu = cluster::BindGpu(MPI_COMM_WORLD);
         spdlog::info("rank {} of {}: {}", mpi.rank(), mpi.size(), gpu.Describe());
+        o.gpu_device = gpu.device;
         const cluster::RunSummary s = cluster::RunPlan(o, MPI_COMM_WORLD);
         if (mpi.rank() == 0) {
           std::cout << fmt::format(

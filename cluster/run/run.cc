@@ -105,6 +105,7 @@ Outcome RunTile(const tiling::Plan& plan, int index, const RunOptions& options, 
     jo.tile_epsg = plan.epsg;
     jo.heights = std::make_pair(plan.h_min, plan.h_max);
     for (const auto& im : t.images) jo.images.push_back(im.name);
+    jo.gpu_device = options.gpu_device;
     const int every = options.config.job.log_every;
     jo.on_step = [&t, rank, every](const optim::StepStats& s, int total) {
       if ((s.iteration + 1) % every == 0 || s.iteration + 1 == total) {

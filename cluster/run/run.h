@@ -30,6 +30,7 @@ struct RunOptions {
   jobs::JobConfig config;
   bool resume = false;
   double blend_band_m = 0.0;  // mosaic::kDefaultBlendBandM
+  int gpu_device = -1;        // this rank's bound GPU (BindGpu), for the tile jobs' workers; -1: none
 };
 
 struct RunSummary {

@@ -19,6 +19,7 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <cstdlib>
 #include <nlohmann/json.hpp>
 #include <optional>
 
@@ -245,6 +246,7 @@ class RefineStage : public Stage {
     wo.model_dir = r.model_dir;
     wo.request_timeout_s = r.request_timeout_s;
     wo.required_ops = {worker::Op::kRefine};
+    wo.environment = worker::CudaVisibleDevices(ctx.options.gpu_device, std::getenv("CUDA_VISIBLE_DEVICES"));
     fs::create_directories(ctx.Out("refine"));
     wo.log_path = ctx.Out(kWorkerLog).string();
     worker::WorkerClient client(wo);

@@ -183,7 +183,8 @@ void ViewsStage::Ready(JobContext& ctx) {
   geo::Box3 box{{ctx.x0, ctx.y0, ctx.z_min}, {ctx.x1, ctx.y1, ctx.z_max}};
   int covering = 0;
   double gsd_sum = 0;
-  TileDepth tile_depth(cfg.depth, ctx.Out(kTileDepthDir), ctx.Out(kTileDepthDir) / "worker.log");
+  TileDepth tile_depth(cfg.depth, ctx.Out(kTileDepthDir), ctx.Out(kTileDepthDir) / "worker.log",
+                       ctx.options.gpu_device);
   for (const auto& im : ctx.dataset.images) {
     const auto& only = ctx.options.images;
     if (!only.empty() && std::find(only.begin(), only.end(), im.name) == only.end()) continue;

@@ -3,6 +3,7 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <cstdlib>
 #include <istream>
 #include <ostream>
 #include <string>
@@ -80,6 +81,9 @@ Reply Answer(Backend& backend, const Request& request) {
 }
 
 int Serve(Backend& backend, std::istream& in, std::ostream& out) {
+  // The GPU the worker was given (the rank's, TileJobOptions::gpu_device), for its log.
+  const char* gpus = std::getenv("CUDA_VISIBLE_DEVICES");
+  spdlog::info("worker: backend {}, CUDA_VISIBLE_DEVICES={}", backend.name(), gpus ? gpus : "(unset)");
   out << ToLine(HandshakeOf(backend)) << '\n' << std::flush;
   for (std::string line; std::getline(in, line);) {
     if (line.find_first_not_of(" \t\r") == std::string::npos) continue;

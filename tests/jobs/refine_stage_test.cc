@@ -7,6 +7,7 @@
 
 #include <cmath>
 #include <csignal>
+#include <cstdlib>
 #include <filesystem>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -103,13 +104,25 @@ TEST(RefineStage, IdentityWorkerRunsResumesWithoutTheWorkerAndKeepsTheDsm) {
   EXPECT_EQ(second.surfels.means_in_tile, first.surfels.means_in_tile);
 }
 
+// Also: the rank's GPU reaches the worker as its CUDA_VISIBLE_DEVICES (an index into ours), and the cycle's
+// step profile is in the summary.
 TEST(RefineStage, ClassicalWorkerRunsOnATinySchedule) {
-  const TileJobOptions o = Options("satsplat_refine_classical", InTreeWorker("classical"), 1);
+  // At the info level, so the worker logs the GPU it was given.
+  TileJobOptions o =
+      Options("satsplat_refine_classical", std::string(SATSPLAT_EXE) + " worker --backend classical", 1);
+  ASSERT_EQ(::setenv("CUDA_VISIBLE_DEVICES", "3,5", 1), 0);
+  o.gpu_device = 1;
   const TileJobResult r = RunTileJob(o);
+  ::unsetenv("CUDA_VISIBLE_DEVICES");
   ASSERT_TRUE(r.complete);
   const json summary = ReadJson(o.out / "refine/summary.json")["refine"];
   EXPECT_EQ(summary["worker_backend"], "classical");
   EXPECT_EQ(summary["worker_requests_this_run"], 3);
+  const std::string worker_log = ReadTextFile(o.out / "refine/worker.log");
+  EXPECT_NE(worker_log.find("CUDA_VISIBLE_DEVICES=5"), std::string::npos) << worker_log;
+  const json profile = summary["cycles_this_run"][0]["step_profile"];
+  EXPECT_EQ(profile["steps"], o.config.refine.iterations);
+  EXPECT_GT(profile["ms_per_step"]["total"].get<double>(), 0.0);
   const json m = ReadJson(r.metrics_json);
   EXPECT_TRUE(std::isfinite(m["refine_mae_reg_after_m"].get<double>()));
   EXPECT_TRUE(fs::exists(o.out / "refine/cycle_0/view_0000.tif"));
