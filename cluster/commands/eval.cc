@@ -55,7 +55,7 @@ void RunEvalDsm(const DsmArgs& a) {
 }
 
 struct ImagesArgs {
-  std::string pred, ref, json, mask, pred_features, ref_features;
+  std::string pred, ref, json, mask, pred_features, ref_features, lpips;
   bool unbiased_mmd = false;
 };
 
@@ -66,6 +66,7 @@ void RunEvalImages(const ImagesArgs& a) {
   if (!a.mask.empty()) in.mask_dir = fs::path(a.mask);
   if (!a.pred_features.empty()) in.pred_features = fs::path(a.pred_features);
   if (!a.ref_features.empty()) in.ref_features = fs::path(a.ref_features);
+  if (!a.lpips.empty()) in.lpips_weights = fs::path(a.lpips);
   eval::MmdOptions mmd;
   if (a.unbiased_mmd) mmd.estimator = eval::MmdEstimator::kUnbiased;
   const eval::ImageEvalReport report = eval::EvaluateImageFolders(in, {}, mmd);
@@ -121,7 +122,8 @@ void RegisterEvalCommand(CLI::App& app) {
   CLI::App* images = ev->add_subcommand(
       "images",
       "Rendered images against reference images, paired by file name: PSNR, PSNR after histogram matching, "
-      "SSIM and CW-SSIM per image and averaged; FID-CLIP and CMMD from embedding files. A one-line summary on "
+      "SSIM and CW-SSIM per image and averaged; LPIPS with --lpips; FID-CLIP and CMMD from embedding files. A "
+      "one-line summary on "
       "stdout, JSON with --json. See docs/eval.md.");
   auto ia = std::make_shared<ImagesArgs>();
   images->add_option("--pred", ia->pred, "Folder of predicted images (PNG 8/16-bit or GeoTIFF)")->required();
@@ -132,6 +134,9 @@ void RegisterEvalCommand(CLI::App& app) {
   images->add_option("--pred-features", ia->pred_features,
                      "Embeddings of the predicted images (.npy, N x D float32/float64): FID-CLIP and CMMD");
   images->add_option("--ref-features", ia->ref_features, "Embeddings of the reference images (.npy, M x D)");
+  images->add_option("--lpips", ia->lpips,
+                     "LPIPS (AlexNet, v0.1) with the weights in this folder (written by python -m "
+                     "satsplat_worker.lpips_weights; docs/eval.md)");
   images->add_flag("--unbiased-mmd", ia->unbiased_mmd,
                    "CMMD with the unbiased MMD estimator (default: the biased one, as CMMD's code computes it)");
   images->callback([ia] { RunEvalImages(*ia); });

@@ -6,6 +6,7 @@
 #include <cctype>
 #include <cmath>
 
+#include "eval/lpips.h"
 #include "io/npy.h"
 #include "util/error.h"
 
@@ -135,6 +136,8 @@ ImageEvalReport EvaluateImageFolders(const ImageEvalInputs& inputs, const ImageM
     if (!fs::is_directory(*dir)) FailFile(dir->string(), "not a folder");
   }
   if (inputs.mask_dir && !fs::is_directory(*inputs.mask_dir)) FailFile(inputs.mask_dir->string(), "not a folder");
+  std::optional<LpipsNet> lpips;
+  if (inputs.lpips_weights) lpips = LoadLpipsNet(*inputs.lpips_weights);
 
   std::vector<std::string> names;
   for (const fs::directory_entry& e : fs::directory_iterator(inputs.pred_dir)) {
@@ -176,7 +179,17 @@ ImageEvalReport EvaluateImageFolders(const ImageEvalInputs& inputs, const ImageM
     if (std::count(valid.begin(), valid.end(), 1) == 0) {
       FailFile(pred_path.string(), "no pixel is valid in both the prediction and its reference (nodata or mask)");
     }
-    report.images.push_back({name, ScoreImage(pred.image, ref.image, valid, options)});
+    NamedImageScores scored{name, ScoreImage(pred.image, ref.image, valid, options), std::nullopt};
+    if (lpips) {
+      try {
+        scored.lpips = Lpips(*lpips, pred.image, ref.image, valid);
+      } catch (const FileError&) {
+        throw;
+      } catch (const Error& e) {
+        FailFile(pred_path.string(), "{}", e.what());
+      }
+    }
+    report.images.push_back(std::move(scored));
   }
 
   std::vector<double> psnr, hist, ssim, cw;
@@ -191,6 +204,11 @@ ImageEvalReport EvaluateImageFolders(const ImageEvalInputs& inputs, const ImageM
   report.mean.psnr_hist_db = MeanOf(hist);
   report.mean.ssim = MeanOf(ssim);
   report.mean.cw_ssim = MeanOf(cw);
+  if (lpips) {
+    std::vector<double> values;
+    for (const NamedImageScores& s : report.images) values.push_back(*s.lpips);
+    report.mean_lpips = MeanOf(values);
+  }
 
   if (inputs.pred_features) {
     const Eigen::MatrixXd x = ReadFeatures(*inputs.pred_features);
@@ -212,10 +230,12 @@ nlohmann::json ToJson(const ImageEvalReport& report) {
   for (const NamedImageScores& s : report.images) {
     nlohmann::json j = {{"name", s.name}};
     j.update(ScoresJson(s.scores));
+    if (s.lpips) j["lpips"] = Number(*s.lpips);
     j["valid_pixels"] = s.scores.valid_pixels;
     images.push_back(j);
   }
   nlohmann::json out = {{"images", images}, {"mean", ScoresJson(report.mean)}};
+  if (report.mean_lpips) out["mean"]["lpips"] = Number(*report.mean_lpips);
   if (report.fid_clip) out["fid_clip"] = Number(*report.fid_clip);
   if (report.cmmd) out["cmmd"] = Number(*report.cmmd);
   if (report.fid_clip || report.cmmd) {
@@ -229,6 +249,7 @@ std::string ToSummary(const ImageEvalReport& report) {
       fmt::format("eval images: {} image{}, PSNR {} dB, PSNR(hist) {} dB, SSIM {}, CW-SSIM {}",
                   report.images.size(), report.images.size() == 1 ? "" : "s", Fixed(report.mean.psnr_db, 2),
                   Fixed(report.mean.psnr_hist_db, 2), Fixed(report.mean.ssim, 4), Fixed(report.mean.cw_ssim, 4));
+  if (report.mean_lpips) s += fmt::format(", LPIPS {}", Fixed(*report.mean_lpips, 4));
   if (report.fid_clip) s += fmt::format(", FID-CLIP {}", Fixed(*report.fid_clip, 3));
   if (report.cmmd) s += fmt::format(", CMMD {}", Fixed(*report.cmmd, 4));
   return s;

@@ -36,32 +36,38 @@ struct ImageEvalInputs {
   std::filesystem::path pred_dir, ref_dir;
   std::optional<std::filesystem::path> mask_dir;                     // <mask_dir>/<name> for every predicted image
   std::optional<std::filesystem::path> pred_features, ref_features;  // .npy, N x D each; both or neither
+  // An LPIPS weights folder (eval/lpips.h, LoadLpipsNet): LPIPS per image and its mean.
+  std::optional<std::filesystem::path> lpips_weights;
 };
 
 struct NamedImageScores {
   std::string name;
   ImageScores scores;
+  std::optional<double> lpips;  // with ImageEvalInputs::lpips_weights
 };
 
 struct ImageEvalReport {
   std::vector<NamedImageScores> images;  // sorted by name
   ImageScores mean;                      // mean of the per-image scores (NaN scores are left out)
-  std::optional<double> fid_clip;        // Frechet distance of the embeddings
-  std::optional<double> cmmd;            // scale * MMD^2 (CMMD)
+  std::optional<double> mean_lpips;
+  std::optional<double> fid_clip;  // Frechet distance of the embeddings
+  std::optional<double> cmmd;      // scale * MMD^2 (CMMD)
   std::int64_t pred_features = 0, ref_features = 0;
 };
 
-// Reads and scores everything. Throws FileError naming the file for: an empty prediction folder, a predicted
+// Reads and scores everything. Throws FileError naming the file for: an unreadable LPIPS weights folder (read
+// first), an empty prediction folder, a predicted
 // image without its reference (or mask), an unreadable image, sizes or band counts that differ, an image
 // without a valid pixel, feature files of different dimensions or too few rows; Error when only one feature
 // file is given.
 ImageEvalReport EvaluateImageFolders(const ImageEvalInputs& inputs, const ImageMetricOptions& options = {},
                                      const MmdOptions& mmd = {});
 
-// {"images": [{"name", "psnr_db", "psnr_hist_db", "ssim", "cw_ssim", "valid_pixels"}, ...], "mean": {...},
+// {"images": [{"name", "psnr_db", "psnr_hist_db", "ssim", "cw_ssim", "lpips"?, "valid_pixels"}, ...], "mean":
+// {...},
 //  "fid_clip"?, "cmmd"?}; non-finite numbers are written as null; keys not computed are absent.
 nlohmann::json ToJson(const ImageEvalReport& report);
-// One line: image count and the mean scores (and FID-CLIP, CMMD when computed).
+// One line: image count and the mean scores (and LPIPS, FID-CLIP, CMMD when computed).
 std::string ToSummary(const ImageEvalReport& report);
 
 }  // namespace satsplat::eval

@@ -293,7 +293,7 @@ std::string ViewsSection(const fs::path& out, const json& m, const fs::path& dir
     const fs::path masks = out / "masks";
     s += ImageScoresTable(
         eval::EvaluateImageFolders(
-            {renders, views, fs::is_directory(masks) ? std::optional(masks) : std::nullopt, {}, {}}),
+            {renders, views, fs::is_directory(masks) ? std::optional(masks) : std::nullopt, {}, {}, {}}),
         "render vs training image");
   }
   const int shown = std::min<int>(kMaxShownViews, int(rendered.size()));
@@ -318,7 +318,7 @@ std::string NovelSection(const fs::path& out, const fs::path& dir) {
   const json r = ReadJson(novel / "render.json");
   const bool has_truth = fs::exists(truth / "render.json");
   if (has_truth) {
-    s += ImageScoresTable(eval::EvaluateImageFolders({novel, truth, {}, {}, {}}), "model vs truth render");
+    s += ImageScoresTable(eval::EvaluateImageFolders({novel, truth, {}, {}, {}, {}}), "model vs truth render");
   } else {
     s += Missing("No truth renders of the novel views (" + std::string(kNovelTruthDir) +
                  "/): only a synthetic scene has them.");
@@ -347,7 +347,7 @@ std::string HeldOutSection(const fs::path& out, const fs::path& dir) {
   const fs::path masks = out / "heldout" / "masks";
   s += ImageScoresTable(
       eval::EvaluateImageFolders(
-          {renders, views, fs::is_directory(masks) ? std::optional(masks) : std::nullopt, {}, {}}),
+          {renders, views, fs::is_directory(masks) ? std::optional(masks) : std::nullopt, {}, {}, {}}),
       "held-out render vs image");
   for (const std::string& name : names) {
     s += "<div>";

@@ -5,3 +5,9 @@ satsplat_add_test(eval cli SOURCES eval_cli_test.cc eval_images_cli_test.cc DEPS
 target_include_directories(eval_cli_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/../cli)
 target_compile_definitions(eval_cli_test PRIVATE SATSPLAT_EXE="$<TARGET_FILE:satsplat>")
 add_dependencies(eval_cli_test satsplat)
+satsplat_add_test(eval lpips SOURCES lpips_test.cc DEPS satsplat::eval GDAL::GDAL)
+# LPIPS against PyTorch's convolution on random weights (needs the worker environment: SKIPPED without it).
+add_test(NAME eval/LpipsAgainstTorch
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/lpips_against_torch.sh ${SATSPLAT_WORKER_VENV}
+                 $<TARGET_FILE:satsplat> ${PROJECT_SOURCE_DIR}/workers/python)
+set_tests_properties(eval/LpipsAgainstTorch PROPERTIES LABELS "eval;worker" SKIP_RETURN_CODE 77 TIMEOUT 300)

@@ -7,9 +7,11 @@
 #include <nlohmann/json.hpp>
 
 #include "cli_helpers.h"
+#include "eval/lpips.h"
 #include "image_files.h"
 #include "io/npy.h"
 #include "util/atomic_file.h"
+#include "util/rng.h"
 
 namespace satsplat::eval {
 namespace {
@@ -74,6 +76,46 @@ TEST(EvalImagesCli, JsonAndSummary) {
     EXPECT_FALSE(j.contains(key)) << key;
     EXPECT_FALSE(j["mean"].contains(key)) << key;
   }
+}
+
+// --lpips: LPIPS per image and its mean with a weights folder (random weights here); a folder that is not one is
+// a one-line error naming it before anything is scored.
+TEST(EvalImagesCli, LpipsWithAWeightsFolder) {
+  const fs::path dir = ImageFolders("lpips", 2, 48);
+  LpipsNet net;
+  Rng rng(4);
+  for (int k = 0; k < kLpipsLayers; ++k) {
+    const ConvShape& s = kAlexNetConvs[k];
+    net.conv[k] = ConvLayer{s.out,
+                            s.in,
+                            s.kernel,
+                            s.stride,
+                            s.pad,
+                            Eigen::MatrixXf(s.out, s.in * s.kernel * s.kernel),
+                            Eigen::VectorXf(s.out)};
+    for (Eigen::Index i = 0; i < net.conv[k].weight.size(); ++i) {
+      net.conv[k].weight.data()[i] = static_cast<float>(rng.Normal(0, 0.05));
+    }
+    for (int c = 0; c < s.out; ++c) net.conv[k].bias(c) = static_cast<float>(rng.Normal(0, 0.1));
+    net.lin[k] = Eigen::VectorXf::Constant(s.out, 0.5f);
+  }
+  SaveLpipsNet(dir / "weights", net);
+  const fs::path json = dir / "R.json";
+  const CommandResult r =
+      RunSatsplat(Args(dir) + " --lpips " + (dir / "weights").string() + " --json " + json.string());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("LPIPS"), std::string::npos) << r.out;
+  const auto j = nlohmann::json::parse(ReadTextFile(json));
+  const double a = j["images"][0]["lpips"].get<double>(), b = j["images"][1]["lpips"].get<double>();
+  EXPECT_GT(a, 0.0);
+  EXPECT_GT(b, 0.0);
+  EXPECT_NEAR(j["mean"]["lpips"].get<double>(), (a + b) / 2, 1e-12);
+
+  fs::remove(dir / "weights" / "conv5_weight.npy");
+  const fs::path json2 = dir / "R2.json";
+  ExpectOneLineError(
+      RunSatsplat(Args(dir) + " --lpips " + (dir / "weights").string() + " --json " + json2.string()),
+      "conv5_weight.npy", json2);
 }
 
 TEST(EvalImagesCli, MasksNodataAndFeatures) {
