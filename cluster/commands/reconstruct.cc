@@ -66,8 +66,9 @@ std::function<void(const optim::StepStats&, int)> ProgressPrinter(int log_every)
 }  // namespace
 
 void RegisterReconstructCommand(CLI::App& app) {
-  CLI::App* cmd =
-      app.add_subcommand("reconstruct", "Run the tile job (initialise, optimise, export) on a dataset");
+  CLI::App* cmd = app.add_subcommand("reconstruct",
+                                     "Run the tile job (its stages, job.stages: stereo, views, initialise, "
+                                     "optimise, refine, export by default) on a dataset");
   struct Args {
     std::string dataset, out, config, init_dsm, aoi;
     int epsg = 0;

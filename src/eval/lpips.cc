@@ -45,6 +45,19 @@ io::NpyMatrix RowOf(const Eigen::VectorXf& v) {
   return m;
 }
 
+void CheckLayer(const FeatureMap& in, const ConvLayer& layer);
+
+// The output map of `layer` on `in`, sized, zero-filled.
+FeatureMap OutputOf(const FeatureMap& in, const ConvLayer& layer) {
+  CheckLayer(in, layer);
+  FeatureMap out;
+  out.channels = layer.out;
+  out.height = OutSize(in.height, layer.kernel, layer.stride, layer.pad);
+  out.width = OutSize(in.width, layer.kernel, layer.stride, layer.pad);
+  out.data.assign(static_cast<std::size_t>(out.channels) * out.height * out.width, 0.0f);
+  return out;
+}
+
 void CheckLayer(const FeatureMap& in, const ConvLayer& layer) {
   SATSPLAT_CHECK(in.channels == layer.in, "the layer takes {} channels, the input has {}", layer.in, in.channels);
   SATSPLAT_CHECK(layer.weight.rows() == layer.out && layer.weight.cols() == layer.in * layer.kernel * layer.kernel,
@@ -116,13 +129,8 @@ void SaveLpipsNet(const fs::path& dir, const LpipsNet& net) {
 }
 
 FeatureMap Conv2dRelu(const FeatureMap& in, const ConvLayer& layer, std::int64_t max_buffer_floats) {
-  CheckLayer(in, layer);
+  FeatureMap out = OutputOf(in, layer);
   const int k = layer.kernel, s = layer.stride, p = layer.pad;
-  FeatureMap out;
-  out.channels = layer.out;
-  out.height = OutSize(in.height, k, s, p);
-  out.width = OutSize(in.width, k, s, p);
-  out.data.assign(static_cast<std::size_t>(out.channels) * out.height * out.width, 0.0f);
   const std::int64_t taps = std::int64_t{layer.in} * k * k;
   // Output rows per block, so the im2col buffer (taps x rows * width) stays under max_buffer_floats.
   const int block_rows =
@@ -158,13 +166,8 @@ FeatureMap Conv2dRelu(const FeatureMap& in, const ConvLayer& layer, std::int64_t
 }
 
 FeatureMap Conv2dReluReference(const FeatureMap& in, const ConvLayer& layer) {
-  CheckLayer(in, layer);
+  FeatureMap out = OutputOf(in, layer);
   const int k = layer.kernel, s = layer.stride, p = layer.pad;
-  FeatureMap out;
-  out.channels = layer.out;
-  out.height = OutSize(in.height, k, s, p);
-  out.width = OutSize(in.width, k, s, p);
-  out.data.resize(static_cast<std::size_t>(out.channels) * out.height * out.width);
   for (int o = 0; o < layer.out; ++o)
     for (int y = 0; y < out.height; ++y)
       for (int x = 0; x < out.width; ++x) {

@@ -279,6 +279,26 @@ std::vector<std::string> PngNames(const fs::path& dir) {
   return names;
 }
 
+// The image metrics of renders against images, over `masks` where that folder exists.
+std::string PairScoresTable(const fs::path& renders, const fs::path& views, const fs::path& masks,
+                            const std::string& caption) {
+  eval::ImageEvalInputs in;
+  in.pred_dir = renders;
+  in.ref_dir = views;
+  if (fs::is_directory(masks)) in.mask_dir = masks;
+  return ImageScoresTable(eval::EvaluateImageFolders(in), caption);
+}
+
+// One row: the image (when there is one) beside its render, copied in as <prefix>view_ and <prefix>render_.
+std::string ImageBesideRender(const fs::path& views, const fs::path& renders, const std::string& name,
+                              const fs::path& dir, const std::string& prefix, const std::string& what) {
+  std::string s = "<div>";
+  if (fs::exists(views / name))
+    s += Figure(CopyPicture(views / name, dir, prefix + "view_" + name), name + ": " + what, "v");
+  s += Figure(CopyPicture(renders / name, dir, prefix + "render_" + name), name + ": render", "v");
+  return s + "</div>\n";
+}
+
 std::string ViewsSection(const fs::path& out, const json& m, const fs::path& dir) {
   std::string s = "<h2>Training views and their renders</h2>\n";
   s += fmt::format("<p>Training-view PSNR (the optimiser's): {} dB before, {} dB after optimisation.</p>\n",
@@ -290,21 +310,12 @@ std::string ViewsSection(const fs::path& out, const json& m, const fs::path& dir
     s += Missing("No training images (views/) in this folder: the renders are shown alone, unscored.");
   } else {
     // Over the pixels that see the tile (masks/, as the optimiser's losses), where the job wrote them.
-    const fs::path masks = out / "masks";
-    s += ImageScoresTable(
-        eval::EvaluateImageFolders(
-            {renders, views, fs::is_directory(masks) ? std::optional(masks) : std::nullopt, {}, {}, {}}),
-        "render vs training image");
+    s += PairScoresTable(renders, views, out / "masks", "render vs training image");
   }
   const int shown = std::min<int>(kMaxShownViews, int(rendered.size()));
   if (shown < int(rendered.size())) s += fmt::format("<p>The first {} of {} views:</p>\n", shown, rendered.size());
   for (int i = 0; i < shown; ++i) {
-    const std::string& name = rendered[std::size_t(i)];
-    s += "<div>";
-    if (fs::exists(views / name))
-      s += Figure(CopyPicture(views / name, dir, "view_" + name), name + ": training image", "v");
-    s += Figure(CopyPicture(renders / name, dir, "render_" + name), name + ": render", "v");
-    s += "</div>\n";
+    s += ImageBesideRender(views, renders, rendered[std::size_t(i)], dir, "", "training image");
   }
   return s;
 }
@@ -318,7 +329,9 @@ std::string NovelSection(const fs::path& out, const fs::path& dir) {
   const json r = ReadJson(novel / "render.json");
   const bool has_truth = fs::exists(truth / "render.json");
   if (has_truth) {
-    s += ImageScoresTable(eval::EvaluateImageFolders({novel, truth, {}, {}, {}, {}}), "model vs truth render");
+    s += ImageScoresTable(
+        eval::EvaluateImageFolders({novel, truth, std::nullopt, std::nullopt, std::nullopt, std::nullopt}),
+        "model vs truth render");
   } else {
     s += Missing("No truth renders of the novel views (" + std::string(kNovelTruthDir) +
                  "/): only a synthetic scene has them.");
@@ -344,18 +357,9 @@ std::string HeldOutSection(const fs::path& out, const fs::path& dir) {
   if (names.empty()) return s + Missing("No held-out views (the dataset's test.txt lists none over this tile).");
   s += "<p>Rendered with the training images' mean radiometry; scored over the pixels that see the tile "
        "(the histogram-matched PSNR is the paper's figure).</p>\n";
-  const fs::path masks = out / "heldout" / "masks";
-  s += ImageScoresTable(
-      eval::EvaluateImageFolders(
-          {renders, views, fs::is_directory(masks) ? std::optional(masks) : std::nullopt, {}, {}, {}}),
-      "held-out render vs image");
-  for (const std::string& name : names) {
-    s += "<div>";
-    if (fs::exists(views / name))
-      s += Figure(CopyPicture(views / name, dir, "heldout_view_" + name), name + ": held-out image", "v");
-    s += Figure(CopyPicture(renders / name, dir, "heldout_render_" + name), name + ": render", "v");
-    s += "</div>\n";
-  }
+  s += PairScoresTable(renders, views, out / "heldout" / "masks", "held-out render vs image");
+  for (const std::string& name : names)
+    s += ImageBesideRender(views, renders, name, dir, "heldout_", "held-out image");
   return s;
 }
 

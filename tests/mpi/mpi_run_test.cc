@@ -257,6 +257,18 @@ std::vector<pid_t> RankPids(const fs::path& out) {
   return pids;
 }
 
+// Starts `cmd` through /bin/sh in a process group of its own (so the test can signal every rank), its output in
+// `log`; the child's pid, or -1 when fork fails.
+pid_t StartInOwnProcessGroup(const std::string& cmd, const fs::path& log) {
+  const pid_t child = fork();
+  if (child == 0) {
+    setpgid(0, 0);
+    execl("/bin/sh", "sh", "-c", (cmd + " > " + log.string() + " 2>&1").c_str(), nullptr);
+    _exit(127);
+  }
+  return child;
+}
+
 TEST(MpiRun, AKilledRankThenResumeCompletesWithoutRedoingFinishedTiles) {
   const Scene& s = TinyPlan();
   const fs::path dir = testing::FreshDir("mpi", "kill_" + std::to_string(::getpid()));
@@ -264,13 +276,8 @@ TEST(MpiRun, AKilledRankThenResumeCompletesWithoutRedoingFinishedTiles) {
   const int iterations = 40;  // long enough tiles to kill a rank inside one
   const std::string cmd = Mpiexec(2) + SATSPLAT_EXE + " run " + s.plan.string() + " --out " + out.string() + " " +
                           Sets(s.dsm, iterations);
-  const pid_t child = fork();
+  const pid_t child = StartInOwnProcessGroup(cmd, dir / "first.log");
   ASSERT_GE(child, 0);
-  if (child == 0) {
-    setpgid(0, 0);
-    execl("/bin/sh", "sh", "-c", (cmd + " > " + (dir / "first.log").string() + " 2>&1").c_str(), nullptr);
-    _exit(127);
-  }
   // Wait until two tiles are done and others are running, then kill a rank.
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(240);
   bool killed = false;
@@ -338,13 +345,8 @@ TEST(MpiRun, SigtermInterruptsTheRunningTilesAndResumeContinuesThem) {
   const int iterations = 60;
   const std::string cmd = Mpiexec(2) + SATSPLAT_EXE + " run " + s.plan.string() + " --out " + out.string() + " " +
                           Sets(s.dsm, iterations);
-  const pid_t child = fork();
+  const pid_t child = StartInOwnProcessGroup(cmd, dir / "first.log");
   ASSERT_GE(child, 0);
-  if (child == 0) {
-    setpgid(0, 0);
-    execl("/bin/sh", "sh", "-c", (cmd + " > " + (dir / "first.log").string() + " 2>&1").c_str(), nullptr);
-    _exit(127);
-  }
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(240);
   bool signalled = false;
   while (std::chrono::steady_clock::now() < deadline && !signalled) {

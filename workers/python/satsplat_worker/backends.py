@@ -65,6 +65,17 @@ def _check_model_type(model_dir, allowed, what):
                          + " or ".join(f"'{t}'" for t in allowed) + ")")
 
 
+def _load_processor_and_model(model_dir, processor_class, model_class, what, device):
+    """A transformers image processor and model from a local folder (no hub access), the model on `device` in
+    eval mode; a folder they cannot load from is a ModelError naming it."""
+    try:
+        processor = processor_class.from_pretrained(model_dir, local_files_only=True)
+        model = model_class.from_pretrained(model_dir, local_files_only=True)
+    except Exception as e:
+        raise ModelError(f"{model_dir}: cannot load {what}: {type(e).__name__}: {e}") from None
+    return processor, model.to(device).eval()
+
+
 def _resize(array_hwc, width, height):
     """Resamples a float (H, W, C) array to (height, width, C): area-averaged when shrinking (antialiased
     bilinear), bilinear when enlarging."""
@@ -228,12 +239,8 @@ class DepthAnythingBackend:
         from transformers import AutoImageProcessor, AutoModelForDepthEstimation
 
         self.device = _torch_device(device)
-        try:
-            self.processor = AutoImageProcessor.from_pretrained(model_dir, local_files_only=True)
-            self.model = AutoModelForDepthEstimation.from_pretrained(model_dir, local_files_only=True)
-        except Exception as e:
-            raise ModelError(f"{model_dir}: cannot load a depth model: {type(e).__name__}: {e}") from None
-        self.model = self.model.to(self.device).eval()
+        self.processor, self.model = _load_processor_and_model(
+            model_dir, AutoImageProcessor, AutoModelForDepthEstimation, "a depth model", self.device)
         kind = getattr(self.model.config, "depth_estimation_type", "relative") or "relative"
         self.depth_kind = "depth" if kind == "metric" else "disparity"
 
@@ -266,12 +273,8 @@ class ClipBackend:
         from transformers import CLIPImageProcessor, CLIPVisionModelWithProjection
 
         self.device = _torch_device(device)
-        try:
-            self.processor = CLIPImageProcessor.from_pretrained(model_dir, local_files_only=True)
-            self.model = CLIPVisionModelWithProjection.from_pretrained(model_dir, local_files_only=True)
-        except Exception as e:
-            raise ModelError(f"{model_dir}: cannot load a CLIP vision model: {type(e).__name__}: {e}") from None
-        self.model = self.model.to(self.device).eval()
+        self.processor, self.model = _load_processor_and_model(
+            model_dir, CLIPImageProcessor, CLIPVisionModelWithProjection, "a CLIP vision model", self.device)
 
     def answer(self, request):
         import torch
