@@ -104,7 +104,7 @@ bool OutputReadsBack(const fs::path& path, std::string* why) {
     } else if (ext == ".tif") {
       io::RasterFile(path).CheckReadable();
     } else if (ext == ".h5") {
-      (void)io::ReadModelPositionsHdf5(path);
+      (void)io::ReadModelHdf5(path);  // every dataset, as run's TileOutputsValid: centres alone can hide the rest
     }
   } catch (const std::exception& e) {
     return no(e.what());

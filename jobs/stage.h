@@ -54,7 +54,8 @@ class Stage {
 };
 
 // True when `path` reads back as the kind of file its extension says: .json parses, .tif opens and its first and
-// last rows read, .h5 is a satsplat model whose surfel centres read, anything else exists and is not empty.
+// last rows read, .h5 is a satsplat model that reads whole (io::ReadModelHdf5), anything else exists and is not
+// empty.
 // Otherwise false with the reason in *why.
 bool OutputReadsBack(const std::filesystem::path& path, std::string* why);
 

@@ -7,6 +7,8 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
+#include "io/hdf5_file.h"
+#include "io/model_store.h"
 #include "jobs/stages/registry.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
@@ -100,6 +102,63 @@ TEST(Runner, AnOutputThatDoesNotReadBackRerunsItsStageAndTheLaterOnes) {
   RunStages(ctx, p.stages);
   EXPECT_EQ(p.runs_b, 2);
   EXPECT_EQ(p.runs_c, 3);
+}
+
+// A stage that writes a small model (model.h5) and counts its runs.
+class ModelStage : public Stage {
+ public:
+  explicit ModelStage(int* runs) : runs_(runs) {}
+  std::string name() const override { return "model"; }
+  StageIo io(const JobContext&) const override {
+    StageIo io;
+    io.outputs = {"model.h5"};
+    io.model = "model.h5";
+    return io;
+  }
+  std::vector<std::string> option_keys() const override { return {"optimise."}; }
+  StageStatus Run(JobContext& ctx) override {
+    ++*runs_;
+    io::StoredModel m;
+    m.utm_epsg = 32617;
+    m.surfels.Resize(2, 3);
+    m.surfels.quats.col(0).setOnes();
+    io::WriteModelHdf5(ctx.Out("model.h5"), m);
+    return StageStatus::kDone;
+  }
+
+ private:
+  int* runs_;
+};
+
+// A model whose surfel centres read but whose other datasets do not (here the quaternions have a row fewer than
+// the centres): not complete, so the stage and the later ones run again.
+TEST(Runner, AModelWhoseCentresReadButNotTheRestRerunsItsStage) {
+  JobContext ctx = Context("satsplat_runner_model");
+  int runs_model = 0, runs_c = 0;
+  std::vector<std::unique_ptr<Stage>> stages;
+  stages.push_back(std::make_unique<ModelStage>(&runs_model));
+  stages.push_back(std::make_unique<CountingStage>("c", std::vector<std::string>{"export."}, &runs_c));
+  RunStages(ctx, stages);
+  const fs::path model = ctx.Out("model.h5");
+  {
+    io::Hdf5File f = io::Hdf5File::Create(model);
+    f.WriteAttribute("/", "format", io::kModelFormatName);
+    f.WriteAttribute("/", "format_version", std::int64_t{io::kModelFormatVersion});
+    f.WriteAttribute("/", "utm_epsg", std::int64_t{32617});
+    f.WriteDataset<double>(io::kOriginDataset, {3}, {0, 0, 0});
+    f.WriteDataset<float>(io::kMeansDataset, {2, 3}, std::vector<float>(6, 0.f));
+    f.WriteDataset<float>(io::kFeaturesDataset, {2, 3}, std::vector<float>(6, 0.f));
+    f.WriteDataset<float>(io::kQuatsDataset, {1, 4}, {1, 0, 0, 0});
+    f.Close();
+  }
+  ASSERT_NO_THROW(io::ReadModelPositionsHdf5(model));  // what a check of the centres alone would pass
+  std::string why;
+  EXPECT_FALSE(OutputReadsBack(model, &why));
+  EXPECT_NE(why.find("inconsistent lengths: dataset 'surfels/quats'"), std::string::npos) << why;
+  RunStages(ctx, stages);
+  EXPECT_EQ(runs_model, 2);
+  EXPECT_EQ(runs_c, 2);
+  EXPECT_NO_THROW(io::ReadModelHdf5(model));
 }
 
 TEST(Runner, AMissingRecordRerunsTheStage) {
