@@ -28,7 +28,9 @@ namespace {
 constexpr const char* kCheckpoint = "optimise/checkpoint.h5";
 constexpr const char* kPreviousCheckpoint = "optimise/checkpoint.prev.h5";
 
-// Writes the trainer's state as the new last checkpoint, keeping the previous one, and reads it back.
+// Writes the trainer's state as the new last checkpoint, keeping the previous one, and reads it back. The last
+// one on disk is one that read back (ReadNewestCheckpoint removes those that do not), so the rotation never puts
+// a corrupt checkpoint in place of a good previous one.
 void SaveCheckpoint(const JobContext& ctx, const optim::Trainer& trainer) {
   const fs::path last = ctx.Out(kCheckpoint), previous = ctx.Out(kPreviousCheckpoint);
   if (fs::exists(last)) fs::rename(last, previous);
@@ -36,22 +38,29 @@ void SaveCheckpoint(const JobContext& ctx, const optim::Trainer& trainer) {
   (void)ReadCheckpoint(last);  // a checkpoint that does not read back is an error now, not at the resume
 }
 
-// The state of the newest checkpoint that reads back; none when there is none (with a warning when some
-// checkpoint could not be read: the stage then starts from its beginning).
+// The state of the newest checkpoint that reads back; none when there is none (the stage then starts from its
+// beginning, with a warning naming the checkpoints that did not read back). Those are removed: the next save
+// would otherwise rotate a corrupt last checkpoint over the good previous one this resume came from.
 std::optional<optim::TrainerState> ReadNewestCheckpoint(const JobContext& ctx) {
+  std::optional<optim::TrainerState> state;
+  std::string unreadable;
   for (const char* rel : {kCheckpoint, kPreviousCheckpoint}) {
     const fs::path p = ctx.Out(rel);
     if (!fs::exists(p)) continue;
     try {
-      return ReadCheckpoint(p);
+      state = ReadCheckpoint(p);
+      break;
     } catch (const Error& e) {
-      spdlog::warn("optimise: {} does not read back ({}); trying the checkpoint before it", p.string(), e.what());
+      spdlog::warn("optimise: {} does not read back ({}); removed, trying the checkpoint before it", p.string(),
+                   e.what());
+      fs::remove(p);
+      unreadable += (unreadable.empty() ? "" : ", ") + p.string();
     }
   }
-  if (fs::exists(ctx.Out(kCheckpoint)) || fs::exists(ctx.Out(kPreviousCheckpoint))) {
-    spdlog::warn("optimise: no checkpoint reads back; the stage starts from its beginning");
+  if (!state && !unreadable.empty()) {
+    spdlog::warn("optimise: no checkpoint reads back ({}); the stage starts from its beginning", unreadable);
   }
-  return std::nullopt;
+  return state;
 }
 
 double MeanPsnr(const optim::Trainer& t) {

@@ -1,6 +1,6 @@
 satsplat_add_test(jobs config SOURCES config_test.cc DEPS satsplat::jobs)
 satsplat_add_test(jobs tile_job SOURCES tile_job_test.cc DEPS satsplat::jobs satsplat::synth satsplat::io GDAL::GDAL
-                  nlohmann_json::nlohmann_json LABELS e2e)
+                  nlohmann_json::nlohmann_json spdlog::spdlog LABELS e2e)
 # The depth worker of the views stage: the fake worker of tests/worker (its depth is the input's first band).
 target_compile_definitions(jobs_tile_job_test PRIVATE FAKE_WORKER_EXE="$<TARGET_FILE:worker_fake_worker>")
 add_dependencies(jobs_tile_job_test worker_fake_worker)

@@ -1,13 +1,17 @@
 #include "jobs/tile_job.h"
 
 #include <gtest/gtest.h>
+#include <spdlog/sinks/ostream_sink.h>
+#include <spdlog/spdlog.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <csignal>
 #include <filesystem>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <sstream>
 
 #include "io/model_store.h"
 #include "io/raster.h"
@@ -70,6 +74,26 @@ fs::path CopyTinyScene(const std::string& name, io::SampleType type, bool keep_m
   }
   return copy;
 }
+
+// The warnings logged while it lives (a sink added to the default logger).
+class Warnings {
+ public:
+  Warnings() : sink_(std::make_shared<spdlog::sinks::ostream_sink_mt>(out_)) {
+    sink_->set_level(spdlog::level::warn);
+    spdlog::default_logger()->sinks().push_back(sink_);
+  }
+  ~Warnings() {
+    auto& sinks = spdlog::default_logger()->sinks();
+    sinks.erase(std::remove(sinks.begin(), sinks.end(), sink_), sinks.end());
+  }
+  Warnings(const Warnings&) = delete;
+  Warnings& operator=(const Warnings&) = delete;
+  std::string str() const { return out_.str(); }
+
+ private:
+  std::ostringstream out_;
+  std::shared_ptr<spdlog::sinks::ostream_sink_mt> sink_;
+};
 
 std::string Message(const std::function<void()>& f) {
   try {
@@ -221,6 +245,51 @@ TEST(TileJob, ACorruptCheckpointFallsBackToThePreviousOne) {
   ASSERT_EQ(a.surfels.size(), b.surfels.size());
   EXPECT_TRUE(a.surfels.means_in_tile == b.surfels.means_in_tile);
   EXPECT_TRUE(a.surfels.opacity_logits == b.surfels.opacity_logits);
+}
+
+// A resume that fell back to the previous checkpoint keeps it through the next save: the corrupt last one is not
+// rotated over it, so a fault in the new last one still has a good checkpoint to fall back to.
+TEST(TileJob, AResumeFromThePreviousCheckpointKeepsItThroughTheNextSave) {
+  TileJobOptions o = Options("satsplat_job_ckpt_keep", 40);
+  o.config.exports.renders = false;
+  o.stop_after_iterations = 30;  // a checkpoint at 20, then the stop's at 30
+  RunTileJob(o);
+  const fs::path last = o.out / "optimise" / "checkpoint.h5", previous = o.out / "optimise" / "checkpoint.prev.h5";
+  ASSERT_EQ(ReadCheckpoint(previous).iteration, 20);
+  fs::resize_file(last, fs::file_size(last) / 2);
+  o.stop_after_iterations = 5;  // resumes at 20, stops at 25: one save
+  EXPECT_FALSE(RunTileJob(o).complete);
+  EXPECT_EQ(ReadCheckpoint(last).iteration, 25);
+  EXPECT_EQ(ReadCheckpoint(previous).iteration, 20);
+}
+
+// No checkpoint reads back: the stage starts from its beginning with a warning naming both, runs every iteration
+// and completes; the corrupt files are not kept as a fallback.
+TEST(TileJob, WhenNoCheckpointReadsBackTheStageRestartsWithAWarning) {
+  TileJobOptions o = Options("satsplat_job_ckpt_none", 40);
+  o.config.exports.renders = false;
+  o.stop_after_iterations = 30;
+  RunTileJob(o);
+  const fs::path last = o.out / "optimise" / "checkpoint.h5", previous = o.out / "optimise" / "checkpoint.prev.h5";
+  ASSERT_TRUE(fs::exists(previous));
+  fs::resize_file(last, fs::file_size(last) / 2);
+  fs::resize_file(previous, fs::file_size(previous) / 3);
+  o.stop_after_iterations = -1;
+  int steps = 0;
+  o.on_step = [&steps](const optim::StepStats&, int) { ++steps; };
+  const Warnings warnings;
+  ASSERT_TRUE(RunTileJob(o).complete);
+  EXPECT_EQ(steps, 40);
+  const std::string w = warnings.str();
+  EXPECT_NE(w.find("optimise: no checkpoint reads back (" + last.string() + ", " + previous.string() +
+                   "); the stage starts from its beginning"),
+            std::string::npos)
+      << w;
+  for (const fs::path& p : {last, previous}) {
+    if (fs::exists(p)) {
+      EXPECT_NO_THROW(ReadCheckpoint(p)) << p;
+    }
+  }
 }
 
 // A stage from outside the built-in table: keeps every second surfel of the latest model. Registered at run
