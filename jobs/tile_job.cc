@@ -2,6 +2,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <nlohmann/json.hpp>
 
 #include "io/model_store.h"
@@ -39,9 +40,32 @@ bool TileOutputsValid(const fs::path& out, const std::string& config_toml, std::
   return true;
 }
 
+namespace {
+
+// The images the job was told to use (a plan's choice per tile) must all be in the dataset, before any stage runs:
+// a plan made from another dataset, or one whose images went missing, is refused rather than run on what is left.
+void CheckTheNamedImagesExist(const TileJobOptions& options) {
+  if (options.images.empty()) return;
+  const io::Dataset dataset = io::ReadDataset(options.dataset);
+  std::string missing;
+  int count = 0;
+  for (const auto& name : options.images) {
+    const bool found = std::any_of(dataset.images.begin(), dataset.images.end(),
+                                   [&](const io::SatImage& im) { return im.name == name; });
+    if (!found) missing += (count++ == 0 ? "'" : ", '") + name + "'";
+  }
+  if (count > 0) {
+    FailFile(options.dataset.string(), "has no image{} {}, which the job was told to use (the plan's)",
+             count == 1 ? "" : "s", missing);
+  }
+}
+
+}  // namespace
+
 TileJobResult RunTileJob(const TileJobOptions& options) {
   options.config.Check();
   SetAllocationBudgetBytes(std::size_t(options.config.job.max_alloc_mib) << 20);
+  CheckTheNamedImagesExist(options);
   JobContext ctx;
   ctx.options = options;
   fs::create_directories(options.out);

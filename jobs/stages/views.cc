@@ -97,16 +97,7 @@ void ViewsStage::Ready(JobContext& ctx) {
   for (const auto& im : ctx.dataset.images) {
     if (im.image_path.empty()) FailFile(im.metadata_path.string(), "has no image file beside it");
   }
-  // The images the job was told to use (a plan's choice per tile) must all be in the dataset: a plan made from
-  // another dataset, or one whose images went missing, is refused rather than run on what is left.
-  for (const auto& name : ctx.options.images) {
-    const bool found = std::any_of(ctx.dataset.images.begin(), ctx.dataset.images.end(),
-                                   [&](const io::SatImage& im) { return im.name == name; });
-    if (!found) {
-      FailFile(ctx.options.dataset.string(), "has no image '{}', which the job was told to use (the plan's)",
-               name);
-    }
-  }
+  // The images the job was told to use are all in the dataset: RunTileJob checked them before any stage.
   if (ctx.init_dsm.empty()) ctx.init_dsm = cfg.initialise.dsm;
   if (ctx.init_dsm.empty()) {
     Fail(

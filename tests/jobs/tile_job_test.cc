@@ -505,11 +505,20 @@ TEST(TileJob, SixteenBitSingleBandImagesWithoutSunRunFromTheImagesAlone) {
   EXPECT_LT(metrics["init_mae_reg_m"].get<double>(), 2.0);
 }
 
+// Refused before any stage runs: the stereo stage, first, would otherwise make its DSM from the images left.
 TEST(TileJobBadInput, AnImageTheDatasetLacks) {
   TileJobOptions o = Options("satsplat_job_missing_image", 5);
-  o.images = {"SYN_011_001_RGB", "SYN_011_099_RGB"};
-  const std::string m = Message([&] { RunTileJob(o); });
-  EXPECT_NE(m.find(TinyScene().string() + ": has no image 'SYN_011_099_RGB'"), std::string::npos) << m;
+  o.config.initialise.dsm.clear();  // the stereo stage runs
+  o.images = {"SYN_011_001_RGB", "SYN_011_002_RGB", "SYN_011_099_RGB"};
+  std::string m = Message([&] { RunTileJob(o); });
+  EXPECT_NE(m.find(TinyScene().string() + ": has no image 'SYN_011_099_RGB', which the job was told to use"),
+            std::string::npos)
+      << m;
+  EXPECT_FALSE(fs::exists(o.out / "stereo")) << "the stereo stage ran";
+  EXPECT_FALSE(fs::exists(o.out / "stages.json"));
+  o.images.push_back("SYN_011_098_RGB");
+  m = Message([&] { RunTileJob(o); });
+  EXPECT_NE(m.find(": has no images 'SYN_011_099_RGB', 'SYN_011_098_RGB', which"), std::string::npos) << m;
 }
 
 // 16-bit deliveries: each view's window is stretched by its own white point, so the training views look like the
