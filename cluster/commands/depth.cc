@@ -12,6 +12,7 @@
 #include <string>
 
 #include "commands/commands.h"
+#include "commands/worker_options.h"
 #include "io/dataset.h"
 #include "util/error.h"
 #include "util/timer.h"
@@ -32,16 +33,8 @@ struct DepthArgs {
 
 void RunDepth(const DepthArgs& a) {
   const io::Dataset dataset = io::ReadDataset(a.dataset);
-  worker::WorkerOptions options;
-  options.command = worker::SplitCommand(a.worker);
-  if (options.command.empty()) Fail("depth: --worker is an empty command line");
-  options.model_dir = a.model;
-  options.log_path = a.log;
-  options.request_timeout_s = a.request_timeout_s;
-  options.required_ops = {worker::Op::kDepth};
-  options.environment = worker::CudaVisibleDevices(a.gpu, std::getenv("CUDA_VISIBLE_DEVICES"));
-  options.Check();
-  worker::WorkerClient client(options);
+  worker::WorkerClient client(CommandWorkerOptions(a.worker, "depth: --worker", a.model, a.log,
+                                                   a.request_timeout_s, worker::Op::kDepth, a.gpu));
   client.Start();  // before any image: a worker that cannot start or cannot 'depth' fails here
   const fs::path out = a.out.empty() ? dataset.root / "depth" : fs::path(a.out);
   Timer timer;

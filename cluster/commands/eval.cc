@@ -1,5 +1,6 @@
 // satsplat eval dsm --pred P.tif --gt G.tif [--gt-txt T.txt] [--cls C.tif] [--json R.json] [--out-dir DIR] ...
-// satsplat eval images --pred DIR --ref DIR [--json R.json] [--mask DIR] [--pred-features P.npy ...]
+// satsplat eval images --pred DIR --ref DIR [--json R.json] [--mask DIR] [--lpips DIR] [--pred-features P.npy ...]
+//                      [--embed-worker CMD [--embed-model DIR]]
 
 #include <CLI/CLI.hpp>
 #include <filesystem>
@@ -9,9 +10,12 @@
 #include <optional>
 
 #include "commands/commands.h"
+#include "commands/worker_options.h"
 #include "eval/dsm_eval.h"
 #include "eval/image_eval.h"
 #include "util/atomic_file.h"
+#include "util/temp_dir.h"
+#include "worker/files.h"
 
 namespace satsplat::cli {
 namespace fs = std::filesystem;
@@ -56,8 +60,30 @@ void RunEvalDsm(const DsmArgs& a) {
 
 struct ImagesArgs {
   std::string pred, ref, json, mask, pred_features, ref_features, lpips;
+  std::string embed_worker, embed_model, embed_log;
+  int gpu = -1;
+  double request_timeout_s = worker::kDefaultRequestTimeoutSeconds;
   bool unbiased_mmd = false;
 };
+
+// A worker's `embed` of a scored image: the protocol input is its RGB (grey repeated) and an alpha of its valid
+// pixels, written in `scratch` and removed after.
+std::vector<float> EmbedThroughWorker(worker::WorkerClient& client, const eval::LoadedImage& image,
+                                      const fs::path& path, const fs::path& scratch) {
+  const io::Image& im = image.image;
+  if (im.bands != 1 && im.bands != 3)
+    FailFile(path.string(), "has {} colour bands; embed takes grey or RGB", im.bands);
+  io::Image input(im.width, im.height, worker::kRgbAlphaBands);
+  const std::size_t n = static_cast<std::size_t>(im.width) * im.height;
+  for (int b = 0; b < worker::kRgbBands; ++b) std::copy_n(im.plane(im.bands == 1 ? 0 : b), n, input.plane(b));
+  for (std::size_t i = 0; i < n; ++i) input.plane(worker::kRgbBands)[i] = image.valid[i] ? 1.0f : 0.0f;
+  const fs::path in = scratch / "input.tif", out = scratch / "embedding.npy";
+  worker::WriteImage(in, input);
+  std::vector<float> features = client.Embed(in, out).features;
+  fs::remove(in);
+  fs::remove(out);
+  return features;
+}
 
 void RunEvalImages(const ImagesArgs& a) {
   eval::ImageEvalInputs in;
@@ -69,7 +95,23 @@ void RunEvalImages(const ImagesArgs& a) {
   if (!a.lpips.empty()) in.lpips_weights = fs::path(a.lpips);
   eval::MmdOptions mmd;
   if (a.unbiased_mmd) mmd.estimator = eval::MmdEstimator::kUnbiased;
+  std::unique_ptr<worker::WorkerClient> client;
+  std::optional<ScopedDir> scratch;
+  if (!a.embed_worker.empty()) {
+    if (!a.pred_features.empty() || !a.ref_features.empty()) {
+      Fail("eval images: --embed-worker computes the embeddings; it goes without --pred-features/--ref-features");
+    }
+    client = std::make_unique<worker::WorkerClient>(
+        CommandWorkerOptions(a.embed_worker, "--embed-worker", a.embed_model, a.embed_log, a.request_timeout_s,
+                             worker::Op::kEmbed, a.gpu));
+    client->Start();  // before any image: a worker that cannot start or cannot 'embed' fails here
+    scratch.emplace(UniqueTempPath("satsplat_embed"));
+    in.embed = [&](const eval::LoadedImage& image, const fs::path& path) {
+      return EmbedThroughWorker(*client, image, path, scratch->path());
+    };
+  }
   const eval::ImageEvalReport report = eval::EvaluateImageFolders(in, {}, mmd);
+  if (client) client->Shutdown();
   std::string line = eval::ToSummary(report);
   if (!a.json.empty()) {
     WriteTextAtomically(a.json, eval::ToJson(report).dump(2) + "\n");
@@ -137,6 +179,16 @@ void RegisterEvalCommand(CLI::App& app) {
   images->add_option("--lpips", ia->lpips,
                      "LPIPS (AlexNet, v0.1) with the weights in this folder (written by python -m "
                      "satsplat_worker.lpips_weights; docs/eval.md)");
+  images->add_option("--embed-worker", ia->embed_worker,
+                     "A model worker with the 'embed' op (e.g. \"python -m satsplat_worker --backend clip\"): "
+                     "FID-CLIP and CMMD from its embeddings of every scored prediction and reference");
+  images->add_option("--embed-model", ia->embed_model, "The embed worker's model folder (passed as --model DIR)");
+  images->add_option("--embed-log", ia->embed_log, "Append the embed worker's stderr to this file");
+  images->add_option("--gpu", ia->gpu, "GPU for the embed worker (its CUDA_VISIBLE_DEVICES; -1: none set)")
+      ->default_val(-1);
+  images->add_option("--request-timeout", ia->request_timeout_s, "Seconds one image may take in the embed worker")
+      ->default_val(worker::kDefaultRequestTimeoutSeconds)
+      ->check(CLI::PositiveNumber);
   images->add_flag("--unbiased-mmd", ia->unbiased_mmd,
                    "CMMD with the unbiased MMD estimator (default: the biased one, as CMMD's code computes it)");
   images->callback([ia] { RunEvalImages(*ia); });

@@ -65,7 +65,7 @@ json ScoreHeldOutViews(const JobContext& ctx, const optim::SceneModel& model) {
     render::WriteViewPng(views / (v.name + ".png"), v.target);
     WriteMaskPng(masks / (v.name + ".png"), v);
   }
-  json j = eval::ToJson(eval::EvaluateImageFolders({renders, views, masks, {}, {}, {}}));
+  json j = eval::ToJson(eval::EvaluateImageFolders(eval::FolderPair(renders, views, masks)));
   j["radiometry"] = "mean of the training images' C, c, L_a";
   j["scored"] = "pixels that see the tile (heldout/masks)";
   return j;

@@ -132,6 +132,7 @@ ImageEvalReport EvaluateImageFolders(const ImageEvalInputs& inputs, const ImageM
   if (inputs.pred_features.has_value() != inputs.ref_features.has_value()) {
     Fail("--pred-features and --ref-features go together: give both or neither");
   }
+  if (inputs.embed && inputs.pred_features) Fail("embeddings come from feature files or from a worker, not both");
   for (const fs::path* dir : {&inputs.pred_dir, &inputs.ref_dir}) {
     if (!fs::is_directory(*dir)) FailFile(dir->string(), "not a folder");
   }
@@ -157,6 +158,25 @@ ImageEvalReport EvaluateImageFolders(const ImageEvalInputs& inputs, const ImageM
   }
 
   ImageEvalReport report;
+  std::vector<std::vector<float>> pred_embeddings, ref_embeddings;
+  // One embedding of `image`, of the first one's length.
+  auto embed = [&](LoadedImage image, const PixelMask& valid, const fs::path& path,
+                   std::vector<std::vector<float>>& into) {
+    image.valid = valid;
+    std::vector<float> e = inputs.embed(image, path);
+    const std::size_t want = pred_embeddings.empty() ? e.size() : pred_embeddings.front().size();
+    if (e.empty() || e.size() != want) {
+      FailFile(path.string(), "its embedding has {} values, the first image's {}", e.size(), want);
+    }
+    for (const float v : e) {
+      if (!std::isfinite(v)) FailFile(path.string(), "its embedding has a non-finite value");
+    }
+    into.push_back(std::move(e));
+  };
+  if (inputs.embed && names.size() < 2) {
+    Fail("{}: FID-CLIP and CMMD need at least 2 images a side, the folder has {}", inputs.pred_dir.string(),
+         names.size());
+  }
   for (const std::string& name : names) {
     const fs::path pred_path = inputs.pred_dir / name, ref_path = inputs.ref_dir / name;
     const LoadedImage pred = LoadScoredImage(pred_path);
@@ -190,6 +210,10 @@ ImageEvalReport EvaluateImageFolders(const ImageEvalInputs& inputs, const ImageM
       }
     }
     report.images.push_back(std::move(scored));
+    if (inputs.embed) {
+      embed(pred, valid, pred_path, pred_embeddings);
+      embed(ref, valid, ref_path, ref_embeddings);
+    }
   }
 
   std::vector<double> psnr, hist, ssim, cw;
@@ -210,13 +234,26 @@ ImageEvalReport EvaluateImageFolders(const ImageEvalInputs& inputs, const ImageM
     report.mean_lpips = MeanOf(values);
   }
 
+  // The two embedding sets: from the feature files or from `embed`.
+  Eigen::MatrixXd x, y;
   if (inputs.pred_features) {
-    const Eigen::MatrixXd x = ReadFeatures(*inputs.pred_features);
-    const Eigen::MatrixXd y = ReadFeatures(*inputs.ref_features);
+    x = ReadFeatures(*inputs.pred_features);
+    y = ReadFeatures(*inputs.ref_features);
     if (x.cols() != y.cols()) {
       FailFile(inputs.pred_features->string(), "has embeddings of dimension {}, {} has {}", x.cols(),
                inputs.ref_features->string(), y.cols());
     }
+  } else if (inputs.embed) {
+    auto matrix = [](const std::vector<std::vector<float>>& rows) {
+      Eigen::MatrixXd m(static_cast<Eigen::Index>(rows.size()), static_cast<Eigen::Index>(rows.front().size()));
+      for (std::size_t r = 0; r < rows.size(); ++r)
+        for (std::size_t c = 0; c < rows[r].size(); ++c) m(Eigen::Index(r), Eigen::Index(c)) = rows[r][c];
+      return m;
+    };
+    x = matrix(pred_embeddings);
+    y = matrix(ref_embeddings);
+  }
+  if (x.size() > 0) {
     report.pred_features = x.rows();
     report.ref_features = y.rows();
     report.fid_clip = FrechetDistance(x, y);

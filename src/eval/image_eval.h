@@ -4,6 +4,7 @@
 // reports JSON and a one-line summary (docs/eval.md, "Image evaluation").
 
 #include <filesystem>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
@@ -38,7 +39,21 @@ struct ImageEvalInputs {
   std::optional<std::filesystem::path> pred_features, ref_features;  // .npy, N x D each; both or neither
   // An LPIPS weights folder (eval/lpips.h, LoadLpipsNet): LPIPS per image and its mean.
   std::optional<std::filesystem::path> lpips_weights;
+  // Embeddings computed here instead of read from files (not with pred_features): called for every scored
+  // prediction and its reference, in name order, with the image and its validity (the pixels valid in both);
+  // returns one feature vector, the same length for every call (e.g. a model worker's `embed`).
+  std::function<std::vector<float>(const LoadedImage& image, const std::filesystem::path& path)> embed;
 };
+
+// The inputs of one folder pair, with a mask folder or none, and nothing else.
+inline ImageEvalInputs FolderPair(std::filesystem::path pred, std::filesystem::path ref,
+                                  std::optional<std::filesystem::path> mask = std::nullopt) {
+  ImageEvalInputs in;
+  in.pred_dir = std::move(pred);
+  in.ref_dir = std::move(ref);
+  in.mask_dir = std::move(mask);
+  return in;
+}
 
 struct NamedImageScores {
   std::string name;
@@ -56,10 +71,10 @@ struct ImageEvalReport {
 };
 
 // Reads and scores everything. Throws FileError naming the file for: an unreadable LPIPS weights folder (read
-// first), an empty prediction folder, a predicted
-// image without its reference (or mask), an unreadable image, sizes or band counts that differ, an image
+// first), an embedding of another length than the first (naming the image), an empty prediction folder, a
+// predicted image without its reference (or mask), an unreadable image, sizes or band counts that differ, an image
 // without a valid pixel, feature files of different dimensions or too few rows; Error when only one feature
-// file is given.
+// file is given, or feature files and `embed` both, or `embed` with fewer than 2 images.
 ImageEvalReport EvaluateImageFolders(const ImageEvalInputs& inputs, const ImageMetricOptions& options = {},
                                      const MmdOptions& mmd = {});
 

@@ -282,11 +282,9 @@ std::vector<std::string> PngNames(const fs::path& dir) {
 // The image metrics of renders against images, over `masks` where that folder exists.
 std::string PairScoresTable(const fs::path& renders, const fs::path& views, const fs::path& masks,
                             const std::string& caption) {
-  eval::ImageEvalInputs in;
-  in.pred_dir = renders;
-  in.ref_dir = views;
-  if (fs::is_directory(masks)) in.mask_dir = masks;
-  return ImageScoresTable(eval::EvaluateImageFolders(in), caption);
+  return ImageScoresTable(eval::EvaluateImageFolders(eval::FolderPair(
+                              renders, views, fs::is_directory(masks) ? std::optional(masks) : std::nullopt)),
+                          caption);
 }
 
 // One row: the image (when there is one) beside its render, copied in as <prefix>view_ and <prefix>render_.
@@ -329,9 +327,7 @@ std::string NovelSection(const fs::path& out, const fs::path& dir) {
   const json r = ReadJson(novel / "render.json");
   const bool has_truth = fs::exists(truth / "render.json");
   if (has_truth) {
-    s += ImageScoresTable(
-        eval::EvaluateImageFolders({novel, truth, std::nullopt, std::nullopt, std::nullopt, std::nullopt}),
-        "model vs truth render");
+    s += ImageScoresTable(eval::EvaluateImageFolders(eval::FolderPair(novel, truth)), "model vs truth render");
   } else {
     s += Missing("No truth renders of the novel views (" + std::string(kNovelTruthDir) +
                  "/): only a synthetic scene has them.");

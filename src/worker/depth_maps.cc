@@ -7,6 +7,7 @@
 #include <cmath>
 
 #include "util/error.h"
+#include "util/temp_dir.h"
 #include "worker/client.h"
 #include "worker/files.h"
 
@@ -23,29 +24,6 @@ io::Image ToSatsplatDepth(io::Image map, DepthKind kind) {
   }
   return map;
 }
-
-namespace {
-
-// Removes the staging folder unless released (the maps were moved out of it).
-class StagingDir {
- public:
-  explicit StagingDir(fs::path path) : path_(std::move(path)) {
-    fs::remove_all(path_);
-    fs::create_directories(path_);
-  }
-  ~StagingDir() {
-    std::error_code ec;
-    fs::remove_all(path_, ec);
-  }
-  StagingDir(const StagingDir&) = delete;
-  StagingDir& operator=(const StagingDir&) = delete;
-  const fs::path& path() const { return path_; }
-
- private:
-  fs::path path_;
-};
-
-}  // namespace
 
 io::Image DepthOfPicture(WorkerClient& client, const io::Image& picture, const fs::path& scratch_dir,
                          const std::string& name, double* worker_seconds, DepthKind* kind) {
@@ -83,7 +61,7 @@ DepthMapsResult WriteDepthMaps(const io::Dataset& dataset, WorkerClient& client,
   const fs::path out = out_dir.lexically_normal();
   const fs::path parent = out.has_parent_path() ? out.parent_path() : fs::path(".");
   fs::create_directories(parent);
-  StagingDir staging(parent / fmt::format(".tmp-{}-{}", ::getpid(), out.filename().string()));
+  ScopedDir staging(parent / fmt::format(".tmp-{}-{}", ::getpid(), out.filename().string()));
 
   DepthMapsResult result;
   std::vector<std::pair<fs::path, fs::path>> moves;  // staged -> final

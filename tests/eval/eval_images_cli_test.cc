@@ -118,6 +118,45 @@ TEST(EvalImagesCli, LpipsWithAWeightsFolder) {
       "conv5_weight.npy", json2);
 }
 
+// --embed-worker: FID-CLIP and CMMD from a worker's embeddings of every scored image (the in-tree classical
+// worker's colour statistics here): 0 for a folder against itself, positive against other images; a worker
+// without 'embed', or the worker beside feature files, is a one-line error before anything is written.
+TEST(EvalImagesCli, EmbeddingsFromAWorker) {
+  const fs::path dir = ImageFolders("embed", 3);
+  const std::string worker =
+      std::string(" --embed-worker \"") + SATSPLAT_EXE + " --log-level warn worker --backend ";
+  const fs::path json = dir / "R.json";
+  const CommandResult r = RunSatsplat(Args(dir) + worker + "classical\" --json " + json.string());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("FID-CLIP"), std::string::npos) << r.out;
+  const auto j = nlohmann::json::parse(ReadTextFile(json));
+  EXPECT_EQ(j["features"]["pred"], 3);
+  EXPECT_EQ(j["features"]["ref"], 3);
+  EXPECT_GT(j["fid_clip"].get<double>(), 0.0);
+  EXPECT_GT(j["cmmd"].get<double>(), 0.0);
+
+  const fs::path self = dir / "self.json";
+  const CommandResult same = RunSatsplat("eval images --pred " + (dir / "ref").string() + " --ref " +
+                                         (dir / "ref").string() + worker + "classical\" --json " + self.string());
+  ASSERT_EQ(same.status, 0) << same.err;
+  const auto k = nlohmann::json::parse(ReadTextFile(self));
+  EXPECT_NEAR(k["fid_clip"].get<double>(), 0.0, 1e-9);
+  EXPECT_NEAR(k["cmmd"].get<double>(), 0.0, 1e-12);
+
+  const fs::path bad = dir / "bad.json";
+  const CommandResult no_embed = RunSatsplat(Args(dir) + worker + "identity\" --json " + bad.string());
+  EXPECT_EQ(no_embed.status, 1) << no_embed.err;
+  EXPECT_NE(no_embed.err.find("cannot 'embed'"), std::string::npos) << no_embed.err;
+  EXPECT_FALSE(fs::exists(bad));
+  io::WriteNpyMatrix(dir / "p.npy", io::NpyMatrix{2, 1, {0, 1}});
+  const CommandResult both =
+      RunSatsplat(Args(dir) + worker + "classical\" --pred-features " + (dir / "p.npy").string() +
+                  " --ref-features " + (dir / "p.npy").string() + " --json " + bad.string());
+  EXPECT_EQ(both.status, 1) << both.err;
+  EXPECT_NE(both.err.find("--embed-worker"), std::string::npos) << both.err;
+  EXPECT_FALSE(fs::exists(bad));
+}
+
 TEST(EvalImagesCli, MasksNodataAndFeatures) {
   const fs::path dir = FreshImageDir("cli_mask");
   for (const char* sub : {"pred", "ref", "mask"}) fs::create_directories(dir / sub);
