@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "io/dataset.h"
 #include "io/model_store.h"
 #include "io/raster.h"
 #include "jobs/checkpoint.h"
@@ -506,6 +507,41 @@ TEST(TileJob, SixteenBitSingleBandImagesWithoutSunRunFromTheImagesAlone) {
 }
 
 // Refused before any stage runs: the stereo stage, first, would otherwise make its DSM from the images left.
+// Images whose files carry no sun run with the shadows on when the dataset's sidecar (satsplat_metadata.json,
+// docs/formats.md) gives their sun angles: every view gets the sun it would have had from its own metadata.
+TEST(TileJob, ASidecarGivesTheSunToImagesWithoutIt) {
+  const fs::path copy =
+      CopyTinyScene("satsplat_job_sidecar_scene", io::SampleType::kByte, /*keep_metadata=*/false);
+  nlohmann::json images = nlohmann::json::object();
+  for (const io::SatImage& im : io::ReadDataset(TinyScene()).images) {
+    ASSERT_TRUE(im.sun_azimuth_deg && im.sun_elevation_deg) << im.name;
+    images[im.name] = {{"sun_azimuth_deg", *im.sun_azimuth_deg}, {"sun_elevation_deg", *im.sun_elevation_deg}};
+  }
+  TileJobOptions with_sidecar = Options("satsplat_job_sidecar", 0);
+  with_sidecar.dataset = copy;
+  with_sidecar.config.exports.renders = false;
+  ASSERT_TRUE(with_sidecar.config.optimise.shadows);
+  EXPECT_NE(Message([&] { RunTileJob(with_sidecar); }).find("has neither sun angles nor an acquisition time"),
+            std::string::npos);
+  WriteTextAtomically(
+      copy / "satsplat_metadata.json",
+      nlohmann::json{{"format", "satsplat-image-metadata"}, {"version", 1}, {"images", images}}.dump());
+  ASSERT_TRUE(RunTileJob(with_sidecar).complete);
+  TileJobOptions own = Options("satsplat_job_sidecar_own", 0);
+  own.config.exports.renders = false;
+  ASSERT_TRUE(RunTileJob(own).complete);
+  const auto a = nlohmann::json::parse(ReadTextFile(with_sidecar.out / "views.json"))["views"];
+  const auto b = nlohmann::json::parse(ReadTextFile(own.out / "views.json"))["views"];
+  ASSERT_EQ(a.size(), b.size());
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    ASSERT_EQ(a[i]["name"], b[i]["name"]);
+    for (int k = 0; k < 3; ++k) {
+      EXPECT_NEAR(a[i]["sun_dir_in_tile"][k].get<double>(), b[i]["sun_dir_in_tile"][k].get<double>(), 1e-12)
+          << a[i]["name"];
+    }
+  }
+}
+
 TEST(TileJobBadInput, AnImageTheDatasetLacks) {
   TileJobOptions o = Options("satsplat_job_missing_image", 5);
   o.config.initialise.dsm.clear();  // the stereo stage runs
