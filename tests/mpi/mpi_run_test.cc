@@ -166,7 +166,7 @@ TEST(MpiRun, FromTheImagesAloneEveryTileMakesItsStereoDsmAndNeighboursAgree) {
             0.9 * mj["dsm"]["width"].get<double>() * mj["dsm"]["height"].get<double>());
 }
 
-TEST(MpiRun, ACorruptTileFailsAloneAndResumeRedoesOnlyIt) {
+TEST(MpiRun, ACorruptTileFailsAloneAndResumeRedoesOnlyItAndATruncatedModelIsRedone) {
   const Scene& s = TinyPlan();
   const fs::path dir = testing::FreshDir("mpi", "corrupt_" + std::to_string(::getpid()));
   // The init DSM with the centre tile's whole extent blanked: that tile has no valid heights.
@@ -214,6 +214,20 @@ TEST(MpiRun, ACorruptTileFailsAloneAndResumeRedoesOnlyIt) {
   EXPECT_FALSE(TileStatus(st, "r001_c001").value("reused", false));
   EXPECT_EQ(MetricsTime(out, "r000_c000"), before);
   EXPECT_TRUE(fs::exists(out / "tiles/r001_c001/metrics.json"));
+
+  // A finished tile's model.h5 cut to half its size: --resume redoes that tile (its stages do not count as
+  // complete over an output that does not read back), marks it done, and the mosaic has every tile again.
+  const fs::path model = out / "tiles/r000_c000/model.h5";
+  fs::resize_file(model, fs::file_size(model) / 2);
+  ASSERT_EQ(Shell(cmd + " --resume", dir / "third.log"), 0) << ReadTextFile(dir / "third.log");
+  const std::string third = ReadTextFile(dir / "third.log");
+  EXPECT_NE(third.find("tile r000_c000: to redo"), std::string::npos) << third;
+  EXPECT_EQ(third.find("left out"), std::string::npos) << third;
+  st = Status(out);
+  EXPECT_EQ(st["counts"]["done"], 9);
+  EXPECT_FALSE(TileStatus(st, "r000_c000").value("reused", false));
+  EXPECT_NO_THROW(io::ReadModelHdf5(model));
+  EXPECT_NE(MetricsTime(out, "r000_c000"), before);
 }
 
 // Every file under a final name in the tile folders reads back (atomic writes): nothing half-written.
