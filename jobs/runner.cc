@@ -1,5 +1,6 @@
 #include "jobs/runner.h"
 
+#include <fmt/ranges.h>
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
@@ -127,6 +128,19 @@ std::string StageConfigHash(const JobConfig& config, const std::vector<std::stri
   return fmt::format("{:016x}", h);
 }
 
+std::string TileIdentity(const TileJobOptions& options) {
+  std::string s;
+  if (options.tile_utm) {
+    const geo::UtmBox& b = *options.tile_utm;
+    s += fmt::format("tile={:.17g},{:.17g},{:.17g},{:.17g};", b.e0, b.n0, b.e1, b.n1);
+  }
+  if (options.tile_epsg != 0) s += fmt::format("epsg={};", options.tile_epsg);
+  if (options.heights)
+    s += fmt::format("heights={:.17g},{:.17g};", options.heights->first, options.heights->second);
+  if (!options.images.empty()) s += fmt::format("images={};", fmt::join(options.images, ","));
+  return s;  // "" for a job over the whole dataset with its own extent: the chain starts as it always has
+}
+
 std::string StageThatClaimsFolder(const fs::path& out) {
   const json records = ReadRecords(out / kStageRecordsFile);
   for (const auto& r : records["stages"]) {
@@ -145,7 +159,7 @@ void DiscardJob(const fs::path& out, const std::vector<std::unique_ptr<Stage>>& 
 StageStatus RunStages(JobContext& ctx, const std::vector<std::unique_ptr<Stage>>& stages) {
   const fs::path records_path = ctx.Out(kStageRecordsFile);
   json records = ReadRecords(records_path);
-  std::string previous_hash;
+  std::string previous_hash = TileIdentity(ctx.options);
   bool earlier_ran = false;  // a stage that ran makes every later one run: their outputs derive from its
   for (const auto& stage : stages) {
     const std::string name = stage->name();

@@ -24,6 +24,11 @@ inline constexpr int kStageRecordsVersion = 1;
 std::string StageConfigHash(const JobConfig& config, const std::vector<std::string>& option_keys,
                             const std::string& previous_hash);
 
+// What a tile job is made over besides its configuration (TileJobOptions: the tile's extent and zone, the height
+// range, the images it is told to use), the start of the stages' hash chain: a plan whose tile extents, heights
+// or image lists changed reruns the tile's stages instead of reusing outputs made over another area.
+std::string TileIdentity(const TileJobOptions& options);
+
 // The first recorded stage of the job in `out` that wrote a model: the folder holds work a new configuration
 // would lose. "" when none (no stage recorded, or only stages without a model, such as views).
 std::string StageThatClaimsFolder(const std::filesystem::path& out);

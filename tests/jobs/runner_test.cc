@@ -89,6 +89,34 @@ TEST(Runner, SkipsCompleteStagesAndRecordsEachOne) {
   EXPECT_GE(records["stages"][1]["seconds"].get<double>(), 0.0);
 }
 
+// The tile's extent, zone, heights and images start the hash chain: a job over another area (a plan whose tiles
+// moved) reruns its stages; the same area skips them.
+TEST(Runner, AnotherTileExtentHeightsOrImagesRerunTheStages) {
+  JobContext ctx = Context("satsplat_runner_identity");
+  Pipeline p;
+  RunStages(ctx, p.stages);
+  ctx.options.tile_utm = geo::UtmBox{436500, 3357700, 436564, 3357764};
+  RunStages(ctx, p.stages);
+  EXPECT_EQ(p.runs_a, 2);
+  RunStages(ctx, p.stages);
+  EXPECT_EQ(p.runs_a, 2);
+  ctx.options.tile_utm->e1 += 0.5;
+  RunStages(ctx, p.stages);
+  EXPECT_EQ(p.runs_a, 3);
+  ctx.options.heights = std::make_pair(-20.0, 40.0);
+  RunStages(ctx, p.stages);
+  EXPECT_EQ(p.runs_a, 4);
+  ctx.options.images = {"A", "B"};
+  RunStages(ctx, p.stages);
+  EXPECT_EQ(p.runs_a, 5);
+  ctx.options.tile_epsg = 32617;
+  RunStages(ctx, p.stages);
+  EXPECT_EQ(p.runs_a, 6);
+  EXPECT_EQ(p.runs_c, 6);
+  EXPECT_NE(TileIdentity(ctx.options), "");
+  EXPECT_EQ(TileIdentity(TileJobOptions{}), "");  // a whole-dataset job: the chain starts as before
+}
+
 TEST(Runner, AnOutputThatDoesNotReadBackRerunsItsStageAndTheLaterOnes) {
   JobContext ctx = Context("satsplat_runner_corrupt");
   Pipeline p;
