@@ -10,8 +10,7 @@
 namespace satsplat::geo {
 
 Eigen::Vector3d SunDirection(double azimuth_deg, double elevation_deg) {
-  const double az = azimuth_deg * M_PI / 180.0, el = elevation_deg * M_PI / 180.0;
-  return {std::sin(az) * std::cos(el), std::cos(az) * std::cos(el), std::sin(el)};
+  return splat::SunDirectionInTile(azimuth_deg, elevation_deg);
 }
 
 Eigen::Vector2d SunAnglesFromDirection(const Eigen::Vector3d& s) {

@@ -15,7 +15,7 @@
 
 namespace satsplat::geo {
 
-// Unit vector towards the sun in a local east-north-up frame.
+// Unit vector towards the sun in a local east-north-up frame (splat::SunDirectionInTile, the one formula).
 Eigen::Vector3d SunDirection(double azimuth_deg, double elevation_deg);
 
 // Inverse of SunDirection: (azimuth clockwise from north, elevation), degrees.

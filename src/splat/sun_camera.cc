@@ -7,8 +7,8 @@
 namespace satsplat::splat {
 
 Eigen::Vector3d SunDirectionInTile(double azimuth_deg, double elevation_deg) {
-  constexpr double kDegToRad = 3.14159265358979323846 / 180.0;
-  const double az = azimuth_deg * kDegToRad, el = elevation_deg * kDegToRad;
+  constexpr double kPi = 3.14159265358979323846;
+  const double az = azimuth_deg * kPi / 180.0, el = elevation_deg * kPi / 180.0;
   return Eigen::Vector3d(std::sin(az) * std::cos(el), std::cos(az) * std::cos(el), std::sin(el));
 }
 
