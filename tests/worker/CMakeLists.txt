@@ -17,7 +17,8 @@ add_dependencies(worker_client_test satsplat worker_fake_worker)
 set(SATSPLAT_WORKER_VENV "${PROJECT_SOURCE_DIR}/.venv-worker" CACHE PATH
     "The Python worker's virtual environment (cluster/install-worker.sh)")
 add_test(NAME worker/python COMMAND bash ${PROJECT_SOURCE_DIR}/workers/python/run_tests.sh ${SATSPLAT_WORKER_VENV})
-set_tests_properties(worker/python PROPERTIES LABELS worker SKIP_RETURN_CODE 77 TIMEOUT 600)
+set_tests_properties(worker/python PROPERTIES LABELS worker SKIP_RETURN_CODE 77 TIMEOUT 600
+                     ENVIRONMENT "SATSPLAT_EXE=$<TARGET_FILE:satsplat>")
 satsplat_add_test(worker python_worker SOURCES python_worker_test.cc DEPS satsplat::worker)
 target_compile_definitions(worker_python_worker_test PRIVATE
                            SATSPLAT_WORKER_VENV="${SATSPLAT_WORKER_VENV}"

@@ -1,10 +1,12 @@
 """The Python worker through its real entry point (python -m satsplat_worker) on tiny random-weight models."""
 
+import json
 import os
 import subprocess
 import sys
 
 import numpy as np
+import pytest
 import tifffile
 
 from conftest import WORKER_ROOT, WORKER_TIMEOUT_S, write_render
@@ -130,3 +132,39 @@ def test_flux2_klein_without_text_encoder_needs_prompt_embeds(models):
     assert r.stderr.strip().splitlines()[-1] == (
         f"satsplat_worker: {models['flux2-klein-no-text-encoder']}: has no text_encoder or tokenizer; give the "
         "prompt's embeddings with --prompt-embeds FILE")
+
+
+@pytest.mark.skipif(not os.environ.get("SATSPLAT_EXE"), reason="SATSPLAT_EXE (the satsplat binary) not given")
+def test_eval_images_takes_fid_and_cmmd_from_the_clip_worker(models, tmp_path):
+    """satsplat eval images --embed-worker with this worker's clip backend on the tiny CLIP: the embeddings of
+    every prediction and reference give FID-CLIP and CMMD; a folder against itself gives 0."""
+    from PIL import Image
+
+    rng = np.random.default_rng(5)
+    for sub in ("pred", "ref"):
+        os.makedirs(tmp_path / sub)
+    for i in range(3):
+        ref = (rng.random((48, 48, 3)) * 255).astype(np.uint8)
+        pred = np.clip(ref.astype(int) + rng.integers(-60, 60, ref.shape), 0, 255).astype(np.uint8)
+        Image.fromarray(ref).save(tmp_path / "ref" / f"v{i}.png")
+        Image.fromarray(pred).save(tmp_path / "pred" / f"v{i}.png")
+    worker = f"{sys.executable} -m satsplat_worker --backend clip --device cpu"
+    env = dict(os.environ, PYTHONPATH=WORKER_ROOT)
+
+    def run(pred, out):
+        return subprocess.run([os.environ["SATSPLAT_EXE"], "eval", "images", "--pred", str(pred), "--ref",
+                               str(tmp_path / "ref"), "--embed-worker", worker, "--embed-model", models["clip"],
+                               "--embed-log", str(tmp_path / "worker.log"), "--json", str(out)],
+                              capture_output=True, text=True, env=env, timeout=WORKER_TIMEOUT_S)
+
+    r = run(tmp_path / "pred", tmp_path / "r.json")
+    assert r.returncode == 0, r.stderr
+    with open(tmp_path / "r.json") as f:
+        report = json.load(f)
+    assert report["features"] == {"pred": 3, "ref": 3}
+    assert report["fid_clip"] > 0 and report["cmmd"] > 0
+    r = run(tmp_path / "ref", tmp_path / "self.json")
+    assert r.returncode == 0, r.stderr
+    with open(tmp_path / "self.json") as f:
+        same = json.load(f)
+    assert abs(same["fid_clip"]) < 1e-6 and abs(same["cmmd"]) < 1e-9
