@@ -9,6 +9,7 @@
 #include <cmath>
 #include <csignal>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -95,6 +96,16 @@ class Warnings {
   std::ostringstream out_;
   std::shared_ptr<spdlog::sinks::ostream_sink_mt> sink_;
 };
+
+// Two jobs' exported models are bit for bit the same (centres, opacities, an image's gains).
+void ExpectSameModel(const fs::path& a_path, const fs::path& b_path) {
+  const io::StoredModel a = io::ReadModelHdf5(a_path);
+  const io::StoredModel b = io::ReadModelHdf5(b_path);
+  ASSERT_EQ(a.surfels.size(), b.surfels.size());
+  EXPECT_TRUE(a.surfels.means_in_tile == b.surfels.means_in_tile);
+  EXPECT_TRUE(a.surfels.opacity_logits == b.surfels.opacity_logits);
+  EXPECT_TRUE(a.radiometry[3].gain == b.radiometry[3].gain);
+}
 
 std::string Message(const std::function<void()>& f) {
   try {
@@ -185,12 +196,7 @@ TEST(TileJob, StoppedAndResumedRunMatchesAnUninterruptedOne) {
   part.stop_after_iterations = -1;
   const TileJobResult second = RunTileJob(part);
   ASSERT_TRUE(second.complete);
-  const io::StoredModel a = io::ReadModelHdf5(full.out / "model.h5");
-  const io::StoredModel b = io::ReadModelHdf5(part.out / "model.h5");
-  ASSERT_EQ(a.surfels.size(), b.surfels.size());
-  EXPECT_TRUE(a.surfels.means_in_tile == b.surfels.means_in_tile);
-  EXPECT_TRUE(a.surfels.opacity_logits == b.surfels.opacity_logits);
-  EXPECT_TRUE(a.radiometry[3].gain == b.radiometry[3].gain);
+  ExpectSameModel(full.out / "model.h5", part.out / "model.h5");
 }
 
 // SIGTERM in the middle of the optimise stage (as Slurm sends at the time limit): the stage writes a checkpoint at
@@ -218,12 +224,7 @@ TEST(TileJob, SigtermCheckpointsAtTheNextStepAndTheRerunMatchesAnUninterruptedRu
   const TileJobResult second = RunTileJob(part);
   ASSERT_TRUE(second.complete);
   EXPECT_FALSE(second.interrupted);
-  const io::StoredModel a = io::ReadModelHdf5(full.out / "model.h5");
-  const io::StoredModel b = io::ReadModelHdf5(part.out / "model.h5");
-  ASSERT_EQ(a.surfels.size(), b.surfels.size());
-  EXPECT_TRUE(a.surfels.means_in_tile == b.surfels.means_in_tile);
-  EXPECT_TRUE(a.surfels.opacity_logits == b.surfels.opacity_logits);
-  EXPECT_TRUE(a.radiometry[3].gain == b.radiometry[3].gain);
+  ExpectSameModel(full.out / "model.h5", part.out / "model.h5");
 }
 
 // A corrupt last checkpoint falls back to the one before it (kept until the last one read back): the resumed run

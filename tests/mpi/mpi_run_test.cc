@@ -10,6 +10,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <thread>
@@ -283,6 +284,24 @@ pid_t StartInOwnProcessGroup(const std::string& cmd, const fs::path& log) {
   return child;
 }
 
+// Reads the run's status.json every `every` until `act` (given each status that parses) returns true: true then,
+// false after 240 s.
+bool PollStatus(const fs::path& out, std::chrono::milliseconds every,
+                const std::function<bool(const json&)>& act) {
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(240);
+  while (std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(every);
+    json st;
+    try {
+      st = Status(out);
+    } catch (const std::exception&) {
+      continue;
+    }
+    if (act(st)) return true;
+  }
+  return false;
+}
+
 TEST(MpiRun, AKilledRankThenResumeCompletesWithoutRedoingFinishedTiles) {
   const Scene& s = TinyPlan();
   const fs::path dir = testing::FreshDir("mpi", "kill_" + std::to_string(::getpid()));
@@ -293,23 +312,13 @@ TEST(MpiRun, AKilledRankThenResumeCompletesWithoutRedoingFinishedTiles) {
   const pid_t child = StartInOwnProcessGroup(cmd, dir / "first.log");
   ASSERT_GE(child, 0);
   // Wait until two tiles are done and others are running, then kill a rank.
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(240);
-  bool killed = false;
-  while (std::chrono::steady_clock::now() < deadline && !killed) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(200));
-    json st;
-    try {
-      st = Status(out);
-    } catch (const std::exception&) {
-      continue;
-    }
-    if (st["counts"]["done"].get<int>() >= 2 && st["counts"]["running"].get<int>() >= 1) {
-      const auto pids = RankPids(out);
-      if (pids.empty()) continue;
-      ::kill(*std::max_element(pids.begin(), pids.end()), SIGKILL);
-      killed = true;
-    }
-  }
+  const bool killed = PollStatus(out, std::chrono::milliseconds(200), [&](const json& st) {
+    if (st["counts"]["done"].get<int>() < 2 || st["counts"]["running"].get<int>() < 1) return false;
+    const auto pids = RankPids(out);
+    if (pids.empty()) return false;
+    ::kill(*std::max_element(pids.begin(), pids.end()), SIGKILL);
+    return true;
+  });
   ASSERT_TRUE(killed) << ReadTextFile(dir / "first.log");
   int raw = 0;
   const auto wait_deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
@@ -361,16 +370,7 @@ TEST(MpiRun, SigtermInterruptsTheRunningTilesAndResumeContinuesThem) {
                           Sets(s.dsm, iterations);
   const pid_t child = StartInOwnProcessGroup(cmd, dir / "first.log");
   ASSERT_GE(child, 0);
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(240);
-  bool signalled = false;
-  while (std::chrono::steady_clock::now() < deadline && !signalled) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    json st;
-    try {
-      st = Status(out);
-    } catch (const std::exception&) {
-      continue;
-    }
+  const bool signalled = PollStatus(out, std::chrono::milliseconds(50), [&](const json& st) {
     // Signal just after a tile started (the status written at its start, less than a second ago): a tile
     // found running in an older status may be past its last stage by the time the signal lands, and a tile
     // that is past its last stage rightly finishes as done.
@@ -381,13 +381,12 @@ TEST(MpiRun, SigtermInterruptsTheRunningTilesAndResumeContinuesThem) {
     for (const json& t : st["tiles"]) {
       if (t["state"] == "running" && written_s - t.value("started_s", 0.0) < 0.2) just_started = true;
     }
-    if (st["counts"]["done"].get<int>() >= 1 && just_started && fresh) {
-      const auto pids = RankPids(out);
-      if (pids.size() < 2) continue;
-      for (pid_t p : pids) ::kill(p, SIGTERM);
-      signalled = true;
-    }
-  }
+    if (st["counts"]["done"].get<int>() < 1 || !just_started || !fresh) return false;
+    const auto pids = RankPids(out);
+    if (pids.size() < 2) return false;
+    for (pid_t p : pids) ::kill(p, SIGTERM);
+    return true;
+  });
   ASSERT_TRUE(signalled) << ReadTextFile(dir / "first.log");
   int raw = 0;
   ASSERT_EQ(waitpid(child, &raw, 0), child);
