@@ -9,6 +9,7 @@
 
 #include "geo/affine.h"
 #include "geo/frame.h"
+#include "geo/wgs84.h"
 #include "io/raster.h"
 #include "photogrammetry/coverage.h"
 #include "util/atomic_file.h"
@@ -53,6 +54,12 @@ DsmFacts ReadDsmFacts(const fs::path& path) {
     }
   }
   if (d.lo > d.hi) FailFile(path.string(), "holds no valid heights");
+  if (!geo::PlausibleHeight(d.lo) || !geo::PlausibleHeight(d.hi)) {
+    FailFile(path.string(),
+             "holds heights from {} to {} m, outside the plausible range for the Earth [{}, {}] m (a unit or an "
+             "unflagged nodata value?)",
+             d.lo, d.hi, geo::kMinPlausibleHeightM, geo::kMaxPlausibleHeightM);
+  }
   return d;
 }
 

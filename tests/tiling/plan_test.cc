@@ -10,9 +10,11 @@
 #include "geo/affine.h"
 #include "geo/frame.h"
 #include "io/dataset.h"
+#include "io/raster.h"
 #include "synth_scene.h"
 #include "test_util.h"
 #include "util/atomic_file.h"
+#include "util/error.h"
 
 namespace satsplat::tiling {
 namespace {
@@ -179,6 +181,31 @@ TEST(Plan, BadPlanFilesAreRefusedNamingTheFileAndTheProblem) {
   json escape = good;
   escape["tiles"][0]["id"] = "../x";
   EXPECT_NE(write("escape.json", escape.dump()).find("not a plain folder name"), std::string::npos);
+}
+
+// A DSM with heights no place on the Earth has (here -1e30, an unflagged fill value) is refused naming it.
+TEST(Plan, ADsmWithImplausibleHeightsIsRefusedNamingIt) {
+  const fs::path dir = fs::temp_directory_path() / ("satsplat_plan_heights_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  io::RasterFile good(TinyScene().dsm);
+  io::Image heights = good.Read({1});
+  heights.data[heights.data.size() / 2] = -1e30f;
+  io::GeoTiffOptions go;
+  go.georeference = good.georeference();
+  go.nodata = good.nodata();
+  const fs::path bad = dir / "dsm.tif";
+  io::WriteGeoTiff(bad, heights, go);
+  PlanOptions o = Small();
+  o.dsm = bad;
+  try {
+    MakePlan(TinyScene().dataset, o);
+    FAIL() << "no error";
+  } catch (const FileError& e) {
+    EXPECT_EQ(e.path(), bad.string());
+    EXPECT_NE(std::string(e.what()).find("outside the plausible range for the Earth"), std::string::npos)
+        << e.what();
+  }
+  fs::remove_all(dir);
 }
 
 TEST(PlanOptions, OutOfRangeOptionsAreErrors) {
