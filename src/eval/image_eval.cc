@@ -273,8 +273,9 @@ nlohmann::json ToJson(const ImageEvalReport& report) {
   }
   nlohmann::json out = {{"images", images}, {"mean", ScoresJson(report.mean)}};
   if (report.mean_lpips) out["mean"]["lpips"] = Number(*report.mean_lpips);
-  if (report.fid_clip) out["fid_clip"] = Number(*report.fid_clip);
-  if (report.cmmd) out["cmmd"] = Number(*report.cmmd);
+  // The set metrics at the top and, as the per-image metrics' summary, in "mean" too.
+  if (report.fid_clip) out["fid_clip"] = out["mean"]["fid_clip"] = Number(*report.fid_clip);
+  if (report.cmmd) out["cmmd"] = out["mean"]["cmmd"] = Number(*report.cmmd);
   if (report.fid_clip || report.cmmd) {
     out["features"] = {{"pred", report.pred_features}, {"ref", report.ref_features}};
   }

@@ -134,6 +134,8 @@ TEST(EvalImagesCli, EmbeddingsFromAWorker) {
   EXPECT_EQ(j["features"]["ref"], 3);
   EXPECT_GT(j["fid_clip"].get<double>(), 0.0);
   EXPECT_GT(j["cmmd"].get<double>(), 0.0);
+  EXPECT_EQ(j["mean"]["fid_clip"], j["fid_clip"]);
+  EXPECT_EQ(j["mean"]["cmmd"], j["cmmd"]);
 
   const fs::path self = dir / "self.json";
   const CommandResult same = RunSatsplat("eval images --pred " + (dir / "ref").string() + " --ref " +
