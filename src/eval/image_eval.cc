@@ -9,6 +9,7 @@
 #include "eval/lpips.h"
 #include "io/npy.h"
 #include "util/error.h"
+#include "util/memory.h"
 
 namespace satsplat::eval {
 namespace fs = std::filesystem;
@@ -201,6 +202,7 @@ ImageEvalReport EvaluateImageFolders(const ImageEvalInputs& inputs, const ImageM
     }
     NamedImageScores scored{name, ScoreImage(pred.image, ref.image, valid, options), std::nullopt};
     if (lpips) {
+      CheckAllocation(pred_path.string(), LpipsWorkingBytes(pred.image.width, pred.image.height), "LPIPS");
       try {
         scored.lpips = Lpips(*lpips, pred.image, ref.image, valid);
       } catch (const FileError&) {

@@ -278,6 +278,14 @@ double LpipsFromFeatures(const LpipsNet& net, const std::array<FeatureMap, kLpip
   return total;
 }
 
+double LpipsWorkingBytes(int width, int height) {
+  const double pixels = double(width) * double(height);
+  // Per image: the 3-channel input, conv1 (64 channels at 1/4 the side), conv2 (192 at 1/8), conv3-5
+  // (384 + 256 + 256 at 1/16), as floats.
+  const double floats_per_image = pixels * (3.0 + 64.0 / 16 + 192.0 / 64 + (384.0 + 256 + 256) / 256);
+  return 2 * floats_per_image * sizeof(float) + double(kLpipsIm2colMaxFloats) * sizeof(float);
+}
+
 double Lpips(const LpipsNet& net, const io::Image& pred, const io::Image& ref, const PixelMask& valid) {
   SATSPLAT_CHECK(pred.width == ref.width && pred.height == ref.height && pred.bands == ref.bands,
                  "LPIPS of a {} x {} x {} and a {} x {} x {} image", pred.width, pred.height, pred.bands,

@@ -99,6 +99,10 @@ double LpipsFromFeatures(const LpipsNet& net, const std::array<FeatureMap, kLpip
                          const std::array<FeatureMap, kLpipsLayers>& b, const PixelMask& valid, int width,
                          int height);
 
+// The memory Lpips holds for a width x height pair: both images' input and five feature maps (about 42 bytes a
+// pixel each) and the largest im2col buffer; what callers check against the allocation budget (util/memory.h).
+double LpipsWorkingBytes(int width, int height);
+
 // LPIPS between two images of the same size on [0, 1]; lower is more alike, 0 for identical images.
 double Lpips(const LpipsNet& net, const io::Image& pred, const io::Image& ref, const PixelMask& valid = {});
 

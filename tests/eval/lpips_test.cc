@@ -5,10 +5,12 @@
 #include <cmath>
 #include <fstream>
 
+#include "eval/image_eval.h"
 #include "image_files.h"
 #include "io/npy.h"
 #include "test_main.h"
 #include "util/error.h"
+#include "util/memory.h"
 #include "util/rng.h"
 
 namespace satsplat::eval {
@@ -169,6 +171,31 @@ TEST(Lpips, RefusesTooSmallImagesAndOtherBandCounts) {
   EXPECT_NEAR(Lpips(net, smallest, smallest), 0.0, 1e-12);
   const io::Image two(40, 40, 2, 0.5f);
   EXPECT_THROW(Lpips(net, two, two), Error);
+}
+
+// eval images with --lpips checks LPIPS's working memory against the allocation budget before it allocates,
+// naming the image.
+TEST(Lpips, AnImageWhoseFeaturesExceedTheBudgetIsRefusedNamingIt) {
+  const fs::path dir = FreshImageDir("lpips_budget");
+  fs::create_directories(dir / "pred");
+  fs::create_directories(dir / "ref");
+  const io::Image img = TextureImage(64, 64, 3, 1);
+  testing::WritePngImage(dir / "pred" / "a.png", img);
+  testing::WritePngImage(dir / "ref" / "a.png", img);
+  SaveLpipsNet(dir / "weights", RandomNet(3));
+  ImageEvalInputs in = FolderPair(dir / "pred", dir / "ref");
+  in.lpips_weights = dir / "weights";
+  const std::size_t before = AllocationBudgetBytes();
+  SetAllocationBudgetBytes(static_cast<std::size_t>(LpipsWorkingBytes(64, 64)) - 1);
+  try {
+    EvaluateImageFolders(in);
+    ADD_FAILURE() << "no error";
+  } catch (const FileError& e) {
+    EXPECT_EQ(e.path(), (dir / "pred" / "a.png").string());
+    EXPECT_NE(std::string(e.what()).find("LPIPS needs"), std::string::npos) << e.what();
+  }
+  SetAllocationBudgetBytes(before);
+  EXPECT_EQ(EvaluateImageFolders(in).images.size(), 1u);
 }
 
 TEST(Lpips, WeightsFolderRoundTripsAndBadFoldersNameTheFile) {
