@@ -5,6 +5,7 @@
 
 #include <Eigen/Core>
 #include <cmath>
+#include <cstddef>
 #include <map>
 #include <string>
 #include <vector>
@@ -39,6 +40,16 @@ struct AdamGroup {
   void AppendZeros(int count, int width);
 };
 
+// The element-wise step of Update and UpdateRows over values [begin, end) of rows of `width` (active == nullptr:
+// every row), with the bias corrections c1 = 1 - beta1^t, c2 = 1 - beta2^t. Runs on the OpenMP threads for
+// large groups; each element's arithmetic is the same on any thread count (adam.cc).
+void AdamKernel(float* param, const float* grad, double* m, double* v, std::size_t n, int width,
+                const char* active, double learning_rate, double c1, double c2, const AdamOptions& o);
+void AdamKernel(double* param, const double* grad, double* m, double* v, std::size_t n, int width,
+                const char* active, double learning_rate, double c1, double c2, const AdamOptions& o);
+void AdamKernel(float* param, const double* grad, double* m, double* v, std::size_t n, int width,
+                const char* active, double learning_rate, double c1, double c2, const AdamOptions& o);
+
 template <typename P, typename G>
 void AdamGroup::Update(P* param, const G* grad, std::size_t n, const AdamOptions& o) {
   if (m.size() != n) {
@@ -47,13 +58,7 @@ void AdamGroup::Update(P* param, const G* grad, std::size_t n, const AdamOptions
   }
   ++step;
   const double c1 = 1.0 - std::pow(o.beta1, double(step)), c2 = 1.0 - std::pow(o.beta2, double(step));
-  for (std::size_t i = 0; i < n; ++i) {
-    const double g = double(grad[i]);
-    m[i] = o.beta1 * m[i] + (1 - o.beta1) * g;
-    v[i] = o.beta2 * v[i] + (1 - o.beta2) * g * g;
-    const double mh = m[i] / c1, vh = v[i] / c2;
-    param[i] = P(double(param[i]) - learning_rate * mh / (std::sqrt(vh) + o.epsilon));
-  }
+  AdamKernel(param, grad, m.data(), v.data(), n, 1, nullptr, learning_rate, c1, c2, o);
 }
 
 template <typename P, typename G>
@@ -66,16 +71,7 @@ void AdamGroup::UpdateRows(P* param, const G* grad, std::size_t rows, int width,
   }
   ++step;
   const double c1 = 1.0 - std::pow(o.beta1, double(step)), c2 = 1.0 - std::pow(o.beta2, double(step));
-  for (std::size_t r = 0; r < rows; ++r) {
-    if (!active[r]) continue;
-    for (std::size_t i = r * std::size_t(width); i < (r + 1) * std::size_t(width); ++i) {
-      const double g = double(grad[i]);
-      m[i] = o.beta1 * m[i] + (1 - o.beta1) * g;
-      v[i] = o.beta2 * v[i] + (1 - o.beta2) * g * g;
-      const double mh = m[i] / c1, vh = v[i] / c2;
-      param[i] = P(double(param[i]) - learning_rate * mh / (std::sqrt(vh) + o.epsilon));
-    }
-  }
+  AdamKernel(param, grad, m.data(), v.data(), n, width, active.data(), learning_rate, c1, c2, o);
 }
 
 }  // namespace satsplat::optim
