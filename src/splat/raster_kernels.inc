@@ -84,6 +84,14 @@ TileBox MakeTileBox(int tile, int tiles_x, int width, int height) {
 constexpr int kTilePixels = kTileSize * kTileSize;
 // Feature channel counts with a compile-time specialised kernel (the albedo case); others use the generic one.
 constexpr int kSpecialisedChannels = 3;
+// The kernels' channel parameter kC: kSpecialisedChannels, 0 = the surfels' channel count at run time, or
+// kNoFeatures = no feature read or written (a render without features, such as the sun view's altitude, and a
+// backward without feature gradients): the per-pair work then skips the channels altogether.
+constexpr int kNoFeatures = -1;
+template <int kC>
+constexpr int FeatureCount(int channels) {
+  return kC > 0 ? kC : (kC == kNoFeatures ? 0 : channels);
+}
 
 // Per-tile, per-pixel state of the forward (one per thread), structure of arrays over the tile's pixels.
 template <typename T>
@@ -111,7 +119,7 @@ template <typename T, int kC, bool kExtras>
 int ForwardSpan(const ProjectedSurfel<T>& surfel, const T* f, int channels, int rank, T px0, T py, int j0,
                 int len, ForwardScratch<T>* sc) {
   const ProjectedSurfel<T>& s = surfel;
-  const int nc = kC > 0 ? kC : channels;
+  const int nc = FeatureCount<kC>(channels);
   T* trans = sc->trans.data() + j0;
   T* val = sc->val.data() + j0;
   T* feat = sc->feat.data() + j0;
@@ -139,7 +147,7 @@ int ForwardSpan(const ProjectedSurfel<T>& surfel, const T* f, int channels, int 
     const T w = blend ? e.alpha * t_before : T(0);
     if constexpr (kC > 0) {
       for (int c = 0; c < kC; ++c) feat[c * kTilePixels + j] += w * fl[c];
-    } else {
+    } else if constexpr (kC == 0) {
       for (int c = 0; c < nc; ++c) feat[c * kTilePixels + j] += w * f[c];
     }
     val[j] += w * e.value;
@@ -262,7 +270,7 @@ template <typename T, int kC, bool kExtras>
 void BackwardSpan(const ProjectedSurfel<T>& surfel, const T* f, int channels, int rank, T px0, T py, int j0,
                   int len, BackwardScratch<T>* sc, ProjectedGrad<T>* pg, T* d_feat) {
   const ProjectedSurfel<T>& s = surfel;
-  const int nc = kC > 0 ? kC : channels;
+  const int nc = FeatureCount<kC>(channels);
   T* trans = sc->trans.data() + j0;
   T* acc = sc->acc.data() + j0;
   const T* g_val = sc->g_val.data() + j0;
@@ -279,7 +287,7 @@ void BackwardSpan(const ProjectedSurfel<T>& surfel, const T* f, int channels, in
     for (int c = 0; c < kC; ++c) fl[c] = f[c];
   T gx0 = 0, gy0 = 0, gm0 = 0, gm1 = 0, gm2 = 0, gm3 = 0, gop = 0, gv0 = 0, gvu = 0, gvv = 0;
   T gn0 = 0, gn1 = 0, gn2 = 0, df0 = 0, df1 = 0, df2 = 0;
-  static_assert(kC == 0 || kC == 3, "the specialised backward kernel handles 3 channels");
+  static_assert(kC == 0 || kC == 3 || kC == kNoFeatures, "the specialised backward kernel handles 3 channels");
 #pragma omp simd reduction(+ : gx0, gy0, gm0, gm1, gm2, gm3, gop, gv0, gvu, gvv, gn0, gn1, gn2, df0, df1, df2)
   for (int j = 0; j < len; ++j) {
     PairEval<T> e;
@@ -292,7 +300,7 @@ void BackwardSpan(const ProjectedSurfel<T>& surfel, const T* f, int channels, in
     T dot = g_alpha[j] + g_val[j] * e.value;
     if constexpr (kC > 0) {
       for (int c = 0; c < kC; ++c) dot += g_feat[c * kTilePixels + j] * fl[c];
-    } else {
+    } else if constexpr (kC == 0) {
       for (int c = 0; c < nc; ++c) dot += g_feat[c * kTilePixels + j] * f[c];
     }
     T dl_dvalue = w * g_val[j];
@@ -347,7 +355,7 @@ void BackwardSpan(const ProjectedSurfel<T>& surfel, const T* f, int channels, in
     d_feat[0] += df0;
     d_feat[1] += df1;
     d_feat[2] += df2;
-  } else {
+  } else if constexpr (kC == 0) {
     // Generic channel count: a second, scalar pass for the feature gradients (weights recomputed exactly as
     // above from the transmittances now restored to their values before this surfel).
     for (int j = 0; j < len; ++j) {
@@ -384,10 +392,7 @@ void BackwardAllTiles(const Surfels<T>& surfels, int width, int height, const Re
         for (int col = box.c0; col < box.c1; ++col) {
           const int p = (row - box.r0) * kTileSize + (col - box.c0);
           const std::size_t gp = static_cast<std::size_t>(row) * width + col;
-          sc.ncontrib[p] = st.n_contrib[gp];
           sc.medrank[p] = st.median_rank[gp];
-          last = std::max(last, st.n_contrib[gp]);
-          row_last[row - box.r0] = std::max(row_last[row - box.r0], st.n_contrib[gp]);
           const T t_final = st.final_transmittance[gp];
           sc.trans[p] = t_final;
           const T g_dist = PixelOr0(og.distortion, 0, row, col);
@@ -404,9 +409,22 @@ void BackwardAllTiles(const Surfels<T>& surfels, int width, int height, const Re
           sc.g_val2[p] = g_val2;
           sc.g_alpha[p] = g_alpha;
           sc.g_med[p] = has_med ? og.median.at(0, row, col) : T(0);
-          for (int c = 0; c < 3; ++c) sc.g_nrm[c * kTilePixels + p] = has_nrm ? og.normal.at(c, row, col) : T(0);
-          for (int c = 0; c < channels; ++c)
+          bool any = (g_val != T(0)) | (g_val2 != T(0)) | (g_alpha != T(0)) | (sc.g_med[p] != T(0));
+          for (int c = 0; c < 3; ++c) {
+            sc.g_nrm[c * kTilePixels + p] = has_nrm ? og.normal.at(c, row, col) : T(0);
+            any |= sc.g_nrm[c * kTilePixels + p] != T(0);
+          }
+          for (int c = 0; c < channels; ++c) {
             sc.g_feat[c * kTilePixels + p] = has_feat ? og.features.at(c, row, col) : T(0);
+            any |= sc.g_feat[c * kTilePixels + p] != T(0);
+          }
+          // A pixel without any output gradient adds exactly 0 to every surfel's gradient (dot = 0, so
+          // dL/dalpha = 0 and the accumulated colour behind stays 0): it counts as having no contributor, and
+          // rows and tiles of such pixels are skipped (the sun view's gradient lives on the shadowed pixels only).
+          const int contrib = any ? st.n_contrib[gp] : 0;
+          sc.ncontrib[p] = contrib;
+          last = std::max(last, contrib);
+          row_last[row - box.r0] = std::max(row_last[row - box.r0], contrib);
         }
       }
       for (int k = begin + last - 1; k >= begin; --k) {
@@ -458,6 +476,10 @@ template <typename T>
 std::int64_t RunForward(const Surfels<T>& surfels, int width, int height, const RenderOptions& options,
                         RenderState<T>* st, RenderOutputs<T>* out) {
   const bool extras = options.normal || options.distortion || options.median;
+  if (!options.features) {
+    return extras ? ForwardAllTiles<T, kNoFeatures, true>(surfels, width, height, options, st, out)
+                  : ForwardAllTiles<T, kNoFeatures, false>(surfels, width, height, options, st, out);
+  }
   if (surfels.channels() == kSpecialisedChannels) {
     return extras ? ForwardAllTiles<T, kSpecialisedChannels, true>(surfels, width, height, options, st, out)
                   : ForwardAllTiles<T, kSpecialisedChannels, false>(surfels, width, height, options, st, out);
@@ -471,7 +493,14 @@ void RunBackward(const Surfels<T>& surfels, int width, int height, const RenderO
                  const RenderState<T>& st, const OutputGrads<T>& og, T* records, unsigned char* record_used,
                  T* surfel_acc) {
   const bool extras = !og.normal.empty() || !og.distortion.empty() || !og.median.empty();
-  if (surfels.channels() == kSpecialisedChannels) {
+  if (og.features.empty()) {
+    if (extras)
+      BackwardAllTiles<T, kNoFeatures, true>(surfels, width, height, options, st, og, records, record_used,
+                                             surfel_acc);
+    else
+      BackwardAllTiles<T, kNoFeatures, false>(surfels, width, height, options, st, og, records, record_used,
+                                              surfel_acc);
+  } else if (surfels.channels() == kSpecialisedChannels) {
     if (extras)
       BackwardAllTiles<T, kSpecialisedChannels, true>(surfels, width, height, options, st, og, records, record_used,
                                                       surfel_acc);

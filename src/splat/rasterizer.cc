@@ -5,10 +5,13 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <cstdint>
+#include <cstring>
 #include <memory>
 #include <numeric>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 #include <utility>
 
 namespace satsplat::splat {
@@ -21,6 +24,8 @@ constexpr double kBinMarginPx = 1.0;
 // Below these sizes a loop runs on one thread: OpenMP's fork/join costs more than the work (small test images).
 constexpr int kMinParallelSurfels = 2048;
 constexpr int kMinParallelTiles = 8;
+// Surfels per block of the backward's dL/db sum (blocks summed in order: deterministic on any thread count).
+constexpr int kSumBlock = 4096;
 
 struct PixelRect {
   int c0 = 0, c1 = -1, r0 = 0, r1 = -1;  // inclusive
@@ -65,7 +70,57 @@ void ProjectAll(const Surfels<T>& surfels, const PairCamera<T>& pc, std::vector<
   }
 }
 
-// Counting sort of (surfel, tile) pairs by tile, then a per-tile sort by (centre depth, index).
+// Order-preserving unsigned image of a float or double: a < b exactly when OrderedBits(a) < OrderedBits(b);
+// -0 maps like +0 (they compare equal, so that ties fall back to the index as in the dense reference).
+template <typename T>
+auto OrderedBits(T v) {
+  using U = std::conditional_t<sizeof(T) == 4, std::uint32_t, std::uint64_t>;
+  static_assert(sizeof(T) == sizeof(U), "float or double");
+  if (v == T(0)) v = T(0);
+  U u;
+  std::memcpy(&u, &v, sizeof u);
+  const U sign = U(1) << (8 * sizeof(U) - 1);
+  return (u & sign) != 0 ? static_cast<U>(~u) : static_cast<U>(u | sign);
+}
+
+// Indices of the surfels with a non-empty rect in (centre depth, index) order: a stable LSD radix sort of the
+// depths' ordered bits, 8 bits a pass, starting from index order (so ties keep index order); passes where every
+// key has the same digit are skipped.
+template <typename T>
+std::vector<int> DepthOrder(const std::vector<ProjectedSurfel<T>>& proj, const std::vector<PixelRect>& tile_rect) {
+  using U = decltype(OrderedBits(T(0)));
+  std::vector<int> order, next;
+  std::vector<U> keys, next_keys;
+  order.reserve(proj.size());
+  keys.reserve(proj.size());
+  for (std::size_t i = 0; i < proj.size(); ++i) {
+    if (tile_rect[i].empty()) continue;
+    order.push_back(static_cast<int>(i));
+    keys.push_back(OrderedBits(proj[i].sort_depth));
+  }
+  next.resize(order.size());
+  next_keys.resize(order.size());
+  constexpr int kRadixBits = 8, kBuckets = 1 << kRadixBits;
+  for (int shift = 0; shift < static_cast<int>(8 * sizeof(U)); shift += kRadixBits) {
+    std::size_t count[kBuckets + 1] = {};
+    for (const U k : keys) ++count[((k >> shift) & (kBuckets - 1)) + 1];
+    if (std::find(count + 1, count + kBuckets + 1, keys.size()) != count + kBuckets + 1) continue;  // one digit
+    for (int b = 0; b < kBuckets; ++b) count[b + 1] += count[b];
+    for (std::size_t j = 0; j < keys.size(); ++j) {
+      const std::size_t to = count[(keys[j] >> shift) & (kBuckets - 1)]++;
+      next[to] = order[j];
+      next_keys[to] = keys[j];
+    }
+    order.swap(next);
+    keys.swap(next_keys);
+  }
+  return order;
+}
+
+// Binning: each surfel's tile rect, then a counting sort of the (surfel, tile) pairs by tile that visits the
+// surfels in (centre depth, index) order, so that each tile's list comes out depth-sorted (the dense
+// reference's order: depth, ties by index) without a sort per tile. The same pass records each surfel's entries
+// (a CSR, in ascending entry order) for the backward's per-surfel reduction.
 template <typename T>
 void BinSurfels(const std::vector<ProjectedSurfel<T>>& proj, int width, int height, RenderState<T>* st) {
   const int n = static_cast<int>(proj.size());
@@ -91,22 +146,26 @@ void BinSurfels(const std::vector<ProjectedSurfel<T>>& proj, int width, int heig
   }
   st->tile_begin.assign(static_cast<std::size_t>(tiles) + 1, 0);
   for (int k = 0; k < tiles; ++k) st->tile_begin[k + 1] = st->tile_begin[k] + count[k];
-  // (centre depth, index) keys: sorting them gives the dense reference's order (depth, ties by index) without
-  // touching the projected surfels again.
-  std::vector<std::pair<T, int>> keys(static_cast<std::size_t>(st->tile_begin[tiles]));
   std::copy(st->tile_begin.begin(), st->tile_begin.end() - 1, count.begin());
+  st->entries.resize(static_cast<std::size_t>(st->tile_begin[tiles]));
+  st->surfel_entry_begin.assign(static_cast<std::size_t>(n) + 1, 0);
   for (int i = 0; i < n; ++i) {
     const PixelRect& t = tile_rect[i];
-    if (t.empty()) continue;
-    const T depth = proj[i].sort_depth;
-    for (int ty = t.r0; ty <= t.r1; ++ty)
-      for (int tx = t.c0; tx <= t.c1; ++tx) keys[count[ty * st->tiles_x + tx]++] = {depth, i};
+    const int area = t.empty() ? 0 : (t.c1 - t.c0 + 1) * (t.r1 - t.r0 + 1);
+    st->surfel_entry_begin[i + 1] = st->surfel_entry_begin[i] + area;
   }
-  st->entries.resize(keys.size());
-#pragma omp parallel for schedule(dynamic, 4) if (tiles >= kMinParallelTiles)
-  for (int k = 0; k < tiles; ++k) {
-    std::sort(keys.begin() + st->tile_begin[k], keys.begin() + st->tile_begin[k + 1]);
-    for (int e = st->tile_begin[k]; e < st->tile_begin[k + 1]; ++e) st->entries[e] = keys[e].second;
+  st->surfel_entries.resize(st->entries.size());
+  for (const int i : DepthOrder(proj, tile_rect)) {
+    const PixelRect& t = tile_rect[i];
+    int j = st->surfel_entry_begin[i];
+    // Rows of tiles, then columns: ascending tile index, hence ascending entry index k.
+    for (int ty = t.r0; ty <= t.r1; ++ty) {
+      for (int tx = t.c0; tx <= t.c1; ++tx) {
+        const int k = count[ty * st->tiles_x + tx]++;
+        st->entries[k] = i;
+        st->surfel_entries[j++] = k;
+      }
+    }
   }
 }
 
@@ -281,33 +340,33 @@ void RenderBackward(const Surfels<T>& surfels, const AffineCamera& camera, const
   constexpr int kP = kProjectedGradSize;
   const int stride = kP + channels;
   const std::size_t n_entries = st.entries.size();
-  // Deterministic: one record per (tile, surfel) entry, reduced per surfel in entry order. Otherwise: atomics.
-  std::vector<T> surfel_acc(static_cast<std::size_t>(n) * stride, T(0));
+  // Deterministic: one record per (tile, surfel) entry, reduced per surfel in entry order (every row of
+  // surfel_acc written there). Otherwise: atomics into a zeroed surfel_acc.
+  const std::size_t acc_size = static_cast<std::size_t>(n) * stride;
+  std::unique_ptr<T[]> surfel_acc(new T[acc_size]);
   std::unique_ptr<T[]> records;
   std::vector<unsigned char> record_used;
   if (options.deterministic) {
     records.reset(new T[n_entries * stride]);  // written before read (record_used)
     record_used.assign(n_entries, 0);
+  } else {
+    std::fill_n(surfel_acc.get(), acc_size, T(0));
   }
   if (UseAvx2Kernels(options)) {
-    RunBackwardAvx2(surfels, width, height, options, st, og, records.get(), record_used.data(), surfel_acc.data());
+    RunBackwardAvx2(surfels, width, height, options, st, og, records.get(), record_used.data(), surfel_acc.get());
   } else {
     kernels_baseline::RunBackward(surfels, width, height, options, st, og, records.get(), record_used.data(),
-                                  surfel_acc.data());
+                                  surfel_acc.get());
   }
-  // Entries of each surfel in entry order (a CSR), so that the deterministic reduction runs in parallel.
-  std::vector<int> surfel_begin(static_cast<std::size_t>(n) + 1, 0);
-  for (std::size_t k = 0; k < n_entries; ++k) ++surfel_begin[st.entries[k] + 1];
-  for (int i = 0; i < n; ++i) surfel_begin[i + 1] += surfel_begin[i];
+  // Each surfel's entries in entry order (the CSR BinSurfels made), so that the reduction runs in parallel.
+  const std::vector<int>& surfel_begin = st.surfel_entry_begin;
   if (options.deterministic) {
-    std::vector<int> surfel_entries(n_entries);
-    std::vector<int> fill(surfel_begin.begin(), surfel_begin.end() - 1);
-    for (std::size_t k = 0; k < n_entries; ++k) surfel_entries[fill[st.entries[k]]++] = static_cast<int>(k);
 #pragma omp parallel for schedule(static) if (n >= kMinParallelSurfels)
     for (int i = 0; i < n; ++i) {
-      T* a = surfel_acc.data() + static_cast<std::size_t>(i) * stride;
+      T* a = surfel_acc.get() + static_cast<std::size_t>(i) * stride;
+      std::fill_n(a, stride, T(0));
       for (int e = surfel_begin[i]; e < surfel_begin[i + 1]; ++e) {
-        const std::size_t k = static_cast<std::size_t>(surfel_entries[e]);
+        const std::size_t k = static_cast<std::size_t>(st.surfel_entries[e]);
         if (!record_used[k]) continue;
         const T* rec = records.get() + k * stride;
         for (int c = 0; c < stride; ++c) a[c] += rec[c];
@@ -322,7 +381,7 @@ void RenderBackward(const Surfels<T>& surfels, const AffineCamera& camera, const
 #pragma omp parallel for schedule(static) if (n >= kMinParallelSurfels)
   for (int i = 0; i < n; ++i) {
     if (surfel_begin[i] == surfel_begin[i + 1]) continue;  // in no tile: invisible
-    const T* a = surfel_acc.data() + static_cast<std::size_t>(i) * stride;
+    const T* a = surfel_acc.get() + static_cast<std::size_t>(i) * stride;
     ProjectedGrad<T> pg;
     std::copy(a, a + kP, &pg.x0[0]);
     T g_b[2] = {T(0), T(0)};
@@ -332,16 +391,31 @@ void RenderBackward(const Surfels<T>& surfels, const AffineCamera& camera, const
                           g.surfels.log_scales.data() + 2 * i, &g.surfels.opacity_logits[i], g_b);
     for (int c = 0; c < channels; ++c) g.surfels.features(i, c) = a[kP + c];
   }
-  // dL/db = sum of dL/dx0 over surfels, in index order.
-  g.b.setZero();
-  for (int i = 0; i < n; ++i) {
-    const T* a = surfel_acc.data() + static_cast<std::size_t>(i) * stride;
-    g.b[0] += static_cast<double>(a[0]);
-    g.b[1] += static_cast<double>(a[1]);
-    if (stats != nullptr && surfel_begin[i] != surfel_begin[i + 1]) {
-      stats->grad2d_norm_sum[i] += std::hypot(static_cast<double>(a[0]), static_cast<double>(a[1]));
-      stats->visible_count[i] += 1;
+  // dL/db = sum of dL/dx0 over surfels: per block of kSumBlock surfels in index order, then the blocks in
+  // order (the same sums on any thread count). The densification statistics on the way.
+  const int blocks = (n + kSumBlock - 1) / kSumBlock;
+  std::vector<double> block_b(2 * static_cast<std::size_t>(blocks), 0.0);
+#pragma omp parallel for schedule(static) if (n >= kMinParallelSurfels)
+  for (int blk = 0; blk < blocks; ++blk) {
+    double b0 = 0.0, b1 = 0.0;
+    for (int i = blk * kSumBlock; i < std::min(n, (blk + 1) * kSumBlock); ++i) {
+      if (surfel_begin[i] == surfel_begin[i + 1]) continue;  // invisible: a zero gradient
+      const T* a = surfel_acc.get() + static_cast<std::size_t>(i) * stride;
+      const double ax = static_cast<double>(a[0]), ay = static_cast<double>(a[1]);
+      b0 += ax;
+      b1 += ay;
+      if (stats != nullptr) {
+        stats->grad2d_norm_sum[i] += std::sqrt(ax * ax + ay * ay);
+        stats->visible_count[i] += 1;
+      }
     }
+    block_b[2 * static_cast<std::size_t>(blk)] = b0;
+    block_b[2 * static_cast<std::size_t>(blk) + 1] = b1;
+  }
+  g.b.setZero();
+  for (int blk = 0; blk < blocks; ++blk) {
+    g.b[0] += block_b[2 * static_cast<std::size_t>(blk)];
+    g.b[1] += block_b[2 * static_cast<std::size_t>(blk) + 1];
   }
 }
 

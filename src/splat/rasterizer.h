@@ -86,6 +86,8 @@ struct RenderState {
   std::vector<ProjectedSurfel<T>> projected;
   std::vector<int> tile_begin;             // tiles_x * tiles_y + 1 offsets into entries
   std::vector<int> entries;                // surfel index per (tile, rank), depth-sorted within a tile
+  std::vector<int> surfel_entry_begin;     // n + 1 offsets into surfel_entries
+  std::vector<int> surfel_entries;         // per surfel, its entries (indices k into entries), ascending
   std::vector<ProjectedSurfel<T>> binned;  // projected[entries[k]], gathered in entry order
   std::vector<T> binned_features;          // features of entries[k], gathered in entry order
   std::vector<T> final_transmittance;      // per pixel
@@ -94,7 +96,7 @@ struct RenderState {
   std::vector<T> blended_depth;            // per pixel W1 (kept when distortion is requested)
   std::vector<T> blended_depth2;           // per pixel W2 (kept when distortion is requested)
   std::int64_t pairs_evaluated = 0;        // (surfel, pixel) pairs the forward evaluated
-  double setup_seconds = 0;                // projection, binning and per-tile sort of the last forward
+  double setup_seconds = 0;                // projection, binning and depth sort of the last forward
   double raster_seconds = 0;               // per-pixel blending of the last forward
 };
 

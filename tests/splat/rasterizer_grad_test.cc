@@ -143,6 +143,95 @@ TEST(RasterizerGradBaseline, AllOutputsMatchFiniteDifferences) {
   ExpectSurfelGradsMatch("baseline", &s, g.surfels, loss);
 }
 
+// Output gradients that vanish on most pixels (whole tile rows, a whole tile, scattered pixels), without a
+// feature term, as the sun view's gradient is: the backward then skips those pixels, rows and tiles and runs
+// the kernels without feature channels. Against finite differences, with the dispatched and the portable
+// kernels, on a render without features (the sun view's forward).
+TEST(RasterizerGradSparse, ZeroPixelsAndNoFeatureTermMatchFiniteDifferences) {
+  AffineCamera cam = testing::TestCamera(40, 36);
+  testing::SceneOptions so;
+  so.count = 30;
+  so.channels = 3;
+  so.log_scale_min = 0.0;
+  so.log_scale_max = 1.0;
+  so.logit_min = -1.0;
+  so.logit_max = 1.5;
+  Surfels<double> s = testing::RandomScene(cam, so, satsplat::testing::TestSeed());
+  std::mt19937_64 rng(satsplat::testing::TestSeed() ^ 0x51ab5e);
+  OutputGrads<double> w;
+  w.depth = RandomImage(1, cam.height, cam.width, &rng);
+  w.alpha = RandomImage(1, cam.height, cam.width, &rng);
+  std::bernoulli_distribution keep(0.4);
+  for (int row = 0; row < cam.height; ++row) {
+    for (int col = 0; col < cam.width; ++col) {
+      const bool zero_row = row % 5 == 2;                        // rows of no gradient inside tiles
+      const bool zero_tile = row < 16 && col >= 16 && col < 32;  // one whole tile
+      // Each term alone as well: pixels where only the depth or only the alpha term has a gradient.
+      if (zero_row || zero_tile || !keep(rng)) w.depth.at(0, row, col) = 0.0;
+      if (zero_row || zero_tile || !keep(rng)) w.alpha.at(0, row, col) = 0.0;
+    }
+  }
+  for (const auto kernels : {RenderOptions::Kernels::kAuto, RenderOptions::Kernels::kBaseline}) {
+    RenderOptions opt;
+    opt.features = false;
+    opt.depth = opt.alpha = true;
+    opt.depth_measure = DepthMeasure::kAltitude;
+    opt.kernels = kernels;
+    auto loss = [&]() {
+      const RenderOutputs<double> out = Render(s, cam, opt);
+      return Dot(out.depth, w.depth) + Dot(out.alpha, w.alpha);
+    };
+    RenderState<double> st;
+    Render(s, cam, opt, &st);
+    RenderGrads<double> g;
+    RenderBackward(s, cam, opt, st, w, &g);
+    ExpectSurfelGradsMatch(kernels == RenderOptions::Kernels::kAuto ? "sparse" : "sparse baseline", &s, g.surfels,
+                           loss, false);
+    Eigen::Vector2d b = cam.b;
+    auto loss_b = [&]() {
+      cam.b = b;
+      return loss();
+    };
+    Eigen::Vector2d analytic_b = g.b;
+    ExpectBlockMatches("sparse b", &b, analytic_b, loss_b);
+    cam.b = b;
+  }
+}
+
+// A render without features gives the same depth and alpha as one with them, and a backward without a feature
+// gradient the same surfel gradients as one with a zero feature gradient (the kernels without feature channels
+// against the ones with them).
+TEST(RasterizerNoFeatures, SameOutputsAndGradientsAsWithZeroFeatureTerms) {
+  const AffineCamera cam = testing::TestCamera(48, 40);
+  testing::SceneOptions so;
+  so.count = 200;
+  so.channels = 3;
+  const Surfels<float> s = testing::RandomScene(cam, so, satsplat::testing::TestSeed()).Cast<float>();
+  RenderOptions with, without;
+  with.features = without.features = true;
+  with.depth = with.alpha = without.depth = without.alpha = true;
+  without.features = false;
+  RenderState<float> st_with, st_without;
+  const RenderOutputs<float> a = Render(s, cam, with, &st_with);
+  const RenderOutputs<float> b = Render(s, cam, without, &st_without);
+  EXPECT_TRUE(b.features.empty());
+  EXPECT_EQ(a.depth.data, b.depth.data);
+  EXPECT_EQ(a.alpha.data, b.alpha.data);
+  OutputGrads<float> og;
+  og.depth = a.depth;
+  og.alpha = a.alpha;
+  RenderGrads<float> g_without, g_with;
+  RenderBackward(s, cam, without, st_without, og, &g_without);
+  og.features = Image<float>(3, cam.height, cam.width, 0.0f);
+  RenderBackward(s, cam, with, st_with, og, &g_with);
+  EXPECT_EQ(g_with.surfels.means_in_tile, g_without.surfels.means_in_tile);
+  EXPECT_EQ(g_with.surfels.quats, g_without.surfels.quats);
+  EXPECT_EQ(g_with.surfels.log_scales, g_without.surfels.log_scales);
+  EXPECT_EQ(g_with.surfels.opacity_logits, g_without.surfels.opacity_logits);
+  EXPECT_TRUE(g_without.surfels.features.isZero(0));
+  EXPECT_GT(g_without.surfels.means_in_tile.cwiseAbs().sum(), 0.0f);
+}
+
 INSTANTIATE_TEST_SUITE_P(
     Outputs, RasterizerGradTest,
     ::testing::Values(Case{kFeatures, DepthMeasure::kViewDepth}, Case{kDepth, DepthMeasure::kViewDepth},
