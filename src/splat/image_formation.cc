@@ -5,6 +5,7 @@
 #include <cmath>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 namespace satsplat::splat {
 
@@ -107,6 +108,9 @@ RenderOptions MainRenderOptions(const ImageFormationOptions& options) {
   mo.deterministic = options.deterministic;
   return mo;
 }
+
+// Rows per block of the backward's per-pixel loop (the blocks' sums are added in block order).
+constexpr int kBackwardRowBlock = 8;
 
 template <typename T>
 void CheckRadiometry(const Radiometry& r) {
@@ -217,54 +221,83 @@ void RenderSatelliteViewBackward(const Surfels<T>& surfels, const AffineCamera& 
   main_g.depth = Image<T>(1, h, w);
   OutputGrads<T> sun_g;
   sun_g.depth = Image<T>(1, S.height, S.width);
+  // Per block of kBackwardRowBlock rows in parallel: the per-pixel gradients, the radiometry's and q's partial
+  // sums, and dL/dD_sun per pixel; then, in pixel order on one thread, the scatter of dL/dD_sun into the sun image
+  // and the blocks' sums in block order (deterministic on any thread count).
+  const int blocks = (h + kBackwardRowBlock - 1) / kBackwardRowBlock;
+  struct BlockSums {
+    Eigen::Matrix3d gain = Eigen::Matrix3d::Zero();
+    Eigen::Vector3d bias = Eigen::Vector3d::Zero(), ambient = Eigen::Vector3d::Zero();
+    Eigen::Vector2d q = Eigen::Vector2d::Zero();
+  };
+  std::vector<BlockSums> sums(static_cast<std::size_t>(blocks));
+  Image<T> g_sun_at_pixel(1, h, w);  // dL/dD_sun, 0 where the pixel is lit
+#pragma omp parallel for schedule(static) if (h * w >= 16384)
+  for (int blk = 0; blk < blocks; ++blk) {
+    BlockSums& bs = sums[static_cast<std::size_t>(blk)];
+    for (int row = blk * kBackwardRowBlock; row < std::min(h, (blk + 1) * kBackwardRowBlock); ++row) {
+      for (int col = 0; col < w; ++col) {
+        const T a = v.altitude.at(0, row, col);
+        const T vis = v.visibility.at(0, row, col);
+        const T d = v.sun_altitude_at_pixel.at(0, row, col);
+        Eigen::Matrix<T, 3, 1> alb(v.albedo.at(0, row, col), v.albedo.at(1, row, col), v.albedo.at(2, row, col));
+        const Eigen::Matrix<T, 3, 1> corrected = C * alb + bias;
+        Eigen::Matrix<T, 3, 1> g_corr;
+        T g_vis = grad_visibility.empty() ? T(0) : grad_visibility.at(0, row, col);
+        for (int c = 0; c < 3; ++c) {
+          const T gr = grad_rendered.at(c, row, col);
+          const T shade = vis + (T(1) - vis) * la[c];
+          g_corr[c] = gr * shade;
+          const T g_shade = gr * corrected[c];
+          bs.ambient[c] += static_cast<double>(g_shade * (T(1) - vis));
+          g_vis += g_shade * (T(1) - la[c]);
+        }
+        bs.bias += g_corr.template cast<double>();
+        bs.gain += (g_corr * alb.transpose()).template cast<double>();
+        const Eigen::Matrix<T, 3, 1> g_alb = C.transpose() * g_corr;
+        for (int c = 0; c < 3; ++c) main_g.features.at(c, row, col) = g_alb[c];
+        T g_a = T(0);
+        if (d - a > T(0)) {
+          // V = exp(-rho (D - A))
+          const T g_excess = -rho * vis * g_vis;
+          g_a -= g_excess;
+          const T g_d = g_excess;
+          g_sun_at_pixel.at(0, row, col) = g_d;
+          const T qx = v.sun_pixel.at(0, row, col), qy = v.sun_pixel.at(1, row, col);
+          const Bilinear<T> bl = BilinearAt(qx, qy, S.width, S.height);
+          const T s00 = S.at(0, bl.y0, bl.x0), s01 = S.at(0, bl.y0, bl.x1);
+          const T s10 = S.at(0, bl.y1, bl.x0), s11 = S.at(0, bl.y1, bl.x1);
+          const T dd_dqx = (T(1) - bl.fy) * (s01 - s00) + bl.fy * (s11 - s10);
+          const T dd_dqy = (T(1) - bl.fx) * (s10 - s00) + bl.fx * (s11 - s01);
+          const Eigen::Vector2d g_q(static_cast<double>(g_d * dd_dqx), static_cast<double>(g_d * dd_dqy));
+          // q = K (x - b) + k A + b_sun
+          g_a += static_cast<T>(map.k.dot(g_q));
+          bs.q += g_q;
+        }
+        main_g.depth.at(0, row, col) = options.receiver_gradient ? g_a : T(0);
+      }
+    }
+  }
+  for (int row = 0; row < h; ++row) {
+    for (int col = 0; col < w; ++col) {
+      const T g_d = g_sun_at_pixel.at(0, row, col);
+      if (g_d == T(0)) continue;
+      const Bilinear<T> bl =
+          BilinearAt(v.sun_pixel.at(0, row, col), v.sun_pixel.at(1, row, col), S.width, S.height);
+      sun_g.depth.at(0, bl.y0, bl.x0) += g_d * (T(1) - bl.fy) * (T(1) - bl.fx);
+      sun_g.depth.at(0, bl.y0, bl.x1) += g_d * (T(1) - bl.fy) * bl.fx;
+      sun_g.depth.at(0, bl.y1, bl.x0) += g_d * bl.fy * (T(1) - bl.fx);
+      sun_g.depth.at(0, bl.y1, bl.x1) += g_d * bl.fy * bl.fx;
+    }
+  }
   Eigen::Matrix3d g_gain = Eigen::Matrix3d::Zero();
   Eigen::Vector3d g_bias = Eigen::Vector3d::Zero(), g_ambient = Eigen::Vector3d::Zero();
   Eigen::Vector2d g_q_sum = Eigen::Vector2d::Zero();
-  // Sequential over pixels: the sun-image scatter and the radiometry sums stay deterministic.
-  for (int row = 0; row < h; ++row) {
-    for (int col = 0; col < w; ++col) {
-      const T a = v.altitude.at(0, row, col);
-      const T vis = v.visibility.at(0, row, col);
-      const T d = v.sun_altitude_at_pixel.at(0, row, col);
-      Eigen::Matrix<T, 3, 1> alb(v.albedo.at(0, row, col), v.albedo.at(1, row, col), v.albedo.at(2, row, col));
-      const Eigen::Matrix<T, 3, 1> corrected = C * alb + bias;
-      Eigen::Matrix<T, 3, 1> g_corr;
-      T g_vis = grad_visibility.empty() ? T(0) : grad_visibility.at(0, row, col);
-      for (int c = 0; c < 3; ++c) {
-        const T gr = grad_rendered.at(c, row, col);
-        const T shade = vis + (T(1) - vis) * la[c];
-        g_corr[c] = gr * shade;
-        const T g_shade = gr * corrected[c];
-        g_ambient[c] += static_cast<double>(g_shade * (T(1) - vis));
-        g_vis += g_shade * (T(1) - la[c]);
-      }
-      g_bias += g_corr.template cast<double>();
-      g_gain += (g_corr * alb.transpose()).template cast<double>();
-      const Eigen::Matrix<T, 3, 1> g_alb = C.transpose() * g_corr;
-      for (int c = 0; c < 3; ++c) main_g.features.at(c, row, col) = g_alb[c];
-      T g_a = T(0);
-      if (d - a > T(0)) {
-        // V = exp(-rho (D - A))
-        const T g_excess = -rho * vis * g_vis;
-        g_a -= g_excess;
-        const T g_d = g_excess;
-        const T qx = v.sun_pixel.at(0, row, col), qy = v.sun_pixel.at(1, row, col);
-        const Bilinear<T> bl = BilinearAt(qx, qy, S.width, S.height);
-        const T s00 = S.at(0, bl.y0, bl.x0), s01 = S.at(0, bl.y0, bl.x1);
-        const T s10 = S.at(0, bl.y1, bl.x0), s11 = S.at(0, bl.y1, bl.x1);
-        sun_g.depth.at(0, bl.y0, bl.x0) += g_d * (T(1) - bl.fy) * (T(1) - bl.fx);
-        sun_g.depth.at(0, bl.y0, bl.x1) += g_d * (T(1) - bl.fy) * bl.fx;
-        sun_g.depth.at(0, bl.y1, bl.x0) += g_d * bl.fy * (T(1) - bl.fx);
-        sun_g.depth.at(0, bl.y1, bl.x1) += g_d * bl.fy * bl.fx;
-        const T dd_dqx = (T(1) - bl.fy) * (s01 - s00) + bl.fy * (s11 - s10);
-        const T dd_dqy = (T(1) - bl.fx) * (s10 - s00) + bl.fx * (s11 - s01);
-        const Eigen::Vector2d g_q(static_cast<double>(g_d * dd_dqx), static_cast<double>(g_d * dd_dqy));
-        // q = K (x - b) + k A + b_sun
-        g_a += static_cast<T>(map.k.dot(g_q));
-        g_q_sum += g_q;
-      }
-      main_g.depth.at(0, row, col) = options.receiver_gradient ? g_a : T(0);
-    }
+  for (const BlockSums& bs : sums) {
+    g_gain += bs.gain;
+    g_bias += bs.bias;
+    g_ambient += bs.ambient;
+    g_q_sum += bs.q;
   }
   if (options.median_receiver) {
     main_g.median = std::move(main_g.depth);
