@@ -481,6 +481,9 @@ double ShadowEntropyLoss(const Image<T>& visibility, const NonDeduced<Image<T>>*
   return PerPixelMean("ShadowEntropyLoss", visibility, mask, grad, entropy, d_entropy);
 }
 
+// Logits per block of OpacityEntropyLoss's sum (blocks added in order: the same sum on any thread count).
+constexpr Eigen::Index kEntropyBlock = 4096;
+
 template <typename T>
 double OpacityEntropyLoss(const Eigen::Matrix<T, Eigen::Dynamic, 1>& opacity_logits,
                           NonDeduced<Eigen::Matrix<T, Eigen::Dynamic, 1>>* grad) {
@@ -488,17 +491,31 @@ double OpacityEntropyLoss(const Eigen::Matrix<T, Eigen::Dynamic, 1>& opacity_log
   if (grad != nullptr) grad->setZero(n);
   if (n == 0) return 0.0;
   // With o = sigmoid(l): -log o = softplus(-l), -log(1 - o) = softplus(l), so H = o softplus(-l) +
-  // (1 - o) softplus(l), and dH/dl = log((1 - o) / o) o (1 - o) = -l o (1 - o).
-  const auto softplus = [](double x) { return x > 0 ? x + std::log1p(std::exp(-x)) : std::log1p(std::exp(x)); };
-  double sum = 0.0;
-  const double norm = 1.0 / static_cast<double>(n);
+  // (1 - o) softplus(l), and dH/dl = log((1 - o) / o) o (1 - o) = -l o (1 - o). With e = exp(-|l|) and
+  // L = log1p(e): softplus(+-l) = max(+-l, 0) + L and o = 1 / (1 + e) or e / (1 + e), one exp and one log1p a
+  // logit. In blocks of kEntropyBlock logits on the threads, the blocks' sums added in order (any thread count).
   for (Eigen::Index i = 0; i < n; ++i) {
     const double l = static_cast<double>(opacity_logits[i]);
     if (!std::isfinite(l)) Fail("optim::OpacityEntropyLoss: logit {} is {}", i, l);
-    const double o = l >= 0 ? 1.0 / (1.0 + std::exp(-l)) : std::exp(l) / (1.0 + std::exp(l));
-    sum += o * softplus(-l) + (1.0 - o) * softplus(l);
-    if (grad != nullptr) (*grad)[i] = static_cast<T>(-l * o * (1.0 - o) * norm);
   }
+  const double norm = 1.0 / static_cast<double>(n);
+  const Eigen::Index blocks = (n + kEntropyBlock - 1) / kEntropyBlock;
+  std::vector<double> block_sum(static_cast<std::size_t>(blocks), 0.0);
+#pragma omp parallel for schedule(static) if (n >= 4 * kEntropyBlock)
+  for (Eigen::Index blk = 0; blk < blocks; ++blk) {
+    double part = 0.0;
+    for (Eigen::Index i = blk * kEntropyBlock; i < std::min(n, (blk + 1) * kEntropyBlock); ++i) {
+      const double l = static_cast<double>(opacity_logits[i]);
+      const double e = std::exp(-std::abs(l));
+      const double log1p_e = std::log1p(e);
+      const double o = l >= 0 ? 1.0 / (1.0 + e) : e / (1.0 + e);
+      part += o * (std::max(-l, 0.0) + log1p_e) + (1.0 - o) * (std::max(l, 0.0) + log1p_e);
+      if (grad != nullptr) (*grad)[i] = static_cast<T>(-l * o * (1.0 - o) * norm);
+    }
+    block_sum[static_cast<std::size_t>(blk)] = part;
+  }
+  double sum = 0.0;
+  for (const double part : block_sum) sum += part;
   return sum * norm;
 }
 

@@ -180,7 +180,7 @@ std::int64_t ForwardTile(const Surfels<T>& surfels, int tile, int width, int hei
     const ProjectedSurfel<T>& s = st->binned[k];
     const PixelRect r = SurfelRect(s, box.c0, box.c1 - 1, box.r0, box.r1 - 1);
     if (r.empty()) continue;
-    const T* f = st->binned_features.data() + static_cast<std::ptrdiff_t>(k) * channels;
+    const T* f = st->binned_features.data() + static_cast<std::ptrdiff_t>(k) * FeatureCount<kC>(channels);
     const RowSpanner spanner(s);
     for (int row = r.r0; row <= r.r1; ++row) {
       if (row_active[row - box.r0] == 0) continue;
@@ -432,7 +432,7 @@ void BackwardAllTiles(const Surfels<T>& surfels, int width, int height, const Re
         const ProjectedSurfel<T>& s = st.binned[k];
         const PixelRect r = SurfelRect(s, box.c0, box.c1 - 1, box.r0, box.r1 - 1);
         if (r.empty()) continue;
-        const T* f = st.binned_features.data() + static_cast<std::ptrdiff_t>(k) * channels;
+        const T* f = st.binned_features.data() + static_cast<std::ptrdiff_t>(k) * FeatureCount<kC>(channels);
         ProjectedGrad<T> pg;
         ZeroProjectedGrad(&pg);
         std::fill(sc.d_feat.begin(), sc.d_feat.end(), T(0));

@@ -84,8 +84,8 @@ auto OrderedBits(T v) {
 }
 
 // Indices of the surfels with a non-empty rect in (centre depth, index) order: a stable LSD radix sort of the
-// depths' ordered bits, 8 bits a pass, starting from index order (so ties keep index order); passes where every
-// key has the same digit are skipped.
+// depths' ordered bits, kRadixBits a pass (two passes for float), starting from index order (so ties keep index
+// order); passes where every key has the same digit are skipped.
 template <typename T>
 std::vector<int> DepthOrder(const std::vector<ProjectedSurfel<T>>& proj, const std::vector<PixelRect>& tile_rect) {
   using U = decltype(OrderedBits(T(0)));
@@ -100,9 +100,11 @@ std::vector<int> DepthOrder(const std::vector<ProjectedSurfel<T>>& proj, const s
   }
   next.resize(order.size());
   next_keys.resize(order.size());
-  constexpr int kRadixBits = 8, kBuckets = 1 << kRadixBits;
+  constexpr int kRadixBits = 16, kBuckets = 1 << kRadixBits;
+  std::vector<std::size_t> count_buffer(kBuckets + 1);
+  std::size_t* count = count_buffer.data();
   for (int shift = 0; shift < static_cast<int>(8 * sizeof(U)); shift += kRadixBits) {
-    std::size_t count[kBuckets + 1] = {};
+    std::fill(count_buffer.begin(), count_buffer.end(), std::size_t(0));
     for (const U k : keys) ++count[((k >> shift) & (kBuckets - 1)) + 1];
     if (std::find(count + 1, count + kBuckets + 1, keys.size()) != count + kBuckets + 1) continue;  // one digit
     for (int b = 0; b < kBuckets; ++b) count[b + 1] += count[b];
@@ -120,9 +122,12 @@ std::vector<int> DepthOrder(const std::vector<ProjectedSurfel<T>>& proj, const s
 // Binning: each surfel's tile rect, then a counting sort of the (surfel, tile) pairs by tile that visits the
 // surfels in (centre depth, index) order, so that each tile's list comes out depth-sorted (the dense
 // reference's order: depth, ties by index) without a sort per tile. The same pass records each surfel's entries
-// (a CSR, in ascending entry order) for the backward's per-surfel reduction.
+// (a CSR, in ascending entry order) for the backward's per-surfel reduction. Then the projected surfels (and
+// their features when `gather_features`) are gathered in entry order: the tile loops (forward and backward) then
+// read memory sequentially instead of jumping through the surfel arrays (a cache miss per entry otherwise).
 template <typename T>
-void BinSurfels(const std::vector<ProjectedSurfel<T>>& proj, int width, int height, RenderState<T>* st) {
+void BinSurfels(const Surfels<T>& surfels, const std::vector<ProjectedSurfel<T>>& proj, int width, int height,
+                bool gather_features, RenderState<T>* st) {
   const int n = static_cast<int>(proj.size());
   const int tiles = st->tiles_x * st->tiles_y;
   std::vector<PixelRect> tile_rect(static_cast<std::size_t>(n));
@@ -139,22 +144,20 @@ void BinSurfels(const std::vector<ProjectedSurfel<T>>& proj, int width, int heig
     tile_rect[i] = t;
   }
   std::vector<int> count(static_cast<std::size_t>(tiles) + 1, 0);
+  st->surfel_entry_begin.assign(static_cast<std::size_t>(n) + 1, 0);
   for (int i = 0; i < n; ++i) {
     const PixelRect& t = tile_rect[i];
     for (int ty = t.r0; ty <= t.r1; ++ty)
       for (int tx = t.c0; tx <= t.c1; ++tx) ++count[ty * st->tiles_x + tx];
+    const int area = t.empty() ? 0 : (t.c1 - t.c0 + 1) * (t.r1 - t.r0 + 1);
+    st->surfel_entry_begin[i + 1] = st->surfel_entry_begin[i] + area;
   }
   st->tile_begin.assign(static_cast<std::size_t>(tiles) + 1, 0);
   for (int k = 0; k < tiles; ++k) st->tile_begin[k + 1] = st->tile_begin[k] + count[k];
   std::copy(st->tile_begin.begin(), st->tile_begin.end() - 1, count.begin());
-  st->entries.resize(static_cast<std::size_t>(st->tile_begin[tiles]));
-  st->surfel_entry_begin.assign(static_cast<std::size_t>(n) + 1, 0);
-  for (int i = 0; i < n; ++i) {
-    const PixelRect& t = tile_rect[i];
-    const int area = t.empty() ? 0 : (t.c1 - t.c0 + 1) * (t.r1 - t.r0 + 1);
-    st->surfel_entry_begin[i + 1] = st->surfel_entry_begin[i] + area;
-  }
-  st->surfel_entries.resize(st->entries.size());
+  const std::size_t n_entries = static_cast<std::size_t>(st->tile_begin[tiles]);
+  st->entries.resize(n_entries);
+  st->surfel_entries.resize(n_entries);
   for (const int i : DepthOrder(proj, tile_rect)) {
     const PixelRect& t = tile_rect[i];
     int j = st->surfel_entry_begin[i];
@@ -166,6 +169,17 @@ void BinSurfels(const std::vector<ProjectedSurfel<T>>& proj, int width, int heig
         st->surfel_entries[j++] = k;
       }
     }
+  }
+  const int channels = gather_features ? surfels.channels() : 0;
+  st->binned.resize(n_entries);
+  st->binned_features.resize(n_entries * static_cast<std::size_t>(channels));
+  const std::int64_t ne = static_cast<std::int64_t>(n_entries);
+#pragma omp parallel for schedule(static) if (ne >= kMinParallelSurfels)
+  for (std::int64_t k = 0; k < ne; ++k) {
+    const int i = st->entries[static_cast<std::size_t>(k)];
+    st->binned[static_cast<std::size_t>(k)] = proj[static_cast<std::size_t>(i)];
+    for (int c = 0; c < channels; ++c)
+      st->binned_features[static_cast<std::size_t>(k) * channels + c] = surfels.features(i, c);
   }
 }
 
@@ -260,22 +274,8 @@ RenderOutputs<T> Render(const Surfels<T>& surfels, const AffineCamera& camera, c
   st.tiles_y = (height + kTileSize - 1) / kTileSize;
   st.camera = MakePairCamera<T>(camera, options.depth_measure);
   ProjectAll(surfels, st.camera, &st.projected);
-  BinSurfels(st.projected, width, height, &st);
-  // Gather the projected surfels and their features in entry order: the tile loops (forward and backward) then
-  // read memory sequentially instead of jumping through the surfel arrays (a cache miss per entry otherwise).
-  const std::size_t n_entries = st.entries.size();
-  st.binned.resize(n_entries);
-  st.binned_features.resize(n_entries * static_cast<std::size_t>(channels));
-  {
-    const std::int64_t ne = static_cast<std::int64_t>(n_entries);
-#pragma omp parallel for schedule(static) if (ne >= kMinParallelSurfels)
-    for (std::int64_t k = 0; k < ne; ++k) {
-      const int i = st.entries[static_cast<std::size_t>(k)];
-      st.binned[static_cast<std::size_t>(k)] = st.projected[static_cast<std::size_t>(i)];
-      for (int c = 0; c < channels; ++c)
-        st.binned_features[static_cast<std::size_t>(k) * channels + c] = surfels.features(i, c);
-    }
-  }
+  // Features are gathered only for a render that blends them (a backward with feature gradients needs them).
+  BinSurfels(surfels, st.projected, width, height, options.features, &st);
   const double t_binned = omp_get_wtime();
   st.setup_seconds = t_binned - t_start;
 
@@ -333,6 +333,10 @@ void RenderBackward(const Surfels<T>& surfels, const AffineCamera& camera, const
   if (!og.distortion.empty() && st.blended_depth2.empty()) {
     throw std::invalid_argument("splat::RenderBackward: distortion gradient without a distortion forward");
   }
+  if (!og.features.empty() &&
+      st.binned_features.size() != st.entries.size() * static_cast<std::size_t>(channels)) {
+    throw std::invalid_argument("splat::RenderBackward: feature gradient without a features forward");
+  }
   if (stats != nullptr && (static_cast<int>(stats->grad2d_norm_sum.size()) != n ||
                            static_cast<int>(stats->visible_count.size()) != n)) {
     throw std::invalid_argument("splat::RenderBackward: DensifyStats not sized to the surfel count");
@@ -363,6 +367,7 @@ void RenderBackward(const Surfels<T>& surfels, const AffineCamera& camera, const
   if (options.deterministic) {
 #pragma omp parallel for schedule(static) if (n >= kMinParallelSurfels)
     for (int i = 0; i < n; ++i) {
+      if (surfel_begin[i] == surfel_begin[i + 1]) continue;  // invisible: its row is never read
       T* a = surfel_acc.get() + static_cast<std::size_t>(i) * stride;
       std::fill_n(a, stride, T(0));
       for (int e = surfel_begin[i]; e < surfel_begin[i + 1]; ++e) {
