@@ -164,6 +164,146 @@ int ForwardSpan(const ProjectedSurfel<T>& surfel, const T* f, int channels, int 
   return stopped;
 }
 
+#if defined(SATSPLAT_KERNEL_VECTOR_SPANS)
+// ---- Explicit 8-lane float spans (the AVX2 copy only; the baseline copy keeps the scalar loops above as the
+// reference they are tested against). GCC vector extensions: one surfel against 8 pixels of a tile row, the lanes
+// outside the span masked off (a lane outside the span does nothing, as EvalPair keeps no pixel outside it). The
+// arithmetic is ForwardSpan's and EvalPairBranchless's, operation for operation.
+using V8f = float __attribute__((vector_size(32)));
+using V8i = int __attribute__((vector_size(32)));
+constexpr int kLanes = 8;
+static_assert(kTileSize == 2 * kLanes, "a tile row is two 8-lane groups");
+
+inline V8f Load8(const float* p) {
+  V8f v;
+  __builtin_memcpy(&v, p, sizeof v);
+  return v;
+}
+inline V8i Load8(const int* p) {
+  V8i v;
+  __builtin_memcpy(&v, p, sizeof v);
+  return v;
+}
+inline void Store8(float* p, V8f v) { __builtin_memcpy(p, &v, sizeof v); }
+inline void Store8(int* p, V8i v) { __builtin_memcpy(p, &v, sizeof v); }
+inline V8f Splat(float x) { return V8f{x, x, x, x, x, x, x, x}; }
+inline V8i Splat(int x) { return V8i{x, x, x, x, x, x, x, x}; }
+
+// FastExpNonPositive on 8 lanes.
+inline V8f FastExpNonPositive8(V8f x) {
+  x = x < Splat(-87.0f) ? Splat(-87.0f) : x;
+  const V8f t = x * 1.44269504088896341f;
+  const V8f r = (t + 12582912.0f) - 12582912.0f;
+  const V8f f = t - r;
+  V8f p = Splat(1.5403530393381608e-4f);
+  p = p * f + 1.3333558146428443e-3f;
+  p = p * f + 9.6181291076284772e-3f;
+  p = p * f + 5.5504108664821580e-2f;
+  p = p * f + 2.4022650695910071e-1f;
+  p = p * f + 6.9314718055994531e-1f;
+  p = p * f + 1.0f;
+  const V8i bits = (__builtin_convertvector(r, V8i) + 127) << 23;
+  V8f scale;
+  __builtin_memcpy(&scale, &bits, sizeof scale);
+  return p * scale;
+}
+
+// EvalPairBranchless on 8 pixels (px0 + lane, py).
+struct PairEval8 {
+  V8f dx, u, v, g, alpha, value;
+  float dy;
+  V8i lowpass, clamped;  // lane masks (-1 true, 0 false)
+};
+
+inline void EvalPair8(const ProjectedSurfel<float>& s, float px0, float py, PairEval8* e) {
+  const V8f lane = {0.0f, 1.0f, 2.0f, 3.0f, 4.0f, 5.0f, 6.0f, 7.0f};
+  const V8f dx = (Splat(px0) + lane) - s.x0[0];
+  const float dy = py - s.x0[1];
+  const V8f u = s.minv[0] * dx + s.minv[1] * dy;
+  const V8f v = s.minv[2] * dx + s.minv[3] * dy;
+  const V8f rho3 = u * u + v * v;
+  const V8f rho2 = (dx * dx + dy * dy) * static_cast<float>(1.0 / (kLowPassSigmaPx * kLowPassSigmaPx));
+  const V8i lowpass = Splat(s.degenerate != 0 ? -1 : 0) | (rho2 < rho3);
+  const V8f rho = lowpass ? rho2 : rho3;
+  const V8f g = FastExpNonPositive8(-0.5f * rho);
+  const V8f a = s.opacity * g;
+  const V8i keep = (rho <= s.rho_cut) & (a >= static_cast<float>(kAlphaMin));
+  const V8i clamped = a > static_cast<float>(kAlphaMax);
+  e->dx = dx;
+  e->dy = dy;
+  e->u = u;
+  e->v = v;
+  e->g = g;
+  e->alpha = keep ? (clamped ? Splat(static_cast<float>(kAlphaMax)) : a) : Splat(0.0f);
+  e->lowpass = lowpass;
+  e->clamped = clamped;
+  e->value = lowpass ? Splat(s.value0) : s.value0 + s.value_uv[0] * u + s.value_uv[1] * v;
+}
+
+// Lanes jlo..jhi of the group starting at column lane 0 (masks).
+inline V8i LaneMask(int jlo, int jhi) {
+  const V8i lane = {0, 1, 2, 3, 4, 5, 6, 7};
+  return (lane >= jlo) & (lane <= jhi);
+}
+
+// Calls fn(g0, jlo, jhi) for the 8-lane groups that cover the tile-row columns [lo, hi]: one group starting at
+// min(lo, kTileSize - kLanes) when the span fits in it, else the row's two groups.
+template <typename Fn>
+inline void ForEachGroup(int lo, int hi, Fn&& fn) {
+  const int start = std::min(lo, kTileSize - kLanes);
+  if (hi < start + kLanes) {
+    fn(start, lo - start, hi - start);
+    return;
+  }
+  fn(0, lo, kLanes - 1);
+  fn(kLanes, 0, hi - kLanes);
+}
+
+// ForwardSpan on the lanes jlo..jhi of the 8 pixels [j0, j0 + 8) of a tile row (px0: the column of lane 0).
+template <int kC, bool kExtras>
+int ForwardGroup8(const ProjectedSurfel<float>& s, const float* f, int channels, int rank, float px0, float py,
+                  int j0, int jlo, int jhi, ForwardScratch<float>* sc) {
+  const int nc = FeatureCount<kC>(channels);
+  PairEval8 e;
+  EvalPair8(s, px0, py, &e);
+  float* trans = sc->trans.data() + j0;
+  int* done_p = sc->done.data() + j0;
+  const V8f t_before = Load8(trans);
+  const V8i done = Load8(done_p);
+  const V8f t_after = t_before * (1.0f - e.alpha);
+  const V8i ok = LaneMask(jlo, jhi) & (e.alpha > 0.0f) & (done == 0);
+  const V8i stop = ok & (t_after < static_cast<float>(kTransmittanceMin));
+  const V8i blend = ok & ~stop;
+  Store8(done_p, stop ? Splat(1) : done);
+  const V8f w = blend ? e.alpha * t_before : Splat(0.0f);
+  for (int c = 0; c < nc; ++c) {
+    float* feat = sc->feat.data() + c * kTilePixels + j0;
+    Store8(feat, Load8(feat) + w * f[c]);
+  }
+  float* val = sc->val.data() + j0;
+  Store8(val, Load8(val) + w * e.value);
+  if constexpr (kExtras) {
+    float* val2 = sc->val2.data() + j0;
+    Store8(val2, Load8(val2) + w * e.value * e.value);
+    for (int c = 0; c < 3; ++c) {
+      float* nrm = sc->nrm.data() + c * kTilePixels + j0;
+      Store8(nrm, Load8(nrm) + w * s.normal[c]);
+    }
+    const V8i is_median = blend & (t_before > 0.5f);
+    float* med = sc->med.data() + j0;
+    int* medrank = sc->medrank.data() + j0;
+    Store8(med, is_median ? e.value : Load8(med));
+    Store8(medrank, is_median ? Splat(rank) : Load8(medrank));
+  }
+  Store8(trans, blend ? t_after : t_before);
+  int* ncontrib = sc->ncontrib.data() + j0;
+  Store8(ncontrib, blend ? Splat(rank + 1) : Load8(ncontrib));
+  int stopped = 0;
+  for (int k = 0; k < kLanes; ++k) stopped += stop[k] != 0 ? 1 : 0;
+  return stopped;
+}
+#endif  // SATSPLAT_KERNEL_VECTOR_SPANS
+
 template <typename T, int kC, bool kExtras>
 std::int64_t ForwardTile(const Surfels<T>& surfels, int tile, int width, int height, const RenderOptions& options,
                          RenderState<T>* st, RenderOutputs<T>* out, ForwardScratch<T>* sc) {
@@ -187,9 +327,20 @@ std::int64_t ForwardTile(const Surfels<T>& surfels, int tile, int width, int hei
       int lo = r.c0, hi = r.c1;
       if (!spanner.Clip(row, &lo, &hi)) continue;
       pairs += hi - lo + 1;
-      const int stopped = ForwardSpan<T, kC, kExtras>(s, f, channels, k - begin, static_cast<T>(lo),
-                                                      static_cast<T>(row), (row - box.r0) * kTileSize + (lo - box.c0),
-                                                      hi - lo + 1, sc);
+      int stopped = 0;
+#if defined(SATSPLAT_KERNEL_VECTOR_SPANS)
+      if constexpr (std::is_same_v<T, float>) {
+        const int row_offset = (row - box.r0) * kTileSize;
+        ForEachGroup(lo - box.c0, hi - box.c0, [&](int g0, int jlo, int jhi) {
+          stopped += ForwardGroup8<kC, kExtras>(s, f, channels, k - begin, static_cast<float>(box.c0 + g0),
+                                                static_cast<float>(row), row_offset + g0, jlo, jhi, sc);
+        });
+      } else
+#endif
+      {
+        stopped = ForwardSpan<T, kC, kExtras>(s, f, channels, k - begin, static_cast<T>(lo), static_cast<T>(row),
+                                              (row - box.r0) * kTileSize + (lo - box.c0), hi - lo + 1, sc);
+      }
       row_active[row - box.r0] -= stopped;
       active -= stopped;
     }
@@ -368,6 +519,114 @@ void BackwardSpan(const ProjectedSurfel<T>& surfel, const T* f, int channels, in
   }
 }
 
+#if defined(SATSPLAT_KERNEL_VECTOR_SPANS)
+inline float SumLanes(V8f v) {
+  float sum = 0.0f;
+  for (int k = 0; k < kLanes; ++k) sum += v[k];
+  return sum;
+}
+
+// A surfel's gradient sums over one tile, per lane (added lane by lane once the surfel's rows are done).
+struct GradAcc8 {
+  V8f x0[2], minv[4], opacity, value0, value_uv[2], normal[3], feat[kSpecialisedChannels];
+  GradAcc8() {
+    const V8f z = Splat(0.0f);
+    x0[0] = x0[1] = z;
+    minv[0] = minv[1] = minv[2] = minv[3] = z;
+    opacity = value0 = value_uv[0] = value_uv[1] = z;
+    normal[0] = normal[1] = normal[2] = z;
+    feat[0] = feat[1] = feat[2] = z;
+  }
+  // Adds the lanes' sums into pg and (the specialised channels) d_feat.
+  void AddTo(ProjectedGrad<float>* pg, float* d_feat, int feat_channels) const {
+    for (int k = 0; k < 2; ++k) pg->x0[k] += SumLanes(x0[k]);
+    for (int k = 0; k < 4; ++k) pg->minv[k] += SumLanes(minv[k]);
+    pg->opacity += SumLanes(opacity);
+    pg->value0 += SumLanes(value0);
+    for (int k = 0; k < 2; ++k) pg->value_uv[k] += SumLanes(value_uv[k]);
+    for (int k = 0; k < 3; ++k) pg->normal[k] += SumLanes(normal[k]);
+    for (int c = 0; c < feat_channels; ++c) d_feat[c] += SumLanes(feat[c]);
+  }
+};
+
+// BackwardSpan on the lanes jlo..jhi of the 8 pixels [j0, j0 + 8) of a tile row (px0: the column of lane 0),
+// operation for operation; the per-surfel sums go to the lanes of *ga (the generic channel count's feature
+// gradients straight to d_feat).
+template <int kC, bool kExtras>
+void BackwardGroup8(const ProjectedSurfel<float>& s, const float* f, int channels, int rank, float px0, float py,
+                    int j0, int jlo, int jhi, BackwardScratch<float>* sc, GradAcc8* ga, float* d_feat) {
+  const int nc = FeatureCount<kC>(channels);
+  PairEval8 e;
+  EvalPair8(s, px0, py, &e);
+  float* trans_p = sc->trans.data() + j0;
+  float* acc_p = sc->acc.data() + j0;
+  const V8f g_val = Load8(sc->g_val.data() + j0);
+  const V8f g_alpha = Load8(sc->g_alpha.data() + j0);
+  const V8i ncontrib = Load8(sc->ncontrib.data() + j0);
+  const V8i valid = LaneMask(jlo, jhi) & (e.alpha > 0.0f) & (Splat(rank) < ncontrib);
+  const V8f alpha = valid ? e.alpha : Splat(0.0f);
+  const V8f inv_one_minus = 1.0f / (1.0f - alpha);
+  const V8f t_before = Load8(trans_p) * inv_one_minus;
+  const V8f w = alpha * t_before;
+  V8f dot = g_alpha + g_val * e.value;
+  V8f g_feat[kC > 0 ? kC : 1];
+  if constexpr (kC > 0) {
+    for (int c = 0; c < kC; ++c) {
+      g_feat[c] = Load8(sc->g_feat.data() + c * kTilePixels + j0);
+      dot += g_feat[c] * f[c];
+    }
+  } else if constexpr (kC == 0) {
+    for (int c = 0; c < nc; ++c) dot += Load8(sc->g_feat.data() + c * kTilePixels + j0) * f[c];
+  }
+  V8f dl_dvalue = w * g_val;
+  if constexpr (kExtras) {
+    const V8f g_val2 = Load8(sc->g_val2.data() + j0);
+    const V8f g_n0 = Load8(sc->g_nrm.data() + j0);
+    const V8f g_n1 = Load8(sc->g_nrm.data() + kTilePixels + j0);
+    const V8f g_n2 = Load8(sc->g_nrm.data() + 2 * kTilePixels + j0);
+    const V8f g_med = Load8(sc->g_med.data() + j0);
+    const V8i medrank = Load8(sc->medrank.data() + j0);
+    dot += g_val2 * e.value * e.value + g_n0 * s.normal[0] + g_n1 * s.normal[1] + g_n2 * s.normal[2];
+    dl_dvalue += 2.0f * w * g_val2 * e.value + ((valid & (Splat(rank) == medrank)) ? g_med : Splat(0.0f));
+    ga->normal[0] += w * g_n0;
+    ga->normal[1] += w * g_n1;
+    ga->normal[2] += w * g_n2;
+  }
+  const V8f acc = Load8(acc_p);
+  const V8f dl_dalpha = valid ? t_before * dot - acc * inv_one_minus : Splat(0.0f);
+  Store8(acc_p, acc + w * dot);
+  Store8(trans_p, t_before);
+  if constexpr (kC > 0) {
+    for (int c = 0; c < kC; ++c) ga->feat[c] += w * g_feat[c];
+  }
+  // BackwardPair, branch-free.
+  const V8f live = e.clamped ? Splat(0.0f) : dl_dalpha;
+  const V8f dl_drho = -0.5f * s.opacity * e.g * live;
+  const V8f zero = Splat(0.0f);
+  const V8f g_u = e.lowpass ? zero : 2.0f * e.u * dl_drho + dl_dvalue * s.value_uv[0];
+  const V8f g_v = e.lowpass ? zero : 2.0f * e.v * dl_drho + dl_dvalue * s.value_uv[1];
+  const V8f k_lp = e.lowpass ? static_cast<float>(2.0 / (kLowPassSigmaPx * kLowPassSigmaPx)) * dl_drho : zero;
+  ga->opacity += live * e.g;
+  ga->value0 += dl_dvalue;
+  ga->value_uv[0] += e.lowpass ? zero : dl_dvalue * e.u;
+  ga->value_uv[1] += e.lowpass ? zero : dl_dvalue * e.v;
+  ga->minv[0] += g_u * e.dx;
+  ga->minv[1] += g_u * e.dy;
+  ga->minv[2] += g_v * e.dx;
+  ga->minv[3] += g_v * e.dy;
+  ga->x0[0] -= k_lp * e.dx + s.minv[0] * g_u + s.minv[2] * g_v;
+  ga->x0[1] -= k_lp * e.dy + s.minv[1] * g_u + s.minv[3] * g_v;
+  if constexpr (kC == 0) {
+    // Generic channel count: the feature gradients lane by lane from the restored transmittances.
+    for (int j = jlo; j <= jhi; ++j) {
+      if (valid[j] == 0) continue;
+      const float wj = e.alpha[j] * sc->trans[static_cast<std::size_t>(j0 + j)];
+      for (int c = 0; c < nc; ++c) d_feat[c] += wj * sc->g_feat[static_cast<std::size_t>(c * kTilePixels + j0 + j)];
+    }
+  }
+}
+#endif  // SATSPLAT_KERNEL_VECTOR_SPANS
+
 template <typename T, int kC, bool kExtras>
 void BackwardAllTiles(const Surfels<T>& surfels, int width, int height, const RenderOptions& options,
                       const RenderState<T>& st, const OutputGrads<T>& og, T* records, unsigned char* record_used,
@@ -437,18 +696,36 @@ void BackwardAllTiles(const Surfels<T>& surfels, int width, int height, const Re
         ZeroProjectedGrad(&pg);
         std::fill(sc.d_feat.begin(), sc.d_feat.end(), T(0));
         bool touched = false;
+#if defined(SATSPLAT_KERNEL_VECTOR_SPANS)
+        GradAcc8 ga;
+#endif
         const RowSpanner spanner(s);
         const int rank = k - begin;
         for (int row = r.r0; row <= r.r1; ++row) {
           if (rank >= row_last[row - box.r0]) continue;
           int lo = r.c0, hi = r.c1;
           if (!spanner.Clip(row, &lo, &hi)) continue;
-          BackwardSpan<T, kC, kExtras>(s, f, channels, k - begin, static_cast<T>(lo), static_cast<T>(row),
-                                       (row - box.r0) * kTileSize + (lo - box.c0), hi - lo + 1, &sc, &pg,
-                                       sc.d_feat.data());
+#if defined(SATSPLAT_KERNEL_VECTOR_SPANS)
+          if constexpr (std::is_same_v<T, float>) {
+            const int row_offset = (row - box.r0) * kTileSize;
+            ForEachGroup(lo - box.c0, hi - box.c0, [&](int g0, int jlo, int jhi) {
+              BackwardGroup8<kC, kExtras>(s, f, channels, rank, static_cast<float>(box.c0 + g0),
+                                          static_cast<float>(row), row_offset + g0, jlo, jhi, &sc, &ga,
+                                          sc.d_feat.data());
+            });
+          } else
+#endif
+          {
+            BackwardSpan<T, kC, kExtras>(s, f, channels, k - begin, static_cast<T>(lo), static_cast<T>(row),
+                                         (row - box.r0) * kTileSize + (lo - box.c0), hi - lo + 1, &sc, &pg,
+                                         sc.d_feat.data());
+          }
           touched = true;
         }
         if (!touched) continue;
+#if defined(SATSPLAT_KERNEL_VECTOR_SPANS)
+        if constexpr (std::is_same_v<T, float>) ga.AddTo(&pg, sc.d_feat.data(), kC > 0 ? kC : 0);
+#endif
         const T* pgv = &pg.x0[0];
         if (options.deterministic) {
           T* rec = records + static_cast<std::size_t>(k) * stride;

@@ -202,7 +202,9 @@ void AllocateOutputs(const RenderOptions& o, int channels, int h, int w, RenderO
 #pragma GCC push_options
 #pragma GCC target("avx2,fma")
 #define SATSPLAT_KERNEL_NS kernels_avx2
+#define SATSPLAT_KERNEL_VECTOR_SPANS 1
 #include "splat/raster_kernels.inc"
+#undef SATSPLAT_KERNEL_VECTOR_SPANS
 #undef SATSPLAT_KERNEL_NS
 #pragma GCC pop_options
 #endif

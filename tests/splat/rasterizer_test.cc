@@ -2,8 +2,12 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <random>
 #include <stdexcept>
+#include <string>
 
 #include "splat/test_scenes.h"
 #include "test_main.h"
@@ -259,6 +263,100 @@ TEST(RasterizerInputs, RejectsBadInputs) {
   EXPECT_THROW(Render(ok, bad, RenderOptions{}), std::invalid_argument);
   ok.means_in_tile(0, 0) = std::nanf("");
   EXPECT_THROW(Render(ok, cam, RenderOptions{}), std::invalid_argument);
+}
+
+// The dispatched float kernels (on an AVX2 CPU, explicit 8-lane spans) against the portable ones (the scalar
+// span loops, the reference): every output of the forward and every gradient block of the backward, for the
+// albedo channel count, a generic one and no features, with and without the extra outputs, on the random and the
+// hard scenes. On a CPU without AVX2 both are the portable kernels and the comparison is trivially equal.
+void ExpectGradsClose(const RenderGrads<float>& a, const RenderGrads<float>& b, const std::string& what) {
+  const auto close = [](const auto& x, const auto& y) {
+    const double scale = std::max(1e-6, static_cast<double>(y.cwiseAbs().maxCoeff()));
+    return static_cast<double>((x - y).cwiseAbs().maxCoeff()) / scale;
+  };
+  EXPECT_LT(close(a.surfels.means_in_tile, b.surfels.means_in_tile), 2e-4) << what << " means";
+  EXPECT_LT(close(a.surfels.quats, b.surfels.quats), 2e-4) << what << " quats";
+  EXPECT_LT(close(a.surfels.log_scales, b.surfels.log_scales), 2e-4) << what << " scales";
+  EXPECT_LT(close(a.surfels.opacity_logits, b.surfels.opacity_logits), 2e-4) << what << " opacities";
+  if (b.surfels.features.size() > 0 && b.surfels.features.cwiseAbs().maxCoeff() > 0.0f) {
+    EXPECT_LT(close(a.surfels.features, b.surfels.features), 2e-4) << what << " features";
+  }
+  EXPECT_LT((a.b - b.b).cwiseAbs().maxCoeff() / std::max(1e-6, b.b.cwiseAbs().maxCoeff()), 2e-4) << what << " b";
+}
+
+TEST(RasterizerVectorKernels, MatchTheScalarKernelsOnEveryOutputAndGradient) {
+  const AffineCamera cam = TestCamera(53, 45);  // partial border tiles in both directions
+  for (const int channels : {3, 4}) {
+    for (const bool features : {true, false}) {
+      for (const bool extras : {true, false}) {
+        SceneOptions so;
+        so.count = 400;
+        so.channels = channels;
+        const Surfels<float> s = RandomScene(cam, so, satsplat::testing::TestSeed() + channels).Cast<float>();
+        RenderOptions o;
+        o.features = features;
+        o.depth = o.alpha = true;
+        o.normal = o.distortion = o.median = extras;
+        o.depth_measure = DepthMeasure::kAltitude;
+        RenderOptions ob = o;
+        ob.kernels = RenderOptions::Kernels::kBaseline;
+        RenderState<float> st, stb;
+        const RenderOutputs<float> out = Render(s, cam, o, &st);
+        const RenderOutputs<float> ref = Render(s, cam, ob, &stb);
+        const std::string what = std::to_string(channels) + " channels, features " + std::to_string(features) +
+                                 ", extras " + std::to_string(extras);
+        EXPECT_LT(RelMaxError(out.features.data, ref.features.data), 1e-5) << what;
+        EXPECT_LT(RelMaxError(out.depth.data, ref.depth.data), 1e-5) << what;
+        EXPECT_LT(RelMaxError(out.alpha.data, ref.alpha.data), 1e-5) << what;
+        EXPECT_LT(RelMaxError(out.normal.data, ref.normal.data), 1e-5) << what;
+        EXPECT_LT(RelMaxError(out.distortion.data, ref.distortion.data), 1e-4) << what;
+        EXPECT_LT(RelMaxError(out.median.data, ref.median.data), 1e-5) << what;
+        // Random output gradients on every output the render has.
+        std::mt19937_64 rng(satsplat::testing::TestSeed() ^ static_cast<std::uint64_t>(channels * 4 + extras));
+        std::uniform_real_distribution<float> uni(-1.0f, 1.0f);
+        const auto random_like = [&](int c) {
+          Image<float> img(c, cam.height, cam.width);
+          for (float& v : img.data) v = uni(rng);
+          return img;
+        };
+        OutputGrads<float> og;
+        if (features) og.features = random_like(channels);
+        og.depth = random_like(1);
+        og.alpha = random_like(1);
+        if (extras) {
+          og.normal = random_like(3);
+          og.distortion = random_like(1);
+          og.median = random_like(1);
+        }
+        RenderGrads<float> g, gb;
+        RenderBackward(s, cam, o, st, og, &g);
+        RenderBackward(s, cam, ob, stb, og, &gb);
+        ExpectGradsClose(g, gb, what);
+        EXPECT_GT(gb.surfels.means_in_tile.cwiseAbs().sum(), 0.0f) << what;
+      }
+    }
+  }
+  // The hard scene: edge-on surfels, a deep stack that reaches the early stop, surfels across the borders.
+  const AffineCamera hard_cam = TestCamera(50, 34);
+  const Surfels<float> hard = HardScene(hard_cam, satsplat::testing::TestSeed()).Cast<float>();
+  RenderOptions o = AllOutputs();
+  RenderOptions ob = o;
+  ob.kernels = RenderOptions::Kernels::kBaseline;
+  RenderState<float> st, stb;
+  const RenderOutputs<float> out = Render(hard, hard_cam, o, &st);
+  const RenderOutputs<float> ref = Render(hard, hard_cam, ob, &stb);
+  EXPECT_LT(RelMaxError(out.features.data, ref.features.data), 1e-5);
+  EXPECT_LT(RelMaxError(out.alpha.data, ref.alpha.data), 1e-5);
+  EXPECT_EQ(st.n_contrib, stb.n_contrib);
+  OutputGrads<float> og;
+  og.features = out.features;
+  og.depth = out.depth;
+  og.alpha = out.alpha;
+  og.normal = out.normal;
+  RenderGrads<float> g, gb;
+  RenderBackward(hard, hard_cam, o, st, og, &g);
+  RenderBackward(hard, hard_cam, ob, stb, og, &gb);
+  ExpectGradsClose(g, gb, "hard scene");
 }
 
 }  // namespace
