@@ -15,7 +15,7 @@ namespace SATSPLAT_KERNEL_NS {
 constexpr double kSpanMarginPx = 0.05;
 
 struct RowSpanner {
-  double x0, y0, a, b_per_dy, c_per_dy2, rho_cut, disc_r2;
+  double x0, y0, a, inv_a, b_per_dy, c_per_dy2, rho_cut, disc_r2;
   bool degenerate;
 
   template <typename T>
@@ -29,6 +29,7 @@ struct RowSpanner {
     rho_cut = static_cast<double>(s.rho_cut);
     disc_r2 = kLowPassSigmaPx * kLowPassSigmaPx * rho_cut;
     degenerate = s.degenerate != 0 || !(a > 0.0);
+    inv_a = degenerate ? 0.0 : 1.0 / a;  // the roots below within an ulp of the quotient: kSpanMarginPx covers it
   }
 
   // Clips [*lo, *hi] to the span of row `row`; false when the row is empty.
@@ -47,7 +48,7 @@ struct RowSpanner {
       const double q = b * b - a * (c - rho_cut);
       if (q >= 0.0) {
         const double r = std::sqrt(q);
-        const double e_lo = x0 + (-b - r) / a, e_hi = x0 + (-b + r) / a;
+        const double e_lo = x0 + (-b - r) * inv_a, e_hi = x0 + (-b + r) * inv_a;
         if (span_lo > span_hi) {
           span_lo = e_lo;
           span_hi = e_hi;
@@ -169,6 +170,7 @@ int ForwardSpan(const ProjectedSurfel<T>& surfel, const T* f, int channels, int 
 // reference they are tested against). GCC vector extensions: one surfel against 8 pixels of a tile row, the lanes
 // outside the span masked off (a lane outside the span does nothing, as EvalPair keeps no pixel outside it). The
 // arithmetic is ForwardSpan's and EvalPairBranchless's, operation for operation.
+#define SATSPLAT_VECTOR_INLINE inline __attribute__((always_inline))
 using V8f = float __attribute__((vector_size(32)));
 using V8i = int __attribute__((vector_size(32)));
 constexpr int kLanes = 8;
@@ -190,7 +192,7 @@ inline V8f Splat(float x) { return V8f{x, x, x, x, x, x, x, x}; }
 inline V8i Splat(int x) { return V8i{x, x, x, x, x, x, x, x}; }
 
 // FastExpNonPositive on 8 lanes.
-inline V8f FastExpNonPositive8(V8f x) {
+SATSPLAT_VECTOR_INLINE V8f FastExpNonPositive8(V8f x) {
   x = x < Splat(-87.0f) ? Splat(-87.0f) : x;
   const V8f t = x * 1.44269504088896341f;
   const V8f r = (t + 12582912.0f) - 12582912.0f;
@@ -215,7 +217,7 @@ struct PairEval8 {
   V8i lowpass, clamped;  // lane masks (-1 true, 0 false)
 };
 
-inline void EvalPair8(const ProjectedSurfel<float>& s, float px0, float py, PairEval8* e) {
+SATSPLAT_VECTOR_INLINE void EvalPair8(const ProjectedSurfel<float>& s, float px0, float py, PairEval8* e) {
   const V8f lane = {0.0f, 1.0f, 2.0f, 3.0f, 4.0f, 5.0f, 6.0f, 7.0f};
   const V8f dx = (Splat(px0) + lane) - s.x0[0];
   const float dy = py - s.x0[1];
@@ -249,7 +251,7 @@ inline V8i LaneMask(int jlo, int jhi) {
 // Calls fn(g0, jlo, jhi) for the 8-lane groups that cover the tile-row columns [lo, hi]: one group starting at
 // min(lo, kTileSize - kLanes) when the span fits in it, else the row's two groups.
 template <typename Fn>
-inline void ForEachGroup(int lo, int hi, Fn&& fn) {
+SATSPLAT_VECTOR_INLINE void ForEachGroup(int lo, int hi, Fn&& fn) {
   const int start = std::min(lo, kTileSize - kLanes);
   if (hi < start + kLanes) {
     fn(start, lo - start, hi - start);
@@ -261,7 +263,7 @@ inline void ForEachGroup(int lo, int hi, Fn&& fn) {
 
 // ForwardSpan on the lanes jlo..jhi of the 8 pixels [j0, j0 + 8) of a tile row (px0: the column of lane 0).
 template <int kC, bool kExtras>
-int ForwardGroup8(const ProjectedSurfel<float>& s, const float* f, int channels, int rank, float px0, float py,
+SATSPLAT_VECTOR_INLINE int ForwardGroup8(const ProjectedSurfel<float>& s, const float* f, int channels, int rank, float px0, float py,
                   int j0, int jlo, int jhi, ForwardScratch<float>* sc) {
   const int nc = FeatureCount<kC>(channels);
   PairEval8 e;
@@ -553,7 +555,7 @@ struct GradAcc8 {
 // operation for operation; the per-surfel sums go to the lanes of *ga (the generic channel count's feature
 // gradients straight to d_feat).
 template <int kC, bool kExtras>
-void BackwardGroup8(const ProjectedSurfel<float>& s, const float* f, int channels, int rank, float px0, float py,
+__attribute__((noinline)) void BackwardGroup8(const ProjectedSurfel<float>& s, const float* f, int channels, int rank, float px0, float py,
                     int j0, int jlo, int jhi, BackwardScratch<float>* sc, GradAcc8* ga, float* d_feat) {
   const int nc = FeatureCount<kC>(channels);
   PairEval8 e;
@@ -625,6 +627,7 @@ void BackwardGroup8(const ProjectedSurfel<float>& s, const float* f, int channel
     }
   }
 }
+#undef SATSPLAT_VECTOR_INLINE
 #endif  // SATSPLAT_KERNEL_VECTOR_SPANS
 
 template <typename T, int kC, bool kExtras>

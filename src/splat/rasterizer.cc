@@ -143,30 +143,64 @@ void BinSurfels(const Surfels<T>& surfels, const std::vector<ProjectedSurfel<T>>
     }
     tile_rect[i] = t;
   }
-  std::vector<int> count(static_cast<std::size_t>(tiles) + 1, 0);
   st->surfel_entry_begin.assign(static_cast<std::size_t>(n) + 1, 0);
   for (int i = 0; i < n; ++i) {
     const PixelRect& t = tile_rect[i];
-    for (int ty = t.r0; ty <= t.r1; ++ty)
-      for (int tx = t.c0; tx <= t.c1; ++tx) ++count[ty * st->tiles_x + tx];
     const int area = t.empty() ? 0 : (t.c1 - t.c0 + 1) * (t.r1 - t.r0 + 1);
     st->surfel_entry_begin[i + 1] = st->surfel_entry_begin[i] + area;
   }
+  // The depth order in `chunks` consecutive pieces, one a thread: counts per (chunk, tile), then each chunk's
+  // start in each tile (the tile's start plus the earlier chunks' counts), then each chunk scatters its surfels in
+  // order. A tile's list is the chunks' pieces in chunk order, so the result is the serial one on any thread
+  // count.
+  const std::vector<int> order = DepthOrder(proj, tile_rect);
+  const int m = static_cast<int>(order.size());
+  const int chunks = m >= kMinParallelSurfels ? std::max(1, omp_get_max_threads()) : 1;
+  const std::size_t stride = static_cast<std::size_t>(tiles);
+  std::vector<int> chunk_count(static_cast<std::size_t>(chunks) * stride, 0);
+  const auto chunk_range = [m, chunks](int c) {
+    return std::pair<int, int>(static_cast<int>(static_cast<std::int64_t>(m) * c / chunks),
+                               static_cast<int>(static_cast<std::int64_t>(m) * (c + 1) / chunks));
+  };
+#pragma omp parallel for schedule(static, 1) if (chunks > 1)
+  for (int c = 0; c < chunks; ++c) {
+    int* cnt = chunk_count.data() + static_cast<std::size_t>(c) * stride;
+    const auto [o0, o1] = chunk_range(c);
+    for (int o = o0; o < o1; ++o) {
+      const PixelRect& t = tile_rect[static_cast<std::size_t>(order[static_cast<std::size_t>(o)])];
+      for (int ty = t.r0; ty <= t.r1; ++ty)
+        for (int tx = t.c0; tx <= t.c1; ++tx) ++cnt[ty * st->tiles_x + tx];
+    }
+  }
   st->tile_begin.assign(static_cast<std::size_t>(tiles) + 1, 0);
-  for (int k = 0; k < tiles; ++k) st->tile_begin[k + 1] = st->tile_begin[k] + count[k];
-  std::copy(st->tile_begin.begin(), st->tile_begin.end() - 1, count.begin());
+  for (int k = 0; k < tiles; ++k) {
+    int total = 0;
+    for (int c = 0; c < chunks; ++c) {
+      int& cnt = chunk_count[static_cast<std::size_t>(c) * stride + static_cast<std::size_t>(k)];
+      const int here = cnt;
+      cnt = st->tile_begin[k] + total;  // this chunk's next entry in tile k
+      total += here;
+    }
+    st->tile_begin[k + 1] = st->tile_begin[k] + total;
+  }
   const std::size_t n_entries = static_cast<std::size_t>(st->tile_begin[tiles]);
   st->entries.resize(n_entries);
   st->surfel_entries.resize(n_entries);
-  for (const int i : DepthOrder(proj, tile_rect)) {
-    const PixelRect& t = tile_rect[i];
-    int j = st->surfel_entry_begin[i];
-    // Rows of tiles, then columns: ascending tile index, hence ascending entry index k.
-    for (int ty = t.r0; ty <= t.r1; ++ty) {
-      for (int tx = t.c0; tx <= t.c1; ++tx) {
-        const int k = count[ty * st->tiles_x + tx]++;
-        st->entries[k] = i;
-        st->surfel_entries[j++] = k;
+#pragma omp parallel for schedule(static, 1) if (chunks > 1)
+  for (int c = 0; c < chunks; ++c) {
+    int* next = chunk_count.data() + static_cast<std::size_t>(c) * stride;
+    const auto [o0, o1] = chunk_range(c);
+    for (int o = o0; o < o1; ++o) {
+      const int i = order[static_cast<std::size_t>(o)];
+      const PixelRect& t = tile_rect[static_cast<std::size_t>(i)];
+      int j = st->surfel_entry_begin[i];
+      // Rows of tiles, then columns: ascending tile index, hence ascending entry index k.
+      for (int ty = t.r0; ty <= t.r1; ++ty) {
+        for (int tx = t.c0; tx <= t.c1; ++tx) {
+          const int k = next[ty * st->tiles_x + tx]++;
+          st->entries[k] = i;
+          st->surfel_entries[j++] = k;
+        }
       }
     }
   }
