@@ -58,15 +58,45 @@ void CheckInputs(const Surfels<T>& surfels, const AffineCamera& camera) {
   camera.Check();
 }
 
+// Upper bound of r = sqrt(rho_cut) = sqrt(2 ln(255 o)) for any opacity o < 1 (ProjectSurfel's cut radius).
+constexpr double kMaxCutRadius = 3.3290;  // sqrt(2 ln 255) = 3.32887...
+
+// Projects every surfel; with cull_width/cull_height > 0 (the tiled renderer), surfels that cannot reach the
+// image of that size are marked invisible without their projection. The dense reference projects all.
 template <typename T>
-void ProjectAll(const Surfels<T>& surfels, const PairCamera<T>& pc, std::vector<ProjectedSurfel<T>>* out) {
+void ProjectAll(const Surfels<T>& surfels, const PairCamera<T>& pc, int cull_width, int cull_height,
+                std::vector<ProjectedSurfel<T>>* out) {
   const int n = surfels.size();
   out->resize(static_cast<std::size_t>(n));
+  // A surfel whose centre is farther outside the image than any footprint it can have is invisible without
+  // its projection: its half extent is at most r * (largest scale * |W|_F) or the low-pass disc r * sigma
+  // (the footprint's axes are W t_u s_u and W t_v s_v with t_u, t_v orthonormal), plus the binning margin and
+  // a pixel for rounding. Views that see a small part of the tile (the multi-scale refinement's) skip most.
+  double wf2 = 0.0;
+  for (int k = 0; k < 6; ++k) wf2 += static_cast<double>(pc.W[k]) * static_cast<double>(pc.W[k]);
+  const double w_frobenius = std::sqrt(wf2);
+  const T* W = pc.W;
+  const bool cull = cull_width > 0 && cull_height > 0;
 #pragma omp parallel for schedule(static) if (n >= kMinParallelSurfels)
   for (int i = 0; i < n; ++i) {
-    ProjectSurfel(surfels.means_in_tile.data() + 3 * i, surfels.quats.data() + 4 * i,
-                  surfels.log_scales.data() + 2 * i, surfels.opacity_logits[i], pc, &(*out)[i],
-                  static_cast<SurfelFrame<T>*>(nullptr));
+    const T* mean = surfels.means_in_tile.data() + 3 * i;
+    const T x = W[0] * mean[0] + W[1] * mean[1] + W[2] * mean[2] + pc.b[0];
+    const T y = W[3] * mean[0] + W[4] * mean[1] + W[5] * mean[2] + pc.b[1];
+    const double smax = std::exp(
+        static_cast<double>(std::max(surfels.log_scales.data()[2 * i], surfels.log_scales.data()[2 * i + 1])));
+    const double reach = kMaxCutRadius * std::max(smax * w_frobenius, kLowPassSigmaPx) + kBinMarginPx + 1.0;
+    const double xd = static_cast<double>(x), yd = static_cast<double>(y);
+    if (cull &&
+        (xd + reach < 0.0 || xd - reach > cull_width - 1 || yd + reach < 0.0 || yd - reach > cull_height - 1)) {
+      ProjectedSurfel<T>& o = (*out)[static_cast<std::size_t>(i)];
+      o = ProjectedSurfel<T>{};
+      o.x0[0] = x;
+      o.x0[1] = y;
+      o.rho_cut = T(-1);  // invisible (SurfelRect: empty)
+      continue;
+    }
+    ProjectSurfel(mean, surfels.quats.data() + 4 * i, surfels.log_scales.data() + 2 * i, surfels.opacity_logits[i],
+                  pc, &(*out)[static_cast<std::size_t>(i)], static_cast<SurfelFrame<T>*>(nullptr));
   }
 }
 
@@ -309,7 +339,7 @@ RenderOutputs<T> Render(const Surfels<T>& surfels, const AffineCamera& camera, c
   st.tiles_x = (width + kTileSize - 1) / kTileSize;
   st.tiles_y = (height + kTileSize - 1) / kTileSize;
   st.camera = MakePairCamera<T>(camera, options.depth_measure);
-  ProjectAll(surfels, st.camera, &st.projected);
+  ProjectAll(surfels, st.camera, width, height, &st.projected);
   // Features are gathered only for a render that blends them (a backward with feature gradients needs them).
   BinSurfels(surfels, st.projected, width, height, options.features, &st);
   const double t_binned = omp_get_wtime();
@@ -467,7 +497,7 @@ RenderOutputs<double> RenderDense(const Surfels<double>& surfels, const AffineCa
   const int width = camera.width, height = camera.height;
   const PairCamera<double> pc = MakePairCamera<double>(camera, options.depth_measure);
   std::vector<ProjectedSurfel<double>> proj;
-  ProjectAll(surfels, pc, &proj);
+  ProjectAll(surfels, pc, 0, 0, &proj);  // no culling: the reference projects every surfel
   std::vector<int> order(static_cast<std::size_t>(n));
   std::iota(order.begin(), order.end(), 0);
   std::sort(order.begin(), order.end(), [&proj](int a, int b) {

@@ -107,6 +107,52 @@ TEST(RasterizerParity, TiledMatchesDenseOnHardCases) {
   EXPECT_GT(dense.alpha.at(0, 14, 13), 0.99);
 }
 
+// Surfels whose centres lie outside the image, up to beyond the farthest reach of their footprint, with the
+// whole range of scales, orientations and opacities: the tiled renderer skips the projection of those that
+// cannot reach the image; the dense reference projects every one. Every pixel agrees, including the surfels
+// just inside the culling bound.
+TEST(RasterizerParity, SurfelsOutsideTheImageCulledOnlyWhereTheyCannotReachIt) {
+  const AffineCamera cam = TestCamera(40, 30);
+  std::mt19937_64 rng(satsplat::testing::TestSeed() ^ 0xc011);
+  std::uniform_real_distribution<double> uni(0.0, 1.0);
+  const int n = 600;
+  Surfels<double> s(n, 3);
+  for (int i = 0; i < n; ++i) {
+    // A centre 0-40 px outside one of the four borders.
+    const double out = 40.0 * uni(rng), along = uni(rng);
+    double col = 0, row = 0;
+    switch (i % 4) {
+      case 0:
+        col = -out, row = along * cam.height;
+        break;
+      case 1:
+        col = cam.width - 1 + out, row = along * cam.height;
+        break;
+      case 2:
+        col = along * cam.width, row = -out;
+        break;
+      default:
+        col = along * cam.width, row = cam.height - 1 + out;
+        break;
+    }
+    s.means_in_tile.row(i) = PointAtPixel(cam, col, row, 10.0 * uni(rng)).transpose();
+    s.quats.row(i) << uni(rng) - 0.5, uni(rng) - 0.5, uni(rng) - 0.5, uni(rng) - 0.5;
+    s.log_scales(i, 0) = -1.0 + 3.5 * uni(rng);  // 0.37 .. 12 m, up to the bound's reach
+    s.log_scales(i, 1) = -1.0 + 3.5 * uni(rng);
+    s.opacity_logits[i] = -2.0 + 10.0 * uni(rng);  // up to opacity 0.9997: the largest cut radius
+    s.features.row(i) << uni(rng), uni(rng), uni(rng);
+  }
+  RenderOptions o;
+  o.features = o.alpha = o.depth = true;
+  const RenderOutputs<double> dense = RenderDense(s, cam, o);
+  const RenderOutputs<double> tiled = Render(s, cam, o);
+  EXPECT_LT(RelMaxError(tiled.alpha.data, dense.alpha.data), 1e-12);
+  EXPECT_LT(RelMaxError(tiled.features.data, dense.features.data), 1e-12);
+  double covered = 0;
+  for (double a : dense.alpha.data) covered += a > 0.01 ? 1 : 0;
+  EXPECT_GT(covered, 0.2 * cam.width * cam.height);  // the outside surfels do reach into the image
+}
+
 TEST(RasterizerParity, EmptySceneRendersZero) {
   const AffineCamera cam = TestCamera(20, 17);
   const Surfels<float> s(0, 3);
