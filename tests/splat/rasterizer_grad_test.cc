@@ -63,13 +63,7 @@ TEST_P(RasterizerGradTest, MatchesFiniteDifferences) {
   // 40 x 32 (partial border tiles in x), 30 surfels of 1-3 px with moderate opacity: the blending never reaches
   // the early stop, so the loss is smooth at the sampled parameters.
   AffineCamera cam = testing::TestCamera(40, 32);
-  testing::SceneOptions so;
-  so.count = 30;
-  so.channels = 2;
-  so.log_scale_min = 0.0;
-  so.log_scale_max = 1.0;
-  so.logit_min = -1.0;
-  so.logit_max = 1.5;
+  testing::SceneOptions so = testing::SmoothSceneOptions(30, 2);
   so.z_max = 10.0;
   Surfels<double> s = testing::RandomScene(cam, so, satsplat::testing::TestSeed());
 
@@ -112,13 +106,7 @@ TEST_P(RasterizerGradTest, MatchesFiniteDifferences) {
 // The portable kernels' backward against finite differences too (the dispatched ones may be AVX2).
 TEST(RasterizerGradBaseline, AllOutputsMatchFiniteDifferences) {
   AffineCamera cam = testing::TestCamera(36, 20);
-  testing::SceneOptions so;
-  so.count = 20;
-  so.channels = 3;
-  so.log_scale_min = 0.0;
-  so.log_scale_max = 1.0;
-  so.logit_min = -1.0;
-  so.logit_max = 1.5;
+  testing::SceneOptions so = testing::SmoothSceneOptions(20, 3);
   Surfels<double> s = testing::RandomScene(cam, so, satsplat::testing::TestSeed());
   RenderOptions opt;
   opt.features = opt.depth = opt.alpha = opt.normal = opt.distortion = opt.median = true;
@@ -149,13 +137,7 @@ TEST(RasterizerGradBaseline, AllOutputsMatchFiniteDifferences) {
 // kernels, on a render without features (the sun view's forward).
 TEST(RasterizerGradSparse, ZeroPixelsAndNoFeatureTermMatchFiniteDifferences) {
   AffineCamera cam = testing::TestCamera(40, 36);
-  testing::SceneOptions so;
-  so.count = 30;
-  so.channels = 3;
-  so.log_scale_min = 0.0;
-  so.log_scale_max = 1.0;
-  so.logit_min = -1.0;
-  so.logit_max = 1.5;
+  testing::SceneOptions so = testing::SmoothSceneOptions(30, 3);
   Surfels<double> s = testing::RandomScene(cam, so, satsplat::testing::TestSeed());
   std::mt19937_64 rng(satsplat::testing::TestSeed() ^ 0x51ab5e);
   OutputGrads<double> w;

@@ -45,6 +45,19 @@ struct SceneOptions {
   double z_max = 20.0;
 };
 
+// Surfels of 1-3 px (log scales 0..1) with moderate opacity (logits -1..1.5): the blending never reaches the
+// early stop, so a loss through the renderer is smooth at the sampled parameters (the gradient checks' scenes).
+inline SceneOptions SmoothSceneOptions(int count, int channels) {
+  SceneOptions so;
+  so.count = count;
+  so.channels = channels;
+  so.log_scale_min = 0.0;
+  so.log_scale_max = 1.0;
+  so.logit_min = -1.0;
+  so.logit_max = 1.5;
+  return so;
+}
+
 // Random surfels over the image of `cam` (and a margin around it), random orientations and unnormalised quats.
 inline Surfels<double> RandomScene(const AffineCamera& cam, const SceneOptions& o, std::uint64_t seed) {
   std::mt19937_64 rng(seed);
