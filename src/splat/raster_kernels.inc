@@ -117,8 +117,8 @@ struct ForwardScratch {
 // kC > 0: compile-time channel count; kC == 0: `channels` at run time. kExtras: normal, z^2 and median.
 // Returns the number of pixels that reached the early stop.
 template <typename T, int kC, bool kExtras>
-int ForwardSpan(const ProjectedSurfel<T>& surfel, const T* f, int channels, int rank, T px0, T py, int j0,
-                int len, ForwardScratch<T>* sc) {
+int ForwardSpan(const ProjectedSurfel<T>& surfel, const T* f, int channels, int rank, T px0, T py, int j0, int len,
+                ForwardScratch<T>* sc) {
   const ProjectedSurfel<T>& s = surfel;
   const int nc = FeatureCount<kC>(channels);
   T* trans = sc->trans.data() + j0;
@@ -263,8 +263,9 @@ SATSPLAT_VECTOR_INLINE void ForEachGroup(int lo, int hi, Fn&& fn) {
 
 // ForwardSpan on the lanes jlo..jhi of the 8 pixels [j0, j0 + 8) of a tile row (px0: the column of lane 0).
 template <int kC, bool kExtras>
-SATSPLAT_VECTOR_INLINE int ForwardGroup8(const ProjectedSurfel<float>& s, const float* f, int channels, int rank, float px0, float py,
-                  int j0, int jlo, int jhi, ForwardScratch<float>* sc) {
+SATSPLAT_VECTOR_INLINE int ForwardGroup8(const ProjectedSurfel<float>& s, const float* f, int channels, int rank,
+                                         float px0, float py, int j0, int jlo, int jhi,
+                                         ForwardScratch<float>* sc) {
   const int nc = FeatureCount<kC>(channels);
   PairEval8 e;
   EvalPair8(s, px0, py, &e);
@@ -367,8 +368,7 @@ std::int64_t ForwardTile(const Surfels<T>& surfels, int tile, int width, int hei
       if (options.alpha) out->alpha.at(0, row, col) = a;
       if (options.normal)
         for (int c = 0; c < 3; ++c) out->normal.at(c, row, col) = sc->nrm[c * kTilePixels + p];
-      if (options.distortion)
-        out->distortion.at(0, row, col) = T(2) * (a * sc->val2[p] - sc->val[p] * sc->val[p]);
+      if (options.distortion) out->distortion.at(0, row, col) = T(2) * (a * sc->val2[p] - sc->val[p] * sc->val[p]);
       if (options.median) out->median.at(0, row, col) = sc->med[p];
     }
   }
@@ -522,10 +522,20 @@ void BackwardSpan(const ProjectedSurfel<T>& surfel, const T* f, int channels, in
 }
 
 #if defined(SATSPLAT_KERNEL_VECTOR_SPANS)
-inline float SumLanes(V8f v) {
-  float sum = 0.0f;
-  for (int k = 0; k < kLanes; ++k) sum += v[k];
-  return sum;
+// Pairwise sums of neighbouring lanes of x and y, AVX's in-lane hadd: (x0+x1, x2+x3, y0+y1, y2+y3, x4+x5, ...).
+SATSPLAT_VECTOR_INLINE V8f PairSums(V8f x, V8f y) {
+  return __builtin_shuffle(x, y, V8i{0, 2, 8, 10, 4, 6, 12, 14}) +
+         __builtin_shuffle(x, y, V8i{1, 3, 9, 11, 5, 7, 13, 15});
+}
+
+// Lane k of the result is the sum of the lanes of a[k] (a transposing reduction: 7 pairwise-sum steps and one
+// add for 8 sums, in a fixed order).
+SATSPLAT_VECTOR_INLINE V8f SumEach(const V8f a[kLanes]) {
+  const V8f t0 = PairSums(a[0], a[1]), t1 = PairSums(a[2], a[3]);
+  const V8f t2 = PairSums(a[4], a[5]), t3 = PairSums(a[6], a[7]);
+  const V8f u0 = PairSums(t0, t1), u1 = PairSums(t2, t3);  // lanes 0-3: halves 0-3 of a0..a3; 4-7: halves 4-7
+  return __builtin_shuffle(u0, u1, V8i{0, 1, 2, 3, 8, 9, 10, 11}) +
+         __builtin_shuffle(u0, u1, V8i{4, 5, 6, 7, 12, 13, 14, 15});
 }
 
 // A surfel's gradient sums over one tile, per lane (added lane by lane once the surfel's rows are done).
@@ -541,13 +551,19 @@ struct GradAcc8 {
   }
   // Adds the lanes' sums into pg and (the specialised channels) d_feat.
   void AddTo(ProjectedGrad<float>* pg, float* d_feat, int feat_channels) const {
-    for (int k = 0; k < 2; ++k) pg->x0[k] += SumLanes(x0[k]);
-    for (int k = 0; k < 4; ++k) pg->minv[k] += SumLanes(minv[k]);
-    pg->opacity += SumLanes(opacity);
-    pg->value0 += SumLanes(value0);
-    for (int k = 0; k < 2; ++k) pg->value_uv[k] += SumLanes(value_uv[k]);
-    for (int k = 0; k < 3; ++k) pg->normal[k] += SumLanes(normal[k]);
-    for (int c = 0; c < feat_channels; ++c) d_feat[c] += SumLanes(feat[c]);
+    const V8f first[kLanes] = {x0[0], x0[1], minv[0], minv[1], minv[2], minv[3], opacity, value0};
+    const V8f second[kLanes] = {value_uv[0], value_uv[1], normal[0], normal[1],
+                                normal[2],   feat[0],     feat[1],   feat[2]};
+    const V8f a = SumEach(first), b = SumEach(second);
+    pg->x0[0] += a[0];
+    pg->x0[1] += a[1];
+    for (int k = 0; k < 4; ++k) pg->minv[k] += a[2 + k];
+    pg->opacity += a[6];
+    pg->value0 += a[7];
+    pg->value_uv[0] += b[0];
+    pg->value_uv[1] += b[1];
+    for (int k = 0; k < 3; ++k) pg->normal[k] += b[2 + k];
+    for (int c = 0; c < feat_channels; ++c) d_feat[c] += b[5 + c];
   }
 };
 
@@ -555,8 +571,9 @@ struct GradAcc8 {
 // operation for operation; the per-surfel sums go to the lanes of *ga (the generic channel count's feature
 // gradients straight to d_feat).
 template <int kC, bool kExtras>
-__attribute__((noinline)) void BackwardGroup8(const ProjectedSurfel<float>& s, const float* f, int channels, int rank, float px0, float py,
-                    int j0, int jlo, int jhi, BackwardScratch<float>* sc, GradAcc8* ga, float* d_feat) {
+__attribute__((noinline)) void BackwardGroup8(const ProjectedSurfel<float>& s, const float* f, int channels,
+                                              int rank, float px0, float py, int j0, int jlo, int jhi,
+                                              BackwardScratch<float>* sc, GradAcc8* ga, float* d_feat) {
   const int nc = FeatureCount<kC>(channels);
   PairEval8 e;
   EvalPair8(s, px0, py, &e);
@@ -623,7 +640,8 @@ __attribute__((noinline)) void BackwardGroup8(const ProjectedSurfel<float>& s, c
     for (int j = jlo; j <= jhi; ++j) {
       if (valid[j] == 0) continue;
       const float wj = e.alpha[j] * sc->trans[static_cast<std::size_t>(j0 + j)];
-      for (int c = 0; c < nc; ++c) d_feat[c] += wj * sc->g_feat[static_cast<std::size_t>(c * kTilePixels + j0 + j)];
+      for (int c = 0; c < nc; ++c)
+        d_feat[c] += wj * sc->g_feat[static_cast<std::size_t>(c * kTilePixels + j0 + j)];
     }
   }
 }
@@ -782,8 +800,8 @@ void RunBackward(const Surfels<T>& surfels, int width, int height, const RenderO
                                               surfel_acc);
   } else if (surfels.channels() == kSpecialisedChannels) {
     if (extras)
-      BackwardAllTiles<T, kSpecialisedChannels, true>(surfels, width, height, options, st, og, records, record_used,
-                                                      surfel_acc);
+      BackwardAllTiles<T, kSpecialisedChannels, true>(surfels, width, height, options, st, og, records,
+                                                      record_used, surfel_acc);
     else
       BackwardAllTiles<T, kSpecialisedChannels, false>(surfels, width, height, options, st, og, records,
                                                        record_used, surfel_acc);
