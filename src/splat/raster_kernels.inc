@@ -2,7 +2,9 @@
 //
 // rasterizer.cc includes this file twice: once for the baseline x86-64 target and once under
 // `#pragma GCC target("avx2,fma")`, each time inside its own namespace (SATSPLAT_KERNEL_NS), and picks one at run
-// time from the CPU's features. The code is the same; only the vector width differs (4 or 8 floats).
+// time from the CPU's features. The AVX2 copy defines SATSPLAT_KERNEL_VECTOR_SPANS: its float tile loops are
+// explicit 8-lane vector code (ForwardGroup8, BackwardGroup8); the baseline copy and every double path run the
+// scalar span loops (ForwardSpan, BackwardSpan), the reference the vector code is tested against.
 // Everything here is templates, so each copy is compiled with the target in force where it is included.
 
 // NOLINTBEGIN(build/include_order)

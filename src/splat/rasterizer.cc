@@ -257,7 +257,8 @@ void AllocateOutputs(const RenderOptions& o, int channels, int h, int w, RenderO
   if (o.median) out->median = Image<T>(1, h, w);
 }
 
-// The tile kernels, twice: baseline x86-64 (SSE2) and AVX2 + FMA, chosen at run time (raster_kernels.inc).
+// The tile kernels, twice: baseline x86-64 (SSE2, scalar span loops: the reference) and AVX2 + FMA (explicit
+// 8-lane float spans), chosen at run time (raster_kernels.inc).
 #define SATSPLAT_KERNEL_NS kernels_baseline
 #include "splat/raster_kernels.inc"
 #undef SATSPLAT_KERNEL_NS
