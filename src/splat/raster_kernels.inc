@@ -314,13 +314,28 @@ std::int64_t ForwardTile(const Surfels<T>& surfels, int tile, int width, int hei
                          RenderState<T>* st, RenderOutputs<T>* out, ForwardScratch<T>* sc) {
   const int channels = surfels.channels();
   const TileBox box = MakeTileBox(tile, st->tiles_x, width, height);
+  const bool need_val2 = options.distortion;
+  const int begin = st->tile_begin[tile], end = st->tile_begin[tile + 1];
+  if (begin == end) {
+    // No surfel: the outputs keep their zero fill (AllocateOutputs); only the state has other empty values.
+    for (int row = box.r0; row < box.r1; ++row) {
+      const std::size_t g0 = static_cast<std::size_t>(row) * width + box.c0;
+      std::fill_n(st->final_transmittance.begin() + static_cast<std::ptrdiff_t>(g0), box.tw(), T(1));
+      std::fill_n(st->n_contrib.begin() + static_cast<std::ptrdiff_t>(g0), box.tw(), 0);
+      std::fill_n(st->median_rank.begin() + static_cast<std::ptrdiff_t>(g0), box.tw(), -1);
+      if (need_val2) {
+        std::fill_n(st->blended_depth.begin() + static_cast<std::ptrdiff_t>(g0), box.tw(), T(0));
+        std::fill_n(st->blended_depth2.begin() + static_cast<std::ptrdiff_t>(g0), box.tw(), T(0));
+      }
+    }
+    return 0;
+  }
   sc->Reset(channels);
   int active = box.npx();
   // Pixels not yet stopped per tile row: a surfel skips rows that are finished (opaque surfaces stop early).
   int row_active[kTileSize];
   for (int r = 0; r < kTileSize; ++r) row_active[r] = box.r0 + r < box.r1 ? box.tw() : 0;
   std::int64_t pairs = 0;
-  const int begin = st->tile_begin[tile], end = st->tile_begin[tile + 1];
   for (int k = begin; k < end && active > 0; ++k) {
     const ProjectedSurfel<T>& s = st->binned[k];
     const PixelRect r = SurfelRect(s, box.c0, box.c1 - 1, box.r0, box.r1 - 1);
@@ -351,7 +366,6 @@ std::int64_t ForwardTile(const Surfels<T>& surfels, int tile, int width, int hei
     }
   }
   // Write the tile out (scratch rows have stride kTileSize).
-  const bool need_val2 = options.distortion;
   for (int row = box.r0; row < box.r1; ++row) {
     for (int col = box.c0; col < box.c1; ++col) {
       const int p = (row - box.r0) * kTileSize + (col - box.c0);
