@@ -734,7 +734,8 @@ void BackwardAllTiles(const Surfels<T>& surfels, int width, int height, const Re
         std::fill(sc.d_feat.begin(), sc.d_feat.end(), T(0));
         bool touched = false;
 #if defined(SATSPLAT_KERNEL_VECTOR_SPANS)
-        GradAcc8 ga;
+        // The vector spans' lane sums (float only; nothing for the scalar double path).
+        std::conditional_t<std::is_same_v<T, float>, GradAcc8, char> ga{};
 #endif
         const RowSpanner spanner(s);
         const int rank = k - begin;

@@ -114,8 +114,9 @@ auto OrderedBits(T v) {
 }
 
 // Indices of the surfels with a non-empty rect in (centre depth, index) order: a stable LSD radix sort of the
-// depths' ordered bits, kRadixBits a pass (two passes for float), starting from index order (so ties keep index
-// order); passes where every key has the same digit are skipped.
+// depths' ordered bits, 16 bits a pass for many keys (two passes for float) and 8 for fewer than 2^16 (a digit
+// histogram no larger than the keys), starting from index order (so ties keep index order); passes where every
+// key has the same digit are skipped.
 template <typename T>
 std::vector<int> DepthOrder(const std::vector<ProjectedSurfel<T>>& proj, const std::vector<PixelRect>& tile_rect) {
   using U = decltype(OrderedBits(T(0)));
@@ -130,16 +131,18 @@ std::vector<int> DepthOrder(const std::vector<ProjectedSurfel<T>>& proj, const s
   }
   next.resize(order.size());
   next_keys.resize(order.size());
-  constexpr int kRadixBits = 16, kBuckets = 1 << kRadixBits;
-  std::vector<std::size_t> count_buffer(kBuckets + 1);
+  const int radix_bits = keys.size() >= (std::size_t(1) << 16) ? 16 : 8;
+  const std::size_t buckets = std::size_t(1) << radix_bits;
+  const U digit_mask = static_cast<U>(buckets - 1);
+  std::vector<std::size_t> count_buffer(buckets + 1);
   std::size_t* count = count_buffer.data();
-  for (int shift = 0; shift < static_cast<int>(8 * sizeof(U)); shift += kRadixBits) {
+  for (int shift = 0; shift < static_cast<int>(8 * sizeof(U)); shift += radix_bits) {
     std::fill(count_buffer.begin(), count_buffer.end(), std::size_t(0));
-    for (const U k : keys) ++count[((k >> shift) & (kBuckets - 1)) + 1];
-    if (std::find(count + 1, count + kBuckets + 1, keys.size()) != count + kBuckets + 1) continue;  // one digit
-    for (int b = 0; b < kBuckets; ++b) count[b + 1] += count[b];
+    for (const U k : keys) ++count[((k >> shift) & digit_mask) + 1];
+    if (std::find(count + 1, count + buckets + 1, keys.size()) != count + buckets + 1) continue;  // one digit
+    for (std::size_t b = 0; b < buckets; ++b) count[b + 1] += count[b];
     for (std::size_t j = 0; j < keys.size(); ++j) {
-      const std::size_t to = count[(keys[j] >> shift) & (kBuckets - 1)]++;
+      const std::size_t to = count[(keys[j] >> shift) & digit_mask]++;
       next[to] = order[j];
       next_keys[to] = keys[j];
     }

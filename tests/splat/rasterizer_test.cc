@@ -330,6 +330,31 @@ void ExpectGradsClose(const RenderGrads<float>& a, const RenderGrads<float>& b, 
   EXPECT_LT((a.b - b.b).cwiseAbs().maxCoeff() / std::max(1e-6, b.b.cwiseAbs().maxCoeff()), 2e-4) << what << " b";
 }
 
+// A render without features gathers none, so a backward with a feature gradient after it is refused, naming
+// the problem (it would read features that were never gathered).
+TEST(RasterizerBackward, AFeatureGradientAfterARenderWithoutFeaturesIsRefused) {
+  const AffineCamera cam = TestCamera(24, 20);
+  const Surfels<float> s = RandomScene(cam, SceneOptions{}, satsplat::testing::TestSeed()).Cast<float>();
+  RenderOptions o;
+  o.features = false;
+  o.depth = o.alpha = true;
+  RenderState<float> st;
+  const RenderOutputs<float> out = Render(s, cam, o, &st);
+  OutputGrads<float> og;
+  og.depth = out.depth;
+  og.features = Image<float>(s.channels(), cam.height, cam.width, 1.0f);
+  RenderGrads<float> g;
+  try {
+    RenderBackward(s, cam, o, st, og, &g);
+    FAIL() << "no error";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("feature gradient without a features forward"), std::string::npos)
+        << e.what();
+  }
+  og.features = Image<float>();
+  EXPECT_NO_THROW(RenderBackward(s, cam, o, st, og, &g));
+}
+
 TEST(RasterizerVectorKernels, MatchTheScalarKernelsOnEveryOutputAndGradient) {
   const AffineCamera cam = TestCamera(53, 45);  // partial border tiles in both directions
   for (const int channels : {3, 4}) {
