@@ -84,6 +84,13 @@ TileBox MakeTileBox(int tile, int tiles_x, int width, int height) {
   return b;
 }
 
+// A surfel's pixel rect in the image (binned with it) clipped to a tile: the same pixels as SurfelRect on the
+// tile's bounds, since those lie inside the image's.
+inline PixelRect ClipToBox(const PixelRect& r, const TileBox& box) {
+  return PixelRect{std::max(r.c0, box.c0), std::min(r.c1, box.c1 - 1), std::max(r.r0, box.r0),
+                   std::min(r.r1, box.r1 - 1)};
+}
+
 constexpr int kTilePixels = kTileSize * kTileSize;
 // Feature channel counts with a compile-time specialised kernel (the albedo case); others use the generic one.
 constexpr int kSpecialisedChannels = 3;
@@ -338,7 +345,7 @@ std::int64_t ForwardTile(const Surfels<T>& surfels, int tile, int width, int hei
   std::int64_t pairs = 0;
   for (int k = begin; k < end && active > 0; ++k) {
     const ProjectedSurfel<T>& s = st->binned[k];
-    const PixelRect r = SurfelRect(s, box.c0, box.c1 - 1, box.r0, box.r1 - 1);
+    const PixelRect r = ClipToBox(st->binned_rect[k], box);
     if (r.empty()) continue;
     const T* f = st->binned_features.data() + static_cast<std::ptrdiff_t>(k) * FeatureCount<kC>(channels);
     const RowSpanner spanner(s);
@@ -726,7 +733,7 @@ void BackwardAllTiles(const Surfels<T>& surfels, int width, int height, const Re
       for (int k = begin + last - 1; k >= begin; --k) {
         const int i = st.entries[k];
         const ProjectedSurfel<T>& s = st.binned[k];
-        const PixelRect r = SurfelRect(s, box.c0, box.c1 - 1, box.r0, box.r1 - 1);
+        const PixelRect r = ClipToBox(st.binned_rect[k], box);
         if (r.empty()) continue;
         const T* f = st.binned_features.data() + static_cast<std::ptrdiff_t>(k) * FeatureCount<kC>(channels);
         ProjectedGrad<T> pg;

@@ -27,11 +27,6 @@ constexpr int kMinParallelTiles = 8;
 // Surfels per block of the backward's dL/db sum (blocks summed in order: deterministic on any thread count).
 constexpr int kSumBlock = 4096;
 
-struct PixelRect {
-  int c0 = 0, c1 = -1, r0 = 0, r1 = -1;  // inclusive
-  bool empty() const { return c1 < c0 || r1 < r0; }
-};
-
 // Pixels of [col_lo, col_hi] x [row_lo, row_hi] that surfel s may touch with alpha >= kAlphaMin.
 template <typename T>
 PixelRect SurfelRect(const ProjectedSurfel<T>& s, int col_lo, int col_hi, int row_lo, int row_hi) {
@@ -163,10 +158,11 @@ void BinSurfels(const Surfels<T>& surfels, const std::vector<ProjectedSurfel<T>>
                 bool gather_features, RenderState<T>* st) {
   const int n = static_cast<int>(proj.size());
   const int tiles = st->tiles_x * st->tiles_y;
-  std::vector<PixelRect> tile_rect(static_cast<std::size_t>(n));
+  std::vector<PixelRect> pixel_rect(static_cast<std::size_t>(n)), tile_rect(static_cast<std::size_t>(n));
 #pragma omp parallel for schedule(static) if (n >= kMinParallelSurfels)
   for (int i = 0; i < n; ++i) {
     const PixelRect r = SurfelRect(proj[i], 0, width - 1, 0, height - 1);
+    pixel_rect[i] = r;
     PixelRect t;
     if (!r.empty()) {
       t.c0 = r.c0 / kTileSize;
@@ -239,12 +235,14 @@ void BinSurfels(const Surfels<T>& surfels, const std::vector<ProjectedSurfel<T>>
   }
   const int channels = gather_features ? surfels.channels() : 0;
   st->binned.resize(n_entries);
+  st->binned_rect.resize(n_entries);
   st->binned_features.resize(n_entries * static_cast<std::size_t>(channels));
   const std::int64_t ne = static_cast<std::int64_t>(n_entries);
 #pragma omp parallel for schedule(static) if (ne >= kMinParallelSurfels)
   for (std::int64_t k = 0; k < ne; ++k) {
     const int i = st->entries[static_cast<std::size_t>(k)];
     st->binned[static_cast<std::size_t>(k)] = proj[static_cast<std::size_t>(i)];
+    st->binned_rect[static_cast<std::size_t>(k)] = pixel_rect[static_cast<std::size_t>(i)];
     for (int c = 0; c < channels; ++c)
       st->binned_features[static_cast<std::size_t>(k) * channels + c] = surfels.features(i, c);
   }

@@ -78,6 +78,12 @@ struct DensifyStats {
   void Reset(int count);
 };
 
+// Pixels [c0, c1] x [r0, r1] (inclusive) that a surfel may touch with alpha >= kAlphaMin; empty when c1 < c0.
+struct PixelRect {
+  int c0 = 0, c1 = -1, r0 = 0, r1 = -1;
+  bool empty() const { return c1 < c0 || r1 < r0; }
+};
+
 // What the forward keeps for the backward (opaque to callers).
 template <typename T>
 struct RenderState {
@@ -90,6 +96,7 @@ struct RenderState {
   std::vector<int> surfel_entries;         // per surfel, its entries (indices k into entries), ascending
   std::vector<ProjectedSurfel<T>> binned;  // projected[entries[k]], gathered in entry order
   std::vector<T> binned_features;          // features of entries[k], gathered in entry order
+  std::vector<PixelRect> binned_rect;      // the image pixels of entries[k]'s surfel, in entry order
   std::vector<T> final_transmittance;      // per pixel
   std::vector<int> n_contrib;              // per pixel: entry rank (within its tile) of the last contributor + 1
   std::vector<int> median_rank;            // per pixel: entry rank of the median contributor, -1 for none
