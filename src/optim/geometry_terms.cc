@@ -121,10 +121,9 @@ double GeometryTerms(const splat::Surfels<T>& surfels, const splat::AffineCamera
   splat::OutputGrads<T> og;
   const double total =
       GeometryTermsOnOutputs<T>(out, cam, opt, depth_unit_m, weights, mono_depth, mask, &og, losses);
-  splat::RenderGrads<T> rg;
-  splat::RenderBackward<T>(surfels, cam, ro, state, og, &rg, nullptr);
-  AddSurfels(rg.surfels, grad_surfels);
-  if (grad_offset) *grad_offset += rg.b;
+  Eigen::Vector2d g_b = Eigen::Vector2d::Zero();
+  splat::RenderBackwardAdd<T>(surfels, cam, ro, state, og, grad_surfels, &g_b, nullptr);
+  if (grad_offset) *grad_offset += g_b;
   return total;
 }
 

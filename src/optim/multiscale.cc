@@ -29,22 +29,21 @@ splat::AffineCamera SampleNovelCamera(const MultiscaleOptions& m, double half_ex
 
 namespace {
 
-// L_refine's value and gradient (added into *grad), and the surfels its geometric terms reach.
+// L_refine's value and gradient (written into *g, sized here), and the surfels its geometric terms reach.
 double RefineLossAndReach(const splat::Surfels<float>& surfels, const splat::AffineCamera& cam,
-                          const OptimiseOptions& options, double depth_unit_m, splat::Surfels<float>* grad,
+                          const OptimiseOptions& options, double depth_unit_m, splat::Surfels<float>* g,
                           std::vector<char>* reached) {
   const LossWeights& w = options.weights;
-  splat::Surfels<float> g(surfels.size(), surfels.channels());
-  g.SetZero();
+  g->Resize(surfels.size(), surfels.channels());
+  g->SetZero();
   double l = GeometryTerms(surfels, cam, options, depth_unit_m, {w.refine_norm, w.refine_dist, 0.0}, nullptr,
-                           nullptr, &g, nullptr, nullptr);
-  *reached = ReachedSurfels(g);
+                           nullptr, g, nullptr, nullptr);
+  *reached = ReachedSurfels(*g);
   if (w.refine_ent > 0) {
     const std::vector<char> all(std::size_t(surfels.size()), 1);
     l += w.refine_ent * AddReachedOpacityEntropy(w.refine_ent, surfels.opacity_logits,
-                                                 options.refine.entropy_all ? all : *reached, &g.opacity_logits);
+                                                 options.refine.entropy_all ? all : *reached, &g->opacity_logits);
   }
-  AddSurfels(g, grad);
   return l;
 }
 
@@ -53,14 +52,16 @@ double RefineLossAndReach(const splat::Surfels<float>& surfels, const splat::Aff
 double RefineLoss(const splat::Surfels<float>& surfels, const splat::AffineCamera& cam,
                   const OptimiseOptions& options, double depth_unit_m, splat::Surfels<float>* grad) {
   std::vector<char> reached;
-  return RefineLossAndReach(surfels, cam, options, depth_unit_m, grad, &reached);
+  splat::Surfels<float> g;
+  const double l = RefineLossAndReach(surfels, cam, options, depth_unit_m, &g, &reached);
+  AddSurfels(g, grad);
+  return l;
 }
 
 double RefineStep(const splat::AffineCamera& cam, const OptimiseOptions& options, double depth_unit_m,
                   double means_lr, const AdamOptions& adam, RefineOptimiser* opt, splat::Surfels<float>* surfels) {
   splat::Surfels<float>& s = *surfels;
-  splat::Surfels<float> g(s.size(), s.channels());
-  g.SetZero();
+  splat::Surfels<float> g;
   std::vector<char> reached;
   const double l = RefineLossAndReach(s, cam, options, depth_unit_m, &g, &reached);
   const std::size_t n = std::size_t(s.size());

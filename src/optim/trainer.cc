@@ -319,9 +319,10 @@ StepStats Trainer::Step() {
       time.geometry += Lap(&lap);
     }
     splat::SatelliteViewGrads<float> vg;
-    splat::RenderSatelliteViewBackward<float>(model_.surfels, cam, sun, rad, fo, sv, dR, dV, &vg, view_stats,
-                                              geometry_on ? &geometry_grads : nullptr);
-    AddSurfels(vg.surfels, &g.surfels);
+    vg.surfels = std::move(g.surfels);  // both renders' gradients are added into the step's
+    splat::RenderSatelliteViewBackwardAdd<float>(model_.surfels, cam, sun, rad, fo, sv, dR, dV, &vg, view_stats,
+                                                 geometry_on ? &geometry_grads : nullptr);
+    g.surfels = std::move(vg.surfels);
     g.gain += vg.gain;
     g.bias += vg.bias;
     g.ambient += vg.ambient;
@@ -347,10 +348,7 @@ StepStats Trainer::Step() {
     }
     og.features = Image<float>(model_.surfels.channels(), cam.height, cam.width);
     CorrectedAlbedoBackward(out.features, rad, dR, &og.features, &g.gain, &g.bias);
-    splat::RenderGrads<float> rg;
-    splat::RenderBackward<float>(model_.surfels, cam, ro, state, og, &rg, view_stats);
-    AddSurfels(rg.surfels, &g.surfels);
-    g.offset += rg.b;
+    splat::RenderBackwardAdd<float>(model_.surfels, cam, ro, state, og, &g.surfels, &g.offset, view_stats);
     time.backward += Lap(&lap);
   }
 

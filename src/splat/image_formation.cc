@@ -199,6 +199,18 @@ void RenderSatelliteViewBackward(const Surfels<T>& surfels, const AffineCamera& 
                                  const SatelliteView<T>& v, const Image<T>& grad_rendered,
                                  const Image<T>& grad_visibility, SatelliteViewGrads<T>* grads,
                                  DensifyStats* stats, const OutputGrads<T>* main_output_grads) {
+  grads->surfels.Resize(surfels.size(), surfels.channels());
+  grads->surfels.SetZero();
+  RenderSatelliteViewBackwardAdd(surfels, main, sun, radiometry, options, v, grad_rendered, grad_visibility, grads,
+                                 stats, main_output_grads);
+}
+
+template <typename T>
+void RenderSatelliteViewBackwardAdd(const Surfels<T>& surfels, const AffineCamera& main, const AffineCamera& sun,
+                                    const Radiometry& radiometry, const ImageFormationOptions& options,
+                                    const SatelliteView<T>& v, const Image<T>& grad_rendered,
+                                    const Image<T>& grad_visibility, SatelliteViewGrads<T>* grads,
+                                    DensifyStats* stats, const OutputGrads<T>* main_output_grads) {
   const int h = main.height, w = main.width, channels = surfels.channels();
   if (grad_rendered.channels != 3 || grad_rendered.height != h || grad_rendered.width != w) {
     throw std::invalid_argument("splat::RenderSatelliteViewBackward: grad_rendered must be 3x" +
@@ -317,32 +329,25 @@ void RenderSatelliteViewBackward(const Surfels<T>& surfels, const AffineCamera& 
     AddImage(&main_g.normal, main_output_grads->normal);
     AddImage(&main_g.distortion, main_output_grads->distortion);
   }
-  RenderGrads<T> gm;
-  RenderBackward(surfels, main, MainRenderOptions(options), v.main_state, main_g, &gm, stats);
+  SatelliteViewGrads<T>& g = *grads;
+  Eigen::Vector2d b_main = Eigen::Vector2d::Zero(), b_sun = Eigen::Vector2d::Zero();
+  RenderBackwardAdd(surfels, main, MainRenderOptions(options), v.main_state, main_g, &g.surfels, &b_main, stats);
   RenderOptions so;
   so.features = false;
   so.depth = so.alpha = true;
   so.depth_measure = DepthMeasure::kAltitude;
   so.deterministic = options.deterministic;
-  RenderGrads<T> gs;
   if (!options.caster_gradient) {
     sun_g.depth = Image<T>();
     sun_g.alpha = Image<T>();
   }
-  RenderBackward(surfels, sun, so, v.sun_state, sun_g, &gs, nullptr);
+  RenderBackwardAdd(surfels, sun, so, v.sun_state, sun_g, &g.surfels, &b_sun, nullptr);
 
-  SatelliteViewGrads<T>& g = *grads;
-  g.surfels = std::move(gm.surfels);
-  g.surfels.means_in_tile += gs.surfels.means_in_tile;
-  g.surfels.quats += gs.surfels.quats;
-  g.surfels.log_scales += gs.surfels.log_scales;
-  g.surfels.opacity_logits += gs.surfels.opacity_logits;
-  g.surfels.features += gs.surfels.features;
   g.gain = g_gain;
   g.bias = g_bias;
   g.ambient = g_ambient;
-  g.b_main = gm.b - map.K.transpose() * g_q_sum;
-  g.b_sun = gs.b + g_q_sum;
+  g.b_main = b_main - map.K.transpose() * g_q_sum;
+  g.b_sun = b_sun + g_q_sum;
 }
 
 template SatelliteView<float> RenderSatelliteView<float>(const Surfels<float>&, const AffineCamera&,
@@ -361,5 +366,17 @@ template void RenderSatelliteViewBackward<double>(const Surfels<double>&, const 
                                                   const SatelliteView<double>&, const Image<double>&,
                                                   const Image<double>&, SatelliteViewGrads<double>*, DensifyStats*,
                                                   const OutputGrads<double>*);
+template void RenderSatelliteViewBackwardAdd<float>(const Surfels<float>&, const AffineCamera&,
+                                                    const AffineCamera&, const Radiometry&,
+                                                    const ImageFormationOptions&, const SatelliteView<float>&,
+                                                    const Image<float>&, const Image<float>&,
+                                                    SatelliteViewGrads<float>*, DensifyStats*,
+                                                    const OutputGrads<float>*);
+template void RenderSatelliteViewBackwardAdd<double>(const Surfels<double>&, const AffineCamera&,
+                                                     const AffineCamera&, const Radiometry&,
+                                                     const ImageFormationOptions&, const SatelliteView<double>&,
+                                                     const Image<double>&, const Image<double>&,
+                                                     SatelliteViewGrads<double>*, DensifyStats*,
+                                                     const OutputGrads<double>*);
 
 }  // namespace satsplat::splat

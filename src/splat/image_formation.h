@@ -108,4 +108,14 @@ void RenderSatelliteViewBackward(const Surfels<T>& surfels, const AffineCamera& 
                                  const Image<T>& grad_visibility, SatelliteViewGrads<T>* grads,
                                  DensifyStats* stats = nullptr, const OutputGrads<T>* main_output_grads = nullptr);
 
+// RenderSatelliteViewBackward with grads->surfels added to (sized like `surfels`, else std::invalid_argument): the
+// step's one gradient takes both renders' without a sum per render. The other fields of `grads` are written.
+template <typename T>
+void RenderSatelliteViewBackwardAdd(const Surfels<T>& surfels, const AffineCamera& main, const AffineCamera& sun,
+                                    const Radiometry& radiometry, const ImageFormationOptions& options,
+                                    const SatelliteView<T>& view, const Image<T>& grad_rendered,
+                                    const Image<T>& grad_visibility, SatelliteViewGrads<T>* grads,
+                                    DensifyStats* stats = nullptr,
+                                    const OutputGrads<T>* main_output_grads = nullptr);
+
 }  // namespace satsplat::splat

@@ -387,10 +387,26 @@ template <typename T>
 void RenderBackward(const Surfels<T>& surfels, const AffineCamera& camera, const RenderOptions& options,
                     const RenderState<T>& st, const OutputGrads<T>& og, RenderGrads<T>* grads,
                     DensifyStats* stats) {
+  grads->surfels.Resize(surfels.size(), surfels.channels());
+  grads->surfels.SetZero();
+  grads->b.setZero();
+  RenderBackwardAdd(surfels, camera, options, st, og, &grads->surfels, &grads->b, stats);
+}
+
+template <typename T>
+void RenderBackwardAdd(const Surfels<T>& surfels, const AffineCamera& camera, const RenderOptions& options,
+                       const RenderState<T>& st, const OutputGrads<T>& og, Surfels<T>* grad_surfels,
+                       Eigen::Vector2d* grad_b, DensifyStats* stats) {
   const int n = surfels.size(), channels = surfels.channels();
   const int width = camera.width, height = camera.height;
   if (static_cast<int>(st.projected.size()) != n) {
     throw std::invalid_argument("splat::RenderBackward: state does not belong to these surfels");
+  }
+  if (grad_surfels->size() != n || grad_surfels->channels() != channels) {
+    throw std::invalid_argument("splat::RenderBackward: the gradient to add to has " +
+                                std::to_string(grad_surfels->size()) + " surfels of " +
+                                std::to_string(grad_surfels->channels()) + " channels, the model " +
+                                std::to_string(n) + " of " + std::to_string(channels));
   }
   CheckGradShape(og.features, channels, height, width, "features");
   CheckGradShape(og.depth, 1, height, width, "depth");
@@ -447,10 +463,8 @@ void RenderBackward(const Surfels<T>& surfels, const AffineCamera& camera, const
     }
   }
 
-  // Per-surfel backward of the projection.
-  RenderGrads<T>& g = *grads;
-  g.surfels.Resize(n, channels);
-  g.surfels.SetZero();
+  // Per-surfel backward of the projection, added into *grad_surfels.
+  Surfels<T>& gs = *grad_surfels;
 #pragma omp parallel for schedule(static) if (n >= kMinParallelSurfels)
   for (int i = 0; i < n; ++i) {
     if (surfel_begin[i] == surfel_begin[i + 1]) continue;  // in no tile: invisible
@@ -460,9 +474,9 @@ void RenderBackward(const Surfels<T>& surfels, const AffineCamera& camera, const
     T g_b[2] = {T(0), T(0)};
     BackwardProjectSurfel(surfels.means_in_tile.data() + 3 * i, surfels.quats.data() + 4 * i,
                           surfels.log_scales.data() + 2 * i, surfels.opacity_logits[i], st.camera, pg,
-                          g.surfels.means_in_tile.data() + 3 * i, g.surfels.quats.data() + 4 * i,
-                          g.surfels.log_scales.data() + 2 * i, &g.surfels.opacity_logits[i], g_b);
-    for (int c = 0; c < channels; ++c) g.surfels.features(i, c) = a[kP + c];
+                          gs.means_in_tile.data() + 3 * i, gs.quats.data() + 4 * i, gs.log_scales.data() + 2 * i,
+                          &gs.opacity_logits[i], g_b);
+    for (int c = 0; c < channels; ++c) gs.features(i, c) += a[kP + c];
   }
   // dL/db = sum of dL/dx0 over surfels: per block of kSumBlock surfels in index order, then the blocks in
   // order (the same sums on any thread count). The densification statistics on the way.
@@ -485,11 +499,12 @@ void RenderBackward(const Surfels<T>& surfels, const AffineCamera& camera, const
     block_b[2 * static_cast<std::size_t>(blk)] = b0;
     block_b[2 * static_cast<std::size_t>(blk) + 1] = b1;
   }
-  g.b.setZero();
+  Eigen::Vector2d b = Eigen::Vector2d::Zero();
   for (int blk = 0; blk < blocks; ++blk) {
-    g.b[0] += block_b[2 * static_cast<std::size_t>(blk)];
-    g.b[1] += block_b[2 * static_cast<std::size_t>(blk) + 1];
+    b[0] += block_b[2 * static_cast<std::size_t>(blk)];
+    b[1] += block_b[2 * static_cast<std::size_t>(blk) + 1];
   }
+  *grad_b += b;
 }
 
 RenderOutputs<double> RenderDense(const Surfels<double>& surfels, const AffineCamera& camera,
@@ -553,5 +568,11 @@ template void RenderBackward<float>(const Surfels<float>&, const AffineCamera&, 
 template void RenderBackward<double>(const Surfels<double>&, const AffineCamera&, const RenderOptions&,
                                      const RenderState<double>&, const OutputGrads<double>&, RenderGrads<double>*,
                                      DensifyStats*);
+template void RenderBackwardAdd<float>(const Surfels<float>&, const AffineCamera&, const RenderOptions&,
+                                       const RenderState<float>&, const OutputGrads<float>&, Surfels<float>*,
+                                       Eigen::Vector2d*, DensifyStats*);
+template void RenderBackwardAdd<double>(const Surfels<double>&, const AffineCamera&, const RenderOptions&,
+                                        const RenderState<double>&, const OutputGrads<double>&, Surfels<double>*,
+                                        Eigen::Vector2d*, DensifyStats*);
 
 }  // namespace satsplat::splat

@@ -125,6 +125,13 @@ void RenderBackward(const Surfels<T>& surfels, const AffineCamera& camera, const
                     const RenderState<T>& state, const OutputGrads<T>& output_grads, RenderGrads<T>* grads,
                     DensifyStats* stats = nullptr);
 
+// RenderBackward added into existing gradients: *grad_surfels (sized like `surfels`, else std::invalid_argument)
+// and *grad_b are added to, so that the renders of one step share one gradient without a sum per render.
+template <typename T>
+void RenderBackwardAdd(const Surfels<T>& surfels, const AffineCamera& camera, const RenderOptions& options,
+                       const RenderState<T>& state, const OutputGrads<T>& output_grads, Surfels<T>* grad_surfels,
+                       Eigen::Vector2d* grad_b, DensifyStats* stats = nullptr);
+
 // Dense double-precision reference: every pixel against every surfel, in one global front-to-back order
 // (centre depth, ties by index), with the same per-pair function. For tests and as a benchmark floor.
 RenderOutputs<double> RenderDense(const Surfels<double>& surfels, const AffineCamera& camera,

@@ -1,9 +1,39 @@
 #include "splat/surfels.h"
 
+#include <cstdint>
+#include <cstring>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 
 namespace satsplat::splat {
+namespace {
+
+// Values per thread below which the finiteness check runs on one thread.
+constexpr std::ptrdiff_t kMinParallelValues = std::ptrdiff_t(1) << 16;
+
+// True when none of the n values is Inf or NaN: an all-ones exponent, tested on the bits (a loop that
+// vectorises, unlike std::isfinite per value), on the threads for large arrays. Called for every render.
+template <typename T>
+bool AllFinite(const T* v, std::ptrdiff_t n) {
+  using U = std::conditional_t<sizeof(T) == 4, std::uint32_t, std::uint64_t>;
+  constexpr U kExponent = sizeof(T) == 4 ? U(0x7f800000u) : U(0x7ff0000000000000ull);
+  int bad = 0;
+#pragma omp parallel for schedule(static) reduction(| : bad) if (n >= 2 * kMinParallelValues)
+  for (std::ptrdiff_t i = 0; i < n; ++i) {
+    U u;
+    std::memcpy(&u, v + i, sizeof u);
+    bad |= (u & kExponent) == kExponent ? 1 : 0;
+  }
+  return bad == 0;
+}
+
+template <typename M>
+bool AllFinite(const M& m) {
+  return AllFinite(m.data(), static_cast<std::ptrdiff_t>(m.size()));
+}
+
+}  // namespace
 
 template <typename T>
 void Surfels<T>::Resize(int count, int channels) {
@@ -32,8 +62,8 @@ void Surfels<T>::Check() const {
         std::to_string(quats.rows()) + ", log_scales " + std::to_string(log_scales.rows()) + ", opacity_logits " +
         std::to_string(opacity_logits.rows()) + ", features " + std::to_string(features.rows()) + ")");
   }
-  if (!means_in_tile.allFinite() || !quats.allFinite() || !log_scales.allFinite() || !opacity_logits.allFinite() ||
-      !features.allFinite()) {
+  if (!AllFinite(means_in_tile) || !AllFinite(quats) || !AllFinite(log_scales) || !AllFinite(opacity_logits) ||
+      !AllFinite(features)) {
     throw std::invalid_argument("splat::Surfels: non-finite parameter value");
   }
 }

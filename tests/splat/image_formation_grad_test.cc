@@ -80,5 +80,47 @@ TEST(ImageFormationGrad, MatchesFiniteDifferences) {
   }
 }
 
+// RenderSatelliteViewBackwardAdd adds both renders' surfel gradients to the one it is given, exactly what
+// RenderSatelliteViewBackward writes; the radiometry's and the cameras' gradients are the same.
+TEST(ImageFormationBackwardAdd, AddsBothRendersGradientsToTheGivenOne) {
+  const AffineCamera main = testing::TestCamera(32, 28);
+  const Surfels<double> s =
+      testing::RandomScene(main, testing::SmoothSceneOptions(80, 3), satsplat::testing::TestSeed());
+  const AffineCamera sun = MakeSunCamera(main, SunDirectionInTile(120.0, 40.0), 6);
+  Radiometry radiometry;
+  radiometry.ambient << 0.45, 0.5, 0.55;
+  ImageFormationOptions opt;
+  opt.geometry_outputs = true;
+  const SatelliteView<double> v = RenderSatelliteView(s, main, sun, radiometry, opt);
+  const Image<double> dR = v.rendered, dV = v.visibility;
+  OutputGrads<double> geometry = v.main_geometry;
+  SatelliteViewGrads<double> written;
+  RenderSatelliteViewBackward(s, main, sun, radiometry, opt, v, dR, dV, &written, nullptr, &geometry);
+  SatelliteViewGrads<double> added;
+  added.surfels =
+      testing::RandomScene(main, testing::SmoothSceneOptions(80, 3), satsplat::testing::TestSeed() + 3);
+  const Surfels<double> before = added.surfels;
+  RenderSatelliteViewBackwardAdd(s, main, sun, radiometry, opt, v, dR, dV, &added, nullptr, &geometry);
+  const auto expect_sum = [](const char* what, const auto& got, const auto& pre, const auto& add) {
+    ASSERT_GT(add.cwiseAbs().maxCoeff(), 0.0) << what;
+    EXPECT_LT((got - pre - add).cwiseAbs().maxCoeff(), 1e-12 * (1.0 + add.cwiseAbs().maxCoeff())) << what;
+  };
+  expect_sum("means", added.surfels.means_in_tile, before.means_in_tile, written.surfels.means_in_tile);
+  expect_sum("quats", added.surfels.quats, before.quats, written.surfels.quats);
+  expect_sum("log_scales", added.surfels.log_scales, before.log_scales, written.surfels.log_scales);
+  expect_sum("opacity_logits", added.surfels.opacity_logits, before.opacity_logits,
+             written.surfels.opacity_logits);
+  expect_sum("features", added.surfels.features, before.features, written.surfels.features);
+  EXPECT_EQ(added.gain, written.gain);
+  EXPECT_EQ(added.bias, written.bias);
+  EXPECT_EQ(added.ambient, written.ambient);
+  EXPECT_EQ(added.b_main, written.b_main);
+  EXPECT_EQ(added.b_sun, written.b_sun);
+  SatelliteViewGrads<double> unsized;
+  EXPECT_THROW(
+      RenderSatelliteViewBackwardAdd(s, main, sun, radiometry, opt, v, dR, dV, &unsized, nullptr, &geometry),
+      std::invalid_argument);
+}
+
 }  // namespace
 }  // namespace satsplat::splat

@@ -214,6 +214,44 @@ TEST(RasterizerNoFeatures, SameOutputsAndGradientsAsWithZeroFeatureTerms) {
   EXPECT_GT(g_without.surfels.means_in_tile.cwiseAbs().sum(), 0.0f);
 }
 
+// RenderBackwardAdd adds to the gradient it is given exactly what RenderBackward writes (and to dL/db), and
+// refuses a gradient of another size.
+TEST(RasterizerBackwardAdd, AddsToTheGivenGradientWhatRenderBackwardWrites) {
+  const AffineCamera cam = testing::TestCamera(40, 36);
+  const Surfels<double> s =
+      testing::RandomScene(cam, testing::SmoothSceneOptions(120, 3), satsplat::testing::TestSeed());
+  RenderOptions ro;
+  ro.features = ro.depth = ro.alpha = ro.normal = ro.distortion = true;
+  RenderState<double> st;
+  const RenderOutputs<double> out = Render(s, cam, ro, &st);
+  OutputGrads<double> og = out;  // any non-zero output gradients
+  RenderGrads<double> written;
+  RenderBackward(s, cam, ro, st, og, &written);
+  ASSERT_GT(written.surfels.means_in_tile.cwiseAbs().sum(), 0.0);
+  // A gradient already holding other terms, and a dL/db already holding some.
+  Surfels<double> acc =
+      testing::RandomScene(cam, testing::SmoothSceneOptions(120, 3), satsplat::testing::TestSeed() + 5);
+  const Surfels<double> before = acc;
+  Eigen::Vector2d b(0.25, -1.5);
+  RenderBackwardAdd(s, cam, ro, st, og, &acc, &b);
+  const auto expect_sum = [](const char* what, const auto& got, const auto& pre, const auto& add) {
+    EXPECT_LT((got - pre - add).cwiseAbs().maxCoeff(), 1e-12 * (1.0 + add.cwiseAbs().maxCoeff())) << what;
+  };
+  expect_sum("means", acc.means_in_tile, before.means_in_tile, written.surfels.means_in_tile);
+  expect_sum("quats", acc.quats, before.quats, written.surfels.quats);
+  expect_sum("log_scales", acc.log_scales, before.log_scales, written.surfels.log_scales);
+  expect_sum("opacity_logits", acc.opacity_logits, before.opacity_logits, written.surfels.opacity_logits);
+  expect_sum("features", acc.features, before.features, written.surfels.features);
+  EXPECT_NEAR(b.x(), 0.25 + written.b.x(), 1e-12 * (1.0 + std::abs(written.b.x())));
+  EXPECT_NEAR(b.y(), -1.5 + written.b.y(), 1e-12 * (1.0 + std::abs(written.b.y())));
+  Surfels<double> wrong(119, 3);
+  wrong.SetZero();
+  EXPECT_THROW(RenderBackwardAdd(s, cam, ro, st, og, &wrong, &b), std::invalid_argument);
+  Surfels<double> wrong_channels(120, 4);
+  wrong_channels.SetZero();
+  EXPECT_THROW(RenderBackwardAdd(s, cam, ro, st, og, &wrong_channels, &b), std::invalid_argument);
+}
+
 INSTANTIATE_TEST_SUITE_P(
     Outputs, RasterizerGradTest,
     ::testing::Values(Case{kFeatures, DepthMeasure::kViewDepth}, Case{kDepth, DepthMeasure::kViewDepth},

@@ -92,6 +92,32 @@ TEST(Surfels, CheckThrowsOnANonFiniteValueInAnyArray) {
   }
 }
 
+TEST(Surfels, CheckFindsANonFiniteFloatAnywhereInALargeModel) {
+  // Large enough for the threaded check; the bad value at the first, a middle and the last element.
+  const int n = 100000;
+  Surfels<float> good(n, 3);
+  good.SetZero();
+  good.quats.col(0).setOnes();
+  EXPECT_NO_THROW(good.Check());
+  for (const float bad : {std::numeric_limits<float>::quiet_NaN(), std::numeric_limits<float>::infinity(),
+                          -std::numeric_limits<float>::infinity()}) {
+    for (const int i : {0, n / 2 + 7, n - 1}) {
+      Surfels<float> s = good;
+      s.features(i, 2) = bad;
+      EXPECT_THROW(s.Check(), std::invalid_argument) << i;
+      s = good;
+      s.means_in_tile(i, 0) = bad;
+      EXPECT_THROW(s.Check(), std::invalid_argument) << i;
+    }
+  }
+  // The largest finite values and subnormals are finite.
+  Surfels<float> edge = good;
+  edge.features(3, 0) = std::numeric_limits<float>::max();
+  edge.features(4, 1) = -std::numeric_limits<float>::max();
+  edge.opacity_logits(5) = std::numeric_limits<float>::denorm_min();
+  EXPECT_NO_THROW(edge.Check());
+}
+
 TEST(Surfels, CastConvertsEveryArrayElementByElement) {
   const Surfels<double> d = Numbered(5, 4);
   const Surfels<float> f = d.Cast<float>();
