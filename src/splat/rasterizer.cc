@@ -60,7 +60,7 @@ constexpr double kMaxCutRadius = 3.3290;  // sqrt(2 ln 255) = 3.32887...
 // image of that size are marked invisible without their projection. The dense reference projects all.
 template <typename T>
 void ProjectAll(const Surfels<T>& surfels, const PairCamera<T>& pc, int cull_width, int cull_height,
-                std::vector<ProjectedSurfel<T>>* out) {
+                StateVector<ProjectedSurfel<T>>* out) {
   const int n = surfels.size();
   out->resize(static_cast<std::size_t>(n));
   // A surfel whose centre is farther outside the image than any footprint it can have is invisible without
@@ -113,7 +113,7 @@ auto OrderedBits(T v) {
 // histogram no larger than the keys), starting from index order (so ties keep index order); passes where every
 // key has the same digit are skipped.
 template <typename T>
-std::vector<int> DepthOrder(const std::vector<ProjectedSurfel<T>>& proj, const std::vector<PixelRect>& tile_rect) {
+std::vector<int> DepthOrder(const StateVector<ProjectedSurfel<T>>& proj, const std::vector<PixelRect>& tile_rect) {
   using U = decltype(OrderedBits(T(0)));
   std::vector<int> order, next;
   std::vector<U> keys, next_keys;
@@ -154,7 +154,7 @@ std::vector<int> DepthOrder(const std::vector<ProjectedSurfel<T>>& proj, const s
 // their features when `gather_features`) are gathered in entry order: the tile loops (forward and backward) then
 // read memory sequentially instead of jumping through the surfel arrays (a cache miss per entry otherwise).
 template <typename T>
-void BinSurfels(const Surfels<T>& surfels, const std::vector<ProjectedSurfel<T>>& proj, int width, int height,
+void BinSurfels(const Surfels<T>& surfels, const StateVector<ProjectedSurfel<T>>& proj, int width, int height,
                 bool gather_features, RenderState<T>* st) {
   const int n = static_cast<int>(proj.size());
   const int tiles = st->tiles_x * st->tiles_y;
@@ -447,7 +447,7 @@ void RenderBackwardAdd(const Surfels<T>& surfels, const AffineCamera& camera, co
                                   surfel_acc.get());
   }
   // Each surfel's entries in entry order (the CSR BinSurfels made), so that the reduction runs in parallel.
-  const std::vector<int>& surfel_begin = st.surfel_entry_begin;
+  const StateVector<int>& surfel_begin = st.surfel_entry_begin;
   if (options.deterministic) {
 #pragma omp parallel for schedule(static) if (n >= kMinParallelSurfels)
     for (int i = 0; i < n; ++i) {
@@ -513,7 +513,7 @@ RenderOutputs<double> RenderDense(const Surfels<double>& surfels, const AffineCa
   const int n = surfels.size(), channels = surfels.channels();
   const int width = camera.width, height = camera.height;
   const PairCamera<double> pc = MakePairCamera<double>(camera, options.depth_measure);
-  std::vector<ProjectedSurfel<double>> proj;
+  StateVector<ProjectedSurfel<double>> proj;
   ProjectAll(surfels, pc, 0, 0, &proj);  // no culling: the reference projects every surfel
   std::vector<int> order(static_cast<std::size_t>(n));
   std::iota(order.begin(), order.end(), 0);

@@ -29,6 +29,9 @@
 // in tile-entry order so the tile loops read memory sequentially.
 
 #include <cstdint>
+#include <memory>
+#include <type_traits>
+#include <utility>
 #include <vector>
 
 #include "splat/camera.h"
@@ -84,24 +87,48 @@ struct PixelRect {
   bool empty() const { return c1 < c0 || r1 < r0; }
 };
 
+// An allocator whose new elements are default-initialised, i.e. left unwritten for trivial types: a vector's
+// resize then costs no zeroing pass. For the render state's buffers, each written whole before it is read (a
+// fresh state per render would otherwise zero some 30 MB per view of a 100k-surfel tile, on one thread).
+template <typename T>
+struct DefaultInitAllocator : std::allocator<T> {
+  template <typename U>
+  struct rebind {
+    using other = DefaultInitAllocator<U>;
+  };
+  DefaultInitAllocator() = default;
+  template <typename U>
+  DefaultInitAllocator(const DefaultInitAllocator<U>&) noexcept {}  // NOLINT(google-explicit-constructor)
+  template <typename U>
+  void construct(U* p) noexcept(std::is_nothrow_default_constructible_v<U>) {
+    ::new (static_cast<void*>(p)) U;
+  }
+  template <typename U, typename... Args>
+  void construct(U* p, Args&&... args) {
+    ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
+  }
+};
+template <typename T>
+using StateVector = std::vector<T, DefaultInitAllocator<T>>;
+
 // What the forward keeps for the backward (opaque to callers).
 template <typename T>
 struct RenderState {
   int tiles_x = 0, tiles_y = 0;
   PairCamera<T> camera{};
-  std::vector<ProjectedSurfel<T>> projected;
-  std::vector<int> tile_begin;             // tiles_x * tiles_y + 1 offsets into entries
-  std::vector<int> entries;                // surfel index per (tile, rank), depth-sorted within a tile
-  std::vector<int> surfel_entry_begin;     // n + 1 offsets into surfel_entries
-  std::vector<int> surfel_entries;         // per surfel, its entries (indices k into entries), ascending
-  std::vector<ProjectedSurfel<T>> binned;  // projected[entries[k]], gathered in entry order
-  std::vector<T> binned_features;          // features of entries[k], gathered in entry order
-  std::vector<PixelRect> binned_rect;      // the image pixels of entries[k]'s surfel, in entry order
-  std::vector<T> final_transmittance;      // per pixel
-  std::vector<int> n_contrib;              // per pixel: entry rank (within its tile) of the last contributor + 1
-  std::vector<int> median_rank;            // per pixel: entry rank of the median contributor, -1 for none
-  std::vector<T> blended_depth;            // per pixel W1 (kept when distortion is requested)
-  std::vector<T> blended_depth2;           // per pixel W2 (kept when distortion is requested)
+  StateVector<ProjectedSurfel<T>> projected;
+  StateVector<int> tile_begin;             // tiles_x * tiles_y + 1 offsets into entries
+  StateVector<int> entries;                // surfel index per (tile, rank), depth-sorted within a tile
+  StateVector<int> surfel_entry_begin;     // n + 1 offsets into surfel_entries
+  StateVector<int> surfel_entries;         // per surfel, its entries (indices k into entries), ascending
+  StateVector<ProjectedSurfel<T>> binned;  // projected[entries[k]], gathered in entry order
+  StateVector<T> binned_features;          // features of entries[k], gathered in entry order
+  StateVector<PixelRect> binned_rect;      // the image pixels of entries[k]'s surfel, in entry order
+  StateVector<T> final_transmittance;      // per pixel
+  StateVector<int> n_contrib;              // per pixel: entry rank (within its tile) of the last contributor + 1
+  StateVector<int> median_rank;            // per pixel: entry rank of the median contributor, -1 for none
+  StateVector<T> blended_depth;            // per pixel W1 (kept when distortion is requested)
+  StateVector<T> blended_depth2;           // per pixel W2 (kept when distortion is requested)
   std::int64_t pairs_evaluated = 0;        // (surfel, pixel) pairs the forward evaluated
   double setup_seconds = 0;                // projection, binning and depth sort of the last forward
   double raster_seconds = 0;               // per-pixel blending of the last forward
