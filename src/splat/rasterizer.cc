@@ -55,6 +55,8 @@ void CheckInputs(const Surfels<T>& surfels, const AffineCamera& camera) {
 
 // Upper bound of r = sqrt(rho_cut) = sqrt(2 ln(255 o)) for any opacity o < 1 (ProjectSurfel's cut radius).
 constexpr double kMaxCutRadius = 3.3290;  // sqrt(2 ln 255) = 3.32887...
+// The smallest reach ProjectAll's cull gives a surfel (its low-pass disc, the binning margin and a pixel).
+constexpr double kMinReachPx = kMaxCutRadius * kLowPassSigmaPx + kBinMarginPx + 1.0;
 
 // Projects every surfel; with cull_width/cull_height > 0 (the tiled renderer), surfels that cannot reach the
 // image of that size are marked invisible without their projection. The dense reference projects all.
@@ -77,12 +79,17 @@ void ProjectAll(const Surfels<T>& surfels, const PairCamera<T>& pc, int cull_wid
     const T* mean = surfels.means_in_tile.data() + 3 * i;
     const T x = W[0] * mean[0] + W[1] * mean[1] + W[2] * mean[2] + pc.b[0];
     const T y = W[3] * mean[0] + W[4] * mean[1] + W[5] * mean[2] + pc.b[1];
-    const double smax = std::exp(
-        static_cast<double>(std::max(surfels.log_scales.data()[2 * i], surfels.log_scales.data()[2 * i + 1])));
-    const double reach = kMaxCutRadius * std::max(smax * w_frobenius, kLowPassSigmaPx) + kBinMarginPx + 1.0;
     const double xd = static_cast<double>(x), yd = static_cast<double>(y);
-    if (cull &&
-        (xd + reach < 0.0 || xd - reach > cull_width - 1 || yd + reach < 0.0 || yd - reach > cull_height - 1)) {
+    // How far the centre lies outside the image; the footprint's reach (an exp) only where it is farther than
+    // the smallest reach any surfel has (most surfels of a view lie inside it).
+    const double outside = std::max(std::max(-xd, xd - (cull_width - 1)), std::max(-yd, yd - (cull_height - 1)));
+    bool culled = false;
+    if (cull && outside > kMinReachPx) {
+      const double smax = std::exp(
+          static_cast<double>(std::max(surfels.log_scales.data()[2 * i], surfels.log_scales.data()[2 * i + 1])));
+      culled = outside > kMaxCutRadius * std::max(smax * w_frobenius, kLowPassSigmaPx) + kBinMarginPx + 1.0;
+    }
+    if (culled) {
       ProjectedSurfel<T>& o = (*out)[static_cast<std::size_t>(i)];
       o = ProjectedSurfel<T>{};
       o.x0[0] = x;
@@ -108,13 +115,20 @@ auto OrderedBits(T v) {
   return (u & sign) != 0 ? static_cast<U>(~u) : static_cast<U>(u | sign);
 }
 
+// Bits per digit of DepthOrder's radix sort: 2^11 counters (8 KB) stay in the L1 cache, where 16-bit digits'
+// 512 KB histograms did not (three passes for float keys instead of two, each cheaper).
+constexpr int kDepthRadixBits = 11;
+
 // Indices of the surfels with a non-empty rect in (centre depth, index) order: a stable LSD radix sort of the
-// depths' ordered bits, 16 bits a pass for many keys (two passes for float) and 8 for fewer than 2^16 (a digit
-// histogram no larger than the keys), starting from index order (so ties keep index order); passes where every
-// key has the same digit are skipped.
+// depths' ordered bits in kDepthRadixBits digits, starting from index order (so ties keep index order), every
+// digit's histogram from one read of the keys; passes where every key has the same digit are skipped.
 template <typename T>
 std::vector<int> DepthOrder(const StateVector<ProjectedSurfel<T>>& proj, const std::vector<PixelRect>& tile_rect) {
   using U = decltype(OrderedBits(T(0)));
+  constexpr int kKeyBits = static_cast<int>(8 * sizeof(U));
+  constexpr int kPasses = (kKeyBits + kDepthRadixBits - 1) / kDepthRadixBits;
+  constexpr std::size_t kBuckets = std::size_t(1) << kDepthRadixBits;
+  constexpr U kDigitMask = static_cast<U>(kBuckets - 1);
   std::vector<int> order, next;
   std::vector<U> keys, next_keys;
   order.reserve(proj.size());
@@ -126,18 +140,23 @@ std::vector<int> DepthOrder(const StateVector<ProjectedSurfel<T>>& proj, const s
   }
   next.resize(order.size());
   next_keys.resize(order.size());
-  const int radix_bits = keys.size() >= (std::size_t(1) << 16) ? 16 : 8;
-  const std::size_t buckets = std::size_t(1) << radix_bits;
-  const U digit_mask = static_cast<U>(buckets - 1);
-  std::vector<std::size_t> count_buffer(buckets + 1);
-  std::size_t* count = count_buffer.data();
-  for (int shift = 0; shift < static_cast<int>(8 * sizeof(U)); shift += radix_bits) {
-    std::fill(count_buffer.begin(), count_buffer.end(), std::size_t(0));
-    for (const U k : keys) ++count[((k >> shift) & digit_mask) + 1];
-    if (std::find(count + 1, count + buckets + 1, keys.size()) != count + buckets + 1) continue;  // one digit
-    for (std::size_t b = 0; b < buckets; ++b) count[b + 1] += count[b];
+  // Counts fit 32 bits: there are fewer keys than surfels, an int.
+  std::vector<std::uint32_t> histograms(kPasses * kBuckets, 0);
+  for (const U k : keys) {
+    for (int p = 0; p < kPasses; ++p) ++histograms[p * kBuckets + ((k >> (p * kDepthRadixBits)) & kDigitMask)];
+  }
+  for (int p = 0; p < kPasses; ++p) {
+    std::uint32_t* count = histograms.data() + p * kBuckets;
+    if (std::find(count, count + kBuckets, static_cast<std::uint32_t>(keys.size())) != count + kBuckets) continue;
+    std::uint32_t start = 0;  // exclusive prefix sums: each digit's first slot
+    for (std::size_t b = 0; b < kBuckets; ++b) {
+      const std::uint32_t c = count[b];
+      count[b] = start;
+      start += c;
+    }
+    const int shift = p * kDepthRadixBits;
     for (std::size_t j = 0; j < keys.size(); ++j) {
-      const std::size_t to = count[(keys[j] >> shift) & digit_mask]++;
+      const std::uint32_t to = count[(keys[j] >> shift) & kDigitMask]++;
       next[to] = order[j];
       next_keys[to] = keys[j];
     }

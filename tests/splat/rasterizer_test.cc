@@ -153,6 +153,32 @@ TEST(RasterizerParity, SurfelsOutsideTheImageCulledOnlyWhereTheyCannotReachIt) {
   EXPECT_GT(covered, 0.2 * cam.width * cam.height);  // the outside surfels do reach into the image
 }
 
+// The depth order's radix sort on keys of both signs with many exact ties: 2,400 surfels sharing 40 centres (60
+// each, so their depths tie and their index decides), altitudes -30..30 m. Every output agrees with the dense
+// reference, whose order is an explicit (depth, index) comparison.
+TEST(RasterizerParity, TiedAndSignedDepthsBlendInTheReferenceOrder) {
+  const AffineCamera cam = TestCamera(36, 28);
+  std::mt19937_64 rng(satsplat::testing::TestSeed() ^ 0x71e5);
+  std::uniform_real_distribution<double> uni(0.0, 1.0);
+  const int centres = 40, per_centre = 60, n = centres * per_centre;
+  std::vector<Eigen::Vector3d> c(centres);
+  for (auto& p : c) p = PointAtPixel(cam, 36.0 * uni(rng), 28.0 * uni(rng), -30.0 + 60.0 * uni(rng));
+  Surfels<double> s(n, 3);
+  for (int i = 0; i < n; ++i) {
+    s.means_in_tile.row(i) = c[std::size_t(i % centres)].transpose();  // interleaved: ties far apart in index
+    s.quats.row(i) << uni(rng) - 0.5, uni(rng) - 0.5, uni(rng) - 0.5, uni(rng) - 0.5;
+    s.log_scales(i, 0) = 0.2 + 1.2 * uni(rng);
+    s.log_scales(i, 1) = 0.2 + 1.2 * uni(rng);
+    s.opacity_logits[i] = -3.0 + 2.0 * uni(rng);  // faint, so that many layers blend before the early stop
+    for (int k = 0; k < 3; ++k) s.features(i, k) = uni(rng);
+  }
+  for (DepthMeasure m : {DepthMeasure::kViewDepth, DepthMeasure::kAltitude}) {
+    const RenderOutputs<double> dense = RenderDense(s, cam, AllOutputs(m));
+    ExpectParity(Render(s, cam, AllOutputs(m)), dense, 1e-12);
+    ExpectParity(Render(s.Cast<float>(), cam, AllOutputs(m)), dense, 5e-5);  // float sums over ~60 layers
+  }
+}
+
 TEST(RasterizerParity, EmptySceneRendersZero) {
   const AffineCamera cam = TestCamera(20, 17);
   const Surfels<float> s(0, 3);
