@@ -110,6 +110,46 @@ double PerPixelMean(const char* function, const Image<T>& input, const NonDeduce
 // with Z the (separable) in-image weight of each window and G0 the zero-padded filter, G x = G0 x / Z and
 // G^T y = G0 (y / Z), which is how the backward applies it.
 
+// The two passes of the separable filter on one row, compiled also for x86-64-v3 (AVX2 + FMA) and picked at
+// run time where GCC targets x86-64 (the SSIM's filters were a tenth of a training step on SSE2).
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define SATSPLAT_FILTER_CLONES __attribute__((target_clones("arch=x86-64-v3", "default")))
+#else
+#define SATSPLAT_FILTER_CLONES
+#endif
+
+// dst[col] = sum_k taps[k] src[col + k] over k in [-r, r], zero outside the row of w values (taps centred).
+template <typename T>
+SATSPLAT_FILTER_CLONES void ConvolveRow(const T* src, int w, const T* taps, int r, T* dst) {
+  std::fill(dst, dst + w, T(0));
+  // One shifted axpy per tap (vectorises over the columns); taps falling outside the row are skipped.
+  for (int k = -std::min(r, w - 1); k <= std::min(r, w - 1); ++k) {
+    const T t = taps[k];
+    const int begin = std::max(0, -k), end = std::min(w, w - k);
+    const T* shifted = src + k;
+    for (int col = begin; col < end; ++col) dst[col] += t * shifted[col];
+  }
+}
+
+// Output row `row` of the column pass over the h x w plane `tmp`: sum_k taps[k] tmp[row + k] (zero outside),
+// times row_scale * col_scale[col] when col_scale is given.
+template <typename T>
+SATSPLAT_FILTER_CLONES void ConvolveColumn(const T* tmp, int h, int w, int row, const T* taps, int r, T row_scale,
+                                           const T* col_scale, T* dst) {
+  std::fill(dst, dst + w, T(0));
+  const int lo = std::max(-r, -row), hi = std::min(r, h - 1 - row);
+  for (int k = lo; k <= hi; ++k) {
+    const T* src = tmp + static_cast<std::size_t>(row + k) * w;
+    const T t = taps[k];
+    for (int col = 0; col < w; ++col) dst[col] += t * src[col];
+  }
+  if (col_scale != nullptr)
+    for (int col = 0; col < w; ++col) dst[col] *= row_scale * col_scale[col];
+}
+
+// The renormalised window G = diag(1/Z) G0 as row and column passes (the caller runs the row pass of every row,
+// then the column pass of every row). G^T y = G0 (y / Z): the transpose scales its input (ScaleRow) before the
+// row pass and does not scale the column pass's output.
 template <typename T>
 class GaussianFilter {
  public:
@@ -124,20 +164,21 @@ class GaussianFilter {
     for (std::size_t k = 0; k < taps.size(); ++k) taps_[k] = static_cast<T>(taps[k] / sum);
     inv_z_row_ = InverseInside(taps, sum, height_);
     inv_z_col_ = InverseInside(taps, sum, width_);
-    scratch_.resize(static_cast<std::size_t>(height_) * width_);
-    scaled_.resize(scratch_.size());
   }
 
-  // out = G in (H x W planes).
-  void Apply(const T* in, T* out) {
-    ZeroPadded(in, out);
-    Scale(out);
+  int height() const { return height_; }
+  int width() const { return width_; }
+  // Row pass of one row (w values) into dst.
+  void Row(const T* src, T* dst) const { ConvolveRow(src, width_, taps_.data() + radius_, radius_, dst); }
+  // Column pass for output row `row` of the row-passed plane `tmp`, scaled by 1/Z (G) or not (G^T).
+  void Column(const T* tmp, int row, bool scaled, T* dst) const {
+    ConvolveColumn(tmp, height_, width_, row, taps_.data() + radius_, radius_, inv_z_row_[row],
+                   scaled ? inv_z_col_.data() : nullptr, dst);
   }
-  // out = G^T in.
-  void ApplyTranspose(const T* in, T* out) {
-    std::copy(in, in + scaled_.size(), scaled_.begin());
-    Scale(scaled_.data());
-    ZeroPadded(scaled_.data(), out);
+  // in / Z for row `row` (the input of G^T's row pass), into out.
+  void ScaleRow(const T* in, int row, T* out) const {
+    const T s = inv_z_row_[row];
+    for (int col = 0; col < width_; ++col) out[col] = in[col] * (s * inv_z_col_[col]);
   }
 
  private:
@@ -152,55 +193,14 @@ class GaussianFilter {
     return inv;
   }
 
-  void Scale(T* plane) const {
-    const bool parallel = static_cast<std::size_t>(height_) * width_ >= kParallelMinPixels;
-#pragma omp parallel for schedule(static) if (parallel)
-    for (int row = 0; row < height_; ++row) {
-      T* line = plane + static_cast<std::size_t>(row) * width_;
-      const T s = inv_z_row_[row];
-      for (int col = 0; col < width_; ++col) line[col] *= s * inv_z_col_[col];
-    }
-  }
-
-  // Separable zero-padded convolution with the symmetric taps: rows first (into scratch_), then columns.
-  void ZeroPadded(const T* in, T* out) {
-    const int r = radius_, w = width_, h = height_;
-    const T* taps = taps_.data() + r;  // taps[k], k in [-r, r]
-    const bool parallel = static_cast<std::size_t>(h) * w >= kParallelMinPixels;
-    T* tmp = scratch_.data();
-#pragma omp parallel for schedule(static) if (parallel)
-    for (int row = 0; row < h; ++row) {
-      const T* src = in + static_cast<std::size_t>(row) * w;
-      T* dst = tmp + static_cast<std::size_t>(row) * w;
-      // One shifted axpy per tap (vectorises over the columns); taps falling outside the row are skipped.
-      std::fill(dst, dst + w, T(0));
-      for (int k = -std::min(r, w - 1); k <= std::min(r, w - 1); ++k) {
-        const T t = taps[k];
-        const int begin = std::max(0, -k), end = std::min(w, w - k);
-        const T* shifted = src + k;
-        for (int col = begin; col < end; ++col) dst[col] += t * shifted[col];
-      }
-    }
-#pragma omp parallel for schedule(static) if (parallel)
-    for (int row = 0; row < h; ++row) {
-      T* dst = out + static_cast<std::size_t>(row) * w;
-      std::fill(dst, dst + w, T(0));
-      const int lo = std::max(-r, -row), hi = std::min(r, h - 1 - row);
-      for (int k = lo; k <= hi; ++k) {
-        const T* src = tmp + static_cast<std::size_t>(row + k) * w;
-        const T t = taps[k];
-        for (int col = 0; col < w; ++col) dst[col] += t * src[col];
-      }
-    }
-  }
-
   int height_, width_, radius_;
   std::vector<T> taps_;
   std::vector<T> inv_z_row_, inv_z_col_;
-  std::vector<T> scratch_, scaled_;
 };
 
-// Per channel: the SSIM map and its backward, with buffers reused across channels.
+// Per channel: the SSIM map and its backward, with buffers reused across channels. Each is two parallel passes
+// over the rows: the row passes of every filtered map (the products formed per row), then the column passes with
+// the per-pixel formula.
 // SSIM = (2 mx my + C1)(2 sxy + C2) / ((mx^2 + my^2 + C1)(sxx + syy + C2)) with mx = G x, sxx = G x^2 - mx^2,
 // sxy = G xy - mx my (the per-pixel formula in double whatever T is).
 template <typename T>
@@ -208,6 +208,8 @@ class SsimChannel {
  public:
   SsimChannel(int height, int width)
       : filter_(height, width),
+        h_(height),
+        w_(width),
         n_(static_cast<std::size_t>(height) * width),
         parallel_(n_ >= kParallelMinPixels),
         mx_(n_),
@@ -215,60 +217,104 @@ class SsimChannel {
         exx_(n_),
         eyy_(n_),
         exy_(n_),
-        tmp_(n_) {}
+        tmp_(kMaps * n_) {}
 
-  // Filters x and y (H x W planes) and writes the SSIM map into `ssim` (n values).
-  void Forward(const T* x, const T* y, T* ssim) {
-    filter_.Apply(x, mx_.data());
-    filter_.Apply(y, my_.data());
-    Product(x, x, tmp_.data());
-    filter_.Apply(tmp_.data(), exx_.data());
-    Product(y, y, tmp_.data());
-    filter_.Apply(tmp_.data(), eyy_.data());
-    Product(x, y, tmp_.data());
-    filter_.Apply(tmp_.data(), exy_.data());
-    const auto n = static_cast<std::ptrdiff_t>(n_);
-#pragma omp parallel for schedule(static) if (parallel_)
-    for (std::ptrdiff_t p = 0; p < n; ++p) ssim[p] = static_cast<T>(Terms(p).ssim);
+  // Filters x and y (H x W planes), writes the SSIM map into `ssim` (n values) and returns sum_p weight_p SSIM_p
+  // (the rows' sums added in row order: the same on any thread count).
+  double Forward(const T* x, const T* y, const PixelWeights<T>& weights, T* ssim) {
+    const int w = w_;
+    std::vector<double> row_sum(static_cast<std::size_t>(h_), 0.0);
+#pragma omp parallel if (parallel_)
+    {
+      std::vector<T> xx(w), yy(w), xy(w);
+#pragma omp for schedule(static)
+      for (int row = 0; row < h_; ++row) {
+        const std::size_t o = static_cast<std::size_t>(row) * w;
+        for (int col = 0; col < w; ++col) {
+          xx[col] = x[o + col] * x[o + col];
+          yy[col] = y[o + col] * y[o + col];
+          xy[col] = x[o + col] * y[o + col];
+        }
+        filter_.Row(x + o, Tmp(0) + o);
+        filter_.Row(y + o, Tmp(1) + o);
+        filter_.Row(xx.data(), Tmp(2) + o);
+        filter_.Row(yy.data(), Tmp(3) + o);
+        filter_.Row(xy.data(), Tmp(4) + o);
+      }
+#pragma omp for schedule(static)
+      for (int row = 0; row < h_; ++row) {
+        const std::size_t o = static_cast<std::size_t>(row) * w;
+        filter_.Column(Tmp(0), row, true, mx_.data() + o);
+        filter_.Column(Tmp(1), row, true, my_.data() + o);
+        filter_.Column(Tmp(2), row, true, exx_.data() + o);
+        filter_.Column(Tmp(3), row, true, eyy_.data() + o);
+        filter_.Column(Tmp(4), row, true, exy_.data() + o);
+        double sum = 0.0;
+        for (int col = 0; col < w; ++col) {
+          const std::size_t p = o + col;
+          const double v = Terms(p).ssim;
+          ssim[p] = static_cast<T>(v);
+          sum += weights[p] * v;
+        }
+        row_sum[static_cast<std::size_t>(row)] = sum;
+      }
+    }
+    double total = 0.0;
+    for (const double v : row_sum) total += v;
+    return total;
   }
 
   // After Forward on the same x, y: grad_x += G^T g_mx + 2 x G^T g_exx + y G^T g_exy, the gradient of
-  // sum_p dloss[p] SSIM_p (dloss = dLoss/dSSIM per pixel).
-  void BackwardAccumulate(const T* x, const T* y, const std::vector<double>& dloss, T* grad_x) {
-    if (g_mx_.empty()) {
-      g_mx_.resize(n_);
-      g_exx_.resize(n_);
-      g_exy_.resize(n_);
-    }
-    const auto n = static_cast<std::ptrdiff_t>(n_);
-#pragma omp parallel for schedule(static) if (parallel_)
-    for (std::ptrdiff_t p = 0; p < n; ++p) {
-      if (dloss[p] == 0.0) {
-        g_mx_[p] = g_exx_[p] = g_exy_[p] = T(0);
-        continue;
+  // sum_p dloss_scale weight_p SSIM_p (dLoss/dSSIM per pixel).
+  void BackwardAccumulate(const T* x, const T* y, const PixelWeights<T>& weights, double dloss_scale, T* grad_x) {
+    const int w = w_;
+#pragma omp parallel if (parallel_)
+    {
+      std::vector<T> g_mx(w), g_exx(w), g_exy(w), a(w), b(w), c(w);
+#pragma omp for schedule(static)
+      for (int row = 0; row < h_; ++row) {
+        const std::size_t o = static_cast<std::size_t>(row) * w;
+        for (int col = 0; col < w; ++col) {
+          const std::size_t p = o + col;
+          const double dloss = dloss_scale * weights[p];
+          if (dloss == 0.0) {
+            g_mx[col] = g_exx[col] = g_exy[col] = T(0);
+            continue;
+          }
+          const PixelTerms t = Terms(p);
+          const double am = mx_[p], bm = my_[p], sv = t.ssim;
+          const double ds_dsxy = sv * 2 / t.a2, ds_dsxx = -sv / t.b2;
+          // mx enters a1 and b1 directly, and sxy = exy - mx my, sxx = exx - mx^2.
+          const double ds_dmx = sv * (2 * bm / t.a1 - 2 * am / t.b1) - ds_dsxy * bm - ds_dsxx * 2 * am;
+          g_mx[col] = static_cast<T>(dloss * ds_dmx);
+          g_exx[col] = static_cast<T>(dloss * ds_dsxx);
+          g_exy[col] = static_cast<T>(dloss * ds_dsxy);
+        }
+        filter_.ScaleRow(g_mx.data(), row, a.data());
+        filter_.Row(a.data(), Tmp(0) + o);
+        filter_.ScaleRow(g_exx.data(), row, a.data());
+        filter_.Row(a.data(), Tmp(1) + o);
+        filter_.ScaleRow(g_exy.data(), row, a.data());
+        filter_.Row(a.data(), Tmp(2) + o);
       }
-      const PixelTerms t = Terms(p);
-      const double a = mx_[p], b = my_[p], s = t.ssim;
-      const double ds_dsxy = s * 2 / t.a2, ds_dsxx = -s / t.b2;
-      // mx enters a1 and b1 directly, and sxy = exy - mx my, sxx = exx - mx^2.
-      const double ds_dmx = s * (2 * b / t.a1 - 2 * a / t.b1) - ds_dsxy * b - ds_dsxx * 2 * a;
-      g_mx_[p] = static_cast<T>(dloss[p] * ds_dmx);
-      g_exx_[p] = static_cast<T>(dloss[p] * ds_dsxx);
-      g_exy_[p] = static_cast<T>(dloss[p] * ds_dsxy);
+#pragma omp for schedule(static)
+      for (int row = 0; row < h_; ++row) {
+        const std::size_t o = static_cast<std::size_t>(row) * w;
+        filter_.Column(Tmp(0), row, false, a.data());
+        filter_.Column(Tmp(1), row, false, b.data());
+        filter_.Column(Tmp(2), row, false, c.data());
+        for (int col = 0; col < w; ++col)
+          grad_x[o + col] += a[col] + 2 * x[o + col] * b[col] + y[o + col] * c[col];
+      }
     }
-    // mx_, exx_, exy_ are no longer needed: reuse them for the transposed filters.
-    filter_.ApplyTranspose(g_mx_.data(), mx_.data());
-    filter_.ApplyTranspose(g_exx_.data(), exx_.data());
-    filter_.ApplyTranspose(g_exy_.data(), exy_.data());
-#pragma omp parallel for schedule(static) if (parallel_)
-    for (std::ptrdiff_t p = 0; p < n; ++p) grad_x[p] += mx_[p] + 2 * x[p] * exx_[p] + y[p] * exy_[p];
   }
 
  private:
+  static constexpr int kMaps = 5;  // row-passed planes: the forward's five moments, the backward's three
   struct PixelTerms {
     double a1, b1, a2, b2, ssim;
   };
-  PixelTerms Terms(std::ptrdiff_t p) const {
+  PixelTerms Terms(std::size_t p) const {
     const double a = mx_[p], b = my_[p];
     PixelTerms t;
     t.a1 = 2 * a * b + kSsimC1;
@@ -278,17 +324,13 @@ class SsimChannel {
     t.ssim = t.a1 * t.a2 / (t.b1 * t.b2);
     return t;
   }
-  void Product(const T* u, const T* v, T* out) const {
-    const auto n = static_cast<std::ptrdiff_t>(n_);
-#pragma omp parallel for schedule(static) if (parallel_)
-    for (std::ptrdiff_t p = 0; p < n; ++p) out[p] = u[p] * v[p];
-  }
+  T* Tmp(int map) { return tmp_.data() + static_cast<std::size_t>(map) * n_; }
 
   GaussianFilter<T> filter_;
+  int h_, w_;
   std::size_t n_;
   bool parallel_;
   std::vector<T> mx_, my_, exx_, eyy_, exy_, tmp_;
-  std::vector<T> g_mx_, g_exx_, g_exy_;
 };
 
 // L1 and SSIM of an image pair, their gradients scaled and accumulated into one buffer (ImageLoss sums both
@@ -321,18 +363,12 @@ double SsimLossAccumulate(const Image<T>& pred, const Image<T>& target, const Pi
   const std::size_t plane = pred.plane();
   SsimChannel<T> channel(pred.height, pred.width);
   std::vector<T> ssim(plane);
-  std::vector<double> dloss;
-  if (grad != nullptr) {
-    dloss.resize(plane);
-    for (std::size_t p = 0; p < plane; ++p) dloss[p] = -scale * weights[p] * norm;
-  }
   double sum = 0.0;
   for (int c = 0; c < pred.channels; ++c) {
     const T* x = pred.data.data() + c * plane;
     const T* y = target.data.data() + c * plane;
-    channel.Forward(x, y, ssim.data());
-    for (std::size_t p = 0; p < plane; ++p) sum += weights[p] * static_cast<double>(ssim[p]);
-    if (grad != nullptr) channel.BackwardAccumulate(x, y, dloss, grad + c * plane);
+    sum += channel.Forward(x, y, weights, ssim.data());
+    if (grad != nullptr) channel.BackwardAccumulate(x, y, weights, -scale * norm, grad + c * plane);
   }
   return 1.0 - sum * norm;
 }
@@ -433,9 +469,11 @@ Image<T> SsimMap(const Image<T>& pred, const Image<T>& target) {
   CheckShape("SsimMap", "target", target, pred.channels, pred.height, pred.width);
   Image<T> out(pred.channels, pred.height, pred.width);
   SsimChannel<T> channel(pred.height, pred.width);
+  const PixelWeights<T> all("SsimMap", nullptr, pred.height, pred.width);
   const std::size_t plane = pred.plane();
   for (int c = 0; c < pred.channels; ++c) {
-    channel.Forward(pred.data.data() + c * plane, target.data.data() + c * plane, out.data.data() + c * plane);
+    channel.Forward(pred.data.data() + c * plane, target.data.data() + c * plane, all,
+                    out.data.data() + c * plane);
   }
   return out;
 }

@@ -159,10 +159,18 @@ TEST_F(LossTest, SsimOfConstantImagesByHand) {
 }
 
 TEST_F(LossTest, SsimMapMatchesBruteForce) {
+  // Also above the size where the filters run on the threads.
+  for (const auto& [h, w] : {std::pair{70, 66}, std::pair{9, 23}}) {
+    const ImageD x = Random(2, h, w, 0, 1), y = Random(2, h, w, 0, 1);
+    const ImageD fast = SsimMap(x, y), slow = BruteForceSsim(x, y);
+    ASSERT_EQ(fast.data.size(), slow.data.size());
+    double worst = 0;
+    for (std::size_t i = 0; i < fast.data.size(); ++i)
+      worst = std::max(worst, std::abs(fast.data[i] - slow.data[i]));
+    EXPECT_LT(worst, 1e-12) << h << "x" << w;
+  }
   const ImageD x = Random(2, 9, 23, 0, 1), y = Random(2, 9, 23, 0, 1);
-  const ImageD fast = SsimMap(x, y), slow = BruteForceSsim(x, y);
-  ASSERT_EQ(fast.data.size(), slow.data.size());
-  for (std::size_t i = 0; i < fast.data.size(); ++i) EXPECT_NEAR(fast.data[i], slow.data[i], 1e-12) << i;
+  const ImageD slow = BruteForceSsim(x, y);
   // The loss is 1 - the mean of that map.
   double mean = 0;
   for (double v : slow.data) mean += v;
@@ -191,15 +199,24 @@ TEST_F(LossTest, SsimFloatMatchesDouble) {
     xf.data[i] = static_cast<float>(x.data[i]);
     yf.data[i] = static_cast<float>(y.data[i]);
   }
-  ImageD grad;
-  Image<float> grad_f;
-  EXPECT_NEAR(SsimLoss(xf, yf, nullptr, &grad_f), SsimLoss(x, y, nullptr, &grad), 1e-5);
-  double max_g = 0, max_err = 0;
-  for (std::size_t i = 0; i < grad.data.size(); ++i) {
-    max_g = std::max(max_g, std::abs(grad.data[i]));
-    max_err = std::max(max_err, std::abs(grad.data[i] - grad_f.data[i]));
+  // Without and with a mask (the masked pixels' gradient terms skipped in the backward's row pass).
+  const ImageD mask = RandomMask(64, 70);
+  Image<float> mask_f(1, 64, 70);
+  for (std::size_t i = 0; i < mask.data.size(); ++i) mask_f.data[i] = static_cast<float>(mask.data[i]);
+  for (const bool masked : {false, true}) {
+    ImageD grad;
+    Image<float> grad_f;
+    EXPECT_NEAR(SsimLoss(xf, yf, masked ? &mask_f : nullptr, &grad_f),
+                SsimLoss(x, y, masked ? &mask : nullptr, &grad), 1e-5)
+        << masked;
+    double max_g = 0, max_err = 0;
+    for (std::size_t i = 0; i < grad.data.size(); ++i) {
+      max_g = std::max(max_g, std::abs(grad.data[i]));
+      max_err = std::max(max_err, std::abs(grad.data[i] - grad_f.data[i]));
+    }
+    EXPECT_GT(max_g, 0.0);
+    EXPECT_LE(max_err, 1e-3 * max_g) << masked;
   }
-  EXPECT_LE(max_err, 1e-3 * max_g);
 }
 
 TEST_F(LossTest, ImageLossCombinesL1AndSsim) {
