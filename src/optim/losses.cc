@@ -12,6 +12,7 @@
 #include "splat/image_formation.h"
 #include "util/error.h"
 #include "util/options.h"
+#include "util/ordered_sum.h"
 
 namespace satsplat::optim {
 namespace {
@@ -89,17 +90,23 @@ double PerPixelMean(const char* function, const Image<T>& input, const NonDeduce
   if (grad != nullptr) ResizeLike(input, grad);
   if (weights.total() <= 0.0) return 0.0;
   const double norm = 1.0 / (weights.total() * input.channels);
-  const std::size_t plane = input.plane();
-  double sum = 0.0;
-  for (int c = 0; c < input.channels; ++c) {
-    for (std::size_t p = 0; p < plane; ++p) {
-      const double m = weights[p];
-      if (m <= 0.0) continue;
-      const double v = static_cast<double>(input.data[c * plane + p]);
-      sum += m * f(v);
-      if (grad != nullptr) grad->data[c * plane + p] = static_cast<T>(m * norm * df(v));
-    }
-  }
+  const std::size_t plane = input.plane(), w = static_cast<std::size_t>(input.width);
+  // Per row of each channel on the threads (rows summed in order).
+  const double sum = OrderedSum(std::ptrdiff_t(input.channels) * input.height,
+                                input.data.size() >= kParallelMinPixels, [&](std::ptrdiff_t block) {
+                                  const std::size_t c = static_cast<std::size_t>(block / input.height);
+                                  const std::size_t p0 = static_cast<std::size_t>(block % input.height) * w;
+                                  double part = 0.0;
+                                  for (std::size_t p = p0; p < p0 + w; ++p) {
+                                    const double m = weights[p];
+                                    if (m <= 0.0) continue;
+                                    const double v = static_cast<double>(input.data[c * plane + p]);
+                                    part += m * f(v);
+                                    if (grad != nullptr)
+                                      grad->data[c * plane + p] = static_cast<T>(m * norm * df(v));
+                                  }
+                                  return part;
+                                });
   return sum * norm;
 }
 
@@ -340,18 +347,25 @@ double L1Accumulate(const Image<T>& pred, const Image<T>& target, const PixelWei
                     T* grad) {
   if (weights.total() <= 0.0) return 0.0;
   const double norm = 1.0 / (weights.total() * pred.channels);
-  const std::size_t plane = pred.plane();
-  double sum = 0.0;
-  for (int c = 0; c < pred.channels; ++c) {
-    for (std::size_t p = 0; p < plane; ++p) {
-      const double m = weights[p];
-      if (m <= 0.0) continue;
-      const std::size_t i = c * plane + p;
-      const double d = static_cast<double>(pred.data[i]) - static_cast<double>(target.data[i]);
-      sum += m * std::abs(d);
-      if (grad != nullptr) grad[i] += static_cast<T>(d > 0 ? scale * m * norm : d < 0 ? -scale * m * norm : 0.0);
-    }
-  }
+  const std::size_t plane = pred.plane(), w = static_cast<std::size_t>(pred.width);
+  // Per row of each channel on the threads (rows summed in order).
+  const double sum =
+      OrderedSum(std::ptrdiff_t(pred.channels) * pred.height, pred.data.size() >= kParallelMinPixels,
+                 [&](std::ptrdiff_t block) {
+                   const std::size_t c = static_cast<std::size_t>(block / pred.height);
+                   const std::size_t p0 = static_cast<std::size_t>(block % pred.height) * w;
+                   double part = 0.0;
+                   for (std::size_t p = p0; p < p0 + w; ++p) {
+                     const double m = weights[p];
+                     if (m <= 0.0) continue;
+                     const std::size_t i = c * plane + p;
+                     const double d = static_cast<double>(pred.data[i]) - static_cast<double>(target.data[i]);
+                     part += m * std::abs(d);
+                     if (grad != nullptr)
+                       grad[i] += static_cast<T>(d > 0 ? scale * m * norm : d < 0 ? -scale * m * norm : 0.0);
+                   }
+                   return part;
+                 });
   return sum * norm;
 }
 

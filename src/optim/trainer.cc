@@ -14,6 +14,7 @@
 #include "optim/multiscale.h"
 #include "splat/image_formation.h"
 #include "util/error.h"
+#include "util/ordered_sum.h"
 #include "util/quantile.h"
 #include "util/timer.h"
 
@@ -54,6 +55,9 @@ void CorrectedAlbedoBackward(const Image<float>& albedo, const splat::Radiometry
     *grad_bias += d;
   }
 }
+
+// Values of an image pair from which Psnr runs on the threads.
+constexpr std::size_t kPsnrParallelValues = 4096;
 
 // Seconds since the last lap, and a new lap.
 double Lap(Timer* t) {
@@ -112,15 +116,26 @@ double ReferenceNdcGrad(double grad_px, double loss_pixels, double reference_px)
 }
 
 double Psnr(const splat::Image<float>& a, const splat::Image<float>& b, const splat::Image<float>* mask) {
-  double se = 0, count = 0;
-  const std::size_t plane = a.plane();
-  for (std::size_t i = 0; i < a.data.size(); ++i) {
-    const double m = mask ? mask->data[i % plane] : 1.0;
-    if (m <= 0) continue;
-    const double d = double(std::clamp(a.data[i], 0.0f, 1.0f)) - b.data[i];
-    se += m * d * d;
-    count += m;
+  const std::size_t plane = a.plane(), w = std::size_t(a.width);
+  double count = double(a.data.size());
+  if (mask) {
+    double valid = 0;
+    for (const float m : mask->data) valid += m > 0 ? double(m) : 0.0;
+    count = valid * a.channels;
   }
+  // The squared errors per row of each channel on the threads (rows summed in order).
+  const double se = OrderedSum(std::ptrdiff_t(a.channels) * a.height, a.data.size() >= kPsnrParallelValues,
+                               [&](std::ptrdiff_t block) {
+                                 const std::size_t i0 = std::size_t(block) * w;
+                                 double part = 0;
+                                 for (std::size_t i = i0; i < i0 + w; ++i) {
+                                   const double m = mask ? mask->data[i % plane] : 1.0;
+                                   if (m <= 0) continue;
+                                   const double d = double(std::clamp(a.data[i], 0.0f, 1.0f)) - b.data[i];
+                                   part += m * d * d;
+                                 }
+                                 return part;
+                               });
   const double mse = se / std::max(1.0, count);
   return mse > 0 ? -10.0 * std::log10(mse) : 99.0;
 }

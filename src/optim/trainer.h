@@ -272,7 +272,7 @@ inline constexpr double kDepthUnitPercentile = 0.01;
 inline constexpr double kMinDepthUnitM = 1.0;  // a flat tile still gets a metre-scale unit
 double DepthUnitM(const splat::RowsOf<float, 3>& means_in_tile);
 
-// PSNR of a (clamped to [0, 1]) against b over the mask's pixels (all when null), dB.
+// PSNR of a (clamped to [0, 1]) against b over the mask's pixels (all when null), dB; 99 dB when they are equal.
 double Psnr(const splat::Image<float>& a, const splat::Image<float>& b, const splat::Image<float>* mask = nullptr);
 
 }  // namespace satsplat::optim

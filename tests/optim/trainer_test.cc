@@ -141,6 +141,31 @@ TEST(Densify, StatisticIsIndependentOfTheCropSize) {
   EXPECT_GT(compared, 100);
 }
 
+// Psnr against the formula computed directly: rendered values clamped to [0, 1], mask-weighted mean of the squared
+// errors over the pixels with a positive weight; small images on one thread, large ones on the threads.
+TEST(TrainerPsnr, EqualsTheMaskWeightedFormula) {
+  Rng rng(satsplat::testing::TestSeed());
+  for (const auto& [h, w] : {std::pair{5, 7}, std::pair{90, 110}}) {
+    splat::Image<float> a(3, h, w), b(3, h, w), mask(1, h, w);
+    for (float& v : a.data) v = float(rng.Uniform(-0.2, 1.2));  // some outside [0, 1]: clamped
+    for (float& v : b.data) v = float(rng.Uniform(0.0, 1.0));
+    for (float& v : mask.data) v = float(rng.Uniform(-0.5, 1.0));  // negative weights count as excluded
+    for (const bool masked : {false, true}) {
+      double se = 0, count = 0;
+      for (std::size_t i = 0; i < a.data.size(); ++i) {
+        const double m = masked ? mask.data[i % a.plane()] : 1.0;
+        if (m <= 0) continue;
+        const double d = std::clamp(double(a.data[i]), 0.0, 1.0) - b.data[i];
+        se += m * d * d;
+        count += m;
+      }
+      EXPECT_NEAR(Psnr(a, b, masked ? &mask : nullptr), -10.0 * std::log10(se / count), 1e-9) << h << masked;
+    }
+  }
+  const splat::Image<float> same(3, 4, 4, 0.5f);
+  EXPECT_EQ(Psnr(same, same), 99.0);  // no error: the documented cap
+}
+
 TEST(Trainer, LowersTheImageLossTowardsTheTruth) {
   const auto truth = Patch(true, 1);
   SceneModel init;
