@@ -12,15 +12,28 @@ constexpr std::size_t kMinParallelValues = 1 << 15;
 template <typename P, typename G>
 void AdamKernelImpl(P* param, const G* grad, double* m, double* v, std::size_t n, int width, const char* active,
                     double learning_rate, double c1, double c2, const AdamOptions& o) {
-  const std::ptrdiff_t count = static_cast<std::ptrdiff_t>(n);
-#pragma omp parallel for schedule(static) if (n >= kMinParallelValues)
-  for (std::ptrdiff_t i = 0; i < count; ++i) {
-    if (active != nullptr && !active[i / width]) continue;
+  // m_hat / (sqrt(v_hat) + eps) with the bias corrections as factors: one division an element, not three.
+  const double inv_c1 = 1.0 / c1, inv_c2 = 1.0 / c2;
+  const double b1 = o.beta1, b2 = o.beta2, eps = o.epsilon;
+  const auto step = [=](std::size_t i) {
     const double g = double(grad[i]);
-    m[i] = o.beta1 * m[i] + (1 - o.beta1) * g;
-    v[i] = o.beta2 * v[i] + (1 - o.beta2) * g * g;
-    const double mh = m[i] / c1, vh = v[i] / c2;
-    param[i] = P(double(param[i]) - learning_rate * mh / (std::sqrt(vh) + o.epsilon));
+    m[i] = b1 * m[i] + (1 - b1) * g;
+    v[i] = b2 * v[i] + (1 - b2) * g * g;
+    param[i] = P(double(param[i]) - learning_rate * (m[i] * inv_c1) / (std::sqrt(v[i] * inv_c2) + eps));
+  };
+  const bool parallel = n >= kMinParallelValues;
+  if (active == nullptr) {
+    const std::ptrdiff_t count = static_cast<std::ptrdiff_t>(n);
+#pragma omp parallel for schedule(static) if (parallel)
+    for (std::ptrdiff_t i = 0; i < count; ++i) step(std::size_t(i));
+    return;
+  }
+  // Row by row: the inactive rows are skipped whole (no division by the width per element).
+  const std::ptrdiff_t rows = static_cast<std::ptrdiff_t>(n / std::size_t(width));
+#pragma omp parallel for schedule(static) if (parallel)
+  for (std::ptrdiff_t r = 0; r < rows; ++r) {
+    if (!active[r]) continue;
+    for (std::size_t i = std::size_t(r) * width; i < std::size_t(r + 1) * width; ++i) step(i);
   }
 }
 

@@ -1,5 +1,6 @@
 #include "splat/surfels.h"
 
+#include <algorithm>
 #include <cstdint>
 #include <cstring>
 #include <stdexcept>
@@ -28,6 +29,19 @@ bool AllFinite(const T* v, std::ptrdiff_t n) {
   return bad == 0;
 }
 
+// Values per block of ZeroFill on the threads.
+constexpr std::ptrdiff_t kZeroBlock = std::ptrdiff_t(1) << 15;
+
+template <typename T>
+void ZeroFill(T* v, std::ptrdiff_t n) {
+  const std::ptrdiff_t blocks = (n + kZeroBlock - 1) / kZeroBlock;
+#pragma omp parallel for schedule(static) if (n >= 2 * kMinParallelValues)
+  for (std::ptrdiff_t b = 0; b < blocks; ++b) {
+    const std::ptrdiff_t lo = b * kZeroBlock, hi = std::min(n, lo + kZeroBlock);
+    std::fill(v + lo, v + hi, T(0));
+  }
+}
+
 template <typename M>
 bool AllFinite(const M& m) {
   return AllFinite(m.data(), static_cast<std::ptrdiff_t>(m.size()));
@@ -46,11 +60,12 @@ void Surfels<T>::Resize(int count, int channels) {
 
 template <typename T>
 void Surfels<T>::SetZero() {
-  means_in_tile.setZero();
-  quats.setZero();
-  log_scales.setZero();
-  opacity_logits.setZero();
-  features.setZero();
+  // On the threads for large models (a gradient is zeroed a few times a training step).
+  ZeroFill(means_in_tile.data(), means_in_tile.size());
+  ZeroFill(quats.data(), quats.size());
+  ZeroFill(log_scales.data(), log_scales.size());
+  ZeroFill(opacity_logits.data(), opacity_logits.size());
+  ZeroFill(features.data(), features.size());
 }
 
 template <typename T>

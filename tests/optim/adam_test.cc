@@ -86,5 +86,43 @@ TEST(Adam, SelectAndAppendKeepTheMomentsWithTheirRows) {
   EXPECT_EQ(group.step, 1);  // the step count is the group's, not the rows'
 }
 
+// UpdateRows on many rows (the threaded path): the active rows take exactly the step Update gives them, the
+// others keep their values and moments; the step count advances once.
+TEST(Adam, UpdateRowsStepsTheActiveRowsAsUpdateAndLeavesTheOthers) {
+  const AdamOptions o = HandOptions();
+  const std::size_t rows = 20000;
+  const int width = 3;
+  const std::size_t n = rows * width;
+  std::vector<float> p0(n), g(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    p0[i] = float(std::sin(0.37 * double(i)));
+    g[i] = float(std::cos(0.11 * double(i)) * (1.0 + double(i % 7)));
+  }
+  std::vector<char> active(rows);
+  for (std::size_t r = 0; r < rows; ++r) active[r] = (r % 3 != 1) ? 1 : 0;
+  AdamGroup all, some;
+  all.learning_rate = some.learning_rate = 0.05;
+  std::vector<float> p_all = p0, p_some = p0;
+  for (int step = 0; step < 3; ++step) {
+    all.Update(p_all.data(), g.data(), n, o);
+    some.UpdateRows(p_some.data(), g.data(), rows, width, active, o);
+  }
+  EXPECT_EQ(some.step, 3);
+  for (std::size_t r = 0; r < rows; ++r) {
+    for (int k = 0; k < width; ++k) {
+      const std::size_t i = r * width + k;
+      if (active[r]) {
+        ASSERT_EQ(p_some[i], p_all[i]) << i;
+        ASSERT_EQ(some.m[i], all.m[i]) << i;
+        ASSERT_EQ(some.v[i], all.v[i]) << i;
+      } else {
+        ASSERT_EQ(p_some[i], p0[i]) << i;
+        ASSERT_EQ(some.m[i], 0.0) << i;
+        ASSERT_EQ(some.v[i], 0.0) << i;
+      }
+    }
+  }
+}
+
 }  // namespace
 }  // namespace satsplat::optim
