@@ -180,11 +180,12 @@ struct SurfelFrame {
   T normal_sign;     // +1 or -1 (normal flipped to face the camera)
 };
 
-// Projects one surfel. Always fills `out`; an invisible surfel gets rho_cut < 0.
+// The surfel's frame under the camera: normalised quaternion, rotation columns, scales, W t_u, W t_v and the
+// normal's sign (the part of the projection its backward needs besides the projected surfel).
 template <typename T>
-SATSPLAT_HD inline void ProjectSurfel(const T mean[3], const T quat[4], const T log_scale[2], T opacity_logit,
-                                      const PairCamera<T>& cam, ProjectedSurfel<T>* out, SurfelFrame<T>* frame) {
-  SurfelFrame<T> f;
+SATSPLAT_HD inline void MakeSurfelFrame(const T quat[4], const T log_scale[2], const PairCamera<T>& cam,
+                                        SurfelFrame<T>* frame) {
+  SurfelFrame<T>& f = *frame;
   f.qnorm = MathSqrt(quat[0] * quat[0] + quat[1] * quat[1] + quat[2] * quat[2] + quat[3] * quat[3]);
   const T inv_norm = f.qnorm > T(0) ? T(1) / f.qnorm : T(0);
   for (int k = 0; k < 4; ++k) f.qn[k] = quat[k] * inv_norm;
@@ -200,7 +201,15 @@ SATSPLAT_HD inline void ProjectSurfel(const T mean[3], const T quat[4], const T 
   // Flip to face the camera; a surfel within kNormalFlipTolerance of edge-on keeps its sign, so that float and
   // double agree on exactly edge-on surfels.
   f.normal_sign = Dot3(f.n, cam.view_dir) > T(kNormalFlipTolerance) ? T(-1) : T(1);
+}
 
+// Projects one surfel. Always fills `out`; an invisible surfel gets rho_cut < 0.
+template <typename T>
+SATSPLAT_HD inline void ProjectSurfel(const T mean[3], const T quat[4], const T log_scale[2], T opacity_logit,
+                                      const PairCamera<T>& cam, ProjectedSurfel<T>* out, SurfelFrame<T>* frame) {
+  SurfelFrame<T> f;
+  MakeSurfelFrame(quat, log_scale, cam, &f);
+  const T* W = cam.W;
   ProjectedSurfel<T>& s = *out;
   s.x0[0] = W[0] * mean[0] + W[1] * mean[1] + W[2] * mean[2] + cam.b[0];
   s.x0[1] = W[3] * mean[0] + W[4] * mean[1] + W[5] * mean[2] + cam.b[1];
@@ -342,13 +351,28 @@ SATSPLAT_HD inline void BackwardPair(const ProjectedSurfel<T>& s, const PairEval
 
 // Backward of ProjectSurfel: maps dL/d(projected quantities) to dL/d(parameters) and dL/db (accumulated).
 // The sort depth and the AABB are piecewise constant and carry no gradient.
+// The same with the forward's projection `s` of this surfel (ProjectSurfel on the same inputs) given: only the
+// frame is recomputed.
+template <typename T>
+SATSPLAT_HD inline void BackwardProjectedSurfel(const ProjectedSurfel<T>& s, const T quat[4], const T log_scale[2],
+                                                const PairCamera<T>& cam, const ProjectedGrad<T>& g, T g_mean[3],
+                                                T g_quat[4], T g_log_scale[2], T* g_logit, T g_b[2]);
+
 template <typename T>
 SATSPLAT_HD inline void BackwardProjectSurfel(const T mean[3], const T quat[4], const T log_scale[2],
                                               T opacity_logit, const PairCamera<T>& cam, const ProjectedGrad<T>& g,
                                               T g_mean[3], T g_quat[4], T g_log_scale[2], T* g_logit, T g_b[2]) {
   ProjectedSurfel<T> s;
+  ProjectSurfel(mean, quat, log_scale, opacity_logit, cam, &s, static_cast<SurfelFrame<T>*>(nullptr));
+  BackwardProjectedSurfel(s, quat, log_scale, cam, g, g_mean, g_quat, g_log_scale, g_logit, g_b);
+}
+
+template <typename T>
+SATSPLAT_HD inline void BackwardProjectedSurfel(const ProjectedSurfel<T>& s, const T quat[4], const T log_scale[2],
+                                                const PairCamera<T>& cam, const ProjectedGrad<T>& g, T g_mean[3],
+                                                T g_quat[4], T g_log_scale[2], T* g_logit, T g_b[2]) {
   SurfelFrame<T> f;
-  ProjectSurfel(mean, quat, log_scale, opacity_logit, cam, &s, &f);
+  MakeSurfelFrame(quat, log_scale, cam, &f);
   const T* W = cam.W;
   const T* axis = cam.value_axis;
   // x0 = W p + b

@@ -488,13 +488,18 @@ void RenderBackwardAdd(const Surfels<T>& surfels, const AffineCamera& camera, co
   for (int i = 0; i < n; ++i) {
     if (surfel_begin[i] == surfel_begin[i + 1]) continue;  // in no tile: invisible
     const T* a = surfel_acc.get() + static_cast<std::size_t>(i) * stride;
+    // A surfel without any gradient from its pixels (hidden behind others, or only where the output gradient is
+    // zero: most of the sun view's) adds nothing.
+    bool any = false;
+    for (int c = 0; c < stride; ++c) any |= a[c] != T(0);
+    if (!any) continue;
     ProjectedGrad<T> pg;
     std::copy(a, a + kP, &pg.x0[0]);
     T g_b[2] = {T(0), T(0)};
-    BackwardProjectSurfel(surfels.means_in_tile.data() + 3 * i, surfels.quats.data() + 4 * i,
-                          surfels.log_scales.data() + 2 * i, surfels.opacity_logits[i], st.camera, pg,
-                          gs.means_in_tile.data() + 3 * i, gs.quats.data() + 4 * i, gs.log_scales.data() + 2 * i,
-                          &gs.opacity_logits[i], g_b);
+    // The forward's projection of the surfel is in the state: only its frame is recomputed.
+    BackwardProjectedSurfel(st.projected[static_cast<std::size_t>(i)], surfels.quats.data() + 4 * i,
+                            surfels.log_scales.data() + 2 * i, st.camera, pg, gs.means_in_tile.data() + 3 * i,
+                            gs.quats.data() + 4 * i, gs.log_scales.data() + 2 * i, &gs.opacity_logits[i], g_b);
     for (int c = 0; c < channels; ++c) gs.features(i, c) += a[kP + c];
   }
   // dL/db = sum of dL/dx0 over surfels: per block of kSumBlock surfels in index order, then the blocks in
