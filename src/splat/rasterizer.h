@@ -1,10 +1,11 @@
 #pragma once
 // The differentiable 2DGS surfel rasterizer under an affine camera (CPU backend) and its dense reference.
 //
-// Forward: per-surfel projection (pair_math.h), binning into 16x16 tiles by the surfel's pixel AABB, per-tile
-// sort by centre depth d . p (under an affine camera the depth of a surfel is linear in the pixel, so two surfels
-// can swap order across a tile; sorting by centre depth is the standard 3DGS/2DGS choice and is what the dense
-// reference does too), then front-to-back blending per pixel with early stop and alpha skip.
+// Forward: per-surfel projection (pair_math.h), binning into 16x16 tiles by the surfel's pixel AABB in one global
+// order by centre depth d . p, ties by index, so that each tile's list comes out sorted (under an affine camera
+// the depth of a surfel is linear in the pixel, so two surfels can swap order across a tile; sorting by centre
+// depth is the standard 3DGS/2DGS choice and is what the dense reference does too), then front-to-back blending
+// per pixel with early stop and alpha skip.
 //
 // Outputs (each on request), for the blending weights w_i = alpha_i T_i of a pixel:
 //   features   sum w_i f_i                                  (C channels)
