@@ -31,6 +31,7 @@
 #include <string_view>
 #include <vector>
 
+#include "../process_temp_dir.h"
 #include "fuzz_target.h"
 
 namespace {
@@ -158,6 +159,8 @@ void WriteFile(const fs::path& path, const std::string& bytes) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // The inputs' files (fuzz_common.cc), the isolated children's included, go to a folder removed at the end.
+  const satsplat::testing::ProcessTempDir temp;
   long mutations = kDefaultMutations, only = -1;
   unsigned timeout_s = kDefaultTimeoutS;
   bool isolate = false, allow_hangs = false;

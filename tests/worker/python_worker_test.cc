@@ -11,6 +11,7 @@
 #include <cstdlib>
 #include <filesystem>
 
+#include "test_main.h"
 #include "test_util.h"
 #include "util/atomic_file.h"
 #include "worker/client.h"
@@ -56,7 +57,7 @@ class PythonWorkerTest : public ::testing::Test {
     if (!VenvInstalled()) return;
     const fs::path script = kWorkerDir / "tests" / "tiny_models.py";
     const std::size_t hash = std::hash<std::string>{}(ReadTextFile(script));
-    models_ = fs::temp_directory_path() / fmt::format("satsplat_python_worker_models_{:016x}", hash);
+    models_ = testing::SharedTempDir() / fmt::format("satsplat_python_worker_models_{:016x}", hash);
     if (fs::exists(models_ / "clip")) {
       built_ = true;
       return;
