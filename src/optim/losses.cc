@@ -81,6 +81,24 @@ void ResizeLike(const Image<T>& like, Image<T>* out) {
   out->data.assign(like.data.size(), T(0));
 }
 
+// sum over the values i of `image` whose pixel has a weight m > 0 of value(i, m), per row of each channel on the
+// threads (rows summed in order: the same on any thread count). value may write its own gradient entries.
+template <typename T, typename Value>
+double SumWeightedValues(const Image<T>& image, const PixelWeights<T>& weights, const Value& value) {
+  const std::size_t plane = image.plane(), w = static_cast<std::size_t>(image.width);
+  return OrderedSum(std::ptrdiff_t(image.channels) * image.height, image.data.size() >= kParallelMinPixels,
+                    [&](std::ptrdiff_t block) {
+                      const std::size_t c = static_cast<std::size_t>(block / image.height);
+                      const std::size_t p0 = static_cast<std::size_t>(block % image.height) * w;
+                      double part = 0.0;
+                      for (std::size_t p = p0; p < p0 + w; ++p) {
+                        const double m = weights[p];
+                        if (m > 0.0) part += value(c * plane + p, m);
+                      }
+                      return part;
+                    });
+}
+
 // Shared body of the per-pixel losses: mean over channels and valid pixels of f(value) with derivative df.
 template <typename T, typename Fn, typename DFn>
 double PerPixelMean(const char* function, const Image<T>& input, const NonDeduced<Image<T>>* mask,
@@ -90,23 +108,11 @@ double PerPixelMean(const char* function, const Image<T>& input, const NonDeduce
   if (grad != nullptr) ResizeLike(input, grad);
   if (weights.total() <= 0.0) return 0.0;
   const double norm = 1.0 / (weights.total() * input.channels);
-  const std::size_t plane = input.plane(), w = static_cast<std::size_t>(input.width);
-  // Per row of each channel on the threads (rows summed in order).
-  const double sum = OrderedSum(std::ptrdiff_t(input.channels) * input.height,
-                                input.data.size() >= kParallelMinPixels, [&](std::ptrdiff_t block) {
-                                  const std::size_t c = static_cast<std::size_t>(block / input.height);
-                                  const std::size_t p0 = static_cast<std::size_t>(block % input.height) * w;
-                                  double part = 0.0;
-                                  for (std::size_t p = p0; p < p0 + w; ++p) {
-                                    const double m = weights[p];
-                                    if (m <= 0.0) continue;
-                                    const double v = static_cast<double>(input.data[c * plane + p]);
-                                    part += m * f(v);
-                                    if (grad != nullptr)
-                                      grad->data[c * plane + p] = static_cast<T>(m * norm * df(v));
-                                  }
-                                  return part;
-                                });
+  const double sum = SumWeightedValues(input, weights, [&](std::size_t i, double m) {
+    const double v = static_cast<double>(input.data[i]);
+    if (grad != nullptr) grad->data[i] = static_cast<T>(m * norm * df(v));
+    return m * f(v);
+  });
   return sum * norm;
 }
 
@@ -347,25 +353,11 @@ double L1Accumulate(const Image<T>& pred, const Image<T>& target, const PixelWei
                     T* grad) {
   if (weights.total() <= 0.0) return 0.0;
   const double norm = 1.0 / (weights.total() * pred.channels);
-  const std::size_t plane = pred.plane(), w = static_cast<std::size_t>(pred.width);
-  // Per row of each channel on the threads (rows summed in order).
-  const double sum =
-      OrderedSum(std::ptrdiff_t(pred.channels) * pred.height, pred.data.size() >= kParallelMinPixels,
-                 [&](std::ptrdiff_t block) {
-                   const std::size_t c = static_cast<std::size_t>(block / pred.height);
-                   const std::size_t p0 = static_cast<std::size_t>(block % pred.height) * w;
-                   double part = 0.0;
-                   for (std::size_t p = p0; p < p0 + w; ++p) {
-                     const double m = weights[p];
-                     if (m <= 0.0) continue;
-                     const std::size_t i = c * plane + p;
-                     const double d = static_cast<double>(pred.data[i]) - static_cast<double>(target.data[i]);
-                     part += m * std::abs(d);
-                     if (grad != nullptr)
-                       grad[i] += static_cast<T>(d > 0 ? scale * m * norm : d < 0 ? -scale * m * norm : 0.0);
-                   }
-                   return part;
-                 });
+  const double sum = SumWeightedValues(pred, weights, [&](std::size_t i, double m) {
+    const double d = static_cast<double>(pred.data[i]) - static_cast<double>(target.data[i]);
+    if (grad != nullptr) grad[i] += static_cast<T>(d > 0 ? scale * m * norm : d < 0 ? -scale * m * norm : 0.0);
+    return m * std::abs(d);
+  });
   return sum * norm;
 }
 
