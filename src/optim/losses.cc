@@ -179,8 +179,6 @@ class GaussianFilter {
     inv_z_col_ = InverseInside(taps, sum, width_);
   }
 
-  int height() const { return height_; }
-  int width() const { return width_; }
   // Row pass of one row (w values) into dst.
   void Row(const T* src, T* dst) const { ConvolveRow(src, width_, taps_.data() + radius_, radius_, dst); }
   // Column pass for output row `row` of the row-passed plane `tmp`, scaled by 1/Z (G) or not (G^T).
@@ -232,8 +230,8 @@ class SsimChannel {
         exy_(n_),
         tmp_(kMaps * n_) {}
 
-  // Filters x and y (H x W planes), writes the SSIM map into `ssim` (n values) and returns sum_p weight_p SSIM_p
-  // (the rows' sums added in row order: the same on any thread count).
+  // Filters x and y (H x W planes), writes the SSIM map into `ssim` (n values; nullptr: not kept) and returns
+  // sum_p weight_p SSIM_p (the rows' sums added in row order: the same on any thread count).
   double Forward(const T* x, const T* y, const PixelWeights<T>& weights, T* ssim) {
     const int w = w_;
     std::vector<double> row_sum(static_cast<std::size_t>(h_), 0.0);
@@ -266,7 +264,7 @@ class SsimChannel {
         for (int col = 0; col < w; ++col) {
           const std::size_t p = o + col;
           const double v = Terms(p).ssim;
-          ssim[p] = static_cast<T>(v);
+          if (ssim != nullptr) ssim[p] = static_cast<T>(v);
           sum += weights[p] * v;
         }
         row_sum[static_cast<std::size_t>(row)] = sum;
@@ -368,12 +366,11 @@ double SsimLossAccumulate(const Image<T>& pred, const Image<T>& target, const Pi
   const double norm = 1.0 / (weights.total() * pred.channels);
   const std::size_t plane = pred.plane();
   SsimChannel<T> channel(pred.height, pred.width);
-  std::vector<T> ssim(plane);
   double sum = 0.0;
   for (int c = 0; c < pred.channels; ++c) {
     const T* x = pred.data.data() + c * plane;
     const T* y = target.data.data() + c * plane;
-    sum += channel.Forward(x, y, weights, ssim.data());
+    sum += channel.Forward(x, y, weights, nullptr);  // the loss needs the map's sum only
     if (grad != nullptr) channel.BackwardAccumulate(x, y, weights, -scale * norm, grad + c * plane);
   }
   return 1.0 - sum * norm;
