@@ -16,6 +16,7 @@ satsplat_add_library(io
     bitmap_font.cc
     dataset.cc
     dataset_report.cc
+    dimap.cc
     hdf5_file.cc
     model_arrays.cc
     model_hdf5.cc

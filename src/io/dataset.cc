@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "geo/wgs84.h"
+#include "io/dimap.h"
 #include "io/raster.h"
 #include "io/satnerf_json.h"
 #include "util/atomic_file.h"
@@ -24,6 +25,8 @@ const char* LayoutName(DatasetLayout layout) {
       return "satnerf";
     case DatasetLayout::kGeoTiffRpc:
       return "geotiff-rpc";
+    case DatasetLayout::kDimap:
+      return "dimap";
   }
   return "unknown";
 }
@@ -103,6 +106,74 @@ SatImage ReadGeoTiffImage(const fs::path& path) {
   if (auto s = md.find("MIN_ALT"); s != md.end()) img.min_alt_m = ParseDouble(s->second);
   if (auto s = md.find("MAX_ALT"); s != md.end()) img.max_alt_m = ParseDouble(s->second);
   return img;
+}
+
+// One DIMAP v2 product (io/dimap.h): the mosaic of its tiles as GDAL's DIMAP driver opens it, its RPC, the scene
+// centre's time and sun. Every tile and the RPC document must exist.
+SatImage ReadDimapImage(const fs::path& path) {
+  const DimapDocument d = ReadDimapDocument(path);
+  std::error_code ec;
+  if (d.data_files.empty()) FailFile(path.string(), "names no image file (Raster_Data.Data_Access.Data_Files)");
+  for (const fs::path& f : d.data_files) {
+    if (!fs::is_regular_file(f, ec)) {
+      FailFile(path.string(), "names the image tile {} which does not exist (an incomplete delivery?)",
+               f.string());
+    }
+  }
+  if (d.rpc_file.empty()) {
+    FailFile(path.string(),
+             "names no RPC model (Geoposition.Geoposition_Models.Rational_Function_Model, COMPONENT_TITLE 'RPC "
+             "Model')");
+  }
+  if (!fs::is_regular_file(d.rpc_file, ec)) {
+    FailFile(path.string(), "names the RPC model {} which does not exist", d.rpc_file.string());
+  }
+  RasterFile f(path);
+  if (f.width() != d.width || f.height() != d.height || f.bands() != d.bands) {
+    FailFile(path.string(), "says {}x{} with {} bands but its tiles make {}x{} with {}", d.width, d.height,
+             d.bands, f.width(), f.height(), f.bands());
+  }
+  SatImage img;
+  img.name = d.product;
+  img.image_path = path;
+  img.metadata_path = path;
+  img.width = f.width();
+  img.height = f.height();
+  img.bands = f.bands();
+  img.bits_per_sample = f.bits_per_sample();
+  try {
+    img.rpc = f.ReadRpc();
+  } catch (const FileError& e) {
+    FailFile(path.string(), "its RPC model {} cannot be read ({})", d.rpc_file.filename().string(), e.problem());
+  }
+  f.CheckReadable();
+  (void)f.VisibleBands();
+  img.acquisition_time = d.acquisition_time;
+  img.sun_azimuth_deg = d.sun_azimuth_deg;
+  img.sun_elevation_deg = d.sun_elevation_deg;
+  return img;
+}
+
+// The DIMAP product documents in `dir` and its folders down to kDimapSearchDepth levels (a delivery holds one
+// folder per product, IMG_<mission>_<spectral>_<nnn>/, and a volume may sit one level above), sorted.
+constexpr int kDimapSearchDepth = 3;
+std::vector<fs::path> FindDimapDocuments(const fs::path& dir) {
+  std::vector<fs::path> out;
+  std::error_code ec;
+  fs::recursive_directory_iterator it(dir, fs::directory_options::skip_permission_denied, ec), end;
+  for (; !ec && it != end; it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    if (it->is_directory(ec)) {
+      if (it.depth() + 1 >= kDimapSearchDepth || name.empty() || name[0] == '.' || name == "depth") {
+        it.disable_recursion_pending();
+      }
+      continue;
+    }
+    if (it->is_regular_file(ec) && IsDimapDocumentName(it->path())) out.push_back(it->path());
+  }
+  if (ec) FailFile(dir.string(), "cannot list folder: {}", ec.message());
+  std::sort(out.begin(), out.end());
+  return out;
 }
 
 std::vector<std::string> ReadNameList(const fs::path& path) {
@@ -248,7 +319,7 @@ Dataset ReadDataset(const fs::path& dir) {
   std::vector<fs::path> jsons, tifs;
   for (const auto& f : files) {
     if (HasExtension(f, {".json"})) jsons.push_back(f);
-    if (HasExtension(f, {".tif", ".tiff"})) tifs.push_back(f);
+    if (HasExtension(f, {".tif", ".tiff", ".jp2"})) tifs.push_back(f);
   }
   // Sat-NeRF JSONs are recognised by their "rpc" field; other JSON files (reports) are ignored, unless they look
   // like a member of the dataset: train.txt or test.txt names them, or an image of their name lies beside them.
@@ -291,7 +362,20 @@ Dataset ReadDataset(const fs::path& dir) {
   static const std::regex kDfcImage(R"(^(.+)_(\d{3})_RGB\.tiff?$)", std::regex::icase);
   static const std::regex kDfcTruth(R"(^(.+)_(DSM|CLS)\.tiff?$)", std::regex::icase);
   std::smatch m;
-  if (!satnerf.empty()) {
+  const std::vector<fs::path> dimap = satnerf.empty() ? FindDimapDocuments(dir) : std::vector<fs::path>{};
+  if (!dimap.empty()) {
+    // A DIMAP delivery: each product document is one image; the TIFF or JPEG 2000 tiles beside it are its parts.
+    ds.layout = DatasetLayout::kDimap;
+    for (const auto& d : dimap) {
+      ds.images.push_back(ReadDimapImage(d));
+      for (std::size_t i = 0; i + 1 < ds.images.size(); ++i) {
+        if (ds.images[i].name == ds.images.back().name) {
+          FailFile(d.string(), "is a second product named {} (the first: {})", ds.images.back().name,
+                   ds.images[i].metadata_path.string());
+        }
+      }
+    }
+  } else if (!satnerf.empty()) {
     ds.layout = DatasetLayout::kSatNerf;
     for (const auto& j : satnerf) ds.images.push_back(ReadSatNerfJson(j));
     for (auto& im : ds.images) {
@@ -337,9 +421,11 @@ Dataset ReadDataset(const fs::path& dir) {
   if (fs::exists(dir / "train.txt")) ds.train = ReadNameList(dir / "train.txt");
   if (fs::exists(dir / "test.txt")) ds.test = ReadNameList(dir / "test.txt");
   if (ds.images.empty()) {
-    FailFile(dir.string(), "holds no satellite images (expected *_RGB.tif, *.tif with RPCs, or Sat-NeRF *.json)");
+    FailFile(dir.string(),
+             "holds no satellite images (expected *_RGB.tif, *.tif or *.jp2 with RPCs, Sat-NeRF *.json, or DIMAP "
+             "DIM_*.XML)");
   }
-  if (ds.layout != DatasetLayout::kGeoTiffRpc) {
+  if (ds.layout == DatasetLayout::kDfc2019 || ds.layout == DatasetLayout::kSatNerf) {
     const std::string prefix = ds.images.front().name;
     if (std::regex_match(prefix, m, std::regex(R"(^(.+)_(\d{3})_RGB$)", std::regex::icase))) ds.aoi = m[1];
   }

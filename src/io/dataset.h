@@ -1,11 +1,14 @@
 #pragma once
-// One in-memory description of a multi-date satellite dataset, read from three layouts:
+// One in-memory description of a multi-date satellite dataset, read from four layouts:
 //  (a) DFC2019 Track 3: <AOI>_<NNN>_RGB.tif with RPCs in the GDAL metadata, truth <AOI>_DSM.tif + <AOI>_DSM.txt
 //      (easting northing size gsd of the lower-left corner) and <AOI>_CLS.tif (LAS classes) beside them;
 //  (b) Sat-NeRF / EOGS: one JSON per image (rpcm RPC dict, sun angles as strings, acquisition_date
 //      YYYYMMDDhhmmss, geojson footprint, min_alt / max_alt), train.txt / test.txt when present; the image named
 //      by `img` is used when it lies beside the JSON, otherwise the dataset is metadata-only;
-//  (c) any folder of GeoTIFFs whose RPCs GDAL reads (TIFF tag, .RPB or _rpc.txt sidecars).
+//  (c) any folder of GeoTIFFs (or JPEG 2000 files) whose RPCs GDAL reads (TIFF tag, .RPB or _rpc.txt sidecars);
+//  (d) DIMAP v2 deliveries (Pleiades, SPOT 6/7, Pleiades Neo; io/dimap.h): every DIM_*.XML product document in
+//      the folder or in its folders two levels down is one image (its tiles one mosaic, its RPC_*.XML, the scene
+//      centre's time and sun).
 // In every layout a train.txt / test.txt beside the images (one name a line, extension ignored) is read: the
 // test.txt images are held out of training (Dataset::IsHeldOut).
 
@@ -20,7 +23,7 @@
 
 namespace satsplat::io {
 
-enum class DatasetLayout { kDfc2019, kSatNerf, kGeoTiffRpc };
+enum class DatasetLayout { kDfc2019, kSatNerf, kGeoTiffRpc, kDimap };
 const char* LayoutName(DatasetLayout layout);
 
 // LAS classification codes of the DFC2019 CLS rasters.

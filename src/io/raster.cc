@@ -9,6 +9,7 @@
 #include <cmath>
 #include <mutex>
 
+#include "io/dimap.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
 #include "util/memory.h"
@@ -93,6 +94,10 @@ std::vector<int> RasterFile::VisibleBands() const {
              "has 2 bands without an alpha band: neither one panchromatic band nor red, green, blue");
   }
   if (red && green && blue) return {red, green, blue};
+  // A DIMAP product (Pleiades, SPOT) says in its document which bands are displayed as red, green and blue.
+  if (const GDALDriver* drv = ds_->GetDriver(); drv && EQUAL(drv->GetDescription(), "DIMAP")) {
+    if (const auto rgb = ReadDimapDocument(path_).VisibleBands()) return *rgb;
+  }
   if (n == 3) return {1, 2, 3};
   bool rest_alpha = true;
   for (int b = 4; b <= n; ++b) rest_alpha = rest_alpha && interp(b) == GCI_AlphaBand;

@@ -1,4 +1,4 @@
-satsplat_add_test(io io SOURCES dataset_test.cc quicklook_test.cc raster_test.cc DEPS satsplat::io GDAL::GDAL)
+satsplat_add_test(io io SOURCES dataset_test.cc dimap_test.cc quicklook_test.cc raster_test.cc DEPS satsplat::io GDAL::GDAL)
 satsplat_add_test(io model_store
   SOURCES
     hdf5_file_test.cc

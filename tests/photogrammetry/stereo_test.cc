@@ -6,7 +6,9 @@
 #include <cmath>
 #include <vector>
 
+#include "dimap_delivery.h"
 #include "synth_tile.h"
+#include "test_util.h"
 #include "util/error.h"
 
 namespace satsplat::photogrammetry {
@@ -84,6 +86,41 @@ TEST(Stereo, IsDeterministic) {
   const StereoResult b = RunStereo(t.dataset.images, t.frame, t.box, o);
   EXPECT_EQ(a.dsm.grid.dsm.data, b.dsm.grid.dsm.data);
   EXPECT_EQ(a.dsm.count, b.dsm.count);
+}
+
+// The same scene delivered as Pleiades-like DIMAP products (JPEG 2000 tiles, blue-green-red band order, RPC
+// documents with 1-based pixel centres, sun and time in the product documents): the same pairs and the same DSM.
+TEST(Stereo, TheSceneDeliveredAsDimapProductsGivesTheSameDsm) {
+  const testing::SynthTile& t = Tile();
+  const std::filesystem::path delivery = testing::FreshDir("stereo", "dimap_delivery");
+  testing::WriteAsDimapDelivery(t.dataset, delivery, 96);
+  const io::Dataset dimap = io::ReadDataset(delivery);
+  ASSERT_EQ(dimap.layout, io::DatasetLayout::kDimap);
+  ASSERT_EQ(dimap.images.size(), t.dataset.images.size());
+  StereoOptions o;
+  o.pairs.max_pairs = 2;
+  const StereoResult a = RunStereo(t.dataset.images, t.frame, t.box, o);
+  const StereoResult b = RunStereo(dimap.images, t.frame, t.box, o);
+  ASSERT_EQ(a.pairs.size(), b.pairs.size());
+  for (std::size_t i = 0; i < a.pairs.size(); ++i) {
+    EXPECT_EQ(a.pairs[i].left, b.pairs[i].left);
+    EXPECT_EQ(a.pairs[i].right, b.pairs[i].right);
+  }
+  ASSERT_EQ(a.dsm.count.size(), b.dsm.count.size());
+  std::size_t both = 0, either = 0;
+  double worst = 0;
+  for (std::size_t k = 0; k < a.dsm.count.size(); ++k) {
+    const bool ma = a.dsm.count[k] > 0, mb = b.dsm.count[k] > 0;
+    either += ma || mb;
+    if (!(ma && mb)) continue;
+    ++both;
+    worst = std::max(worst, double(std::abs(a.dsm.grid.dsm.data[k] - b.dsm.grid.dsm.data[k])));
+  }
+  std::cerr << "DIMAP delivery: " << both << " cells measured in both of " << either << ", largest |dh| " << worst
+            << " m\n";
+  ASSERT_GT(both, 1000u);
+  EXPECT_GT(double(both), 0.999 * double(either));
+  EXPECT_LT(worst, 1e-3);
 }
 
 TEST(Stereo, TranslationCorrectionsFoldIntoTheRpc) {
