@@ -176,6 +176,21 @@ std::vector<fs::path> FindDimapDocuments(const fs::path& dir) {
   return out;
 }
 
+// The tiles a DigitalGlobe .TIL names (`TILE_<n>.filename = "<name>";` in its groups), beside the .TIL. FileError
+// naming it when it names none.
+std::vector<fs::path> TilTiles(const fs::path& til) {
+  static const std::regex kFilename(R"re(^\s*filename\s*=\s*"?([^";]+)"?\s*;)re", std::regex::icase);
+  std::istringstream in(ReadTextFile(til));
+  std::vector<fs::path> tiles;
+  std::string line;
+  std::smatch m;
+  while (std::getline(in, line)) {
+    if (std::regex_search(line, m, kFilename)) tiles.push_back(til.parent_path() / m[1].str());
+  }
+  if (tiles.empty()) FailFile(til.string(), "names no tile (expected TILE_<n> groups with filename = \"...\";)");
+  return tiles;
+}
+
 std::vector<std::string> ReadNameList(const fs::path& path) {
   std::istringstream in(ReadTextFile(path));
   std::vector<std::string> names;
@@ -415,6 +430,24 @@ Dataset ReadDataset(const fs::path& dir) {
                                   }),
                    images.end());
     }
+    // DigitalGlobe / Maxar tiled deliveries: a .TIL names the tiles (R1C1, ...) that make one image; GDAL's TIL
+    // driver opens it as their mosaic with the .RPB and .IMD beside it. The tiles themselves are not images.
+    std::vector<fs::path> tils;
+    for (const auto& f : files)
+      if (HasExtension(f, {".til"})) tils.push_back(f);
+    for (const auto& til : tils) {
+      for (const fs::path& tile : TilTiles(til)) {
+        if (!fs::is_regular_file(tile, ec)) {
+          FailFile(til.string(), "names the tile {} which does not exist (an incomplete delivery?)",
+                   tile.string());
+        }
+        images.erase(std::remove_if(images.begin(), images.end(),
+                                    [&](const fs::path& p) { return fs::equivalent(p, tile, ec); }),
+                     images.end());
+      }
+    }
+    if (!dfc) images.insert(images.end(), tils.begin(), tils.end());
+    std::sort(images.begin(), images.end());
     for (const auto& t : images) ds.images.push_back(ReadGeoTiffImage(t));
   }
   // Sat-NeRF's split, read in any layout: a DFC2019 or GeoTIFF folder holds images out the same way.

@@ -5,7 +5,8 @@
 //  (b) Sat-NeRF / EOGS: one JSON per image (rpcm RPC dict, sun angles as strings, acquisition_date
 //      YYYYMMDDhhmmss, geojson footprint, min_alt / max_alt), train.txt / test.txt when present; the image named
 //      by `img` is used when it lies beside the JSON, otherwise the dataset is metadata-only;
-//  (c) any folder of GeoTIFFs (or JPEG 2000 files) whose RPCs GDAL reads (TIFF tag, .RPB or _rpc.txt sidecars);
+//  (c) any folder of GeoTIFFs (or JPEG 2000 files) whose RPCs GDAL reads (TIFF tag, .RPB or _rpc.txt sidecars),
+//      and of DigitalGlobe .TIL mosaics (their tiles are parts, not images);
 //  (d) DIMAP v2 deliveries (Pleiades, SPOT 6/7, Pleiades Neo; io/dimap.h): every DIM_*.XML product document in
 //      the folder or in its folders two levels down is one image (its tiles one mosaic, its RPC_*.XML, the scene
 //      centre's time and sun).

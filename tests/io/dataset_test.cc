@@ -1,5 +1,6 @@
 #include "io/dataset.h"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -201,6 +202,84 @@ TEST(Dataset, GenericFolderOfRpcGeoTiffs16Bit) {
   ASSERT_EQ(ds.images.size(), 2u);
   EXPECT_EQ(ds.images[0].bits_per_sample, 16);
   EXPECT_EQ(ds.images[0].bands, 1);
+}
+
+// A DigitalGlobe RPB sidecar of an RPC (RPC00B, 0-based pixel centres), as the provider writes it.
+std::string RpbText(const geo::RpcModel& r) {
+  std::string s = "satId = \"WV03\";\nbandId = \"P\";\nSpecId = \"RPC00B\";\nBEGIN_GROUP = IMAGE\n";
+  s += "\terrBias = 1.0;\n\terrRand = 0.1;\n";
+  const auto item = [&](const char* k, double v) { s += fmt::format("\t{} = {:.17g};\n", k, v); };
+  item("lineOffset", r.row_offset);
+  item("sampOffset", r.col_offset);
+  item("latOffset", r.lat_offset);
+  item("longOffset", r.lon_offset);
+  item("heightOffset", r.alt_offset);
+  item("lineScale", r.row_scale);
+  item("sampScale", r.col_scale);
+  item("latScale", r.lat_scale);
+  item("longScale", r.lon_scale);
+  item("heightScale", r.alt_scale);
+  const auto list = [&](const char* k, const geo::RpcPolynomial& c) {
+    s += fmt::format("\t{} = (\n", k);
+    for (std::size_t i = 0; i < c.size(); ++i)
+      s += fmt::format("\t\t\t{:.17g}{}\n", c[i], i + 1 < c.size() ? "," : ");");
+  };
+  list("lineNumCoef", r.row_num);
+  list("lineDenCoef", r.row_den);
+  list("sampNumCoef", r.col_num);
+  list("sampDenCoef", r.col_den);
+  return s + "END_GROUP = IMAGE\nEND;\n";
+}
+
+// A DigitalGlobe / Maxar tiled delivery: the .TIL names two tiles that make one 300 x 260 image with the .RPB and
+// .IMD beside it; the dataset holds that one image (not its tiles), with the IMD's sun and time, and a window
+// across the tiles' edge reads the pixels written. A .TIL naming a tile that is missing is an error naming it.
+TEST(Dataset, ADigitalGlobeTiledDeliveryIsOneImage) {
+  const fs::path d = FreshDir("til");
+  const std::string base = "16MAR14155926-P1BS-056789012010_01_P001";
+  Image full(300, 260, 1);
+  for (int r = 0; r < 260; ++r)
+    for (int c = 0; c < 300; ++c) full.at(0, r, c) = float((r * 37 + c * 11) % 2048);
+  GeoTiffOptions o;
+  o.type = SampleType::kUInt16;
+  for (int t = 0; t < 2; ++t) {
+    Image tile(150, 260, 1);
+    for (int r = 0; r < 260; ++r)
+      for (int c = 0; c < 150; ++c) tile.at(0, r, c) = full.at(0, r, 150 * t + c);
+    WriteGeoTiff(d / fmt::format("{}_R1C{}.TIF", base, t + 1), tile, o);
+  }
+  WriteTextAtomically(d / (base + ".RPB"), RpbText(ReadSatNerfJson(kFixture).rpc));
+  WriteTextAtomically(
+      d / (base + ".IMD"),
+      "version = \"28.4\";\nnumRows = 260;\nnumColumns = 300;\nbitsPerPixel = 16;\n"
+      "BEGIN_GROUP = IMAGE_1\n\tsatId = \"WV03\";\n\tfirstLineTime = 2016-03-14T15:59:26.123456Z;\n"
+      "\tmeanSunAz = 141.2;\n\tmeanSunEl = 52.5;\nEND_GROUP = IMAGE_1\nEND;\n");
+  std::string til = "numTiles = 2;\n";
+  for (int t = 0; t < 2; ++t) {
+    til += fmt::format(
+        "BEGIN_GROUP = TILE_{0}\n\tfilename = \"{1}_R1C{0}.TIF\";\n\tULColOffset = {2};\n\tULRowOffset = 0;\n"
+        "\tLRColOffset = {3};\n\tLRRowOffset = 259;\nEND_GROUP = TILE_{0}\n",
+        t + 1, base, 150 * t, 150 * t + 149);
+  }
+  WriteTextAtomically(d / (base + ".TIL"), til + "END;\n");
+  const Dataset ds = ReadDataset(d);
+  ASSERT_EQ(ds.images.size(), 1u);
+  const SatImage& im = ds.images[0];
+  EXPECT_EQ(im.name, base);
+  EXPECT_EQ(im.width, 300);
+  EXPECT_EQ(im.height, 260);
+  ASSERT_TRUE(im.sun_azimuth_deg && im.sun_elevation_deg && im.acquisition_time);
+  EXPECT_DOUBLE_EQ(*im.sun_azimuth_deg, 141.2);
+  EXPECT_DOUBLE_EQ(*im.sun_elevation_deg, 52.5);
+  EXPECT_EQ(im.acquisition_time->Iso8601().substr(0, 19), "2016-03-14T15:59:26");
+  const geo::RpcModel fixture = ReadSatNerfJson(kFixture).rpc;
+  const Eigen::Vector3d llh(fixture.lon_offset, fixture.lat_offset, fixture.alt_offset);
+  EXPECT_LT((im.rpc.Project(llh) - fixture.Project(llh)).norm(), 1e-9);
+  const Image win = RasterFile(im.image_path).ReadWindow(120, 100, 60, 20);
+  for (int r = 0; r < 20; ++r)
+    for (int c = 0; c < 60; ++c) ASSERT_EQ(win.at(0, r, c), full.at(0, 100 + r, 120 + c));
+  fs::remove(d / (base + "_R1C2.TIF"));
+  ExpectDatasetError(d, d / (base + ".TIL"), "_R1C2.TIF which does not exist");
 }
 
 TEST(Dataset, TestListHoldsImagesOutInEveryLayout) {
