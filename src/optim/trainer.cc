@@ -419,7 +419,10 @@ StepStats Trainer::Step() {
   }
 
   ++iteration_;
-  if (densify_) {
+  // No densification at the run's last iteration (3DGS's densify_until_iter is exclusive): the surfels it would
+  // split or clone there would leave the stage untrained, random offsets and halved opacities in the exported
+  // model (a refine cycle densifies "until its end", refine::CycleOptions).
+  if (densify_ && iteration_ < opt_.iterations) {
     const Surf& s = model_.surfels;
     const DensifyTarget target{&model_.surfels,
                                {{&means_, int(s.means_in_tile.cols())},

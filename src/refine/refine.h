@@ -82,7 +82,8 @@ struct RefineOptions {
 
 // The trainer's options for a refinement cycle from the geometric stage's: iterations per cycle, no depth
 // prior, no shadow entropy (lambda_shadow = 0), the means learning rate lr_means, densification from
-// densify_start every densify_every until the cycle's end, the multi-scale step as options.multiscale.
+// densify_start every densify_every until the cycle's end (the trainer never densifies at a run's last iteration:
+// the paper's 10,000-iteration cycle densifies at 2,000, ..., 8,000), the multi-scale step as options.multiscale.
 optim::OptimiseOptions CycleOptions(const optim::OptimiseOptions& geometric, const RefineOptions& options);
 
 // The reference colour space: kMeanColourReference (mean C, c, L_a over the images) or the named image's.

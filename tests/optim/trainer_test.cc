@@ -208,6 +208,33 @@ TEST(Trainer, DensifyKeepsOptimiserStateConsistent) {
   t.Step();  // and the next step runs on the new arrays
 }
 
+// Densification runs at its steps up to `stop`, but not at the run's last iteration even when `stop` allows it:
+// what it split or cloned there would leave untrained (the refine stage's cycles densify until their end).
+TEST(Trainer, DoesNotDensifyAtTheLastIteration) {
+  const auto truth = Patch(true, 1);
+  SceneModel init;
+  init.surfels = Patch(false, 2);
+  OptimiseOptions o = FastOptions();
+  o.iterations = 20;
+  o.densification.stop = 20;
+  o.densification.grad_threshold = 0;  // every visible surfel grows
+  o.densification.max_growth = 3;
+  Trainer t(Views(truth), init, o, 6.0, 0.5);
+  for (int it = 0; it < 10; ++it) t.Step();
+  const int after_first = t.model().surfels.size();
+  EXPECT_GT(after_first, init.surfels.size()) << "densified at iteration 10";
+  for (int it = 10; it < 19; ++it) t.Step();
+  const int before_last = t.model().surfels.size();
+  t.Step();
+  EXPECT_EQ(t.iteration(), 20);
+  EXPECT_EQ(t.model().surfels.size(), before_last) << "densified at the last iteration";
+  // With one more iteration to go, iteration 20 is a densification step like 10.
+  o.iterations = 21;
+  Trainer u(Views(truth), init, o, 6.0, 0.5);
+  for (int it = 0; it < 20; ++it) u.Step();
+  EXPECT_GT(u.model().surfels.size(), before_last);
+}
+
 TEST(Trainer, ResumedRunMatchesAnUninterruptedOneBitForBit) {
   const auto truth = Patch(true, 1);
   SceneModel init;
