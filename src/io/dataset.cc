@@ -74,16 +74,23 @@ std::optional<std::string> FirstOf(const std::map<std::string, std::string>& md,
   return std::nullopt;
 }
 
-SatImage ReadGeoTiffImage(const fs::path& path) {
-  RasterFile f(path);
+// What every image read from one raster file shares: the file as its image and metadata, its size, bands and
+// bits per sample.
+SatImage RasterImage(const RasterFile& f, std::string name) {
   SatImage img;
-  img.name = path.stem().string();
-  img.image_path = path;
-  img.metadata_path = path;
+  img.name = std::move(name);
+  img.image_path = f.path();
+  img.metadata_path = f.path();
   img.width = f.width();
   img.height = f.height();
   img.bands = f.bands();
   img.bits_per_sample = f.bits_per_sample();
+  return img;
+}
+
+SatImage ReadGeoTiffImage(const fs::path& path) {
+  RasterFile f(path);
+  SatImage img = RasterImage(f, path.stem().string());
   img.rpc = f.ReadRpc();
   f.CheckReadable();
   (void)f.VisibleBands();  // an ambiguous band layout fails here, naming the file, not in a later stage
@@ -133,14 +140,7 @@ SatImage ReadDimapImage(const fs::path& path) {
     FailFile(path.string(), "says {}x{} with {} bands but its tiles make {}x{} with {}", d.width, d.height,
              d.bands, f.width(), f.height(), f.bands());
   }
-  SatImage img;
-  img.name = d.product;
-  img.image_path = path;
-  img.metadata_path = path;
-  img.width = f.width();
-  img.height = f.height();
-  img.bands = f.bands();
-  img.bits_per_sample = f.bits_per_sample();
+  SatImage img = RasterImage(f, d.product);
   try {
     img.rpc = f.ReadRpc();
   } catch (const FileError& e) {
