@@ -27,7 +27,10 @@ namespace fs = std::filesystem;
 constexpr double kInjectedBiasPx = 2.0;
 // The issue asks for 0.1 px. The tie points of `tiny` (multi-date renderings: sun, shadows, cars and seasons
 // differ) keep a reprojection RMS of about 0.2 px after the adjustment; the recovery is within 0.1 px as an RMS
-// over the images, and the worst image is bounded at 0.2 px (0.1 px for every image is not met yet).
+// over the images, and the worst image is bounded at 0.2 px (0.1 px for every image is not met yet: the worst
+// images are the most oblique ones with the fewest observations, whose tie points carry a mean error of up to
+// 0.14 px against the true RPC, and a translation seen through few mostly 2-view tracks amplifies it; on `small`
+// the worst image is within 0.1 px on seeds 1, 2 and 5 but not 3 and 4, docs/benchmarks.md).
 constexpr double kWorstRecoveryErrorPx = 0.2;
 constexpr double kRmsRecoveryErrorPx = 0.1;
 
