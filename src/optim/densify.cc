@@ -39,7 +39,7 @@ void GradientDensify::AfterBackward(const BackwardInfo& info) {
 
 void GradientDensify::StepEnd(int iteration, const DensifyTarget& target) {
   if (iteration % opt_.every != 0) return;
-  if (iteration >= opt_.start && iteration <= opt_.stop) {
+  if (iteration >= opt_.start && iteration <= opt_.stop && !target.last_iteration) {
     Densify(target);
   } else {
     stats_.Reset(target.surfels->size());  // statistics cover one interval, so checkpoints there resume exactly

@@ -35,6 +35,9 @@ struct DensifyTarget {
   std::vector<SurfelMoments> moments;
   int initial_surfels = 0;  // the count the optimisation started from
   Rng* rng = nullptr;
+  // The run's last iteration: a strategy changes no surfels there (3DGS's densify_until_iter is exclusive), since
+  // what it split or cloned would leave the run untrained (a refine cycle densifies "until its end").
+  bool last_iteration = false;
 };
 
 class DensifyStrategy {
@@ -52,12 +55,12 @@ class DensifyStrategy {
   virtual void Reset(int surfels) = 0;
 };
 
-// Every `every` iterations in [start, stop]: prunes surfels below prune_opacity; of the others, those whose mean
-// ReferenceNdcGrad over the views that saw them exceeds grad_threshold grow while the count stays under
-// max_growth x the initial count. A surfel whose largest scale exceeds split_scale_m is replaced by two children
-// offset by draws from its own tangent-plane Gaussian, with scales / split_scale_divisor; a smaller one is
-// cloned. Both of a pair get SplitOpacity of the original's opacity; new surfels start with zero moments.
-// Statistics cover one interval: they restart at every multiple of `every`.
+// Every `every` iterations in [start, stop], except the run's last: prunes surfels below prune_opacity; of the
+// others, those whose mean ReferenceNdcGrad over the views that saw them exceeds grad_threshold grow while the
+// count stays under max_growth x the initial count. A surfel whose largest scale exceeds split_scale_m is replaced
+// by two children offset by draws from its own tangent-plane Gaussian, with scales / split_scale_divisor; a
+// smaller one is cloned. Both of a pair get SplitOpacity of the original's opacity; new surfels start with zero
+// moments. Statistics cover one interval: they restart at every multiple of `every`.
 class GradientDensify final : public DensifyStrategy {
  public:
   explicit GradientDensify(const DensifyOptions& options) : opt_(options) {}

@@ -419,10 +419,7 @@ StepStats Trainer::Step() {
   }
 
   ++iteration_;
-  // No densification at the run's last iteration (3DGS's densify_until_iter is exclusive): the surfels it would
-  // split or clone there would leave the stage untrained, random offsets and halved opacities in the exported
-  // model (a refine cycle densifies "until its end", refine::CycleOptions).
-  if (densify_ && iteration_ < opt_.iterations) {
+  if (densify_) {
     const Surf& s = model_.surfels;
     const DensifyTarget target{&model_.surfels,
                                {{&means_, int(s.means_in_tile.cols())},
@@ -435,7 +432,8 @@ StepStats Trainer::Step() {
                                 {&refine_.scales, int(s.log_scales.cols())},
                                 {&refine_.opacities, 1}},
                                initial_surfels_,
-                               &rng_};
+                               &rng_,
+                               iteration_ >= opt_.iterations};
     densify_->StepEnd(iteration_, target);
   }
   time.densify += Lap(&lap);
