@@ -171,6 +171,9 @@ const std::vector<Field>& Fields() {
            &JobConfig::stereo, &StereoConfig::max_intersection_deg),
       MakeBool("stereo.adjust_biases", "RPC bias adjustment from the tie points before matching",
                &JobConfig::stereo, &StereoConfig::adjust_biases),
+      Make("stereo.bias_cauchy_px",
+           "scale of the bias adjustment's second robust solve (Cauchy), pixels; 0: Huber alone (satsplat: 0.3)",
+           &JobConfig::stereo, &StereoConfig::bias_cauchy_px),
       MakeInt("optimise.iterations", "iterations of the geometric optimisation (paper: 12,000)",
               &JobConfig::optimise, &O::iterations),
       MakeBool("optimise.shadows", "shadow casting (paper: on from the start)", &JobConfig::optimise, &O::shadows),
@@ -470,6 +473,7 @@ void StereoConfig::Check() const {
   SATSPLAT_CHECK_OPTION_RANGE(margin_m, 0.0, 1000.0);
   SATSPLAT_CHECK_OPTION_RANGE(min_intersection_deg, 0.5, 60.0);
   SATSPLAT_CHECK_OPTION_RANGE(max_intersection_deg, 0.5, 90.0);
+  SATSPLAT_CHECK_OPTION_RANGE(bias_cauchy_px, 0.0, 100.0);
   SATSPLAT_CHECK_OPTION(max_intersection_deg > min_intersection_deg, max_intersection_deg,
                         "must exceed stereo.min_intersection_deg");
   if (heights_lo_m != 0 || heights_hi_m != 0) {

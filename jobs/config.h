@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "optim/trainer.h"
+#include "photogrammetry/bias_adjustment.h"
 #include "photogrammetry/dsm_to_surfels.h"
 #include "photogrammetry/fusion.h"
 #include "photogrammetry/pairs.h"
@@ -57,6 +58,8 @@ struct StereoConfig {
   double min_intersection_deg = geo::kStereoMinIntersectionDeg;  // paper: 5-30 deg pairs
   double max_intersection_deg = geo::kStereoMaxIntersectionDeg;
   bool adjust_biases = true;  // RPC bias adjustment before matching (photogrammetry/bias_adjustment.h)
+  // Scale of the adjustment's second robust solve (Cauchy), pixels; 0: the Huber solve alone.
+  double bias_cauchy_px = photogrammetry::kBiasRefineCauchyScalePx;
   void Check() const;
   static constexpr double kDefaultStereoMarginM = 8.0;
 };

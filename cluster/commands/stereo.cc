@@ -31,6 +31,7 @@ struct StereoArgs {
   int epsg = 0;                                  // 0: the zone of the images' centre
   int max_pairs = photogrammetry::kDefaultMaxPairs;
   double gsd = photogrammetry::kFusionGsdM;
+  double bias_cauchy_px = photogrammetry::kBiasRefineCauchyScalePx;
 };
 
 struct StereoSummary {
@@ -81,6 +82,7 @@ StereoSummary RunStereoCommand(const StereoArgs& args) {
   }
   photogrammetry::StereoOptions o;
   o.pairs.max_pairs = a->max_pairs;
+  o.bias.refine_loss_scale_px = a->bias_cauchy_px;
   o.fusion.gsd_m = a->gsd;
   const photogrammetry::StereoDsm dsm = photogrammetry::RunStereoOverArea(ds.images, area, o);
   const fs::path out = a->out;
@@ -112,6 +114,10 @@ void RegisterStereoCommand(CLI::App& app) {
   cmd->add_option("--heights", a->heights, "Ellipsoidal height range LO,HI, metres (default: the metadata's)");
   cmd->add_option("--max-pairs", a->max_pairs, "Stereo pairs at most")
       ->default_val(photogrammetry::kDefaultMaxPairs);
+  cmd->add_option("--bias-cauchy-px", a->bias_cauchy_px,
+                  "Scale of the bias adjustment's second robust solve (Cauchy), pixels; 0: the Huber solve alone")
+      ->default_val(photogrammetry::kBiasRefineCauchyScalePx)
+      ->check(CLI::Range(0.0, 100.0));
   cmd->add_option("--json", a->json,
                   "Report (pairs, angles, bias adjustment, matched fractions, times; default <stem>_report.json)");
   cmd->callback([a] { RunStereoCommand(*a); });

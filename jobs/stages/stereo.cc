@@ -101,6 +101,7 @@ StageStatus StereoStage::Run(JobContext& ctx) {
   o.pairs.min_intersection_deg = s.min_intersection_deg;
   o.pairs.max_intersection_deg = s.max_intersection_deg;
   o.adjust_biases = s.adjust_biases;
+  o.bias.refine_loss_scale_px = s.bias_cauchy_px;
   o.fusion.gsd_m = g;
   const photogrammetry::StereoDsm dsm = photogrammetry::RunStereoOverArea(images, area, o);
   photogrammetry::WriteStereoDsm(dsm, photogrammetry::StereoFilesFor(ctx.Out(kDsm), ctx.Out(kReport)));

@@ -80,6 +80,8 @@ const char* RobustLossName(RobustLoss l) { return l == RobustLoss::kCauchy ? "ca
 void BiasAdjustmentOptions::Check() const {
   SATSPLAT_CHECK_OPTION(std::isfinite(loss_scale_px) && loss_scale_px > 0, loss_scale_px,
                         "must be finite and > 0");
+  SATSPLAT_CHECK_OPTION(std::isfinite(refine_loss_scale_px) && refine_loss_scale_px >= 0, refine_loss_scale_px,
+                        "must be finite and >= 0 (0: no second robust solve)");
   SATSPLAT_CHECK_OPTION(std::isfinite(outlier_threshold_px) && outlier_threshold_px > 0, outlier_threshold_px,
                         "must be finite and > 0");
   SATSPLAT_CHECK_OPTION(std::isfinite(outlier_sigmas) && outlier_sigmas > 0, outlier_sigmas,
@@ -284,7 +286,8 @@ BiasAdjustmentReport AdjustBiases(const std::vector<io::SatImage>& images, const
     return CorrectedResidual(*rpcs[std::size_t(o.image)], c, llh, o.pixel);
   };
 
-  auto solve = [&](bool robust) {
+  // One solve with the loss that make_loss gives each observation (nullptr: squared loss).
+  auto solve = [&](ceres::LossFunction* (*make_loss)(const BiasAdjustmentOptions&)) {
     ceres::Problem::Options po;
     ceres::Problem problem(po);
     for (std::size_t k = 0; k < tracks.size(); ++k) {
@@ -294,12 +297,7 @@ BiasAdjustmentReport AdjustBiases(const std::vector<io::SatImage>& images, const
       for (std::size_t j = 0; j < tracks[k].observations.size(); ++j) {
         if (!used[k][j]) continue;
         const Observation& o = tracks[k].observations[j];
-        ceres::LossFunction* loss = nullptr;
-        if (robust) {
-          loss = options.loss == RobustLoss::kCauchy
-                     ? static_cast<ceres::LossFunction*>(new ceres::CauchyLoss(options.loss_scale_px))
-                     : new ceres::HuberLoss(options.loss_scale_px);
-        }
+        ceres::LossFunction* loss = make_loss == nullptr ? nullptr : make_loss(options);
         ceres::CostFunction* cost = nullptr;
         if (affine) {
           cost = new ceres::AutoDiffCostFunction<ReprojectionCost<6>, 2, 3, 6>(new ReprojectionCost<6>{
@@ -329,7 +327,16 @@ BiasAdjustmentReport AdjustBiases(const std::vector<io::SatImage>& images, const
     if (!summary.IsSolutionUsable()) Fail("bias adjustment: the solver failed: {}", summary.message);
   };
 
-  solve(true);
+  solve(+[](const BiasAdjustmentOptions& o) -> ceres::LossFunction* {
+    return o.loss == RobustLoss::kCauchy
+               ? static_cast<ceres::LossFunction*>(new ceres::CauchyLoss(o.loss_scale_px))
+               : new ceres::HuberLoss(o.loss_scale_px);
+  });
+  if (options.refine_loss_scale_px > 0) {
+    solve(+[](const BiasAdjustmentOptions& o) -> ceres::LossFunction* {
+      return new ceres::CauchyLoss(o.refine_loss_scale_px);
+    });
+  }
   // Outlier rejection, then the final solve.
   std::vector<double> norms;
   for (std::size_t k = 0; k < tracks.size(); ++k)
@@ -353,7 +360,7 @@ BiasAdjustmentReport AdjustBiases(const std::vector<io::SatImage>& images, const
       std::fill(used[k].begin(), used[k].end(), 0);
     }
   }
-  solve(false);
+  solve(nullptr);
 
   // Figures over the observations kept.
   std::vector<double> before2(n_images, 0), after2(n_images, 0);

@@ -24,12 +24,25 @@ const char* CorrectionModelName(CorrectionModel m);  // "translation", "affine"
 enum class RobustLoss { kHuber, kCauchy };
 const char* RobustLossName(RobustLoss l);  // "huber", "cauchy"
 
+// Scale of the second robust solve's Cauchy loss, pixels (BiasAdjustmentOptions::refine_loss_scale_px).
+inline constexpr double kBiasRefineCauchyScalePx = 0.3;
+
 struct BiasAdjustmentOptions {
   CorrectionModel model = CorrectionModel::kTranslation;
   // Robust loss of the first solve and its scale (pixels): tie points are good to a fraction of a pixel, so
   // residuals beyond 1 px are down-weighted (ASP bundle_adjust's default robust threshold is 0.5 px, Cauchy).
   RobustLoss loss = RobustLoss::kHuber;
   double loss_scale_px = 1.0;
+  // A second robust solve from the first's solution, Cauchy loss at this scale (pixels; 0 skips it), before the
+  // outlier rejection. The first solve's Huber at 1 px copes with biases of many pixels; from its solution the
+  // Cauchy at 0.3 px (two to three times the 0.10-0.15 px reprojection RMS of refined tie points; ASP
+  // bundle_adjust's default is Cauchy at 0.5 px) takes the weight off the observations that are off by a few
+  // tenths of a pixel in one direction, which a Huber at 1 px averages into the correction: an oblique image's
+  // features at roof edges and facades, and shadow corners that move with the date's sun. On 14 `tiny` and
+  // `small` seeds the worst image's recovery error drops on 12 (small seed 4: 0.373 -> 0.066 px) and is within
+  // 0.1 px on 9 instead of 3; it rises on two, one of them an image with 12 observations (docs/benchmarks.md,
+  // "RPC bias adjustment: recovery of injected biases").
+  double refine_loss_scale_px = kBiasRefineCauchyScalePx;
   // After the robust solve, observations whose reprojection error exceeds the threshold k are dropped and tracks
   // left with fewer than 2 observations go; then a final solve with squared loss. k = min(outlier_threshold_px,
   // outlier_sigmas * sigma), sigma the robust per-axis spread of the residuals (their median norm / 1.1774, the

@@ -84,6 +84,11 @@ TEST(JobConfig, OptionsCheckThemselvesAndNameTheKey) {
   EXPECT_NE(Message([&] { c.Set("optimise.iterations=9999999999"); }).find("expects an integer of at most"),
             std::string::npos);
   EXPECT_DOUBLE_EQ(c.optimise.weights.ssim, 0.2);  // refused values change nothing
+  EXPECT_EQ(Message([&] { c.Set("stereo.bias_cauchy_px=-0.3"); }),
+            "configuration key 'stereo.bias_cauchy_px' must be in [0, 100], got -0.3");
+  EXPECT_DOUBLE_EQ(c.stereo.bias_cauchy_px, photogrammetry::BiasAdjustmentOptions{}.refine_loss_scale_px);
+  c.Set("stereo.bias_cauchy_px=0");
+  EXPECT_DOUBLE_EQ(c.stereo.bias_cauchy_px, 0.0);
   // zoom_min above zoom_max: accepted by Set (zoom_max may follow), refused by Check until it does.
   c.Set("optimise.refine.zoom_min=7");
   EXPECT_EQ(Message([&] { c.Check(); }),

@@ -25,13 +25,11 @@ namespace fs = std::filesystem;
 
 // The biases of the issue's check: `satsplat synth --rpc-bias-px 2`.
 constexpr double kInjectedBiasPx = 2.0;
-// The issue asks for 0.1 px. The tie points of `tiny` (multi-date renderings: sun, shadows, cars and seasons
-// differ) keep a reprojection RMS of about 0.2 px after the adjustment; the recovery is within 0.1 px as an RMS
-// over the images, and the worst image is bounded at 0.2 px (0.1 px for every image is not met yet: the worst
-// images are the most oblique ones with the fewest observations, whose tie points carry a mean error of up to
-// 0.14 px against the true RPC, and a translation seen through few mostly 2-view tracks amplifies it; on `small`
-// the worst image is within 0.1 px on seeds 1, 2 and 5 but not 3 and 4, docs/benchmarks.md).
-constexpr double kWorstRecoveryErrorPx = 0.2;
+// The issue asks for 0.1 px relative to the gauge image, for every image: met on this scene (worst 0.086 px), and
+// on 9 of 14 `tiny` and `small` seeds tried (docs/benchmarks.md, "RPC bias adjustment: recovery of injected
+// biases"; the others' worst images are the most oblique ones with the fewest observations, up to 0.75 px).
+// Without the second, Cauchy solve (refine_loss_scale_px = 0) this scene's worst image is at 0.117 px.
+constexpr double kWorstRecoveryErrorPx = 0.1;
 constexpr double kRmsRecoveryErrorPx = 0.1;
 
 const testing::SynthTile& Tile() {
@@ -118,8 +116,10 @@ TEST(BiasAdjustment, ReprojectionErrorDropsAndTheGaugeIsTheMostNadirImage) {
   EXPECT_GT(r.rms_before_px, 0.5);
   EXPECT_LT(r.rms_after_px, 0.3);
   EXPECT_GT(r.tracks_used, r.tracks / 2);
-  // The 3-sigma threshold on heavy-tailed residuals (shadows and cars move between dates) drops a fifth or less.
-  EXPECT_LT(r.observations_rejected, (r.observations + r.observations_rejected) / 4);
+  // The 3-sigma threshold on heavy-tailed residuals (shadows and cars move between dates): after the Cauchy solve
+  // the inliers' spread is tight (threshold 0.30 px here) and a quarter of the observations go (178 of 709 on
+  // this scene); more than a third would leave the sparse images bare.
+  EXPECT_LT(r.observations_rejected, (r.observations + r.observations_rejected) / 3);
   EXPECT_GT(r.outlier_threshold_px, 0.2);
   EXPECT_LE(r.outlier_threshold_px, BiasAdjustmentOptions{}.outlier_threshold_px);
   const auto& images = Tile().dataset.images;
@@ -329,6 +329,32 @@ TEST(BiasAdjustment, BadInputsFail) {
   } catch (const OptionError& e) {
     EXPECT_EQ(e.key(), "outlier_threshold_px");
   }
+  BiasAdjustmentOptions r;
+  r.refine_loss_scale_px = -0.3;
+  try {
+    r.Check();
+    ADD_FAILURE() << "no error";
+  } catch (const OptionError& e) {
+    EXPECT_EQ(e.key(), "refine_loss_scale_px");
+  }
+}
+
+// The second, Cauchy solve is what brings this scene's worst image within the bound: without it (Huber at 1 px,
+// rejection, final solve) the worst image is further off.
+TEST(BiasAdjustment, TheCauchySolveLowersTheWorstRecoveryError) {
+  BiasAdjustmentOptions huber_only;
+  huber_only.refine_loss_scale_px = 0;
+  const BiasAdjustmentReport plain = AdjustBiases(Tile().dataset.images, Ties().tracks, huber_only);
+  auto worst = [](const BiasAdjustmentReport& r) {
+    std::vector<Eigen::Vector2d> t;
+    for (const ImageCorrection& c : r.corrections.images) t.push_back(c.t);
+    const std::vector<double> e = RecoveryErrors(t);
+    return *std::max_element(e.begin(), e.end());
+  };
+  const double with_cauchy = worst(Adjusted()), without = worst(plain);
+  spdlog::info("worst recovery error: {:.4f} px with the Cauchy solve, {:.4f} px without", with_cauchy, without);
+  EXPECT_LT(with_cauchy, kWorstRecoveryErrorPx);
+  EXPECT_GT(without, kWorstRecoveryErrorPx);
 }
 
 }  // namespace
