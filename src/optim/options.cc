@@ -65,6 +65,7 @@ void OptimiseOptions::Check() const {
   SATSPLAT_CHECK_OPTION_RANGE(depth_prior_iterations, 0, kMaxIterations);
   SATSPLAT_CHECK_OPTION_RANGE(appearance_warmup, 0, kMaxIterations);
   SATSPLAT_CHECK_OPTION_RANGE(shadow_density, 1e-6, 100.0);
+  SATSPLAT_CHECK_OPTION_RANGE(shadow_bias_m, 0.0, 100.0);
   SATSPLAT_CHECK_OPTION_RANGE(sun_margin_factor, 1.0, 8.0);
   SATSPLAT_CHECK_NESTED(weights);
   SATSPLAT_CHECK_NESTED(lr);

@@ -88,6 +88,7 @@ StepTimes& StepTimes::operator+=(const StepTimes& o) {
 splat::ImageFormationOptions ImageFormationOptionsOf(const OptimiseOptions& options) {
   splat::ImageFormationOptions fo;
   fo.shadow_density = options.shadow_density;
+  fo.shadow_bias_m = options.shadow_bias_m;
   fo.normalise_altitude = options.normalise_altitude;
   fo.median_receiver = options.median_receiver;
   fo.receiver_gradient = options.shadow_receiver_gradient;

@@ -122,7 +122,8 @@ struct OptimiseOptions {
   // Iterations at the start that update only appearance (albedo, C, c, L_a), so that the geometry does not
   // absorb the initial errors of the ambient light and the gains through the shadows. satsplat's addition.
   int appearance_warmup = 0;
-  double shadow_density = 0.4;  // rho (paper)
+  double shadow_density = 0.4;                 // rho (paper)
+  double shadow_bias_m = splat::kShadowBiasM;  // epsilon (splat/image_formation.h; 0: the paper's)
   // Shadow test and normal consistency on the altitude of the surface (blend / alpha) rather than the raw
   // blend, which shrinks towards z = 0 where alpha < 1 (splat/image_formation.h). false: the raw blends.
   bool normalise_altitude = true;

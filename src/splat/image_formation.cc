@@ -166,6 +166,7 @@ SatelliteView<T> RenderSatelliteView(const Surfels<T>& surfels, const AffineCame
   v.visibility = Image<T>(1, h, w);
   v.rendered = Image<T>(kAlbedoChannels, h, w);
   const T rho = static_cast<T>(options.shadow_density);
+  const T eps = static_cast<T>(options.shadow_bias_m);
   const Eigen::Matrix<T, 3, 3> C = radiometry.gain.cast<T>();
   const Eigen::Matrix<T, 3, 1> bias = radiometry.bias.cast<T>();
   const Eigen::Matrix<T, 3, 1> la = radiometry.ambient.cast<T>();
@@ -183,7 +184,7 @@ SatelliteView<T> RenderSatelliteView(const Surfels<T>& surfels, const AffineCame
       const T d = (T(1) - bl.fy) * ((T(1) - bl.fx) * S.at(0, bl.y0, bl.x0) + bl.fx * S.at(0, bl.y0, bl.x1)) +
                   bl.fy * ((T(1) - bl.fx) * S.at(0, bl.y1, bl.x0) + bl.fx * S.at(0, bl.y1, bl.x1));
       v.sun_altitude_at_pixel.at(0, row, col) = d;
-      const T vis = std::exp(-rho * std::max(T(0), d - a));
+      const T vis = std::exp(-rho * std::max(T(0), d - a - eps));
       v.visibility.at(0, row, col) = vis;
       Eigen::Matrix<T, 3, 1> alb(v.albedo.at(0, row, col), v.albedo.at(1, row, col), v.albedo.at(2, row, col));
       const Eigen::Matrix<T, 3, 1> corrected = C * alb + bias;
@@ -223,6 +224,7 @@ void RenderSatelliteViewBackwardAdd(const Surfels<T>& surfels, const AffineCamer
   }
   const SunMap map = MakeSunMap(main, sun);
   const T rho = static_cast<T>(options.shadow_density);
+  const T eps = static_cast<T>(options.shadow_bias_m);
   const Eigen::Matrix<T, 3, 3> C = radiometry.gain.cast<T>();
   const Eigen::Matrix<T, 3, 1> bias = radiometry.bias.cast<T>();
   const Eigen::Matrix<T, 3, 1> la = radiometry.ambient.cast<T>();
@@ -269,8 +271,8 @@ void RenderSatelliteViewBackwardAdd(const Surfels<T>& surfels, const AffineCamer
         const Eigen::Matrix<T, 3, 1> g_alb = C.transpose() * g_corr;
         for (int c = 0; c < 3; ++c) main_g.features.at(c, row, col) = g_alb[c];
         T g_a = T(0);
-        if (d - a > T(0)) {
-          // V = exp(-rho (D - A))
+        if (d - a - eps > T(0)) {
+          // V = exp(-rho (D - A - eps))
           const T g_excess = -rho * vis * g_vis;
           g_a -= g_excess;
           const T g_d = g_excess;

@@ -30,6 +30,11 @@ namespace satsplat::splat {
 // Shadow density rho of V = exp(-rho max(0, D_sun - A)) (paper section "Shadow casting and rendering"; EOGS;
 // docs/architecture.md, "The forward model (src/splat)": rho = 0.4 per metre).
 inline constexpr double kShadowDensity = 0.4;
+// Shadow bias epsilon of V = exp(-rho max(0, D_sun - A - epsilon)), metres: a receiver counts as shadowed only
+// where the sun view's surface is more than epsilon above it (the depth bias of shadow mapping against self-
+// shadowing "acne", where the main and sun renders of one surface disagree by a few centimetres). 0: the paper's
+// formula (EOGS, SatSplat).
+inline constexpr double kShadowBiasM = 0.0;
 // Initial ambient light L_a per channel (docs/architecture.md, "The forward model (src/splat)").
 inline constexpr double kAmbientInit = 0.5;
 // Number of albedo channels the image formation reads (feature channels 0..2, RGB).
@@ -47,7 +52,8 @@ struct Radiometry {
 
 struct ImageFormationOptions {
   double shadow_density = kShadowDensity;
-  bool normalise_altitude = true;  // A, S divided by alpha (see above); false: the raw blended altitudes
+  double shadow_bias_m = kShadowBiasM;  // epsilon (see kShadowBiasM)
+  bool normalise_altitude = true;       // A, S divided by alpha (see above); false: the raw blended altitudes
   // A = the median contributor's altitude (2DGS's median depth) instead of the blend: a pixel straddling a roof
   // edge and the ground then tests the shadow of one surface, not of a point in the air between them.
   bool median_receiver = false;

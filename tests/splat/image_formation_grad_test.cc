@@ -33,13 +33,15 @@ TEST(ImageFormationGrad, MatchesFiniteDifferences) {
   radiometry.gain << 0.9, 0.05, 0.02, 0.03, 1.1, -0.04, 0.01, 0.02, 0.95;
   radiometry.bias << 0.02, -0.01, 0.03;
   radiometry.ambient << 0.45, 0.5, 0.55;
-  for (const int mode : {0, 1, 2}) {
+  for (const int mode : {0, 1, 2, 3}) {
     SCOPED_TRACE(mode == 0   ? "altitudes normalised by alpha"
                  : mode == 1 ? "raw blended altitudes"
-                             : "median receiver");
+                 : mode == 2 ? "median receiver"
+                             : "shadow bias 0.7 m");
     ImageFormationOptions opt;
     opt.normalise_altitude = mode != 1;
     opt.median_receiver = mode == 2;
+    if (mode == 3) opt.shadow_bias_m = 0.7;
 
     std::mt19937_64 rng(satsplat::testing::TestSeed() + 17);
     std::uniform_real_distribution<double> uni(-1.0, 1.0);

@@ -2,7 +2,10 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
+#include <random>
 #include <stdexcept>
 
 #include "splat/sun_camera.h"
@@ -153,6 +156,61 @@ TEST(ImageFormation, PartlyTransparentFlatRoofCastsNoShadow) {
   for (int row = 8; row < main.height - 8; ++row)
     for (int c = 8; c < main.width - 8; ++c) raw_vis_min = std::min(raw_vis_min, r.visibility.at(0, row, c));
   EXPECT_LT(raw_vis_min, 0.9f);
+}
+
+// The shadow bias epsilon: a roof of slightly tilted surfels shades itself in speckles (the sun and main views
+// meet each tilted disc at altitudes a few centimetres apart), which epsilon removes; a real shadow keeps its
+// place and darkens by exp(-rho (D - A - epsilon)).
+TEST(ImageFormation, ShadowBiasRemovesSelfShadowingAndKeepsCastShadows) {
+  AffineCamera main;
+  main.W << 2.0, 0.0, 0.0, 0.0, -2.0, 0.0;
+  main.b = Eigen::Vector2d(32.0, 32.0);
+  main.width = main.height = 64;
+  const AffineCamera sun = MakeSunCamera(main, SunDirectionInTile(90.0, 45.0), 24);
+  const int n = 61;  // 1 m grid over [-30, 30]^2
+  Surfels<double> s(n * n + 1, 3);
+  std::mt19937_64 rng(satsplat::testing::TestSeed());
+  std::uniform_real_distribution<double> tilt(-0.12, 0.12);  // radians
+  int i = 0;
+  for (int gy = 0; gy < n; ++gy) {
+    for (int gx = 0; gx < n; ++gx, ++i) {
+      s.means_in_tile.row(i) << gx - 30.0, gy - 30.0, 0.0;
+      const Eigen::Vector3d axis(tilt(rng), tilt(rng), 0.0);
+      const Eigen::Matrix3d R = Eigen::AngleAxisd(axis.norm(), axis.normalized()).toRotationMatrix();
+      s.quats.row(i) = testing::QuatFromRotation(R).transpose();
+      s.log_scales.row(i) << std::log(0.6), std::log(0.6);
+      s.opacity_logits[i] = 6.0;
+      s.features.row(i) << 0.8, 0.8, 0.8;
+    }
+  }
+  // A small flat block 6 m up at the centre, east of which (the sun is in the east) the ground is lit and west of
+  // which its shadow falls.
+  s.means_in_tile.row(i) << 0.0, 0.0, 6.0;
+  s.quats.row(i) << 1.0, 0.0, 0.0, 0.0;
+  s.log_scales.row(i) << std::log(1.5), std::log(1.5);
+  s.opacity_logits[i] = 6.0;
+  s.features.row(i) << 0.8, 0.8, 0.8;
+  ImageFormationOptions biased;
+  biased.shadow_bias_m = 0.5;
+  const SatelliteView<double> v0 = RenderSatelliteView(s, main, sun, Radiometry{}, ImageFormationOptions{});
+  const SatelliteView<double> v1 = RenderSatelliteView(s, main, sun, Radiometry{}, biased);
+  // The lit ground (east half, away from the block): speckles without the bias, none with it.
+  double min0 = 1, min1 = 1;
+  for (int r = 8; r < 56; ++r)
+    for (int c = 44; c < 56; ++c) {
+      min0 = std::min(min0, v0.visibility.at(0, r, c));
+      min1 = std::min(min1, v1.visibility.at(0, r, c));
+    }
+  EXPECT_LT(min0, 0.99) << "the tilted surfels must shade themselves for this test to mean anything";
+  EXPECT_DOUBLE_EQ(min1, 1.0);
+  // The block's shadow on the ground 6 m west of it (the 45-degree sun ray from there meets 6 m at the block's
+  // centre), at both biases: V = exp(-rho max(0, D - A - epsilon)).
+  const int r = 32, c = 32 - 12;
+  const double excess = v0.sun_altitude_at_pixel.at(0, r, c) - v0.altitude.at(0, r, c);
+  ASSERT_GT(excess, 4.0);
+  EXPECT_NEAR(v0.visibility.at(0, r, c), std::exp(-kShadowDensity * excess), 1e-12);
+  EXPECT_NEAR(v1.visibility.at(0, r, c), std::exp(-kShadowDensity * (excess - 0.5)), 1e-12);
+  EXPECT_LT(v1.visibility.at(0, r, c), 0.3);
 }
 
 TEST(ImageFormation, RejectsTooFewAlbedoChannels) {
