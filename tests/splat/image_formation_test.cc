@@ -15,6 +15,15 @@
 namespace satsplat::splat {
 namespace {
 
+// A nadir view of 64 x 64 pixels at 0.5 m over [-16, 16]^2 m of the tile (north up).
+AffineCamera NadirCamera() {
+  AffineCamera main;
+  main.W << 2.0, 0.0, 0.0, 0.0, -2.0, 0.0;
+  main.b = Eigen::Vector2d(32.0, 32.0);
+  main.width = main.height = 64;
+  return main;
+}
+
 TEST(SunCamera, DirectionConvention) {
   // Azimuth clockwise from north: 0 = north (+y), 90 = east (+x).
   EXPECT_TRUE(SunDirectionInTile(0.0, 0.0).isApprox(Eigen::Vector3d(0, 1, 0), 1e-12));
@@ -58,10 +67,7 @@ TEST(SunCamera, MatchesThePapersMatrix) {
 // Opaque ground at z = 0 (0.5 m pixels, nadir) and a 10 m pole at the origin, sun from the east at 45 deg:
 // the pole's shadow falls on the ground to the west, from x = 0 to x = -10 m.
 TEST(ImageFormation, PoleCastsItsShadowWhereGeometrySays) {
-  AffineCamera main;
-  main.W << 2.0, 0.0, 0.0, 0.0, -2.0, 0.0;
-  main.b = Eigen::Vector2d(32.0, 32.0);
-  main.width = main.height = 64;
+  const AffineCamera main = NadirCamera();
   const Eigen::Vector3d sun_dir = SunDirectionInTile(90.0, 45.0);
   const AffineCamera sun = MakeSunCamera(main, sun_dir, 24);
 
@@ -120,10 +126,7 @@ TEST(ImageFormation, PoleCastsItsShadowWhereGeometrySays) {
 // altitudes of the surface (blend / alpha), not the raw blends, which shrink with alpha and differ between the
 // main and sun views where the opacity varies (issue 5: speckled pseudo-shadows on partly covered pixels).
 TEST(ImageFormation, PartlyTransparentFlatRoofCastsNoShadow) {
-  AffineCamera main;
-  main.W << 2.0, 0.0, 0.0, 0.0, -2.0, 0.0;
-  main.b = Eigen::Vector2d(32.0, 32.0);
-  main.width = main.height = 64;
+  const AffineCamera main = NadirCamera();
   const AffineCamera sun = MakeSunCamera(main, SunDirectionInTile(270.0, 40.0), 24);
   const int n = 61;  // 1 m grid over [-30, 30]^2 at 10 m
   Surfels<double> s(n * n, 3);
@@ -162,10 +165,7 @@ TEST(ImageFormation, PartlyTransparentFlatRoofCastsNoShadow) {
 // meet each tilted disc at altitudes a few centimetres apart), which epsilon removes; a real shadow keeps its
 // place and darkens by exp(-rho (D - A - epsilon)).
 TEST(ImageFormation, ShadowBiasRemovesSelfShadowingAndKeepsCastShadows) {
-  AffineCamera main;
-  main.W << 2.0, 0.0, 0.0, 0.0, -2.0, 0.0;
-  main.b = Eigen::Vector2d(32.0, 32.0);
-  main.width = main.height = 64;
+  const AffineCamera main = NadirCamera();
   const AffineCamera sun = MakeSunCamera(main, SunDirectionInTile(90.0, 45.0), 24);
   const int n = 61;  // 1 m grid over [-30, 30]^2
   Surfels<double> s(n * n + 1, 3);
