@@ -286,8 +286,15 @@ BiasAdjustmentReport AdjustBiases(const std::vector<io::SatImage>& images, const
     return CorrectedResidual(*rpcs[std::size_t(o.image)], c, llh, o.pixel);
   };
 
-  // One solve with the loss that make_loss gives each observation (nullptr: squared loss).
-  auto solve = [&](ceres::LossFunction* (*make_loss)(const BiasAdjustmentOptions&)) {
+  // One solve: the first robust loss (options.loss), the second (Cauchy at refine_loss_scale_px), or squared.
+  enum class Pass { kFirst, kCauchy, kFinal };
+  auto make_loss = [&](Pass pass) -> ceres::LossFunction* {
+    if (pass == Pass::kFinal) return nullptr;
+    if (pass == Pass::kCauchy) return new ceres::CauchyLoss(options.refine_loss_scale_px);
+    if (options.loss == RobustLoss::kCauchy) return new ceres::CauchyLoss(options.loss_scale_px);
+    return new ceres::HuberLoss(options.loss_scale_px);
+  };
+  auto solve = [&](Pass pass) {
     ceres::Problem::Options po;
     ceres::Problem problem(po);
     for (std::size_t k = 0; k < tracks.size(); ++k) {
@@ -297,7 +304,7 @@ BiasAdjustmentReport AdjustBiases(const std::vector<io::SatImage>& images, const
       for (std::size_t j = 0; j < tracks[k].observations.size(); ++j) {
         if (!used[k][j]) continue;
         const Observation& o = tracks[k].observations[j];
-        ceres::LossFunction* loss = make_loss == nullptr ? nullptr : make_loss(options);
+        ceres::LossFunction* loss = make_loss(pass);
         ceres::CostFunction* cost = nullptr;
         if (affine) {
           cost = new ceres::AutoDiffCostFunction<ReprojectionCost<6>, 2, 3, 6>(new ReprojectionCost<6>{
@@ -327,16 +334,8 @@ BiasAdjustmentReport AdjustBiases(const std::vector<io::SatImage>& images, const
     if (!summary.IsSolutionUsable()) Fail("bias adjustment: the solver failed: {}", summary.message);
   };
 
-  solve(+[](const BiasAdjustmentOptions& o) -> ceres::LossFunction* {
-    return o.loss == RobustLoss::kCauchy
-               ? static_cast<ceres::LossFunction*>(new ceres::CauchyLoss(o.loss_scale_px))
-               : new ceres::HuberLoss(o.loss_scale_px);
-  });
-  if (options.refine_loss_scale_px > 0) {
-    solve(+[](const BiasAdjustmentOptions& o) -> ceres::LossFunction* {
-      return new ceres::CauchyLoss(o.refine_loss_scale_px);
-    });
-  }
+  solve(Pass::kFirst);
+  if (options.refine_loss_scale_px > 0) solve(Pass::kCauchy);
   // Outlier rejection, then the final solve.
   std::vector<double> norms;
   for (std::size_t k = 0; k < tracks.size(); ++k)
@@ -360,7 +359,7 @@ BiasAdjustmentReport AdjustBiases(const std::vector<io::SatImage>& images, const
       std::fill(used[k].begin(), used[k].end(), 0);
     }
   }
-  solve(nullptr);
+  solve(Pass::kFinal);
 
   // Figures over the observations kept.
   std::vector<double> before2(n_images, 0), after2(n_images, 0);
