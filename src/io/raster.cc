@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cmath>
 #include <mutex>
+#include <utility>
 
 #include "io/dimap.h"
 #include "util/atomic_file.h"
@@ -77,6 +78,11 @@ int RasterFile::height() const { return ds_->GetRasterYSize(); }
 int RasterFile::bands() const { return ds_->GetRasterCount(); }
 
 std::vector<int> RasterFile::VisibleBands() const {
+  if (!visible_bands_) visible_bands_ = FindVisibleBands();
+  return *visible_bands_;
+}
+
+std::vector<int> RasterFile::FindVisibleBands() const {
   const int n = bands();
   auto interp = [&](int b) { return ds_->GetRasterBand(b)->GetColorInterpretation(); };
   int red = 0, green = 0, blue = 0, alpha = 0;
@@ -202,12 +208,18 @@ Image RasterFile::Read(const std::vector<int>& band_list) const {
 }
 
 void RasterFile::CheckReadable() const {
-  std::vector<float> row(static_cast<std::size_t>(width()));
+  // The first and the last block of every band: a truncated file loses its last block, and a corner window
+  // costs one tile (or one JPEG 2000 code-block group) however wide the image is.
   CPLErrorReset();
   for (int b = 1; b <= bands(); ++b) {
-    for (int r : {0, height() - 1}) {
-      if (ds_->GetRasterBand(b)->RasterIO(GF_Read, 0, r, width(), 1, row.data(), width(), 1, GDT_Float32, 0, 0,
-                                          nullptr) != CE_None) {
+    GDALRasterBand* band = ds_->GetRasterBand(b);
+    int bw = 0, bh = 0;
+    band->GetBlockSize(&bw, &bh);
+    const int w = std::clamp(bw, 1, std::min(width(), kReadableCheckMaxWindow));
+    const int h = std::clamp(bh, 1, std::min(height(), kReadableCheckMaxWindow));
+    std::vector<float> block(static_cast<std::size_t>(w) * h);
+    for (const auto& [c0, r0] : {std::pair{0, 0}, std::pair{width() - w, height() - h}}) {
+      if (band->RasterIO(GF_Read, c0, r0, w, h, block.data(), w, h, GDT_Float32, 0, 0, nullptr) != CE_None) {
         FailFile(path_.string(), "pixel data cannot be read (truncated or corrupt file?): {}", LastGdalError());
       }
     }

@@ -44,6 +44,10 @@ struct GeoReference {
   std::string wkt;  // empty when only epsg is known
 };
 
+// The largest window side CheckReadable reads at each end of a band (a block of a tiled GeoTIFF is 256-512 px;
+// a striped file's strip can be the whole image wide).
+inline constexpr int kReadableCheckMaxWindow = 1024;
+
 enum class SampleType { kByte, kUInt16, kInt16, kFloat32, kFloat64, kOther };
 
 // An open GDAL dataset (read-only). Throws FileError naming the path when GDAL cannot open it.
@@ -81,12 +85,17 @@ class RasterFile {
   // Reads the window of `width` x `height` pixels at (col0, row0) of the listed bands (all when empty); the
   // window must lie inside the raster.
   Image ReadWindow(int col0, int row0, int width, int height, const std::vector<int>& bands = {}) const;
-  // Reads one row of every band: a cheap check that the pixel data is present.
+  // Reads the first and the last block (at most kReadableCheckMaxWindow pixels a side) of every band: a cheap
+  // check that the pixel data is present, whatever the image's size. FileError when it cannot be read.
   void CheckReadable() const;
 
  private:
+  std::vector<int> FindVisibleBands() const;
+
   std::filesystem::path path_;
   std::unique_ptr<GDALDataset, void (*)(GDALDataset*)> ds_;
+  // VisibleBands' answer, found once (a DIMAP product's document is parsed for it).
+  mutable std::optional<std::vector<int>> visible_bands_;
 };
 
 // Quantile of a window's values taken as its white when the image has more than 8 bits per sample (the brightest

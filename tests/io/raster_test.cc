@@ -11,6 +11,7 @@
 #include "io/satnerf_json.h"
 #include "sparse_tiff.h"
 #include "test_util.h"
+#include "util/atomic_file.h"
 #include "util/error.h"
 #include "util/memory.h"
 
@@ -112,6 +113,31 @@ TEST(Raster, ReadsAreBoundByTheAllocationBudget) {
         << e.what();
   }
   SetAllocationBudgetBytes(kDefaultAllocationBudgetBytes);
+}
+
+TEST(Raster, CheckReadableFindsAFileCutInItsLastBlock) {
+  const fs::path d = FreshDir("cut_last_block");
+  Image img(1024, 768, 1);
+  for (std::size_t i = 0; i < img.data.size(); ++i) img.data[i] = static_cast<float>((i * 7919) % 251);
+  GeoTiffOptions o;
+  o.type = SampleType::kByte;
+  o.compress = false;
+  WriteGeoTiff(d / "full.tif", img, o);
+  EXPECT_NO_THROW(RasterFile(d / "full.tif").CheckReadable());
+  const std::string bytes = ReadTextFile(d / "full.tif");
+  {
+    std::ofstream out(d / "cut.tif", std::ios::binary);
+    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size() - 1000));  // part of the last tile
+  }
+  const RasterFile cut(d / "cut.tif");
+  EXPECT_EQ(cut.width(), 1024);  // the header is intact: only the pixel check sees the damage
+  try {
+    cut.CheckReadable();
+    ADD_FAILURE() << "a file without the end of its last block passed";
+  } catch (const FileError& e) {
+    EXPECT_EQ(e.path(), (d / "cut.tif").string());
+    EXPECT_NE(std::string(e.what()).find("pixel data cannot be read"), std::string::npos) << e.what();
+  }
 }
 
 TEST(Raster, OpenErrorsNameTheFile) {
