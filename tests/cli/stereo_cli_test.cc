@@ -72,5 +72,18 @@ TEST(StereoCli, BadAreasAreOneLineAndExitOne) {
   EXPECT_FALSE(fs::exists(s.dir / "x.tif"));
 }
 
+TEST(StereoCli, ABiasCauchyScaleOutsideItsRangeIsACommandLineError) {
+  const Scene& s = Tiny();
+  for (const char* v : {"-1", "200"}) {
+    const CommandResult r = RunSatsplat("stereo " + s.dir.string() + " --out " + (s.dir / "y.tif").string() +
+                                        " --bias-cauchy-px " + v);
+    EXPECT_NE(r.status, 0) << v;
+    EXPECT_NE(r.status, 1) << v;  // CLI11's status for a bad command line (docs/reliability.md), not a run's
+    EXPECT_NE(r.err.find(std::string("--bias-cauchy-px: Value ") + v + " not in range"), std::string::npos)
+        << r.err;
+    EXPECT_FALSE(fs::exists(s.dir / "y.tif"));
+  }
+}
+
 }  // namespace
 }  // namespace satsplat::testing
