@@ -127,8 +127,9 @@ struct OptimiseOptions {
   // Shadow test and normal consistency on the altitude of the surface (blend / alpha) rather than the raw
   // blend, which shrinks towards z = 0 where alpha < 1 (splat/image_formation.h). false: the raw blends.
   bool normalise_altitude = true;
-  // Shadow test on the main view's median altitude (splat/image_formation.h).
-  bool median_receiver = false;
+  // Shadow test on the main view's median altitude (splat/image_formation.h; true by default, satsplat's
+  // departure from the paper's blend: docs/benchmarks.md, "what the shadows do").
+  bool median_receiver = true;
   // Diagnostics (splat::ImageFormationOptions::receiver_gradient, caster_gradient).
   bool shadow_receiver_gradient = true;
   bool shadow_caster_gradient = true;

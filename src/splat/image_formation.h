@@ -55,8 +55,10 @@ struct ImageFormationOptions {
   double shadow_bias_m = kShadowBiasM;  // epsilon (see kShadowBiasM)
   bool normalise_altitude = true;       // A, S divided by alpha (see above); false: the raw blended altitudes
   // A = the median contributor's altitude (2DGS's median depth) instead of the blend: a pixel straddling a roof
-  // edge and the ground then tests the shadow of one surface, not of a point in the air between them.
-  bool median_receiver = false;
+  // edge and the ground then tests the shadow of one surface, not of a point in the air between them. The
+  // default (satsplat's, not the paper's blend): with the blend the shadow term sank the roofs and cost as much
+  // DSM accuracy as it gained; with the median the shadows pay (docs/benchmarks.md, "what the shadows do").
+  bool median_receiver = true;
   // Diagnostic: false drops the gradient of the shadow term with respect to the receiver's altitude A (the
   // caster's S keeps its gradient). Not a gradient of the forward then: for experiments only.
   bool receiver_gradient = true;

@@ -140,20 +140,27 @@ TEST(ImageFormation, PartlyTransparentFlatRoofCastsNoShadow) {
       s.features.row(i) << 0.8, 0.8, 0.8;
     }
   }
-  const SatelliteView<float> v =
-      RenderSatelliteView(s.Cast<float>(), main, sun, Radiometry{}, ImageFormationOptions{});
-  float alpha_min = 1.0f, vis_min = 1.0f;
-  for (int r = 8; r < main.height - 8; ++r)
-    for (int c = 8; c < main.width - 8; ++c) {
-      alpha_min = std::min(alpha_min, v.alpha.at(0, r, c));
-      vis_min = std::min(vis_min, v.visibility.at(0, r, c));
-      EXPECT_NEAR(v.altitude.at(0, r, c), 10.0f, 0.01f) << "row " << r << " col " << c;
-    }
-  ASSERT_LT(alpha_min, 0.8f) << "part of the roof must be semi-transparent for this test to mean anything";
-  EXPECT_GT(vis_min, 0.99f);
-  // The raw blends (normalise_altitude = false) shade the semi-transparent half: what the fix removes.
+  // The median receiver (the default) and the alpha-normalised blend both see the roof at its altitude.
+  for (const bool median : {true, false}) {
+    SCOPED_TRACE(median ? "median receiver" : "normalised blend");
+    ImageFormationOptions o;
+    o.median_receiver = median;
+    const SatelliteView<float> v = RenderSatelliteView(s.Cast<float>(), main, sun, Radiometry{}, o);
+    float alpha_min = 1.0f, vis_min = 1.0f;
+    for (int r = 8; r < main.height - 8; ++r)
+      for (int c = 8; c < main.width - 8; ++c) {
+        alpha_min = std::min(alpha_min, v.alpha.at(0, r, c));
+        vis_min = std::min(vis_min, v.visibility.at(0, r, c));
+        EXPECT_NEAR(v.altitude.at(0, r, c), 10.0f, 0.01f) << "row " << r << " col " << c;
+      }
+    ASSERT_LT(alpha_min, 0.8f) << "part of the roof must be semi-transparent for this test to mean anything";
+    EXPECT_GT(vis_min, 0.99f);
+  }
+  // The raw blends (normalise_altitude = false, the blend as receiver) shade the semi-transparent half: what the
+  // normalisation removes.
   ImageFormationOptions raw;
   raw.normalise_altitude = false;
+  raw.median_receiver = false;
   const SatelliteView<float> r = RenderSatelliteView(s.Cast<float>(), main, sun, Radiometry{}, raw);
   float raw_vis_min = 1.0f;
   for (int row = 8; row < main.height - 8; ++row)
