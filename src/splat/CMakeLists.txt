@@ -5,13 +5,21 @@ satsplat_add_library(splat
   SOURCES camera.cc surfels.cc rasterizer.cc sun_camera.cc image_formation.cc bench.cc
   PUBLIC_DEPS Eigen3::Eigen OpenMP::OpenMP_CXX)
 
-# The per-pair math (pair_math.h) instantiated by nvcc, compile-only where there is no GPU: it keeps the header
-# valid CUDA so that a CUDA backend computes the same function as the CPU one.
+# The CUDA backend (rasterizer_cuda.h): the rasterizer's forward and backward on the device, with the per-pair
+# math of pair_math.h instantiated by nvcc (pair_math_cuda.cu also keeps the header valid CUDA). Compile-only
+# where there is no GPU; its tests skip there.
 if(SATSPLAT_HAVE_CUDA)
-  add_library(satsplat_splat_cuda STATIC pair_math_cuda.cu)
-  add_library(satsplat::splat_cuda ALIAS satsplat_splat_cuda)
-  target_include_directories(satsplat_splat_cuda PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/src>)
-  # C++17 is all pair_math.h needs; CMake 3.25 does not know nvcc's C++20 flag (CUDA20 dialect error).
+  find_package(CUDAToolkit REQUIRED)
+  satsplat_add_library(splat_cuda
+    SOURCES rasterizer_cuda.cc rasterizer_cuda.cu pair_math_cuda.cu
+    PUBLIC_DEPS satsplat::splat
+    PRIVATE_DEPS CUDA::cudart)
+  # C++17 is all pair_math.h needs; CMake 3.25 does not know nvcc's C++20 flag (CUDA20 dialect error). The
+  # shared runtime, as CUDA::cudart links it (CMake would otherwise add the static one to the CUDA target too).
   set_target_properties(satsplat_splat_cuda PROPERTIES CUDA_STANDARD 17 CUDA_STANDARD_REQUIRED ON
-                                                       POSITION_INDEPENDENT_CODE ON)
+                                                       CUDA_RUNTIME_LIBRARY Shared)
+  # No contraction of a * b + c into fused multiply-adds: the CPU kernels round every product and sum, and the
+  # device follows them operation for operation (the alpha skip, the early stop and the median rank compare
+  # float values, so rounding differences would move pixels across those thresholds).
+  target_compile_options(satsplat_splat_cuda PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--fmad=false>)
 endif()

@@ -7,6 +7,11 @@ satsplat_add_test(splat image_formation SOURCES image_formation_test.cc DEPS sat
 satsplat_add_test(splat image_formation_grad SOURCES image_formation_grad_test.cc DEPS satsplat::splat
                   LABELS gradcheck)
 
+# The CUDA rasterizer against the CPU one (skipped where there is no device).
+if(SATSPLAT_HAVE_CUDA)
+  satsplat_add_test(splat rasterizer_cuda SOURCES rasterizer_cuda_test.cc DEPS satsplat::splat_cuda LABELS cuda)
+endif()
+
 # Google Benchmark binary (not registered with ctest): the rasterizer on the seeded city workloads.
 if(SATSPLAT_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)
