@@ -24,6 +24,8 @@
 #endif
 
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 
 namespace satsplat::splat {
 
@@ -425,6 +427,52 @@ SATSPLAT_HD inline void BackwardProjectedSurfel(const ProjectedSurfel<T>& s, con
     const T dot = g_qn[0] * f.qn[0] + g_qn[1] * f.qn[1] + g_qn[2] * f.qn[2] + g_qn[3] * f.qn[3];
     for (int k = 0; k < 4; ++k) g_quat[k] += (g_qn[k] - f.qn[k] * dot) / f.qnorm;
   }
+}
+
+// ---- Binning (the tiled CPU rasterizer and the CUDA backend bin with the same bounds and order) ---------------
+
+// Extra pixels around a surfel's AABB when binning and clipping, so that float rounding of the AABB never drops
+// a pair with alpha >= kAlphaMin (cost: a few more rejected pairs).
+inline constexpr double kBinMarginPx = 1.0;
+
+// The pixels [c0, c1] x [r0, r1] (inclusive) of [col_lo, col_hi] x [row_lo, row_hi] that surfel s may touch with
+// alpha >= kAlphaMin: its AABB widened by kBinMarginPx, in double. False (and nothing written) when none.
+template <typename T>
+SATSPLAT_HD inline bool SurfelPixelBounds(const ProjectedSurfel<T>& s, int col_lo, int col_hi, int row_lo,
+                                          int row_hi, int* c0, int* c1, int* r0, int* r1) {
+  if (!(s.rho_cut > T(0))) return false;
+  const double hx = static_cast<double>(s.half_extent[0]) + kBinMarginPx;
+  const double hy = static_cast<double>(s.half_extent[1]) + kBinMarginPx;
+  const double x0 = static_cast<double>(s.x0[0]), y0 = static_cast<double>(s.x0[1]);
+  const double c_lo = ceil(x0 - hx), c_hi = floor(x0 + hx), r_lo = ceil(y0 - hy), r_hi = floor(y0 + hy);
+  const double lo_c = static_cast<double>(col_lo) < c_lo ? c_lo : static_cast<double>(col_lo);
+  const double hi_c = c_hi < static_cast<double>(col_hi) ? c_hi : static_cast<double>(col_hi);
+  const double lo_r = static_cast<double>(row_lo) < r_lo ? r_lo : static_cast<double>(row_lo);
+  const double hi_r = r_hi < static_cast<double>(row_hi) ? r_hi : static_cast<double>(row_hi);
+  if (!(lo_c <= hi_c) || !(lo_r <= hi_r)) return false;
+  *c0 = static_cast<int>(lo_c);
+  *c1 = static_cast<int>(hi_c);
+  *r0 = static_cast<int>(lo_r);
+  *r1 = static_cast<int>(hi_r);
+  return true;
+}
+
+// Order-preserving unsigned image of a float or double: a < b exactly when OrderedBits(a) < OrderedBits(b);
+// -0 maps like +0 (they compare equal, so that ties fall back to the index as in the dense reference). The key
+// of the centre-depth sort.
+SATSPLAT_HD inline std::uint32_t OrderedBits(float v) {
+  if (v == 0.0f) v = 0.0f;
+  std::uint32_t u;
+  memcpy(&u, &v, sizeof u);
+  constexpr std::uint32_t kSign = 0x80000000u;
+  return (u & kSign) != 0 ? ~u : (u | kSign);
+}
+SATSPLAT_HD inline std::uint64_t OrderedBits(double v) {
+  if (v == 0.0) v = 0.0;
+  std::uint64_t u;
+  memcpy(&u, &v, sizeof u);
+  constexpr std::uint64_t kSign = 0x8000000000000000ull;
+  return (u & kSign) != 0 ? ~u : (u | kSign);
 }
 
 }  // namespace satsplat::splat

@@ -14,36 +14,23 @@
 #include <type_traits>
 #include <utility>
 
+#include "splat/raster_host.h"
+
 namespace satsplat::splat {
 
 namespace {
 
-// Extra pixels around a surfel's AABB when binning and clipping, so that float rounding of the AABB never drops
-// a pair with alpha >= kAlphaMin (cost: a few more rejected pairs).
-constexpr double kBinMarginPx = 1.0;
 // Below these sizes a loop runs on one thread: OpenMP's fork/join costs more than the work (small test images).
 constexpr int kMinParallelSurfels = 2048;
 constexpr int kMinParallelTiles = 8;
-// Surfels per block of the backward's dL/db sum (blocks summed in order: deterministic on any thread count).
-constexpr int kSumBlock = 4096;
+using raster_host::kSumBlock;
 
-// Pixels of [col_lo, col_hi] x [row_lo, row_hi] that surfel s may touch with alpha >= kAlphaMin.
+// Pixels of [col_lo, col_hi] x [row_lo, row_hi] that surfel s may touch with alpha >= kAlphaMin
+// (pair_math.h's SurfelPixelBounds, which the CUDA backend bins with too).
 template <typename T>
 PixelRect SurfelRect(const ProjectedSurfel<T>& s, int col_lo, int col_hi, int row_lo, int row_hi) {
-  PixelRect r;
-  if (!(s.rho_cut > T(0))) return r;
-  const double hx = static_cast<double>(s.half_extent[0]) + kBinMarginPx;
-  const double hy = static_cast<double>(s.half_extent[1]) + kBinMarginPx;
-  const double x0 = static_cast<double>(s.x0[0]), y0 = static_cast<double>(s.x0[1]);
-  const double lo_c = std::max(static_cast<double>(col_lo), std::ceil(x0 - hx));
-  const double hi_c = std::min(static_cast<double>(col_hi), std::floor(x0 + hx));
-  const double lo_r = std::max(static_cast<double>(row_lo), std::ceil(y0 - hy));
-  const double hi_r = std::min(static_cast<double>(row_hi), std::floor(y0 + hy));
-  if (!(lo_c <= hi_c) || !(lo_r <= hi_r)) return r;
-  r.c0 = static_cast<int>(lo_c);
-  r.c1 = static_cast<int>(hi_c);
-  r.r0 = static_cast<int>(lo_r);
-  r.r1 = static_cast<int>(hi_r);
+  PixelRect r;  // empty unless SurfelPixelBounds writes it
+  SurfelPixelBounds(s, col_lo, col_hi, row_lo, row_hi, &r.c0, &r.c1, &r.r0, &r.r1);
   return r;
 }
 
@@ -100,19 +87,6 @@ void ProjectAll(const Surfels<T>& surfels, const PairCamera<T>& pc, int cull_wid
     ProjectSurfel(mean, surfels.quats.data() + 4 * i, surfels.log_scales.data() + 2 * i, surfels.opacity_logits[i],
                   pc, &(*out)[static_cast<std::size_t>(i)], static_cast<SurfelFrame<T>*>(nullptr));
   }
-}
-
-// Order-preserving unsigned image of a float or double: a < b exactly when OrderedBits(a) < OrderedBits(b);
-// -0 maps like +0 (they compare equal, so that ties fall back to the index as in the dense reference).
-template <typename T>
-auto OrderedBits(T v) {
-  using U = std::conditional_t<sizeof(T) == 4, std::uint32_t, std::uint64_t>;
-  static_assert(sizeof(T) == sizeof(U), "float or double");
-  if (v == T(0)) v = T(0);
-  U u;
-  std::memcpy(&u, &v, sizeof u);
-  const U sign = U(1) << (8 * sizeof(U) - 1);
-  return (u & sign) != 0 ? static_cast<U>(~u) : static_cast<U>(u | sign);
 }
 
 // Bits per digit of DepthOrder's radix sort: 2^11 counters (8 KB) stay in the L1 cache, where 16-bit digits'
@@ -267,15 +241,7 @@ void BinSurfels(const Surfels<T>& surfels, const StateVector<ProjectedSurfel<T>>
   }
 }
 
-template <typename T>
-void AllocateOutputs(const RenderOptions& o, int channels, int h, int w, RenderOutputs<T>* out) {
-  if (o.features) out->features = Image<T>(channels, h, w);
-  if (o.depth) out->depth = Image<T>(1, h, w);
-  if (o.alpha) out->alpha = Image<T>(1, h, w);
-  if (o.normal) out->normal = Image<T>(3, h, w);
-  if (o.distortion) out->distortion = Image<T>(1, h, w);
-  if (o.median) out->median = Image<T>(1, h, w);
-}
+using raster_host::AllocateOutputs;
 
 // The tile kernels, twice: baseline x86-64 (SSE2, scalar span loops: the reference) and AVX2 + FMA (explicit
 // 8-lane float spans), chosen at run time (raster_kernels.inc).
@@ -387,21 +353,6 @@ RenderOutputs<T> Render(const Surfels<T>& surfels, const AffineCamera& camera, c
   return out;
 }
 
-namespace {
-
-template <typename T>
-void CheckGradShape(const Image<T>& g, int channels, int h, int w, const char* name) {
-  if (g.empty()) return;
-  if (g.channels != channels || g.height != h || g.width != w) {
-    throw std::invalid_argument(std::string("splat::RenderBackward: gradient image '") + name + "' is " +
-                                std::to_string(g.channels) + "x" + std::to_string(g.height) + "x" +
-                                std::to_string(g.width) + ", expected " + std::to_string(channels) + "x" +
-                                std::to_string(h) + "x" + std::to_string(w));
-  }
-}
-
-}  // namespace
-
 template <typename T>
 void RenderBackward(const Surfels<T>& surfels, const AffineCamera& camera, const RenderOptions& options,
                     const RenderState<T>& st, const OutputGrads<T>& og, RenderGrads<T>* grads,
@@ -427,12 +378,12 @@ void RenderBackwardAdd(const Surfels<T>& surfels, const AffineCamera& camera, co
                                 std::to_string(grad_surfels->channels()) + " channels, the model " +
                                 std::to_string(n) + " of " + std::to_string(channels));
   }
-  CheckGradShape(og.features, channels, height, width, "features");
-  CheckGradShape(og.depth, 1, height, width, "depth");
-  CheckGradShape(og.alpha, 1, height, width, "alpha");
-  CheckGradShape(og.normal, 3, height, width, "normal");
-  CheckGradShape(og.distortion, 1, height, width, "distortion");
-  CheckGradShape(og.median, 1, height, width, "median");
+  raster_host::CheckGradShape(og.features, channels, height, width, "splat::RenderBackward", "features");
+  raster_host::CheckGradShape(og.depth, 1, height, width, "splat::RenderBackward", "depth");
+  raster_host::CheckGradShape(og.alpha, 1, height, width, "splat::RenderBackward", "alpha");
+  raster_host::CheckGradShape(og.normal, 3, height, width, "splat::RenderBackward", "normal");
+  raster_host::CheckGradShape(og.distortion, 1, height, width, "splat::RenderBackward", "distortion");
+  raster_host::CheckGradShape(og.median, 1, height, width, "splat::RenderBackward", "median");
   if (!og.distortion.empty() && st.blended_depth2.empty()) {
     throw std::invalid_argument("splat::RenderBackward: distortion gradient without a distortion forward");
   }

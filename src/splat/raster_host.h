@@ -1,0 +1,40 @@
+#pragma once
+// Host-side pieces that the CPU rasterizer (rasterizer.cc) and the CUDA backend's host code (rasterizer_cuda.cc)
+// share: the output images a request allocates, the shape check of the output gradients, and the block size of
+// the dL/db sum. Internal to src/splat.
+
+#include <stdexcept>
+#include <string>
+
+#include "splat/rasterizer.h"
+
+namespace satsplat::splat::raster_host {
+
+// Surfels per block of the backward's dL/db sum (blocks summed in order: deterministic on any thread count, and
+// the same double sums on either backend).
+inline constexpr int kSumBlock = 4096;
+
+// The images of `o`'s requested outputs, zero-filled, into *out.
+template <typename T>
+void AllocateOutputs(const RenderOptions& o, int channels, int h, int w, RenderOutputs<T>* out) {
+  if (o.features) out->features = Image<T>(channels, h, w);
+  if (o.depth) out->depth = Image<T>(1, h, w);
+  if (o.alpha) out->alpha = Image<T>(1, h, w);
+  if (o.normal) out->normal = Image<T>(3, h, w);
+  if (o.distortion) out->distortion = Image<T>(1, h, w);
+  if (o.median) out->median = Image<T>(1, h, w);
+}
+
+// std::invalid_argument from `caller` unless the gradient image `g` (output `name`) is empty or channels x h x w.
+template <typename T>
+void CheckGradShape(const Image<T>& g, int channels, int h, int w, const char* caller, const char* name) {
+  if (g.empty()) return;
+  if (g.channels != channels || g.height != h || g.width != w) {
+    throw std::invalid_argument(std::string(caller) + ": gradient image '" + name + "' is " +
+                                std::to_string(g.channels) + "x" + std::to_string(g.height) + "x" +
+                                std::to_string(g.width) + ", expected " + std::to_string(channels) + "x" +
+                                std::to_string(h) + "x" + std::to_string(w));
+  }
+}
+
+}  // namespace satsplat::splat::raster_host

@@ -1,0 +1,162 @@
+// Host side of the CUDA rasterizer (rasterizer_cuda.h): the checks of Render / RenderBackwardAdd, the surfels'
+// and images' storage handed to rasterizer_cuda.cu as flat arrays, the camera as PairCamera, and the sums that
+// the CPU backward takes in double on the host too (dL/db and DensifyStats), in the CPU's order.
+#include "splat/rasterizer_cuda.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "splat/raster_host.h"
+#include "splat/rasterizer_cuda_kernels.h"
+
+namespace satsplat::splat {
+
+struct CudaRenderState::Impl {
+  cuda_detail::DeviceStatePtr device;
+};
+
+CudaRenderState::CudaRenderState() : impl_(std::make_unique<Impl>()) {}
+CudaRenderState::~CudaRenderState() = default;
+CudaRenderState::CudaRenderState(CudaRenderState&&) noexcept = default;
+CudaRenderState& CudaRenderState::operator=(CudaRenderState&&) noexcept = default;
+
+namespace {
+
+using raster_host::kSumBlock;
+
+void RequireDevice(const char* caller) {
+  if (!CudaDeviceAvailable()) throw std::runtime_error(std::string(caller) + ": no CUDA device");
+}
+
+float* PlaneOrNull(Image<float>* img) { return img->data.empty() ? nullptr : img->data.data(); }
+const float* PlaneOrNull(const Image<float>& img) { return img.empty() ? nullptr : img.data.data(); }
+
+}  // namespace
+
+bool CudaDeviceAvailable() {
+  static const bool available = cuda_detail::DeviceAvailable();
+  return available;
+}
+
+RenderOutputs<float> RenderCuda(const Surfels<float>& surfels, const AffineCamera& camera,
+                                const RenderOptions& options, CudaRenderState* state) {
+  surfels.Check();
+  camera.Check();
+  RequireDevice("splat::RenderCuda");
+  CudaRenderState local;
+  CudaRenderState& st = state != nullptr ? *state : local;
+  if (st.impl() == nullptr) st = CudaRenderState();  // a moved-from state
+  const int width = camera.width, height = camera.height, channels = surfels.channels();
+  RenderOutputs<float> out;
+  raster_host::AllocateOutputs(options, channels, height, width, &out);
+
+  cuda_detail::SurfelArrays arrays;
+  arrays.count = surfels.size();
+  arrays.channels = channels;
+  arrays.means = surfels.means_in_tile.data();
+  arrays.quats = surfels.quats.data();
+  arrays.log_scales = surfels.log_scales.data();
+  arrays.opacity_logits = surfels.opacity_logits.data();
+  arrays.features = surfels.features.data();
+  cuda_detail::OutputRequest request;
+  request.features = options.features;
+  request.depth = options.depth;
+  request.alpha = options.alpha;
+  request.normal = options.normal;
+  request.distortion = options.distortion;
+  request.median = options.median;
+  cuda_detail::ImagePointers<float> planes;
+  planes.features = PlaneOrNull(&out.features);
+  planes.depth = PlaneOrNull(&out.depth);
+  planes.alpha = PlaneOrNull(&out.alpha);
+  planes.normal = PlaneOrNull(&out.normal);
+  planes.distortion = PlaneOrNull(&out.distortion);
+  planes.median = PlaneOrNull(&out.median);
+  cuda_detail::Forward(arrays, MakePairCamera<float>(camera, options.depth_measure), width, height, request,
+                       planes, &st.impl()->device);
+  return out;
+}
+
+void RenderBackwardCuda(const Surfels<float>& surfels, const AffineCamera& camera, const RenderOptions& options,
+                        const CudaRenderState& state, const OutputGrads<float>& og, RenderGrads<float>* grads,
+                        DensifyStats* stats) {
+  const int n = surfels.size(), channels = surfels.channels();
+  const int width = camera.width, height = camera.height;
+  if (state.impl() == nullptr || state.impl()->device == nullptr) {
+    throw std::invalid_argument("splat::RenderBackwardCuda: the state holds no forward");
+  }
+  const cuda_detail::DeviceState& device = *state.impl()->device;
+  const cuda_detail::StateInfo info = cuda_detail::Info(device);
+  if (info.count != n || info.channels != channels) {
+    throw std::invalid_argument("splat::RenderBackwardCuda: state does not belong to these surfels");
+  }
+  if (info.width != width || info.height != height) {
+    throw std::invalid_argument("splat::RenderBackwardCuda: state does not belong to this camera");
+  }
+  raster_host::CheckGradShape(og.features, channels, height, width, "splat::RenderBackwardCuda", "features");
+  raster_host::CheckGradShape(og.depth, 1, height, width, "splat::RenderBackwardCuda", "depth");
+  raster_host::CheckGradShape(og.alpha, 1, height, width, "splat::RenderBackwardCuda", "alpha");
+  raster_host::CheckGradShape(og.normal, 3, height, width, "splat::RenderBackwardCuda", "normal");
+  raster_host::CheckGradShape(og.distortion, 1, height, width, "splat::RenderBackwardCuda", "distortion");
+  raster_host::CheckGradShape(og.median, 1, height, width, "splat::RenderBackwardCuda", "median");
+  if (!og.distortion.empty() && !info.distortion) {
+    throw std::invalid_argument("splat::RenderBackwardCuda: distortion gradient without a distortion forward");
+  }
+  if (!og.features.empty() && !info.features) {
+    throw std::invalid_argument("splat::RenderBackwardCuda: feature gradient without a features forward");
+  }
+  if (stats != nullptr && (static_cast<int>(stats->grad2d_norm_sum.size()) != n ||
+                           static_cast<int>(stats->visible_count.size()) != n)) {
+    throw std::invalid_argument("splat::RenderBackwardCuda: DensifyStats not sized to the surfel count");
+  }
+  RequireDevice("splat::RenderBackwardCuda");
+
+  grads->surfels.Resize(n, channels);
+  const std::size_t un = static_cast<std::size_t>(n);
+  std::vector<float> grad_x0(2 * un);
+  std::vector<int> entry_count(un);
+  cuda_detail::GradArrays out;
+  out.means = grads->surfels.means_in_tile.data();
+  out.quats = grads->surfels.quats.data();
+  out.log_scales = grads->surfels.log_scales.data();
+  out.opacity_logits = grads->surfels.opacity_logits.data();
+  out.features = grads->surfels.features.data();
+  out.grad_x0 = grad_x0.data();
+  out.entry_count = entry_count.data();
+  cuda_detail::ImagePointers<const float> planes;
+  planes.features = PlaneOrNull(og.features);
+  planes.depth = PlaneOrNull(og.depth);
+  planes.alpha = PlaneOrNull(og.alpha);
+  planes.normal = PlaneOrNull(og.normal);
+  planes.distortion = PlaneOrNull(og.distortion);
+  planes.median = PlaneOrNull(og.median);
+  cuda_detail::Backward(device, planes, options.deterministic, out);
+
+  // dL/db = sum of dL/dx0 over the surfels in tiles: per block of kSumBlock surfels in index order, then the
+  // blocks in order (RenderBackwardAdd's sums). The densification statistics on the way.
+  const int blocks = (n + kSumBlock - 1) / kSumBlock;
+  Eigen::Vector2d b = Eigen::Vector2d::Zero();
+  for (int blk = 0; blk < blocks; ++blk) {
+    double b0 = 0.0, b1 = 0.0;
+    for (int i = blk * kSumBlock; i < std::min(n, (blk + 1) * kSumBlock); ++i) {
+      if (entry_count[static_cast<std::size_t>(i)] == 0) continue;  // invisible: a zero gradient
+      const double ax = static_cast<double>(grad_x0[2 * static_cast<std::size_t>(i)]);
+      const double ay = static_cast<double>(grad_x0[2 * static_cast<std::size_t>(i) + 1]);
+      b0 += ax;
+      b1 += ay;
+      if (stats != nullptr) {
+        stats->grad2d_norm_sum[static_cast<std::size_t>(i)] += std::sqrt(ax * ax + ay * ay);
+        stats->visible_count[static_cast<std::size_t>(i)] += 1;
+      }
+    }
+    b[0] += b0;
+    b[1] += b1;
+  }
+  grads->b = b;
+}
+
+}  // namespace satsplat::splat

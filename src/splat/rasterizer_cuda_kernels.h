@@ -1,0 +1,82 @@
+#pragma once
+// Internal interface between rasterizer_cuda.cc (g++: Eigen, inputs checks, DensifyStats, dL/db) and
+// rasterizer_cuda.cu (nvcc: device buffers, kernels and their launches). Raw host pointers and pair_math.h's
+// plain structs only: no Eigen, no CUDA type, so both compilers read it.
+
+#include <memory>
+
+#include "splat/pair_math.h"
+
+namespace satsplat::splat::cuda_detail {
+
+// True when cudaGetDeviceCount finds a device (the error of a missing driver or device is cleared).
+bool DeviceAvailable();
+
+// Device buffers of one render (rasterizer_cuda.cu): the surfels, their projection, the tile lists and the
+// per-pixel state the backward starts from.
+struct DeviceState;
+void DestroyDeviceState(DeviceState* state);
+struct DeviceStateDeleter {
+  void operator()(DeviceState* state) const { DestroyDeviceState(state); }
+};
+using DeviceStatePtr = std::unique_ptr<DeviceState, DeviceStateDeleter>;
+
+// Surfels as flat row-major host arrays (Surfels<float>'s storage): means 3n, quats 4n, log_scales 2n,
+// opacity_logits n, features n * channels.
+struct SurfelArrays {
+  int count = 0;
+  int channels = 0;
+  const float* means = nullptr;
+  const float* quats = nullptr;
+  const float* log_scales = nullptr;
+  const float* opacity_logits = nullptr;
+  const float* features = nullptr;
+};
+
+// Which outputs a forward renders (RenderOptions' flags).
+struct OutputRequest {
+  bool features = true, depth = false, alpha = false, normal = false, distortion = false, median = false;
+};
+
+// Host planes (C x H x W, channel-major) of the outputs or of their gradients; null = not requested (outputs)
+// or zero (gradients).
+template <typename P>
+struct ImagePointers {
+  P* features = nullptr;
+  P* depth = nullptr;
+  P* alpha = nullptr;
+  P* normal = nullptr;
+  P* distortion = nullptr;
+  P* median = nullptr;
+};
+
+// Renders into the requested host planes; *state is created when null, else its buffers are reused. Throws
+// std::runtime_error when a CUDA call fails.
+void Forward(const SurfelArrays& surfels, const PairCamera<float>& camera, int width, int height,
+             const OutputRequest& request, const ImagePointers<float>& out, DeviceStatePtr* state);
+
+// Host arrays the backward writes, each sized like its SurfelArrays counterpart, plus per surfel the summed
+// dL/dx0 (2n) and the number of tile entries (n; 0 = in no tile, invisible).
+struct GradArrays {
+  float* means = nullptr;
+  float* quats = nullptr;
+  float* log_scales = nullptr;
+  float* opacity_logits = nullptr;
+  float* features = nullptr;
+  float* grad_x0 = nullptr;
+  int* entry_count = nullptr;
+};
+
+// Backward of the forward that filled `state`, for the output gradients `og` (null planes count as zero).
+void Backward(const DeviceState& state, const ImagePointers<const float>& og, bool deterministic,
+              const GradArrays& out);
+
+// What the state's forward was: surfel count, channels, image size and whether features and the distortion's
+// W1, W2 were rendered (RenderBackwardCuda's checks).
+struct StateInfo {
+  int count = 0, channels = 0, width = 0, height = 0;
+  bool features = false, distortion = false;
+};
+StateInfo Info(const DeviceState& state);
+
+}  // namespace satsplat::splat::cuda_detail
