@@ -37,4 +37,15 @@ void CheckGradShape(const Image<T>& g, int channels, int h, int w, const char* c
   }
 }
 
+// CheckGradShape of every output gradient of `og` against a render of `channels` feature channels at w x h.
+template <typename T>
+void CheckOutputGrads(const OutputGrads<T>& og, int channels, int h, int w, const char* caller) {
+  CheckGradShape(og.features, channels, h, w, caller, "features");
+  CheckGradShape(og.depth, 1, h, w, caller, "depth");
+  CheckGradShape(og.alpha, 1, h, w, caller, "alpha");
+  CheckGradShape(og.normal, 3, h, w, caller, "normal");
+  CheckGradShape(og.distortion, 1, h, w, caller, "distortion");
+  CheckGradShape(og.median, 1, h, w, caller, "median");
+}
+
 }  // namespace satsplat::splat::raster_host

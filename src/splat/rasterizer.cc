@@ -378,12 +378,7 @@ void RenderBackwardAdd(const Surfels<T>& surfels, const AffineCamera& camera, co
                                 std::to_string(grad_surfels->channels()) + " channels, the model " +
                                 std::to_string(n) + " of " + std::to_string(channels));
   }
-  raster_host::CheckGradShape(og.features, channels, height, width, "splat::RenderBackward", "features");
-  raster_host::CheckGradShape(og.depth, 1, height, width, "splat::RenderBackward", "depth");
-  raster_host::CheckGradShape(og.alpha, 1, height, width, "splat::RenderBackward", "alpha");
-  raster_host::CheckGradShape(og.normal, 3, height, width, "splat::RenderBackward", "normal");
-  raster_host::CheckGradShape(og.distortion, 1, height, width, "splat::RenderBackward", "distortion");
-  raster_host::CheckGradShape(og.median, 1, height, width, "splat::RenderBackward", "median");
+  raster_host::CheckOutputGrads(og, channels, height, width, "splat::RenderBackward");
   if (!og.distortion.empty() && st.blended_depth2.empty()) {
     throw std::invalid_argument("splat::RenderBackward: distortion gradient without a distortion forward");
   }

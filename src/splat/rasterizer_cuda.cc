@@ -97,12 +97,7 @@ void RenderBackwardCuda(const Surfels<float>& surfels, const AffineCamera& camer
   if (info.width != width || info.height != height) {
     throw std::invalid_argument("splat::RenderBackwardCuda: state does not belong to this camera");
   }
-  raster_host::CheckGradShape(og.features, channels, height, width, "splat::RenderBackwardCuda", "features");
-  raster_host::CheckGradShape(og.depth, 1, height, width, "splat::RenderBackwardCuda", "depth");
-  raster_host::CheckGradShape(og.alpha, 1, height, width, "splat::RenderBackwardCuda", "alpha");
-  raster_host::CheckGradShape(og.normal, 3, height, width, "splat::RenderBackwardCuda", "normal");
-  raster_host::CheckGradShape(og.distortion, 1, height, width, "splat::RenderBackwardCuda", "distortion");
-  raster_host::CheckGradShape(og.median, 1, height, width, "splat::RenderBackwardCuda", "median");
+  raster_host::CheckOutputGrads(og, channels, height, width, "splat::RenderBackwardCuda");
   if (!og.distortion.empty() && !info.distortion) {
     throw std::invalid_argument("splat::RenderBackwardCuda: distortion gradient without a distortion forward");
   }

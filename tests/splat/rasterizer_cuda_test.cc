@@ -20,6 +20,7 @@ namespace satsplat::splat {
 namespace {
 
 using testing::EdgeOnQuat;
+using testing::HardScene;
 using testing::PointAtPixel;
 using testing::RandomScene;
 using testing::RelMaxError;
@@ -115,37 +116,6 @@ OutputGrads<float> RandomOutputGrads(const RenderOutputs<float>& out, std::uint6
   og.distortion = random_like(out.distortion);
   og.median = random_like(out.median);
   return og;
-}
-
-// rasterizer_test.cc's hard scene: edge-on surfels, surfels partly outside the image, an empty right part (empty
-// tiles) and a deep stack of overlapping surfels that reaches the early stop; 4 channels (the generic kernels).
-Surfels<double> HardScene(const AffineCamera& cam, std::uint64_t seed) {
-  SceneOptions so;
-  so.count = 150;
-  so.channels = 4;
-  Surfels<double> s = RandomScene(cam, so, seed);
-  for (int i = 0; i < s.size(); ++i) {
-    const Eigen::Vector3d p = s.means_in_tile.row(i).transpose();
-    const Eigen::Vector2d x = cam.W * p + cam.b;
-    if (x.x() > 0.6 * cam.width) {
-      s.means_in_tile.row(i) = PointAtPixel(cam, x.x() - 0.5 * cam.width, x.y(), p.z()).transpose();
-    }
-  }
-  for (int i = 0; i < 10; ++i) s.quats.row(i) = EdgeOnQuat(cam, 0.7 * i).transpose();
-  for (int i = 10; i < 40; ++i) {
-    s.means_in_tile.row(i) = PointAtPixel(cam, 12.0 + 0.1 * i, 14.0, 0.5 * i).transpose();
-    s.log_scales(i, 0) = 1.6;
-    s.log_scales(i, 1) = 1.4;
-    s.opacity_logits[i] = -0.5;
-  }
-  for (int i = 40; i < 48; ++i) {
-    const bool left = i % 2 == 0;
-    const double col = left ? -2.0 : 2.5 * (i - 40);
-    const double row = left ? 3.0 * (i - 40) : (i % 4 == 1 ? -1.5 : cam.height + 2.0);
-    s.means_in_tile.row(i) = PointAtPixel(cam, col, row, 4.0).transpose();
-    s.log_scales(i, 0) = s.log_scales(i, 1) = 1.5;
-  }
-  return s;
 }
 
 // Forward and backward on both backends with `options` and random output gradients on every rendered output:

@@ -250,6 +250,18 @@ TEST(RasterizerBackwardAdd, AddsToTheGivenGradientWhatRenderBackwardWrites) {
   Surfels<double> wrong_channels(120, 4);
   wrong_channels.SetZero();
   EXPECT_THROW(RenderBackwardAdd(s, cam, ro, st, og, &wrong_channels, &b), std::invalid_argument);
+  // An output gradient of the wrong size is refused naming the output and both shapes.
+  OutputGrads<double> bad = og;
+  bad.alpha = Image<double>(1, cam.height + 1, cam.width);
+  try {
+    RenderBackwardAdd(s, cam, ro, st, bad, &acc, &b);
+    ADD_FAILURE() << "a gradient image of the wrong size passed";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("splat::RenderBackward: gradient image 'alpha' is 1x" +
+                                         std::to_string(cam.height + 1)),
+              std::string::npos)
+        << e.what();
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(

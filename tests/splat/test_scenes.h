@@ -103,4 +103,39 @@ double RelMaxError(const A& a, const B& b) {
   return den > 0 ? num / den : num;
 }
 
+// A scene mixing every hard case: edge-on surfels, surfels partly outside the image, empty tiles (the right part
+// of the image has no surfel) and a deep stack of overlapping surfels.
+inline Surfels<double> HardScene(const AffineCamera& cam, std::uint64_t seed) {
+  SceneOptions so;
+  so.count = 150;
+  so.channels = 4;
+  Surfels<double> s = RandomScene(cam, so, seed);
+  // Keep the right third empty: pull surfels there back to the left.
+  for (int i = 0; i < s.size(); ++i) {
+    const Eigen::Vector3d p = s.means_in_tile.row(i).transpose();
+    const Eigen::Vector2d x = cam.W * p + cam.b;
+    if (x.x() > 0.6 * cam.width) {
+      s.means_in_tile.row(i) = PointAtPixel(cam, x.x() - 0.5 * cam.width, x.y(), p.z()).transpose();
+    }
+  }
+  // Edge-on surfels.
+  for (int i = 0; i < 10; ++i) s.quats.row(i) = EdgeOnQuat(cam, 0.7 * i).transpose();
+  // Deep overlap: 30 large surfels stacked over one spot.
+  for (int i = 10; i < 40; ++i) {
+    s.means_in_tile.row(i) = PointAtPixel(cam, 12.0 + 0.1 * i, 14.0, 0.5 * i).transpose();
+    s.log_scales(i, 0) = 1.6;
+    s.log_scales(i, 1) = 1.4;
+    s.opacity_logits[i] = -0.5;
+  }
+  // Partly outside: centres on and beyond the borders.
+  for (int i = 40; i < 48; ++i) {
+    const bool left = i % 2 == 0;
+    const double col = left ? -2.0 : 2.5 * (i - 40);
+    const double row = left ? 3.0 * (i - 40) : (i % 4 == 1 ? -1.5 : cam.height + 2.0);
+    s.means_in_tile.row(i) = PointAtPixel(cam, col, row, 4.0).transpose();
+    s.log_scales(i, 0) = s.log_scales(i, 1) = 1.5;
+  }
+  return s;
+}
+
 }  // namespace satsplat::splat::testing
