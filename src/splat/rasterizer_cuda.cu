@@ -204,6 +204,40 @@ __global__ void TileRangeKernel(int entries, const std::uint64_t* keys, int2* ra
   if (k == entries - 1 || static_cast<int>(keys[k + 1] >> kTileShift) != tile) ranges[tile].y = k + 1;
 }
 
+// The pixel of this thread in its tile's 16 x 16 block, as both tile kernels index it.
+struct TilePixel {
+  int tid, col, row;
+  bool inside;             // within the image (the last tiles' blocks overhang it)
+  std::size_t plane, pix;  // pixels per plane; this pixel's index (0 outside)
+  float px, py;
+};
+
+__device__ TilePixel MakeTilePixel(int tiles_x, int width, int height) {
+  TilePixel t;
+  const int tile = blockIdx.x;
+  t.tid = threadIdx.y * kTileSize + threadIdx.x;
+  t.col = (tile % tiles_x) * kTileSize + threadIdx.x;
+  t.row = (tile / tiles_x) * kTileSize + threadIdx.y;
+  t.inside = t.col < width && t.row < height;
+  t.plane = static_cast<std::size_t>(width) * height;
+  t.pix = t.inside ? static_cast<std::size_t>(t.row) * width + t.col : 0;
+  t.px = static_cast<float>(t.col);
+  t.py = static_cast<float>(t.row);
+  return t;
+}
+
+// Surfel i into slot `slot` of a tile kernel's shared-memory batch (its features only for kC > 0).
+template <int kC>
+__device__ void LoadBatchEntry(int i, int slot, const ProjectedSurfel<float>* projected, const DeviceRect* rects,
+                               const float* features, ProjectedSurfel<float>* batch, DeviceRect* batch_rect,
+                               int* batch_surfel, float* batch_feat) {
+  batch[slot] = projected[i];
+  batch_rect[slot] = rects[i];
+  batch_surfel[slot] = i;
+  if constexpr (kC > 0)
+    for (int c = 0; c < kC; ++c) batch_feat[slot * kC + c] = features[static_cast<std::size_t>(i) * kC + c];
+}
+
 // ---- Forward ---------------------------------------------------------------------------------------------------
 
 struct ForwardParams {
@@ -239,15 +273,12 @@ __global__ void __launch_bounds__(kTilePixels) ForwardKernel(ForwardParams p) {
   __shared__ DeviceRect batch_rect[kTilePixels];
   __shared__ int batch_surfel[kTilePixels];
   __shared__ float batch_feat[kTilePixels * kFeat];
-  const int tile = blockIdx.x;
-  const int tid = threadIdx.y * kTileSize + threadIdx.x;
-  const int col = (tile % p.tiles_x) * kTileSize + threadIdx.x;
-  const int row = (tile / p.tiles_x) * kTileSize + threadIdx.y;
-  const bool inside = col < p.width && row < p.height;
-  const std::size_t plane = static_cast<std::size_t>(p.width) * p.height;
-  const std::size_t pix = inside ? static_cast<std::size_t>(row) * p.width + col : 0;
-  const float px = static_cast<float>(col), py = static_cast<float>(row);
-  const int2 range = p.ranges[tile];
+  const TilePixel t = MakeTilePixel(p.tiles_x, p.width, p.height);
+  const int tid = t.tid, col = t.col, row = t.row;
+  const bool inside = t.inside;
+  const std::size_t plane = t.plane, pix = t.pix;
+  const float px = t.px, py = t.py;
+  const int2 range = p.ranges[blockIdx.x];
 
   float trans = 1.0f, val = 0.0f, val2 = 0.0f, med = 0.0f;
   float nrm[3] = {0.0f, 0.0f, 0.0f};
@@ -262,11 +293,7 @@ __global__ void __launch_bounds__(kTilePixels) ForwardKernel(ForwardParams p) {
     const int k = base + tid;
     if (k < range.y) {
       const int i = p.entry_surfel[k];
-      batch[tid] = p.projected[i];
-      batch_rect[tid] = p.rects[i];
-      batch_surfel[tid] = i;
-      if constexpr (kC > 0)
-        for (int c = 0; c < kC; ++c) batch_feat[tid * kC + c] = p.features[static_cast<std::size_t>(i) * kC + c];
+      LoadBatchEntry<kC>(i, tid, p.projected, p.rects, p.features, batch, batch_rect, batch_surfel, batch_feat);
     }
     __syncthreads();
     const int count = min(kTilePixels, range.y - base);
@@ -372,16 +399,13 @@ __global__ void __launch_bounds__(kTilePixels) BackwardKernel(BackwardParams p) 
   __shared__ float batch_feat[kTilePixels * kFeat];
   __shared__ int tile_last;
   extern __shared__ float partial[];  // deterministic: [partial_entries][kTileWarps][stride]
-  const int tile = blockIdx.x;
-  const int tid = threadIdx.y * kTileSize + threadIdx.x;
+  const TilePixel t = MakeTilePixel(p.tiles_x, p.width, p.height);
+  const int tid = t.tid, col = t.col, row = t.row;
   const int lane = tid % kWarpSize, warp = tid / kWarpSize;
-  const int col = (tile % p.tiles_x) * kTileSize + threadIdx.x;
-  const int row = (tile / p.tiles_x) * kTileSize + threadIdx.y;
-  const bool inside = col < p.width && row < p.height;
-  const std::size_t plane = static_cast<std::size_t>(p.width) * p.height;
-  const std::size_t pix = inside ? static_cast<std::size_t>(row) * p.width + col : 0;
-  const float px = static_cast<float>(col), py = static_cast<float>(row);
-  const int2 range = p.ranges[tile];
+  const bool inside = t.inside;
+  const std::size_t plane = t.plane, pix = t.pix;
+  const float px = t.px, py = t.py;
+  const int2 range = p.ranges[blockIdx.x];
 
   // The pixel's upstream gradients (BackwardAllTiles' per-pixel set-up).
   const float t_final = inside ? p.final_transmittance[pix] : 1.0f;
@@ -428,11 +452,7 @@ __global__ void __launch_bounds__(kTilePixels) BackwardKernel(BackwardParams p) 
     __syncthreads();  // the previous batch is no longer read
     if (tid < count) {
       const int i = p.entry_surfel[range.x + batch_end - 1 - tid];
-      batch[tid] = p.projected[i];
-      batch_rect[tid] = p.rects[i];
-      batch_surfel[tid] = i;
-      if constexpr (kC > 0)
-        for (int c = 0; c < kC; ++c) batch_feat[tid * kC + c] = p.features[static_cast<std::size_t>(i) * kC + c];
+      LoadBatchEntry<kC>(i, tid, p.projected, p.rects, p.features, batch, batch_rect, batch_surfel, batch_feat);
     }
     __syncthreads();
     for (int j = 0; j < count; ++j) {
