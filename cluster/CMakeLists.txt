@@ -37,6 +37,6 @@ target_link_libraries(satsplat PRIVATE satsplat::io satsplat::geo satsplat::util
                                        nlohmann_json::nlohmann_json satsplat::cluster satsplat::tiling
                                        satsplat::splat satsplat::eval satsplat::synth satsplat::jobs
                                        satsplat::photogrammetry satsplat::worker satsplat::render
-                                       satsplat::report)
+                                       satsplat::report satsplat::compute)
 satsplat_warnings(satsplat)
 install(TARGETS satsplat RUNTIME DESTINATION bin)

@@ -16,6 +16,6 @@ satsplat_add_library(jobs
     tile_depth.cc
     tile_job.cc
   PUBLIC_DEPS satsplat::optim satsplat::refine satsplat::worker satsplat::io satsplat::geo satsplat::util
-  PRIVATE_DEPS satsplat::photogrammetry satsplat::eval satsplat::render satsplat::report satsplat::splat spdlog::spdlog
+  PRIVATE_DEPS satsplat::compute satsplat::photogrammetry satsplat::eval satsplat::render satsplat::report satsplat::splat spdlog::spdlog
                tomlplusplus::tomlplusplus
                OpenMP::OpenMP_CXX nlohmann_json::nlohmann_json)

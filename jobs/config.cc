@@ -8,6 +8,7 @@
 #include <sstream>
 #include <variant>
 
+#include "compute/backend_choice.h"
 #include "geo/wgs84.h"
 #include "jobs/stages/registry.h"
 #include "util/atomic_file.h"
@@ -351,6 +352,14 @@ const std::vector<Field>& Fields() {
       MakeInt("job.checkpoint_every", "iterations between checkpoints", &JobConfig::job,
               &JobSettings::checkpoint_every),
       MakeInt("job.log_every", "iterations between log lines", &JobConfig::job, &JobSettings::log_every),
+      MakeString("compute.backend",
+                 "where the renders run: auto (a CUDA device when built, visible and passing the parity probe; "
+                 "else the CPU), cpu, or cuda",
+                 &JobConfig::compute, &ComputeConfig::backend),
+      Make("compute.gpu_memory_gb",
+           "device memory a tile may plan for, GiB (0: the device's free memory); a tile that does not fit fails "
+           "at the start of its optimise stage",
+           &JobConfig::compute, &ComputeConfig::gpu_memory_gb),
       MakeInt("job.max_alloc_mib",
               "MiB one input-sized allocation (raster window, DSM grid) may take; larger is refused",
               &JobConfig::job, &JobSettings::max_alloc_mib),
@@ -493,6 +502,15 @@ void DepthConfig::Check() const {
 
 void ExportConfig::Check() const { SATSPLAT_CHECK_OPTION_RANGE(dsm_gsd_m, 0.01, 100.0); }
 
+void ComputeConfig::Check() const {
+  try {
+    (void)compute::ParseBackendChoice(backend);
+  } catch (const Error& e) {
+    throw OptionError("backend", e.what());
+  }
+  SATSPLAT_CHECK_OPTION_RANGE(gpu_memory_gb, 0.0, kMaxGpuMemoryGb);
+}
+
 void JobSettings::Check() const {
   SATSPLAT_CHECK_OPTION_GE(checkpoint_every, 1);
   SATSPLAT_CHECK_OPTION_GE(log_every, 1);
@@ -526,6 +544,7 @@ void JobConfig::Check() const {
   SATSPLAT_CHECK_NESTED(refine);
   SATSPLAT_CHECK_NESTED(depth);
   CheckNestedOptions("export", [&] { exports.Check(); });  // `export` is a C++ keyword
+  SATSPLAT_CHECK_NESTED(compute);
   SATSPLAT_CHECK_NESTED(job);
   if (initialise.method == "dsm") {
     SATSPLAT_CHECK_OPTIONS_AGREE(!initialise.dsm.empty(), initialise.dsm,
@@ -574,10 +593,31 @@ std::vector<std::pair<std::string, std::string>> JobConfig::Values() const {
   return out;
 }
 
-std::string JobConfig::ToToml() const {
+namespace {
+
+// Keys that change where a job runs, not what it computes.
+bool PlacementKey(const std::string& key) { return key.rfind("compute.", 0) == 0; }
+
+}  // namespace
+
+std::string JobConfig::ToToml() const { return TomlOf(/*with_placement=*/true); }
+
+bool SameJobConfiguration(const std::filesystem::path& path, const JobConfig& config) {
+  try {
+    JobConfig stored;
+    stored.LoadToml(path);
+    return stored.ResultToml() == config.ResultToml();
+  } catch (const Error&) {
+    return false;
+  }
+}
+std::string JobConfig::ResultToml() const { return TomlOf(/*with_placement=*/false); }
+
+std::string JobConfig::TomlOf(bool with_placement) const {
   // Group by the first path component as a TOML table; the rest stays a dotted key.
   std::map<std::string, std::vector<std::pair<std::string, std::string>>> tables;
   for (const auto& [key, value] : Values()) {
+    if (!with_placement && PlacementKey(key)) continue;
     const auto dot = key.find('.');
     tables[key.substr(0, dot)].emplace_back(key.substr(dot + 1), value);
   }

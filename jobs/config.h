@@ -85,6 +85,19 @@ struct ExportConfig {
   void Check() const;
 };
 
+// Where the renders run (src/compute/backend_choice.h). Not part of the stages' configuration hashes nor of
+// what makes a folder's job "another configuration": a job checkpointed on the CPU resumes on a GPU.
+struct ComputeConfig {
+  // auto (a CUDA device when the build has one, one is visible and it passes the parity probe; else the CPU),
+  // cpu, or cuda (the device, or an error at the start of the job).
+  std::string backend = "auto";
+  // Device memory a tile may plan for, GiB; 0: what the device has free when the stage starts. A tile whose plan
+  // (optim::DeviceMemoryPlan) exceeds it fails at the start of its optimise or refine stage.
+  double gpu_memory_gb = 0;
+  void Check() const;
+  static constexpr double kMaxGpuMemoryGb = 4096;
+};
+
 struct JobSettings {
   // The tile job's stages in order, by registered name (jobs/stages/registry.h), comma-separated.
   std::string stages = "stereo,views,initialise,optimise,refine,export";
@@ -107,6 +120,7 @@ struct JobConfig {
   refine::RefineOptions refine;  // the refine stage (paper: shadow-guided generative refinement)
   DepthConfig depth;             // monocular depth from a worker (the depth prior's maps)
   ExportConfig exports;
+  ComputeConfig compute;
   JobSettings job;
 
   // Applies a TOML file; FileError naming the file and the key on any problem. A relative initialise.dsm in the
@@ -120,15 +134,25 @@ struct JobConfig {
   void Check() const;
   // The effective configuration as TOML (written beside the outputs and into the model's attributes).
   std::string ToToml() const;
+  // ToToml without the keys that change where a job runs, not what it computes (compute.*): two jobs with the
+  // same ResultToml are the same job.
+  std::string ResultToml() const;
   // Every key with its current value as TOML text, in the table's order (stage hashes, ToToml).
   std::vector<std::pair<std::string, std::string>> Values() const;
   // Every key with its current value and its documentation, for `--help-config`.
   static std::vector<std::pair<std::string, std::string>> Keys();
+
+ private:
+  std::string TomlOf(bool with_placement) const;
 };
 
 // The configuration of `reconstruct` and `run`: the defaults, then the TOML file (when `toml` is not empty), then
 // each `key=value` of `sets` in order, then Check().
 JobConfig LoadJobConfig(const std::filesystem::path& toml, const std::vector<std::string>& sets);
+
+// True when the job.toml at `path` (ToToml's) describes the same job as `config`: their ResultToml agree
+// (compute.* may differ: where it runs). False when the file does not read as a configuration.
+bool SameJobConfiguration(const std::filesystem::path& path, const JobConfig& config);
 
 // `path` made absolute against the working directory, lexically normalised (--init-dsm and --set use it).
 std::string AbsolutePath(const std::string& path);

@@ -73,6 +73,8 @@ struct JobContext {
   // and the stages' summaries (JSON files whose keys the export merges into metrics.json).
   std::vector<ModelRecord> models;
   std::vector<std::filesystem::path> summaries;
+  // compute.backend resolved at the job's start (compute::SelectBackend; never null while stages run).
+  const splat::RasterBackend* backend = nullptr;
 
   std::filesystem::path Out(const std::string& rel) const { return options.out / rel; }
   const JobConfig& config() const { return options.config; }
@@ -82,6 +84,12 @@ struct JobContext {
   const ModelRecord& FirstModel() const;
   // Half the longer side of the tile box (novel-camera targets, the trainer's scene extent).
   double HalfExtent() const { return 0.5 * std::max(x1 - x0, y1 - y0); }
+  // The optimisation options `base` with the job's backend and device memory budget (compute.*).
+  optim::OptimiseOptions WithCompute(optim::OptimiseOptions base) const {
+    base.backend = backend;
+    base.gpu_memory_gb = options.config.compute.gpu_memory_gb;
+    return base;
+  }
   // The model in the store's schema: frame, per-image names, the job's configuration as an attribute.
   io::StoredModel ToStored(const optim::SceneModel& model) const;
 };

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <nlohmann/json.hpp>
 
+#include "compute/backend_choice.h"
 #include "io/model_store.h"
 #include "io/raster.h"
 #include "jobs/runner.h"
@@ -19,14 +20,14 @@ namespace satsplat::jobs {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-bool TileOutputsValid(const fs::path& out, const std::string& config_toml, std::string* why) {
+bool TileOutputsValid(const fs::path& out, const JobConfig& config, std::string* why) {
   auto no = [&](std::string reason) {
     if (why) *why = std::move(reason);
     return false;
   };
   try {
     if (!fs::exists(out / "metrics.json")) return no("no metrics.json (the job did not finish)");
-    if (!fs::exists(out / "job.toml") || ReadTextFile(out / "job.toml") != config_toml) {
+    if (!fs::exists(out / "job.toml") || !SameJobConfiguration(out / "job.toml", config)) {
       return no("job.toml differs from this run's configuration");
     }
     const json m = json::parse(ReadTextFile(out / "metrics.json"));
@@ -70,6 +71,10 @@ TileJobResult RunTileJob(const TileJobOptions& options) {
   ctx.options = options;
   fs::create_directories(options.out);
   const FolderLock lock(options.out);  // one job per folder
+  const compute::SelectedBackend backend =
+      compute::SelectBackend(compute::ParseBackendChoice(options.config.compute.backend), options.gpu_device);
+  spdlog::info("compute: {}", backend.description);
+  ctx.backend = backend.raster;
   std::vector<std::unique_ptr<Stage>> stages;
   for (const auto& name : options.config.job.Pipeline()) stages.push_back(MakeStage(name));
   const std::string toml = options.config.ToToml();
@@ -77,7 +82,7 @@ TileJobResult RunTileJob(const TileJobOptions& options) {
   if (options.restart && fs::exists(job_toml)) {
     spdlog::warn("{}: discarding the earlier job (--restart)", options.out.string());
     DiscardJob(options.out, stages);
-  } else if (fs::exists(job_toml) && ReadTextFile(job_toml) != toml) {
+  } else if (fs::exists(job_toml) && !SameJobConfiguration(job_toml, options.config)) {
     // A job that completed no stage with a model (a failed start, or one that stopped after stereo) is not a
     // result to protect: the new configuration takes the folder, and the stage hashes tell what to redo.
     const std::string claimed = StageThatClaimsFolder(options.out);

@@ -43,9 +43,9 @@ struct TileJobResult {
 // configuration).
 TileJobResult RunTileJob(const TileJobOptions& options);
 
-// True when `out` holds a complete tile job of configuration `config_toml` whose outputs read back: metrics.json
-// parses, dsm.tif and model.h5 open. Otherwise false, with the reason in *why (when not null). Used by
-// `satsplat run --resume`.
-bool TileOutputsValid(const std::filesystem::path& out, const std::string& config_toml, std::string* why);
+// True when `out` holds a complete tile job of configuration `config` (SameJobConfiguration) whose outputs read
+// back: metrics.json parses, dsm.tif and model.h5 open. Otherwise false, with the reason in *why (when not null).
+// Used by `satsplat run --resume`.
+bool TileOutputsValid(const std::filesystem::path& out, const JobConfig& config, std::string* why);
 
 }  // namespace satsplat::jobs

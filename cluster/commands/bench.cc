@@ -15,6 +15,8 @@
 #include <thread>
 
 #include "cluster/commands/commands.h"
+#include "compute/backend_choice.h"
+#include "util/error.h"
 
 namespace satsplat::cli {
 
@@ -68,11 +70,20 @@ nlohmann::json MachineJson() {
           {"build_type", BuildType()}};
 }
 
-void RunRaster(bool json, int repeats, bool dense) {
+void RunRaster(bool json, int repeats, bool dense, const std::string& backend) {
   splat::RasterBenchOptions options;
   if (repeats < 1) throw BenchError("bench raster: --repeats must be >= 1, got " + std::to_string(repeats));
   options.repeats = repeats;
   options.run_dense = dense;
+  compute::BackendChoice choice = compute::BackendChoice::kCpu;
+  try {
+    choice = compute::ParseBackendChoice(backend);
+  } catch (const Error& e) {
+    throw BenchError(std::string("bench raster: --backend ") + e.what());
+  }
+  const compute::SelectedBackend selected = compute::SelectBackend(choice, -1);
+  options.backend = selected.raster;
+  if (!json) std::printf("backend: %s\n", selected.description.c_str());
   const splat::RasterBenchReport report = splat::RunRasterBenchmark(options);
   if (json) {
     nlohmann::json out;
@@ -96,6 +107,7 @@ void RunRaster(bool json, int repeats, bool dense) {
       out["workloads"].push_back(w);
     }
     out["flops_per_pair"] = report.flops_per_pair;
+    out["backend"] = report.backend;
     out["machine"] = MachineJson();
     std::cout << out.dump(2) << "\n";
     return;
@@ -118,14 +130,16 @@ void RunRaster(bool json, int repeats, bool dense) {
 void RegisterBenchCommand(CLI::App& app) {
   CLI::App* bench = app.add_subcommand("bench", "Benchmarks on fixed, seeded workloads");
   bench->require_subcommand(1);
-  CLI::App* raster = bench->add_subcommand("raster", "The 2DGS surfel rasterizer (CPU backend)");
+  CLI::App* raster = bench->add_subcommand("raster", "The 2DGS surfel rasterizer");
   auto json = std::make_shared<bool>(false);
   auto repeats = std::make_shared<int>(splat::RasterBenchOptions{}.repeats);
   auto no_dense = std::make_shared<bool>(false);
   raster->add_flag("--json", *json, "Print JSON on stdout instead of a table");
   raster->add_option("--repeats", *repeats, "Timed repetitions per workload (medians are reported)");
   raster->add_flag("--no-dense", *no_dense, "Skip the dense reference (speedup_vs_dense becomes null)");
-  raster->callback([json, repeats, no_dense]() { RunRaster(*json, *repeats, !*no_dense); });
+  auto backend = std::make_shared<std::string>("cpu");
+  raster->add_option("--backend", *backend, "Rasterizer to time: cpu (default), cuda, or auto (compute.backend)");
+  raster->callback([json, repeats, no_dense, backend]() { RunRaster(*json, *repeats, !*no_dense, *backend); });
 }
 
 }  // namespace satsplat::cli

@@ -198,7 +198,7 @@ std::deque<int> Prepare(const tiling::Plan& plan, const RunOptions& options, Sta
     }
     if (!same) FailFile(plan_copy.string(), "the folder's run has another plan than {}", options.plan.string());
   }
-  if (options.resume && fs::exists(toml_path) && ReadTextFile(toml_path) != toml) {
+  if (options.resume && fs::exists(toml_path) && !jobs::SameJobConfiguration(toml_path, options.config)) {
     FailFile(toml_path.string(),
              "the folder's run has another configuration; resume with the same --config/--set");
   }
@@ -218,7 +218,7 @@ std::deque<int> Prepare(const tiling::Plan& plan, const RunOptions& options, Sta
       continue;
     }
     std::string why;
-    if (options.resume && jobs::TileOutputsValid(TileDir(out, t), toml, &why)) {
+    if (options.resume && jobs::TileOutputsValid(TileDir(out, t), options.config, &why)) {
       status->Set(i, "done", {{"reused", true}});
       ++summary->reused;
       continue;
@@ -379,12 +379,11 @@ int MosaicRun(const fs::path& out, double blend_band_m) {
   const tiling::Plan plan = tiling::ReadPlan(plan_path);
   jobs::JobConfig config;
   if (fs::exists(toml_path)) config.LoadToml(toml_path);
-  const std::string toml = config.ToToml();
   std::vector<mosaic::MosaicTile> tiles;
   std::vector<std::string> missing;
   for (const tiling::Tile& t : plan.tiles) {
     std::string why;
-    if (!jobs::TileOutputsValid(TileDir(out, t), toml, &why)) {
+    if (!jobs::TileOutputsValid(TileDir(out, t), config, &why)) {
       missing.push_back(t.id);
       continue;
     }

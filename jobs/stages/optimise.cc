@@ -12,6 +12,7 @@
 #include "jobs/stages/registry.h"
 #include "jobs/step_profile.h"
 #include "optim/trainer.h"
+#include "splat/backend.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
 #include "util/interrupt.h"
@@ -90,9 +91,11 @@ class OptimiseStage : public Stage {
   StageStatus Run(JobContext& ctx) override {
     const JobConfig& cfg = ctx.options.config;
     optim::SceneModel init = FromStored(io::ReadModelHdf5(ctx.LatestModel().model));
-    optim::OptimiseOptions oo = cfg.optimise;
+    optim::OptimiseOptions oo = ctx.WithCompute(cfg.optimise);
     oo.seed = cfg.job.seed;
     optim::Trainer trainer(ctx.views, init, oo, ctx.HalfExtent(), ctx.source_gsd_m);
+    if (oo.backend != nullptr && oo.backend->on_device())
+      spdlog::info("optimise: device memory plan {}", trainer.PlanDeviceMemory().Describe());
     if (oo.distortion_ndc)
       spdlog::info("optimise: distortion on NDC depth, one unit {:.2f} m", trainer.depth_unit_m());
     fs::create_directories(ctx.Out("optimise"));

@@ -259,7 +259,7 @@ class RefineStage : public Stage {
                  client.handshake().backend);
 
     optim::SceneModel model = FromStored(io::ReadModelHdf5(ctx.LatestModel().model));
-    optim::OptimiseOptions base = cfg.optimise;
+    optim::OptimiseOptions base = ctx.WithCompute(cfg.optimise);
     base.seed = cfg.job.seed;
     const optim::OptimiseOptions oo = refine::CycleOptions(base, r);
     WriteModelDsm(ctx, model, ctx.Out(kDsmBefore));

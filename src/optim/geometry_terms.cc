@@ -115,7 +115,8 @@ double GeometryTerms(const splat::Surfels<T>& surfels, const splat::AffineCamera
     if (losses) *losses = GeometryLosses{};
     return 0;
   }
-  const splat::RenderOptions ro = GeometryRenderOptions();
+  splat::RenderOptions ro = GeometryRenderOptions();
+  ro.backend = opt.backend;
   splat::RenderState<T> state;
   const auto out = splat::Render<T>(surfels, cam, ro, &state);
   splat::OutputGrads<T> og;

@@ -12,6 +12,7 @@
 #include "optim/densify.h"
 #include "optim/geometry_terms.h"
 #include "optim/multiscale.h"
+#include "splat/backend.h"
 #include "splat/image_formation.h"
 #include "util/error.h"
 #include "util/ordered_sum.h"
@@ -93,6 +94,7 @@ splat::ImageFormationOptions ImageFormationOptionsOf(const OptimiseOptions& opti
   fo.median_receiver = options.median_receiver;
   fo.receiver_gradient = options.shadow_receiver_gradient;
   fo.caster_gradient = options.shadow_caster_gradient;
+  fo.backend = options.backend;
   return fo;
 }
 
@@ -186,6 +188,69 @@ Trainer::Trainer(std::vector<TrainingView> views, SceneModel model, const Optimi
     }
     loss_pixels_.push_back(std::max(1.0, w));
   }
+  CheckDeviceMemory();
+}
+
+std::string DeviceMemoryPlan::Describe() const {
+  std::string s = fmt::format("{:.2f} GiB ({} surfels at most, view {} x {}", double(bytes) / double(1ull << 30),
+                              surfels, view_width, view_height);
+  if (sun_width > 0) s += fmt::format(", sun view {} x {}", sun_width, sun_height);
+  return s + ")";
+}
+
+DeviceMemoryPlan Trainer::PlanDeviceMemory() const {
+  DeviceMemoryPlan plan;
+  const int n = model_.surfels.size(), channels = model_.surfels.channels();
+  plan.surfels =
+      densify_ != nullptr ? std::max(n, int(std::ceil(opt_.densification.max_growth * initial_surfels_))) : n;
+  const auto render = [&](int w, int h, int c) {
+    return splat::PlanRenderMemory(plan.surfels, c, w, h, splat::kPlannedEntriesPerSurfel, true);
+  };
+  const auto consider = [&](const TrainingView& v) {
+    const splat::AffineCamera& cam = v.camera;
+    std::size_t bytes = 0;
+    int sw = 0, sh = 0;
+    if (opt_.shadows) {
+      const splat::AffineCamera sun = SunCameraFor(cam, v.sun_dir_in_tile);
+      sw = sun.width;
+      sh = sun.height;
+      const splat::RenderMemoryPlan m = render(cam.width, cam.height, channels), s = render(sw, sh, 0);
+      bytes = m.forward_bytes + s.forward_bytes + std::max(m.backward_bytes, s.backward_bytes);
+    } else {
+      bytes = render(cam.width, cam.height, channels).Peak();
+    }
+    if (bytes > plan.bytes) {
+      plan.bytes = bytes;
+      plan.view_width = cam.width;
+      plan.view_height = cam.height;
+      plan.sun_width = sw;
+      plan.sun_height = sh;
+    }
+  };
+  for (const auto& v : views_) consider(v);
+  for (const auto& e : extra_) consider(e.view);
+  if (opt_.multiscale) {
+    const int px = opt_.refine.image_size;
+    const std::size_t bytes = render(px, px, 0).Peak();
+    if (bytes > plan.bytes) {
+      plan = DeviceMemoryPlan{bytes, plan.surfels, px, px, 0, 0};
+    }
+  }
+  return plan;
+}
+
+void Trainer::CheckDeviceMemory() const {
+  if (opt_.backend == nullptr || !opt_.backend->on_device()) return;
+  const DeviceMemoryPlan plan = PlanDeviceMemory();
+  const std::size_t free_bytes = opt_.backend->MemoryAvailableBytes();
+  const double gib = double(1ull << 30);
+  const double limit_gib =
+      opt_.gpu_memory_gb > 0 ? std::min(opt_.gpu_memory_gb, double(free_bytes) / gib) : double(free_bytes) / gib;
+  SATSPLAT_CHECK(
+      double(plan.bytes) <= limit_gib * gib,
+      "the tile needs about {} of device memory on {} and {:.2f} GiB may be used (compute.gpu_memory_gb "
+      "= {}, {:.2f} GiB free on the device): use a smaller tile or a larger device",
+      plan.Describe(), opt_.backend->name(), limit_gib, opt_.gpu_memory_gb, double(free_bytes) / gib);
 }
 
 Trainer::Trainer(Trainer&&) noexcept = default;
@@ -234,6 +299,7 @@ void Trainer::SetExtraViews(std::vector<FixedRadiometryView> extra, double origi
   original_weight_ = original_weight;
   order_.clear();
   order_pos_ = 0;
+  CheckDeviceMemory();
 }
 
 splat::AffineCamera Trainer::CameraOf(int i) const {
@@ -259,6 +325,7 @@ splat::Image<float> Trainer::RenderView(int i) const {
         .rendered;
   }
   splat::RenderOptions ro;
+  ro.backend = opt_.backend;
   return CorrectedAlbedo(splat::Render<float>(model_.surfels, cam, ro).features, rad);
 }
 
@@ -347,6 +414,7 @@ StepStats Trainer::Step() {
   } else {
     splat::RenderOptions ro = geometry_on ? GeometryRenderOptions() : splat::RenderOptions{};
     ro.features = true;
+    ro.backend = opt_.backend;
     splat::RenderState<float> state;
     const auto out = splat::Render<float>(model_.surfels, cam, ro, &state);
     const Image<float> R = CorrectedAlbedo(out.features, rad);

@@ -144,6 +144,13 @@ struct OptimiseOptions {
   DensifyOptions densification;
   MultiscaleOptions refine;
   std::uint64_t seed = 1;
+  // Where the renders run and how much device memory a run may plan for: the job's compute.backend and
+  // compute.gpu_memory_gb (src/compute/backend_choice.h resolves them), not keys of the optimise stage (they
+  // change where the step runs, not what it computes). backend null: the CPU rasterizer; gpu_memory_gb 0: the
+  // device's free memory. With a device backend the Trainer plans its memory (Trainer::DeviceMemoryPlan) and
+  // refuses a tile that cannot fit.
+  const splat::RasterBackend* backend = nullptr;
+  double gpu_memory_gb = 0;
   // OptionError naming the field ("weights.ssim") and its value (util/options.h); src/optim/options.cc.
   void Check() const;
 };
@@ -198,6 +205,18 @@ struct RefineOptimiser {
 // The options of the shadowed image formation (splat/image_formation.h) that the optimisation renders with.
 splat::ImageFormationOptions ImageFormationOptionsOf(const OptimiseOptions& options);
 
+// The device memory of the optimisation's largest step on a device backend (OptimiseOptions::backend): the
+// main and sun renders' states together plus the larger of their backwards (splat::PlanRenderMemory), at the
+// surfel count densification may reach (max_growth x the initial count) and kPlannedEntriesPerSurfel, over
+// every view (training, pseudo, and the multi-scale refinement's novel view).
+struct DeviceMemoryPlan {
+  std::size_t bytes = 0;
+  int surfels = 0;                      // the count planned for
+  int view_width = 0, view_height = 0;  // the main view of the step that needs the most
+  int sun_width = 0, sun_height = 0;    // its sun view (0 without shadows)
+  std::string Describe() const;  // "2.31 GiB (180000 surfels at most, view 512 x 512, sun view 1024 x 1024)"
+};
+
 class Trainer {
  public:
   // scene_half_extent_m: half the side of the tile, the NDC unit of the novel cameras (targets, scene scale;
@@ -219,6 +238,10 @@ class Trainer {
   void SetExtraViews(std::vector<FixedRadiometryView> extra, double original_weight);
   const std::vector<FixedRadiometryView>& extra_views() const { return extra_; }
 
+  // The plan for the current views and options (any backend). The constructor and SetExtraViews check it
+  // against a device backend's memory: Error naming compute.gpu_memory_gb when it does not fit.
+  DeviceMemoryPlan PlanDeviceMemory() const;
+
   StepStats Step();
   int iteration() const { return iteration_; }
   const SceneModel& model() const { return model_; }
@@ -238,6 +261,7 @@ class Trainer {
   splat::AffineCamera CameraOf(int i) const;
   splat::AffineCamera SunCameraFor(const splat::AffineCamera& cam, const Eigen::Vector3d& sun_dir) const;
   void ApplySurfelStep(const Grads& g, bool geometry_only);
+  void CheckDeviceMemory() const;
   // The optimiser's groups under their checkpoint names, in the checkpoint's order: pairs of name and
   // AdamGroup* (const AdamGroup* for a const Self).
   template <typename Self>

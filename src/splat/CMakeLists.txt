@@ -2,7 +2,7 @@
 # image formation with sun shadows, and the rasterizer benchmark. Depends on Eigen and OpenMP only
 # (docs/architecture.md, "Modules and layering").
 satsplat_add_library(splat
-  SOURCES camera.cc surfels.cc rasterizer.cc sun_camera.cc image_formation.cc bench.cc
+  SOURCES camera.cc surfels.cc rasterizer.cc backend.cc sun_camera.cc image_formation.cc bench.cc
   PUBLIC_DEPS Eigen3::Eigen OpenMP::OpenMP_CXX)
 
 # The CUDA backend (rasterizer_cuda.h): the rasterizer's forward and backward on the device, with the per-pair

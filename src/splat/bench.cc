@@ -10,6 +10,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "splat/backend.h"
 #include "splat/rasterizer.h"
 
 namespace satsplat::splat {
@@ -163,6 +164,10 @@ RasterBenchReport RunRasterBenchmark(const RasterBenchOptions& options) {
   RenderOptions ro;
   ro.features = ro.depth = ro.alpha = true;
   ro.depth_measure = DepthMeasure::kAltitude;
+  ro.backend = options.backend;
+  if (options.backend != nullptr) report.backend = options.backend->name();
+  RenderOptions cpu = ro;  // the pair and entry counts, which a device backend does not report
+  cpu.backend = nullptr;
   double dense_pair_rate = 0.0;  // surfel x pixel products per second of the dense reference
 
   for (const RasterWorkloadSpec& spec : options.workloads) {
@@ -202,6 +207,11 @@ RasterBenchReport RunRasterBenchmark(const RasterBenchOptions& options) {
       bwd.push_back(Seconds(t2 - t1));
       setup.push_back(st.setup_seconds);
       raster.push_back(st.raster_seconds);
+    }
+    if (options.backend != nullptr && options.backend->on_device()) {
+      RenderCpu(scene.surfels, scene.camera, cpu, &st);
+      setup.assign(1, 0.0);  // the device's split is not measured
+      raster.assign(1, 0.0);
     }
     r.pairs = st.pairs_evaluated;
     r.tile_entries = static_cast<std::int64_t>(st.entries.size());

@@ -17,12 +17,15 @@
 // in surfels x pixels) on the others, which the report marks.
 
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "splat/camera.h"
 #include "splat/surfels.h"
 
 namespace satsplat::splat {
+
+class RasterBackend;  // splat/backend.h
 
 // Floating-point operations per evaluated pair, counted from EvalPair + blending (pair_math.h, rasterizer.cc):
 // forward: offset 2, (u, v) 6, rho_3d 3, rho_2d 4, exp 1, alpha 1, transmittance 2, weight 1, 3 albedo 6,
@@ -57,6 +60,7 @@ struct RasterBenchOptions {
   int repeats = 7;
   std::uint64_t seed = 20240914;
   bool run_dense = true;
+  const RasterBackend* backend = nullptr;  // the rasterizer timed (splat/backend.h); null: the CPU's
 };
 
 struct RasterWorkloadResult {
@@ -82,6 +86,7 @@ struct RasterWorkloadResult {
 struct RasterBenchReport {
   std::vector<RasterWorkloadResult> workloads;
   int threads = 0;
+  std::string backend = "cpu";  // RasterBackend::name() of the timed rasterizer
   double flops_per_pair = kFlopsPerPairForward + kFlopsPerPairBackward;
 };
 

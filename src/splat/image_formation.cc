@@ -106,7 +106,19 @@ RenderOptions MainRenderOptions(const ImageFormationOptions& options) {
   mo.normal = mo.distortion = options.geometry_outputs;
   mo.depth_measure = DepthMeasure::kAltitude;
   mo.deterministic = options.deterministic;
+  mo.backend = options.backend;
   return mo;
+}
+
+// The sun render's options (forward and backward): altitude and alpha.
+RenderOptions SunRenderOptions(const ImageFormationOptions& options) {
+  RenderOptions so;
+  so.features = false;
+  so.depth = so.alpha = true;
+  so.depth_measure = DepthMeasure::kAltitude;
+  so.deterministic = options.deterministic;
+  so.backend = options.backend;
+  return so;
 }
 
 // Rows per block of the backward's per-pixel loop (the blocks' sums are added in block order).
@@ -139,11 +151,7 @@ SatelliteView<T> RenderSatelliteView(const Surfels<T>& surfels, const AffineCame
     v.main_geometry.normal = std::move(m.normal);
     v.main_geometry.distortion = std::move(m.distortion);
   }
-  RenderOptions so;
-  so.features = false;
-  so.depth = so.alpha = true;
-  so.depth_measure = DepthMeasure::kAltitude;
-  so.deterministic = options.deterministic;
+  const RenderOptions so = SunRenderOptions(options);
   RenderOutputs<T> s = Render(surfels, sun, so, &v.sun_state);
   if (options.normalise_altitude) {
     if (!options.median_receiver) NormaliseByAlpha(&m.depth, m.alpha);
@@ -334,11 +342,7 @@ void RenderSatelliteViewBackwardAdd(const Surfels<T>& surfels, const AffineCamer
   SatelliteViewGrads<T>& g = *grads;
   Eigen::Vector2d b_main = Eigen::Vector2d::Zero(), b_sun = Eigen::Vector2d::Zero();
   RenderBackwardAdd(surfels, main, MainRenderOptions(options), v.main_state, main_g, &g.surfels, &b_main, stats);
-  RenderOptions so;
-  so.features = false;
-  so.depth = so.alpha = true;
-  so.depth_measure = DepthMeasure::kAltitude;
-  so.deterministic = options.deterministic;
+  const RenderOptions so = SunRenderOptions(options);
   if (!options.caster_gradient) {
     sun_g.depth = Image<T>();
     sun_g.alpha = Image<T>();

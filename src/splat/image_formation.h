@@ -69,6 +69,8 @@ struct ImageFormationOptions {
   // image and the regularisers, as 2DGS; optim::GeometryTermsOnOutputs). Their gradients go to the backward's
   // `main_output_grads`.
   bool geometry_outputs = false;
+  // The rasterizer both renders run on (RenderOptions::backend; null: the CPU's).
+  const RasterBackend* backend = nullptr;
 };
 
 template <typename T>

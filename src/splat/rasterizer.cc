@@ -14,6 +14,7 @@
 #include <type_traits>
 #include <utility>
 
+#include "splat/backend.h"
 #include "splat/raster_host.h"
 
 namespace satsplat::splat {
@@ -316,12 +317,14 @@ void DensifyStats::Reset(int count) {
 }
 
 template <typename T>
-RenderOutputs<T> Render(const Surfels<T>& surfels, const AffineCamera& camera, const RenderOptions& options,
-                        RenderState<T>* state) {
+RenderOutputs<T> RenderCpu(const Surfels<T>& surfels, const AffineCamera& camera, const RenderOptions& options,
+                           RenderState<T>* state) {
   CheckInputs(surfels, camera);
   const double t_start = omp_get_wtime();
   RenderState<T> local;
   RenderState<T>& st = state != nullptr ? *state : local;
+  st.backend = nullptr;
+  st.device.reset();
   const int width = camera.width, height = camera.height, channels = surfels.channels();
   st.tiles_x = (width + kTileSize - 1) / kTileSize;
   st.tiles_y = (height + kTileSize - 1) / kTileSize;
@@ -364,9 +367,44 @@ void RenderBackward(const Surfels<T>& surfels, const AffineCamera& camera, const
 }
 
 template <typename T>
+RenderOutputs<T> Render(const Surfels<T>& surfels, const AffineCamera& camera, const RenderOptions& options,
+                        RenderState<T>* state) {
+  if (options.backend == nullptr) return RenderCpu(surfels, camera, options, state);
+  if constexpr (std::is_same_v<T, float>) {
+    RenderState<T> local;
+    RenderState<T>& st = state != nullptr ? *state : local;
+    RenderOutputs<T> out = options.backend->Render(surfels, camera, options, &st);
+    st.backend = options.backend;
+    return out;
+  } else {
+    throw std::invalid_argument("splat::Render: a backend renders float surfels (double is the CPU reference's)");
+  }
+}
+
+template <typename T>
 void RenderBackwardAdd(const Surfels<T>& surfels, const AffineCamera& camera, const RenderOptions& options,
                        const RenderState<T>& st, const OutputGrads<T>& og, Surfels<T>* grad_surfels,
                        Eigen::Vector2d* grad_b, DensifyStats* stats) {
+  if (st.backend != options.backend) {
+    throw std::invalid_argument("splat::RenderBackward: the state was rendered by another backend (" +
+                                std::string(st.backend != nullptr ? st.backend->name() : "the CPU functions") +
+                                ")");
+  }
+  if (options.backend == nullptr) {
+    RenderBackwardAddCpu(surfels, camera, options, st, og, grad_surfels, grad_b, stats);
+    return;
+  }
+  if constexpr (std::is_same_v<T, float>) {
+    options.backend->BackwardAdd(surfels, camera, options, st, og, grad_surfels, grad_b, stats);
+  } else {
+    throw std::invalid_argument("splat::RenderBackward: a backend renders float surfels");
+  }
+}
+
+template <typename T>
+void RenderBackwardAddCpu(const Surfels<T>& surfels, const AffineCamera& camera, const RenderOptions& options,
+                          const RenderState<T>& st, const OutputGrads<T>& og, Surfels<T>* grad_surfels,
+                          Eigen::Vector2d* grad_b, DensifyStats* stats) {
   const int n = surfels.size(), channels = surfels.channels();
   const int width = camera.width, height = camera.height;
   if (static_cast<int>(st.projected.size()) != n) {
@@ -544,5 +582,15 @@ template void RenderBackwardAdd<float>(const Surfels<float>&, const AffineCamera
 template void RenderBackwardAdd<double>(const Surfels<double>&, const AffineCamera&, const RenderOptions&,
                                         const RenderState<double>&, const OutputGrads<double>&, Surfels<double>*,
                                         Eigen::Vector2d*, DensifyStats*);
+template RenderOutputs<float> RenderCpu<float>(const Surfels<float>&, const AffineCamera&, const RenderOptions&,
+                                               RenderState<float>*);
+template RenderOutputs<double> RenderCpu<double>(const Surfels<double>&, const AffineCamera&, const RenderOptions&,
+                                                 RenderState<double>*);
+template void RenderBackwardAddCpu<float>(const Surfels<float>&, const AffineCamera&, const RenderOptions&,
+                                          const RenderState<float>&, const OutputGrads<float>&, Surfels<float>*,
+                                          Eigen::Vector2d*, DensifyStats*);
+template void RenderBackwardAddCpu<double>(const Surfels<double>&, const AffineCamera&, const RenderOptions&,
+                                           const RenderState<double>&, const OutputGrads<double>&,
+                                           Surfels<double>*, Eigen::Vector2d*, DensifyStats*);
 
 }  // namespace satsplat::splat

@@ -41,6 +41,8 @@
 
 namespace satsplat::splat {
 
+class RasterBackend;  // splat/backend.h
+
 enum class DepthMeasure {
   kViewDepth,  // z = d . P(u, v): depth along the view direction (larger = further from the camera)
   kAltitude,   // z = P(u, v).z: tile-frame altitude (what the sun camera and the main altitude map render)
@@ -60,6 +62,9 @@ struct RenderOptions {
   // kBaseline forces the portable kernels (tests cover both).
   enum class Kernels { kAuto, kBaseline };
   Kernels kernels = Kernels::kAuto;
+  // Where Render and RenderBackward(Add) run (splat/backend.h): null, the default, is this file's CPU rasterizer;
+  // a backend (CpuBackend(), a CUDA device's) takes float surfels only. Not owned; it outlives the render.
+  const RasterBackend* backend = nullptr;
 };
 
 template <typename T>
@@ -133,6 +138,10 @@ struct RenderState {
   std::int64_t pairs_evaluated = 0;        // (surfel, pixel) pairs the forward evaluated
   double setup_seconds = 0;                // projection, binning and depth sort of the last forward
   double raster_seconds = 0;               // per-pixel blending of the last forward
+  // The backend whose forward filled the state (RenderOptions::backend; null: the CPU functions), and a device
+  // backend's own state (opaque; the fields above are the CPU's and stay empty then).
+  const RasterBackend* backend = nullptr;
+  std::shared_ptr<void> device;
 };
 
 template <typename T>
@@ -141,12 +150,13 @@ struct RenderGrads {
   Eigen::Vector2d b = Eigen::Vector2d::Zero();
 };
 
-// Tiled forward. `state` may be null when no backward follows.
+// Tiled forward on options.backend (null: RenderCpu). `state` may be null when no backward follows.
 template <typename T>
 RenderOutputs<T> Render(const Surfels<T>& surfels, const AffineCamera& camera, const RenderOptions& options,
                         RenderState<T>* state = nullptr);
 
-// Backward of Render for the same inputs and state. Gradients are written (not accumulated) into `grads`;
+// Backward of Render for the same inputs, options and state (a state from another backend is
+// std::invalid_argument). Gradients are written (not accumulated) into `grads`;
 // `stats` (optional, sized to the surfel count) is accumulated.
 template <typename T>
 void RenderBackward(const Surfels<T>& surfels, const AffineCamera& camera, const RenderOptions& options,
@@ -159,6 +169,16 @@ template <typename T>
 void RenderBackwardAdd(const Surfels<T>& surfels, const AffineCamera& camera, const RenderOptions& options,
                        const RenderState<T>& state, const OutputGrads<T>& output_grads, Surfels<T>* grad_surfels,
                        Eigen::Vector2d* grad_b, DensifyStats* stats = nullptr);
+
+// The CPU rasterizer itself, whatever options.backend says (Render and RenderBackwardAdd without a backend, and
+// CpuBackend()).
+template <typename T>
+RenderOutputs<T> RenderCpu(const Surfels<T>& surfels, const AffineCamera& camera, const RenderOptions& options,
+                           RenderState<T>* state = nullptr);
+template <typename T>
+void RenderBackwardAddCpu(const Surfels<T>& surfels, const AffineCamera& camera, const RenderOptions& options,
+                          const RenderState<T>& state, const OutputGrads<T>& output_grads,
+                          Surfels<T>* grad_surfels, Eigen::Vector2d* grad_b, DensifyStats* stats = nullptr);
 
 // Dense double-precision reference: every pixel against every surfel, in one global front-to-back order
 // (centre depth, ties by index), with the same per-pair function. For tests and as a benchmark floor.

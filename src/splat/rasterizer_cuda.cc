@@ -6,6 +6,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <map>
+#include <memory>
+#include <mutex>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -23,6 +26,9 @@ CudaRenderState::CudaRenderState() : impl_(std::make_unique<Impl>()) {}
 CudaRenderState::~CudaRenderState() = default;
 CudaRenderState::CudaRenderState(CudaRenderState&&) noexcept = default;
 CudaRenderState& CudaRenderState::operator=(CudaRenderState&&) noexcept = default;
+std::size_t CudaRenderState::DeviceBytes() const {
+  return impl_ != nullptr && impl_->device != nullptr ? cuda_detail::StateBytes(*impl_->device) : 0;
+}
 
 namespace {
 
@@ -40,6 +46,11 @@ const float* PlaneOrNull(const Image<float>& img) { return img.empty() ? nullptr
 bool CudaDeviceAvailable() {
   static const bool available = cuda_detail::DeviceAvailable();
   return available;
+}
+
+int CudaDeviceCount() {
+  static const int count = cuda_detail::DeviceCount();
+  return count;
 }
 
 RenderOutputs<float> RenderCuda(const Surfels<float>& surfels, const AffineCamera& camera,
@@ -152,6 +163,67 @@ void RenderBackwardCuda(const Surfels<float>& surfels, const AffineCamera& camer
     b[1] += b1;
   }
   grads->b = b;
+}
+
+namespace {
+
+class Cuda final : public RasterBackend {
+ public:
+  explicit Cuda(int device) : device_(device) {}
+  std::string name() const override { return "cuda:" + std::to_string(device_); }
+  bool on_device() const override { return true; }
+  RenderOutputs<float> Render(const Surfels<float>& surfels, const AffineCamera& camera,
+                              const RenderOptions& options, RenderState<float>* state) const override {
+    cuda_detail::SelectDevice(device_);
+    auto cuda_state = std::make_shared<CudaRenderState>();
+    RenderOutputs<float> out = RenderCuda(surfels, camera, options, cuda_state.get());
+    state->device = std::move(cuda_state);
+    return out;
+  }
+  void BackwardAdd(const Surfels<float>& surfels, const AffineCamera& camera, const RenderOptions& options,
+                   const RenderState<float>& state, const OutputGrads<float>& output_grads,
+                   Surfels<float>* grad_surfels, Eigen::Vector2d* grad_b, DensifyStats* stats) const override {
+    if (state.device == nullptr) throw std::invalid_argument("splat::CudaBackend: the state holds no forward");
+    const int n = surfels.size(), channels = surfels.channels();
+    if (grad_surfels->size() != n || grad_surfels->channels() != channels) {
+      throw std::invalid_argument("splat::CudaBackend: the gradient to add to has " +
+                                  std::to_string(grad_surfels->size()) + " surfels of " +
+                                  std::to_string(grad_surfels->channels()) + " channels, the model " +
+                                  std::to_string(n) + " of " + std::to_string(channels));
+    }
+    cuda_detail::SelectDevice(device_);
+    RenderGrads<float> g;
+    RenderBackwardCuda(surfels, camera, options, *static_cast<const CudaRenderState*>(state.device.get()),
+                       output_grads, &g, stats);
+    grad_surfels->means_in_tile += g.surfels.means_in_tile;
+    grad_surfels->quats += g.surfels.quats;
+    grad_surfels->log_scales += g.surfels.log_scales;
+    grad_surfels->opacity_logits += g.surfels.opacity_logits;
+    grad_surfels->features += g.surfels.features;
+    *grad_b += g.b;
+  }
+  std::size_t MemoryAvailableBytes() const override {
+    cuda_detail::SelectDevice(device_);
+    return cuda_detail::FreeDeviceBytes();
+  }
+
+ private:
+  int device_;
+};
+
+}  // namespace
+
+const RasterBackend& CudaBackend(int device) {
+  if (device < 0 || device >= CudaDeviceCount()) {
+    throw std::runtime_error("splat::CudaBackend: no CUDA device " + std::to_string(device) +
+                             " (this process sees " + std::to_string(CudaDeviceCount()) + ")");
+  }
+  static std::mutex mutex;
+  static std::map<int, std::unique_ptr<Cuda>> backends;
+  const std::lock_guard<std::mutex> lock(mutex);
+  auto& b = backends[device];
+  if (b == nullptr) b = std::make_unique<Cuda>(device);
+  return *b;
 }
 
 }  // namespace satsplat::splat

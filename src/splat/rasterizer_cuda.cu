@@ -81,6 +81,7 @@ class DeviceBuffer {
   void Zero(std::size_t bytes) {
     if (bytes > 0) Check(cudaMemset(ptr_, 0, bytes), "cudaMemset");
   }
+  std::size_t capacity() const { return capacity_; }
 
  private:
   void* ptr_ = nullptr;
@@ -122,6 +123,19 @@ struct DeviceState {
 
 void DestroyDeviceState(DeviceState* state) { delete state; }
 
+std::size_t StateBytes(const DeviceState& s) {
+  std::size_t bytes = 0;
+  for (const DeviceBuffer* b : {&s.means,           &s.quats,        &s.log_scales,    &s.logits,
+                                &s.surfel_features, &s.projected,    &s.rects,         &s.tile_count,
+                                &s.entry_begin,     &s.entry_surfel, &s.tile_range,    &s.final_transmittance,
+                                &s.n_contrib,       &s.median_rank,  &s.blended_depth, &s.blended_depth2,
+                                &s.keys_in,         &s.keys_out,     &s.values_in,     &s.temp,
+                                &s.out_features,    &s.out_depth,    &s.out_alpha,     &s.out_normal,
+                                &s.out_distortion,  &s.out_median})
+    bytes += b->capacity();
+  return bytes;
+}
+
 StateInfo Info(const DeviceState& s) {
   StateInfo info;
   info.count = s.n;
@@ -141,6 +155,23 @@ bool DeviceAvailable() {
     return false;
   }
   return count > 0;
+}
+
+int DeviceCount() {
+  int count = 0;
+  if (cudaGetDeviceCount(&count) != cudaSuccess) {
+    cudaGetLastError();
+    return 0;
+  }
+  return count;
+}
+
+void SelectDevice(int device) { Check(cudaSetDevice(device), "cudaSetDevice"); }
+
+std::size_t FreeDeviceBytes() {
+  std::size_t free_bytes = 0, total_bytes = 0;
+  Check(cudaMemGetInfo(&free_bytes, &total_bytes), "cudaMemGetInfo");
+  return free_bytes;
 }
 
 namespace {

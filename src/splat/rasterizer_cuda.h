@@ -14,8 +14,10 @@
 //
 // This header holds no CUDA type: it compiles without nvcc. The device code is rasterizer_cuda.cu.
 
+#include <cstddef>
 #include <memory>
 
+#include "splat/backend.h"
 #include "splat/camera.h"
 #include "splat/rasterizer.h"
 #include "splat/surfels.h"
@@ -24,6 +26,14 @@ namespace satsplat::splat {
 
 // True when a CUDA device can be used; false (never an exception) without a driver or a device.
 bool CudaDeviceAvailable();
+// The CUDA devices this process sees (CUDA_VISIBLE_DEVICES applied); 0 without a driver.
+int CudaDeviceCount();
+
+// Device `device` (0 .. CudaDeviceCount() - 1) as a RasterBackend (splat/backend.h), named "cuda:<device>": its
+// Render and BackwardAdd select the device on the calling thread (cudaSetDevice) and run RenderCuda and
+// RenderBackwardCuda, with the CUDA state in RenderState::device; MemoryAvailableBytes is the device's free
+// memory. A process-wide object per device; std::runtime_error when the device does not exist.
+const RasterBackend& CudaBackend(int device);
 
 // What RenderCuda keeps on the device for RenderBackwardCuda (opaque; movable, not copyable).
 class CudaRenderState {
@@ -34,6 +44,9 @@ class CudaRenderState {
   CudaRenderState& operator=(CudaRenderState&&) noexcept;
   CudaRenderState(const CudaRenderState&) = delete;
   CudaRenderState& operator=(const CudaRenderState&) = delete;
+
+  // Device memory the state holds, bytes (0 before a forward).
+  std::size_t DeviceBytes() const;
 
   struct Impl;  // rasterizer_cuda.cc
   Impl* impl() { return impl_.get(); }

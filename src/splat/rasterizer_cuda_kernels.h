@@ -3,6 +3,7 @@
 // rasterizer_cuda.cu (nvcc: device buffers, kernels and their launches). Raw host pointers and pair_math.h's
 // plain structs only: no Eigen, no CUDA type, so both compilers read it.
 
+#include <cstddef>
 #include <memory>
 
 #include "splat/pair_math.h"
@@ -11,6 +12,11 @@ namespace satsplat::splat::cuda_detail {
 
 // True when cudaGetDeviceCount finds a device (the error of a missing driver or device is cleared).
 bool DeviceAvailable();
+// Devices cudaGetDeviceCount finds (0 without a driver); the device the calling host thread uses
+// (cudaSetDevice); the free memory of the current device (cudaMemGetInfo). std::runtime_error on a CUDA error.
+int DeviceCount();
+void SelectDevice(int device);
+std::size_t FreeDeviceBytes();
 
 // Device buffers of one render (rasterizer_cuda.cu): the surfels, their projection, the tile lists and the
 // per-pixel state the backward starts from.
@@ -78,5 +84,7 @@ struct StateInfo {
   bool features = false, distortion = false;
 };
 StateInfo Info(const DeviceState& state);
+// Device bytes the state's buffers hold (what a forward keeps; splat::PlanRenderMemory's forward_bytes).
+std::size_t StateBytes(const DeviceState& state);
 
 }  // namespace satsplat::splat::cuda_detail

@@ -149,6 +149,37 @@ TEST(JobConfig, TomlFileRoundTripAndErrorsNameTheFile) {
   EXPECT_NE(m.find("invalid TOML"), std::string::npos) << m;
 }
 
+// compute.*: where the job runs. Checked like every key, written to job.toml, but two configurations that differ
+// only there are the same job (a job checkpointed on the CPU resumes on a GPU).
+TEST(JobConfig, ComputeKeysAreCheckedAndDoNotMakeAnotherJob) {
+  JobConfig c;
+  EXPECT_EQ(c.compute.backend, "auto");
+  EXPECT_EQ(Message([&] { c.Set("compute.backend=\"gpu\""); }),
+            "configuration key 'compute.backend' expects auto, cpu or cuda, got 'gpu'");
+  EXPECT_NE(Message([&] { c.Set("compute.gpu_memory_gb=-1"); }).find("'compute.gpu_memory_gb' must be in"),
+            std::string::npos);
+  const fs::path d = fs::temp_directory_path() / "satsplat_config_compute_test";
+  fs::remove_all(d);
+  fs::create_directories(d);
+  WriteTextAtomically(d / "job.toml", c.ToToml());
+  EXPECT_NE(c.ToToml().find("[compute]"), std::string::npos);
+  EXPECT_EQ(c.ResultToml().find("[compute]"), std::string::npos);
+  JobConfig elsewhere = c;
+  elsewhere.Set("compute.backend=\"cpu\"");
+  elsewhere.Set("compute.gpu_memory_gb=20");
+  EXPECT_TRUE(SameJobConfiguration(d / "job.toml", elsewhere));
+  JobConfig other = c;
+  other.Set("optimise.iterations=100");
+  EXPECT_FALSE(SameJobConfiguration(d / "job.toml", other));
+  // A job.toml of a release before the compute keys (no [compute] table) is the same job.
+  std::string old = c.ToToml();
+  old.erase(old.find("[compute]"), old.find("[depth]") - old.find("[compute]"));
+  WriteTextAtomically(d / "old.toml", old);
+  EXPECT_TRUE(SameJobConfiguration(d / "old.toml", elsewhere));
+  WriteTextAtomically(d / "broken.toml", "[optimise\n");
+  EXPECT_FALSE(SameJobConfiguration(d / "broken.toml", c));
+}
+
 // initialise.dsm: relative to the TOML file in a file, to the working directory on the command line; stored
 // absolute either way, so that job.toml names the same file from any directory.
 TEST(JobConfig, RelativeDsmPathsAreResolvedAndStoredAbsolute) {

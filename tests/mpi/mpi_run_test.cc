@@ -232,11 +232,11 @@ TEST(MpiRun, ACorruptTileFailsAloneAndResumeRedoesOnlyItAndATruncatedModelIsRedo
 }
 
 // Every file under a final name in the tile folders reads back (atomic writes): nothing half-written.
-void ExpectNothingHalfWritten(const fs::path& out, const std::string& toml) {
+void ExpectNothingHalfWritten(const fs::path& out, const jobs::JobConfig& config) {
   for (const auto& tile : fs::directory_iterator(out / "tiles")) {
     if (fs::exists(tile.path() / "metrics.json")) {
       std::string why;
-      EXPECT_TRUE(jobs::TileOutputsValid(tile.path(), toml, &why)) << tile.path() << ": " << why;
+      EXPECT_TRUE(jobs::TileOutputsValid(tile.path(), config, &why)) << tile.path() << ": " << why;
     }
     for (const auto& f : fs::recursive_directory_iterator(tile.path())) {
       const std::string name = f.path().filename().string();
@@ -338,7 +338,7 @@ TEST(MpiRun, AKilledRankThenResumeCompletesWithoutRedoingFinishedTiles) {
   config.Set("optimise.iterations=" + std::to_string(iterations));
   config.Set("refine.enabled=false");
   config.Set("export.renders=false");
-  ExpectNothingHalfWritten(out, config.ToToml());
+  ExpectNothingHalfWritten(out, config);
   const json killed_status = Status(out);
   std::map<std::string, fs::file_time_type> finished;
   for (const json& t : killed_status["tiles"]) {
@@ -355,7 +355,7 @@ TEST(MpiRun, AKilledRankThenResumeCompletesWithoutRedoingFinishedTiles) {
     EXPECT_EQ(MetricsTime(out, id), time) << id << " was redone";
   }
   EXPECT_TRUE(fs::exists(out / "mosaic/dsm.tif"));
-  ExpectNothingHalfWritten(out, config.ToToml());
+  ExpectNothingHalfWritten(out, config);
 }
 
 // SIGTERM to every rank (as srun passes on Slurm's time-limit signal) while tiles run: each running tile writes
@@ -411,7 +411,7 @@ TEST(MpiRun, SigtermInterruptsTheRunningTilesAndResumeContinuesThem) {
   config.Set("optimise.iterations=" + std::to_string(iterations));
   config.Set("refine.enabled=false");
   config.Set("export.renders=false");
-  ExpectNothingHalfWritten(out, config.ToToml());
+  ExpectNothingHalfWritten(out, config);
 
   ASSERT_EQ(Shell(cmd + " --resume", dir / "second.log"), 0) << ReadTextFile(dir / "second.log");
   const std::string second = ReadTextFile(dir / "second.log");

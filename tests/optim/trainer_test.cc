@@ -4,12 +4,15 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
+#include <atomic>
 
 #include "geo/sun.h"
 #include "optim/adam.h"
 #include "optim/model.h"
+#include "splat/backend.h"
 #include "splat/image_formation.h"
 #include "test_main.h"
+#include "util/error.h"
 #include "util/rng.h"
 
 namespace satsplat::optim {
@@ -324,6 +327,118 @@ TEST(Trainer, RejectsBadOptions) {
   o.iterations = -1;
   EXPECT_ANY_THROW(Trainer(Views(Patch(true, 1)), init, o, 6.0, 0.5));
   EXPECT_ANY_THROW(Trainer({}, init, FastOptions(), 6.0, 0.5));
+}
+
+// A backend that renders with the CPU rasterizer and counts its calls; `device` makes it a device backend with
+// `free_bytes` of memory, whose plan the Trainer checks.
+class CountingBackend final : public splat::RasterBackend {
+ public:
+  explicit CountingBackend(bool device = false, std::size_t free_bytes = 0)
+      : device_(device), free_bytes_(free_bytes) {}
+  std::string name() const override { return "counting"; }
+  bool on_device() const override { return device_; }
+  splat::RenderOutputs<float> Render(const splat::Surfels<float>& s, const splat::AffineCamera& cam,
+                                     const splat::RenderOptions& o, splat::RenderState<float>* st) const override {
+    ++renders;
+    return splat::RenderCpu(s, cam, o, st);
+  }
+  void BackwardAdd(const splat::Surfels<float>& s, const splat::AffineCamera& cam, const splat::RenderOptions& o,
+                   const splat::RenderState<float>& st, const splat::OutputGrads<float>& og,
+                   splat::Surfels<float>* g, Eigen::Vector2d* gb, splat::DensifyStats* stats) const override {
+    ++backwards;
+    splat::RenderBackwardAddCpu(s, cam, o, st, og, g, gb, stats);
+  }
+  std::size_t MemoryAvailableBytes() const override { return free_bytes_; }
+  mutable std::atomic<int> renders{0}, backwards{0};
+
+ private:
+  bool device_;
+  std::size_t free_bytes_;
+};
+
+// OptimiseOptions::backend takes every render of a step (the main and sun views, the geometric terms, the
+// multi-scale refinement's novel view, RenderView) and changes nothing else: a run on a backend that is the CPU
+// rasterizer is the CPU run, bit for bit, through densification.
+TEST(TrainerBackend, EveryRenderRunsOnTheBackendAndTheRunIsTheCpusBitForBit) {
+  const auto truth = Patch(true, 1);
+  SceneModel init;
+  init.surfels = Patch(false, 2);
+  OptimiseOptions o = FastOptions();
+  o.iterations = 22;
+  o.densification.grad_threshold = 0;  // densify at 10 and 20
+  Trainer cpu(Views(truth), init, o, 6.0, 0.5);
+  CountingBackend backend;
+  o.backend = &backend;
+  Trainer other(Views(truth), init, o, 6.0, 0.5);
+  for (int it = 0; it < o.iterations; ++it) {
+    cpu.Step();
+    other.Step();
+  }
+  // Per step: the main and sun renders and the refinement's novel view, each with its backward.
+  EXPECT_GE(backend.renders.load(), 3 * o.iterations);
+  EXPECT_EQ(backend.backwards.load(), backend.renders.load());
+  ASSERT_EQ(cpu.model().surfels.size(), other.model().surfels.size());
+  EXPECT_GT(cpu.model().surfels.size(), init.surfels.size());
+  EXPECT_TRUE(cpu.model().surfels.means_in_tile == other.model().surfels.means_in_tile);
+  EXPECT_TRUE(cpu.model().surfels.opacity_logits == other.model().surfels.opacity_logits);
+  EXPECT_TRUE(cpu.model().surfels.features == other.model().surfels.features);
+  const int before = backend.renders.load();
+  EXPECT_EQ(cpu.RenderView(1).data, other.RenderView(1).data);
+  EXPECT_EQ(backend.renders.load(), before + 2);  // the view and its sun view
+  // Without shadows: one render and one backward of the training view, the novel view's.
+  OptimiseOptions flat = FastOptions();
+  flat.shadows = false;
+  flat.multiscale = false;
+  CountingBackend plain;
+  flat.backend = &plain;
+  Trainer t(Views(truth), init, flat, 6.0, 0.5);
+  for (int it = 0; it < 3; ++it) t.Step();
+  EXPECT_EQ(plain.renders.load(), 3);
+  EXPECT_EQ(plain.backwards.load(), 3);
+}
+
+// On a device backend the Trainer plans the memory of its largest step and refuses a tile that cannot fit, at its
+// construction (the start of the stage), naming compute.gpu_memory_gb; the CPU is never planned.
+TEST(TrainerBackend, RefusesATileWhosePlanExceedsTheDeviceMemory) {
+  SceneModel init;
+  init.surfels = Patch(false, 2);
+  const auto views = Views(Patch(true, 1));
+  OptimiseOptions o = FastOptions();
+  const CountingBackend small_device(true, std::size_t(1) << 20), large_device(true, std::size_t(64) << 30),
+      cpu_like(false, 0);
+  o.backend = &large_device;
+  const Trainer fits(views, init, o, 6.0, 0.5);
+  const DeviceMemoryPlan plan = fits.PlanDeviceMemory();
+  EXPECT_GT(plan.bytes, std::size_t(1) << 20);
+  EXPECT_EQ(plan.surfels, int(std::ceil(o.densification.max_growth * init.surfels.size())));
+  EXPECT_EQ(plan.view_width, 48);
+  EXPECT_GT(plan.sun_width, 48);  // the sun view is larger than the main view (sun_margin_factor)
+  o.backend = &small_device;
+  try {
+    Trainer t(views, init, o, 6.0, 0.5);
+    ADD_FAILURE() << "a 1 MiB device took the tile";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("compute.gpu_memory_gb"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("counting"), std::string::npos) << e.what();
+  }
+  o.backend = &large_device;
+  o.gpu_memory_gb = double(plan.bytes) / double(1ull << 30) / 2;  // the budget, not the free memory, binds
+  EXPECT_THROW(Trainer(views, init, o, 6.0, 0.5), Error);
+  o.backend = &cpu_like;  // no device: no plan, whatever the budget
+  EXPECT_NO_THROW(Trainer(views, init, o, 6.0, 0.5));
+  // Without densification the plan is for the surfels there are; the pseudo views of the refine stage count.
+  o.backend = &large_device;
+  o.gpu_memory_gb = 0;
+  o.densify = false;
+  Trainer still(views, init, o, 6.0, 0.5);
+  EXPECT_EQ(still.PlanDeviceMemory().surfels, init.surfels.size());
+  EXPECT_LT(still.PlanDeviceMemory().bytes, plan.bytes);
+  FixedRadiometryView big;
+  big.view = views[0];
+  big.view.camera.width = big.view.camera.height = 96;
+  big.view.target = splat::Image<float>(3, 96, 96, 0.5f);
+  still.SetExtraViews({big}, 1.0);
+  EXPECT_EQ(still.PlanDeviceMemory().view_width, 96);
 }
 
 }  // namespace

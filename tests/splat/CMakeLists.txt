@@ -2,6 +2,7 @@ satsplat_add_test(splat surfels SOURCES surfels_test.cc DEPS satsplat::splat)
 satsplat_add_test(splat camera SOURCES camera_test.cc DEPS satsplat::splat)
 satsplat_add_test(splat sun_camera SOURCES sun_camera_test.cc DEPS satsplat::splat)
 satsplat_add_test(splat rasterizer SOURCES rasterizer_test.cc DEPS satsplat::splat)
+satsplat_add_test(splat backend SOURCES backend_test.cc DEPS satsplat::splat)
 satsplat_add_test(splat rasterizer_grad SOURCES rasterizer_grad_test.cc DEPS satsplat::splat LABELS gradcheck)
 satsplat_add_test(splat image_formation SOURCES image_formation_test.cc DEPS satsplat::splat)
 satsplat_add_test(splat image_formation_grad SOURCES image_formation_grad_test.cc DEPS satsplat::splat

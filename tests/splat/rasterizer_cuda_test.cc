@@ -11,7 +11,10 @@
 #include <random>
 #include <stdexcept>
 #include <string>
+#include <tuple>
+#include <vector>
 
+#include "splat/bench.h"
 #include "splat/rasterizer.h"
 #include "splat/test_scenes.h"
 #include "test_main.h"
@@ -328,6 +331,51 @@ TEST(RasterizerCuda, SurfelsOffScreenRenderNothing) {
     EXPECT_EQ(stats.visible_count[static_cast<std::size_t>(i)], 0);
     EXPECT_EQ(stats.grad2d_norm_sum[static_cast<std::size_t>(i)], 0.0);
   }
+}
+
+// The memory plan (splat/backend.h) bounds what a forward keeps on the device, for the entries the binning made
+// (the CPU's count: the same binning), on a small and a city-sized workload.
+TEST(RasterizerCuda, MemoryPlanBoundsTheDeviceState) {
+  if (!CudaDeviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  for (const auto& [count, w, h] : {std::tuple{150, 50, 34}, std::tuple{100000, 512, 512}}) {
+    const CityScene city = MakeCityScene(count, w, h, satsplat::testing::TestSeed());
+    RenderState<float> cpu;
+    (void)Render(city.surfels, city.camera, Cpu(AllOutputs()), &cpu);
+    CudaRenderState st;
+    (void)RenderCuda(city.surfels, city.camera, AllOutputs(), &st);
+    const double entries_per_surfel = double(cpu.entries.size()) / count;
+    const RenderMemoryPlan plan = PlanRenderMemory(count, city.surfels.channels(), w, h, entries_per_surfel, true);
+    EXPECT_GE(plan.forward_bytes, st.DeviceBytes()) << count << " surfels";
+    EXPECT_LT(double(plan.forward_bytes), 3.0 * double(st.DeviceBytes())) << "the plan is a bound, not a guess";
+  }
+}
+
+// CudaBackend(0) through RenderOptions::backend is RenderCuda, and the parity of the CPU's Render holds there.
+TEST(RasterizerCuda, TheBackendInterfaceRendersOnTheDevice) {
+  if (!CudaDeviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  const AffineCamera cam = TestCamera(50, 34);
+  const Surfels<float> s = HardScene(cam, satsplat::testing::TestSeed()).Cast<float>();
+  RenderOptions o = AllOutputs();
+  o.backend = &CudaBackend(0);
+  RenderState<float> st;
+  const RenderOutputs<float> out = Render(s, cam, o, &st);
+  EXPECT_NE(st.device, nullptr);
+  EXPECT_EQ(st.backend, &CudaBackend(0));
+  ExpectOutputsMatch(out, Render(s, cam, Cpu(AllOutputs())), "backend");
+  RenderState<float> cpu_state;
+  (void)Render(s, cam, Cpu(AllOutputs()), &cpu_state);
+  const OutputGrads<float> og = RandomOutputGrads(out, satsplat::testing::TestSeed());
+  RenderGrads<float> dev, cpu;
+  dev.surfels.Resize(s.size(), s.channels());
+  dev.surfels.SetZero();
+  RenderBackwardAdd(s, cam, o, st, og, &dev.surfels, &dev.b);
+  RenderBackwardAdd(s, cam, Cpu(AllOutputs()), cpu_state, og, &dev.surfels, &dev.b);  // CPU + device
+  RenderBackward(s, cam, Cpu(AllOutputs()), cpu_state, og, &cpu);
+  cpu.surfels.means_in_tile *= 2.0f;
+  const auto flat = [](const auto& m) { return std::vector<float>(m.data(), m.data() + m.size()); };
+  EXPECT_LT(RelMaxError(flat(dev.surfels.means_in_tile), flat(cpu.surfels.means_in_tile)), kGradTol);
+  EXPECT_GT(CudaBackend(0).MemoryAvailableBytes(), std::size_t(0));
+  EXPECT_THROW(CudaBackend(CudaDeviceCount()), std::runtime_error);
 }
 
 }  // namespace

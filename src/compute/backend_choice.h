@@ -1,0 +1,38 @@
+#pragma once
+// compute.backend (auto | cpu | cuda) resolved to the rasterizer a run renders with (splat/backend.h):
+//   cpu   the CPU rasterizer;
+//   cuda  the rank's CUDA device (its bound GPU, else device 0), which must exist and pass the parity probe
+//         (compute/parity_probe.h): otherwise an Error at the start of the run, naming why;
+//   auto  (the default) cuda where the build has it, a device is visible and it passes the probe; else the CPU,
+//         with the reason in the log line.
+// What runs where on a device backend today: the rasterizer's forward and backward (the main, sun and
+// refinement renders); the image formation's per-pixel work, the losses and Adam stay on the CPU.
+
+#include <string>
+#include <string_view>
+
+#include "splat/backend.h"
+
+namespace satsplat::compute {
+
+enum class BackendChoice { kAuto, kCpu, kCuda };
+inline constexpr const char* kBackendChoices = "auto, cpu or cuda";
+
+// Error "expects auto, cpu or cuda, got '...'" for anything else.
+BackendChoice ParseBackendChoice(std::string_view text);
+std::string_view ToString(BackendChoice choice);
+
+// True when this build has the CUDA backend (SATSPLAT_CUDA found nvcc).
+bool CudaBackendBuilt();
+
+struct SelectedBackend {
+  const splat::RasterBackend* raster = nullptr;  // never null: CpuBackend() or a device's
+  std::string description;                       // for the log: what was chosen and why
+};
+
+// The backend for `choice`. gpu_device: the rank's bound device (cluster::BindGpu, an index into
+// CUDA_VISIBLE_DEVICES), -1 when none is bound (a single-process run: device 0 when one is visible).
+// Error for cuda when the build has no CUDA backend, no device is visible, or the device fails the probe.
+SelectedBackend SelectBackend(BackendChoice choice, int gpu_device);
+
+}  // namespace satsplat::compute
