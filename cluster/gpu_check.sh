@@ -1,27 +1,42 @@
 #!/usr/bin/env bash
-# The CUDA backend's check on a machine with a GPU, in one go: build the CUDA targets, run the parity tests
-# (ctest label `cuda`: every one must pass, none skip), the parity probe that compute.backend = cuda runs, then
-# the rasterizer benchmark on the CPU and on the device in the same run (`bench raster --backend`), and print
-# what docs/benchmarks.md records (the card, the driver, the tests' results and times, both benchmark tables). Usage: bash cluster/gpu_check.sh [BUILD_DIR] (default build-gpu).
-# Results also go to $OUT (when set: the device machine's output folder) as gpu_check.log. Needs the
-# project's build dependencies on that machine (cluster/install-deps.sh); not yet run on a device.
+# The CUDA backend's check on a GPU machine, in one go (docs/benchmarks.md, "Compute backends"):
+#   here, once:        bash cluster/gpu_check.sh --prepare   (copies Eigen and GoogleTest into .gpu-deps/, ignored)
+#   on the device:     bash cluster/gpu_check.sh             (carry .gpu-deps; about 3 minutes on 16 cores)
+# Builds cluster/gpu_check/ (src/splat on both backends and the parity probe; needs only CUDA, CMake, ninja and a
+# C++ compiler, as the lent machines have), runs the CUDA parity tests (every one must pass, none skip), then
+# gpu_bench: the parity probe of compute.backend = cuda and the rasterizer benchmark on the device and on the CPU
+# in the same run. The card, the driver, the results and the times go to stdout and to $OUT/gpu_check.log (when
+# $OUT is set: the device machine's output folder). Not yet run on a device.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-build=${1:-build-gpu}
+deps=.gpu-deps
+if [[ "${1:-}" == "--prepare" ]]; then
+  rm -rf "$deps"
+  mkdir -p "$deps"
+  cp -r /usr/include/eigen3 "$deps/eigen3"
+  cp -r /usr/src/googletest "$deps/googletest"
+  du -sh "$deps"
+  exit 0
+fi
+[[ -f "$deps/eigen3/Eigen/Core" && -f "$deps/googletest/CMakeLists.txt" ]] ||
+  { echo "gpu_check: no $deps (run bash cluster/gpu_check.sh --prepare here and carry $deps)" >&2; exit 1; }
+build=${BUILD_DIR:-/tmp/satsplat-gpu-check}
 log=${OUT:-/tmp}/gpu_check.log
 exec > >(tee "$log") 2>&1
 date -u
+git log -1 --format='commit %h %s' 2>/dev/null || true
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
-cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release -DSATSPLAT_CUDA=ON > /dev/null
-cmake --build "$build" -j"$(nproc)" --target splat_rasterizer_cuda_test compute_backend_choice_test satsplat
-"$build/tests/splat/splat_rasterizer_cuda_test" --gtest_brief=0
+nvcc --version | tail -2
+# sm_90 (H100, H200) unless CUDA_ARCH says otherwise: one architecture halves nvcc's time.
+cmake -S cluster/gpu_check -B "$build" -G Ninja -DEIGEN_DIR="$PWD/$deps/eigen3" -DGTEST_DIR="$PWD/$deps/googletest" \
+  -DCMAKE_CUDA_ARCHITECTURES="${CUDA_ARCH:-90}" > /dev/null
+time cmake --build "$build" -j"$(nproc)"
+"$build/rasterizer_cuda_test" --gtest_brief=0 | tee "$build/tests.txt"
 # A skipped test here means the device was not usable: a failure of the check, not a pass.
-if "$build/tests/splat/splat_rasterizer_cuda_test" 2>&1 | grep -q "SKIPPED"; then
+if grep -q "SKIPPED" "$build/tests.txt"; then
   echo "gpu_check: the CUDA tests skipped: no usable device" >&2
   exit 1
 fi
 echo "gpu_check: the CUDA parity tests pass"
-"$build/tests/compute/compute_backend_choice_test" --gtest_brief=0
-"$build/cluster/satsplat" bench raster --backend cuda --repeats 7 --no-dense
-"$build/cluster/satsplat" bench raster --backend cpu --repeats 7 --no-dense
+OMP_NUM_THREADS=2 "$build/gpu_bench" 9
 echo "gpu_check: done"

@@ -79,10 +79,18 @@ SelectedBackend SelectBackend(BackendChoice choice, int gpu_device) {
     s.description = "cpu (compute.backend = cpu)";
     return s;
   }
+  if (choice == BackendChoice::kAuto && !kCudaBackendVerified) {
+    s.description = CudaBackendBuilt()
+                        ? "cpu (compute.backend = auto: the CUDA backend is built but not yet verified on a GPU; "
+                          "compute.backend = cuda uses it)"
+                        : "cpu (compute.backend = auto: this build has no CUDA backend)";
+    return s;
+  }
   std::string why;
   if (const splat::RasterBackend* cuda = CudaOrWhy(gpu_device, &why)) {
     s.raster = cuda;
-    s.description = fmt::format("{} (compute.backend = {}; parity probe passed)", cuda->name(), ToString(choice));
+    s.description = fmt::format("{} (compute.backend = {}; parity probe passed{})", cuda->name(), ToString(choice),
+                                kCudaBackendVerified ? "" : "; the CUDA backend is not yet verified on a GPU");
     return s;
   }
   if (choice == BackendChoice::kCuda) Fail("compute.backend = cuda: {}", why);

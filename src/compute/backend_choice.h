@@ -3,8 +3,9 @@
 //   cpu   the CPU rasterizer;
 //   cuda  the rank's CUDA device (its bound GPU, else device 0), which must exist and pass the parity probe
 //         (compute/parity_probe.h): otherwise an Error at the start of the run, naming why;
-//   auto  (the default) cuda where the build has it, a device is visible and it passes the probe; else the CPU,
-//         with the reason in the log line.
+//   auto  (the default) the CPU while the CUDA backend is built but not yet verified on a GPU
+//         (kCudaBackendVerified); once verified, cuda where the build has it, a device is visible and it passes
+//         the probe, else the CPU. The log line says which and why.
 // What runs where on a device backend today: the rasterizer's forward and backward (the main, sun and
 // refinement renders); the image formation's per-pixel work, the losses and Adam stay on the CPU.
 
@@ -17,6 +18,9 @@ namespace satsplat::compute {
 
 enum class BackendChoice { kAuto, kCpu, kCuda };
 inline constexpr const char* kBackendChoices = "auto, cpu or cuda";
+// Whether the CUDA backend has passed its parity suite on a GPU (cluster/gpu_check.sh; docs/benchmarks.md,
+// "Compute backends"). Until it has, auto keeps the CPU and cuda says, in its log line, that it is unverified.
+inline constexpr bool kCudaBackendVerified = false;
 
 // Error "expects auto, cpu or cuda, got '...'" for anything else.
 BackendChoice ParseBackendChoice(std::string_view text);

@@ -1,11 +1,10 @@
 #include "compute/parity_probe.h"
 
-#include <fmt/format.h>
-
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <exception>
 #include <random>
 #include <string>
@@ -13,6 +12,15 @@
 
 namespace satsplat::compute {
 namespace {
+
+// printf-style formatting: the probe also builds where fmt is not installed (cluster/gpu_check: the GPU machines).
+template <typename... Args>
+std::string Printf(const char* format, Args... args) {
+  const int n = std::snprintf(nullptr, 0, format, args...);
+  std::string s(std::size_t(std::max(n, 0)), '\0');
+  std::snprintf(s.data(), s.size() + 1, format, args...);
+  return s;
+}
 
 // The probe's view: 40 x 36 px (three partial tiles across), about 1 m a pixel, oblique and skewed.
 constexpr int kProbeWidth = 40, kProbeHeight = 36;
@@ -72,7 +80,7 @@ bool ComparePlanes(const Planes& got, const Planes& want, const char* what, doub
   for (int k = 0; k < 6; ++k) {
     if (g[k]->data.size() != w[k]->data.size()) {
       *failure =
-          fmt::format("{} '{}' has {} values, the CPU's {}", what, names[k], g[k]->data.size(), w[k]->data.size());
+          Printf("%s '%s' has %zu values, the CPU's %zu", what, names[k], g[k]->data.size(), w[k]->data.size());
       return false;
     }
     *worst = std::max(*worst, RelMaxError(g[k]->data.data(), w[k]->data.data(), w[k]->data.size()));
@@ -122,11 +130,11 @@ ProbeResult ProbeParity(const splat::RasterBackend& backend) {
     return r;
   }
   if (r.output_error > kProbeOutputTolerance) {
-    r.failure = fmt::format("outputs differ from the CPU's by {:.2e} (relative; at most {:.0e})", r.output_error,
-                            kProbeOutputTolerance);
+    r.failure = Printf("outputs differ from the CPU's by %.2e (relative; at most %.0e)", r.output_error,
+                       kProbeOutputTolerance);
   } else if (r.grad_error > kProbeGradTolerance) {
-    r.failure = fmt::format("gradients differ from the CPU's by {:.2e} (relative; at most {:.0e})", r.grad_error,
-                            kProbeGradTolerance);
+    r.failure = Printf("gradients differ from the CPU's by %.2e (relative; at most %.0e)", r.grad_error,
+                       kProbeGradTolerance);
   }
   r.passed = r.failure.empty();
   return r;

@@ -26,6 +26,15 @@ class Cpu final : public RasterBackend {
 
 constexpr std::size_t kFloat = sizeof(float), kInt = sizeof(int), kKey = sizeof(std::uint64_t);
 
+// CUB's scratch for a radix sort of `items` (key, value) pairs of `pair_bytes` through separate input and output
+// arrays (DeviceRadixSort::SortPairs without DoubleBuffer): a spare copy of keys and values, a look-back record
+// of at most a byte per item (1 KiB per tile of >= 1,024 items), and the per-pass bins and alignment, bounded by
+// kCubFixedScratchBytes.
+constexpr std::size_t kCubFixedScratchBytes = 64 << 10;
+std::size_t CubScratchBound(std::size_t items, std::size_t pair_bytes) {
+  return items * (pair_bytes + 1) + kCubFixedScratchBytes;
+}
+
 }  // namespace
 
 const RasterBackend& CpuBackend() {
@@ -43,10 +52,11 @@ RenderMemoryPlan PlanRenderMemory(int surfels, int channels, int width, int heig
                             static_cast<std::size_t>((std::max(height, 0) + kTileSize - 1) / kTileSize);
   const std::size_t stride = static_cast<std::size_t>(kProjectedGradSize) + c;
   RenderMemoryPlan plan;
-  // Surfels (means 3, quats 4, log-scales 2, logit 1, features C), projection, pixel rect, tile count and offsets.
-  plan.forward_bytes += n * ((10 + c) * kFloat + sizeof(ProjectedSurfel<float>) + 4 * kInt + 2 * kInt);
-  // Sort keys in and out, values in and out (the entries' surfels), CUB's scratch as large as keys and values.
-  plan.forward_bytes += e * (2 * kKey + 2 * kInt + kKey + kInt);
+  // Surfels (means 3, quats 4, log-scales 2, logit 1, features C), projection, pixel rect (4 ints), tile counts
+  // and their offsets (n + 1 each).
+  plan.forward_bytes += n * ((10 + c) * kFloat + sizeof(ProjectedSurfel<float>) + 4 * kInt + 2 * kInt) + 2 * kInt;
+  // Sort keys in and out, values in and out (the entries' surfels), and the one scratch of the scan and the sort.
+  plan.forward_bytes += e * (2 * kKey + 2 * kInt) + CubScratchBound(e, kKey + kInt) + n;
   plan.forward_bytes += tiles * 2 * kInt;
   // Per pixel: final transmittance, contributor count, median rank, W1 and W2, every output plane (C + 7).
   plan.forward_bytes += px * (kFloat + 2 * kInt + 2 * kFloat + (c + 7) * kFloat);
@@ -54,7 +64,7 @@ RenderMemoryPlan PlanRenderMemory(int surfels, int channels, int width, int heig
   // and their per-surfel sort (iota, keys, values, scratch), the gradients with dL/dx0 (12 + C per surfel).
   plan.backward_bytes += px * (c + 7) * kFloat;
   plan.backward_bytes += n * stride * kFloat;
-  if (deterministic) plan.backward_bytes += e * (stride * kFloat + 3 * kInt + 2 * kInt);
+  if (deterministic) plan.backward_bytes += e * (stride * kFloat + 3 * kInt) + CubScratchBound(e, 2 * kInt);
   plan.backward_bytes += n * (12 + c) * kFloat;
   return plan;
 }

@@ -41,7 +41,8 @@ const RasterBackend& CpuBackend();
 
 // Entries (surfel, 16x16 tile) per surfel that a plan assumes when it has no render to count them from: a surfel
 // whose pixel box spans at most 16 px overlaps at most 2 x 2 tiles. The city workloads of `satsplat bench
-// raster` count 2.4-3.3 (docs/benchmarks.md, "Compute backends").
+// raster` count 2.4-3.3 (docs/benchmarks.md, "Compute backends"). An assumption, not a bound: large surfels
+// (early in training, coarse sun views) cover more tiles.
 inline constexpr double kPlannedEntriesPerSurfel = 4.0;
 
 // Device bytes of one render on a device backend (rasterizer_cuda.cu's buffers, the largest CUB scratch counted

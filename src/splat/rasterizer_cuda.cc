@@ -102,6 +102,9 @@ void RenderBackwardCuda(const Surfels<float>& surfels, const AffineCamera& camer
   }
   const cuda_detail::DeviceState& device = *state.impl()->device;
   const cuda_detail::StateInfo info = cuda_detail::Info(device);
+  if (!info.valid) {
+    throw std::invalid_argument("splat::RenderBackwardCuda: the state's forward did not finish (it failed)");
+  }
   if (info.count != n || info.channels != channels) {
     throw std::invalid_argument("splat::RenderBackwardCuda: state does not belong to these surfels");
   }
@@ -175,7 +178,14 @@ class Cuda final : public RasterBackend {
   RenderOutputs<float> Render(const Surfels<float>& surfels, const AffineCamera& camera,
                               const RenderOptions& options, RenderState<float>* state) const override {
     cuda_detail::SelectDevice(device_);
-    auto cuda_state = std::make_shared<CudaRenderState>();
+    // The state's device buffers are reused when this backend filled it and nobody else holds them (a render
+    // loop that keeps its state allocates once); otherwise a fresh one.
+    std::shared_ptr<CudaRenderState> cuda_state;
+    if (state->backend == this && state->device != nullptr && state->device.use_count() == 1) {
+      cuda_state = std::static_pointer_cast<CudaRenderState>(state->device);
+    } else {
+      cuda_state = std::make_shared<CudaRenderState>();
+    }
     RenderOutputs<float> out = RenderCuda(surfels, camera, options, cuda_state.get());
     state->device = std::move(cuda_state);
     return out;

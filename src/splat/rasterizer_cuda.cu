@@ -104,6 +104,9 @@ struct DeviceRect {
 }  // namespace
 
 struct DeviceState {
+  // False from the start of a forward until it has finished: a forward that failed part-way (a cudaMalloc out of
+  // memory) leaves a state that no backward may read.
+  bool valid = false;
   int n = 0, channels = 0, width = 0, height = 0, tiles_x = 0, tiles_y = 0, entries = 0;
   PairCamera<float> camera{};
   bool features = false, distortion = false;
@@ -138,6 +141,7 @@ std::size_t StateBytes(const DeviceState& s) {
 
 StateInfo Info(const DeviceState& s) {
   StateInfo info;
+  info.valid = s.valid;
   info.count = s.n;
   info.channels = s.channels;
   info.width = s.width;
@@ -650,6 +654,7 @@ void Forward(const SurfelArrays& surfels, const PairCamera<float>& camera, int w
              const OutputRequest& request, const ImagePointers<float>& out, DeviceStatePtr* state) {
   if (*state == nullptr) state->reset(new DeviceState());
   DeviceState& st = **state;
+  st.valid = false;
   const int n = surfels.count, channels = surfels.channels;
   st.n = n;
   st.channels = channels;
@@ -761,6 +766,7 @@ void Forward(const SurfelArrays& surfels, const PairCamera<float>& camera, int w
   if (request.distortion) Download(out.distortion, fp.out_distortion, npix * sizeof(float));
   if (request.median) Download(out.median, fp.out_median, npix * sizeof(float));
   Check(cudaDeviceSynchronize(), "forward");
+  st.valid = true;
 }
 
 void Backward(const DeviceState& st, const ImagePointers<const float>& og, bool deterministic,

@@ -32,7 +32,9 @@ int CudaDeviceCount();
 // Device `device` (0 .. CudaDeviceCount() - 1) as a RasterBackend (splat/backend.h), named "cuda:<device>": its
 // Render and BackwardAdd select the device on the calling thread (cudaSetDevice) and run RenderCuda and
 // RenderBackwardCuda, with the CUDA state in RenderState::device; MemoryAvailableBytes is the device's free
-// memory. A process-wide object per device; std::runtime_error when the device does not exist.
+// memory. A state this backend filled, held by no one else, keeps its device buffers for the next render
+// (they only grow: a state reused across views of different sizes holds the largest). A process-wide object per
+// device; std::runtime_error when the device does not exist.
 const RasterBackend& CudaBackend(int device);
 
 // What RenderCuda keeps on the device for RenderBackwardCuda (opaque; movable, not copyable).

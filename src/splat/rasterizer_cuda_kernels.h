@@ -80,6 +80,7 @@ void Backward(const DeviceState& state, const ImagePointers<const float>& og, bo
 // What the state's forward was: surfel count, channels, image size and whether features and the distortion's
 // W1, W2 were rendered (RenderBackwardCuda's checks).
 struct StateInfo {
+  bool valid = false;  // the forward finished (a failed one leaves the state unusable)
   int count = 0, channels = 0, width = 0, height = 0;
   bool features = false, distortion = false;
 };

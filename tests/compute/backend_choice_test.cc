@@ -27,15 +27,20 @@ TEST(BackendChoice, ParsesItsThreeValuesAndNamesThemOtherwise) {
   }
 }
 
+// Until the CUDA backend is verified on a GPU, auto is the CPU on every machine, and says why.
 TEST(BackendChoice, CpuIsTheCpuAndAutoSaysWhyItFellBack) {
   const SelectedBackend cpu = SelectBackend(BackendChoice::kCpu, -1);
   EXPECT_EQ(cpu.raster, &splat::CpuBackend());
   const SelectedBackend a = SelectBackend(BackendChoice::kAuto, -1);
   ASSERT_NE(a.raster, nullptr);
-  if (a.raster->on_device()) {
+  if (!kCudaBackendVerified) {
+    EXPECT_EQ(a.raster, &splat::CpuBackend());
+    EXPECT_NE(a.description.find(CudaBackendBuilt() ? "not yet verified on a GPU" : "no CUDA backend"),
+              std::string::npos)
+        << a.description;
+  } else if (a.raster->on_device()) {
     EXPECT_NE(a.description.find("parity probe passed"), std::string::npos) << a.description;
   } else {
-    // No device here (or no CUDA in the build): the CPU, and the reason.
     EXPECT_EQ(a.raster, &splat::CpuBackend());
     EXPECT_NE(a.description.find(CudaBackendBuilt() ? "no CUDA device" : "no CUDA backend"), std::string::npos)
         << a.description;
@@ -43,8 +48,13 @@ TEST(BackendChoice, CpuIsTheCpuAndAutoSaysWhyItFellBack) {
 }
 
 TEST(BackendChoice, CudaWithoutADeviceIsAnErrorAtTheStart) {
-  const SelectedBackend a = SelectBackend(BackendChoice::kAuto, -1);
-  if (a.raster->on_device()) GTEST_SKIP() << "a CUDA device is visible: " << a.description;
+  if (CudaBackendBuilt()) {
+    try {
+      const SelectedBackend c = SelectBackend(BackendChoice::kCuda, -1);
+      GTEST_SKIP() << "a CUDA device is visible: " << c.description;
+    } catch (const Error&) {
+    }
+  }
   try {
     (void)SelectBackend(BackendChoice::kCuda, -1);
     ADD_FAILURE() << "cuda without a device was accepted";

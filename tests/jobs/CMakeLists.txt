@@ -12,3 +12,8 @@ satsplat_add_test(jobs refine_stage SOURCES refine_stage_test.cc DEPS satsplat::
                   nlohmann_json::nlohmann_json LABELS e2e)
 target_compile_definitions(jobs_refine_stage_test PRIVATE SATSPLAT_EXE="$<TARGET_FILE:satsplat>")
 add_dependencies(jobs_refine_stage_test satsplat)
+# The tile job on the CUDA backend against the CPU (skipped where there is no device).
+if(SATSPLAT_HAVE_CUDA)
+  satsplat_add_test(jobs tile_job_cuda SOURCES tile_job_cuda_test.cc DEPS satsplat::jobs satsplat::synth
+                    satsplat::io satsplat::compute LABELS e2e cuda)
+endif()

@@ -5,3 +5,9 @@ satsplat_add_test(optim densify SOURCES densify_test.cc DEPS satsplat::optim)
 satsplat_add_test(optim multiscale SOURCES multiscale_test.cc DEPS satsplat::optim)
 satsplat_add_test(optim trainer_state SOURCES trainer_state_test.cc DEPS satsplat::optim)
 satsplat_add_test(optim geometry_grad SOURCES geometry_grad_test.cc DEPS satsplat::optim LABELS gradcheck)
+
+# The trainer on the CUDA backend against the CPU (skipped where there is no device).
+if(SATSPLAT_HAVE_CUDA)
+  satsplat_add_test(optim trainer_cuda SOURCES trainer_cuda_test.cc DEPS satsplat::optim satsplat::splat_cuda
+                    LABELS cuda)
+endif()

@@ -93,7 +93,7 @@ TEST(Backend, RenderMemoryPlanScalesWithSurfelsEntriesAndPixels) {
   const auto bwd = [](int n, int c, int w, int h, double e, bool det) {
     return PlanRenderMemory(n, c, w, h, e, det).backward_bytes;
   };
-  EXPECT_EQ(PlanRenderMemory(0, 3, 0, 0, 4, true).Peak(), 0u);
+  EXPECT_LT(PlanRenderMemory(0, 3, 0, 0, 4, true).Peak(), std::size_t(1) << 20);  // CUB's fixed scratch only
   const std::size_t f1 = fwd(1000, 3, 64, 64, 2, true), f2 = fwd(2000, 3, 64, 64, 2, true),
                     f3 = fwd(3000, 3, 64, 64, 2, true);
   EXPECT_GT(f2, f1);

@@ -15,7 +15,9 @@
 #include <vector>
 
 #include "splat/bench.h"
+#include "splat/image_formation.h"
 #include "splat/rasterizer.h"
+#include "splat/sun_camera.h"
 #include "splat/test_scenes.h"
 #include "test_main.h"
 
@@ -376,6 +378,52 @@ TEST(RasterizerCuda, TheBackendInterfaceRendersOnTheDevice) {
   EXPECT_LT(RelMaxError(flat(dev.surfels.means_in_tile), flat(cpu.surfels.means_in_tile)), kGradTol);
   EXPECT_GT(CudaBackend(0).MemoryAvailableBytes(), std::size_t(0));
   EXPECT_THROW(CudaBackend(CudaDeviceCount()), std::runtime_error);
+}
+
+// The fraction of values of `a` farther than `tol` x max |b| from `b`'s: a shadow threshold or a median rank that
+// float rounding moves changes a few pixels a lot, which a max error cannot tell from a wrong kernel.
+template <typename V>
+double FractionDiffering(const V& a, const V& b, double tol) {
+  double scale = 0;
+  for (std::size_t k = 0; k < std::size_t(b.size()); ++k) scale = std::max(scale, std::abs(double(b.data()[k])));
+  if (b.size() == 0) return 0;
+  std::size_t off = 0;
+  for (std::size_t k = 0; k < std::size_t(b.size()); ++k)
+    off += std::abs(double(a.data()[k]) - double(b.data()[k])) > tol * scale;
+  return double(off) / double(b.size());
+}
+
+// The shadowed image formation with both renders on the device (ImageFormationOptions::backend) against the CPU:
+// R, V and the sun render, and the surfel gradients of a loss on R and V.
+TEST(RasterizerCuda, ImageFormationMatchesCpu) {
+  if (!CudaDeviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  const AffineCamera main = TestCamera(64, 48);
+  const AffineCamera sun = MakeSunCamera(main, Eigen::Vector3d(0.5, 0.3, 0.81).normalized(), 8);
+  SceneOptions so;
+  so.count = 400;
+  so.channels = 3;
+  const Surfels<float> s = RandomScene(main, so, satsplat::testing::TestSeed()).Cast<float>();
+  Radiometry rad;
+  rad.ambient = Eigen::Vector3d(0.4, 0.45, 0.5);
+  ImageFormationOptions cpu_o;
+  ImageFormationOptions gpu_o = cpu_o;
+  gpu_o.backend = &CudaBackend(0);
+  const SatelliteView<float> cpu = RenderSatelliteView(s, main, sun, rad, cpu_o);
+  const SatelliteView<float> gpu = RenderSatelliteView(s, main, sun, rad, gpu_o);
+  EXPECT_LT(FractionDiffering(gpu.rendered.data, cpu.rendered.data, 1e-3), 0.005);
+  EXPECT_LT(FractionDiffering(gpu.visibility.data, cpu.visibility.data, 1e-3), 0.005);
+  EXPECT_LT(FractionDiffering(gpu.sun_altitude.data, cpu.sun_altitude.data, 1e-3), 0.005);
+  Image<float> dR = cpu.rendered, dV = cpu.visibility;
+  for (std::size_t k = 0; k < dR.data.size(); ++k) dR.data[k] = float(k % 5) * 0.1f - 0.2f;
+  for (std::size_t k = 0; k < dV.data.size(); ++k) dV.data[k] = float(k % 3) * 0.1f - 0.1f;
+  SatelliteViewGrads<float> gc, gg;
+  RenderSatelliteViewBackward(s, main, sun, rad, cpu_o, cpu, dR, dV, &gc);
+  RenderSatelliteViewBackward(s, main, sun, rad, gpu_o, gpu, dR, dV, &gg);
+  EXPECT_LT(FractionDiffering(gg.surfels.means_in_tile, gc.surfels.means_in_tile, 1e-3), 0.01);
+  EXPECT_LT(FractionDiffering(gg.surfels.features, gc.surfels.features, 1e-3), 0.01);
+  EXPECT_LT(FractionDiffering(gg.surfels.opacity_logits, gc.surfels.opacity_logits, 1e-3), 0.01);
+  EXPECT_LT((gg.ambient - gc.ambient).cwiseAbs().maxCoeff(),
+            1e-3 * std::max(1.0, gc.ambient.cwiseAbs().maxCoeff()));
 }
 
 }  // namespace

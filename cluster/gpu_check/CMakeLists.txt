@@ -1,0 +1,53 @@
+# The CUDA backend's check as a project of its own, for a GPU machine that has CUDA, CMake, ninja and a C++
+# compiler but none of satsplat's other dependencies and no package registry (the lent device machines). Eigen
+# and GoogleTest come as source folders (EIGEN_DIR, GTEST_DIR; `bash cluster/gpu_check.sh --prepare` copies
+# Debian's into .gpu-deps/). Builds src/splat on both backends, the parity probe of src/compute, the CUDA parity
+# tests of tests/splat and gpu_bench (the probe and `bench raster` on both backends). The suites that need the
+# whole project (tests/optim/trainer_cuda_test.cc, tests/jobs/tile_job_cuda_test.cc) build with the project.
+cmake_minimum_required(VERSION 3.22)
+project(satsplat_gpu_check LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CUDA_STANDARD 17)
+set(CMAKE_CUDA_STANDARD_REQUIRED ON)
+# Before CUDA is enabled, which would otherwise pick nvcc's default (sm_75, without the warp reductions used).
+if(NOT DEFINED CMAKE_CUDA_ARCHITECTURES)
+  set(CMAKE_CUDA_ARCHITECTURES "80;90")
+endif()
+enable_language(CUDA)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+set(EIGEN_DIR "" CACHE PATH "Eigen's include folder (holding Eigen/Core)")
+set(GTEST_DIR "" CACHE PATH "GoogleTest's source folder (holding googletest/ and googlemock/)")
+if(NOT EXISTS "${EIGEN_DIR}/Eigen/Core" OR NOT EXISTS "${GTEST_DIR}/CMakeLists.txt")
+  message(FATAL_ERROR "gpu_check needs -DEIGEN_DIR=... and -DGTEST_DIR=... (bash cluster/gpu_check.sh --prepare)")
+endif()
+
+get_filename_component(ROOT "${CMAKE_CURRENT_SOURCE_DIR}/../.." ABSOLUTE)
+find_package(OpenMP REQUIRED)
+find_package(CUDAToolkit REQUIRED)
+set(INSTALL_GTEST OFF CACHE BOOL "" FORCE)
+add_subdirectory("${GTEST_DIR}" googletest EXCLUDE_FROM_ALL)
+
+add_library(check_splat STATIC
+  ${ROOT}/src/splat/camera.cc ${ROOT}/src/splat/surfels.cc ${ROOT}/src/splat/rasterizer.cc
+  ${ROOT}/src/splat/backend.cc ${ROOT}/src/splat/sun_camera.cc ${ROOT}/src/splat/image_formation.cc
+  ${ROOT}/src/splat/bench.cc
+  ${ROOT}/src/splat/rasterizer_cuda.cc ${ROOT}/src/splat/rasterizer_cuda.cu ${ROOT}/src/splat/pair_math_cuda.cu
+  ${ROOT}/src/compute/parity_probe.cc)
+target_include_directories(check_splat PUBLIC ${ROOT}/src ${ROOT} ${EIGEN_DIR})
+target_link_libraries(check_splat PUBLIC OpenMP::OpenMP_CXX CUDA::cudart)
+set_target_properties(check_splat PROPERTIES CUDA_RUNTIME_LIBRARY Shared)
+# As the project's build (src/splat/CMakeLists.txt): no fused multiply-adds on the device.
+target_compile_options(check_splat PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--fmad=false>)
+
+add_executable(rasterizer_cuda_test ${ROOT}/tests/splat/rasterizer_cuda_test.cc ${ROOT}/tests/test_main.cc)
+target_include_directories(rasterizer_cuda_test PRIVATE ${ROOT}/tests)
+target_compile_definitions(rasterizer_cuda_test PRIVATE SATSPLAT_TEST_DATA_DIR="${ROOT}/tests/data"
+                                                        SATSPLAT_BINARY_DIR="${PROJECT_BINARY_DIR}")
+target_link_libraries(rasterizer_cuda_test PRIVATE check_splat gtest gmock)
+
+add_executable(gpu_bench gpu_bench.cc)
+target_link_libraries(gpu_bench PRIVATE check_splat)
