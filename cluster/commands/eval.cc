@@ -64,6 +64,7 @@ struct ImagesArgs {
   int gpu = -1;
   double request_timeout_s = worker::kDefaultRequestTimeoutSeconds;
   bool unbiased_mmd = false;
+  bool cw_ssim_levels = false;
 };
 
 // A worker's `embed` of a scored image: the protocol input is its RGB (grey repeated) and an alpha of its valid
@@ -93,6 +94,7 @@ void RunEvalImages(const ImagesArgs& a) {
   if (!a.pred_features.empty()) in.pred_features = fs::path(a.pred_features);
   if (!a.ref_features.empty()) in.ref_features = fs::path(a.ref_features);
   if (!a.lpips.empty()) in.lpips_weights = fs::path(a.lpips);
+  in.cw_ssim_levels = a.cw_ssim_levels;
   eval::MmdOptions mmd;
   if (a.unbiased_mmd) mmd.estimator = eval::MmdEstimator::kUnbiased;
   std::unique_ptr<worker::WorkerClient> client;
@@ -182,6 +184,8 @@ void RegisterEvalCommand(CLI::App& app) {
   images->add_option("--embed-worker", ia->embed_worker,
                      "A model worker with the 'embed' op (e.g. \"python -m satsplat_worker --backend clip\"): "
                      "FID-CLIP and CMMD from its embeddings of every scored prediction and reference");
+  images->add_flag("--cw-ssim-levels", ia->cw_ssim_levels,
+                   "Also CW-SSIM per pyramid level with the energy ratio pred / ref (JSON; docs/eval.md)");
   images->add_option("--embed-model", ia->embed_model, "The embed worker's model folder (passed as --model DIR)");
   images->add_option("--embed-log", ia->embed_log, "Append the embed worker's stderr to this file");
   images->add_option("--gpu", ia->gpu, "GPU for the embed worker (its CUDA_VISIBLE_DEVICES; -1: none set)")

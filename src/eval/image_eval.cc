@@ -200,7 +200,7 @@ ImageEvalReport EvaluateImageFolders(const ImageEvalInputs& inputs, const ImageM
     if (std::count(valid.begin(), valid.end(), 1) == 0) {
       FailFile(pred_path.string(), "no pixel is valid in both the prediction and its reference (nodata or mask)");
     }
-    NamedImageScores scored{name, ScoreImage(pred.image, ref.image, valid, options), std::nullopt};
+    NamedImageScores scored{name, ScoreImage(pred.image, ref.image, valid, options), std::nullopt, {}};
     if (lpips) {
       CheckAllocation(pred_path.string(), LpipsWorkingBytes(pred.image.width, pred.image.height), "LPIPS");
       try {
@@ -211,6 +211,7 @@ ImageEvalReport EvaluateImageFolders(const ImageEvalInputs& inputs, const ImageM
         FailFile(pred_path.string(), "{}", e.what());
       }
     }
+    if (inputs.cw_ssim_levels) scored.cw_ssim_levels = CwSsimLevels(pred.image, ref.image, valid, options.cw_ssim);
     report.images.push_back(std::move(scored));
     if (inputs.embed) {
       embed(pred, valid, pred_path, pred_embeddings);
@@ -234,6 +235,17 @@ ImageEvalReport EvaluateImageFolders(const ImageEvalInputs& inputs, const ImageM
     std::vector<double> values;
     for (const NamedImageScores& s : report.images) values.push_back(*s.lpips);
     report.mean_lpips = MeanOf(values);
+  }
+  if (inputs.cw_ssim_levels) {
+    report.mean_cw_ssim_levels.resize(std::size_t(options.cw_ssim.levels));
+    for (std::size_t l = 0; l < report.mean_cw_ssim_levels.size(); ++l) {
+      std::vector<double> index, ratio;
+      for (const NamedImageScores& s : report.images) {
+        index.push_back(s.cw_ssim_levels[l].index);
+        ratio.push_back(s.cw_ssim_levels[l].energy_ratio);
+      }
+      report.mean_cw_ssim_levels[l] = {MeanOf(index), MeanOf(ratio)};
+    }
   }
 
   // The two embedding sets: from the feature files or from `embed`.
@@ -264,17 +276,27 @@ ImageEvalReport EvaluateImageFolders(const ImageEvalInputs& inputs, const ImageM
   return report;
 }
 
+nlohmann::json LevelsJson(const std::vector<CwSsimLevelScore>& levels) {
+  nlohmann::json out = nlohmann::json::array();
+  for (std::size_t l = 0; l < levels.size(); ++l)
+    out.push_back(
+        {{"level", l}, {"index", Number(levels[l].index)}, {"energy_ratio", Number(levels[l].energy_ratio)}});
+  return out;
+}
+
 nlohmann::json ToJson(const ImageEvalReport& report) {
   nlohmann::json images = nlohmann::json::array();
   for (const NamedImageScores& s : report.images) {
     nlohmann::json j = {{"name", s.name}};
     j.update(ScoresJson(s.scores));
     if (s.lpips) j["lpips"] = Number(*s.lpips);
+    if (!s.cw_ssim_levels.empty()) j["cw_ssim_levels"] = LevelsJson(s.cw_ssim_levels);
     j["valid_pixels"] = s.scores.valid_pixels;
     images.push_back(j);
   }
   nlohmann::json out = {{"images", images}, {"mean", ScoresJson(report.mean)}};
   if (report.mean_lpips) out["mean"]["lpips"] = Number(*report.mean_lpips);
+  if (!report.mean_cw_ssim_levels.empty()) out["mean"]["cw_ssim_levels"] = LevelsJson(report.mean_cw_ssim_levels);
   // The set metrics at the top and, as the per-image metrics' summary, in "mean" too.
   if (report.fid_clip) out["fid_clip"] = out["mean"]["fid_clip"] = Number(*report.fid_clip);
   if (report.cmmd) out["cmmd"] = out["mean"]["cmmd"] = Number(*report.cmmd);

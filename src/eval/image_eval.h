@@ -39,6 +39,9 @@ struct ImageEvalInputs {
   std::optional<std::filesystem::path> pred_features, ref_features;  // .npy, N x D each; both or neither
   // An LPIPS weights folder (eval/lpips.h, LoadLpipsNet): LPIPS per image and its mean.
   std::optional<std::filesystem::path> lpips_weights;
+  // CW-SSIM per pyramid level too (eval/image_metrics.h, CwSsimLevels): its index and energy ratio per image and
+  // their means, the diagnostic of a CW-SSIM that disagrees with PSNR and SSIM.
+  bool cw_ssim_levels = false;
   // Embeddings computed here instead of read from files (not with pred_features): called for every scored
   // prediction and its reference, in name order, with the image and its validity (the pixels valid in both);
   // returns one feature vector, the same length for every call (e.g. a model worker's `embed`).
@@ -58,15 +61,17 @@ inline ImageEvalInputs FolderPair(std::filesystem::path pred, std::filesystem::p
 struct NamedImageScores {
   std::string name;
   ImageScores scores;
-  std::optional<double> lpips;  // with ImageEvalInputs::lpips_weights
+  std::optional<double> lpips;                   // with ImageEvalInputs::lpips_weights
+  std::vector<CwSsimLevelScore> cw_ssim_levels;  // with ImageEvalInputs::cw_ssim_levels
 };
 
 struct ImageEvalReport {
   std::vector<NamedImageScores> images;  // sorted by name
   ImageScores mean;                      // mean of the per-image scores (NaN scores are left out)
   std::optional<double> mean_lpips;
-  std::optional<double> fid_clip;  // Frechet distance of the embeddings
-  std::optional<double> cmmd;      // scale * MMD^2 (CMMD)
+  std::vector<CwSsimLevelScore> mean_cw_ssim_levels;  // per level, the means over the images (NaN left out)
+  std::optional<double> fid_clip;                     // Frechet distance of the embeddings
+  std::optional<double> cmmd;                         // scale * MMD^2 (CMMD)
   std::int64_t pred_features = 0, ref_features = 0;
 };
 
@@ -78,7 +83,8 @@ struct ImageEvalReport {
 ImageEvalReport EvaluateImageFolders(const ImageEvalInputs& inputs, const ImageMetricOptions& options = {},
                                      const MmdOptions& mmd = {});
 
-// {"images": [{"name", "psnr_db", "psnr_hist_db", "ssim", "cw_ssim", "lpips"?, "valid_pixels"}, ...], "mean":
+// {"images": [{"name", "psnr_db", "psnr_hist_db", "ssim", "cw_ssim", "lpips"?, "cw_ssim_levels"?: [{"level",
+// "index", "energy_ratio"}, ...], "valid_pixels"}, ...], "mean":
 // {...},
 //  "fid_clip"?, "cmmd"?}; non-finite numbers are written as null; keys not computed are absent.
 nlohmann::json ToJson(const ImageEvalReport& report);

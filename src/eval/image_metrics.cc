@@ -161,7 +161,15 @@ std::vector<T> BoxMean(const std::vector<T>& in, int w, int h, int r, const Pixe
 
 // Sum of the CW-SSIM band means of one level and the number of bands with a valid window: the plain version,
 // complex filters applied by the generic separable correlation.
-void CwSsimLevelReference(const Level& level, const CwSsimOptions& o, double* band_sum, int* bands) {
+// What one pyramid level of one channel adds: the sum of its bands' mean indices and their count, and the sums
+// over its bands of the mean coefficient energy |c|^2 of pred and of ref over the scored coefficients.
+struct LevelScore {
+  double index_sum = 0;
+  int bands = 0;
+  double energy_pred = 0, energy_ref = 0;
+};
+
+void CwSsimLevelReference(const Level& level, const CwSsimOptions& o, LevelScore* score) {
   const double sigma = o.sigma_times_frequency / o.frequency;
   const int radius = static_cast<int>(std::ceil(kCwSsimKernelRadiusSigmas * sigma));
   const int half_window = o.window / 2;
@@ -197,11 +205,17 @@ void CwSsimLevelReference(const Level& level, const CwSsimOptions& o, double* ba
     }
     const std::vector<Complex> corr_mean = BoxMean(corr, level.w, level.h, half_window, where);
     const std::vector<double> energy_mean = BoxMean(energy, level.w, level.h, half_window, where);
-    double sum = 0;
+    double sum = 0, ex = 0, ey = 0;
     for (std::size_t i = 0; i < where.size(); ++i)
-      if (where[i]) sum += (2 * std::abs(corr_mean[i]) + o.k) / (energy_mean[i] + o.k);
-    *band_sum += sum / static_cast<double>(count);
-    ++*bands;
+      if (where[i]) {
+        sum += (2 * std::abs(corr_mean[i]) + o.k) / (energy_mean[i] + o.k);
+        ex += std::norm(cx[i]);
+        ey += std::norm(cy[i]);
+      }
+    score->index_sum += sum / static_cast<double>(count);
+    score->energy_pred += ex / static_cast<double>(count);
+    score->energy_ref += ey / static_cast<double>(count);
+    ++score->bands;
   }
 }
 
@@ -292,7 +306,7 @@ void FoldedKernel(const std::vector<double>& g, int radius, double k, std::vecto
   }
 }
 
-void CwSsimLevelFast(const Level& level, const CwSsimOptions& o, double* band_sum, int* bands) {
+void CwSsimLevelFast(const Level& level, const CwSsimOptions& o, LevelScore* score) {
   const double sigma = o.sigma_times_frequency / o.frequency;
   const int radius = static_cast<int>(std::ceil(kCwSsimKernelRadiusSigmas * sigma));
   const int half_window = o.window / 2;
@@ -307,6 +321,7 @@ void CwSsimLevelFast(const Level& level, const CwSsimOptions& o, double* band_su
   const std::vector<double> blur_x = ColumnPass(RowPass(px, w, h, radius, g0, zero), w, h, radius, g0, zero).re;
   const std::vector<double> blur_y = ColumnPass(RowPass(py, w, h, radius, g0, zero), w, h, radius, g0, zero).re;
   std::vector<double> band_mean(static_cast<std::size_t>(o.orientations), 0.0);
+  std::vector<double> band_ex(band_mean.size(), 0.0), band_ey(band_mean.size(), 0.0);
 #pragma omp parallel for schedule(dynamic)
   for (int k = 0; k < o.orientations; ++k) {
     const double theta = kPi * k / o.orientations;
@@ -335,21 +350,39 @@ void CwSsimLevelFast(const Level& level, const CwSsimOptions& o, double* band_su
     const std::vector<double> mr = BoxMean(corr_re, w, h, half_window, where);
     const std::vector<double> mi = BoxMean(corr_im, w, h, half_window, where);
     const std::vector<double> me = BoxMean(energy, w, h, half_window, where);
-    double sum = 0;
+    double sum = 0, ex = 0, ey = 0;
     for (std::size_t i = 0; i < n; ++i)
-      if (where[i]) sum += (2 * std::sqrt(mr[i] * mr[i] + mi[i] * mi[i]) + o.k) / (me[i] + o.k);
+      if (where[i]) {
+        sum += (2 * std::sqrt(mr[i] * mr[i] + mi[i] * mi[i]) + o.k) / (me[i] + o.k);
+        const double ar = cx.re[i] - dc * blur_x[i], ai = cx.im[i];
+        const double br = cy.re[i] - dc * blur_y[i], bi = cy.im[i];
+        ex += ar * ar + ai * ai;
+        ey += br * br + bi * bi;
+      }
     band_mean[static_cast<std::size_t>(k)] = sum / static_cast<double>(count);
+    band_ex[static_cast<std::size_t>(k)] = ex / static_cast<double>(count);
+    band_ey[static_cast<std::size_t>(k)] = ey / static_cast<double>(count);
   }
-  for (const double m : band_mean) *band_sum += m;
-  *bands += o.orientations;
+  for (std::size_t k = 0; k < band_mean.size(); ++k) {  // in orientation order: the same sums on any threads
+    score->index_sum += band_mean[k];
+    score->energy_pred += band_ex[k];
+    score->energy_ref += band_ey[k];
+  }
+  score->bands += o.orientations;
 }
 
-using CwSsimLevelFn = void (*)(const Level&, const CwSsimOptions&, double*, int*);
+using CwSsimLevelFn = void (*)(const Level&, const CwSsimOptions&, LevelScore*);
 
+// The index over every level and channel; with `levels`, also each level's index (over its bands, then the
+// channels) and energy ratio (pred's summed energies over ref's), NaN for a level too small for one window.
 double CwSsimPyramid(const io::Image& pred, const io::Image& ref, const PixelMask& valid,
-                     const CwSsimOptions& options, CwSsimLevelFn score_level) {
+                     const CwSsimOptions& options, CwSsimLevelFn score_level,
+                     std::vector<CwSsimLevelScore>* levels = nullptr) {
   CheckPair(pred, ref, valid);
   options.Check();
+  std::vector<double> level_index(static_cast<std::size_t>(options.levels), 0.0),
+      level_ex(level_index.size(), 0.0), level_ey(level_index.size(), 0.0);
+  std::vector<int> level_channels(level_index.size(), 0);
   double channel_sum = 0;
   for (int b = 0; b < pred.bands; ++b) {
     Level level;
@@ -362,10 +395,28 @@ double CwSsimPyramid(const io::Image& pred, const io::Image& ref, const PixelMas
     int bands = 0;
     for (int l = 0; l < options.levels; ++l) {
       if (l > 0) level = Downsample(level);
-      score_level(level, options, &band_sum, &bands);
+      LevelScore score;
+      score_level(level, options, &score);
+      band_sum += score.index_sum;
+      bands += score.bands;
+      if (score.bands > 0) {
+        const std::size_t li = static_cast<std::size_t>(l);
+        level_index[li] += score.index_sum / score.bands;
+        level_ex[li] += score.energy_pred;
+        level_ey[li] += score.energy_ref;
+        ++level_channels[li];
+      }
     }
     if (bands == 0) return kNaN;
     channel_sum += band_sum / bands;
+  }
+  if (levels != nullptr) {
+    levels->assign(level_index.size(), CwSsimLevelScore{});
+    for (std::size_t l = 0; l < level_index.size(); ++l) {
+      if (level_channels[l] == 0) continue;
+      (*levels)[l].index = level_index[l] / level_channels[l];
+      (*levels)[l].energy_ratio = level_ey[l] > 0 ? level_ex[l] / level_ey[l] : kNaN;
+    }
   }
   return channel_sum / pred.bands;
 }
@@ -548,6 +599,20 @@ double CwSsim(const io::Image& pred, const io::Image& ref, const PixelMask& vali
 double CwSsimReference(const io::Image& pred, const io::Image& ref, const PixelMask& valid,
                        const CwSsimOptions& options) {
   return CwSsimPyramid(pred, ref, valid, options, CwSsimLevelReference);
+}
+
+std::vector<CwSsimLevelScore> CwSsimLevels(const io::Image& pred, const io::Image& ref, const PixelMask& valid,
+                                           const CwSsimOptions& options) {
+  std::vector<CwSsimLevelScore> levels;
+  (void)CwSsimPyramid(pred, ref, valid, options, CwSsimLevelFast, &levels);
+  return levels;
+}
+
+std::vector<CwSsimLevelScore> CwSsimLevelsReference(const io::Image& pred, const io::Image& ref,
+                                                    const PixelMask& valid, const CwSsimOptions& options) {
+  std::vector<CwSsimLevelScore> levels;
+  (void)CwSsimPyramid(pred, ref, valid, options, CwSsimLevelReference, &levels);
+  return levels;
 }
 
 void ImageMetricOptions::Check() const {

@@ -11,6 +11,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 #include "io/raster.h"
@@ -110,6 +111,21 @@ double CwSsim(const io::Image& pred, const io::Image& ref, const PixelMask& vali
 // other (the reference of the tests; CwSsim folds the symmetric kernels and runs the orientations in parallel).
 double CwSsimReference(const io::Image& pred, const io::Image& ref, const PixelMask& valid,
                        const CwSsimOptions& options = {});
+
+// CW-SSIM per pyramid level (0: full resolution, each next an octave coarser): the index averaged over the
+// level's orientations, then over the channels, and the energy ratio, pred's mean |c|^2 over ref's (summed over
+// the level's orientations and channels). A ratio below 1 says pred has less contrast than ref at that scale
+// (blur, a flatter tone curve), which bounds the index by 2 sqrt(ratio) / (1 + ratio) even where the phases
+// agree; a ratio above 1, added detail or noise. NaN for a level too small for one window. The diagnostic of
+// `satsplat eval images --cw-ssim-levels` (docs/eval.md).
+struct CwSsimLevelScore {
+  double index = std::numeric_limits<double>::quiet_NaN();
+  double energy_ratio = std::numeric_limits<double>::quiet_NaN();
+};
+std::vector<CwSsimLevelScore> CwSsimLevels(const io::Image& pred, const io::Image& ref, const PixelMask& valid,
+                                           const CwSsimOptions& options = {});
+std::vector<CwSsimLevelScore> CwSsimLevelsReference(const io::Image& pred, const io::Image& ref,
+                                                    const PixelMask& valid, const CwSsimOptions& options = {});
 
 // Per-image scores of the paper's image metrics.
 struct ImageScores {

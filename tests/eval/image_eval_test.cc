@@ -97,7 +97,20 @@ TEST(ImageEval, FoldersArePairedByNameAndAveraged) {
   EXPECT_FALSE(j.contains("fid_clip"));
   EXPECT_FALSE(j.contains("cmmd"));
   EXPECT_FALSE(j["mean"].contains("lpips"));
+  EXPECT_FALSE(j["mean"].contains("cw_ssim_levels"));
   EXPECT_NE(ToSummary(r).find("3 images"), std::string::npos);
+  // With the per-level diagnostic: each image's levels as the library's, their means in "mean".
+  in.cw_ssim_levels = true;
+  const ImageEvalReport rl = EvaluateImageFolders(in);
+  const std::vector<CwSsimLevelScore> levels = CwSsimLevels(p.image, q.image, {});
+  ASSERT_EQ(rl.images[1].cw_ssim_levels.size(), levels.size());
+  EXPECT_DOUBLE_EQ(rl.images[1].cw_ssim_levels[0].energy_ratio, levels[0].energy_ratio);
+  const nlohmann::json jl = ToJson(rl);
+  ASSERT_EQ(jl["mean"]["cw_ssim_levels"].size(), levels.size());
+  double mean_ratio = 0;
+  for (const NamedImageScores& s : rl.images) mean_ratio += s.cw_ssim_levels[0].energy_ratio / 3;
+  EXPECT_NEAR(jl["mean"]["cw_ssim_levels"][0]["energy_ratio"].get<double>(), mean_ratio, 1e-12);
+  EXPECT_EQ(jl["images"][0]["cw_ssim_levels"][2]["level"].get<int>(), 2);
 }
 
 TEST(ImageEval, FeatureFilesGiveFidAndCmmd) {

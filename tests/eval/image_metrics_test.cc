@@ -238,6 +238,57 @@ TEST(ImageMetrics, CwSsimEqualsThePlainReference) {
   EXPECT_NEAR(CwSsim(pred, ref, valid, other), CwSsimReference(pred, ref, valid, other), 1e-12);
 }
 
+// CW-SSIM per level: the plain reference's figures, 1 and 1 for identical images, the overall index as the mean
+// of one channel's levels, and for a contrast scaled by a the energy ratio a^2 at every level (the filters are
+// linear and zero-mean) and the index 2 a / (1 + a^2), the bound that a lost contrast sets.
+TEST(ImageMetrics, CwSsimLevelsReportTheIndexAndTheEnergyRatioPerScale) {
+  const std::uint64_t seed = satsplat::testing::TestSeed();
+  const io::Image ref = Texture(96, 90, 1, seed, 1);
+  // K negligible, so that the index is the energies' bound exactly; levels too small for a window are NaN.
+  CwSsimOptions o;
+  o.k = 1e-12;
+  const std::vector<CwSsimLevelScore> same = CwSsimLevels(ref, ref, {}, o);
+  ASSERT_EQ(same.size(), std::size_t(kCwSsimLevels));
+  int scored = 0;
+  for (const CwSsimLevelScore& l : same) {
+    if (std::isnan(l.index)) continue;
+    ++scored;
+    EXPECT_NEAR(l.index, 1.0, 1e-9);
+    EXPECT_NEAR(l.energy_ratio, 1.0, 1e-12);
+  }
+  EXPECT_GE(scored, 2);
+  io::Image flat = ref;
+  const double a = 0.5;
+  for (float& v : flat.data) v = float(0.4 + a * (v - 0.4));
+  const std::vector<CwSsimLevelScore> levels = CwSsimLevels(flat, ref, {}, o);
+  double mean_index = 0;
+  for (const CwSsimLevelScore& l : levels) {
+    if (std::isnan(l.index)) continue;
+    EXPECT_NEAR(l.energy_ratio, a * a, 1e-5);
+    EXPECT_NEAR(l.index, 2 * a / (1 + a * a), 1e-5);
+    mean_index += l.index / double(scored);
+  }
+  EXPECT_NEAR(mean_index, CwSsim(flat, ref, {}, o), 1e-9);  // one channel, equal bands per level
+  // The plain reference, on a mixed pair with a mask.
+  io::Image pred = Texture(96, 90, 1, seed + 1, 1);
+  for (std::size_t i = 0; i < pred.data.size(); ++i) pred.data[i] = 0.6f * ref.data[i] + 0.4f * pred.data[i];
+  PixelMask valid(96 * 90, 1);
+  for (int r = 20; r < 30; ++r)
+    for (int c = 10; c < 60; ++c) valid[static_cast<std::size_t>(r) * 96 + c] = 0;
+  const auto fast = CwSsimLevels(pred, ref, valid), plain = CwSsimLevelsReference(pred, ref, valid);
+  ASSERT_EQ(fast.size(), plain.size());
+  for (std::size_t l = 0; l < fast.size(); ++l) {
+    EXPECT_EQ(std::isnan(fast[l].index), std::isnan(plain[l].index)) << l;
+    if (std::isnan(plain[l].index)) continue;
+    EXPECT_NEAR(fast[l].index, plain[l].index, 1e-12) << l;
+    EXPECT_NEAR(fast[l].energy_ratio, plain[l].energy_ratio, 1e-10) << l;
+  }
+  // A level too small for one window: NaN, not a score.
+  CwSsimOptions deep;
+  deep.levels = 8;
+  EXPECT_TRUE(std::isnan(CwSsimLevels(ref, ref, {}, deep).back().index));
+}
+
 // n samples in d dimensions whose sample mean and covariance (divisor n - 1) are exactly mean and cov.
 Eigen::MatrixXd SamplesWith(const Eigen::VectorXd& mean, const Eigen::MatrixXd& cov, int n, std::uint64_t seed) {
   std::mt19937_64 rng(seed);
