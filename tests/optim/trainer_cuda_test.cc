@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <utility>
 
 #include "optim/patch_scene.h"
 #include "optim/trainer.h"
@@ -25,16 +26,25 @@ double FractionDiffering(const M& a, const M& b, double tol) {
   return double(((a - b).cwiseAbs().array() > typename M::Scalar(tol)).count()) / double(b.size());
 }
 
+// Two trainers from the same model and options, one on the CPU, one on device 0.
+struct CpuAndDevice {
+  Trainer cpu, gpu;
+};
+CpuAndDevice MakeTrainers(OptimiseOptions o) {
+  SceneModel init;
+  init.surfels = Patch(false, 2);
+  Trainer cpu(Views(Patch(true, 1)), init, o, 6.0, 0.5);
+  o.backend = &splat::CudaBackend(0);
+  Trainer gpu(Views(Patch(true, 1)), init, o, 6.0, 0.5);
+  return {std::move(cpu), std::move(gpu)};
+}
+
 // One step from the same state: Adam's first update is about lr x sign(g) per parameter, so a parameter whose
 // gradient is near zero may move either way on either backend (float sums in another order); all others agree.
 TEST(TrainerCuda, OneStepMovesTheParametersAsTheCpusDoes) {
   if (!splat::CudaDeviceAvailable()) GTEST_SKIP() << "no CUDA device";
-  SceneModel init;
-  init.surfels = Patch(false, 2);
-  OptimiseOptions o = FastOptions();
-  Trainer cpu(Views(Patch(true, 1)), init, o, 6.0, 0.5);
-  o.backend = &splat::CudaBackend(0);
-  Trainer gpu(Views(Patch(true, 1)), init, o, 6.0, 0.5);
+  const OptimiseOptions o = FastOptions();
+  auto [cpu, gpu] = MakeTrainers(o);
   const StepStats sc = cpu.Step(), sg = gpu.Step();
   EXPECT_NEAR(sg.loss_img, sc.loss_img, 1e-4 * std::max(1.0, sc.loss_img));
   EXPECT_NEAR(sg.loss_total, sc.loss_total, 1e-3 * std::max(1.0, sc.loss_total));
@@ -51,12 +61,8 @@ TEST(TrainerCuda, OneStepMovesTheParametersAsTheCpusDoes) {
 // A short run with densification: the losses follow the CPU's and the surfel count stays close.
 TEST(TrainerCuda, AShortRunFollowsTheCpusLosses) {
   if (!splat::CudaDeviceAvailable()) GTEST_SKIP() << "no CUDA device";
-  SceneModel init;
-  init.surfels = Patch(false, 2);
-  OptimiseOptions o = FastOptions();
-  Trainer cpu(Views(Patch(true, 1)), init, o, 6.0, 0.5);
-  o.backend = &splat::CudaBackend(0);
-  Trainer gpu(Views(Patch(true, 1)), init, o, 6.0, 0.5);
+  const OptimiseOptions o = FastOptions();
+  auto [cpu, gpu] = MakeTrainers(o);
   double lc = 0, lg = 0;
   for (int it = 0; it < o.iterations; ++it) {
     const StepStats sc = cpu.Step(), sg = gpu.Step();
