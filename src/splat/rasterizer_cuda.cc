@@ -4,6 +4,7 @@
 #include "splat/rasterizer_cuda.h"
 
 #include <algorithm>
+#include <climits>
 #include <cmath>
 #include <cstddef>
 #include <map>
@@ -57,6 +58,12 @@ RenderOutputs<float> RenderCuda(const Surfels<float>& surfels, const AffineCamer
                                 const RenderOptions& options, CudaRenderState* state) {
   surfels.Check();
   camera.Check();
+  // The kernels index the surfels' arrays with int (4 i for the quaternions, C i for the features).
+  if (surfels.size() > kMaxCudaSurfels ||
+      (surfels.channels() > 0 && surfels.size() > INT_MAX / surfels.channels()))
+    throw std::invalid_argument("splat::RenderCuda: " + std::to_string(surfels.size()) +
+                                " surfels are more than the device rasterizer indexes (" +
+                                std::to_string(kMaxCudaSurfels) + ")");
   RequireDevice("splat::RenderCuda");
   CudaRenderState local;
   CudaRenderState& st = state != nullptr ? *state : local;

@@ -8,6 +8,8 @@
 #include <cstdint>
 #include <cub/device/device_radix_sort.cuh>
 #include <cub/device/device_scan.cuh>
+#include <map>
+#include <mutex>
 #include <stdexcept>
 #include <string>
 #include <utility>
@@ -50,12 +52,90 @@ void Check(cudaError_t err, const char* what) {
 // Grid size of a one-thread-per-item launch.
 unsigned Blocks(long long items) { return static_cast<unsigned>((items + kLinearBlock - 1) / kLinearBlock); }
 
-// An untyped device allocation that grows on demand and keeps its memory for the next render.
+// Device blocks kept for reuse: cudaMalloc and cudaFree cost a millisecond or more and cudaFree synchronises,
+// while a training step allocates the same sizes every render (and a backward some ten scratch buffers). Freed
+// blocks go to a per-device cache; a request takes the smallest cached block of at least its size and at most
+// kPoolMaxSlack times it (so the cache never holds a request at twice its size, which the memory plan would not
+// foresee), else a new block of the request rounded up to kPoolGranule. When cudaMalloc runs out of memory the
+// cache is released and the allocation tried once more. Never destroyed (blocks outlive static destructors).
+constexpr std::size_t kPoolGranule = 512;
+constexpr double kPoolMaxSlack = 1.25;
+
+class BlockPool {
+ public:
+  static BlockPool& Get() {
+    static BlockPool* pool = new BlockPool();  // leaked on purpose: see above
+    return *pool;
+  }
+  // A block of at least `bytes`; its size in *capacity.
+  void* Take(std::size_t bytes, std::size_t* capacity) {
+    const int device = CurrentDevice();
+    {
+      const std::lock_guard<std::mutex> lock(mutex_);
+      auto& cache = cached_[device];
+      auto it = cache.lower_bound(bytes);
+      if (it != cache.end() && static_cast<double>(it->first) <= kPoolMaxSlack * static_cast<double>(bytes)) {
+        void* ptr = it->second;
+        *capacity = it->first;
+        cached_bytes_[device] -= it->first;
+        cache.erase(it);
+        return ptr;
+      }
+    }
+    const std::size_t size = (bytes + kPoolGranule - 1) / kPoolGranule * kPoolGranule;
+    void* ptr = nullptr;
+    cudaError_t err = cudaMalloc(&ptr, size);
+    if (err == cudaErrorMemoryAllocation) {
+      cudaGetLastError();  // clear it, release the cache, try once more
+      Release(device);
+      err = cudaMalloc(&ptr, size);
+    }
+    Check(err, "cudaMalloc");
+    *capacity = size;
+    return ptr;
+  }
+  // Back to the cache of the current device (blocks are used on the device they came from).
+  void Give(void* ptr, std::size_t capacity) {
+    if (ptr == nullptr) return;
+    const int device = CurrentDevice();
+    const std::lock_guard<std::mutex> lock(mutex_);
+    cached_[device].emplace(capacity, ptr);
+    cached_bytes_[device] += capacity;
+  }
+  std::size_t CachedBytes() {
+    const int device = CurrentDevice();
+    const std::lock_guard<std::mutex> lock(mutex_);
+    return cached_bytes_[device];
+  }
+
+ private:
+  static int CurrentDevice() {
+    int device = 0;
+    Check(cudaGetDevice(&device), "cudaGetDevice");
+    return device;
+  }
+  void Release(int device) {
+    const std::lock_guard<std::mutex> lock(mutex_);
+    for (const auto& [size, ptr] : cached_[device]) cudaFree(ptr);
+    cached_[device].clear();
+    cached_bytes_[device] = 0;
+  }
+  std::mutex mutex_;
+  std::map<int, std::multimap<std::size_t, void*>> cached_;
+  std::map<int, std::size_t> cached_bytes_;
+};
+
+// An untyped device allocation that grows on demand and keeps its memory for the next render; its blocks come
+// from and go back to the BlockPool.
 class DeviceBuffer {
  public:
   DeviceBuffer() = default;
   ~DeviceBuffer() {
-    if (ptr_ != nullptr) cudaFree(ptr_);  // no throw from a destructor; a failure here leaks at worst
+    if (ptr_ == nullptr) return;
+    try {
+      BlockPool::Get().Give(ptr_, capacity_);
+    } catch (...) {  // no throw from a destructor; a block lost here leaks at worst
+    }
   }
   DeviceBuffer(const DeviceBuffer&) = delete;
   DeviceBuffer& operator=(const DeviceBuffer&) = delete;
@@ -63,11 +143,10 @@ class DeviceBuffer {
   // At least `bytes` (contents undefined after a growth).
   void Reserve(std::size_t bytes) {
     if (bytes <= capacity_) return;
-    if (ptr_ != nullptr) Check(cudaFree(ptr_), "cudaFree");
+    if (ptr_ != nullptr) BlockPool::Get().Give(ptr_, capacity_);
     ptr_ = nullptr;
     capacity_ = 0;
-    Check(cudaMalloc(&ptr_, bytes), "cudaMalloc");
-    capacity_ = bytes;
+    ptr_ = BlockPool::Get().Take(bytes, &capacity_);
   }
   template <typename T>
   T* Reserve(std::size_t count) {
@@ -175,7 +254,7 @@ void SelectDevice(int device) { Check(cudaSetDevice(device), "cudaSetDevice"); }
 std::size_t FreeDeviceBytes() {
   std::size_t free_bytes = 0, total_bytes = 0;
   Check(cudaMemGetInfo(&free_bytes, &total_bytes), "cudaMemGetInfo");
-  return free_bytes;
+  return free_bytes + BlockPool::Get().CachedBytes();  // the cache's blocks are this process's to reuse
 }
 
 namespace {
@@ -696,6 +775,8 @@ void Forward(const SurfelArrays& surfels, const PairCamera<float>& camera, int w
         "DeviceScan");
   int entries = 0;
   Download(&entries, entry_begin + n, sizeof(int));
+  // The scan is over ints: a count past 2^31 comes back negative (the CPU rasterizer has the same int limit).
+  if (entries < 0) throw std::runtime_error("splat CUDA rasterizer: more than 2^31 (surfel, tile) entries");
   st.entries = entries;
   const std::size_t ne = static_cast<std::size_t>(entries);
 

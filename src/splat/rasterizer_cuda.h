@@ -24,6 +24,9 @@
 
 namespace satsplat::splat {
 
+// Most surfels one RenderCuda takes: its kernels index the arrays with int (4 i for the quaternions).
+inline constexpr int kMaxCudaSurfels = 0x7fffffff / 16;
+
 // True when a CUDA device can be used; false (never an exception) without a driver or a device.
 bool CudaDeviceAvailable();
 // The CUDA devices this process sees (CUDA_VISIBLE_DEVICES applied); 0 without a driver.

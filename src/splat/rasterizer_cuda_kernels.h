@@ -13,7 +13,8 @@ namespace satsplat::splat::cuda_detail {
 // True when cudaGetDeviceCount finds a device (the error of a missing driver or device is cleared).
 bool DeviceAvailable();
 // Devices cudaGetDeviceCount finds (0 without a driver); the device the calling host thread uses
-// (cudaSetDevice); the free memory of the current device (cudaMemGetInfo). std::runtime_error on a CUDA error.
+// (cudaSetDevice); the free memory of the current device (cudaMemGetInfo) plus the blocks this process keeps
+// cached for reuse there. std::runtime_error on a CUDA error.
 int DeviceCount();
 void SelectDevice(int device);
 std::size_t FreeDeviceBytes();
