@@ -26,6 +26,7 @@
 
 #include "commands/commands.h"
 #include "commands/parse.h"
+#include "compute/backend_choice.h"
 #include "geo/frame.h"
 #include "geo/sun.h"
 #include "io/model_store.h"
@@ -102,6 +103,16 @@ void RunRender(const RenderArgs& a) {
   Eigen::Vector3d origin;
   render::RenderSettings settings;
   settings.tile_px = a.tile_px;
+  // Where the model's renders run (the truth views of --truth are synth's, on the CPU).
+  compute::BackendChoice choice = compute::BackendChoice::kAuto;
+  try {
+    choice = compute::ParseBackendChoice(a.backend);
+  } catch (const Error& e) {
+    Fail("render: --backend {}", e.what());
+  }
+  const compute::SelectedBackend selected = compute::SelectBackend(choice, -1);
+  const splat::RasterBackend* backend = selected.raster;
+  if (!a.model.empty() && backend->on_device()) spdlog::info("render: {}", selected.description);
   bool model_shadows = true;
   Eigen::Vector3d lo, hi;  // extent (frame), for the default target and size
   double median_z = 0;
@@ -340,6 +351,7 @@ void RunRender(const RenderArgs& a) {
         }
       } else {
         render::ViewLighting light{p.sun_dir, p.radiometry};
+        settings.formation.backend = backend;
         render::RenderedModelView v = render::RenderModelView(model->surfels, p.camera, light, settings);
         rgb = std::move(v.rgb), altitude = std::move(v.altitude), alpha = std::move(v.alpha);
       }
@@ -414,6 +426,8 @@ void RegisterRenderCommand(CLI::App& app) {
   cmd->add_option("--sun-time", a->sun_time, "UTC date and time of the sun (2019-06-01T16:00:00), at the target");
   cmd->add_option("--image", a->image, "A training image's own camera, radiometry and sun (views.json)");
   cmd->add_option("--size", a->size, "W[,H] pixels (default: the extent at --gsd)");
+  cmd->add_option("--backend", a->backend,
+                  "Where the model's renders run: auto (default), cpu or cuda (compute.backend)");
   cmd->add_option("--gsd", a->gsd, "Metres per pixel at zoom 1 (default 0.5)");
   cmd->add_option("--radiometry", a->radiometry, "Novel views: mean (of the training images) or identity");
   cmd->add_option("--cameras", a->cameras,

@@ -12,6 +12,7 @@ struct RenderArgs {
   std::string model, truth, out, view, target, sun, sun_time, image, size, gsd, radiometry = "mean", cameras;
   int orbit = 0, zoom_steps = 0, tile_px = render::kRenderTilePx;
   std::string elevation;
+  std::string backend = "auto";  // compute.backend's values (src/compute/backend_choice.h)
 };
 
 // Checks every input, renders the views into a folder beside a.out and renames it to a.out (which must not

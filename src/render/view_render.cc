@@ -25,6 +25,7 @@ RenderedModelView RenderUnshadowed(const splat::Surfels<float>& s, const splat::
   ro.features = ro.alpha = ro.depth = true;
   ro.median = st.formation.median_receiver;
   ro.depth_measure = splat::DepthMeasure::kAltitude;
+  ro.backend = st.formation.backend;
   const splat::RenderOutputs<float> out = splat::Render<float>(s, cam, ro);
   RenderedModelView v;
   v.rgb = Img(3, cam.height, cam.width);

@@ -54,7 +54,7 @@ TEST(RenderCli, OrthoViewWritesPngAndAltitude) {
   const fs::path model = WriteModel(dir);
   const auto r =
       testing::RunSatsplat(fmt::format("render {} --out {} --view 0,90,1 --sun 135,50 --target "
-                                       "436568,3357754,-25 --size 32,32 --tile-px 16",
+                                       "436568,3357754,-25 --size 32,32 --tile-px 16 --backend cpu",
                                        model.string(), (dir / "ortho").string()));
   ASSERT_EQ(r.status, 0) << r.err;
   ASSERT_TRUE(fs::exists(dir / "ortho" / "view_000.png"));
@@ -201,6 +201,8 @@ TEST(RenderCli, BadInputsAreOneErrorAndWriteNothing) {
        "--cameras takes the views"},
       {fmt::format("render {} --out {} --cameras {}", m, out, (dir / "views.json").string()),
        "not a satsplat-render file"},
+      {fmt::format("render {} --out {} --view 0,45,1 --backend gpu", m, out),
+       "render: --backend expects auto, cpu or cuda, got 'gpu'"},
   };
   for (const auto& [args, expect] : cases) {
     const auto r = testing::RunSatsplat(args);
