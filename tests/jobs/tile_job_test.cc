@@ -182,6 +182,7 @@ TEST(TileJob, ShortRunLowersTheDsmErrorBelowTheInitialDsm) {
   EXPECT_TRUE(fs::exists(m["init_dsm"].get<std::string>()));
 }
 
+// A run stopped after 40 iterations and rerun resumes from its checkpoint and ends as the uninterrupted run.
 TEST(TileJob, StoppedAndResumedRunMatchesAnUninterruptedOne) {
   TileJobOptions full = Options("satsplat_job_full", 60);
   full.config.exports.renders = false;
@@ -194,6 +195,9 @@ TEST(TileJob, StoppedAndResumedRunMatchesAnUninterruptedOne) {
   EXPECT_TRUE(fs::exists(part.out / "optimise" / "checkpoint.h5"));
   EXPECT_FALSE(fs::exists(part.out / "metrics.json"));
   part.stop_after_iterations = -1;
+  // Resumed under other compute keys (where it runs, not what it computes): the same job, from its checkpoint.
+  part.config.compute.backend = "cpu";
+  part.config.compute.gpu_memory_gb = 8;
   const TileJobResult second = RunTileJob(part);
   ASSERT_TRUE(second.complete);
   ExpectSameModel(full.out / "model.h5", part.out / "model.h5");
