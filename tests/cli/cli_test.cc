@@ -4,6 +4,9 @@
 #include <algorithm>
 #include <filesystem>
 #include <nlohmann/json.hpp>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include "cli_helpers.h"
 #include "util/atomic_file.h"
@@ -82,6 +85,31 @@ TEST(Cli, UnknownCommandIsAnError) {
   const CommandResult ok = RunSatsplat("--log-level warn reconstruct --help");
   EXPECT_EQ(ok.status, 0) << ok.err;
   EXPECT_NE(ok.out.find("--restart"), std::string::npos) << ok.out;
+}
+
+// `bench raster --backend`: the CPU's table as JSON naming its backend; a value that is no backend, a cuda that
+// this machine cannot give, and no repeats are each one line and exit 1.
+TEST(Cli, BenchRasterTimesTheBackendItIsGiven) {
+  const CommandResult r = RunSatsplat("bench raster --json --repeats 1 --no-dense --backend cpu");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j.at("backend").get<std::string>(), "cpu");
+  ASSERT_EQ(j.at("workloads").size(), 3u);
+  EXPECT_GT(j["workloads"][0]["tile_entries"].get<long long>(), j["workloads"][0]["surfels"].get<long long>());
+  for (const auto& [args, expect] : std::vector<std::pair<std::string, std::string>>{
+           {"bench raster --repeats 1 --backend gpu", "--backend expects auto, cpu or cuda, got 'gpu'"},
+           {"bench raster --repeats 0", "--repeats must be >= 1"}}) {
+    const CommandResult bad = RunSatsplat(args);
+    EXPECT_EQ(bad.status, 1) << args << "\n" << bad.err;
+    EXPECT_NE(bad.err.find(expect), std::string::npos) << args << "\n" << bad.err;
+    EXPECT_EQ(Lines(bad.err), 1) << bad.err;
+  }
+  const CommandResult cuda = RunSatsplat("bench raster --repeats 1 --no-dense --backend cuda");
+  if (cuda.status != 0) {  // no device (or no CUDA in the build): one line naming why
+    EXPECT_EQ(cuda.status, 1) << cuda.err;
+    EXPECT_NE(cuda.err.find("compute.backend = cuda:"), std::string::npos) << cuda.err;
+    EXPECT_EQ(Lines(cuda.err), 1) << cuda.err;
+  }
 }
 
 }  // namespace
