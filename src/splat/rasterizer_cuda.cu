@@ -259,6 +259,17 @@ std::size_t FreeDeviceBytes() {
 
 namespace {
 
+// The largest value over the warp's 32 lanes (every lane active): the sm_80 warp reduction where there is one, a
+// butterfly of shuffles on sm_75 (CUDA 13's oldest target, e.g. the T4).
+__device__ int WarpMax(int v) {
+#if defined(__CUDA_ARCH__) && __CUDA_ARCH__ >= 800
+  return __reduce_max_sync(kFullWarpMask, v);
+#else
+  for (int offset = 16; offset > 0; offset /= 2) v = max(v, __shfl_xor_sync(kFullWarpMask, v, offset));
+  return v;
+#endif
+}
+
 // ---- Projection and binning ------------------------------------------------------------------------------------
 
 // The surfel's pixel rect on the image (pair_math.h's SurfelPixelBounds, as the CPU's SurfelRect).
@@ -555,7 +566,7 @@ __global__ void __launch_bounds__(kTilePixels) BackwardKernel(BackwardParams p) 
   const int medrank = inside ? p.median_rank[pix] : -1;
   if (tid == 0) tile_last = 0;
   __syncthreads();
-  const int warp_last = __reduce_max_sync(kFullWarpMask, contrib);
+  const int warp_last = WarpMax(contrib);
   if (lane == 0) atomicMax(&tile_last, warp_last);
   __syncthreads();
   const int last = tile_last;
