@@ -37,6 +37,16 @@ void CheckGradShape(const Image<T>& g, int channels, int h, int w, const char* c
   }
 }
 
+// std::invalid_argument from `caller` unless the surfel gradient to add to, *g, has the model's `n` surfels of
+// `channels` channels.
+template <typename T>
+void CheckGradTarget(const Surfels<T>& g, int n, int channels, const char* caller) {
+  if (g.size() == n && g.channels() == channels) return;
+  throw std::invalid_argument(std::string(caller) + ": the gradient to add to has " + std::to_string(g.size()) +
+                              " surfels of " + std::to_string(g.channels()) + " channels, the model " +
+                              std::to_string(n) + " of " + std::to_string(channels));
+}
+
 // CheckGradShape of every output gradient of `og` against a render of `channels` feature channels at w x h.
 template <typename T>
 void CheckOutputGrads(const OutputGrads<T>& og, int channels, int h, int w, const char* caller) {

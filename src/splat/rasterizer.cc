@@ -410,12 +410,7 @@ void RenderBackwardAddCpu(const Surfels<T>& surfels, const AffineCamera& camera,
   if (static_cast<int>(st.projected.size()) != n) {
     throw std::invalid_argument("splat::RenderBackward: state does not belong to these surfels");
   }
-  if (grad_surfels->size() != n || grad_surfels->channels() != channels) {
-    throw std::invalid_argument("splat::RenderBackward: the gradient to add to has " +
-                                std::to_string(grad_surfels->size()) + " surfels of " +
-                                std::to_string(grad_surfels->channels()) + " channels, the model " +
-                                std::to_string(n) + " of " + std::to_string(channels));
-  }
+  raster_host::CheckGradTarget(*grad_surfels, n, channels, "splat::RenderBackward");
   raster_host::CheckOutputGrads(og, channels, height, width, "splat::RenderBackward");
   if (!og.distortion.empty() && st.blended_depth2.empty()) {
     throw std::invalid_argument("splat::RenderBackward: distortion gradient without a distortion forward");

@@ -201,13 +201,7 @@ class Cuda final : public RasterBackend {
                    const RenderState<float>& state, const OutputGrads<float>& output_grads,
                    Surfels<float>* grad_surfels, Eigen::Vector2d* grad_b, DensifyStats* stats) const override {
     if (state.device == nullptr) throw std::invalid_argument("splat::CudaBackend: the state holds no forward");
-    const int n = surfels.size(), channels = surfels.channels();
-    if (grad_surfels->size() != n || grad_surfels->channels() != channels) {
-      throw std::invalid_argument("splat::CudaBackend: the gradient to add to has " +
-                                  std::to_string(grad_surfels->size()) + " surfels of " +
-                                  std::to_string(grad_surfels->channels()) + " channels, the model " +
-                                  std::to_string(n) + " of " + std::to_string(channels));
-    }
+    raster_host::CheckGradTarget(*grad_surfels, surfels.size(), surfels.channels(), "splat::CudaBackend");
     cuda_detail::SelectDevice(device_);
     RenderGrads<float> g;
     RenderBackwardCuda(surfels, camera, options, *static_cast<const CudaRenderState*>(state.device.get()),

@@ -63,6 +63,22 @@ TEST(Backend, AStateBelongsToTheBackendThatRenderedIt) {
   } catch (const std::invalid_argument& e) {
     EXPECT_NE(std::string(e.what()).find("another backend"), std::string::npos) << e.what();
   }
+  // A gradient to add to of the wrong size names both sizes, on the CPU functions and on a backend.
+  for (const RasterBackend* b : {static_cast<const RasterBackend*>(nullptr), &CpuBackend()}) {
+    RenderState<float> sb;
+    (void)Render(s, cam, Everything(b), &sb);
+    Surfels<float> wrong(s.size() + 1, s.channels());
+    Eigen::Vector2d gb = Eigen::Vector2d::Zero();
+    try {
+      RenderBackwardAdd(s, cam, Everything(b), sb, OnesLike(out), &wrong, &gb);
+      ADD_FAILURE() << "a gradient of the wrong size was taken";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("the gradient to add to has " + std::to_string(s.size() + 1) +
+                                           " surfels of " + std::to_string(s.channels()) + " channels"),
+                std::string::npos)
+          << e.what();
+    }
+  }
   // A backend renders float surfels; double is the CPU reference's.
   const Surfels<double> d = HardScene(cam, satsplat::testing::TestSeed());
   EXPECT_THROW(Render(d, cam, Everything(&CpuBackend())), std::invalid_argument);
