@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <nlohmann/json.hpp>
+#include <vector>
 
 #include "splat/camera.h"
 #include "util/error.h"
@@ -48,6 +49,34 @@ OracleView ParseView(const std::string& line) {
   return out;
 }
 
+// Means of (truth, render) over the blocks of `block` px a side that are at least half covered, for one channel.
+struct BlockSamples {
+  std::vector<double> truth, render;
+};
+
+BlockSamples SampleBlocks(const io::Image& render, const splat::Image<float>& truth, int ch, int block) {
+  const bool has_alpha = render.bands >= worker::kRgbAlphaBands;
+  BlockSamples s;
+  for (int r0 = 0; r0 < render.height; r0 += block) {
+    for (int c0 = 0; c0 < render.width; c0 += block) {
+      const int r1 = std::min(render.height, r0 + block), c1 = std::min(render.width, c0 + block);
+      double n = 0, sx = 0, sy = 0;
+      for (int r = r0; r < r1; ++r) {
+        for (int c = c0; c < c1; ++c) {
+          const float y = render.at(std::min(ch, render.bands - 1), r, c);
+          if ((has_alpha && !(render.at(3, r, c) >= worker::kHoleAlpha)) || !std::isfinite(y)) continue;
+          n += 1, sx += truth.at(ch, r, c), sy += y;
+        }
+      }
+      if (n > 0 && 2 * n >= double((r1 - r0) * (c1 - c0))) {
+        s.truth.push_back(sx / n);
+        s.render.push_back(sy / n);
+      }
+    }
+  }
+  return s;
+}
+
 TruthScene LoadOracleScene(const worker::BackendOptions& options) {
   if (options.model_dir.empty())
     Fail("oracle: --model must name the synthetic dataset's folder (synth_truth.json)");
@@ -71,33 +100,43 @@ io::Image OracleBackend::Refine(const io::Image& input, const worker::Request& r
   to.sun_dir_in_tile = v.sun_dir;  // the tile and scene frames share their axes (UTM grid, height)
   const TruthView tv =
       RenderTruthView(truth_.scene, splat::MovedToFrame(v.camera, v.origin_utm_h, truth_.origin_utm_h), to);
-  // Per channel, the least-squares a, c of input ~ a truth + c over the covered pixels.
-  const int w = input.width, h = input.height;
-  const bool has_alpha = input.bands >= worker::kRgbAlphaBands;
-  io::Image out(w, h, worker::kRgbBands);
+  const ColourMap map = FitRenderColours(input, tv.rgb);
+  io::Image out(input.width, input.height, worker::kRgbBands);
   for (int ch = 0; ch < worker::kRgbBands; ++ch) {
-    double n = 0, sx = 0, sy = 0, sxx = 0, sxy = 0;
-    for (int r = 0; r < h; ++r) {
-      for (int c = 0; c < w; ++c) {
-        const float y = input.at(std::min(ch, input.bands - 1), r, c);
-        if ((has_alpha && !(input.at(3, r, c) >= worker::kHoleAlpha)) || !std::isfinite(y)) continue;
-        const double x = tv.rgb.at(ch, r, c);
-        n += 1, sx += x, sy += y, sxx += x * x, sxy += x * y;
-      }
-    }
-    double a = 1, off = 0;
-    const double var = n > 0 ? sxx - sx * sx / n : 0;
-    if (n >= kOracleMinFitPixels && var > 1e-12) {
-      a = (sxy - sx * sy / n) / var;
-      off = (sy - a * sx) / n;
-    }
-    for (int r = 0; r < h; ++r) {
-      for (int c = 0; c < w; ++c) {
-        out.at(ch, r, c) = float(std::clamp(a * tv.rgb.at(ch, r, c) + off, 0.0, 1.0));
+    for (int r = 0; r < input.height; ++r) {
+      for (int c = 0; c < input.width; ++c) {
+        out.at(ch, r, c) = float(std::clamp(map.gain[ch] * tv.rgb.at(ch, r, c) + map.offset[ch], 0.0, 1.0));
       }
     }
   }
   return out;
+}
+
+ColourMap FitRenderColours(const io::Image& render, const splat::Image<float>& truth) {
+  if (render.width != truth.width || render.height != truth.height || truth.channels < worker::kRgbBands) {
+    Fail("oracle: the colour fit needs a render and a truth of one size with 3 bands ({}x{}, {}x{}x{})",
+         render.width, render.height, truth.width, truth.height, truth.channels);
+  }
+  ColourMap map;
+  for (int ch = 0; ch < worker::kRgbBands; ++ch) {
+    const BlockSamples pixels = SampleBlocks(render, truth, ch, 1);
+    if (int(pixels.truth.size()) < kOracleMinFitPixels) continue;
+    BlockSamples s = SampleBlocks(render, truth, ch, kOracleFitBlockPx);
+    if (int(s.truth.size()) < kOracleMinFitBlocks) s = pixels;
+    const double n = double(s.truth.size());
+    double mx = 0, my = 0;
+    for (std::size_t k = 0; k < s.truth.size(); ++k) mx += s.truth[k], my += s.render[k];
+    mx /= n, my /= n;
+    double vxx = 0, vyy = 0, vxy = 0;
+    for (std::size_t k = 0; k < s.truth.size(); ++k) {
+      const double dx = s.truth[k] - mx, dy = s.render[k] - my;
+      vxx += dx * dx, vyy += dy * dy, vxy += dx * dy;
+    }
+    if (!(vxx > 1e-12 * n)) continue;
+    map.gain[ch] = std::copysign(std::sqrt(vyy / vxx), vxy);
+    map.offset[ch] = my - map.gain[ch] * mx;
+  }
+  return map;
 }
 
 void AddOracleBackend(worker::BackendRegistry* registry) {

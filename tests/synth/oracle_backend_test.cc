@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <nlohmann/json.hpp>
 #include <string>
 
@@ -103,6 +104,68 @@ TEST(OracleBackend, ReturnsTheTruthInTheRendersColoursWhateverTheRequestsFrame) 
     }
     EXPECT_LT(worst, 1e-4) << "frame shift " << shift.transpose();
   }
+}
+
+// A render that lacks the truth's detail and is a pixel off (a 5 px box blur of the truth shifted by one pixel,
+// in another colour space): the fit must find the colour space's gains, where the least-squares gain (computed
+// here as the reference it replaced) shrinks them by the images' correlation, taking contrast from the targets.
+TEST(OracleBackend, TheColourFitKeepsTheTruthsContrastWhereTheRenderIsBlurredAndOffByAPixel) {
+  const int w = 96, h = 80;
+  splat::Image<float> truth(3, h, w);
+  std::uint64_t state = 12345;
+  auto uniform = [&state] {
+    state = state * 6364136223846793005ULL + 1442695040888963407ULL;
+    return double(state >> 11) / double(1ULL << 53);
+  };
+  for (int ch = 0; ch < 3; ++ch) {
+    for (int r = 0; r < h; ++r) {
+      for (int c = 0; c < w; ++c) {
+        truth.at(ch, r, c) =
+            float(0.5 + 0.25 * std::sin(0.11 * c + 0.7 * ch) * std::cos(0.09 * r) + 0.2 * (uniform() - 0.5));
+      }
+    }
+  }
+  const double gain[3] = {0.8, 1.1, 0.6}, offset[3] = {0.1, -0.05, 0.2};
+  io::Image render(w, h, worker::kRgbAlphaBands);
+  for (int ch = 0; ch < 3; ++ch) {
+    for (int r = 0; r < h; ++r) {
+      for (int c = 0; c < w; ++c) {
+        double sum = 0;
+        int n = 0;
+        for (int dr = -2; dr <= 2; ++dr) {
+          for (int dc = -2; dc <= 2; ++dc) {
+            const int rr = std::clamp(r + dr, 0, h - 1), cc = std::clamp(c + 1 + dc, 0, w - 1);
+            sum += truth.at(ch, rr, cc), ++n;
+          }
+        }
+        render.at(ch, r, c) = float(gain[ch] * sum / n + offset[ch]);
+        render.at(3, r, c) = (r < 20 && c < 30) ? 0.0f : 1.0f;  // a hole
+      }
+    }
+  }
+  const ColourMap map = FitRenderColours(render, truth);
+  for (int ch = 0; ch < 3; ++ch) {
+    double n = 0, sx = 0, sy = 0, sxx = 0, sxy = 0;
+    for (int r = 0; r < h; ++r) {
+      for (int c = 0; c < w; ++c) {
+        if (render.at(3, r, c) < worker::kHoleAlpha) continue;
+        const double x = truth.at(ch, r, c), y = render.at(ch, r, c);
+        n += 1, sx += x, sy += y, sxx += x * x, sxy += x * y;
+      }
+    }
+    const double least_squares = (sxy - sx * sy / n) / (sxx - sx * sx / n);
+    EXPECT_LT(least_squares, 0.85 * gain[ch]) << "channel " << ch << ": the case must decorrelate the images";
+    EXPECT_NEAR(map.gain[ch], gain[ch], 0.05 * gain[ch]) << "channel " << ch;
+    EXPECT_NEAR(map.offset[ch], offset[ch], 0.03) << "channel " << ch;
+  }
+  // Too few covered pixels: the identity.
+  io::Image empty = render;
+  for (int r = 0; r < h; ++r) {
+    for (int c = 0; c < w; ++c) empty.at(3, r, c) = (r == 0 && c < kOracleMinFitPixels - 1) ? 1.0f : 0.0f;
+  }
+  const ColourMap none = FitRenderColours(empty, truth);
+  EXPECT_EQ(none.gain[1], 1.0);
+  EXPECT_EQ(none.offset[1], 0.0);
 }
 
 TEST(OracleBackend, RequestsItCannotAnswerAreErrorsNamingWhy) {
