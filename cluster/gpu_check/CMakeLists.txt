@@ -33,9 +33,10 @@ add_subdirectory("${GTEST_DIR}" googletest EXCLUDE_FROM_ALL)
 
 add_library(check_splat STATIC
   ${ROOT}/src/splat/camera.cc ${ROOT}/src/splat/surfels.cc ${ROOT}/src/splat/rasterizer.cc
-  ${ROOT}/src/splat/backend.cc ${ROOT}/src/splat/sun_camera.cc ${ROOT}/src/splat/image_formation.cc
-  ${ROOT}/src/splat/bench.cc
+  ${ROOT}/src/splat/backend.cc ${ROOT}/src/splat/sun_camera.cc ${ROOT}/src/splat/shading.cc
+  ${ROOT}/src/splat/image_formation.cc ${ROOT}/src/splat/bench.cc
   ${ROOT}/src/splat/rasterizer_cuda.cc ${ROOT}/src/splat/rasterizer_cuda.cu ${ROOT}/src/splat/pair_math_cuda.cu
+  ${ROOT}/src/splat/shading_cuda.cc ${ROOT}/src/splat/shading_cuda.cu
   ${ROOT}/src/compute/parity_probe.cc)
 target_include_directories(check_splat PUBLIC ${ROOT}/src ${ROOT} ${EIGEN_DIR})
 target_link_libraries(check_splat PUBLIC OpenMP::OpenMP_CXX CUDA::cudart)
@@ -43,11 +44,14 @@ set_target_properties(check_splat PROPERTIES CUDA_RUNTIME_LIBRARY Shared)
 # As the project's build (src/splat/CMakeLists.txt): no fused multiply-adds on the device.
 target_compile_options(check_splat PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--fmad=false>)
 
-add_executable(rasterizer_cuda_test ${ROOT}/tests/splat/rasterizer_cuda_test.cc ${ROOT}/tests/test_main.cc)
-target_include_directories(rasterizer_cuda_test PRIVATE ${ROOT}/tests)
-target_compile_definitions(rasterizer_cuda_test PRIVATE SATSPLAT_TEST_DATA_DIR="${ROOT}/tests/data"
-                                                        SATSPLAT_BINARY_DIR="${PROJECT_BINARY_DIR}")
-target_link_libraries(rasterizer_cuda_test PRIVATE check_splat gtest gmock)
+# The parity suites of tests/splat, each its own binary.
+foreach(suite rasterizer_cuda shading_cuda)
+  add_executable(${suite}_test ${ROOT}/tests/splat/${suite}_test.cc ${ROOT}/tests/test_main.cc)
+  target_include_directories(${suite}_test PRIVATE ${ROOT}/tests ${ROOT}/tests/splat)
+  target_compile_definitions(${suite}_test PRIVATE SATSPLAT_TEST_DATA_DIR="${ROOT}/tests/data"
+                                                   SATSPLAT_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  target_link_libraries(${suite}_test PRIVATE check_splat gtest gmock)
+endforeach()
 
 add_executable(gpu_bench gpu_bench.cc)
 target_link_libraries(gpu_bench PRIVATE check_splat)

@@ -2,7 +2,7 @@
 # image formation with sun shadows, and the rasterizer benchmark. Depends on Eigen and OpenMP only
 # (docs/architecture.md, "Modules and layering").
 satsplat_add_library(splat
-  SOURCES camera.cc surfels.cc rasterizer.cc backend.cc sun_camera.cc image_formation.cc bench.cc
+  SOURCES camera.cc surfels.cc rasterizer.cc backend.cc sun_camera.cc shading.cc image_formation.cc bench.cc
   PUBLIC_DEPS Eigen3::Eigen OpenMP::OpenMP_CXX)
 
 # The CUDA backend (rasterizer_cuda.h): the rasterizer's forward and backward on the device, with the per-pair
@@ -11,7 +11,7 @@ satsplat_add_library(splat
 if(SATSPLAT_HAVE_CUDA)
   find_package(CUDAToolkit REQUIRED)
   satsplat_add_library(splat_cuda
-    SOURCES rasterizer_cuda.cc rasterizer_cuda.cu pair_math_cuda.cu
+    SOURCES rasterizer_cuda.cc rasterizer_cuda.cu pair_math_cuda.cu shading_cuda.cc shading_cuda.cu
     PUBLIC_DEPS satsplat::splat
     PRIVATE_DEPS CUDA::cudart)
   # C++17 is all pair_math.h needs; CMake 3.25 does not know nvcc's C++20 flag (CUDA20 dialect error). The
