@@ -2,6 +2,7 @@
 // functions, one thread per pixel.
 #include <cuda_runtime.h>
 
+#include <algorithm>
 #include <climits>
 #include <cstddef>
 #include <cub/device/device_radix_sort.cuh>
@@ -146,6 +147,13 @@ __global__ void SumTexelRunsKernel(const int* texel, const float* value, long lo
   grad_sun[key] = s;
 }
 
+// The texels of the sun image are int indices (shading_math.h, and the sort's keys with one sentinel past them).
+void CheckTexelIndices(std::size_t sun_texels) {
+  if (sun_texels >= static_cast<std::size_t>(INT_MAX)) {
+    throw std::invalid_argument("splat CUDA shading: the sun view is too large for int texel indices");
+  }
+}
+
 int BitsFor(int value) {
   int bits = 1;
   while (bits < 31 && (1 << bits) <= value) ++bits;
@@ -158,6 +166,7 @@ void ShadeOnDevice(const SunMapCoeffs& map, const ShadeConstants<float>& k, cons
                    float* sun_pixel, float* sun_altitude_at_pixel, float* visibility, float* rendered) {
   const std::size_t n = static_cast<std::size_t>(in.width) * in.height;
   const std::size_t ns = static_cast<std::size_t>(in.sun_width) * in.sun_height;
+  CheckTexelIndices(ns);
   DeviceArray<float> albedo(3 * n), altitude(n), S(ns), q(2 * n), d(n), vis(n), r(3 * n);
   albedo.Upload(in.albedo);
   altitude.Upload(in.altitude);
@@ -179,9 +188,7 @@ void ShadeBackwardOnDevice(const SunMapCoeffs& map, const ShadeConstants<float>&
                            double sums[kShadeSums]) {
   const std::size_t n = static_cast<std::size_t>(in.width) * in.height;
   const std::size_t ns = static_cast<std::size_t>(in.sun_width) * in.sun_height;
-  if (ns >= static_cast<std::size_t>(INT_MAX) || 4 * n >= static_cast<std::size_t>(INT_MAX)) {
-    throw std::invalid_argument("splat CUDA shading: the views are too large for int texel and entry indices");
-  }
+  CheckTexelIndices(ns);
   const unsigned blocks = Blocks(static_cast<long long>(n));
   DeviceArray<float> albedo(3 * n), altitude(n), S(ns), q(2 * n), d(n), vis(n), gr(3 * n);
   DeviceArray<float> gv(grad_visibility != nullptr ? n : 0);
@@ -215,7 +222,7 @@ void ShadeBackwardOnDevice(const SunMapCoeffs& map, const ShadeConstants<float>&
     Check(cub::DeviceRadixSort::SortPairs(nullptr, temp_bytes, texel.get(), texel_sorted.get(), value.get(),
                                           value_sorted.get(), static_cast<long long>(entries), 0, end_bit),
           "cub::DeviceRadixSort::SortPairs (size)");
-    DeviceArray<unsigned char> temp(temp_bytes);
+    DeviceArray<unsigned char> temp(std::max<std::size_t>(temp_bytes, 1));  // a null temp only asks the size
     Check(cub::DeviceRadixSort::SortPairs(temp.get(), temp_bytes, texel.get(), texel_sorted.get(), value.get(),
                                           value_sorted.get(), static_cast<long long>(entries), 0, end_bit),
           "cub::DeviceRadixSort::SortPairs");

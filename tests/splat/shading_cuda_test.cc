@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <string>
 
 #include "shading_scene.h"
 #include "splat/rasterizer_cuda.h"
@@ -40,22 +41,37 @@ TEST(ShadingCuda, ForwardMatchesCpu) {
 TEST(ShadingCuda, BackwardMatchesCpuInBothModes) {
   if (!CudaDeviceAvailable()) GTEST_SKIP() << "no CUDA device";
   const testing::ShadingCase c = testing::MakeShadingCase(70, 52);
-  const ShadeGrads<float> cpu =
-      ShadeBackwardCpu(c.map, c.k, c.Inputs(), c.Forward(), c.grad_rendered, c.grad_visibility, true, 4);
-  for (const bool deterministic : {true, false}) {
-    SCOPED_TRACE(deterministic ? "deterministic" : "atomic");
-    const ShadeGrads<float> gpu = ShadeBackwardCuda(0, c.map, c.k, c.Inputs(), c.Forward(), c.grad_rendered,
-                                                    c.grad_visibility, true, deterministic, 4);
-    ASSERT_EQ(gpu.albedo.channels, 4);
-    EXPECT_LT(RelMax(gpu.albedo, cpu.albedo), kTol);
-    EXPECT_LT(RelMax(gpu.altitude, cpu.altitude), kTol);
-    EXPECT_LT(RelMax(gpu.sun_altitude, cpu.sun_altitude), kTol);
-    const double scale = std::max(
-        {1.0, cpu.gain.cwiseAbs().maxCoeff(), cpu.ambient.cwiseAbs().maxCoeff(), cpu.q.cwiseAbs().maxCoeff()});
-    EXPECT_LT((gpu.gain - cpu.gain).cwiseAbs().maxCoeff(), kTol * scale);
-    EXPECT_LT((gpu.bias - cpu.bias).cwiseAbs().maxCoeff(), kTol * scale);
-    EXPECT_LT((gpu.ambient - cpu.ambient).cwiseAbs().maxCoeff(), kTol * scale);
-    EXPECT_LT((gpu.q - cpu.q).cwiseAbs().maxCoeff(), kTol * scale);
+  int shadowed = 0;
+  for (float v : c.view.visibility.data) shadowed += v < 0.99f ? 1 : 0;
+  ASSERT_GT(shadowed, 20) << "the case must cast shadows";
+  const Image<float> no_grad_visibility;
+  for (const int variant : {0, 1, 2}) {
+    // 0: both modes below; 1: no dL/dV; 2: no gradient on the receiver's A.
+    const Image<float>& gv = variant == 1 ? no_grad_visibility : c.grad_visibility;
+    const bool receiver = variant != 2;
+    const ShadeGrads<float> cpu =
+        ShadeBackwardCpu(c.map, c.k, c.Inputs(), c.Forward(), c.grad_rendered, gv, receiver, 4);
+    for (const bool deterministic : {true, false}) {
+      SCOPED_TRACE(std::string(deterministic ? "deterministic" : "atomic") + ", variant " +
+                   std::to_string(variant));
+      const ShadeGrads<float> gpu = ShadeBackwardCuda(0, c.map, c.k, c.Inputs(), c.Forward(), c.grad_rendered, gv,
+                                                      receiver, deterministic, 4);
+      // The backward reads the forward's V and D_sun (no exp on the device), and the device rounds as the CPU
+      // (no fused multiply-adds): in deterministic mode dL/dS is the CPU's to the bit.
+      if (deterministic) {
+        EXPECT_EQ(gpu.sun_altitude.data, cpu.sun_altitude.data);
+      }
+      ASSERT_EQ(gpu.albedo.channels, 4);
+      EXPECT_LT(RelMax(gpu.albedo, cpu.albedo), kTol);
+      EXPECT_LT(RelMax(gpu.altitude, cpu.altitude), kTol);
+      EXPECT_LT(RelMax(gpu.sun_altitude, cpu.sun_altitude), kTol);
+      const double scale = std::max(
+          {1.0, cpu.gain.cwiseAbs().maxCoeff(), cpu.ambient.cwiseAbs().maxCoeff(), cpu.q.cwiseAbs().maxCoeff()});
+      EXPECT_LT((gpu.gain - cpu.gain).cwiseAbs().maxCoeff(), kTol * scale);
+      EXPECT_LT((gpu.bias - cpu.bias).cwiseAbs().maxCoeff(), kTol * scale);
+      EXPECT_LT((gpu.ambient - cpu.ambient).cwiseAbs().maxCoeff(), kTol * scale);
+      EXPECT_LT((gpu.q - cpu.q).cwiseAbs().maxCoeff(), kTol * scale);
+    }
   }
   // Deterministic mode: the same bits on every run.
   const ShadeGrads<float> a =
