@@ -26,6 +26,49 @@ SunMap MakeSunMap(const AffineCamera& main, const AffineCamera& sun) {
   return m;
 }
 
+// The sun camera cropped to the pixels the shading reads: q(x) is affine in the pixel x and its altitude A, so
+// over the main image and A's range it spans the box of the eight corners; the crop takes that box with the
+// bilinear taps and one pixel more each side (q is rounded to float), within the sun image. A pixel of the crop
+// renders what the same pixel of the whole sun image renders (the rasterizer's pixels do not depend on the image
+// extent), and a q outside the sun image clamps to the same edge texels, so the shading is unchanged.
+template <typename T>
+AffineCamera SunViewReached(const SunMapCoeffs& m, const AffineCamera& sun, const Image<T>& altitude) {
+  double a_lo = 0, a_hi = 0;
+  bool any = false;
+  for (const T a : altitude.data) {
+    const double d = static_cast<double>(a);
+    if (!std::isfinite(d)) continue;
+    a_lo = any ? std::min(a_lo, d) : d;
+    a_hi = any ? std::max(a_hi, d) : d;
+    any = true;
+  }
+  double lo[2] = {0, 0}, hi[2] = {0, 0};
+  bool first = true;
+  for (const int col : {0, altitude.width - 1}) {
+    for (const int row : {0, altitude.height - 1}) {
+      for (const double a : {a_lo, a_hi}) {
+        double q[2];
+        SunPixelOf(m, col, row, a, q);
+        for (int k = 0; k < 2; ++k) {
+          lo[k] = first ? q[k] : std::min(lo[k], q[k]);
+          hi[k] = first ? q[k] : std::max(hi[k], q[k]);
+        }
+        first = false;
+      }
+    }
+  }
+  const auto clamp_to = [](double v, int size) {
+    return static_cast<int>(std::clamp(v, 0.0, static_cast<double>(size - 1)));
+  };
+  const int c0 = clamp_to(std::floor(lo[0]) - 1, sun.width), c1 = clamp_to(std::floor(hi[0]) + 2, sun.width);
+  const int r0 = clamp_to(std::floor(lo[1]) - 1, sun.height), r1 = clamp_to(std::floor(hi[1]) + 2, sun.height);
+  AffineCamera crop = sun;
+  crop.b -= Eigen::Vector2d(c0, r0);
+  crop.width = c1 - c0 + 1;
+  crop.height = r1 - r0 + 1;
+  return crop;
+}
+
 template <typename T>
 ShadeConstants<T> MakeShadeConstants(const Radiometry& r, const ImageFormationOptions& options) {
   ShadeConstants<T> k;
@@ -124,13 +167,12 @@ SatelliteView<T> RenderSatelliteView(const Surfels<T>& surfels, const AffineCame
     v.main_geometry.normal = std::move(m.normal);
     v.main_geometry.distortion = std::move(m.distortion);
   }
-  const RenderOptions so = SunRenderOptions(options);
-  RenderOutputs<T> s = Render(surfels, sun, so, &v.sun_state);
-  if (options.normalise_altitude) {
-    if (!options.median_receiver) NormaliseByAlpha(&m.depth, m.alpha);
-    NormaliseByAlpha(&s.depth, s.alpha);
-  }
+  if (options.normalise_altitude && !options.median_receiver) NormaliseByAlpha(&m.depth, m.alpha);
   if (options.median_receiver) m.depth = std::move(m.median);
+  v.sun_rendered = options.crop_sun_view ? SunViewReached(map.coeffs, sun, m.depth) : sun;
+  const RenderOptions so = SunRenderOptions(options);
+  RenderOutputs<T> s = Render(surfels, v.sun_rendered, so, &v.sun_state);
+  if (options.normalise_altitude) NormaliseByAlpha(&s.depth, s.alpha);
 
   const int h = main.height, w = main.width;
   v.albedo = Image<T>(kAlbedoChannels, h, w);
@@ -142,7 +184,8 @@ SatelliteView<T> RenderSatelliteView(const Surfels<T>& surfels, const AffineCame
   v.sun_altitude = std::move(s.depth);
   v.sun_alpha = std::move(s.alpha);
   const ShadeInputs<T> in{&v.albedo, &v.altitude, &v.sun_altitude};
-  Shaded<T> shaded = ShadeCpu(map.coeffs, MakeShadeConstants<T>(radiometry, options), in);
+  Shaded<T> shaded =
+      ShadeCpu(MakeSunMap(main, v.sun_rendered).coeffs, MakeShadeConstants<T>(radiometry, options), in);
   v.sun_pixel = std::move(shaded.sun_pixel);
   v.sun_altitude_at_pixel = std::move(shaded.sun_altitude_at_pixel);
   v.visibility = std::move(shaded.visibility);
@@ -168,7 +211,8 @@ void RenderSatelliteViewBackwardAdd(const Surfels<T>& surfels, const AffineCamer
                                     const SatelliteView<T>& v, const Image<T>& grad_rendered,
                                     const Image<T>& grad_visibility, SatelliteViewGrads<T>* grads,
                                     DensifyStats* stats, const OutputGrads<T>* main_output_grads) {
-  const SunMap map = MakeSunMap(main, sun);
+  (void)sun;  // the sun view as rendered: v.sun_rendered
+  const SunMap map = MakeSunMap(main, v.sun_rendered);
   const ShadeInputs<T> in{&v.albedo, &v.altitude, &v.sun_altitude};
   const ShadedView<T> shaded{&v.sun_pixel, &v.sun_altitude_at_pixel, &v.visibility};
   ShadeGrads<T> sg =
@@ -205,7 +249,7 @@ void RenderSatelliteViewBackwardAdd(const Surfels<T>& surfels, const AffineCamer
     sun_g.depth = Image<T>();
     sun_g.alpha = Image<T>();
   }
-  RenderBackwardAdd(surfels, sun, so, v.sun_state, sun_g, &g.surfels, &b_sun, nullptr);
+  RenderBackwardAdd(surfels, v.sun_rendered, so, v.sun_state, sun_g, &g.surfels, &b_sun, nullptr);
 
   g.gain = sg.gain;
   g.bias = sg.bias;

@@ -71,6 +71,12 @@ struct ImageFormationOptions {
   bool geometry_outputs = false;
   // The rasterizer both renders run on (RenderOptions::backend; null: the CPU's).
   const RasterBackend* backend = nullptr;
+  // Render only the part of the sun image the shading reads (the box of q(x) over the main image and the range
+  // of its altitudes; SatelliteView::sun_rendered): the same image formation and gradients, the sun render's
+  // cost cut by the share of the sun image outside it (the sun image spans twice the main view's footprint,
+  // OptimiseOptions::sun_margin_factor, so that shadows cast from outside the view are in it: most of it lies
+  // outside the box). False renders the whole sun image (the reference).
+  bool crop_sun_view = true;
 };
 
 template <typename T>
@@ -79,9 +85,10 @@ struct SatelliteView {
   Image<T> albedo;                 // 3 x H x W
   Image<T> altitude;               // A, 1 x H x W: blend / alpha, the raw blend or the median (options)
   Image<T> alpha;                  // 1 x H x W
-  Image<T> sun_altitude;           // S on the sun camera's grid (normalised like A)
-  Image<T> sun_alpha;              // alpha on the sun camera's grid
-  Image<T> sun_pixel;              // q(x), 2 x H x W (sun-camera pixel coordinates)
+  AffineCamera sun_rendered;       // the sun camera the sun view was rendered on (the crop, see crop_sun_view)
+  Image<T> sun_altitude;           // S on sun_rendered's grid (normalised like A)
+  Image<T> sun_alpha;              // alpha on sun_rendered's grid
+  Image<T> sun_pixel;              // q(x), 2 x H x W (pixel coordinates of sun_rendered)
   Image<T> sun_altitude_at_pixel;  // D_sun, 1 x H x W
   Image<T> visibility;             // V, 1 x H x W
   // With ImageFormationOptions::geometry_outputs: the main render's raw altitude blend (depth), alpha, normal

@@ -220,6 +220,62 @@ TEST(ImageFormation, ShadowBiasRemovesSelfShadowingAndKeepsCastShadows) {
   EXPECT_LT(v1.visibility.at(0, r, c), 0.3);
 }
 
+// max |a - b| / max |b| over two Eigen arrays of one shape.
+template <typename M>
+double MatrixRelError(const M& a, const M& b) {
+  const double scale = b.cwiseAbs().maxCoeff();
+  const double err = (a - b).cwiseAbs().maxCoeff();
+  return scale > 0 ? err / scale : err;
+}
+
+// The sun view cropped to what the shading reads (crop_sun_view, the default) against the whole sun image: the
+// same image formation and gradients up to float rounding, on a sun image of twice
+// the main view's footprint (the trainer's) of which the crop is a fraction.
+TEST(ImageFormation, TheCroppedSunViewShadesAsTheWholeOne) {
+  const AffineCamera main = testing::TestCamera(64, 56);
+  const AffineCamera sun = MakeSunCamera(main, SunDirectionInTile(130.0, 45.0), 32);
+  testing::SceneOptions so;
+  so.count = 300;
+  so.channels = 3;
+  so.z_max = 10.0;
+  const Surfels<float> s = testing::RandomScene(main, so, satsplat::testing::TestSeed()).Cast<float>();
+  Radiometry r;
+  r.ambient << 0.4, 0.45, 0.5;
+  for (const int mode : {0, 1, 2}) {
+    SCOPED_TRACE(mode == 0 ? "median receiver" : mode == 1 ? "normalised blend" : "raw blend");
+    ImageFormationOptions crop;
+    crop.median_receiver = mode == 0;
+    crop.normalise_altitude = mode != 2;
+    ImageFormationOptions whole = crop;
+    whole.crop_sun_view = false;
+    const SatelliteView<float> a = RenderSatelliteView(s, main, sun, r, crop);
+    const SatelliteView<float> b = RenderSatelliteView(s, main, sun, r, whole);
+    EXPECT_EQ(b.sun_rendered.width, sun.width);
+    EXPECT_LT(a.sun_rendered.width * a.sun_rendered.height, sun.width * sun.height / 2) << "the case must crop";
+    int shadowed = 0;
+    for (float v : b.visibility.data) shadowed += v < 0.99f ? 1 : 0;
+    EXPECT_GT(shadowed, 50);
+    // Not to the bit: the crop's pixel coordinates are smaller numbers, rounded to float differently.
+    EXPECT_LT(testing::RelMaxError(a.rendered.data, b.rendered.data), 1e-5);
+    EXPECT_LT(testing::RelMaxError(a.visibility.data, b.visibility.data), 1e-5);
+    EXPECT_LT(testing::RelMaxError(a.sun_altitude_at_pixel.data, b.sun_altitude_at_pixel.data), 1e-5);
+    Image<float> dR = a.rendered, dV = a.visibility;
+    for (std::size_t k = 0; k < dR.data.size(); ++k) dR.data[k] = float(k % 5) * 0.1f - 0.2f;
+    for (std::size_t k = 0; k < dV.data.size(); ++k) dV.data[k] = float(k % 3) * 0.1f - 0.1f;
+    SatelliteViewGrads<float> ga, gb;
+    RenderSatelliteViewBackward(s, main, sun, r, crop, a, dR, dV, &ga);
+    RenderSatelliteViewBackward(s, main, sun, r, whole, b, dR, dV, &gb);
+    EXPECT_LT(MatrixRelError(ga.surfels.means_in_tile, gb.surfels.means_in_tile), 1e-4);
+    EXPECT_LT(MatrixRelError(ga.surfels.log_scales, gb.surfels.log_scales), 1e-4);
+    EXPECT_LT(MatrixRelError(ga.surfels.opacity_logits, gb.surfels.opacity_logits), 1e-4);
+    EXPECT_LT(MatrixRelError(ga.surfels.features, gb.surfels.features), 1e-4);
+    // dL/db sums every pixel's term, which cancel: the float sums in another order differ more.
+    EXPECT_LT((ga.b_sun - gb.b_sun).norm(), 1e-3 * std::max(1.0, gb.b_sun.norm()));
+    EXPECT_LT((ga.b_main - gb.b_main).norm(), 1e-3 * std::max(1.0, gb.b_main.norm()));
+    EXPECT_LT((ga.ambient - gb.ambient).norm(), 1e-5 * std::max(1.0, gb.ambient.norm()));
+  }
+}
+
 TEST(ImageFormation, RejectsTooFewAlbedoChannels) {
   const AffineCamera main = testing::TestCamera(16, 16);
   const AffineCamera sun = MakeSunCamera(main, SunDirectionInTile(100, 50), 2);

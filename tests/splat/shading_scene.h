@@ -35,7 +35,7 @@ inline ShadingCase MakeShadingCase(int width, int height) {
   r.ambient << 0.45, 0.5, 0.55;
   ImageFormationOptions o;
   c.view = RenderSatelliteView(s, c.main, c.sun, r, o);
-  c.map = SunMapOf(c.main, c.sun, "test");
+  c.map = SunMapOf(c.main, c.view.sun_rendered, "test");
   c.k.rho = static_cast<float>(o.shadow_density);
   c.k.eps = static_cast<float>(o.shadow_bias_m);
   for (int i = 0; i < 3; ++i) {

@@ -38,7 +38,7 @@ TEST(Shading, TheBackwardReachesTheSunViewWhereThePixelsAreShadowed) {
   const ShadeGrads<float> g = ShadeBackwardCpu(c.map, c.k, c.Inputs(), c.Forward(), c.grad_rendered,
                                                c.grad_visibility, /*receiver_gradient=*/true, 5);
   EXPECT_EQ(g.albedo.channels, 5);
-  EXPECT_EQ(g.sun_altitude.width, c.sun.width);
+  EXPECT_EQ(g.sun_altitude.width, c.view.sun_rendered.width);
   int reached = 0;
   for (float x : g.sun_altitude.data) reached += x != 0.0f ? 1 : 0;
   EXPECT_GT(reached, 10);
