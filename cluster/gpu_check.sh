@@ -31,7 +31,8 @@ nvcc --version | tail -2
 cmake -S cluster/gpu_check -B "$build" -G Ninja -DEIGEN_DIR="$PWD/$deps/eigen3" -DGTEST_DIR="$PWD/$deps/googletest" \
   -DCMAKE_CUDA_ARCHITECTURES="${CUDA_ARCH:-90}" > /dev/null
 time cmake --build "$build" -j"$(nproc)"
-{ "$build/rasterizer_cuda_test" --gtest_brief=0; "$build/shading_cuda_test" --gtest_brief=0; } | tee "$build/tests.txt"
+for suite in rasterizer_cuda shading_cuda adam_cuda; do "$build/${suite}_test" --gtest_brief=0; done |
+  tee "$build/tests.txt"
 # A skipped test here means the device was not usable: a failure of the check, not a pass.
 if grep -q "SKIPPED" "$build/tests.txt"; then
   echo "gpu_check: the CUDA tests skipped: no usable device" >&2

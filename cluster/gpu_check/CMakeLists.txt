@@ -1,8 +1,8 @@
 # The CUDA backend's check as a project of its own, for a GPU machine that has CUDA, CMake, ninja and a C++
 # compiler but none of satsplat's other dependencies and no package registry (the lent device machines). Eigen
 # and GoogleTest come as source folders (EIGEN_DIR, GTEST_DIR; `bash cluster/gpu_check.sh --prepare` copies
-# Debian's into .gpu-deps/). Builds src/splat on both backends, the parity probe of src/compute, the CUDA parity
-# tests of tests/splat and gpu_bench (the probe and `bench raster` on both backends). The suites that need the
+# Debian's into .gpu-deps/). Builds src/splat on both backends, the parity probe of src/compute, the Adam step of
+# src/optim on both, the CUDA parity tests of tests/splat and tests/optim/adam_cuda_test.cc and gpu_bench (the probe and `bench raster` on both backends). The suites that need the
 # whole project (tests/optim/trainer_cuda_test.cc, tests/jobs/tile_job_cuda_test.cc) build with the project.
 cmake_minimum_required(VERSION 3.22)
 project(satsplat_gpu_check LANGUAGES CXX)
@@ -37,6 +37,7 @@ add_library(check_splat STATIC
   ${ROOT}/src/splat/image_formation.cc ${ROOT}/src/splat/bench.cc
   ${ROOT}/src/splat/rasterizer_cuda.cc ${ROOT}/src/splat/rasterizer_cuda.cu ${ROOT}/src/splat/pair_math_cuda.cu
   ${ROOT}/src/splat/shading_cuda.cc ${ROOT}/src/splat/shading_cuda.cu
+  ${ROOT}/src/optim/adam.cc ${ROOT}/src/optim/adam_cuda.cu
   ${ROOT}/src/compute/parity_probe.cc)
 target_include_directories(check_splat PUBLIC ${ROOT}/src ${ROOT} ${EIGEN_DIR})
 target_link_libraries(check_splat PUBLIC OpenMP::OpenMP_CXX CUDA::cudart)
@@ -44,9 +45,10 @@ set_target_properties(check_splat PROPERTIES CUDA_RUNTIME_LIBRARY Shared)
 # As the project's build (src/splat/CMakeLists.txt): no fused multiply-adds on the device.
 target_compile_options(check_splat PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--fmad=false>)
 
-# The parity suites of tests/splat, each its own binary.
-foreach(suite rasterizer_cuda shading_cuda)
-  add_executable(${suite}_test ${ROOT}/tests/splat/${suite}_test.cc ${ROOT}/tests/test_main.cc)
+# The parity suites (tests/<module>/<suite>_test.cc), each its own binary.
+foreach(path splat/rasterizer_cuda splat/shading_cuda optim/adam_cuda)
+  get_filename_component(suite ${path} NAME)
+  add_executable(${suite}_test ${ROOT}/tests/${path}_test.cc ${ROOT}/tests/test_main.cc)
   target_include_directories(${suite}_test PRIVATE ${ROOT}/tests ${ROOT}/tests/splat)
   target_compile_definitions(${suite}_test PRIVATE SATSPLAT_TEST_DATA_DIR="${ROOT}/tests/data"
                                                    SATSPLAT_BINARY_DIR="${PROJECT_BINARY_DIR}")

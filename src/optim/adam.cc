@@ -2,6 +2,8 @@
 
 #include <cstddef>
 
+#include "optim/adam_math.h"
+
 namespace satsplat::optim {
 
 namespace {
@@ -13,14 +15,8 @@ template <typename P, typename G>
 void AdamKernelImpl(P* param, const G* grad, double* m, double* v, std::size_t n, int width, const char* active,
                     double learning_rate, double c1, double c2, const AdamOptions& o) {
   // m_hat / (sqrt(v_hat) + eps) with the bias corrections as factors: one division an element, not three.
-  const double inv_c1 = 1.0 / c1, inv_c2 = 1.0 / c2;
-  const double b1 = o.beta1, b2 = o.beta2, eps = o.epsilon;
-  const auto step = [=](std::size_t i) {
-    const double g = double(grad[i]);
-    m[i] = b1 * m[i] + (1 - b1) * g;
-    v[i] = b2 * v[i] + (1 - b2) * g * g;
-    param[i] = P(double(param[i]) - learning_rate * (m[i] * inv_c1) / (std::sqrt(v[i] * inv_c2) + eps));
-  };
+  const AdamStepConstants k = AdamConstantsOf(learning_rate, c1, c2, o);
+  const auto step = [=](std::size_t i) { AdamElement(param + i, double(grad[i]), m + i, v + i, k); };
   const bool parallel = n >= kMinParallelValues;
   if (active == nullptr) {
     const std::ptrdiff_t count = static_cast<std::ptrdiff_t>(n);
@@ -38,6 +34,17 @@ void AdamKernelImpl(P* param, const G* grad, double* m, double* v, std::size_t n
 }
 
 }  // namespace
+
+AdamStepConstants AdamConstantsOf(double learning_rate, double c1, double c2, const AdamOptions& o) {
+  AdamStepConstants k;
+  k.learning_rate = learning_rate;
+  k.inv_c1 = 1.0 / c1;
+  k.inv_c2 = 1.0 / c2;
+  k.beta1 = o.beta1;
+  k.beta2 = o.beta2;
+  k.epsilon = o.epsilon;
+  return k;
+}
 
 void AdamKernel(float* param, const float* grad, double* m, double* v, std::size_t n, int width,
                 const char* active, double learning_rate, double c1, double c2, const AdamOptions& o) {

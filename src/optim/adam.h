@@ -43,6 +43,10 @@ struct AdamGroup {
 // The element-wise step of Update and UpdateRows over values [begin, end) of rows of `width` (active == nullptr:
 // every row), with the bias corrections c1 = 1 - beta1^t, c2 = 1 - beta2^t. Runs on the OpenMP threads for
 // large groups; each element's arithmetic is the same on any thread count (adam.cc).
+struct AdamStepConstants;  // adam_math.h
+// The per-element constants of one step (adam_math.h) from the learning rate and the bias corrections.
+AdamStepConstants AdamConstantsOf(double learning_rate, double c1, double c2, const AdamOptions& o);
+
 void AdamKernel(float* param, const float* grad, double* m, double* v, std::size_t n, int width,
                 const char* active, double learning_rate, double c1, double c2, const AdamOptions& o);
 void AdamKernel(double* param, const double* grad, double* m, double* v, std::size_t n, int width,

@@ -10,4 +10,6 @@ satsplat_add_test(optim geometry_grad SOURCES geometry_grad_test.cc DEPS satspla
 if(SATSPLAT_HAVE_CUDA)
   satsplat_add_test(optim trainer_cuda SOURCES trainer_cuda_test.cc DEPS satsplat::optim satsplat::splat_cuda
                     LABELS cuda)
+  satsplat_add_test(optim adam_cuda SOURCES adam_cuda_test.cc DEPS satsplat::optim satsplat::optim_cuda
+                    satsplat::splat_cuda LABELS cuda)
 endif()
