@@ -1,12 +1,14 @@
 #!/usr/bin/env bash
 # The CUDA backend's check on a GPU machine, in one go (docs/benchmarks.md, "Compute backends"):
-#   here, once:        bash cluster/gpu_check.sh --prepare   (copies Eigen and GoogleTest into .gpu-deps/, ignored)
-#   on the device:     bash cluster/gpu_check.sh             (carry .gpu-deps; about 3 minutes on 16 cores)
-# Builds cluster/gpu_check/ (src/splat on both backends and the parity probe; needs only CUDA, CMake, ninja and a
-# C++ compiler, as the lent machines have), runs the CUDA parity tests (every one must pass, none skip), then
-# gpu_bench: the parity probe of compute.backend = cuda and the rasterizer benchmark on the device and on the CPU
-# in the same run. The card, the driver, the results and the times go to stdout and to $OUT/gpu_check.log (when
-# $OUT is set: the device machine's output folder). Not yet run on a device.
+#   here, once:        bash cluster/gpu_check.sh --prepare   (copies Eigen, GoogleTest and fmt's headers into
+#                                                             .gpu-deps/, ignored)
+#   on the device:     bash cluster/gpu_check.sh             (carry .gpu-deps; a few minutes on 16 cores)
+# Builds cluster/gpu_check/ (src/splat on both backends, the parity probe and src/optim's trainer; needs only
+# CUDA, CMake, ninja and a C++ compiler, as the lent machines have), runs the CUDA parity tests of the rasterizer,
+# the shading, Adam and the trainer (every one must pass, none skip), then gpu_bench: the parity probe of
+# compute.backend = cuda, the rasterizer benchmark and the trainer's step on the device and on the CPU in the same
+# run. The card, the driver, the results and the times go to stdout and to $OUT/gpu_check.log (when $OUT is set:
+# the device machine's output folder). Not yet run on a device.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 deps=.gpu-deps
@@ -15,10 +17,11 @@ if [[ "${1:-}" == "--prepare" ]]; then
   mkdir -p "$deps"
   cp -r /usr/include/eigen3 "$deps/eigen3"
   cp -r /usr/src/googletest "$deps/googletest"
+  mkdir -p "$deps/fmt" && cp -r /usr/include/fmt "$deps/fmt/fmt"
   du -sh "$deps"
   exit 0
 fi
-[[ -f "$deps/eigen3/Eigen/Core" && -f "$deps/googletest/CMakeLists.txt" ]] ||
+[[ -f "$deps/eigen3/Eigen/Core" && -f "$deps/googletest/CMakeLists.txt" && -f "$deps/fmt/fmt/format.h" ]] ||
   { echo "gpu_check: no $deps (run bash cluster/gpu_check.sh --prepare here and carry $deps)" >&2; exit 1; }
 build=${BUILD_DIR:-/tmp/satsplat-gpu-check}
 log=${OUT:-/tmp}/gpu_check.log
@@ -29,9 +32,10 @@ nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
 nvcc --version | tail -2
 # sm_90 (H100, H200) unless CUDA_ARCH says otherwise: one architecture halves nvcc's time.
 cmake -S cluster/gpu_check -B "$build" -G Ninja -DEIGEN_DIR="$PWD/$deps/eigen3" -DGTEST_DIR="$PWD/$deps/googletest" \
+  -DFMT_DIR="$PWD/$deps/fmt" \
   -DCMAKE_CUDA_ARCHITECTURES="${CUDA_ARCH:-90}" > /dev/null
 time cmake --build "$build" -j"$(nproc)"
-for suite in rasterizer_cuda shading_cuda adam_cuda; do "$build/${suite}_test" --gtest_brief=0; done |
+for suite in rasterizer_cuda shading_cuda adam_cuda trainer_cuda; do "$build/${suite}_test" --gtest_brief=0; done |
   tee "$build/tests.txt"
 # A skipped test here means the device was not usable: a failure of the check, not a pass.
 if grep -q "SKIPPED" "$build/tests.txt"; then

@@ -1,9 +1,11 @@
 # The CUDA backend's check as a project of its own, for a GPU machine that has CUDA, CMake, ninja and a C++
 # compiler but none of satsplat's other dependencies and no package registry (the lent device machines). Eigen
 # and GoogleTest come as source folders (EIGEN_DIR, GTEST_DIR; `bash cluster/gpu_check.sh --prepare` copies
-# Debian's into .gpu-deps/). Builds src/splat on both backends, the parity probe of src/compute, the Adam step of
-# src/optim on both, the CUDA parity tests of tests/splat and tests/optim/adam_cuda_test.cc and gpu_bench (the probe and `bench raster` on both backends). The suites that need the
-# whole project (tests/optim/trainer_cuda_test.cc, tests/jobs/tile_job_cuda_test.cc) build with the project.
+# Debian's into .gpu-deps/, with fmt's headers: FMT_DIR). Builds src/splat on both backends, the parity probe of
+# src/compute, src/optim (the trainer, and the Adam step on both; of src/geo only what the trainer needs, without
+# PROJ and ERFA), the CUDA parity tests of tests/splat and tests/optim (the trainer's included) and gpu_bench (the
+# probe and `bench raster` on both backends). The tile job's (tests/jobs/tile_job_cuda_test.cc: GDAL, HDF5, ...)
+# builds with the project only.
 cmake_minimum_required(VERSION 3.22)
 project(satsplat_gpu_check LANGUAGES CXX)
 
@@ -21,8 +23,11 @@ if(NOT CMAKE_BUILD_TYPE)
 endif()
 set(EIGEN_DIR "" CACHE PATH "Eigen's include folder (holding Eigen/Core)")
 set(GTEST_DIR "" CACHE PATH "GoogleTest's source folder (holding googletest/ and googlemock/)")
-if(NOT EXISTS "${EIGEN_DIR}/Eigen/Core" OR NOT EXISTS "${GTEST_DIR}/CMakeLists.txt")
-  message(FATAL_ERROR "gpu_check needs -DEIGEN_DIR=... and -DGTEST_DIR=... (bash cluster/gpu_check.sh --prepare)")
+set(FMT_DIR "" CACHE PATH "the folder holding fmt/format.h")
+if(NOT EXISTS "${EIGEN_DIR}/Eigen/Core" OR NOT EXISTS "${GTEST_DIR}/CMakeLists.txt" OR
+   NOT EXISTS "${FMT_DIR}/fmt/format.h")
+  message(FATAL_ERROR
+          "gpu_check needs -DEIGEN_DIR=... -DGTEST_DIR=... -DFMT_DIR=... (bash cluster/gpu_check.sh --prepare)")
 endif()
 
 get_filename_component(ROOT "${CMAKE_CURRENT_SOURCE_DIR}/../.." ABSOLUTE)
@@ -38,15 +43,21 @@ add_library(check_splat STATIC
   ${ROOT}/src/splat/rasterizer_cuda.cc ${ROOT}/src/splat/rasterizer_cuda.cu ${ROOT}/src/splat/pair_math_cuda.cu
   ${ROOT}/src/splat/shading_cuda.cc ${ROOT}/src/splat/shading_cuda.cu
   ${ROOT}/src/optim/adam.cc ${ROOT}/src/optim/adam_cuda.cu
+  ${ROOT}/src/optim/losses.cc ${ROOT}/src/optim/densify.cc ${ROOT}/src/optim/geometry_terms.cc
+  ${ROOT}/src/optim/model.cc ${ROOT}/src/optim/multiscale.cc ${ROOT}/src/optim/options.cc
+  ${ROOT}/src/optim/trainer.cc
+  ${ROOT}/src/geo/sun_camera.cc ${ROOT}/src/geo/novel_camera.cc ${ROOT}/src/util/rng.cc
   ${ROOT}/src/compute/parity_probe.cc)
-target_include_directories(check_splat PUBLIC ${ROOT}/src ${ROOT} ${EIGEN_DIR})
+target_include_directories(check_splat PUBLIC ${ROOT}/src ${ROOT} ${EIGEN_DIR} ${FMT_DIR})
+# fmt header-only (the trainer's messages), as the lent machines have no libfmt.
+target_compile_definitions(check_splat PUBLIC FMT_HEADER_ONLY)
 target_link_libraries(check_splat PUBLIC OpenMP::OpenMP_CXX CUDA::cudart)
 set_target_properties(check_splat PROPERTIES CUDA_RUNTIME_LIBRARY Shared)
 # As the project's build (src/splat/CMakeLists.txt): no fused multiply-adds on the device.
 target_compile_options(check_splat PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--fmad=false>)
 
 # The parity suites (tests/<module>/<suite>_test.cc), each its own binary.
-foreach(path splat/rasterizer_cuda splat/shading_cuda optim/adam_cuda)
+foreach(path splat/rasterizer_cuda splat/shading_cuda optim/adam_cuda optim/trainer_cuda)
   get_filename_component(suite ${path} NAME)
   add_executable(${suite}_test ${ROOT}/tests/${path}_test.cc ${ROOT}/tests/test_main.cc)
   target_include_directories(${suite}_test PRIVATE ${ROOT}/tests ${ROOT}/tests/splat)
