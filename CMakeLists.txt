@@ -95,6 +95,22 @@ function(satsplat_add_library name)
   satsplat_warnings(satsplat_${name})
 endfunction()
 
+# satsplat_add_cuda_library(<name> SOURCES ... [PUBLIC_DEPS ...] [PRIVATE_DEPS ...]): a library with CUDA
+# translation units (SATSPLAT_HAVE_CUDA only), linked to the CUDA runtime. C++17 for nvcc (CMake 3.25 does not know
+# nvcc's C++20 flag: CUDA20 dialect error); the shared runtime, as CUDA::cudart links it (CMake would otherwise add
+# the static one to the CUDA target too); no contraction of a * b + c into fused multiply-adds: the CPU code rounds
+# every product and sum, and the device follows it operation for operation (the rasterizer's alpha skip, early
+# stop and median rank compare float values; the parity tests compare the shading and Adam to the bit).
+function(satsplat_add_cuda_library name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;PUBLIC_DEPS;PRIVATE_DEPS" ${ARGN})
+  find_package(CUDAToolkit REQUIRED)
+  satsplat_add_library(${name} SOURCES ${ARG_SOURCES} PUBLIC_DEPS ${ARG_PUBLIC_DEPS}
+                       PRIVATE_DEPS CUDA::cudart ${ARG_PRIVATE_DEPS})
+  set_target_properties(satsplat_${name} PROPERTIES CUDA_STANDARD 17 CUDA_STANDARD_REQUIRED ON
+                                                    CUDA_RUNTIME_LIBRARY Shared)
+  target_compile_options(satsplat_${name} PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--fmad=false>)
+endfunction()
+
 # Fuzzing (tests/fuzz): every library instrumented for libFuzzer's coverage and the sanitizers.
 if(SATSPLAT_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")

@@ -16,12 +16,5 @@ satsplat_add_library(optim
 # The Adam step on a CUDA device (adam_cuda.h: adam_math.h's element step, the CPU's to the bit). Compile-only
 # where there is no GPU; its test skips there.
 if(SATSPLAT_HAVE_CUDA)
-  find_package(CUDAToolkit REQUIRED)
-  satsplat_add_library(optim_cuda
-    SOURCES adam_cuda.cu
-    PUBLIC_DEPS satsplat::splat
-    PRIVATE_DEPS CUDA::cudart)
-  set_target_properties(satsplat_optim_cuda PROPERTIES CUDA_STANDARD 17 CUDA_STANDARD_REQUIRED ON
-                                                       CUDA_RUNTIME_LIBRARY Shared)
-  target_compile_options(satsplat_optim_cuda PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--fmad=false>)
+  satsplat_add_cuda_library(optim_cuda SOURCES adam_cuda.cu PUBLIC_DEPS satsplat::splat)
 endif()

@@ -9,6 +9,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "splat/cuda_array.cuh"
 #include "splat/shading_cuda_kernels.h"
 #include "splat/shading_math.h"
 
@@ -20,43 +21,15 @@ namespace {
 // in shared memory (34 KB at 256).
 constexpr int kShadeBlock = 256;
 
-void Check(cudaError_t err, const char* what) {
-  if (err != cudaSuccess) {
-    throw std::runtime_error(std::string("splat CUDA shading: ") + what + ": " + cudaGetErrorName(err) + ": " +
-                             cudaGetErrorString(err));
-  }
-}
+constexpr const char* kWho = "splat CUDA shading";
+
+void Check(cudaError_t err, const char* what) { CheckCuda(err, kWho, what); }
 
 unsigned Blocks(long long items) { return static_cast<unsigned>((items + kShadeBlock - 1) / kShadeBlock); }
 
-// A device allocation of `count` T, freed with the object (the entry point's buffers live for one call).
 template <typename T>
-class DeviceArray {
- public:
-  explicit DeviceArray(std::size_t count) : count_(count) {
-    if (count > 0) Check(cudaMalloc(&ptr_, count * sizeof(T)), "cudaMalloc");
-  }
-  ~DeviceArray() {
-    if (ptr_ != nullptr) cudaFree(ptr_);
-  }
-  DeviceArray(const DeviceArray&) = delete;
-  DeviceArray& operator=(const DeviceArray&) = delete;
-  T* get() const { return ptr_; }
-  void Upload(const T* host) {
-    if (count_ > 0)
-      Check(cudaMemcpy(ptr_, host, count_ * sizeof(T), cudaMemcpyHostToDevice), "cudaMemcpy to device");
-  }
-  void Download(T* host) const {
-    if (count_ > 0)
-      Check(cudaMemcpy(host, ptr_, count_ * sizeof(T), cudaMemcpyDeviceToHost), "cudaMemcpy to host");
-  }
-  void Zero() {
-    if (count_ > 0) Check(cudaMemset(ptr_, 0, count_ * sizeof(T)), "cudaMemset");
-  }
-
- private:
-  T* ptr_ = nullptr;
-  std::size_t count_ = 0;
+struct Array : DeviceArray<T> {
+  explicit Array(std::size_t count) : DeviceArray<T>(count, kWho) {}
 };
 
 __global__ void ShadeForwardKernel(SunMapCoeffs map, ShadeConstants<float> k, int w, int h, const float* albedo,
@@ -167,7 +140,7 @@ void ShadeOnDevice(const SunMapCoeffs& map, const ShadeConstants<float>& k, cons
   const std::size_t n = static_cast<std::size_t>(in.width) * in.height;
   const std::size_t ns = static_cast<std::size_t>(in.sun_width) * in.sun_height;
   CheckTexelIndices(ns);
-  DeviceArray<float> albedo(3 * n), altitude(n), S(ns), q(2 * n), d(n), vis(n), r(3 * n);
+  Array<float> albedo(3 * n), altitude(n), S(ns), q(2 * n), d(n), vis(n), r(3 * n);
   albedo.Upload(in.albedo);
   altitude.Upload(in.altitude);
   S.Upload(in.sun_altitude);
@@ -190,10 +163,10 @@ void ShadeBackwardOnDevice(const SunMapCoeffs& map, const ShadeConstants<float>&
   const std::size_t ns = static_cast<std::size_t>(in.sun_width) * in.sun_height;
   CheckTexelIndices(ns);
   const unsigned blocks = Blocks(static_cast<long long>(n));
-  DeviceArray<float> albedo(3 * n), altitude(n), S(ns), q(2 * n), d(n), vis(n), gr(3 * n);
-  DeviceArray<float> gv(grad_visibility != nullptr ? n : 0);
-  DeviceArray<float> g_albedo(3 * n), g_altitude(n), g_sun(ns);
-  DeviceArray<double> partials(static_cast<std::size_t>(blocks) * kShadeSums), total(kShadeSums);
+  Array<float> albedo(3 * n), altitude(n), S(ns), q(2 * n), d(n), vis(n), gr(3 * n);
+  Array<float> gv(grad_visibility != nullptr ? n : 0);
+  Array<float> g_albedo(3 * n), g_altitude(n), g_sun(ns);
+  Array<double> partials(static_cast<std::size_t>(blocks) * kShadeSums), total(kShadeSums);
   albedo.Upload(in.albedo);
   altitude.Upload(in.altitude);
   S.Upload(in.sun_altitude);
@@ -204,8 +177,8 @@ void ShadeBackwardOnDevice(const SunMapCoeffs& map, const ShadeConstants<float>&
   if (grad_visibility != nullptr) gv.Upload(grad_visibility);
   g_sun.Zero();
   const std::size_t entries = deterministic ? 4 * n : 0;
-  DeviceArray<int> texel(entries), texel_sorted(entries);
-  DeviceArray<float> value(entries), value_sorted(entries);
+  Array<int> texel(entries), texel_sorted(entries);
+  Array<float> value(entries), value_sorted(entries);
   const int no_texel = static_cast<int>(ns);
   ShadeBackwardKernel<<<blocks, kShadeBlock>>>(
       map, k, in.width, in.height, albedo.get(), altitude.get(), S.get(), in.sun_width, in.sun_height, q.get(),
@@ -222,7 +195,7 @@ void ShadeBackwardOnDevice(const SunMapCoeffs& map, const ShadeConstants<float>&
     Check(cub::DeviceRadixSort::SortPairs(nullptr, temp_bytes, texel.get(), texel_sorted.get(), value.get(),
                                           value_sorted.get(), static_cast<long long>(entries), 0, end_bit),
           "cub::DeviceRadixSort::SortPairs (size)");
-    DeviceArray<unsigned char> temp(std::max<std::size_t>(temp_bytes, 1));  // a null temp only asks the size
+    Array<unsigned char> temp(std::max<std::size_t>(temp_bytes, 1));  // a null temp only asks the size
     Check(cub::DeviceRadixSort::SortPairs(temp.get(), temp_bytes, texel.get(), texel_sorted.get(), value.get(),
                                           value_sorted.get(), static_cast<long long>(entries), 0, end_bit),
           "cub::DeviceRadixSort::SortPairs");
