@@ -149,6 +149,7 @@ class ModelStage : public Stage {
     io::StoredModel m;
     m.utm_epsg = 32617;
     m.surfels.Resize(2, 3);
+    m.surfels.SetZero();  // Resize leaves the values unset: garbage could be non-finite
     m.surfels.quats.col(0).setOnes();
     io::WriteModelHdf5(ctx.Out("model.h5"), m);
     return StageStatus::kDone;
