@@ -117,7 +117,8 @@ SatelliteView<T> RenderSatelliteView(const Surfels<T>& surfels, const AffineCame
 // Gradients are written into `grads`; `stats` (optional) accumulates the main view's densification statistics
 // (of the whole loss through the main render, main_output_grads included). `main_output_grads` (optional, with
 // geometry_outputs only): gradients on main_geometry's outputs (depth: the raw blend), added to the image
-// formation's in the main render's one backward.
+// formation's in the main render's one backward. The sun view is differentiated on the camera the forward
+// rendered it on (view.sun_rendered: `sun`, or its crop).
 template <typename T>
 void RenderSatelliteViewBackward(const Surfels<T>& surfels, const AffineCamera& main, const AffineCamera& sun,
                                  const Radiometry& radiometry, const ImageFormationOptions& options,

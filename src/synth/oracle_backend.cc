@@ -52,6 +52,7 @@ OracleView ParseView(const std::string& line) {
 // Means of (truth, render) over the blocks of `block` px a side that are at least half covered, for one channel.
 struct BlockSamples {
   std::vector<double> truth, render;
+  int covered_pixels = 0;  // over all blocks, kept or not
 };
 
 BlockSamples SampleBlocks(const io::Image& render, const splat::Image<float>& truth, int ch, int block) {
@@ -68,6 +69,7 @@ BlockSamples SampleBlocks(const io::Image& render, const splat::Image<float>& tr
           n += 1, sx += truth.at(ch, r, c), sy += y;
         }
       }
+      s.covered_pixels += int(n);
       if (n > 0 && 2 * n >= double((r1 - r0) * (c1 - c0))) {
         s.truth.push_back(sx / n);
         s.render.push_back(sy / n);
@@ -119,10 +121,9 @@ ColourMap FitRenderColours(const io::Image& render, const splat::Image<float>& t
   }
   ColourMap map;
   for (int ch = 0; ch < worker::kRgbBands; ++ch) {
-    const BlockSamples pixels = SampleBlocks(render, truth, ch, 1);
-    if (int(pixels.truth.size()) < kOracleMinFitPixels) continue;
     BlockSamples s = SampleBlocks(render, truth, ch, kOracleFitBlockPx);
-    if (int(s.truth.size()) < kOracleMinFitBlocks) s = pixels;
+    if (s.covered_pixels < kOracleMinFitPixels) continue;
+    if (int(s.truth.size()) < kOracleMinFitBlocks) s = SampleBlocks(render, truth, ch, 1);
     const double n = double(s.truth.size());
     double mx = 0, my = 0;
     for (std::size_t k = 0; k < s.truth.size(); ++k) mx += s.truth[k], my += s.render[k];

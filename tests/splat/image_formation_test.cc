@@ -259,9 +259,8 @@ TEST(ImageFormation, TheCroppedSunViewShadesAsTheWholeOne) {
     EXPECT_LT(testing::RelMaxError(a.rendered.data, b.rendered.data), 1e-5);
     EXPECT_LT(testing::RelMaxError(a.visibility.data, b.visibility.data), 1e-5);
     EXPECT_LT(testing::RelMaxError(a.sun_altitude_at_pixel.data, b.sun_altitude_at_pixel.data), 1e-5);
-    Image<float> dR = a.rendered, dV = a.visibility;
-    for (std::size_t k = 0; k < dR.data.size(); ++k) dR.data[k] = float(k % 5) * 0.1f - 0.2f;
-    for (std::size_t k = 0; k < dV.data.size(); ++k) dV.data[k] = float(k % 3) * 0.1f - 0.1f;
+    const Image<float> dR = testing::PatternImage(a.rendered, 5, 0.1f, -0.2f);
+    const Image<float> dV = testing::PatternImage(a.visibility, 3, 0.1f, -0.1f);
     SatelliteViewGrads<float> ga, gb;
     RenderSatelliteViewBackward(s, main, sun, r, crop, a, dR, dV, &ga);
     RenderSatelliteViewBackward(s, main, sun, r, whole, b, dR, dV, &gb);

@@ -436,9 +436,8 @@ TEST(RasterizerCuda, ImageFormationMatchesCpu) {
   EXPECT_LT(FractionDiffering(gpu.rendered.data, cpu.rendered.data, 1e-3), 0.005);
   EXPECT_LT(FractionDiffering(gpu.visibility.data, cpu.visibility.data, 1e-3), 0.005);
   EXPECT_LT(FractionDiffering(gpu.sun_altitude.data, cpu.sun_altitude.data, 1e-3), 0.005);
-  Image<float> dR = cpu.rendered, dV = cpu.visibility;
-  for (std::size_t k = 0; k < dR.data.size(); ++k) dR.data[k] = float(k % 5) * 0.1f - 0.2f;
-  for (std::size_t k = 0; k < dV.data.size(); ++k) dV.data[k] = float(k % 3) * 0.1f - 0.1f;
+  const Image<float> dR = testing::PatternImage(cpu.rendered, 5, 0.1f, -0.2f);
+  const Image<float> dV = testing::PatternImage(cpu.visibility, 3, 0.1f, -0.1f);
   SatelliteViewGrads<float> gc, gg;
   RenderSatelliteViewBackward(s, main, sun, rad, cpu_o, cpu, dR, dV, &gc);
   RenderSatelliteViewBackward(s, main, sun, rad, gpu_o, gpu, dR, dV, &gg);

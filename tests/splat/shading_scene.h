@@ -43,12 +43,8 @@ inline ShadingCase MakeShadingCase(int width, int height) {
     c.k.bias[i] = static_cast<float>(r.bias[i]);
     c.k.ambient[i] = static_cast<float>(r.ambient[i]);
   }
-  c.grad_rendered = Image<float>(3, height, width);
-  c.grad_visibility = Image<float>(1, height, width);
-  for (std::size_t i = 0; i < c.grad_rendered.data.size(); ++i)
-    c.grad_rendered.data[i] = float(i % 7) * 0.1f - 0.3f;
-  for (std::size_t i = 0; i < c.grad_visibility.data.size(); ++i)
-    c.grad_visibility.data[i] = float(i % 5) * 0.1f - 0.2f;
+  c.grad_rendered = PatternImage(c.view.rendered, 7, 0.1f, -0.3f);
+  c.grad_visibility = PatternImage(c.view.visibility, 5, 0.1f, -0.2f);
   return c;
 }
 

@@ -92,6 +92,15 @@ inline Eigen::Vector4d EdgeOnQuat(const AffineCamera& cam, double spin) {
   return QuatFromRotation(R);
 }
 
+// An image shaped like `like` whose value k (in storage order) is step (k % period) + offset: a fixed, mixed-sign
+// output gradient for backward comparisons.
+template <typename T>
+Image<T> PatternImage(const Image<T>& like, int period, T step, T offset) {
+  Image<T> out(like.channels, like.height, like.width);
+  for (std::size_t k = 0; k < out.data.size(); ++k) out.data[k] = T(k % std::size_t(period)) * step + offset;
+  return out;
+}
+
 // Relative max error: max |a - b| / max |b| (or the absolute error when b is all zero).
 template <typename A, typename B>
 double RelMaxError(const A& a, const B& b) {
