@@ -166,11 +166,11 @@ SATSPLAT_FILTER_CLONES void ConvolveColumn(const T* tmp, int h, int w, int row, 
 template <typename T>
 class GaussianFilter {
  public:
-  GaussianFilter(int height, int width) : height_(height), width_(width), radius_(kSsimWindow / 2) {
+  GaussianFilter(int height, int width) : height_(height), width_(width), radius_(kSsimRadius) {
     std::vector<double> taps(2 * radius_ + 1);
     double sum = 0.0;
     for (int k = -radius_; k <= radius_; ++k) {
-      taps[k + radius_] = std::exp(-0.5 * k * k / (kSsimSigma * kSsimSigma));
+      taps[k + radius_] = SsimTapWeight(k);
       sum += taps[k + radius_];
     }
     taps_.resize(taps.size());
@@ -212,8 +212,8 @@ class GaussianFilter {
 // Per channel: the SSIM map and its backward, with buffers reused across channels. Each is two parallel passes
 // over the rows: the row passes of every filtered map (the products formed per row), then the column passes with
 // the per-pixel formula.
-// SSIM = (2 mx my + C1)(2 sxy + C2) / ((mx^2 + my^2 + C1)(sxx + syy + C2)) with mx = G x, sxx = G x^2 - mx^2,
-// sxy = G xy - mx my (the per-pixel formula in double whatever T is).
+// The per-pixel formula and its derivatives are loss_math.h's SsimPixel and SsimPixelGradient (in double whatever
+// T is) on the filtered moments mx = G x, my = G y, exx = G x^2, eyy = G y^2, exy = G xy.
 template <typename T>
 class SsimChannel {
  public:
@@ -292,14 +292,10 @@ class SsimChannel {
             g_mx[col] = g_exx[col] = g_exy[col] = T(0);
             continue;
           }
-          const PixelTerms t = Terms(p);
-          const double am = mx_[p], bm = my_[p], sv = t.ssim;
-          const double ds_dsxy = sv * 2 / t.a2, ds_dsxx = -sv / t.b2;
-          // mx enters a1 and b1 directly, and sxy = exy - mx my, sxx = exx - mx^2.
-          const double ds_dmx = sv * (2 * bm / t.a1 - 2 * am / t.b1) - ds_dsxy * bm - ds_dsxx * 2 * am;
-          g_mx[col] = static_cast<T>(dloss * ds_dmx);
-          g_exx[col] = static_cast<T>(dloss * ds_dsxx);
-          g_exy[col] = static_cast<T>(dloss * ds_dsxy);
+          const SsimPixelGrad ds = SsimPixelGradient(Terms(p), mx_[p], my_[p]);
+          g_mx[col] = static_cast<T>(dloss * ds.mx);
+          g_exx[col] = static_cast<T>(dloss * ds.exx);
+          g_exy[col] = static_cast<T>(dloss * ds.exy);
         }
         filter_.ScaleRow(g_mx.data(), row, a.data());
         filter_.Row(a.data(), Tmp(0) + o);
@@ -322,19 +318,7 @@ class SsimChannel {
 
  private:
   static constexpr int kMaps = 5;  // row-passed planes: the forward's five moments, the backward's three
-  struct PixelTerms {
-    double a1, b1, a2, b2, ssim;
-  };
-  PixelTerms Terms(std::size_t p) const {
-    const double a = mx_[p], b = my_[p];
-    PixelTerms t;
-    t.a1 = 2 * a * b + kSsimC1;
-    t.b1 = a * a + b * b + kSsimC1;
-    t.a2 = 2 * (static_cast<double>(exy_[p]) - a * b) + kSsimC2;
-    t.b2 = (static_cast<double>(exx_[p]) - a * a) + (static_cast<double>(eyy_[p]) - b * b) + kSsimC2;
-    t.ssim = t.a1 * t.a2 / (t.b1 * t.b2);
-    return t;
-  }
+  SsimPixelTerms Terms(std::size_t p) const { return SsimPixel(mx_[p], my_[p], exx_[p], eyy_[p], exy_[p]); }
   T* Tmp(int map) { return tmp_.data() + static_cast<std::size_t>(map) * n_; }
 
   GaussianFilter<T> filter_;
@@ -353,7 +337,7 @@ double L1Accumulate(const Image<T>& pred, const Image<T>& target, const PixelWei
   const double norm = 1.0 / (weights.total() * pred.channels);
   const double sum = SumWeightedValues(pred, weights, [&](std::size_t i, double m) {
     const double d = static_cast<double>(pred.data[i]) - static_cast<double>(target.data[i]);
-    if (grad != nullptr) grad[i] += static_cast<T>(d > 0 ? scale * m * norm : d < 0 ? -scale * m * norm : 0.0);
+    if (grad != nullptr) grad[i] += static_cast<T>(AbsDerivative(d) * scale * m * norm);
     return m * std::abs(d);
   });
   return sum * norm;
@@ -511,15 +495,7 @@ double ImageLoss(const Image<T>& pred, const Image<T>& target, const NonDeduced<
 template <typename T>
 double ShadowEntropyLoss(const Image<T>& visibility, const NonDeduced<Image<T>>* mask,
                          NonDeduced<Image<T>>* grad) {
-  const auto entropy = [](double v) {
-    v = std::clamp(v, kEntropyEps, 1.0 - kEntropyEps);
-    return -(v * std::log(v) + (1.0 - v) * std::log(1.0 - v));
-  };
-  const auto d_entropy = [](double v) {
-    if (v < kEntropyEps || v > 1.0 - kEntropyEps) return 0.0;  // the clamp is flat there
-    return std::log((1.0 - v) / v);
-  };
-  return PerPixelMean("ShadowEntropyLoss", visibility, mask, grad, entropy, d_entropy);
+  return PerPixelMean("ShadowEntropyLoss", visibility, mask, grad, ClampedEntropy, ClampedEntropyDerivative);
 }
 
 // Logits per block of OpacityEntropyLoss's sum (blocks added in order: the same sum on any thread count).
@@ -531,10 +507,8 @@ double OpacityEntropyLoss(const Eigen::Matrix<T, Eigen::Dynamic, 1>& opacity_log
   const Eigen::Index n = opacity_logits.size();
   if (grad != nullptr) grad->setZero(n);
   if (n == 0) return 0.0;
-  // With o = sigmoid(l): -log o = softplus(-l), -log(1 - o) = softplus(l), so H = o softplus(-l) +
-  // (1 - o) softplus(l), and dH/dl = log((1 - o) / o) o (1 - o) = -l o (1 - o). With e = exp(-|l|) and
-  // L = log1p(e): softplus(+-l) = max(+-l, 0) + L and o = 1 / (1 + e) or e / (1 + e), one exp and one log1p a
-  // logit. In blocks of kEntropyBlock logits on the threads, the blocks' sums added in order (any thread count).
+  // loss_math.h's OpacityEntropyOfLogit per logit, in blocks of kEntropyBlock logits on the threads, the blocks'
+  // sums added in order (any thread count).
   for (Eigen::Index i = 0; i < n; ++i) {
     const double l = static_cast<double>(opacity_logits[i]);
     if (!std::isfinite(l)) Fail("optim::OpacityEntropyLoss: logit {} is {}", i, l);
@@ -546,12 +520,9 @@ double OpacityEntropyLoss(const Eigen::Matrix<T, Eigen::Dynamic, 1>& opacity_log
   for (Eigen::Index blk = 0; blk < blocks; ++blk) {
     double part = 0.0;
     for (Eigen::Index i = blk * kEntropyBlock; i < std::min(n, (blk + 1) * kEntropyBlock); ++i) {
-      const double l = static_cast<double>(opacity_logits[i]);
-      const double e = std::exp(-std::abs(l));
-      const double log1p_e = std::log1p(e);
-      const double o = l >= 0 ? 1.0 / (1.0 + e) : e / (1.0 + e);
-      part += o * (std::max(-l, 0.0) + log1p_e) + (1.0 - o) * (std::max(l, 0.0) + log1p_e);
-      if (grad != nullptr) (*grad)[i] = static_cast<T>(-l * o * (1.0 - o) * norm);
+      const LogitEntropy h = OpacityEntropyOfLogit(static_cast<double>(opacity_logits[i]));
+      part += h.value;
+      if (grad != nullptr) (*grad)[i] = static_cast<T>(h.derivative * norm);
     }
     block_sum[static_cast<std::size_t>(blk)] = part;
   }
@@ -714,14 +685,12 @@ double PearsonDepthLoss(const Image<T>& rendered, const Image<T>& mono, const No
   const double denom = std::sqrt(s_rr * s_mm);
   const double corr = s_rm / denom;
   if (grad != nullptr) {
-    // d corr / d r_p = w_p (b_p / sqrt(s_rr s_mm) - corr a_p / s_rr); the means' derivatives cancel
-    // (sum w b = sum w a = 0).
     for (std::size_t p = 0; p < plane; ++p) {
       const double wgt = weights[p];
       if (wgt <= 0.0) continue;
       const double a = static_cast<double>(rendered.data[p]) - mean_r,
                    b = static_cast<double>(mono.data[p]) - mean_m;
-      grad->data[p] = static_cast<T>(-wgt * (b / denom - corr * a / s_rr));
+      grad->data[p] = static_cast<T>(PearsonPixelGradient(wgt, a, b, denom, corr, s_rr));
     }
   }
   return 1.0 - corr;

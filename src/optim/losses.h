@@ -16,6 +16,7 @@
 #include <Eigen/Core>
 #include <type_traits>
 
+#include "optim/loss_math.h"
 #include "splat/camera.h"
 #include "splat/surfels.h"
 
@@ -30,16 +31,8 @@ using NonDeduced = std::type_identity_t<U>;
 // SSIM weight of the image loss, lambda_ssim (paper eq. loss_img: L_img = (1 - l) L1 + l L_ssim; paper
 // Implementation: lambda_ssim = 0.2, as 3DGS).
 inline constexpr double kLambdaSsim = 0.2;
-// SSIM window: Gaussian, 11 x 11, sigma 1.5 (Wang et al. 2004; 3DGS), constants C1 = (K1 L)^2, C2 = (K2 L)^2
-// with K1 = 0.01, K2 = 0.03 (Wang et al. 2004) and dynamic range L = 1 (images in [0, 1]).
-inline constexpr int kSsimWindow = 11;
-inline constexpr double kSsimSigma = 1.5;
-inline constexpr double kSsimC1 = 0.01 * 0.01;
-inline constexpr double kSsimC2 = 0.03 * 0.03;
-// Clamp of the shadow visibility for the entropy's logarithms: V in [eps, 1 - eps]. Ours (the paper gives no
-// value): 1e-6 keeps log(1 - eps) representable in float and H(eps) ~ 1.5e-5, i.e. a fully
-// lit or fully shadowed pixel costs almost nothing; outside the clamp the gradient is 0.
-inline constexpr double kEntropyEps = 1e-6;
+// The SSIM window and constants and the entropy clamp (kSsimWindow, kSsimSigma, kSsimC1, kSsimC2, kEntropyEps)
+// are in loss_math.h, with the per-pixel maths the CPU and the device share.
 // Pearson depth loss: a map whose weighted variance (in its units squared) is at most this is constant, and the
 // loss is then 1 with a zero gradient (the correlation is undefined). Ours: far below any real relief (1e-6 m
 // standard deviation) and far above double rounding of a constant map.
