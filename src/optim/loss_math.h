@@ -19,10 +19,28 @@ inline constexpr double kSsimC2 = 0.03 * 0.03;
 // value): 1e-6 keeps log(1 - eps) representable in float and H(eps) ~ 1.5e-5, i.e. a fully
 // lit or fully shadowed pixel costs almost nothing; outside the clamp the gradient is 0.
 inline constexpr double kEntropyEps = 1e-6;
+// Pearson depth loss: a map whose weighted variance (in its units squared) is at most this is constant, and the
+// loss is then 1 with a zero gradient (the correlation is undefined). Ours: far below any real relief (1e-6 m
+// standard deviation) and far above double rounding of a constant map.
+inline constexpr double kPearsonVarianceFloor = 1e-12;
 
 // The unnormalised Gaussian tap k of the SSIM window (k in [-kSsimRadius, kSsimRadius]); the filters divide the
 // taps by their sum.
 SATSPLAT_HD_INLINE double SsimTapWeight(int k) { return exp(-0.5 * k * k / (kSsimSigma * kSsimSigma)); }
+// Their sum, added from -kSsimRadius up.
+SATSPLAT_HD_INLINE double SsimTapSum() {
+  double sum = 0;
+  for (int k = -kSsimRadius; k <= kSsimRadius; ++k) sum += SsimTapWeight(k);
+  return sum;
+}
+// Borders: the window is truncated to the image and renormalised (losses.cc, "SSIM"). 1 / Z at index i of a line
+// of n pixels, Z the part of the window's weight inside the line: SsimTapSum() over the sum of the taps inside.
+SATSPLAT_HD_INLINE double SsimInsideInverse(int i, int n) {
+  double inside = 0;
+  const int lo = -i > -kSsimRadius ? -i : -kSsimRadius, hi = n - 1 - i < kSsimRadius ? n - 1 - i : kSsimRadius;
+  for (int k = lo; k <= hi; ++k) inside += SsimTapWeight(k);
+  return SsimTapSum() / inside;
+}
 
 // One pixel's SSIM from the filtered moments mx = G x, my = G y, exx = G x^2, eyy = G y^2, exy = G xy:
 // SSIM = a1 a2 / (b1 b2), a1 = 2 mx my + C1, b1 = mx^2 + my^2 + C1, a2 = 2 sxy + C2, b2 = sxx + syy + C2 with

@@ -167,16 +167,10 @@ template <typename T>
 class GaussianFilter {
  public:
   GaussianFilter(int height, int width) : height_(height), width_(width), radius_(kSsimRadius) {
-    std::vector<double> taps(2 * radius_ + 1);
-    double sum = 0.0;
-    for (int k = -radius_; k <= radius_; ++k) {
-      taps[k + radius_] = SsimTapWeight(k);
-      sum += taps[k + radius_];
-    }
-    taps_.resize(taps.size());
-    for (std::size_t k = 0; k < taps.size(); ++k) taps_[k] = static_cast<T>(taps[k] / sum);
-    inv_z_row_ = InverseInside(taps, sum, height_);
-    inv_z_col_ = InverseInside(taps, sum, width_);
+    const double sum = SsimTapSum();
+    for (int k = -radius_; k <= radius_; ++k) taps_.push_back(static_cast<T>(SsimTapWeight(k) / sum));
+    for (int i = 0; i < height_; ++i) inv_z_row_.push_back(static_cast<T>(SsimInsideInverse(i, height_)));
+    for (int i = 0; i < width_; ++i) inv_z_col_.push_back(static_cast<T>(SsimInsideInverse(i, width_)));
   }
 
   // Row pass of one row (w values) into dst.
@@ -193,17 +187,6 @@ class GaussianFilter {
   }
 
  private:
-  static std::vector<T> InverseInside(const std::vector<double>& taps, double sum, int n) {
-    const int r = static_cast<int>(taps.size() / 2);
-    std::vector<T> inv(n);
-    for (int i = 0; i < n; ++i) {
-      double inside = 0.0;
-      for (int k = std::max(-r, -i); k <= std::min(r, n - 1 - i); ++k) inside += taps[k + r];
-      inv[i] = static_cast<T>(sum / inside);
-    }
-    return inv;
-  }
-
   int height_, width_, radius_;
   std::vector<T> taps_;
   std::vector<T> inv_z_row_, inv_z_col_;

@@ -31,13 +31,9 @@ using NonDeduced = std::type_identity_t<U>;
 // SSIM weight of the image loss, lambda_ssim (paper eq. loss_img: L_img = (1 - l) L1 + l L_ssim; paper
 // Implementation: lambda_ssim = 0.2, as 3DGS).
 inline constexpr double kLambdaSsim = 0.2;
-// The SSIM window and constants and the entropy clamp (kSsimWindow, kSsimSigma, kSsimC1, kSsimC2, kEntropyEps)
-// are in loss_math.h, with the per-pixel maths the CPU and the device share.
-// Pearson depth loss: a map whose weighted variance (in its units squared) is at most this is constant, and the
-// loss is then 1 with a zero gradient (the correlation is undefined). Ours: far below any real relief (1e-6 m
-// standard deviation) and far above double rounding of a constant map.
-inline constexpr double kPearsonVarianceFloor = 1e-12;
-
+// The SSIM window and constants, the entropy clamp and the Pearson loss's variance floor (kSsimWindow, kSsimSigma,
+// kSsimC1, kSsimC2, kEntropyEps, kPearsonVarianceFloor) are in loss_math.h, with the per-pixel maths the CPU and
+// the device share.
 // Loss weights of the geometric optimisation stage (paper Implementation section: lambda_img = 1.0,
 // lambda_depth = 0.05, lambda_ssim = 0.2, lambda_ent = 0.05, lambda_shadow = 0.01, lambda_norm = lambda_dist =
 // 0.05) and of the extra multi-scale refinement step L_refine = l_dist L_dist + l_norm L_norm + l_ent L_ent
