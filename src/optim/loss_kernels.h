@@ -246,6 +246,58 @@ struct OpacityEntropy {
   }
 };
 
+// ---- normal consistency ----
+
+// One pixel's term (values[p]), its gradients for the blended normal and alpha, and those of its two altitude
+// differences (gdiff: 2 planes, columns then rows), the CPU's NormalConsistencyLoss loop.
+struct NormalTerm {
+  const float* blend;  // 3 planes
+  const float* alpha;
+  const float* altitude;
+  const float* mask;
+  int height, width;
+  NormalCoeffs g;
+  double norm;
+  double* values;
+  double* gdiff;
+  float* grad_normal;
+  float* grad_alpha;
+  SATSPLAT_HD void operator()(long long p) const {
+    const long long plane = static_cast<long long>(height) * width;
+    const int col = static_cast<int>(p % width), row = static_cast<int>(p / width);
+    const double m = PixelWeight(mask, p);
+    values[p] = 0.0;
+    gdiff[p] = 0.0;
+    gdiff[plane + p] = 0.0;
+    if (m <= 0.0) return;
+    const double b[3] = {static_cast<double>(blend[p]), static_cast<double>(blend[plane + p]),
+                         static_cast<double>(blend[2 * plane + p])};
+    const NormalPixel r = NormalConsistencyAt(g, LineDifference(altitude + p, col, width, 1),
+                                              LineDifference(altitude + p, row, height, width), b,
+                                              static_cast<double>(alpha[p]), m, norm);
+    values[p] = r.value;
+    gdiff[p] = r.g_col;
+    gdiff[plane + p] = r.g_row;
+    if (grad_alpha != nullptr) grad_alpha[p] = static_cast<float>(m * norm);
+    if (grad_normal != nullptr) {
+      for (int k = 0; k < 3; ++k) grad_normal[k * plane + p] = static_cast<float>(-m * norm * r.normal[k]);
+    }
+  }
+};
+
+// dLoss/dA: the transposed differences gathered per pixel.
+struct NormalAltitudeGather {
+  const double* gdiff;
+  int height, width;
+  float* grad_altitude;
+  SATSPLAT_HD void operator()(long long p) const {
+    const long long plane = static_cast<long long>(height) * width;
+    const int col = static_cast<int>(p % width), row = static_cast<int>(p / width);
+    grad_altitude[p] = static_cast<float>(LineDifferenceTranspose(gdiff + p, col, width, 1) +
+                                          LineDifferenceTranspose(gdiff + plane + p, row, height, width));
+  }
+};
+
 // Logits per row of the opacity entropy's sum: the CPU's block (losses.cc, kEntropyBlock).
 inline constexpr long long kLogitsPerRow = 4096;
 
@@ -367,6 +419,26 @@ double PearsonDepthOn(E& e, const float* rendered, const float* mono, const floa
   const double corr = s_rm / denom;
   if (grad != nullptr) e.Launch(plane, PearsonGrad{rendered, mono, mask, mean_r, mean_m, denom, corr, s_rr, grad});
   return 1.0 - corr;
+}
+
+// NormalConsistencyLoss for the camera's coefficients g (losses.h, NormalGeometryOf); any gradient may be null.
+template <class E>
+double NormalConsistencyOn(E& e, const float* blend, const float* alpha, const float* altitude, const float* mask,
+                           int height, int width, const NormalCoeffs& g, float* grad_normal, float* grad_alpha,
+                           float* grad_altitude) {
+  const long long plane = static_cast<long long>(height) * width;
+  if (grad_normal != nullptr) e.Zero(grad_normal, static_cast<std::size_t>(3 * plane));
+  if (grad_alpha != nullptr) e.Zero(grad_alpha, static_cast<std::size_t>(plane));
+  if (grad_altitude != nullptr) e.Zero(grad_altitude, static_cast<std::size_t>(plane));
+  const double total = WeightTotal(e, mask, height, width);
+  if (!(total > 0.0)) return 0.0;
+  const double norm = 1.0 / total;
+  double* v = e.Values(static_cast<std::size_t>(3 * plane));
+  e.Launch(plane, NormalTerm{blend, alpha, altitude, mask, height, width, g, norm, v, v + plane, grad_normal,
+                             grad_alpha});
+  const double sum = e.Sum(v, plane, width);
+  if (grad_altitude != nullptr) e.Launch(plane, NormalAltitudeGather{v + plane, height, width, grad_altitude});
+  return sum * norm;
 }
 
 }  // namespace satsplat::optim::kernels

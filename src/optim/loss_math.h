@@ -111,4 +111,73 @@ SATSPLAT_HD_INLINE double PearsonPixelGradient(double w, double a, double b, dou
   return -w * (b / denom - corr * a / s_rr);
 }
 
+// ---- normal consistency (losses.h, NormalConsistencyLoss; losses.cc, "Normal consistency") ----
+
+// The difference of a line of n values at i (stride between neighbours): central inside, one-sided at the ends; 0
+// for a line of one value.
+template <typename T>
+SATSPLAT_HD_INLINE double LineDifference(const T* v, int i, int n, long long stride) {
+  if (n < 2) return 0.0;
+  if (i == 0) return static_cast<double>(v[stride]) - static_cast<double>(v[0]);
+  if (i == n - 1) return static_cast<double>(v[0]) - static_cast<double>(v[-stride]);
+  return 0.5 * (static_cast<double>(v[stride]) - static_cast<double>(v[-stride]));
+}
+
+// The transpose of LineDifference at i: sum over the line's differences j of g_j d(difference_j)/d(v_i), for the
+// per-pixel gradients g of the differences (g points at pixel i's; the same stride). A gather, so that each output
+// is one thread's.
+SATSPLAT_HD_INLINE double LineDifferenceTranspose(const double* g, int i, int n, long long stride) {
+  if (n < 2) return 0.0;
+  double sum = 0.0;
+  if (i == 0) sum -= g[0];
+  if (i == n - 1) sum += g[0];
+  if (i - 1 >= 0) sum += i - 1 == 0 ? g[-stride] : 0.5 * g[-stride];        // j = i - 1 (never the last)
+  if (i + 1 <= n - 1) sum -= i + 1 == n - 1 ? g[stride] : 0.5 * g[stride];  // j = i + 1 (never the first)
+  return sum;
+}
+
+// The camera's part of the surface normal: t = t0 + a t_col + c t_row for the altitude differences a (along
+// columns) and c (along rows), N = sign t / |t| faces the camera (losses.cc, NormalGeometryOf).
+struct NormalCoeffs {
+  double t0[3], t_col[3], t_row[3];
+  double sign;
+};
+
+// One pixel of weight m > 0 of the normal consistency: its term m (alpha - n_blend . N), N, and the gradients of
+// norm times the term with respect to the two altitude differences (dLoss/dN = -m norm n_blend; dN/dt = sign
+// (I - t_hat t_hat^T) / |t|).
+struct NormalPixel {
+  double value;
+  double normal[3];
+  double g_col, g_row;
+};
+// t / |t| for the differences a, c into t_hat; returns |t| (never 0: see losses.cc). The normal is sign t_hat.
+SATSPLAT_HD_INLINE double SurfaceDirection(const NormalCoeffs& g, double a, double c, double t_hat[3]) {
+  double t[3];
+  for (int k = 0; k < 3; ++k) t[k] = g.t0[k] + a * g.t_col[k] + c * g.t_row[k];
+  const double t_norm = splat::MathSqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2]);
+  for (int k = 0; k < 3; ++k) t_hat[k] = t[k] / t_norm;
+  return t_norm;
+}
+
+SATSPLAT_HD_INLINE NormalPixel NormalConsistencyAt(const NormalCoeffs& g, double a, double c,
+                                                   const double blend[3], double alpha, double m, double norm) {
+  double t_hat[3];
+  const double t_norm = SurfaceDirection(g, a, c, t_hat);
+  NormalPixel r;
+  for (int k = 0; k < 3; ++k) r.normal[k] = g.sign * t_hat[k];
+  r.value = m * (alpha - (blend[0] * r.normal[0] + blend[1] * r.normal[1] + blend[2] * r.normal[2]));
+  double g_n[3];
+  for (int k = 0; k < 3; ++k) g_n[k] = -m * norm * blend[k];
+  const double along = t_hat[0] * g_n[0] + t_hat[1] * g_n[1] + t_hat[2] * g_n[2];
+  r.g_col = 0.0;
+  r.g_row = 0.0;
+  for (int k = 0; k < 3; ++k) {
+    const double g_t = g.sign * (g_n[k] - t_hat[k] * along) / t_norm;
+    r.g_col += g_t * g.t_col[k];
+    r.g_row += g_t * g.t_row[k];
+  }
+  return r;
+}
+
 }  // namespace satsplat::optim

@@ -343,6 +343,8 @@ double SsimLossAccumulate(const Image<T>& pred, const Image<T>& target, const Pi
   return 1.0 - sum * norm;
 }
 
+}  // namespace
+
 // ---- Normal consistency ----------------------------------------------------------------------------------------
 // With M = [W; e_z^T] and columns m0, m1, m2 of M^-1, p(x) = M^-1 [x - b; A(x)], so a difference of p between
 // pixels is m0 dcol + m1 drow + m2 dA: dp/dcol = m0 + m2 a, dp/drow = m1 + m2 c with a, c the differences of A
@@ -350,12 +352,7 @@ double SsimLossAccumulate(const Image<T>& pred, const Image<T>& target, const Pi
 // (m2 x m2 = 0). Its component along the view direction d is a constant: writing dp/dcol = q1 + alpha d,
 // dp/drow = q2 + beta d with W q = e, t . d = (q1 x q2) . d whatever A is. So t never vanishes and one sign,
 // fixed per camera, orients every N towards the camera, and N = sign t / |t| is smooth in A.
-struct NormalGeometry {
-  Eigen::Vector3d t0, t_col, t_row;  // t = t0 + a t_col + c t_row
-  double sign = 1.0;                 // N = sign t / |t| faces the camera
-};
-
-NormalGeometry MakeNormalGeometry(const char* function, const splat::AffineCamera& camera) {
+NormalCoeffs NormalGeometryOf(const char* function, const splat::AffineCamera& camera) {
   if (!camera.W.allFinite()) Fail("optim::{}: camera W is not finite", function);
   Eigen::Matrix3d m;
   m.topRows<2>() = camera.W;
@@ -367,38 +364,14 @@ NormalGeometry MakeNormalGeometry(const char* function, const splat::AffineCamer
   }
   const Eigen::Matrix3d inv = m.inverse();
   const Eigen::Vector3d m0 = inv.col(0), m1 = inv.col(1), m2 = inv.col(2);
-  NormalGeometry g;
-  g.t0 = m0.cross(m1);
-  g.t_col = m2.cross(m1);
-  g.t_row = m0.cross(m2);
-  g.sign = g.t0.dot(camera.ViewDirection()) > 0 ? -1.0 : 1.0;
+  const Eigen::Vector3d t0 = m0.cross(m1), t_col = m2.cross(m1), t_row = m0.cross(m2);
+  NormalCoeffs g;
+  for (int k = 0; k < 3; ++k) g.t0[k] = t0[k], g.t_col[k] = t_col[k], g.t_row[k] = t_row[k];
+  g.sign = t0.dot(camera.ViewDirection()) > 0 ? -1.0 : 1.0;
   return g;
 }
 
-// Difference of a line of n values at i (stride between neighbours): central inside, one-sided at the ends.
-template <typename T>
-double LineDifference(const T* v, int i, int n, std::size_t stride) {
-  if (n < 2) return 0.0;
-  if (i == 0) return static_cast<double>(v[stride]) - static_cast<double>(v[0]);
-  if (i == n - 1) return static_cast<double>(v[0]) - static_cast<double>(v[-static_cast<std::ptrdiff_t>(stride)]);
-  return 0.5 * (static_cast<double>(v[stride]) - static_cast<double>(v[-static_cast<std::ptrdiff_t>(stride)]));
-}
-
-// Adds the transpose of LineDifference with respect to the values: g at i into its neighbours.
-inline void ScatterLineDifference(double g, int i, int n, std::size_t stride, double* out) {
-  if (n < 2) return;
-  const auto back = -static_cast<std::ptrdiff_t>(stride);
-  if (i == 0) {
-    out[stride] += g;
-    out[0] -= g;
-  } else if (i == n - 1) {
-    out[0] += g;
-    out[back] -= g;
-  } else {
-    out[stride] += 0.5 * g;
-    out[back] -= 0.5 * g;
-  }
-}
+namespace {
 
 template <typename T>
 void CheckAltitudeForCamera(const char* function, const Image<T>& altitude, const splat::AffineCamera& camera) {
@@ -523,7 +496,7 @@ double DistortionLoss(const Image<T>& distortion, const NonDeduced<Image<T>>* ma
 template <typename T>
 Image<T> SurfaceNormalsFromAltitude(const Image<T>& altitude, const splat::AffineCamera& camera) {
   CheckAltitudeForCamera("SurfaceNormalsFromAltitude", altitude, camera);
-  const NormalGeometry g = MakeNormalGeometry("SurfaceNormalsFromAltitude", camera);
+  const NormalCoeffs g = NormalGeometryOf("SurfaceNormalsFromAltitude", camera);
   const int h = altitude.height, w = altitude.width;
   const std::size_t plane = altitude.plane();
   Image<T> out(3, h, w);
@@ -531,10 +504,9 @@ Image<T> SurfaceNormalsFromAltitude(const Image<T>& altitude, const splat::Affin
     for (int col = 0; col < w; ++col) {
       const std::size_t p = static_cast<std::size_t>(row) * w + col;
       const T* a = altitude.data.data() + p;
-      const Eigen::Vector3d t = g.t0 + LineDifference(a, col, w, 1) * g.t_col +
-                                LineDifference(a, row, h, static_cast<std::size_t>(w)) * g.t_row;
-      const Eigen::Vector3d n = g.sign * t.normalized();
-      for (int k = 0; k < 3; ++k) out.data[k * plane + p] = static_cast<T>(n[k]);
+      double t_hat[3];
+      SurfaceDirection(g, LineDifference(a, col, w, 1), LineDifference(a, row, h, w), t_hat);
+      for (int k = 0; k < 3; ++k) out.data[k * plane + p] = static_cast<T>(g.sign * t_hat[k]);
     }
   }
   return out;
@@ -550,7 +522,7 @@ double NormalConsistencyLoss(const Image<T>& normal_blend, const Image<T>& alpha
   const int h = altitude.height, w = altitude.width;
   CheckShape(kName, "normal_blend", normal_blend, 3, h, w);
   CheckShape(kName, "alpha", alpha, 1, h, w);
-  const NormalGeometry g = MakeNormalGeometry(kName, camera);
+  const NormalCoeffs g = NormalGeometryOf(kName, camera);
   const PixelWeights<T> weights(kName, mask, h, w);
   if (grad_normal != nullptr) ResizeLike(normal_blend, grad_normal);
   if (grad_alpha != nullptr) ResizeLike(alpha, grad_alpha);
@@ -558,8 +530,7 @@ double NormalConsistencyLoss(const Image<T>& normal_blend, const Image<T>& alpha
   if (weights.total() <= 0.0) return 0.0;
   const double norm = 1.0 / weights.total();
   const std::size_t plane = altitude.plane();
-  const auto stride_row = static_cast<std::size_t>(w);
-  // dLoss/d(difference along columns, rows) per pixel, scattered to the altitudes afterwards.
+  // dLoss/d(difference along columns, rows) per pixel, gathered to the altitudes afterwards.
   std::vector<double> g_col, g_row;
   if (grad_altitude != nullptr) {
     g_col.assign(plane, 0.0);
@@ -574,38 +545,31 @@ double NormalConsistencyLoss(const Image<T>& normal_blend, const Image<T>& alpha
       const double m = weights[p];
       if (m <= 0.0) continue;
       const T* a = altitude.data.data() + p;
-      const Eigen::Vector3d t =
-          g.t0 + LineDifference(a, col, w, 1) * g.t_col + LineDifference(a, row, h, stride_row) * g.t_row;
-      const double t_norm = t.norm();
-      const Eigen::Vector3d t_hat = t / t_norm;
-      const Eigen::Vector3d n_surface = g.sign * t_hat;
-      const Eigen::Vector3d n_blend(static_cast<double>(normal_blend.data[p]),
-                                    static_cast<double>(normal_blend.data[plane + p]),
-                                    static_cast<double>(normal_blend.data[2 * plane + p]));
-      sum += m * (static_cast<double>(alpha.data[p]) - n_blend.dot(n_surface));
+      const double blend[3] = {static_cast<double>(normal_blend.data[p]),
+                               static_cast<double>(normal_blend.data[plane + p]),
+                               static_cast<double>(normal_blend.data[2 * plane + p])};
+      const NormalPixel r = NormalConsistencyAt(g, LineDifference(a, col, w, 1), LineDifference(a, row, h, w),
+                                                blend, static_cast<double>(alpha.data[p]), m, norm);
+      sum += r.value;
       if (grad_alpha != nullptr) grad_alpha->data[p] = static_cast<T>(m * norm);
       if (grad_normal != nullptr) {
-        for (int k = 0; k < 3; ++k) grad_normal->data[k * plane + p] = static_cast<T>(-m * norm * n_surface[k]);
+        for (int k = 0; k < 3; ++k) grad_normal->data[k * plane + p] = static_cast<T>(-m * norm * r.normal[k]);
       }
       if (grad_altitude != nullptr) {
-        // dLoss/dN = -m n_blend; dN/dt = sign (I - t_hat t_hat^T) / |t|.
-        const Eigen::Vector3d g_n = -m * norm * n_blend;
-        const Eigen::Vector3d g_t = g.sign * (g_n - t_hat * t_hat.dot(g_n)) / t_norm;
-        g_col[p] = g_t.dot(g.t_col);
-        g_row[p] = g_t.dot(g.t_row);
+        g_col[p] = r.g_col;
+        g_row[p] = r.g_row;
       }
     }
   }
   if (grad_altitude != nullptr) {
-    std::vector<double> g_alt(plane, 0.0);
+#pragma omp parallel for schedule(static) if (parallel)
     for (int row = 0; row < h; ++row) {
       for (int col = 0; col < w; ++col) {
         const std::size_t p = static_cast<std::size_t>(row) * w + col;
-        ScatterLineDifference(g_col[p], col, w, 1, g_alt.data() + p);
-        ScatterLineDifference(g_row[p], row, h, stride_row, g_alt.data() + p);
+        grad_altitude->data[p] = static_cast<T>(LineDifferenceTranspose(g_col.data() + p, col, w, 1) +
+                                                LineDifferenceTranspose(g_row.data() + p, row, h, w));
       }
     }
-    for (std::size_t p = 0; p < plane; ++p) grad_altitude->data[p] = static_cast<T>(g_alt[p]);
   }
   return sum * norm;
 }

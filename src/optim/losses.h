@@ -108,6 +108,10 @@ double NormalConsistencyLoss(const Image<T>& normal_blend, const Image<T>& alpha
                              NonDeduced<Image<T>>* grad_normal, NonDeduced<Image<T>>* grad_alpha,
                              NonDeduced<Image<T>>* grad_altitude);
 
+// The camera's part of NormalConsistencyLoss's surface normal (loss_math.h's NormalCoeffs): throws
+// satsplat::Error naming `function` for a camera whose W is not finite or does not see altitude.
+NormalCoeffs NormalGeometryOf(const char* function, const splat::AffineCamera& camera);
+
 // The normal map N of NormalConsistencyLoss (3 x H x W, unit, camera-facing) from an altitude map.
 template <typename T>
 Image<T> SurfaceNormalsFromAltitude(const Image<T>& altitude, const splat::AffineCamera& camera);

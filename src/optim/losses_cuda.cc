@@ -3,6 +3,7 @@
 #include <cmath>
 #include <cstddef>
 
+#include "optim/losses.h"
 #include "optim/losses_cuda_kernels.h"
 #include "splat/rasterizer_cuda_kernels.h"
 #include "util/error.h"
@@ -11,7 +12,6 @@ namespace satsplat::optim {
 
 namespace {
 
-using splat::Image;
 
 void CheckImage(const char* function, const char* what, const Image<float>& image) {
   if (image.channels <= 0 || image.height <= 0 || image.width <= 0 ||
@@ -101,6 +101,31 @@ double PearsonDepthLossCuda(int device, const Image<float>& rendered, const Imag
   splat::cuda_detail::SelectDevice(device);
   return cuda_detail::PearsonDepthFromHost(rendered.data.data(), mono.data.data(), m, rendered.height,
                                            rendered.width, GradOf(rendered, grad));
+}
+
+double NormalConsistencyLossCuda(int device, const Image<float>& normal_blend, const Image<float>& alpha,
+                                 const Image<float>& altitude, const splat::AffineCamera& camera,
+                                 const Image<float>* mask, Image<float>* grad_normal, Image<float>* grad_alpha,
+                                 Image<float>* grad_altitude) {
+  constexpr const char* kName = "NormalConsistencyLossCuda";
+  if (camera.width <= 0 || camera.height <= 0) {
+    Fail("optim::{}: camera has an empty image {}x{}", kName, camera.width, camera.height);
+  }
+  CheckImage(kName, "altitude", altitude);
+  if (altitude.channels != 1 || altitude.height != camera.height || altitude.width != camera.width) {
+    Fail("optim::{}: altitude is {}x{}x{}, expected 1x{}x{}", kName, altitude.channels, altitude.height,
+         altitude.width, camera.height, camera.width);
+  }
+  CheckLike(kName, "normal_blend", normal_blend, 3, altitude);
+  CheckLike(kName, "alpha", alpha, 1, altitude);
+  const float* m = MaskOf(kName, mask, altitude);
+  const NormalCoeffs g = NormalGeometryOf(kName, camera);
+  splat::cuda_detail::SelectDevice(device);
+  float* gn = nullptr;
+  if (grad_normal != nullptr) gn = GradOf(normal_blend, grad_normal);
+  return cuda_detail::NormalConsistencyFromHost(normal_blend.data.data(), alpha.data.data(), altitude.data.data(),
+                                                m, altitude.height, altitude.width, g, gn,
+                                                GradOf(alpha, grad_alpha), GradOf(altitude, grad_altitude));
 }
 
 }  // namespace satsplat::optim

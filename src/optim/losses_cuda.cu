@@ -148,6 +148,14 @@ double PearsonDepthOnDevice(LossWorkspace& ws, const float* rendered, const floa
   return kernels::PearsonDepthOn(e, rendered, mono, mask, height, width, grad);
 }
 
+double NormalConsistencyOnDevice(LossWorkspace& ws, const float* blend, const float* alpha, const float* altitude,
+                                 const float* mask, int height, int width, const NormalCoeffs& g,
+                                 float* grad_normal, float* grad_alpha, float* grad_altitude) {
+  DeviceExecutor e(ws);
+  return kernels::NormalConsistencyOn(e, blend, alpha, altitude, mask, height, width, g, grad_normal, grad_alpha,
+                                      grad_altitude);
+}
+
 double ImageLossFromHost(const float* pred, const float* target, const float* mask, int channels, int height,
                          int width, double lambda_ssim, float* grad) {
   const std::size_t n = Plane(height, width) * channels;
@@ -190,6 +198,23 @@ double PearsonDepthFromHost(const float* rendered, const float* mono, const floa
   const double loss =
       PearsonDepthOnDevice(ws, r.get(), mo.get(), m.get(), height, width, grad != nullptr ? g.get() : nullptr);
   if (grad != nullptr) g.Download(grad);
+  return loss;
+}
+
+double NormalConsistencyFromHost(const float* blend, const float* alpha, const float* altitude, const float* mask,
+                                 int height, int width, const NormalCoeffs& g, float* grad_normal,
+                                 float* grad_alpha, float* grad_altitude) {
+  const std::size_t n = Plane(height, width);
+  DeviceArray<float> b(blend, 3 * n, kWho), a(alpha, n, kWho), alt(altitude, n, kWho), m(mask, n, kWho);
+  DeviceArray<float> gn(grad_normal != nullptr ? 3 * n : 0, kWho), ga(grad_alpha != nullptr ? n : 0, kWho),
+      galt(grad_altitude != nullptr ? n : 0, kWho);
+  LossWorkspace ws;
+  const double loss = NormalConsistencyOnDevice(
+      ws, b.get(), a.get(), alt.get(), m.get(), height, width, g, grad_normal != nullptr ? gn.get() : nullptr,
+      grad_alpha != nullptr ? ga.get() : nullptr, grad_altitude != nullptr ? galt.get() : nullptr);
+  if (grad_normal != nullptr) gn.Download(grad_normal);
+  if (grad_alpha != nullptr) ga.Download(grad_alpha);
+  if (grad_altitude != nullptr) galt.Download(grad_altitude);
   return loss;
 }
 

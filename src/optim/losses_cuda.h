@@ -9,6 +9,7 @@
 
 #include <Eigen/Core>
 
+#include "splat/camera.h"
 #include "splat/surfels.h"
 
 namespace satsplat::optim {
@@ -26,5 +27,12 @@ double OpacityEntropyLossCuda(int device, const Eigen::VectorXf& opacity_logits,
 // PearsonDepthLoss on the device.
 double PearsonDepthLossCuda(int device, const splat::Image<float>& rendered, const splat::Image<float>& mono,
                             const splat::Image<float>* mask, splat::Image<float>* grad);
+
+// NormalConsistencyLoss on the device.
+double NormalConsistencyLossCuda(int device, const splat::Image<float>& normal_blend,
+                                 const splat::Image<float>& alpha, const splat::Image<float>& altitude,
+                                 const splat::AffineCamera& camera, const splat::Image<float>* mask,
+                                 splat::Image<float>* grad_normal, splat::Image<float>* grad_alpha,
+                                 splat::Image<float>* grad_altitude);
 
 }  // namespace satsplat::optim

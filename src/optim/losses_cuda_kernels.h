@@ -44,6 +44,11 @@ double OpacityEntropyOnDevice(LossWorkspace& ws, const float* logits, std::size_
 double PearsonDepthOnDevice(LossWorkspace& ws, const float* rendered, const float* mono, const float* mask,
                             int height, int width, float* grad);
 
+// NormalConsistencyLoss for the camera's coefficients (losses.h, NormalGeometryOf).
+double NormalConsistencyOnDevice(LossWorkspace& ws, const float* blend, const float* alpha, const float* altitude,
+                                 const float* mask, int height, int width, const NormalCoeffs& g,
+                                 float* grad_normal, float* grad_alpha, float* grad_altitude);
+
 // ---- host wrappers (host pointers; the cores on the current device) ----
 double ImageLossFromHost(const float* pred, const float* target, const float* mask, int channels, int height,
                          int width, double lambda_ssim, float* grad);
@@ -52,5 +57,8 @@ double PerPixelMeanFromHost(PerPixelLoss kind, const float* input, const float* 
 double OpacityEntropyFromHost(const float* logits, std::size_t n, float* grad);
 double PearsonDepthFromHost(const float* rendered, const float* mono, const float* mask, int height, int width,
                             float* grad);
+double NormalConsistencyFromHost(const float* blend, const float* alpha, const float* altitude, const float* mask,
+                                 int height, int width, const NormalCoeffs& g, float* grad_normal,
+                                 float* grad_alpha, float* grad_altitude);
 
 }  // namespace satsplat::optim::cuda_detail

@@ -85,6 +85,13 @@ testing::LossImplementation OnHost() {
     return kernels::PearsonDepthOn(e, r.data.data(), mono.data.data(), m ? m->data.data() : nullptr, r.height,
                                    r.width, GradData(r, g));
   };
+  impl.normal = [](const ImageF& b, const ImageF& a, const ImageF& alt, const splat::AffineCamera& c,
+                   const ImageF* m, ImageF* gn, ImageF* ga, ImageF* galt) {
+    HostExecutor e;
+    return kernels::NormalConsistencyOn(
+        e, b.data.data(), a.data.data(), alt.data.data(), m ? m->data.data() : nullptr, alt.height, alt.width,
+        NormalGeometryOf("test", c), GradData(b, gn), GradData(a, ga), GradData(alt, galt));
+  };
   return impl;
 }
 
@@ -102,6 +109,10 @@ TEST(LossKernels, ThePerPixelMeansAndTheirGradientsAreTheCpusOnTheHost) {
 
 TEST(LossKernels, TheOpacityEntropyAndItsGradientAreTheCpusOnTheHost) {
   testing::ExpectOpacityEntropyParity(OnHost(), satsplat::testing::TestSeed() + 2, kHostRelative);
+}
+
+TEST(LossKernels, TheNormalConsistencyAndItsGradientsAreTheCpusOnTheHost) {
+  testing::ExpectNormalConsistencyParity(OnHost(), satsplat::testing::TestSeed() + 5, kHostRelative);
 }
 
 TEST(LossKernels, AConstantDepthMapAndAnEmptyMaskGiveTheCpusDefinedValuesOnTheHost) {

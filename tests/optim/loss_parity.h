@@ -2,8 +2,8 @@
 // The checks of an implementation of the losses' per-pixel work against the CPU losses (float), shared by the
 // device parity test (losses_cuda_test.cc: the CUDA executor) and the host run of the same kernels
 // (loss_kernels_test.cc): values and gradients of the image loss (L1 + SSIM), the shadow and opacity entropies,
-// the distortion and the Pearson depth loss, with and without masks, at sizes below, around and above the SSIM
-// window.
+// the distortion, the Pearson depth loss and the normal consistency, with and without masks, at sizes below,
+// around and above the SSIM window.
 #include <gtest/gtest.h>
 
 #include <Eigen/Core>
@@ -26,6 +26,9 @@ struct LossImplementation {
   std::function<double(const ImageF&, const ImageF*, ImageF*)> shadow_entropy, distortion;
   std::function<double(const Eigen::VectorXf&, Eigen::VectorXf*)> opacity_entropy;
   std::function<double(const ImageF&, const ImageF&, const ImageF*, ImageF*)> pearson;
+  std::function<double(const ImageF&, const ImageF&, const ImageF&, const splat::AffineCamera&, const ImageF*,
+                       ImageF*, ImageF*, ImageF*)>
+      normal;
 };
 
 // The parity bound for float outputs: relative to the largest magnitude of the CPU's.
@@ -158,6 +161,38 @@ inline void ExpectDegenerateParity(const LossImplementation& impl, std::uint64_t
   EXPECT_EQ(impl.image(pred, target, &none, kLambdaSsim, &g), 0.0);
   EXPECT_EQ(g.data.size(), pred.data.size());
   EXPECT_TRUE(zero(g));
+}
+
+// NormalConsistencyLoss of random blended normals, alphas and altitudes under an oblique skewed camera, with every
+// gradient, at the shapes above and one row (no difference along rows).
+inline void ExpectNormalConsistencyParity(const LossImplementation& impl, std::uint64_t seed, double relative) {
+  std::mt19937_64 rng(seed);
+  std::vector<ParityShape> shapes = ParityShapes();
+  shapes.push_back({1, 1, 9});
+  for (const ParityShape& s : shapes) {
+    for (const bool masked : {false, true}) {
+      SCOPED_TRACE(ShapeName(s, masked));
+      splat::AffineCamera camera;
+      camera.W << 0.9, 0.1, 0.3, -0.05, 0.8, -0.4;
+      camera.b = Eigen::Vector2d(0.5 * s.width, 0.5 * s.height);
+      camera.width = s.width;
+      camera.height = s.height;
+      const ImageF blend = RandomImage(3, s.height, s.width, -1, 1, rng);
+      const ImageF alpha = RandomImage(1, s.height, s.width, 0, 1, rng);
+      const ImageF altitude = RandomImage(1, s.height, s.width, 0, 20, rng);
+      const ImageF mask = RandomMask(s.height, s.width, rng);
+      const ImageF* m = masked ? &mask : nullptr;
+      ImageF gn_cpu, ga_cpu, galt_cpu, gn, ga, galt;
+      const double cpu = NormalConsistencyLoss(blend, alpha, altitude, camera, m, &gn_cpu, &ga_cpu, &galt_cpu);
+      const double got = impl.normal(blend, alpha, altitude, camera, m, &gn, &ga, &galt);
+      ExpectValueClose("value", got, cpu, relative);
+      ExpectClose("normal gradient", gn, gn_cpu, relative);
+      ExpectClose("alpha gradient", ga, ga_cpu, relative);
+      ExpectClose("altitude gradient", galt, galt_cpu, relative);
+      EXPECT_EQ(impl.normal(blend, alpha, altitude, camera, m, nullptr, nullptr, nullptr), got)
+          << "the value without the gradients";
+    }
+  }
 }
 
 }  // namespace satsplat::optim::testing

@@ -32,6 +32,9 @@ testing::LossImplementation OnDevice() {
   impl.pearson = [](const ImageF& r, const ImageF& mono, const ImageF* m, ImageF* g) {
     return PearsonDepthLossCuda(0, r, mono, m, g);
   };
+  impl.normal = [](const ImageF& b, const ImageF& a, const ImageF& alt, const splat::AffineCamera& c,
+                   const ImageF* m, ImageF* gn, ImageF* ga,
+                   ImageF* galt) { return NormalConsistencyLossCuda(0, b, a, alt, c, m, gn, ga, galt); };
   return impl;
 }
 
@@ -48,6 +51,11 @@ TEST(LossesCuda, ThePerPixelMeansAndTheirGradientsAreTheCpus) {
 TEST(LossesCuda, TheOpacityEntropyAndItsGradientAreTheCpus) {
   if (!splat::CudaDeviceAvailable()) GTEST_SKIP() << "no CUDA device";
   testing::ExpectOpacityEntropyParity(OnDevice(), satsplat::testing::TestSeed() + 2, testing::kParityRelative);
+}
+
+TEST(LossesCuda, TheNormalConsistencyAndItsGradientsAreTheCpus) {
+  if (!splat::CudaDeviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  testing::ExpectNormalConsistencyParity(OnDevice(), satsplat::testing::TestSeed() + 5, testing::kParityRelative);
 }
 
 TEST(LossesCuda, AConstantDepthMapAndAnEmptyMaskGiveTheCpusDefinedValues) {
@@ -77,6 +85,19 @@ TEST(LossesCuda, InconsistentInputsFailNamingTheFunction) {
   EXPECT_NE(message([&] { PearsonDepthLossCuda(0, two, two, nullptr, nullptr); }).find("PearsonDepthLossCuda"),
             std::string::npos);
   EXPECT_NE(message([&] { ShadowEntropyLossCuda(0, a, &mask, nullptr); }).find("ShadowEntropyLossCuda: mask"),
+            std::string::npos);
+  splat::AffineCamera flat;  // looks along the ground: no altitude
+  flat.W << 1, 0, 0, 0, 0, 1;
+  flat.width = 9;
+  flat.height = 8;
+  const ImageF one(1, 8, 9), three(3, 8, 9);
+  EXPECT_NE(message([&] {
+              NormalConsistencyLossCuda(0, three, one, one, flat, nullptr, nullptr, nullptr, nullptr);
+            }).find("NormalConsistencyLossCuda: camera W's x-y block is singular"),
+            std::string::npos);
+  EXPECT_NE(message([&] {
+              NormalConsistencyLossCuda(0, one, one, one, flat, nullptr, nullptr, nullptr, nullptr);
+            }).find("normal_blend"),
             std::string::npos);
   Eigen::VectorXf bad(3);
   bad << 0.0f, std::nanf(""), 1.0f;
