@@ -2,7 +2,7 @@
 # compiler but none of satsplat's other dependencies and no package registry (the lent device machines). Eigen
 # and GoogleTest come as source folders (EIGEN_DIR, GTEST_DIR; `bash cluster/gpu_check.sh --prepare` copies
 # Debian's into .gpu-deps/, with fmt's headers: FMT_DIR). Builds src/splat on both backends, the parity probe of
-# src/compute, src/optim (the trainer, and the Adam step and the losses' per-pixel work on both; of src/geo only
+# src/compute, src/optim (the trainer, and the Adam step, the losses' per-pixel work and densification's selection on both; of src/geo only
 # what the trainer needs, without PROJ and ERFA), the CUDA parity tests of tests/splat and tests/optim (the
 # trainer's included) and gpu_bench (the probe and `bench raster` on both backends). The tile job's (tests/jobs/tile_job_cuda_test.cc: GDAL, HDF5, ...)
 # builds with the project only.
@@ -44,6 +44,7 @@ add_library(check_splat STATIC
   ${ROOT}/src/splat/shading_cuda.cc ${ROOT}/src/splat/shading_cuda.cu
   ${ROOT}/src/optim/adam.cc ${ROOT}/src/optim/adam_cuda.cu
   ${ROOT}/src/optim/losses_cuda.cc ${ROOT}/src/optim/losses_cuda.cu
+  ${ROOT}/src/optim/densify_cuda.cc ${ROOT}/src/optim/densify_cuda.cu
   ${ROOT}/src/optim/losses.cc ${ROOT}/src/optim/densify.cc ${ROOT}/src/optim/geometry_terms.cc
   ${ROOT}/src/optim/model.cc ${ROOT}/src/optim/multiscale.cc ${ROOT}/src/optim/options.cc
   ${ROOT}/src/optim/trainer.cc
@@ -59,7 +60,7 @@ target_compile_options(check_splat PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--fmad=fal
 
 # The parity suites (tests/<module>/<suite>_test.cc), each its own binary.
 foreach(path splat/rasterizer_cuda splat/shading_cuda optim/adam_cuda optim/losses_cuda optim/loss_kernels
-             optim/trainer_cuda)
+             optim/densify_cuda optim/densify_kernels optim/trainer_cuda)
   get_filename_component(suite ${path} NAME)
   add_executable(${suite}_test ${ROOT}/tests/${path}_test.cc ${ROOT}/tests/test_main.cc)
   target_include_directories(${suite}_test PRIVATE ${ROOT}/tests ${ROOT}/tests/splat ${ROOT}/tests/optim)

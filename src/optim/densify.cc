@@ -46,26 +46,36 @@ void GradientDensify::StepEnd(int iteration, const DensifyTarget& target) {
   }
 }
 
+DensifyRule DensifyRuleOf(const DensifyOptions& o) { return {o.prune_opacity, o.grad_threshold, o.split_scale_m}; }
+
+DensifySelection SelectForDensify(const splat::Surfels<float>& s, const splat::DensifyStats& stats,
+                                  const DensifyOptions& options, long long cap) {
+  const DensifyRule rule = DensifyRuleOf(options);
+  const long long n = s.size();
+  DensifySelection out;
+  long long candidates = 0;
+  for (int i = 0; i < s.size(); ++i) {
+    const DensifyChoice c =
+        DensifyCandidate(s.opacity_logits(i), s.log_scales(i, 0), s.log_scales(i, 1),
+                         stats.grad2d_norm_sum[std::size_t(i)], stats.visible_count[std::size_t(i)], rule);
+    const DensifyChoice d = DensifyWithCap(c, candidates, n, cap);
+    candidates += IsGrowthCandidate(c);
+    if (d == DensifyChoice::kSplit) out.split.push_back(i);
+    if (d == DensifyChoice::kClone) out.clone.push_back(i);
+    if (d == DensifyChoice::kClone || d == DensifyChoice::kKeep) out.keep.push_back(i);
+  }
+  return out;
+}
+
 void GradientDensify::Densify(const DensifyTarget& target) {
   Surf& s = *target.surfels;
   Rng& rng = *target.rng;
   const int n = s.size();
-  const int cap = int(opt_.max_growth * target.initial_surfels);
-  std::vector<int> keep, clone, split;
-  for (int i = 0; i < n; ++i) {
-    const double alpha = Sigmoid(s.opacity_logits(i));
-    if (alpha < opt_.prune_opacity) continue;
-    const int seen = stats_.visible_count[std::size_t(i)];
-    const double grad = seen > 0 ? stats_.grad2d_norm_sum[std::size_t(i)] / seen : 0.0;
-    const bool grow = grad > opt_.grad_threshold && n + int(clone.size() + split.size()) < cap;
-    const double scale = std::exp(double(s.log_scales.row(i).maxCoeff()));
-    if (grow && scale > opt_.split_scale_m) {
-      split.push_back(i);
-      continue;
-    }
-    if (grow) clone.push_back(i);
-    keep.push_back(i);
-  }
+  const DensifySelection sel =
+      SelectForDensify(s, stats_, opt_, static_cast<long long>(opt_.max_growth * target.initial_surfels));
+  const std::vector<int>& keep = sel.keep;
+  const std::vector<int>& clone = sel.clone;
+  const std::vector<int>& split = sel.split;
   Surf added(0, s.channels());
   if (!clone.empty()) {
     Surf copies = SelectSurfels(s, clone);

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "optim/adam.h"
+#include "optim/densify_math.h"
 #include "optim/trainer.h"
 #include "splat/rasterizer.h"
 #include "splat/surfels.h"
@@ -80,6 +81,17 @@ class GradientDensify final : public DensifyStrategy {
   splat::DensifyStats stats_;       // accumulated ReferenceNdcGrad per surfel, and the views' count
   splat::DensifyStats view_stats_;  // one view's raw statistics (pixels)
 };
+
+// What one densification does with the surfels, in index order: `keep` the rows that stay in place (the clone
+// originals among them), `clone` those copied, `split` those replaced by two children. DensifyCandidate and the
+// growth cap (densify_math.h) over `surfels` with the interval's statistics; `cap` = max_growth x the initial
+// count. GradientDensify's selection, and the reference of the device's (densify_kernels.h).
+struct DensifySelection {
+  std::vector<int> keep, clone, split;
+};
+DensifySelection SelectForDensify(const splat::Surfels<float>& surfels, const splat::DensifyStats& stats,
+                                  const DensifyOptions& options, long long cap);
+DensifyRule DensifyRuleOf(const DensifyOptions& options);
 
 // The trainer's strategy for `options`: GradientDensify on options.densification when options.densify, else
 // none (nullptr).

@@ -114,10 +114,6 @@ double DepthUnitM(const splat::RowsOf<float, 3>& means_in_tile) {
   return std::max(kMinDepthUnitM, 0.5 * (hi - lo));
 }
 
-double ReferenceNdcGrad(double grad_px, double loss_pixels, double reference_px) {
-  return grad_px * loss_pixels / (2.0 * reference_px);
-}
-
 double Psnr(const splat::Image<float>& a, const splat::Image<float>& b, const splat::Image<float>* mask) {
   const std::size_t plane = a.plane(), w = std::size_t(a.width);
   double count = double(a.data.size());

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "optim/adam.h"
+#include "optim/densify_math.h"
 #include "optim/losses.h"
 #include "optim/model.h"
 #include "splat/image_formation.h"
@@ -287,10 +288,7 @@ class Trainer {
   std::vector<double> loss_pixels_;           // per view: the weight of its loss's mean (mask sum, or H x W)
 };
 
-// The densification statistic of one view: |dL/dx| in pixels for a loss that is a mean over `loss_pixels`
-// pixels (the mask's weight), as 3DGS's NDC gradient of an image of reference_px x reference_px:
-// |sum_pixels dl/dx| / (2 reference_px) = grad_px loss_pixels / (2 reference_px). Independent of the crop.
-double ReferenceNdcGrad(double grad_px, double loss_pixels, double reference_px);
+// The densification statistic of one view, ReferenceNdcGrad, is in densify_math.h.
 
 // One NDC unit of altitude for the distortion: half the range between the kDepthUnitPercentile and 1 -
 // kDepthUnitPercentile quantiles of the surfels' altitudes (robust to a few outliers), at least kMinDepthUnitM.

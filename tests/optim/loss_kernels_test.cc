@@ -8,6 +8,7 @@
 #include <cmath>
 #include <vector>
 
+#include "host_executor.h"
 #include "loss_parity.h"
 #include "test_main.h"
 
@@ -15,43 +16,6 @@ namespace satsplat::optim {
 namespace {
 
 using testing::ImageF;
-
-// loss_kernels.h's executor on the host: f(i) for every i in order, per-row sums in order.
-class HostExecutor {
- public:
-  template <class F>
-  void Launch(long long n, const F& f) {
-    ++launches;
-    for (long long i = 0; i < n; ++i) f(i);
-  }
-  double Sum(const double* values, long long n, long long width) {
-    double total = 0.0;
-    for (long long row = 0; row * width < n; ++row) {
-      double part = 0.0;
-      for (long long i = row * width; i < std::min(n, (row + 1) * width); ++i) part += values[i];
-      total += part;
-    }
-    return total;
-  }
-  double* Values(std::size_t n) { return Grow(values_, n); }
-  float* Planes(std::size_t n) { return Grow(planes_, n); }
-  float* Grads(std::size_t n) { return Grow(grads_, n); }
-  float* Filter(std::size_t n) { return Grow(filter_, n); }
-  void Upload(float* dst, const float* host, std::size_t n) { std::copy(host, host + n, dst); }
-  void Zero(float* p, std::size_t n) { std::fill(p, p + n, 0.0f); }
-
-  int launches = 0;
-
- private:
-  // The buffer at its new size filled with NaN: a kernel that reads what no kernel wrote shows up.
-  template <typename T>
-  static T* Grow(std::vector<T>& v, std::size_t n) {
-    if (v.size() < n) v.assign(n, std::nan(""));
-    return v.data();
-  }
-  std::vector<double> values_;
-  std::vector<float> planes_, grads_, filter_;
-};
 
 float* GradData(const ImageF& like, ImageF* grad) {
   if (grad == nullptr) return nullptr;
@@ -62,13 +26,13 @@ float* GradData(const ImageF& like, ImageF* grad) {
 testing::LossImplementation OnHost() {
   testing::LossImplementation impl;
   impl.image = [](const ImageF& p, const ImageF& t, const ImageF* m, double l, ImageF* g) {
-    HostExecutor e;
+    testing::HostExecutor e;
     return kernels::ImageLossOn(e, p.data.data(), t.data.data(), m ? m->data.data() : nullptr, p.channels,
                                 p.height, p.width, l, GradData(p, g));
   };
   auto per_pixel = [](kernels::PerPixelLoss kind) {
     return [kind](const ImageF& v, const ImageF* m, ImageF* g) {
-      HostExecutor e;
+      testing::HostExecutor e;
       return kernels::PerPixelMeanOn(e, kind, v.data.data(), m ? m->data.data() : nullptr, v.channels, v.height,
                                      v.width, GradData(v, g));
     };
@@ -76,18 +40,18 @@ testing::LossImplementation OnHost() {
   impl.shadow_entropy = per_pixel(kernels::PerPixelLoss::kShadowEntropy);
   impl.distortion = per_pixel(kernels::PerPixelLoss::kDistortion);
   impl.opacity_entropy = [](const Eigen::VectorXf& l, Eigen::VectorXf* g) {
-    HostExecutor e;
+    testing::HostExecutor e;
     if (g != nullptr) g->setZero(l.size());
     return kernels::OpacityEntropyOn(e, l.data(), std::size_t(l.size()), g ? g->data() : nullptr);
   };
   impl.pearson = [](const ImageF& r, const ImageF& mono, const ImageF* m, ImageF* g) {
-    HostExecutor e;
+    testing::HostExecutor e;
     return kernels::PearsonDepthOn(e, r.data.data(), mono.data.data(), m ? m->data.data() : nullptr, r.height,
                                    r.width, GradData(r, g));
   };
   impl.normal = [](const ImageF& b, const ImageF& a, const ImageF& alt, const splat::AffineCamera& c,
                    const ImageF* m, ImageF* gn, ImageF* ga, ImageF* galt) {
-    HostExecutor e;
+    testing::HostExecutor e;
     return kernels::NormalConsistencyOn(
         e, b.data.data(), a.data.data(), alt.data.data(), m ? m->data.data() : nullptr, alt.height, alt.width,
         NormalGeometryOf("test", c), GradData(b, gn), GradData(a, ga), GradData(alt, galt));
@@ -124,7 +88,7 @@ TEST(LossKernels, TheParityCheckSeesABackwardWithoutTheRowPass) {
   std::mt19937_64 rng(satsplat::testing::TestSeed() + 4);
   const ImageF pred = testing::RandomImage(1, 24, 31, 0, 1, rng),
                target = testing::RandomImage(1, 24, 31, 0, 1, rng);
-  HostExecutor e;
+  testing::HostExecutor e;
   ImageF g(1, 24, 31), g_cpu;
   const int plane = 24 * 31;
   const kernels::FilterView f = kernels::MakeFilter(e, 24, 31);

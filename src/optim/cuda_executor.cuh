@@ -1,0 +1,124 @@
+#pragma once
+// For CUDA translation units only: the device executor of loss_kernels.h and densify_kernels.h. Each Launch runs
+// the functor one thread per element; Sum adds per-row block trees on the host in row order (the same value on
+// every run); ExclusiveScan is CUB's; the scratch buffers grow to the largest size asked and are kept across
+// calls. Works on the device current when it runs.
+#include <cuda_runtime.h>
+
+#include <cstddef>
+#include <cub/device/device_scan.cuh>
+#include <vector>
+
+#include "splat/cuda_array.cuh"
+
+namespace satsplat::optim::cuda_detail {
+
+inline constexpr const char* kExecutorWho = "optim CUDA executor";
+inline constexpr int kExecutorThreads = 256;  // per block of the element kernels and of the row sums
+
+// A device buffer that grows to the largest size asked of it.
+template <typename T>
+class Growing {
+ public:
+  Growing() = default;
+  ~Growing() {
+    if (ptr_ != nullptr) cudaFree(ptr_);
+  }
+  Growing(const Growing&) = delete;
+  Growing& operator=(const Growing&) = delete;
+  T* Get(std::size_t count) {
+    if (count > size_) {
+      if (ptr_ != nullptr) cudaFree(ptr_);
+      ptr_ = nullptr;
+      size_ = 0;
+      splat::cuda_detail::CheckCuda(cudaMalloc(&ptr_, count * sizeof(T)), kExecutorWho, "cudaMalloc");
+      size_ = count;
+    }
+    return ptr_;
+  }
+
+ private:
+  T* ptr_ = nullptr;
+  std::size_t size_ = 0;
+};
+
+template <class F>
+__global__ void ForEachKernel(long long n, F f) {
+  const long long i = static_cast<long long>(blockIdx.x) * blockDim.x + threadIdx.x;
+  if (i < n) f(i);
+}
+
+// One block per row of `width` values (the last row of n may be short): a strided sum per thread, then a tree
+// over the block: the same shape, so the same rounding, on every run.
+__global__ inline void RowSumsKernel(const double* values, long long n, long long width, double* row_sums) {
+  __shared__ double part[kExecutorThreads];
+  const long long begin = static_cast<long long>(blockIdx.x) * width;
+  const long long end = begin + width < n ? begin + width : n;
+  double acc = 0;
+  for (long long i = begin + threadIdx.x; i < end; i += kExecutorThreads) acc += values[i];
+  part[threadIdx.x] = acc;
+  __syncthreads();
+  for (int stride = kExecutorThreads / 2; stride > 0; stride /= 2) {
+    if (static_cast<int>(threadIdx.x) < stride) part[threadIdx.x] += part[threadIdx.x + stride];
+    __syncthreads();
+  }
+  if (threadIdx.x == 0) row_sums[blockIdx.x] = part[0];
+}
+
+class DeviceExecutor {
+ public:
+  template <class F>
+  void Launch(long long n, const F& f) {
+    if (n <= 0) return;
+    ForEachKernel<<<static_cast<unsigned>((n + kExecutorThreads - 1) / kExecutorThreads), kExecutorThreads>>>(n,
+                                                                                                              f);
+    Check(cudaGetLastError(), "ForEachKernel");
+  }
+  double Sum(const double* values, long long n, long long width) {
+    if (n <= 0) return 0.0;
+    const long long rows = (n + width - 1) / width;
+    double* sums = row_sums_.Get(static_cast<std::size_t>(rows));
+    RowSumsKernel<<<static_cast<unsigned>(rows), kExecutorThreads>>>(values, n, width, sums);
+    Check(cudaGetLastError(), "RowSumsKernel");
+    host_row_sums_.resize(static_cast<std::size_t>(rows));
+    Check(cudaMemcpy(host_row_sums_.data(), sums, static_cast<std::size_t>(rows) * sizeof(double),
+                     cudaMemcpyDeviceToHost),
+          "cudaMemcpy of the row sums");
+    double total = 0.0;
+    for (const double v : host_row_sums_) total += v;
+    return total;
+  }
+  void ExclusiveScan(const int* in, long long* out, long long n) {
+    if (n <= 0) return;
+    std::size_t bytes = 0;
+    Check(cub::DeviceScan::ExclusiveSum(nullptr, bytes, in, out, n), "cub::DeviceScan::ExclusiveSum (size)");
+    Check(cub::DeviceScan::ExclusiveSum(scan_temp_.Get(bytes), bytes, in, out, n),
+          "cub::DeviceScan::ExclusiveSum");
+  }
+  template <typename T>
+  T Read(const T* p) {
+    T v{};
+    Check(cudaMemcpy(&v, p, sizeof(T), cudaMemcpyDeviceToHost), "cudaMemcpy of one value");
+    return v;
+  }
+  double* Values(std::size_t n) { return values_.Get(n); }
+  float* Planes(std::size_t n) { return planes_.Get(n); }
+  float* Grads(std::size_t n) { return grads_.Get(n); }
+  float* Filter(std::size_t n) { return filter_.Get(n); }
+  void Upload(float* dst, const float* host, std::size_t n) {
+    Check(cudaMemcpy(dst, host, n * sizeof(float), cudaMemcpyHostToDevice), "cudaMemcpy to device");
+  }
+  void Zero(float* p, std::size_t n) {
+    if (n > 0) Check(cudaMemset(p, 0, n * sizeof(float)), "cudaMemset");
+  }
+
+ private:
+  static void Check(cudaError_t err, const char* what) { splat::cuda_detail::CheckCuda(err, kExecutorWho, what); }
+
+  Growing<double> values_, row_sums_;
+  Growing<float> planes_, grads_, filter_;
+  Growing<unsigned char> scan_temp_;
+  std::vector<double> host_row_sums_;
+};
+
+}  // namespace satsplat::optim::cuda_detail

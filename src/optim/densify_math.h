@@ -1,0 +1,51 @@
+#pragma once
+// Densification's per-surfel rules (densify.h, GradientDensify): the single definition that the CPU strategy
+// (densify.cc) and the device's selection (densify_kernels.h) run, as adam_math.h is for the Adam step. Scalar
+// maths only, SATSPLAT_HD.
+
+#include "splat/pair_math.h"
+
+namespace satsplat::optim {
+
+// The densification statistic of one view: |dL/dx| in pixels for a loss that is a mean over `loss_pixels`
+// pixels (the mask's weight), as 3DGS's NDC gradient of an image of reference_px x reference_px:
+// |sum_pixels dl/dx| / (2 reference_px) = grad_px loss_pixels / (2 reference_px). Independent of the crop.
+SATSPLAT_HD_INLINE double ReferenceNdcGrad(double grad_px, double loss_pixels, double reference_px) {
+  return grad_px * loss_pixels / (2.0 * reference_px);
+}
+
+// What densification does with one surfel.
+enum class DensifyChoice : signed char { kPrune = 0, kKeep = 1, kClone = 2, kSplit = 3 };
+
+// DensifyOptions' thresholds that the choice reads.
+struct DensifyRule {
+  double prune_opacity = 0, grad_threshold = 0, split_scale_m = 0;
+};
+
+// The choice before the growth cap: pruned below the opacity threshold; of the others, a surfel whose mean
+// statistic over the views that saw it (seen) exceeds the gradient threshold is a candidate to grow, split when
+// its largest scale exceeds split_scale_m, else cloned; the rest are kept.
+SATSPLAT_HD_INLINE DensifyChoice DensifyCandidate(float opacity_logit, float log_scale0, float log_scale1,
+                                                  double grad_sum, int seen, const DensifyRule& r) {
+  const double alpha = 1.0 / (1.0 + exp(-static_cast<double>(opacity_logit)));
+  if (alpha < r.prune_opacity) return DensifyChoice::kPrune;
+  const double grad = seen > 0 ? grad_sum / seen : 0.0;
+  if (!(grad > r.grad_threshold)) return DensifyChoice::kKeep;
+  const double scale = exp(static_cast<double>(log_scale0 > log_scale1 ? log_scale0 : log_scale1));
+  return scale > r.split_scale_m ? DensifyChoice::kSplit : DensifyChoice::kClone;
+}
+
+SATSPLAT_HD_INLINE bool IsGrowthCandidate(DensifyChoice c) {
+  return c == DensifyChoice::kClone || c == DensifyChoice::kSplit;
+}
+
+// The growth cap over n surfels: candidates grow in index order while the count stays under `cap`, i.e. a
+// candidate grows when n + (the candidates before it) < cap (those before it all grew until the cap was reached,
+// and none after); a candidate beyond the cap is kept.
+SATSPLAT_HD_INLINE DensifyChoice DensifyWithCap(DensifyChoice c, long long candidates_before, long long n,
+                                                long long cap) {
+  if (IsGrowthCandidate(c) && !(n + candidates_before < cap)) return DensifyChoice::kKeep;
+  return c;
+}
+
+}  // namespace satsplat::optim

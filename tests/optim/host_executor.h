@@ -1,0 +1,59 @@
+#pragma once
+// The host executor of the device kernels written over an executor (src/optim/loss_kernels.h, densify_kernels.h).
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <vector>
+
+namespace satsplat::optim::testing {
+
+// loss_kernels.h's and densify_kernels.h's executor on the host: f(i) for every i in order, per-row sums in order,
+// sequential scans; the kernels' code as the device runs it, where there is no device.
+class HostExecutor {
+ public:
+  template <class F>
+  void Launch(long long n, const F& f) {
+    ++launches;
+    for (long long i = 0; i < n; ++i) f(i);
+  }
+  double Sum(const double* values, long long n, long long width) {
+    double total = 0.0;
+    for (long long row = 0; row * width < n; ++row) {
+      double part = 0.0;
+      for (long long i = row * width; i < std::min(n, (row + 1) * width); ++i) part += values[i];
+      total += part;
+    }
+    return total;
+  }
+  double* Values(std::size_t n) { return Grow(values_, n); }
+  float* Planes(std::size_t n) { return Grow(planes_, n); }
+  float* Grads(std::size_t n) { return Grow(grads_, n); }
+  float* Filter(std::size_t n) { return Grow(filter_, n); }
+  void Upload(float* dst, const float* host, std::size_t n) { std::copy(host, host + n, dst); }
+  void Zero(float* p, std::size_t n) { std::fill(p, p + n, 0.0f); }
+  void ExclusiveScan(const int* in, long long* out, long long n) {
+    long long sum = 0;
+    for (long long i = 0; i < n; ++i) {
+      out[i] = sum;
+      sum += in[i];
+    }
+  }
+  template <typename T>
+  T Read(const T* p) {
+    return *p;
+  }
+
+  int launches = 0;
+
+ private:
+  // The buffer at its new size filled with NaN: a kernel that reads what no kernel wrote shows up.
+  template <typename T>
+  static T* Grow(std::vector<T>& v, std::size_t n) {
+    if (v.size() < n) v.assign(n, static_cast<T>(std::nan("")));
+    return v.data();
+  }
+  std::vector<double> values_;
+  std::vector<float> planes_, grads_, filter_;
+};
+
+}  // namespace satsplat::optim::testing
