@@ -3,12 +3,12 @@
 #   here, once:        bash cluster/gpu_check.sh --prepare   (copies Eigen, GoogleTest and fmt's headers into
 #                                                             .gpu-deps/, ignored)
 #   on the device:     bash cluster/gpu_check.sh             (carry .gpu-deps; a few minutes on 16 cores)
-# Builds cluster/gpu_check/ (src/splat on both backends, the parity probe and src/optim's trainer; needs only
-# CUDA, CMake, ninja and a C++ compiler, as the lent machines have), runs the CUDA parity tests of the rasterizer,
-# the shading, Adam, the losses and densification (and their kernels on the host) and the trainer (every one must pass, none
-# skip), then gpu_bench: the parity probe of compute.backend = cuda, the rasterizer benchmark and the trainer's
-# step on the device and on the CPU in the same run. The card, the driver, the results and the times go to stdout and to $OUT/gpu_check.log (when $OUT is set:
-# the device machine's output folder). Not yet run on a device.
+# Builds cluster/gpu_check/ (src/splat on both backends, the parity probe and src/optim's trainer; needs only CUDA,
+# CMake, ninja and a C++ compiler, as the lent machines have), runs the CUDA parity tests of the rasterizer, the
+# shading, Adam, the losses and densification (and their kernels on the host) and the trainer (every one must pass, none
+# skip), then gpu_bench: the parity probe of compute.backend = cuda, the rasterizer benchmark and the trainer's step on
+# the device and on the CPU in the same run. The card, the driver, the results and the times go to stdout and to
+# $OUT/gpu_check.log (when $OUT is set: the device machine's output folder). Not yet run on a device.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 deps=.gpu-deps

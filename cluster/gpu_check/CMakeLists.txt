@@ -1,11 +1,11 @@
-# The CUDA backend's check as a project of its own, for a GPU machine that has CUDA, CMake, ninja and a C++
-# compiler but none of satsplat's other dependencies and no package registry (the lent device machines). Eigen
-# and GoogleTest come as source folders (EIGEN_DIR, GTEST_DIR; `bash cluster/gpu_check.sh --prepare` copies
-# Debian's into .gpu-deps/, with fmt's headers: FMT_DIR). Builds src/splat on both backends, the parity probe of
-# src/compute, src/optim (the trainer, and the Adam step, the losses' per-pixel work and densification's selection on both; of src/geo only
-# what the trainer needs, without PROJ and ERFA), the CUDA parity tests of tests/splat and tests/optim (the
-# trainer's included) and gpu_bench (the probe and `bench raster` on both backends). The tile job's (tests/jobs/tile_job_cuda_test.cc: GDAL, HDF5, ...)
-# builds with the project only.
+# The CUDA backend's check as a project of its own, for a GPU machine that has CUDA, CMake, ninja and a C++ compiler but
+# none of satsplat's other dependencies and no package registry (the lent device machines). Eigen and GoogleTest come as
+# source folders (EIGEN_DIR, GTEST_DIR; `bash cluster/gpu_check.sh --prepare` copies Debian's into .gpu-deps/, with
+# fmt's headers: FMT_DIR). Builds src/splat on both backends, the parity probe of src/compute, src/optim (the trainer,
+# and the Adam step, the losses' per-pixel work and densification's selection on both; of src/geo only what the trainer
+# needs, without PROJ and ERFA), the CUDA parity tests of tests/splat and tests/optim (the trainer's included) and
+# gpu_bench (the probe and `bench raster` on both backends). The tile job's (tests/jobs/tile_job_cuda_test.cc: GDAL,
+# HDF5, ...) builds with the project only.
 cmake_minimum_required(VERSION 3.22)
 project(satsplat_gpu_check LANGUAGES CXX)
 
