@@ -11,15 +11,6 @@ namespace {
 
 using Surf = splat::Surfels<float>;
 
-// Each of the two surfels' opacities after a clone or split is clamped to [kSplitOpacityClamp, 1 -
-// kSplitOpacityClamp] before its logit is taken, so that the logit stays finite. Ours: 1e-6.
-inline constexpr double kSplitOpacityClamp = 1e-6;
-
-// The logit of the opacity of each of the pair that replaces a surfel of logit `logit` (SplitOpacity).
-float PairLogit(float logit) {
-  return float(Logit(std::clamp(SplitOpacity(Sigmoid(logit)), kSplitOpacityClamp, 1 - kSplitOpacityClamp)));
-}
-
 }  // namespace
 
 splat::DensifyStats* GradientDensify::BeforeBackward(int surfels) {
@@ -86,16 +77,17 @@ void GradientDensify::Densify(const DensifyTarget& target) {
     Surf children = SelectSurfels(s, split);
     Surf second = children;
     for (int k = 0; k < children.size(); ++k) {
-      Eigen::Quaterniond q(children.quats(k, 0), children.quats(k, 1), children.quats(k, 2), children.quats(k, 3));
-      const Eigen::Matrix3d R = q.normalized().toRotationMatrix();
-      const Eigen::Vector2d sc = children.log_scales.row(k).cast<double>().array().exp();
       const float logit = PairLogit(children.opacity_logits(k));
+      const float quat[4] = {children.quats(k, 0), children.quats(k, 1), children.quats(k, 2),
+                             children.quats(k, 3)};
+      const float log_scales[2] = {children.log_scales(k, 0), children.log_scales(k, 1)};
       for (Surf* out : {&children, &second}) {
         // Offset along the second tangent axis drawn first: the order is part of every run's reproducible
         // sequence.
         const double v = rng.Normal(0, 1), u = rng.Normal(0, 1);
-        const Eigen::Vector3d offset = R.col(0) * sc.x() * u + R.col(1) * sc.y() * v;
-        out->means_in_tile.row(k) += offset.cast<float>().transpose();
+        float offset[3];
+        SplitOffset(quat, log_scales, u, v, offset);
+        for (int j = 0; j < 3; ++j) out->means_in_tile(k, j) += offset[j];
         out->log_scales.row(k).array() -= float(std::log(opt_.split_scale_divisor));
         out->opacity_logits(k) = logit;
       }

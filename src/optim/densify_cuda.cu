@@ -37,6 +37,46 @@ kernels::DensifyPlanCounts DensifyPlanFromHost(long long n, const float* opacity
   return counts;
 }
 
+void ApplyDensifyPlanFromHost(long long n, const HostSurfels& in, const signed char* choice, const int* source_of,
+                              const double* draws, const kernels::DensifyPlanCounts& counts, float log_divisor,
+                              const HostSurfels& out) {
+  const long long rows = counts.rows();
+  if (n <= 0 || rows <= 0) return;
+  const std::size_t a = static_cast<std::size_t>(n), b = static_cast<std::size_t>(rows);
+  const std::size_t c = static_cast<std::size_t>(in.channels);
+  DeviceArray<float> means(in.means, 3 * a, kWho), quats(in.quats, 4 * a, kWho),
+      scales(in.log_scales, 2 * a, kWho), logits(in.opacity_logits, a, kWho), features(in.features, c * a, kWho);
+  DeviceArray<float> o_means(3 * b, kWho), o_quats(4 * b, kWho), o_scales(2 * b, kWho), o_logits(b, kWho),
+      o_features(c * b, kWho);
+  DeviceArray<signed char> d_choice(choice, a, kWho);
+  DeviceArray<int> d_sources(source_of, b, kWho);
+  DeviceArray<double> d_draws(draws, static_cast<std::size_t>(4 * counts.split), kWho);
+  const kernels::SurfelArrays d_in{means.get(),  quats.get(),    scales.get(),
+                                   logits.get(), features.get(), in.channels};
+  const kernels::SurfelArrays d_out{o_means.get(),  o_quats.get(),    o_scales.get(),
+                                    o_logits.get(), o_features.get(), in.channels};
+  DeviceExecutor e;
+  e.Launch(rows, kernels::ApplyDensifyPlan{d_in, d_out, d_choice.get(), d_sources.get(), d_draws.get(),
+                                           counts.kept, counts.cloned, counts.split, log_divisor});
+  o_means.Download(out.means);
+  o_quats.Download(out.quats);
+  o_scales.Download(out.log_scales);
+  o_logits.Download(out.opacity_logits);
+  o_features.Download(out.features);
+}
+
+void ApplyDensifyMomentsFromHost(long long n, const double* in, const int* source_of, long long rows,
+                                 long long kept, int width, double* out) {
+  if (n <= 0 || rows <= 0 || width <= 0) return;
+  const std::size_t w = static_cast<std::size_t>(width);
+  DeviceArray<double> d_in(in, static_cast<std::size_t>(n) * w, kWho),
+      d_out(static_cast<std::size_t>(rows) * w, kWho);
+  DeviceArray<int> d_sources(source_of, static_cast<std::size_t>(rows), kWho);
+  DeviceExecutor e;
+  e.Launch(rows * width, kernels::ApplyDensifyMoments{d_in.get(), d_out.get(), d_sources.get(), kept, width});
+  d_out.Download(out);
+}
+
 void AccumulateViewStatsFromHost(long long n, const double* view_sum, const int* view_count, double loss_pixels,
                                  double reference_px, double* sum, int* count) {
   if (n <= 0) return;

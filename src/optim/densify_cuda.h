@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "optim/densify.h"
+#include "util/rng.h"
 
 namespace satsplat::optim {
 
@@ -16,6 +17,13 @@ namespace satsplat::optim {
 DensifySelection SelectForDensifyCuda(int device, const splat::Surfels<float>& surfels,
                                       const splat::DensifyStats& stats, const DensifyOptions& options,
                                       long long cap, std::vector<int>* source_of = nullptr);
+
+// GradientDensify's densification on the device for the interval's statistics and the growth cap: *surfels
+// replaced by the next array (kept, clones, split children), each group's moments likewise (empty groups stay
+// empty), the split offsets drawn from *rng in the CPU's order. The parity check of the device's whole
+// densification.
+void DensifyCuda(int device, const splat::DensifyStats& stats, const DensifyOptions& options, long long cap,
+                 Rng* rng, splat::Surfels<float>* surfels, const std::vector<SurfelMoments>& moments);
 
 // GradientDensify::AfterBackward's accumulation on the device: each surfel that `view` saw adds its
 // ReferenceNdcGrad to *interval and one to its count. Same sizes, else std::invalid_argument.

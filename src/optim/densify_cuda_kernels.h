@@ -12,6 +12,24 @@ kernels::DensifyPlanCounts DensifyPlanFromHost(long long n, const float* opacity
                                                const double* grad_sum, const int* seen, const DensifyRule& rule,
                                                long long cap, signed char* choice, int* source_of);
 
+// ApplyDensifyPlan on the current device: the next `rows` surfels (host arrays, splat::Surfels' layout: means 3,
+// quats 4, log_scales 2, opacity 1, features `channels` per row) from the n surfels `in`, the plan (choice n,
+// source_of rows) and the split draws (4 per split surfel).
+struct HostSurfels {
+  float* means;
+  float* quats;
+  float* log_scales;
+  float* opacity_logits;
+  float* features;
+  int channels;
+};
+void ApplyDensifyPlanFromHost(long long n, const HostSurfels& in, const signed char* choice, const int* source_of,
+                              const double* draws, const kernels::DensifyPlanCounts& counts, float log_divisor,
+                              const HostSurfels& out);
+// ApplyDensifyMoments on the current device: `rows` x width moments from n x width.
+void ApplyDensifyMomentsFromHost(long long n, const double* in, const int* source_of, long long rows,
+                                 long long kept, int width, double* out);
+
 // AccumulateViewStats on the current device over n surfels (host arrays; sum and count updated in place).
 void AccumulateViewStatsFromHost(long long n, const double* view_sum, const int* view_count, double loss_pixels,
                                  double reference_px, double* sum, int* count);

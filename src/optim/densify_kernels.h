@@ -102,4 +102,59 @@ DensifyPlanCounts DensifyPlanOn(E& e, long long n, const float* opacity_logits, 
   return counts;
 }
 
+// The surfel parameters as device planes (splat::Surfels' row-major arrays).
+struct SurfelArrays {
+  float* means;           // n x 3
+  float* quats;           // n x 4
+  float* log_scales;      // n x 2
+  float* opacity_logits;  // n
+  float* features;        // n x channels
+  int channels;
+};
+
+// Row `row` of the next surfel array from its source (GradientDensify's rules): kept rows as they were, the clone
+// originals and the clones with the pair's opacity, each split child offset by its two draws (draws: 4 per split
+// surfel in the CPU's order, first child v u, second child v u) with its scales divided by `divisor` and the
+// pair's opacity.
+struct ApplyDensifyPlan {
+  SurfelArrays in, out;
+  const signed char* choice;
+  const int* source_of;
+  const double* draws;
+  long long kept, cloned, split;
+  float log_divisor;
+  SATSPLAT_HD void operator()(long long row) const {
+    const long long src = source_of[row];
+    for (int j = 0; j < 3; ++j) out.means[3 * row + j] = in.means[3 * src + j];
+    for (int j = 0; j < 4; ++j) out.quats[4 * row + j] = in.quats[4 * src + j];
+    for (int j = 0; j < 2; ++j) out.log_scales[2 * row + j] = in.log_scales[2 * src + j];
+    for (int j = 0; j < in.channels; ++j) out.features[in.channels * row + j] = in.features[in.channels * src + j];
+    const float logit = in.opacity_logits[src];
+    const bool paired = row >= kept || static_cast<DensifyChoice>(choice[src]) == DensifyChoice::kClone;
+    out.opacity_logits[row] = paired ? PairLogit(logit) : logit;
+    if (row < kept + cloned) return;
+    const long long k = (row - kept - cloned) % split;  // the split surfel's index among the splits
+    const int child = row - kept - cloned < split ? 0 : 1;
+    float offset[3];
+    SplitOffset(in.quats + 4 * src, in.log_scales + 2 * src, draws[4 * k + 2 * child + 1],
+                draws[4 * k + 2 * child], offset);
+    for (int j = 0; j < 3; ++j) out.means[3 * row + j] += offset[j];
+    for (int j = 0; j < 2; ++j) out.log_scales[2 * row + j] -= log_divisor;
+  }
+};
+
+// One optimiser group's moments (`width` values a surfel) for the next array: the kept rows' moments, zeros for
+// the new rows (GradientDensify: AdamGroup::Select, then AppendZeros). One element per thread.
+struct ApplyDensifyMoments {
+  const double* in;
+  double* out;
+  const int* source_of;
+  long long kept;
+  int width;
+  SATSPLAT_HD void operator()(long long i) const {
+    const long long row = i / width;
+    out[i] = row < kept ? in[source_of[row] * static_cast<long long>(width) + i % width] : 0.0;
+  }
+};
+
 }  // namespace satsplat::optim::kernels

@@ -48,4 +48,36 @@ SATSPLAT_HD_INLINE DensifyChoice DensifyWithCap(DensifyChoice c, long long candi
   return c;
 }
 
+// Each of the two surfels' opacities after a clone or split is clamped to [kSplitOpacityClamp, 1 -
+// kSplitOpacityClamp] before its logit is taken, so that the logit stays finite. Ours: 1e-6.
+inline constexpr double kSplitOpacityClamp = 1e-6;
+
+// The logit of the opacity of each of the pair that replaces a surfel of logit `logit`: 1 - sqrt(1 - alpha)
+// (model.h, SplitOpacity: the pair blends like the original along a ray), clamped.
+SATSPLAT_HD_INLINE float PairLogit(float logit) {
+  const double alpha = 1.0 / (1.0 + exp(-static_cast<double>(logit)));
+  const double rest = 1.0 - alpha;
+  double pair = 1.0 - splat::MathSqrt(rest > 0.0 ? rest : 0.0);
+  pair = pair < kSplitOpacityClamp       ? kSplitOpacityClamp
+         : pair > 1 - kSplitOpacityClamp ? 1 - kSplitOpacityClamp
+                                         : pair;
+  return static_cast<float>(log(pair / (1.0 - pair)));
+}
+
+// The offset of a split child from its parent: u and v standard normal draws along the parent's two tangent axes
+// (the first two columns of the rotation of the normalised quaternion (w, x, y, z)), times its two scales.
+SATSPLAT_HD_INLINE void SplitOffset(const float quat[4], const float log_scales[2], double u, double v,
+                                    float offset[3]) {
+  double w = quat[0], x = quat[1], y = quat[2], z = quat[3];
+  const double n = splat::MathSqrt(x * x + y * y + z * z + w * w);
+  w /= n, x /= n, y /= n, z /= n;
+  const double tx = 2 * x, ty = 2 * y, tz = 2 * z;
+  const double twy = ty * w, twz = tz * w, txx = tx * x, txy = ty * x, txz = tz * x, tyy = ty * y, tyz = tz * y,
+               tzz = tz * z, twx = tx * w;
+  const double c0[3] = {1 - (tyy + tzz), txy + twz, txz - twy};  // the rotation's first column
+  const double c1[3] = {txy - twz, 1 - (txx + tzz), tyz + twx};  // and its second
+  const double s0 = exp(static_cast<double>(log_scales[0])), s1 = exp(static_cast<double>(log_scales[1]));
+  for (int k = 0; k < 3; ++k) offset[k] = static_cast<float>(c0[k] * s0 * u + c1[k] * s1 * v);
+}
+
 }  // namespace satsplat::optim

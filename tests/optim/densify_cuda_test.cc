@@ -41,6 +41,17 @@ TEST(DensifyCuda, TheStatisticsAccumulateAsGradientDensifys) {
   EXPECT_EQ(interval.grad2d_norm_sum, cpu.stats().grad2d_norm_sum);  // one multiply and divide: the same bits
 }
 
+TEST(DensifyCuda, TheNextSurfelsAndMomentsAreGradientDensifys) {
+  if (!splat::CudaDeviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  const testing::DensifyRun run = testing::RunGradientDensify(satsplat::testing::TestSeed() + 2);
+  splat::Surfels<float> s = run.before;
+  std::vector<AdamGroup> groups = run.groups_before;
+  Rng rng(testing::kDensifyRngSeed);
+  DensifyCuda(0, run.stats, run.options, run.cap, &rng, &s,
+              {{&groups[0], testing::kDensifyWidths[0]}, {&groups[1], testing::kDensifyWidths[1]}});
+  testing::ExpectSameDensify(run, s, groups);
+}
+
 TEST(DensifyCuda, StatisticsOfAnotherSizeFail) {
   splat::Surfels<float> s;
   s.Resize(4, 3);
@@ -50,6 +61,8 @@ TEST(DensifyCuda, StatisticsOfAnotherSizeFail) {
   splat::DensifyStats other;
   other.Reset(4);
   EXPECT_THROW(AccumulateViewStatsCuda(0, st, 1.0, 800.0, &other), std::invalid_argument);
+  Rng rng(1);
+  EXPECT_THROW(DensifyCuda(0, st, {}, 100, &rng, &s, {}), std::invalid_argument);
 }
 
 }  // namespace

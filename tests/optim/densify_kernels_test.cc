@@ -11,6 +11,7 @@
 #include "densify_parity.h"
 #include "host_executor.h"
 #include "test_main.h"
+#include "util/rng.h"
 
 namespace satsplat::optim {
 namespace {
@@ -65,6 +66,45 @@ TEST(DensifyKernels, TheStatisticsAccumulateAsGradientDensifysOnTheHost) {
   }
   EXPECT_EQ(interval.visible_count, cpu.stats().visible_count);
   EXPECT_EQ(interval.grad2d_norm_sum, cpu.stats().grad2d_norm_sum);  // the same operations: the same bits
+}
+
+// The whole densification on the host executor (the plan, then the next surfel array and the moments) against
+// GradientDensify's (densify_parity.h).
+TEST(DensifyKernels, TheNextSurfelsAndMomentsAreGradientDensifysOnTheHost) {
+  const testing::DensifyRun run = testing::RunGradientDensify(satsplat::testing::TestSeed() + 2);
+  const int n = run.before.size();
+  std::vector<signed char> choice(static_cast<std::size_t>(n));
+  std::vector<int> flags(std::size_t(3 * n)), sources(std::size_t(2 * n), -1);
+  std::vector<long long> positions(std::size_t(3 * n));
+  testing::HostExecutor e;
+  const kernels::DensifyPlanCounts counts = kernels::DensifyPlanOn(
+      e, n, run.before.opacity_logits.data(), run.before.log_scales.data(), run.stats.grad2d_norm_sum.data(),
+      run.stats.visible_count.data(), DensifyRuleOf(run.options), run.cap, choice.data(), flags.data(),
+      positions.data(), sources.data());
+  ASSERT_GT(counts.split, 0);
+  Rng draw_rng(testing::kDensifyRngSeed);
+  std::vector<double> draws;
+  for (long long k = 0; k < 4 * counts.split; ++k) draws.push_back(draw_rng.Normal(0, 1));
+  splat::Surfels<float> in = run.before, out;
+  out.Resize(int(counts.rows()), in.channels());
+  const auto arrays = [](splat::Surfels<float>& x) {
+    return kernels::SurfelArrays{x.means_in_tile.data(),  x.quats.data(),    x.log_scales.data(),
+                                 x.opacity_logits.data(), x.features.data(), x.channels()};
+  };
+  e.Launch(counts.rows(), kernels::ApplyDensifyPlan{arrays(in), arrays(out), choice.data(), sources.data(),
+                                                    draws.data(), counts.kept, counts.cloned, counts.split,
+                                                    float(std::log(run.options.split_scale_divisor))});
+  std::vector<AdamGroup> groups = run.groups_before;
+  for (std::size_t g = 0; g < groups.size(); ++g) {
+    for (std::vector<double>* v : {&groups[g].m, &groups[g].v}) {
+      std::vector<double> next(std::size_t(counts.rows()) * std::size_t(testing::kDensifyWidths[g]));
+      e.Launch(static_cast<long long>(next.size()),
+               kernels::ApplyDensifyMoments{v->data(), next.data(), sources.data(), counts.kept,
+                                            testing::kDensifyWidths[g]});
+      *v = std::move(next);
+    }
+  }
+  testing::ExpectSameDensify(run, out, groups);
 }
 
 }  // namespace
