@@ -92,10 +92,10 @@ StereoSummary RunStereoCommand(const StereoArgs& args) {
   photogrammetry::WriteStereoDsm(dsm, files);
   const auto& r = dsm.result;
   std::cout << fmt::format(
-      "stereo: {} pairs, completeness {:.1f} % before filling; DSM {}, count {}, report {} "
+      "stereo: {} pair{}, completeness {:.1f} % before filling; DSM {}, count {}, report {} "
       "({:.1f} s)\n",
-      r.pairs.size(), 100.0 * r.dsm.stats.completeness, out.string(), files.count.string(), files.report.string(),
-      dsm.seconds);
+      r.pairs.size(), r.pairs.size() == 1 ? "" : "s", 100.0 * r.dsm.stats.completeness, out.string(),
+      files.count.string(), files.report.string(), dsm.seconds);
   return {r.dsm.stats.completeness, int(r.pairs.size())};
 }
 }  // namespace

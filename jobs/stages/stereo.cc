@@ -111,8 +111,8 @@ StageStatus StereoStage::Run(JobContext& ctx) {
     for (const auto& im : images) corrections.images.push_back({im.name});
   }
   corrections.Write(ctx.Out(kCorrections));
-  spdlog::info("stereo: {} pairs, completeness {:.1f} % before filling, {:.1f} s", dsm.result.pairs.size(),
-               100.0 * dsm.result.dsm.stats.completeness, dsm.seconds);
+  spdlog::info("stereo: {} pair{}, completeness {:.1f} % before filling, {:.1f} s", dsm.result.pairs.size(),
+               dsm.result.pairs.size() == 1 ? "" : "s", 100.0 * dsm.result.dsm.stats.completeness, dsm.seconds);
   return StageStatus::kDone;
 }
 

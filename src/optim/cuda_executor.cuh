@@ -7,6 +7,7 @@
 
 #include <cstddef>
 #include <cub/device/device_scan.cuh>
+#include <cuda/std/functional>
 #include <vector>
 
 #include "splat/cuda_array.cuh"
@@ -50,11 +51,14 @@ __global__ void ForEachKernel(long long n, F f) {
 
 // One block per row of `width` values (the last row of n may be short): a strided sum per thread, then a tree
 // over the block: the same shape, so the same rounding, on every run.
-__global__ inline void RowSumsKernel(const double* values, long long n, long long width, double* row_sums) {
-  __shared__ double part[kExecutorThreads];
+// A template so that every translation unit that includes this header can instantiate it (a plain __global__
+// function defined in a header would be defined twice).
+template <typename T>
+__global__ void RowSumsKernel(const T* values, long long n, long long width, T* row_sums) {
+  __shared__ T part[kExecutorThreads];
   const long long begin = static_cast<long long>(blockIdx.x) * width;
   const long long end = begin + width < n ? begin + width : n;
-  double acc = 0;
+  T acc = 0;
   for (long long i = begin + threadIdx.x; i < end; i += kExecutorThreads) acc += values[i];
   part[threadIdx.x] = acc;
   __syncthreads();
@@ -78,7 +82,7 @@ class DeviceExecutor {
     if (n <= 0) return 0.0;
     const long long rows = (n + width - 1) / width;
     double* sums = row_sums_.Get(static_cast<std::size_t>(rows));
-    RowSumsKernel<<<static_cast<unsigned>(rows), kExecutorThreads>>>(values, n, width, sums);
+    RowSumsKernel<double><<<static_cast<unsigned>(rows), kExecutorThreads>>>(values, n, width, sums);
     Check(cudaGetLastError(), "RowSumsKernel");
     host_row_sums_.resize(static_cast<std::size_t>(rows));
     Check(cudaMemcpy(host_row_sums_.data(), sums, static_cast<std::size_t>(rows) * sizeof(double),
@@ -90,10 +94,13 @@ class DeviceExecutor {
   }
   void ExclusiveScan(const int* in, long long* out, long long n) {
     if (n <= 0) return;
+    // ExclusiveScan with a long long initial value, so that the running sum is 64-bit (ExclusiveSum's would be the
+    // input's int).
     std::size_t bytes = 0;
-    Check(cub::DeviceScan::ExclusiveSum(nullptr, bytes, in, out, n), "cub::DeviceScan::ExclusiveSum (size)");
-    Check(cub::DeviceScan::ExclusiveSum(scan_temp_.Get(bytes), bytes, in, out, n),
-          "cub::DeviceScan::ExclusiveSum");
+    const ::cuda::std::plus<long long> plus;
+    Check(cub::DeviceScan::ExclusiveScan(nullptr, bytes, in, out, plus, 0LL, n), "cub::DeviceScan (size)");
+    Check(cub::DeviceScan::ExclusiveScan(scan_temp_.Get(bytes > 0 ? bytes : 1), bytes, in, out, plus, 0LL, n),
+          "cub::DeviceScan::ExclusiveScan");
   }
   template <typename T>
   T Read(const T* p) {

@@ -37,7 +37,10 @@ void GradientDensify::StepEnd(int iteration, const DensifyTarget& target) {
   }
 }
 
-DensifyRule DensifyRuleOf(const DensifyOptions& o) { return {o.prune_opacity, o.grad_threshold, o.split_scale_m}; }
+DensifyRule DensifyRuleOf(const DensifyOptions& o) {
+  // alpha < prune_opacity <=> logit < Logit(prune_opacity) (sigmoid is increasing); exp(s) > m <=> s > log(m).
+  return {Logit(o.prune_opacity), o.grad_threshold, std::log(o.split_scale_m)};
+}
 
 DensifySelection SelectForDensify(const splat::Surfels<float>& s, const splat::DensifyStats& stats,
                                   const DensifyOptions& options, long long cap) {

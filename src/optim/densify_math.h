@@ -17,9 +17,11 @@ SATSPLAT_HD_INLINE double ReferenceNdcGrad(double grad_px, double loss_pixels, d
 // What densification does with one surfel.
 enum class DensifyChoice : signed char { kPrune = 0, kKeep = 1, kClone = 2, kSplit = 3 };
 
-// DensifyOptions' thresholds that the choice reads.
+// DensifyOptions' thresholds that the choice reads, as compared: the logit of prune_opacity and the log of
+// split_scale_m (compared with the surfel's logit and log scales as they are: no exp that the host's and the
+// device's libraries could round apart at a threshold).
 struct DensifyRule {
-  double prune_opacity = 0, grad_threshold = 0, split_scale_m = 0;
+  double prune_logit = 0, grad_threshold = 0, log_split_scale = 0;
 };
 
 // The choice before the growth cap: pruned below the opacity threshold; of the others, a surfel whose mean
@@ -27,12 +29,11 @@ struct DensifyRule {
 // its largest scale exceeds split_scale_m, else cloned; the rest are kept.
 SATSPLAT_HD_INLINE DensifyChoice DensifyCandidate(float opacity_logit, float log_scale0, float log_scale1,
                                                   double grad_sum, int seen, const DensifyRule& r) {
-  const double alpha = 1.0 / (1.0 + exp(-static_cast<double>(opacity_logit)));
-  if (alpha < r.prune_opacity) return DensifyChoice::kPrune;
+  if (static_cast<double>(opacity_logit) < r.prune_logit) return DensifyChoice::kPrune;
   const double grad = seen > 0 ? grad_sum / seen : 0.0;
   if (!(grad > r.grad_threshold)) return DensifyChoice::kKeep;
-  const double scale = exp(static_cast<double>(log_scale0 > log_scale1 ? log_scale0 : log_scale1));
-  return scale > r.split_scale_m ? DensifyChoice::kSplit : DensifyChoice::kClone;
+  const float largest = log_scale0 > log_scale1 ? log_scale0 : log_scale1;
+  return static_cast<double>(largest) > r.log_split_scale ? DensifyChoice::kSplit : DensifyChoice::kClone;
 }
 
 SATSPLAT_HD_INLINE bool IsGrowthCandidate(DensifyChoice c) {
