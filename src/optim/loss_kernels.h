@@ -119,10 +119,20 @@ struct RowPass {
   }
 };
 
-// The rows [lo, hi] of the column pass at `row` (the window inside the image).
-SATSPLAT_HD_INLINE void ColumnReach(int row, int height, int* lo, int* hi) {
-  *lo = -kSsimRadius > -row ? -kSsimRadius : -row;
-  *hi = kSsimRadius < height - 1 - row ? kSsimRadius : height - 1 - row;
+// The column pass at pixel (row, col) of kMaps planes: acc_j = sum_k taps[k] planes_j[row + k][col] over the
+// window inside the image, from the lowest k up (the CPU's ConvolveColumn).
+template <int kMaps>
+SATSPLAT_HD_INLINE void ColumnSums(const float* planes, int height, int width, const float* taps, int row, int col,
+                                   float acc[kMaps]) {
+  const long long plane = static_cast<long long>(height) * width;
+  const int lo = -kSsimRadius > -row ? -kSsimRadius : -row;
+  const int hi = kSsimRadius < height - 1 - row ? kSsimRadius : height - 1 - row;
+  for (int j = 0; j < kMaps; ++j) acc[j] = 0.0f;
+  for (int k = lo; k <= hi; ++k) {
+    const float t = taps[k + kSsimRadius];
+    const long long q = static_cast<long long>(row + k) * width + col;
+    for (int j = 0; j < kMaps; ++j) acc[j] += t * planes[j * plane + q];
+  }
 }
 
 // The column pass of the five row-passed moments, scaled by 1/Z (G); the pixel's SSIM times its weight into
@@ -139,14 +149,8 @@ struct SsimColumn {
   SATSPLAT_HD void operator()(long long p) const {
     const long long plane = static_cast<long long>(height) * width;
     const int col = static_cast<int>(p % width), row = static_cast<int>(p / width);
-    int lo, hi;
-    ColumnReach(row, height, &lo, &hi);
-    float mom[5] = {0.0f, 0.0f, 0.0f, 0.0f, 0.0f};
-    for (int k = lo; k <= hi; ++k) {
-      const float t = f.taps[k + kSsimRadius];
-      const long long q = static_cast<long long>(row + k) * width + col;
-      for (int j = 0; j < 5; ++j) mom[j] += t * moments[j * plane + q];
-    }
+    float mom[5];
+    ColumnSums<5>(moments, height, width, f.taps, row, col, mom);
     const float scale = f.inv_z_row[row] * f.inv_z_col[col];
     for (int j = 0; j < 5; ++j) mom[j] *= scale;
     const SsimPixelTerms t = SsimPixel(mom[0], mom[1], mom[2], mom[3], mom[4]);
@@ -174,16 +178,9 @@ struct SsimBackwardColumn {
   FilterView f;
   float* grad;
   SATSPLAT_HD void operator()(long long p) const {
-    const long long plane = static_cast<long long>(height) * width;
     const int col = static_cast<int>(p % width), row = static_cast<int>(p / width);
-    int lo, hi;
-    ColumnReach(row, height, &lo, &hi);
-    float acc[3] = {0.0f, 0.0f, 0.0f};
-    for (int k = lo; k <= hi; ++k) {
-      const float t = f.taps[k + kSsimRadius];
-      const long long q = static_cast<long long>(row + k) * width + col;
-      for (int j = 0; j < 3; ++j) acc[j] += t * rows[j * plane + q];
-    }
+    float acc[3];
+    ColumnSums<3>(rows, height, width, f.taps, row, col, acc);
     grad[p] += acc[0] + 2 * x[p] * acc[1] + y[p] * acc[2];
   }
 };
