@@ -15,7 +15,8 @@
 
 namespace satsplat::optim::cuda_detail {
 
-// Device buffers the cores reuse across calls (grown, never shrunk), on the device current at construction.
+// Device buffers the cores reuse across calls (grown, never shrunk), allocated on the device current when first
+// needed: use a workspace with one device only.
 class LossWorkspace {
  public:
   LossWorkspace();
