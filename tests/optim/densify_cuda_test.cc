@@ -49,7 +49,7 @@ TEST(DensifyCuda, TheNextSurfelsAndMomentsAreGradientDensifys) {
   Rng rng(testing::kDensifyRngSeed);
   DensifyCuda(0, run.stats, run.options, run.cap, &rng, &s,
               {{&groups[0], testing::kDensifyWidths[0]}, {&groups[1], testing::kDensifyWidths[1]}});
-  testing::ExpectSameDensify(run, s, groups);
+  testing::ExpectSameDensify(run, s, groups, 1e-6);
 }
 
 TEST(DensifyCuda, StatisticsOfAnotherSizeFail) {

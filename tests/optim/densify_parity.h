@@ -127,13 +127,18 @@ inline DensifyRun RunGradientDensify(std::uint64_t seed) {
   return run;
 }
 
-// The next surfels and moments against GradientDensify's: the same arithmetic but for the quaternion's norm (Eigen
-// sums its squares in its own order), so the means within a few float ulps and the rest to the bit.
+// The next surfels and moments against GradientDensify's: the same operations (densify_math.h), so to the bit,
+// but for the split children's means within `means_relative` where the maths library differs (a device's exp may
+// round the scale a unit in the last place apart from the host's; 0: exact).
 inline void ExpectSameDensify(const DensifyRun& run, const splat::Surfels<float>& out,
-                              const std::vector<AdamGroup>& groups) {
+                              const std::vector<AdamGroup>& groups, double means_relative = 0) {
   ASSERT_EQ(out.size(), run.after.size());
-  const auto diff = (out.means_in_tile - run.after.means_in_tile).array().abs();
-  EXPECT_TRUE((diff <= 1e-6f * (1.0f + run.after.means_in_tile.array().abs())).all());
+  if (means_relative == 0) {
+    EXPECT_EQ(out.means_in_tile, run.after.means_in_tile);
+  } else {
+    const auto diff = (out.means_in_tile - run.after.means_in_tile).array().abs().cast<double>();
+    EXPECT_TRUE((diff <= means_relative * (1.0 + run.after.means_in_tile.array().abs().cast<double>())).all());
+  }
   EXPECT_EQ(out.quats, run.after.quats);
   EXPECT_EQ(out.log_scales, run.after.log_scales);
   EXPECT_EQ(out.opacity_logits, run.after.opacity_logits);
