@@ -35,7 +35,7 @@ cmake -S cluster/gpu_check -B "$build" -G Ninja -DEIGEN_DIR="$PWD/$deps/eigen3" 
   -DFMT_DIR="$PWD/$deps/fmt" \
   -DCMAKE_CUDA_ARCHITECTURES="${CUDA_ARCH:-90}" > /dev/null
 time cmake --build "$build" -j"$(nproc)"
-suites="rasterizer_cuda shading_cuda adam_cuda losses_cuda loss_kernels densify_cuda densify_kernels trainer_cuda"
+suites="rasterizer_cuda shading_cuda image_formation_cuda image_formation_kernels adam_cuda losses_cuda loss_kernels densify_cuda densify_kernels trainer_cuda"
 for suite in $suites; do "$build/${suite}_test" --gtest_brief=0; done |
   tee "$build/tests.txt"
 # A skipped test here means the device was not usable: a failure of the check, not a pass.

@@ -42,6 +42,8 @@ add_library(check_splat STATIC
   ${ROOT}/src/splat/image_formation.cc ${ROOT}/src/splat/bench.cc
   ${ROOT}/src/splat/rasterizer_cuda.cc ${ROOT}/src/splat/rasterizer_cuda.cu ${ROOT}/src/splat/pair_math_cuda.cu
   ${ROOT}/src/splat/shading_cuda.cc ${ROOT}/src/splat/shading_cuda.cu
+  ${ROOT}/src/splat/raster_executor_cuda.cc ${ROOT}/src/splat/raster_executor_cuda.cu
+  ${ROOT}/src/splat/image_formation_cuda.cc
   ${ROOT}/src/optim/adam.cc ${ROOT}/src/optim/adam_cuda.cu
   ${ROOT}/src/optim/losses_cuda.cc ${ROOT}/src/optim/losses_cuda.cu
   ${ROOT}/src/optim/densify_cuda.cc ${ROOT}/src/optim/densify_cuda.cu
@@ -59,7 +61,8 @@ set_target_properties(check_splat PROPERTIES CUDA_RUNTIME_LIBRARY Shared)
 target_compile_options(check_splat PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--fmad=false>)
 
 # The parity suites (tests/<module>/<suite>_test.cc), each its own binary.
-foreach(path splat/rasterizer_cuda splat/shading_cuda optim/adam_cuda optim/losses_cuda optim/loss_kernels
+foreach(path splat/rasterizer_cuda splat/shading_cuda splat/image_formation_cuda splat/image_formation_kernels
+             optim/adam_cuda optim/losses_cuda optim/loss_kernels
              optim/densify_cuda optim/densify_kernels optim/trainer_cuda)
   get_filename_component(suite ${path} NAME)
   add_executable(${suite}_test ${ROOT}/tests/${path}_test.cc ${ROOT}/tests/test_main.cc)

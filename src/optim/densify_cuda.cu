@@ -2,10 +2,10 @@
 // CUDA executor (cuda_executor.cuh), host arrays in and out.
 #include <cuda_runtime.h>
 
-#include "optim/cuda_executor.cuh"
 #include "optim/densify_cuda_kernels.h"
 #include "optim/densify_kernels.h"
 #include "splat/cuda_array.cuh"
+#include "splat/cuda_executor.cuh"
 
 namespace satsplat::optim::cuda_detail {
 
@@ -14,6 +14,7 @@ namespace {
 constexpr const char* kWho = "optim CUDA densification";
 
 using splat::cuda_detail::DeviceArray;
+using splat::cuda_detail::DeviceExecutor;
 
 }  // namespace
 

@@ -5,10 +5,10 @@
 #include <cstddef>
 #include <vector>
 
-#include "optim/cuda_executor.cuh"
 #include "optim/loss_kernels.h"
 #include "optim/losses_cuda_kernels.h"
 #include "splat/cuda_array.cuh"
+#include "splat/cuda_executor.cuh"
 
 namespace satsplat::optim::cuda_detail {
 
@@ -17,6 +17,7 @@ namespace {
 constexpr const char* kWho = "optim CUDA losses";
 
 using splat::cuda_detail::DeviceArray;
+using splat::cuda_detail::DeviceExecutor;
 
 }  // namespace
 

@@ -25,7 +25,7 @@ class DeviceArray {
   DeviceArray(std::size_t count, const char* who) : count_(count), who_(who) {
     if (count > 0) CheckCuda(cudaMalloc(&ptr_, count * sizeof(T)), who_, "cudaMalloc");
   }
-  // A device copy of `count` host values (none when `host` is null).
+  // A device copy of `count` values in host or device memory (none when `host` is null).
   DeviceArray(const T* host, std::size_t count, const char* who) : DeviceArray(host != nullptr ? count : 0, who) {
     Upload(host);
   }
@@ -35,14 +35,16 @@ class DeviceArray {
   DeviceArray(const DeviceArray&) = delete;
   DeviceArray& operator=(const DeviceArray&) = delete;
   T* get() const { return ptr_; }
+  // Upload's source and Download's destination may be host or device memory (cudaMemcpyDefault: the direction
+  // inferred from the pointers), so that a device-resident caller's buffers go in and out without a host copy.
   void Upload(const T* host) {
     if (count_ > 0) {
-      CheckCuda(cudaMemcpy(ptr_, host, count_ * sizeof(T), cudaMemcpyHostToDevice), who_, "cudaMemcpy to device");
+      CheckCuda(cudaMemcpy(ptr_, host, count_ * sizeof(T), cudaMemcpyDefault), who_, "cudaMemcpy to device");
     }
   }
   void Download(T* host) const {
     if (count_ > 0) {
-      CheckCuda(cudaMemcpy(host, ptr_, count_ * sizeof(T), cudaMemcpyDeviceToHost), who_, "cudaMemcpy to host");
+      CheckCuda(cudaMemcpy(host, ptr_, count_ * sizeof(T), cudaMemcpyDefault), who_, "cudaMemcpy from device");
     }
   }
   void Zero() {

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "splat/image_formation_kernels.h"
 #include "splat/shading.h"
 
 namespace satsplat::splat {
@@ -26,11 +27,7 @@ SunMap MakeSunMap(const AffineCamera& main, const AffineCamera& sun) {
   return m;
 }
 
-// The sun camera cropped to the pixels the shading reads: q(x) is affine in the pixel x and its altitude A, so
-// over the main image and A's range it spans the box of the eight corners; the crop takes that box with the
-// bilinear taps and one pixel more each side (q is rounded to float), within the sun image. A pixel of the crop
-// renders what the same pixel of the whole sun image renders (the rasterizer's pixels do not depend on the image
-// extent), and a q outside the sun image clamps to the same edge texels, so the shading is unchanged.
+// The sun camera cropped to the pixels the shading reads, for the main view's altitudes (SunCropOf).
 template <typename T>
 AffineCamera SunViewReached(const SunMapCoeffs& m, const AffineCamera& sun, const Image<T>& altitude) {
   double a_lo = 0, a_hi = 0;
@@ -42,10 +39,24 @@ AffineCamera SunViewReached(const SunMapCoeffs& m, const AffineCamera& sun, cons
     a_hi = any ? std::max(a_hi, d) : d;
     any = true;
   }
+  return image_formation_detail::SunCropOf(m, sun, altitude.width, altitude.height, a_lo, a_hi);
+}
+
+}  // namespace
+
+namespace image_formation_detail {
+
+// q(x) is affine in the pixel x and its altitude A, so over the main image and A's range it spans the box of the
+// eight corners; the crop takes that box with the bilinear taps and one pixel more each side (q is rounded to
+// float), within the sun image. A pixel of the crop renders what the same pixel of the whole sun image renders
+// (the rasterizer's pixels do not depend on the image extent), and a q outside the sun image clamps to the same
+// edge texels, so the shading is unchanged.
+AffineCamera SunCropOf(const SunMapCoeffs& m, const AffineCamera& sun, int width, int height, double a_lo,
+                       double a_hi) {
   double lo[2] = {0, 0}, hi[2] = {0, 0};
   bool first = true;
-  for (const int col : {0, altitude.width - 1}) {
-    for (const int row : {0, altitude.height - 1}) {
+  for (const int col : {0, width - 1}) {
+    for (const int row : {0, height - 1}) {
       for (const double a : {a_lo, a_hi}) {
         double q[2];
         SunPixelOf(m, col, row, a, q);
@@ -82,40 +93,8 @@ ShadeConstants<T> MakeShadeConstants(const Radiometry& r, const ImageFormationOp
   return k;
 }
 
-// depth <- depth / (alpha + kAltitudeAlphaEps), per pixel.
-template <typename T>
-void NormaliseByAlpha(Image<T>* depth, const Image<T>& alpha) {
-  for (std::size_t k = 0; k < depth->data.size(); ++k)
-    depth->data[k] /= alpha.data[k] + static_cast<T>(kAltitudeAlphaEps);
-}
-
-// Backward of NormaliseByAlpha for the normalised map a_n = a / (alpha + eps): the gradient g on a_n becomes
-// g / (alpha + eps) on the raw blend and -g a_n / (alpha + eps) on alpha (both written, not accumulated).
-template <typename T>
-void NormaliseByAlphaBackward(const Image<T>& normalised, const Image<T>& alpha, Image<T>* grad_depth,
-                              Image<T>* grad_alpha) {
-  *grad_alpha = Image<T>(1, alpha.height, alpha.width);
-  for (std::size_t k = 0; k < grad_depth->data.size(); ++k) {
-    const T inv = T(1) / (alpha.data[k] + static_cast<T>(kAltitudeAlphaEps));
-    const T g = grad_depth->data[k];
-    grad_depth->data[k] = g * inv;
-    grad_alpha->data[k] = -g * normalised.data[k] * inv;
-  }
-}
-
-// img += add (img allocated like `add` where empty); nothing for an empty `add`.
-template <typename T>
-void AddImage(Image<T>* img, const Image<T>& add) {
-  if (add.empty()) return;
-  if (img->empty()) {
-    *img = add;
-    return;
-  }
-  if (img->data.size() != add.data.size()) {
-    throw std::invalid_argument("splat::RenderSatelliteViewBackward: a main output gradient of the wrong size");
-  }
-  for (std::size_t k = 0; k < add.data.size(); ++k) img->data[k] += add.data[k];
-}
+template ShadeConstants<float> MakeShadeConstants<float>(const Radiometry&, const ImageFormationOptions&);
+template ShadeConstants<double> MakeShadeConstants<double>(const Radiometry&, const ImageFormationOptions&);
 
 // The main render's options (forward and backward): albedo, altitude, alpha, and the geometry outputs on request.
 RenderOptions MainRenderOptions(const ImageFormationOptions& options) {
@@ -140,11 +119,57 @@ RenderOptions SunRenderOptions(const ImageFormationOptions& options) {
   return so;
 }
 
-template <typename T>
-void CheckRadiometry(const Radiometry& r) {
+void CheckViewInputs(int channels, const Radiometry& r) {
+  if (channels < kAlbedoChannels) {
+    throw std::invalid_argument(
+        "splat::RenderSatelliteView: surfels need at least 3 feature channels (albedo), got " +
+        std::to_string(channels));
+  }
   if (!r.gain.allFinite() || !r.bias.allFinite() || !r.ambient.allFinite()) {
     throw std::invalid_argument("splat::RenderSatelliteView: non-finite radiometry");
   }
+}
+
+}  // namespace image_formation_detail
+
+namespace {
+
+using image_formation_detail::MainRenderOptions;
+using image_formation_detail::MakeShadeConstants;
+using image_formation_detail::SunRenderOptions;
+
+// depth <- depth / (alpha + kAltitudeAlphaEps), per pixel.
+template <typename T>
+void NormaliseByAlpha(Image<T>* depth, const Image<T>& alpha) {
+  const image_formation_detail::NormaliseByAlphaFn<T> f{depth->data.data(), alpha.data.data(), depth->data.data(),
+                                                        static_cast<T>(kAltitudeAlphaEps)};
+  for (std::size_t k = 0; k < depth->data.size(); ++k) f(static_cast<long long>(k));
+}
+
+// Backward of NormaliseByAlpha for the normalised map a_n = a / (alpha + eps): the gradient g on a_n becomes
+// g / (alpha + eps) on the raw blend and -g a_n / (alpha + eps) on alpha (both written, not accumulated).
+template <typename T>
+void NormaliseByAlphaBackward(const Image<T>& normalised, const Image<T>& alpha, Image<T>* grad_depth,
+                              Image<T>* grad_alpha) {
+  *grad_alpha = Image<T>(1, alpha.height, alpha.width);
+  const image_formation_detail::NormaliseByAlphaBackwardFn<T> f{normalised.data.data(), alpha.data.data(),
+                                                                grad_depth->data.data(), grad_alpha->data.data(),
+                                                                static_cast<T>(kAltitudeAlphaEps)};
+  for (std::size_t k = 0; k < grad_depth->data.size(); ++k) f(static_cast<long long>(k));
+}
+
+// img += add (img allocated like `add` where empty); nothing for an empty `add`.
+template <typename T>
+void AddImage(Image<T>* img, const Image<T>& add) {
+  if (add.empty()) return;
+  if (img->empty()) {
+    *img = add;
+    return;
+  }
+  if (img->data.size() != add.data.size()) {
+    throw std::invalid_argument("splat::RenderSatelliteViewBackward: a main output gradient of the wrong size");
+  }
+  for (std::size_t k = 0; k < add.data.size(); ++k) img->data[k] += add.data[k];
 }
 
 }  // namespace
@@ -152,12 +177,7 @@ void CheckRadiometry(const Radiometry& r) {
 template <typename T>
 SatelliteView<T> RenderSatelliteView(const Surfels<T>& surfels, const AffineCamera& main, const AffineCamera& sun,
                                      const Radiometry& radiometry, const ImageFormationOptions& options) {
-  if (surfels.channels() < kAlbedoChannels) {
-    throw std::invalid_argument(
-        "splat::RenderSatelliteView: surfels need at least 3 feature channels (albedo), got " +
-        std::to_string(surfels.channels()));
-  }
-  CheckRadiometry<T>(radiometry);
+  image_formation_detail::CheckViewInputs(surfels.channels(), radiometry);
   const SunMap map = MakeSunMap(main, sun);
   SatelliteView<T> v;
   RenderOutputs<T> m = Render(surfels, main, MainRenderOptions(options), &v.main_state);

@@ -72,7 +72,7 @@ RenderOutputs<float> RenderCuda(const Surfels<float>& surfels, const AffineCamer
   RenderOutputs<float> out;
   raster_host::AllocateOutputs(options, channels, height, width, &out);
 
-  cuda_detail::SurfelArrays arrays;
+  SurfelArrays arrays;
   arrays.count = surfels.size();
   arrays.channels = channels;
   arrays.means = surfels.means_in_tile.data();
@@ -80,14 +80,14 @@ RenderOutputs<float> RenderCuda(const Surfels<float>& surfels, const AffineCamer
   arrays.log_scales = surfels.log_scales.data();
   arrays.opacity_logits = surfels.opacity_logits.data();
   arrays.features = surfels.features.data();
-  cuda_detail::OutputRequest request;
+  OutputRequest request;
   request.features = options.features;
   request.depth = options.depth;
   request.alpha = options.alpha;
   request.normal = options.normal;
   request.distortion = options.distortion;
   request.median = options.median;
-  cuda_detail::ImagePointers<float> planes;
+  ImagePointers<float> planes;
   planes.features = PlaneOrNull(&out.features);
   planes.depth = PlaneOrNull(&out.depth);
   planes.alpha = PlaneOrNull(&out.alpha);
@@ -135,7 +135,7 @@ void RenderBackwardCuda(const Surfels<float>& surfels, const AffineCamera& camer
   const std::size_t un = static_cast<std::size_t>(n);
   std::vector<float> grad_x0(2 * un);
   std::vector<int> entry_count(un);
-  cuda_detail::GradArrays out;
+  GradArrays out;
   out.means = grads->surfels.means_in_tile.data();
   out.quats = grads->surfels.quats.data();
   out.log_scales = grads->surfels.log_scales.data();
@@ -143,7 +143,7 @@ void RenderBackwardCuda(const Surfels<float>& surfels, const AffineCamera& camer
   out.features = grads->surfels.features.data();
   out.grad_x0 = grad_x0.data();
   out.entry_count = entry_count.data();
-  cuda_detail::ImagePointers<const float> planes;
+  ImagePointers<const float> planes;
   planes.features = PlaneOrNull(og.features);
   planes.depth = PlaneOrNull(og.depth);
   planes.alpha = PlaneOrNull(og.alpha);

@@ -167,11 +167,13 @@ class DeviceBuffer {
   std::size_t capacity_ = 0;
 };
 
+// The copies into and out of the device buffers: `src` of Upload and `dst` of Download may be host or device
+// memory (a device-resident caller's buffers), the direction inferred from the pointers (unified addressing).
 void Upload(void* dst, const void* src, std::size_t bytes) {
-  if (bytes > 0) Check(cudaMemcpy(dst, src, bytes, cudaMemcpyHostToDevice), "cudaMemcpy to device");
+  if (bytes > 0) Check(cudaMemcpy(dst, src, bytes, cudaMemcpyDefault), "cudaMemcpy to device");
 }
 void Download(void* dst, const void* src, std::size_t bytes) {
-  if (bytes > 0) Check(cudaMemcpy(dst, src, bytes, cudaMemcpyDeviceToHost), "cudaMemcpy to host");
+  if (bytes > 0) Check(cudaMemcpy(dst, src, bytes, cudaMemcpyDefault), "cudaMemcpy from device");
 }
 void CheckLaunch(const char* kernel) { Check(cudaGetLastError(), kernel); }
 

@@ -1,12 +1,13 @@
 #pragma once
 // Internal interface between rasterizer_cuda.cc (g++: Eigen, inputs checks, DensifyStats, dL/db) and
-// rasterizer_cuda.cu (nvcc: device buffers, kernels and their launches). Raw host pointers and pair_math.h's
-// plain structs only: no Eigen, no CUDA type, so both compilers read it.
+// rasterizer_cuda.cu (nvcc: device buffers, kernels and their launches). Raw pointers (raster_arrays.h) and
+// pair_math.h's plain structs only: no Eigen, no CUDA type, so both compilers read it.
 
 #include <cstddef>
 #include <memory>
 
 #include "splat/pair_math.h"
+#include "splat/raster_arrays.h"
 
 namespace satsplat::splat::cuda_detail {
 
@@ -28,53 +29,14 @@ struct DeviceStateDeleter {
 };
 using DeviceStatePtr = std::unique_ptr<DeviceState, DeviceStateDeleter>;
 
-// Surfels as flat row-major host arrays (Surfels<float>'s storage): means 3n, quats 4n, log_scales 2n,
-// opacity_logits n, features n * channels.
-struct SurfelArrays {
-  int count = 0;
-  int channels = 0;
-  const float* means = nullptr;
-  const float* quats = nullptr;
-  const float* log_scales = nullptr;
-  const float* opacity_logits = nullptr;
-  const float* features = nullptr;
-};
-
-// Which outputs a forward renders (RenderOptions' flags).
-struct OutputRequest {
-  bool features = true, depth = false, alpha = false, normal = false, distortion = false, median = false;
-};
-
-// Host planes (C x H x W, channel-major) of the outputs or of their gradients; null = not requested (outputs)
-// or zero (gradients).
-template <typename P>
-struct ImagePointers {
-  P* features = nullptr;
-  P* depth = nullptr;
-  P* alpha = nullptr;
-  P* normal = nullptr;
-  P* distortion = nullptr;
-  P* median = nullptr;
-};
-
-// Renders into the requested host planes; *state is created when null, else its buffers are reused. Throws
+// Renders the surfels (host or device arrays) into the requested planes (host or device memory: every copy
+// infers its direction, cudaMemcpyDefault); *state is created when null, else its buffers are reused. Throws
 // std::runtime_error when a CUDA call fails.
 void Forward(const SurfelArrays& surfels, const PairCamera<float>& camera, int width, int height,
              const OutputRequest& request, const ImagePointers<float>& out, DeviceStatePtr* state);
 
-// Host arrays the backward writes, each sized like its SurfelArrays counterpart, plus per surfel the summed
-// dL/dx0 (2n) and the number of tile entries (n; 0 = in no tile, invisible).
-struct GradArrays {
-  float* means = nullptr;
-  float* quats = nullptr;
-  float* log_scales = nullptr;
-  float* opacity_logits = nullptr;
-  float* features = nullptr;
-  float* grad_x0 = nullptr;
-  int* entry_count = nullptr;
-};
-
-// Backward of the forward that filled `state`, for the output gradients `og` (null planes count as zero).
+// Backward of the forward that filled `state`, for the output gradients `og` (null planes count as zero); `og`
+// and `out` in host or device memory.
 void Backward(const DeviceState& state, const ImagePointers<const float>& og, bool deterministic,
               const GradArrays& out);
 

@@ -9,8 +9,8 @@ namespace satsplat::splat {
 
 namespace {
 
-cuda_detail::ShadeHostImages HostImages(const ShadeInputs<float>& in) {
-  cuda_detail::ShadeHostImages h;
+ShadePlanes HostImages(const ShadeInputs<float>& in) {
+  ShadePlanes h;
   h.width = in.altitude->width;
   h.height = in.altitude->height;
   h.sun_width = in.sun_altitude->width;
@@ -51,7 +51,7 @@ ShadeGrads<float> ShadeBackwardCuda(int device, const SunMapCoeffs& map, const S
   out.albedo = Image<float>(std::max(3, albedo_channels), h, w);
   out.altitude = Image<float>(1, h, w);
   out.sun_altitude = Image<float>(1, in.sun_altitude->height, in.sun_altitude->width);
-  double sums[cuda_detail::kShadeSums] = {};
+  double sums[kShadeSums] = {};
   cuda_detail::ShadeBackwardOnDevice(
       map, k, HostImages(in), shaded.sun_pixel->data.data(), shaded.sun_altitude_at_pixel->data.data(),
       shaded.visibility->data.data(), grad_rendered.data.data(),

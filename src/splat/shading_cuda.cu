@@ -135,7 +135,7 @@ int BitsFor(int value) {
 
 }  // namespace
 
-void ShadeOnDevice(const SunMapCoeffs& map, const ShadeConstants<float>& k, const ShadeHostImages& in,
+void ShadeOnDevice(const SunMapCoeffs& map, const ShadeConstants<float>& k, const ShadePlanes& in,
                    float* sun_pixel, float* sun_altitude_at_pixel, float* visibility, float* rendered) {
   const std::size_t n = static_cast<std::size_t>(in.width) * in.height;
   const std::size_t ns = static_cast<std::size_t>(in.sun_width) * in.sun_height;
@@ -154,7 +154,7 @@ void ShadeOnDevice(const SunMapCoeffs& map, const ShadeConstants<float>& k, cons
   r.Download(rendered);
 }
 
-void ShadeBackwardOnDevice(const SunMapCoeffs& map, const ShadeConstants<float>& k, const ShadeHostImages& in,
+void ShadeBackwardOnDevice(const SunMapCoeffs& map, const ShadeConstants<float>& k, const ShadePlanes& in,
                            const float* sun_pixel, const float* sun_altitude_at_pixel, const float* visibility,
                            const float* grad_rendered, const float* grad_visibility, bool receiver_gradient,
                            bool deterministic, float* grad_albedo, float* grad_altitude, float* grad_sun_altitude,

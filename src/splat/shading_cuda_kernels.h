@@ -1,33 +1,23 @@
 #pragma once
 // Internal interface between shading_cuda.cc (g++: Images, checks, Eigen sums) and shading_cuda.cu (nvcc: device
-// buffers, the per-pixel kernels of shading_math.h and their launches). Raw host pointers and shading_math.h's
-// plain structs only, so both compilers read it.
+// buffers, the per-pixel kernels of shading_math.h and their launches). Raw pointers (host or device memory) and
+// shading_math.h's plain structs only, so both compilers read it.
 
 #include "splat/shading_math.h"
 
 namespace satsplat::splat::cuda_detail {
 
-// One view's images as host planes (row-major, channel-major): albedo 3 planes of width x height, altitude A one
-// plane, the sun render's altitude S one plane of sun_width x sun_height.
-struct ShadeHostImages {
-  int width = 0, height = 0, sun_width = 0, sun_height = 0;
-  const float* albedo = nullptr;
-  const float* altitude = nullptr;
-  const float* sun_altitude = nullptr;
-};
-
-// The forward on the current device: q (2 planes), D_sun, V and R (3 planes) into host planes.
-void ShadeOnDevice(const SunMapCoeffs& map, const ShadeConstants<float>& k, const ShadeHostImages& in,
+// The forward on the current device: q (2 planes), D_sun, V and R (3 planes) into planes in host or device
+// memory (the inputs likewise: every copy infers its direction).
+void ShadeOnDevice(const SunMapCoeffs& map, const ShadeConstants<float>& k, const ShadePlanes& in,
                    float* sun_pixel, float* sun_altitude_at_pixel, float* visibility, float* rendered);
 
-// The order of the sums in ShadeBackwardOnDevice's `sums`: gain (9, row-major), bias (3), ambient (3), q (2).
-inline constexpr int kShadeSums = 17;
-
 // The backward on the current device for dL/dR (3 planes) and dL/dV (one plane, or null: zero): dL/dalbedo (3
-// planes), dL/dA, dL/dS (sun_width x sun_height) into host planes and the view's sums. `deterministic`: the
-// scatter into dL/dS adds each texel's terms in pixel order (a stable sort by texel, then one sum per texel, the
-// CPU's order and rounding) instead of atomically; the sums are a fixed-order reduction either way.
-void ShadeBackwardOnDevice(const SunMapCoeffs& map, const ShadeConstants<float>& k, const ShadeHostImages& in,
+// planes), dL/dA, dL/dS (sun_width x sun_height) into planes (host or device memory) and the view's sums (host).
+// `deterministic`: the scatter into dL/dS adds each texel's terms in pixel order (a stable sort by texel, then one
+// sum per texel, the CPU's order and rounding) instead of atomically; the sums are a fixed-order reduction either
+// way.
+void ShadeBackwardOnDevice(const SunMapCoeffs& map, const ShadeConstants<float>& k, const ShadePlanes& in,
                            const float* sun_pixel, const float* sun_altitude_at_pixel, const float* visibility,
                            const float* grad_rendered, const float* grad_visibility, bool receiver_gradient,
                            bool deterministic, float* grad_albedo, float* grad_altitude, float* grad_sun_altitude,

@@ -34,6 +34,20 @@ struct ShadeConstants {
   T ambient[3] = {0, 0, 0};
 };
 
+// One view's shading inputs as planes in one memory space (host or device; row-major, channel-major): the albedo
+// (3 planes of width x height: the main render's first feature planes), the altitude A (one plane) and the sun
+// render's altitude S (one plane of sun_width x sun_height).
+struct ShadePlanes {
+  int width = 0, height = 0, sun_width = 0, sun_height = 0;
+  const float* albedo = nullptr;
+  const float* altitude = nullptr;
+  const float* sun_altitude = nullptr;
+};
+
+// The view's sums of the shading's backward as one array (the device's and the executor's order): gain (9,
+// row-major), bias (3), ambient (3), q (2).
+inline constexpr int kShadeSums = 17;
+
 // q(x) for the pixel centre (col, row) seeing altitude `a`.
 SATSPLAT_HD_INLINE void SunPixelOf(const SunMapCoeffs& m, int col, int row, double a, double q[2]) {
   const double dx = double(col) - m.b_main[0], dy = double(row) - m.b_main[1];

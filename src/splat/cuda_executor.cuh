@@ -1,8 +1,9 @@
 #pragma once
-// For CUDA translation units only: the device executor of loss_kernels.h and densify_kernels.h. Each Launch runs
-// the functor one thread per element; Sum adds per-row block trees on the host in row order (the same value on
-// every run); ExclusiveScan is CUB's; the scratch buffers grow to the largest size asked and are kept across
-// calls. Works on the device current when it runs.
+// For CUDA translation units only: the device executor of the kernels written over an executor (optim's
+// loss_kernels.h and densify_kernels.h). Each Launch runs the functor one thread per element; Sum adds per-row
+// block trees on the host in row order (the same value on every run); ExclusiveScan is CUB's; the scratch buffers
+// grow to the largest size asked and are kept across calls. Works on the device current when it runs. (The image
+// formation's executor, which g++ code drives, is raster_executor_cuda.h.)
 #include <cuda_runtime.h>
 
 #include <cstddef>
@@ -12,9 +13,9 @@
 
 #include "splat/cuda_array.cuh"
 
-namespace satsplat::optim::cuda_detail {
+namespace satsplat::splat::cuda_detail {
 
-inline constexpr const char* kExecutorWho = "optim CUDA executor";
+inline constexpr const char* kExecutorWho = "CUDA executor";
 inline constexpr int kExecutorThreads = 256;  // per block of the element kernels and of the row sums
 
 // A device buffer that grows to the largest size asked of it.
@@ -32,7 +33,7 @@ class Growing {
       if (ptr_ != nullptr) cudaFree(ptr_);
       ptr_ = nullptr;
       size_ = 0;
-      splat::cuda_detail::CheckCuda(cudaMalloc(&ptr_, count * sizeof(T)), kExecutorWho, "cudaMalloc");
+      CheckCuda(cudaMalloc(&ptr_, count * sizeof(T)), kExecutorWho, "cudaMalloc");
       size_ = count;
     }
     return ptr_;
@@ -120,7 +121,7 @@ class DeviceExecutor {
   }
 
  private:
-  static void Check(cudaError_t err, const char* what) { splat::cuda_detail::CheckCuda(err, kExecutorWho, what); }
+  static void Check(cudaError_t err, const char* what) { CheckCuda(err, kExecutorWho, what); }
 
   Growing<double> values_, row_sums_;
   Growing<float> planes_, grads_, filter_;
@@ -128,4 +129,4 @@ class DeviceExecutor {
   std::vector<double> host_row_sums_;
 };
 
-}  // namespace satsplat::optim::cuda_detail
+}  // namespace satsplat::splat::cuda_detail

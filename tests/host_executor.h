@@ -1,11 +1,12 @@
 #pragma once
-// The host executor of the device kernels written over an executor (src/optim/loss_kernels.h, densify_kernels.h).
+// The host executor of the device kernels written over an executor (src/optim/loss_kernels.h, densify_kernels.h,
+// src/splat/image_formation_kernels.h's glue; tests/splat/host_raster_executor.h adds the renders).
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <vector>
 
-namespace satsplat::optim::testing {
+namespace satsplat::testing {
 
 // loss_kernels.h's and densify_kernels.h's executor on the host: f(i) for every i in order, per-row sums in order,
 // sequential scans; the kernels' code as the device runs it, where there is no device.
@@ -42,6 +43,28 @@ class HostExecutor {
   T Read(const T* p) {
     return *p;
   }
+  // The finite values' range; false when there is none.
+  bool FiniteRange(const float* v, long long n, double* lo, double* hi) {
+    bool any = false;
+    for (long long i = 0; i < n; ++i) {
+      const double d = static_cast<double>(v[i]);
+      if (!std::isfinite(d)) continue;
+      *lo = any ? std::min(*lo, d) : d;
+      *hi = any ? std::max(*hi, d) : d;
+      any = true;
+    }
+    return any;
+  }
+  // A buffer of the executor's memory: grows (filled with NaN, like the scratch) and keeps its data pointer.
+  template <typename T>
+  class Buffer {
+   public:
+    T* Get(std::size_t n) { return Grow(v_, n); }
+    T* data() const { return const_cast<T*>(v_.data()); }
+
+   private:
+    std::vector<T> v_;
+  };
 
   int launches = 0;
 
@@ -56,4 +79,8 @@ class HostExecutor {
   std::vector<float> planes_, grads_, filter_;
 };
 
+}  // namespace satsplat::testing
+
+namespace satsplat::optim::testing {
+using satsplat::testing::HostExecutor;
 }  // namespace satsplat::optim::testing

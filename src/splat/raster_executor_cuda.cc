@@ -1,0 +1,75 @@
+// The host side of the CUDA executor of image_formation_kernels.h (raster_executor_cuda.h).
+#include "splat/raster_executor_cuda.h"
+
+#include <stdexcept>
+
+#include "splat/raster_host.h"
+#include "splat/shading_cuda_kernels.h"
+
+namespace satsplat::splat::cuda_detail {
+
+void CudaRasterExecutor::Render(const SurfelArrays& surfels, const AffineCamera& camera,
+                                const RenderOptions& options, const ImagePointers<float>& out,
+                                RasterState* state) {
+  OutputRequest request;
+  request.features = options.features;
+  request.depth = options.depth;
+  request.alpha = options.alpha;
+  request.normal = options.normal;
+  request.distortion = options.distortion;
+  request.median = options.median;
+  Forward(surfels, MakePairCamera<float>(camera, options.depth_measure), camera.width, camera.height, request, out,
+          state);
+}
+
+Eigen::Vector2d CudaRasterExecutor::RenderBackwardAdd(const SurfelArrays& surfels, const AffineCamera& camera,
+                                                      const RenderOptions& options, const RasterState& state,
+                                                      const ImagePointers<const float>& output_grads,
+                                                      const GradArrays& add_into, const DensifyStatArrays* stats) {
+  if (state == nullptr) throw std::invalid_argument("splat CUDA executor: the state holds no forward");
+  const StateInfo info = Info(*state);
+  if (!info.valid || info.count != surfels.count || info.channels != surfels.channels ||
+      info.width != camera.width || info.height != camera.height) {
+    throw std::invalid_argument(
+        "splat CUDA executor: the state is not a finished forward of these surfels and camera");
+  }
+  const long long n = surfels.count, c = surfels.channels;
+  float* g = grads_.Get(static_cast<std::size_t>(n * (10 + c)));
+  GradArrays out;
+  out.means = g;
+  out.quats = g + 3 * n;
+  out.log_scales = g + 7 * n;
+  out.opacity_logits = g + 9 * n;
+  out.features = g + 10 * n;
+  out.grad_x0 = grad_x0_.Get(2 * static_cast<std::size_t>(n));
+  out.entry_count = entry_count_.Get(static_cast<std::size_t>(n));
+  Backward(*state, output_grads, options.deterministic, out);
+  AddOnDevice(add_into.means, out.means, 3 * n);
+  AddOnDevice(add_into.quats, out.quats, 4 * n);
+  AddOnDevice(add_into.log_scales, out.log_scales, 2 * n);
+  AddOnDevice(add_into.opacity_logits, out.opacity_logits, n);
+  AddOnDevice(add_into.features, out.features, c * n);
+  double b[2];
+  BackwardSumsOnDevice(out.grad_x0, out.entry_count, n, raster_host::kSumBlock, &values_,
+                       stats != nullptr ? stats->grad2d_norm_sum : nullptr,
+                       stats != nullptr ? stats->visible_count : nullptr, b);
+  return Eigen::Vector2d(b[0], b[1]);
+}
+
+void CudaRasterExecutor::Shade(const SunMapCoeffs& map, const ShadeConstants<float>& k, const ShadePlanes& in,
+                               float* sun_pixel, float* sun_altitude_at_pixel, float* visibility,
+                               float* rendered) {
+  ShadeOnDevice(map, k, in, sun_pixel, sun_altitude_at_pixel, visibility, rendered);
+}
+
+void CudaRasterExecutor::ShadeBackward(const SunMapCoeffs& map, const ShadeConstants<float>& k,
+                                       const ShadePlanes& in, const float* sun_pixel,
+                                       const float* sun_altitude_at_pixel, const float* visibility,
+                                       const float* grad_rendered, const float* grad_visibility,
+                                       bool receiver_gradient, bool deterministic, float* grad_albedo,
+                                       float* grad_altitude, float* grad_sun_altitude, double sums[kShadeSums]) {
+  ShadeBackwardOnDevice(map, k, in, sun_pixel, sun_altitude_at_pixel, visibility, grad_rendered, grad_visibility,
+                        receiver_gradient, deterministic, grad_albedo, grad_altitude, grad_sun_altitude, sums);
+}
+
+}  // namespace satsplat::splat::cuda_detail
