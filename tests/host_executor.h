@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <type_traits>
 #include <vector>
 
 namespace satsplat::testing {
@@ -69,10 +70,17 @@ class HostExecutor {
   int launches = 0;
 
  private:
-  // The buffer at its new size filled with NaN: a kernel that reads what no kernel wrote shows up.
+  // The buffer at its new size filled with NaN (-1 for integers): a kernel that reads what no kernel wrote shows
+  // up.
   template <typename T>
   static T* Grow(std::vector<T>& v, std::size_t n) {
-    if (v.size() < n) v.assign(n, static_cast<T>(std::nan("")));
+    if (v.size() < n) {
+      if constexpr (std::is_floating_point_v<T>) {
+        v.assign(n, static_cast<T>(std::nan("")));
+      } else {
+        v.assign(n, static_cast<T>(-1));  // integers: a value no kernel's count or flag writes
+      }
+    }
     return v.data();
   }
   std::vector<double> values_;

@@ -12,6 +12,7 @@
 #include "optim/densify.h"
 #include "optim/geometry_terms.h"
 #include "optim/multiscale.h"
+#include "optim/resident_step.h"
 #include "splat/backend.h"
 #include "splat/image_formation.h"
 #include "util/error.h"
@@ -313,6 +314,7 @@ splat::AffineCamera Trainer::SunCameraOf(int i) const {
 }
 
 splat::Image<float> Trainer::RenderView(int i) const {
+  SyncFromResident();
   const splat::AffineCamera cam = CameraOf(i);
   const splat::Radiometry& rad = model_.radiometry[std::size_t(i)];
   if (opt_.shadows) {
@@ -348,6 +350,7 @@ void Trainer::ApplySurfelStep(const Grads& g, bool geometry_only) {
 }
 
 StepStats Trainer::Step() {
+  if (resident_ != nullptr) return ResidentStepOnce();
   StepStats st;
   StepTimes& time = st.seconds;
   Timer lap;
@@ -528,6 +531,7 @@ auto Trainer::NamedGroups(Self& self) {
 }
 
 TrainerState Trainer::SaveState() const {
+  SyncFromResident();
   TrainerState t;
   t.iteration = iteration_;
   t.model = model_;
@@ -568,6 +572,153 @@ void Trainer::LoadState(const TrainerState& t) {
   }
   initial_surfels_ = t.initial_surfels;
   if (densify_) densify_->Reset(model_.surfels.size());
+  if (resident_ != nullptr) {
+    const std::array<AdamGroup*, kResidentGroups> g = SurfelGroups();
+    std::array<const AdamGroup*, kResidentGroups> cg{};
+    for (std::size_t k = 0; k < g.size(); ++k) cg[k] = g[k];
+    resident_->Load(model_.surfels, cg);
+  }
+}
+
+std::array<AdamGroup*, kResidentGroups> Trainer::SurfelGroups() {
+  return {&means_,        &quats_,        &scales_,        &opacities_,       &features_,
+          &refine_.means, &refine_.quats, &refine_.scales, &refine_.opacities};
+}
+
+void Trainer::SyncFromResident() const {
+  if (resident_ == nullptr) return;
+  // The host copies of the resident state are caches of it: filling them does not change the trainer.
+  Trainer& self = const_cast<Trainer&>(*this);
+  resident_->Store(&self.model_.surfels, self.SurfelGroups());
+}
+
+const SceneModel& Trainer::model() const {
+  SyncFromResident();
+  return model_;
+}
+
+void Trainer::SetResidentStep(std::unique_ptr<ResidentStep> step) {
+  if (step != nullptr) {
+    SATSPLAT_CHECK(densify_ == nullptr || dynamic_cast<GradientDensify*>(densify_.get()) != nullptr,
+                   "a resident step ({}) densifies as GradientDensify; this trainer has another strategy",
+                   step->name());
+  }
+  SyncFromResident();
+  resident_ = std::move(step);
+  if (resident_ == nullptr) {
+    if (densify_) densify_->Reset(model_.surfels.size());
+    return;
+  }
+  const std::array<AdamGroup*, kResidentGroups> g = SurfelGroups();
+  std::array<const AdamGroup*, kResidentGroups> cg{};
+  for (std::size_t k = 0; k < g.size(); ++k) cg[k] = g[k];
+  resident_->Load(model_.surfels, cg);
+}
+
+namespace {
+
+// AdamGroup::Update's bookkeeping for a group whose moments are resident: the next step's count and constants.
+AdamStepConstants NextStep(AdamGroup* g, const AdamOptions& o) {
+  ++g->step;
+  const double c1 = 1.0 - std::pow(o.beta1, double(g->step)), c2 = 1.0 - std::pow(o.beta2, double(g->step));
+  return AdamConstantsOf(g->learning_rate, c1, c2, o);
+}
+
+}  // namespace
+
+// Trainer::Step with the surfels resident in resident_: the same sequence, the per-image and per-step decisions
+// here, the rest there.
+StepStats Trainer::ResidentStepOnce() {
+  StepStats st;
+  StepTimes& time = st.seconds;
+  Timer lap;
+  st.iteration = iteration_;
+  const int vi = NextView();
+  st.view = vi;
+  const int n_original = int(views_.size());
+  const bool extra = vi >= n_original;
+  const TrainingView& view = extra ? extra_[std::size_t(vi - n_original)].view : views_[std::size_t(vi)];
+  const splat::AffineCamera cam = extra ? view.camera : CameraOf(vi);
+  splat::Radiometry fixed_rad;
+  if (extra) fixed_rad = extra_[std::size_t(vi - n_original)].radiometry;
+  splat::Radiometry& rad = extra ? fixed_rad : model_.radiometry[std::size_t(vi)];
+  const LossWeights& w = opt_.weights;
+  const bool depth_on = opt_.depth_prior && iteration_ < opt_.depth_prior_iterations;
+  ResidentViewPlan plan;
+  plan.view = vi;
+  plan.data = &view;
+  plan.camera = cam;
+  plan.sun = opt_.shadows ? SunCameraFor(cam, view.sun_dir_in_tile) : cam;
+  plan.radiometry = rad;
+  plan.geometry = AnyGeometryTerm({w.norm, w.dist, depth_on ? w.depth : 0.0});
+  plan.depth = depth_on;
+  plan.loss_pixels = loss_pixels_[std::size_t(vi)];
+  plan.densify_stats = densify_ != nullptr;
+  const ResidentViewResult r = resident_->TrainView(plan);
+  time.render += Lap(&lap);  // the view's forward, losses and backward in one phase: they run on resident_
+  st.loss_img = r.loss_img;
+  st.loss_shadow = r.loss_shadow;
+  st.psnr = r.psnr;
+  st.loss_norm = r.loss_norm;
+  st.loss_dist = r.loss_dist;
+  st.loss_depth = r.loss_depth;
+  st.loss_ent = r.loss_ent;
+  st.loss_total = w.img * st.loss_img + w.shadow * st.loss_shadow + w.norm * st.loss_norm + w.dist * st.loss_dist +
+                  w.ent * st.loss_ent + (depth_on ? w.depth * st.loss_depth : 0.0);
+
+  const bool refine = RefinementEnabled(opt_);
+  if (refine && !opt_.refine.own_step) {
+    const splat::AffineCamera novel =
+        SampleNovelCamera(opt_.refine, half_extent_, resident_->MeanAltitude(), &rng_);
+    if (iteration_ >= opt_.appearance_warmup) st.loss_refine = resident_->AddRefineLoss(novel);
+    time.refine += Lap(&lap);
+  }
+  // ApplySurfelStep's groups and schedule.
+  std::array<AdamStepConstants, 5> k{};
+  std::array<const AdamStepConstants*, 5> kp{};
+  AdamGroup* groups[5] = {&means_, &quats_, &scales_, &opacities_, &features_};
+  const bool warmup = iteration_ < opt_.appearance_warmup;
+  if (!warmup) {
+    const double progress = opt_.iterations > 0 ? std::min(1.0, double(iteration_) / opt_.iterations) : 0.0;
+    means_.learning_rate = opt_.lr.means * std::pow(opt_.lr.means_final_ratio, progress);
+  }
+  for (int gi = warmup ? 4 : 0; gi < 5; ++gi) {
+    k[std::size_t(gi)] = NextStep(groups[gi], adam_);
+    kp[std::size_t(gi)] = &k[std::size_t(gi)];
+  }
+  resident_->ApplySurfelStep(kp);
+  if (!extra) {
+    gains_[std::size_t(vi)].Update(rad.gain.data(), r.gain.data(), 9, adam_);
+    biases_[std::size_t(vi)].Update(rad.bias.data(), r.bias.data(), 3, adam_);
+    ambients_[std::size_t(vi)].Update(rad.ambient.data(), r.ambient.data(), 3, adam_);
+    rad.ambient = rad.ambient.cwiseMax(0.0).cwiseMin(1.0);
+  }
+  if (opt_.camera_offsets && !extra) {
+    offsets_[std::size_t(vi)].Update(model_.camera_offsets_px[std::size_t(vi)].data(), r.offset.data(), 2, adam_);
+  }
+  time.update += Lap(&lap);
+
+  if (refine && opt_.refine.own_step) {
+    const splat::AffineCamera novel =
+        SampleNovelCamera(opt_.refine, half_extent_, resident_->MeanAltitude(), &rng_);
+    if (iteration_ >= opt_.appearance_warmup) {
+      refine_.means.learning_rate = means_.learning_rate;
+      refine_.quats.learning_rate = opt_.lr.rotations;
+      refine_.scales.learning_rate = opt_.lr.scales;
+      refine_.opacities.learning_rate = opt_.lr.opacities;
+      const std::array<AdamStepConstants, 4> rk = {
+          NextStep(&refine_.means, adam_), NextStep(&refine_.quats, adam_), NextStep(&refine_.scales, adam_),
+          NextStep(&refine_.opacities, adam_)};
+      st.loss_refine = resident_->RefineStep(novel, rk);
+    }
+    time.refine += Lap(&lap);
+  }
+
+  ++iteration_;
+  if (densify_) resident_->DensifyStepEnd(iteration_, iteration_ >= opt_.iterations, initial_surfels_, &rng_);
+  time.densify += Lap(&lap);
+  st.surfels = resident_->size();
+  return st;
 }
 
 }  // namespace satsplat::optim

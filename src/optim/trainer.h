@@ -6,6 +6,7 @@
 // (a DensifyStrategy, optim/densify.h).
 
 #include <Eigen/Core>
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -191,6 +192,7 @@ struct TrainerState {
 };
 
 class DensifyStrategy;  // optim/densify.h
+class ResidentStep;     // optim/resident_step.h
 // The refinement step's own optimiser state: Adam moments of the surfels' geometry apart from the main step's.
 // The paper says "an additional optimization step" and no more; a second step on the main step's moments
 // re-applies most of the main loss's momentum (beta1 = 0.9), also to the surfels the novel view never sees, so
@@ -243,9 +245,16 @@ class Trainer {
   // against a device backend's memory: Error naming compute.gpu_memory_gb when it does not fit.
   DeviceMemoryPlan PlanDeviceMemory() const;
 
+  // Runs the steps on `step` from now on (optim/resident_step.h: the surfels, their gradient and moments resident
+  // in its memory; a device's, or the host's in the tests), or on the CPU again for nullptr (the resident state
+  // copied back first). Needs GradientDensify or no densification; Error otherwise.
+  void SetResidentStep(std::unique_ptr<ResidentStep> step);
+  bool resident() const { return resident_ != nullptr; }
+
   StepStats Step();
   int iteration() const { return iteration_; }
-  const SceneModel& model() const { return model_; }
+  // The model; with a resident step, copied back from it first (a device-to-host copy of the surfels).
+  const SceneModel& model() const;
   const std::vector<TrainingView>& views() const { return views_; }
   double depth_unit_m() const { return depth_unit_m_; }  // DepthUnitM of the model the trainer started from
 
@@ -262,6 +271,12 @@ class Trainer {
   splat::AffineCamera CameraOf(int i) const;
   splat::AffineCamera SunCameraFor(const splat::AffineCamera& cam, const Eigen::Vector3d& sun_dir) const;
   void ApplySurfelStep(const Grads& g, bool geometry_only);
+  StepStats ResidentStepOnce();
+  // With a resident step: the surfels and the surfel groups' moments copied back into model_ and the groups
+  // (the const members model() and SaveState() read them; the copy is the state's, not a change of it).
+  void SyncFromResident() const;
+  // The surfel groups in ResidentStep's order (kResidentGroups).
+  std::array<AdamGroup*, 9> SurfelGroups();
   void CheckDeviceMemory() const;
   // The optimiser's groups under their checkpoint names, in the checkpoint's order: pairs of name and
   // AdamGroup* (const AdamGroup* for a const Self).
@@ -286,6 +301,7 @@ class Trainer {
   std::vector<AdamGroup> gains_, biases_, ambients_, offsets_;
   std::unique_ptr<DensifyStrategy> densify_;  // nullptr: no densification
   std::vector<double> loss_pixels_;           // per view: the weight of its loss's mean (mask sum, or H x W)
+  std::unique_ptr<ResidentStep> resident_;    // nullptr: the step on the CPU
 };
 
 // The densification statistic of one view, ReferenceNdcGrad, is in densify_math.h.

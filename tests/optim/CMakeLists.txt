@@ -7,6 +7,8 @@ satsplat_add_test(optim densify SOURCES densify_test.cc DEPS satsplat::optim)
 satsplat_add_test(optim multiscale SOURCES multiscale_test.cc DEPS satsplat::optim)
 satsplat_add_test(optim trainer_state SOURCES trainer_state_test.cc DEPS satsplat::optim)
 satsplat_add_test(optim geometry_grad SOURCES geometry_grad_test.cc DEPS satsplat::optim LABELS gradcheck)
+# The resident step (resident_step.h) on the host executor against Trainer::Step.
+satsplat_add_test(optim resident_step SOURCES resident_step_test.cc DEPS satsplat::optim)
 
 # The trainer, the Adam step, the losses and densification on the CUDA device against the CPU (skipped where there is no device).
 if(SATSPLAT_HAVE_CUDA)
