@@ -14,8 +14,10 @@ satsplat_add_library(optim
   PRIVATE_DEPS OpenMP::OpenMP_CXX)
 
 # The Adam step (adam_cuda.h: adam_math.h's element step, the CPU's to the bit), the losses' per-pixel work
-# (losses_cuda.h: loss_math.h's maths) and densification's selection (densify_cuda.h) on a CUDA device. Compile-only where there is no GPU; their tests skip there.
+# (losses_cuda.h: loss_math.h's maths), densification's selection (densify_cuda.h) and the whole resident training
+# step (resident_step_cuda.h) on a CUDA device. Compile-only where there is no GPU; their tests skip there.
 if(SATSPLAT_HAVE_CUDA)
   satsplat_add_cuda_library(optim_cuda SOURCES adam_cuda.cu losses_cuda.cc losses_cuda.cu densify_cuda.cc densify_cuda.cu
+                            resident_step_cuda.cc resident_step_cuda.cu
                             PUBLIC_DEPS satsplat::optim satsplat::splat PRIVATE_DEPS satsplat::splat_cuda satsplat::util)
 endif()

@@ -18,6 +18,15 @@ using splat::cuda_detail::DeviceExecutor;
 
 }  // namespace
 
+kernels::DensifyPlanCounts DensifyPlanOnDevice(long long n, const float* opacity_logits, const float* log_scales,
+                                               const double* grad_sum, const int* seen, const DensifyRule& rule,
+                                               long long cap, signed char* choice, int* flags,
+                                               long long* positions, int* source_of) {
+  DeviceExecutor e;
+  return kernels::DensifyPlanOn(e, n, opacity_logits, log_scales, grad_sum, seen, rule, cap, choice, flags,
+                                positions, source_of);
+}
+
 kernels::DensifyPlanCounts DensifyPlanFromHost(long long n, const float* opacity_logits, const float* log_scales,
                                                const double* grad_sum, const int* seen, const DensifyRule& rule,
                                                long long cap, signed char* choice, int* source_of) {

@@ -1,10 +1,17 @@
 #pragma once
 // Internal interface between densify_cuda.cc (g++: Surfels, DensifyStats) and densify_cuda.cu (nvcc: the CUDA
-// executor of densify_kernels.h). Raw host pointers only, so both compilers read it.
+// executor of densify_kernels.h). Raw pointers only, so both compilers read it.
 
 #include "optim/densify_kernels.h"
 
 namespace satsplat::optim::cuda_detail {
+
+// DensifyPlanOn on the current device on device buffers (the resident step's): choice n, flags 3 n, positions
+// 3 n, source_of 2 n.
+kernels::DensifyPlanCounts DensifyPlanOnDevice(long long n, const float* opacity_logits, const float* log_scales,
+                                               const double* grad_sum, const int* seen, const DensifyRule& rule,
+                                               long long cap, signed char* choice, int* flags,
+                                               long long* positions, int* source_of);
 
 // DensifyPlanOn on the current device for n surfels given as host arrays (log_scales n x 2, row-major): the choice
 // after the cap per surfel into choice (n) and the next array's sources into source_of (at least 2 n).

@@ -8,7 +8,9 @@
 #include <vector>
 
 #include "splat/cuda_array.cuh"
+#include "splat/cuda_executor.cuh"
 #include "splat/image_formation_math.h"
+#include "splat/launch_on_device.cuh"
 #include "splat/raster_executor_cuda_kernels.h"
 
 namespace satsplat::splat::cuda_detail {
@@ -20,12 +22,6 @@ constexpr int kThreads = 256;
 
 void Check(cudaError_t err, const char* what) { CheckCuda(err, kWho, what); }
 unsigned Blocks(long long n) { return static_cast<unsigned>((n + kThreads - 1) / kThreads); }
-
-template <class F>
-__global__ void EachKernel(long long n, F f) {
-  const long long i = static_cast<long long>(blockIdx.x) * blockDim.x + threadIdx.x;
-  if (i < n) f(i);
-}
 
 // lo candidates (finite: v, else +inf) in [0, n), hi candidates (finite: v, else -inf) in [n, 2n).
 __global__ void RangeCandidatesKernel(const float* v, long long n, double* out) {
@@ -99,13 +95,9 @@ template class CudaBuffer<float>;
 template class CudaBuffer<double>;
 template class CudaBuffer<int>;
 template class CudaBuffer<unsigned char>;
-
-template <class F>
-void LaunchOnDevice(long long n, const F& f) {
-  if (n <= 0) return;
-  EachKernel<<<Blocks(n), kThreads>>>(n, f);
-  Check(cudaGetLastError(), "EachKernel");
-}
+template class CudaBuffer<char>;
+template class CudaBuffer<signed char>;
+template class CudaBuffer<long long>;
 
 template void LaunchOnDevice(long long, const image_formation_detail::NormaliseByAlphaFn<float>&);
 template void LaunchOnDevice(long long, const image_formation_detail::NormaliseByAlphaBackwardFn<float>&);
@@ -137,6 +129,20 @@ bool FiniteRangeOnDevice(const float* v, long long n, CudaBuffer<double>* scratc
   *lo = range[0];
   *hi = range[1];
   return true;
+}
+
+double SumOnDevice(const double* v, long long n, long long width, CudaBuffer<double>* scratch) {
+  if (n <= 0) return 0.0;
+  const long long rows = (n + width - 1) / width;
+  double* sums = scratch->Get(static_cast<std::size_t>(rows));
+  RowSumsKernel<double><<<static_cast<unsigned>(rows), kExecutorThreads>>>(v, n, width, sums);
+  Check(cudaGetLastError(), "RowSumsKernel");
+  std::vector<double> host(static_cast<std::size_t>(rows));
+  Check(cudaMemcpy(host.data(), sums, host.size() * sizeof(double), cudaMemcpyDeviceToHost),
+        "cudaMemcpy of the row sums");
+  double total = 0.0;
+  for (const double x : host) total += x;
+  return total;
 }
 
 void AddOnDevice(float* dst, const float* src, long long n) {

@@ -27,6 +27,8 @@ class CudaRasterExecutor {
   void Launch(long long n, const F& f) {
     LaunchOnDevice(n, f);
   }
+  double Sum(const double* v, long long n, long long width) { return SumOnDevice(v, n, width, &sums_); }
+  void Copy(void* dst, const void* src, std::size_t bytes) const { CopyBytes(dst, src, bytes); }
   bool FiniteRange(const float* v, long long n, double* lo, double* hi) {
     return FiniteRangeOnDevice(v, n, &values_, lo, hi);
   }
@@ -50,7 +52,7 @@ class CudaRasterExecutor {
  private:
   CudaBuffer<float> grads_, grad_x0_;
   CudaBuffer<int> entry_count_;
-  CudaBuffer<double> values_;
+  CudaBuffer<double> values_, sums_;
 };
 
 }  // namespace satsplat::splat::cuda_detail

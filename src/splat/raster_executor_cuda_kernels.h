@@ -9,7 +9,7 @@
 namespace satsplat::splat::cuda_detail {
 
 // Device memory of `count` T, grown to the largest count asked (its contents are lost when it grows), freed with
-// the object. Defined for float, double and int.
+// the object. Defined for float, double, int, long long and the char types.
 template <typename T>
 class CudaBuffer {
  public:
@@ -25,7 +25,8 @@ class CudaBuffer {
   std::size_t size_ = 0;
 };
 
-// f(i) for i in [0, n), one thread each. Defined for the functors of image_formation_math.h.
+// f(i) for i in [0, n), one thread each (launch_on_device.cuh). Instantiated for image_formation_math.h's functors
+// here (raster_executor_cuda.cu) and for the resident step's in optim (resident_step_cuda.cu).
 template <class F>
 void LaunchOnDevice(long long n, const F& f);
 
@@ -34,6 +35,10 @@ void CopyBytes(void* dst, const void* src, std::size_t bytes);
 
 // The finite values' range of v (device, n values), with `scratch` for 2 n doubles; false when none is finite.
 bool FiniteRangeOnDevice(const float* v, long long n, CudaBuffer<double>* scratch, double* lo, double* hi);
+
+// The sum of n values (device) as per-row sums of `width` values (a fixed tree each) added in row order on the
+// host: the same value on every run. `scratch` holds the row sums.
+double SumOnDevice(const double* v, long long n, long long width, CudaBuffer<double>* scratch);
 
 // dst[i] += src[i] for n values on the device.
 void AddOnDevice(float* dst, const float* src, long long n);

@@ -20,4 +20,6 @@ if(SATSPLAT_HAVE_CUDA)
                     satsplat::splat_cuda LABELS cuda)
   satsplat_add_test(optim densify_cuda SOURCES densify_cuda_test.cc DEPS satsplat::optim satsplat::optim_cuda
                     satsplat::splat_cuda LABELS cuda)
+  satsplat_add_test(optim resident_step_cuda SOURCES resident_step_cuda_test.cc DEPS satsplat::optim
+                    satsplat::optim_cuda satsplat::splat_cuda LABELS cuda)
 endif()

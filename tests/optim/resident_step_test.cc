@@ -1,20 +1,16 @@
 // The resident training step (resident_step.h) on the host executor (host_step_executor.h) against the CPU's
-// Trainer::Step: the sequence the device runs, with its surfels, gradient and moments in the executor's buffers.
-// The losses' kernels agree with the CPU's losses to rounding (their SSIM filters add in another order), so the
-// runs agree to rounding, not to the bit.
+// Trainer::Step (resident_parity.h): the sequence the device runs, with its surfels, gradient and moments in the
+// executor's buffers. The losses' kernels agree with the CPU's losses to rounding (their SSIM filters add in
+// another order), so the runs agree to rounding, not to the bit.
 
 #include "optim/resident_step.h"
 
 #include <gtest/gtest.h>
 
-#include <algorithm>
-#include <cmath>
 #include <memory>
-#include <utility>
 
 #include "optim/host_step_executor.h"
-#include "optim/patch_scene.h"
-#include "optim/trainer.h"
+#include "optim/resident_parity.h"
 #include "test_main.h"
 #include "util/error.h"
 
@@ -26,110 +22,14 @@ using testing::HostStepExecutor;
 using testing::Patch;
 using testing::Views;
 
-template <typename M>
-double FractionDiffering(const M& a, const M& b, double tol) {
-  if (b.size() == 0) return 0;
-  return double(((a - b).cwiseAbs().array() > typename M::Scalar(tol)).count()) / double(b.size());
+std::unique_ptr<ResidentStep> OnHost(const OptimiseOptions& o, double depth_unit_m) {
+  return std::make_unique<ResidentStepOn<HostStepExecutor>>("host", o, depth_unit_m);
 }
 
-struct CpuAndResident {
-  Trainer cpu, resident;
-};
-CpuAndResident MakeTrainers(const OptimiseOptions& o) {
-  SceneModel init;
-  init.surfels = Patch(false, 2);
-  Trainer cpu(Views(Patch(true, 1)), init, o, 6.0, 0.5);
-  Trainer resident(Views(Patch(true, 1)), init, o, 6.0, 0.5);
-  resident.SetResidentStep(std::make_unique<ResidentStepOn<HostStepExecutor>>("host", o, resident.depth_unit_m()));
-  return {std::move(cpu), std::move(resident)};
-}
-
-void ExpectSameStep(const StepStats& a, const StepStats& b) {
-  EXPECT_EQ(a.view, b.view);
-  EXPECT_NEAR(a.loss_img, b.loss_img, 1e-6 * std::max(1.0, b.loss_img));
-  EXPECT_NEAR(a.loss_shadow, b.loss_shadow, 1e-6 * std::max(1.0, b.loss_shadow));
-  EXPECT_NEAR(a.loss_norm, b.loss_norm, 1e-6 * std::max(1.0, b.loss_norm));
-  EXPECT_NEAR(a.loss_dist, b.loss_dist, 1e-6 * std::max(1.0, b.loss_dist));
-  EXPECT_NEAR(a.loss_ent, b.loss_ent, 1e-6 * std::max(1.0, b.loss_ent));
-  EXPECT_NEAR(a.loss_refine, b.loss_refine, 1e-6 * std::max(1.0, b.loss_refine));
-  EXPECT_NEAR(a.psnr, b.psnr, 1e-6 * b.psnr);
-  EXPECT_EQ(a.surfels, b.surfels);
-}
-
-void ExpectSameSurfels(const splat::Surfels<float>& a, const splat::Surfels<float>& b, const OptimiseOptions& o) {
-  ASSERT_EQ(a.size(), b.size());
-  // Adam's first updates are about lr x sign(g): a parameter whose gradient is near zero may move either way.
-  EXPECT_LT(FractionDiffering(a.means_in_tile, b.means_in_tile, 1e-3 * o.lr.means), 0.01);
-  EXPECT_LT(FractionDiffering(a.log_scales, b.log_scales, 1e-3 * o.lr.scales), 0.01);
-  EXPECT_LT(FractionDiffering(a.opacity_logits, b.opacity_logits, 1e-3 * o.lr.opacities), 0.01);
-  EXPECT_LT(FractionDiffering(a.features, b.features, 1e-3 * o.lr.colors), 0.01);
-}
-
-// The first steps, with shadows, the geometry terms, the depth-prior-free views, L_refine's own step and the
-// opacity entropy: the same losses and parameters.
-TEST(ResidentStep, TheFirstStepsAreTheCpus) {
-  const OptimiseOptions o = FastOptions();
-  auto [cpu, resident] = MakeTrainers(o);
-  for (int it = 0; it < 3; ++it) {
-    SCOPED_TRACE(it);
-    ExpectSameStep(resident.Step(), cpu.Step());
-    ExpectSameSurfels(resident.model().surfels, cpu.model().surfels, o);
-    for (std::size_t v = 0; v < cpu.model().radiometry.size(); ++v) {
-      EXPECT_LT((resident.model().radiometry[v].ambient - cpu.model().radiometry[v].ambient).cwiseAbs().maxCoeff(),
-                1e-3 * o.lr.ambient);
-    }
-  }
-}
-
-// Without shadows (the albedo under C, c), with L_refine joined to the main step, an appearance warm-up and an
-// albedo rate that takes some albedo past [0, 1] (the clamp).
-TEST(ResidentStep, TheOtherBranchesAreTheCpus) {
-  OptimiseOptions o = FastOptions();
-  o.shadows = false;
-  o.lr.colors = 0.4;
-  o.refine.own_step = false;
-  o.appearance_warmup = 1;
-  auto [cpu, resident] = MakeTrainers(o);
-  for (int it = 0; it < 3; ++it) {
-    SCOPED_TRACE(it);
-    ExpectSameStep(resident.Step(), cpu.Step());
-    ExpectSameSurfels(resident.model().surfels, cpu.model().surfels, o);
-  }
-}
-
-// A run through densification (every 10 iterations from 10 to 30, surfels above 0.3 m split, the others cloned):
-// the surfels after the first densification, the surfel counts and the losses follow the CPU's, and the state the
-// resident trainer saves resumes on the CPU as where it stands.
+TEST(ResidentStep, TheFirstStepsAreTheCpus) { testing::ExpectTheFirstStepsAreTheCpus(OnHost, {}); }
+TEST(ResidentStep, TheOtherBranchesAreTheCpus) { testing::ExpectTheOtherBranchesAreTheCpus(OnHost, {}); }
 TEST(ResidentStep, ARunWithDensificationFollowsTheCpus) {
-  OptimiseOptions o = FastOptions();
-  o.densification.split_scale_m = 0.3;
-  auto [cpu, resident] = MakeTrainers(o);
-  double lc = 0, lr = 0;
-  for (int it = 0; it < 25; ++it) {
-    const StepStats sc = cpu.Step(), sr = resident.Step();
-    lc += sc.loss_img;
-    lr += sr.loss_img;
-    EXPECT_NEAR(double(sr.surfels), double(sc.surfels), 0.01 * sc.surfels) << "iteration " << it;
-    if (sc.iteration + 1 == o.densification.start) {
-      SCOPED_TRACE("after the first densification");
-      ASSERT_GT(sc.surfels, Patch(false, 2).size()) << "it must densify";
-      ExpectSameSurfels(resident.model().surfels, cpu.model().surfels, o);
-    }
-  }
-  EXPECT_GT(resident.model().surfels.size(), Patch(false, 2).size()) << "the run must densify";
-  EXPECT_NEAR(lr, lc, 1e-3 * lc);
-  const TrainerState saved = resident.SaveState();
-  SceneModel init;
-  init.surfels = Patch(false, 2);
-  Trainer resumed(Views(Patch(true, 1)), init, o, 6.0, 0.5);
-  resumed.LoadState(saved);
-  const auto& a = resumed.model().surfels;
-  const auto& b = resident.model().surfels;
-  ASSERT_EQ(a.size(), b.size());
-  EXPECT_EQ(a.means_in_tile, b.means_in_tile);
-  EXPECT_EQ(a.features, b.features);
-  // Both go on alike: the resident trainer's next step is the resumed CPU trainer's.
-  ExpectSameStep(resident.Step(), resumed.Step());
+  testing::ExpectARunWithDensificationFollowsTheCpus(OnHost, {});
 }
 
 TEST(ResidentStep, RejectsAnotherDensificationStrategy) {
@@ -143,7 +43,7 @@ TEST(ResidentStep, RejectsAnotherDensificationStrategy) {
     void Reset(int) override {}
   };
   Trainer t(Views(Patch(true, 1)), init, o, 6.0, 0.5, std::make_unique<None>());
-  EXPECT_THROW(t.SetResidentStep(std::make_unique<ResidentStepOn<HostStepExecutor>>("host", o, 1.0)), Error);
+  EXPECT_THROW(t.SetResidentStep(OnHost(o, 1.0)), Error);
 }
 
 }  // namespace
