@@ -5,9 +5,10 @@
 #   on the device:     bash cluster/gpu_check.sh             (carry .gpu-deps; a few minutes on 16 cores)
 # Builds cluster/gpu_check/ (src/splat on both backends, the parity probe and src/optim's trainer; needs only CUDA,
 # CMake, ninja and a C++ compiler, as the lent machines have), runs the CUDA parity tests of the rasterizer, the
-# shading, Adam, the losses and densification (and their kernels on the host) and the trainer (every one must pass, none
-# skip), then gpu_bench: the parity probe of compute.backend = cuda, the rasterizer benchmark and the trainer's step on
-# the device and on the CPU in the same run. The card, the driver, the results and the times go to stdout and to
+# shading, the image formation, Adam, the losses and densification (and their kernels on the host), the trainer and
+# the resident step (every one must pass, none skip), then gpu_bench: the parity probe of compute.backend = cuda, the
+# rasterizer benchmark, the trainer's step on the CPU, with device renders and resident on the device in the same
+# run, and the resident step at 2 M surfels with its projection to the paper's 12,000 iterations. The card, the driver, the results and the times go to stdout and to
 # $OUT/gpu_check.log (when $OUT is set: the device machine's output folder). Not yet run on a device.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -35,7 +36,7 @@ cmake -S cluster/gpu_check -B "$build" -G Ninja -DEIGEN_DIR="$PWD/$deps/eigen3" 
   -DFMT_DIR="$PWD/$deps/fmt" \
   -DCMAKE_CUDA_ARCHITECTURES="${CUDA_ARCH:-90}" > /dev/null
 time cmake --build "$build" -j"$(nproc)"
-suites="rasterizer_cuda shading_cuda image_formation_cuda image_formation_kernels adam_cuda losses_cuda loss_kernels densify_cuda densify_kernels trainer_cuda"
+suites="rasterizer_cuda shading_cuda image_formation_cuda image_formation_kernels adam_cuda losses_cuda loss_kernels densify_cuda densify_kernels trainer_cuda resident_step resident_step_cuda"
 for suite in $suites; do "$build/${suite}_test" --gtest_brief=0; done |
   tee "$build/tests.txt"
 # A skipped test here means the device was not usable: a failure of the check, not a pass.

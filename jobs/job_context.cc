@@ -1,5 +1,8 @@
 #include "jobs/job_context.h"
 
+#include <spdlog/spdlog.h>
+
+#include "compute/resident.h"
 #include "util/error.h"
 
 namespace satsplat::jobs {
@@ -33,6 +36,18 @@ optim::SceneModel FromStored(const io::StoredModel& s) {
   m.radiometry = s.radiometry;
   m.camera_offsets_px = s.camera_offsets_px;
   return m;
+}
+
+void JobContext::MakeResident(optim::Trainer* trainer, const optim::OptimiseOptions& optimise,
+                              const char* stage) const {
+  std::unique_ptr<optim::ResidentStep> resident =
+      compute::ResidentStepFor(optimise.backend, optimise, trainer->depth_unit_m());
+  if (resident == nullptr) return;
+  spdlog::info(
+      "{}: the training step resident on {} (surfels, gradients, moments, losses and densification on "
+      "the device)",
+      stage, resident->name());
+  trainer->SetResidentStep(std::move(resident));
 }
 
 }  // namespace satsplat::jobs

@@ -90,6 +90,9 @@ struct JobContext {
     base.gpu_memory_gb = options.config.compute.gpu_memory_gb;
     return base;
   }
+  // On a device backend, the trainer's step made resident on the device (compute/resident.h), logged under
+  // `stage`; nothing on the CPU.
+  void MakeResident(optim::Trainer* trainer, const optim::OptimiseOptions& optimise, const char* stage) const;
   // The model in the store's schema: frame, per-image names, the job's configuration as an attribute.
   io::StoredModel ToStored(const optim::SceneModel& model) const;
 };

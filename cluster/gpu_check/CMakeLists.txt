@@ -47,6 +47,7 @@ add_library(check_splat STATIC
   ${ROOT}/src/optim/adam.cc ${ROOT}/src/optim/adam_cuda.cu
   ${ROOT}/src/optim/losses_cuda.cc ${ROOT}/src/optim/losses_cuda.cu
   ${ROOT}/src/optim/densify_cuda.cc ${ROOT}/src/optim/densify_cuda.cu
+  ${ROOT}/src/optim/resident_step_cuda.cc ${ROOT}/src/optim/resident_step_cuda.cu
   ${ROOT}/src/optim/losses.cc ${ROOT}/src/optim/densify.cc ${ROOT}/src/optim/geometry_terms.cc
   ${ROOT}/src/optim/model.cc ${ROOT}/src/optim/multiscale.cc ${ROOT}/src/optim/options.cc
   ${ROOT}/src/optim/trainer.cc
@@ -63,7 +64,8 @@ target_compile_options(check_splat PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--fmad=fal
 # The parity suites (tests/<module>/<suite>_test.cc), each its own binary.
 foreach(path splat/rasterizer_cuda splat/shading_cuda splat/image_formation_cuda splat/image_formation_kernels
              optim/adam_cuda optim/losses_cuda optim/loss_kernels
-             optim/densify_cuda optim/densify_kernels optim/trainer_cuda)
+             optim/densify_cuda optim/densify_kernels optim/trainer_cuda optim/resident_step
+             optim/resident_step_cuda)
   get_filename_component(suite ${path} NAME)
   add_executable(${suite}_test ${ROOT}/tests/${path}_test.cc ${ROOT}/tests/test_main.cc)
   target_include_directories(${suite}_test PRIVATE ${ROOT}/tests ${ROOT}/tests/splat ${ROOT}/tests/optim)

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "compute/parity_probe.h"
+#include "optim/resident_step_cuda.h"
 #include "geo/sun.h"
 #include "optim/trainer.h"
 #include "splat/bench.h"
@@ -34,7 +35,10 @@ void Print(const char* what, const RasterBenchReport& r) {
 
 // Milliseconds a step of a trainer over four views of a `surfels` city workload at `size` px (targets rendered
 // from the scene with shadows; the model starts from the scene lifted by 0.5 m), after two warm-up steps.
-double TrainerStepMs(const satsplat::splat::RasterBackend* backend, int surfels, int size, int steps) {
+// resident: the step resident on device 0 (optim/resident_step_cuda.h), else the trainer's own with `backend`'s
+// renders.
+double TrainerStepMs(const satsplat::splat::RasterBackend* backend, int surfels, int size, int steps,
+                     bool resident = false) {
   using namespace satsplat;
   const splat::CityScene city = splat::MakeCityScene(surfels, size, size, 20240914);
   std::vector<optim::TrainingView> views;
@@ -56,6 +60,7 @@ double TrainerStepMs(const satsplat::splat::RasterBackend* backend, int surfels,
   o.densification.start = o.densification.stop = 1 << 30;  // a fixed surfel count
   o.backend = backend;
   optim::Trainer t(std::move(views), std::move(init), o, 0.5 * size * splat::kBenchGsdM, splat::kBenchGsdM);
+  if (resident) t.SetResidentStep(optim::MakeCudaResidentStep(0, o, t.depth_unit_m()));
   t.Step();
   t.Step();
   const auto start = std::chrono::steady_clock::now();
@@ -91,11 +96,16 @@ int main(int argc, char** argv) {
                 d.height, c.fwd_ms / d.fwd_ms, c.fwd_bwd_ms / d.fwd_bwd_ms);
   }
   // The training step: 100k surfels at 512^2 (the rasterizer's largest workload), 10 steps a backend.
+  const double step_resident = TrainerStepMs(&cuda, 100000, 512, 10, true);
   const double step_cuda = TrainerStepMs(&cuda, 100000, 512, 10);
   const double step_cpu = TrainerStepMs(nullptr, 100000, 512, 10);
   std::printf(
-      "trainer step, 100000 surfels, 4 views of 512x512: device %.1f ms, cpu %.1f ms (%d OpenMP threads), "
-      "speed-up %.1fx\n",
-      step_cuda, step_cpu, omp_get_max_threads(), step_cpu / step_cuda);
+      "trainer step, 100000 surfels, 4 views of 512x512: resident %.1f ms, device renders %.1f ms, cpu %.1f ms "
+      "(%d OpenMP threads); speed-up resident %.1fx, device renders %.1fx\n",
+      step_resident, step_cuda, step_cpu, omp_get_max_threads(), step_cpu / step_resident, step_cpu / step_cuda);
+  // A DFC2019-size tile: 2 M surfels, views of 1024^2, the step resident; the paper's 12,000 iterations projected.
+  const double step_tile = TrainerStepMs(&cuda, 2000000, 1024, 5, true);
+  std::printf("resident step, 2000000 surfels, 4 views of 1024x1024: %.1f ms; 12000 iterations %.1f min\n", step_tile,
+              step_tile * 12000 / 60000.0);
   return probe.passed ? 0 : 2;
 }

@@ -94,6 +94,7 @@ class OptimiseStage : public Stage {
     optim::OptimiseOptions oo = ctx.WithCompute(cfg.optimise);
     oo.seed = cfg.job.seed;
     optim::Trainer trainer(ctx.views, init, oo, ctx.HalfExtent(), ctx.source_gsd_m);
+    ctx.MakeResident(&trainer, oo, "optimise");
     if (oo.backend != nullptr && oo.backend->on_device())
       spdlog::info("optimise: device memory plan {}", trainer.PlanDeviceMemory().Describe());
     if (oo.distortion_ndc)

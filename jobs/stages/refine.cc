@@ -342,6 +342,7 @@ class RefineStage : public Stage {
       co.seed = refine::ViewSeed(cfg.job.seed, k, kTrainerStream);
       optim::Trainer trainer(ctx.views, model, co, ctx.HalfExtent(), ctx.source_gsd_m);
       trainer.SetExtraViews(std::move(extra), r.mix_ratio);
+      ctx.MakeResident(&trainer, co, "refine");
       const fs::path checkpoint = ctx.Out(CycleFile(k, "checkpoint.h5"));
       if (fs::exists(checkpoint)) {
         try {

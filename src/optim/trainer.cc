@@ -192,6 +192,8 @@ std::string DeviceMemoryPlan::Describe() const {
   std::string s = fmt::format("{:.2f} GiB ({} surfels at most, view {} x {}", double(bytes) / double(1ull << 30),
                               surfels, view_width, view_height);
   if (sun_width > 0) s += fmt::format(", sun view {} x {}", sun_width, sun_height);
+  if (resident_bytes > 0)
+    s += fmt::format(", {:.2f} GiB of it the resident step's", double(resident_bytes) / double(1ull << 30));
   return s + ")";
 }
 
@@ -226,13 +228,26 @@ DeviceMemoryPlan Trainer::PlanDeviceMemory() const {
   };
   for (const auto& v : views_) consider(v);
   for (const auto& e : extra_) consider(e.view);
+  std::size_t refine_forward = 0;
   if (opt_.multiscale) {
     const int px = opt_.refine.image_size;
-    const std::size_t bytes = render(px, px, 0).Peak();
-    if (bytes > plan.bytes) {
-      plan = DeviceMemoryPlan{bytes, plan.surfels, px, px, 0, 0};
+    const splat::RenderMemoryPlan r = render(px, px, 0);
+    refine_forward = r.forward_bytes;
+    if (r.Peak() > plan.bytes) {
+      plan = DeviceMemoryPlan{r.Peak(), plan.surfels, px, px, 0, 0, 0};
     }
   }
+  // The resident step's own buffers (optim/resident_step.h) beside the renders: the surfels' arrays, the views'
+  // images and the refinement render's state, which it keeps while the training view's are alive.
+  std::size_t pixels = 0;
+  for (const auto& v : views_)
+    pixels = std::max(pixels, std::size_t(v.camera.width) * std::size_t(v.camera.height));
+  for (const auto& e : extra_) {
+    pixels = std::max(pixels, std::size_t(e.view.camera.width) * std::size_t(e.view.camera.height));
+  }
+  plan.resident_bytes = ResidentSurfelBytes(plan.surfels, channels) +
+                        pixels * std::size_t(kResidentFloatsPerPixel + channels) * sizeof(float) + refine_forward;
+  plan.bytes += plan.resident_bytes;
   return plan;
 }
 

@@ -211,12 +211,20 @@ splat::ImageFormationOptions ImageFormationOptionsOf(const OptimiseOptions& opti
 // The device memory of the optimisation's largest step on a device backend (OptimiseOptions::backend): the
 // main and sun renders' states together plus the larger of their backwards (splat::PlanRenderMemory), at the
 // surfel count densification may reach (max_growth x the initial count) and kPlannedEntriesPerSurfel, over
-// every view (training, pseudo, and the multi-scale refinement's novel view).
+// every view (training, pseudo, and the multi-scale refinement's novel view); plus the resident step's buffers
+// (ResidentSurfelBytes, kResidentFloatsPerPixel per pixel of the largest view and the refinement render's state),
+// as a device backend runs the step resident (compute/resident.h).
+// Floats per main-view pixel the resident step keeps besides its renders' states, plus the surfels' channels:
+// the target, mask and mono depth (5), the image formation's planes and their gradients (about 25: A, S's
+// share, q, D_sun, V, R, the gradients of R, V, A, alpha), the geometry terms' output gradients and scratch (13)
+// and the losses' scratch (the SSIM filters' moments and their gradients, 20). Ours, counted from the buffers.
+inline constexpr int kResidentFloatsPerPixel = 64;
 struct DeviceMemoryPlan {
   std::size_t bytes = 0;
   int surfels = 0;                      // the count planned for
   int view_width = 0, view_height = 0;  // the main view of the step that needs the most
   int sun_width = 0, sun_height = 0;    // its sun view (0 without shadows)
+  std::size_t resident_bytes = 0;       // of bytes, the resident step's buffers (optim/resident_step.h)
   std::string Describe() const;  // "2.31 GiB (180000 surfels at most, view 512 x 512, sun view 1024 x 1024)"
 };
 

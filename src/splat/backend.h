@@ -34,6 +34,8 @@ class RasterBackend {
                            Surfels<float>* grad_surfels, Eigen::Vector2d* grad_b, DensifyStats* stats) const = 0;
   // Free memory of the backend's device when asked, bytes; 0 for the CPU (whose memory is not planned).
   virtual std::size_t MemoryAvailableBytes() const { return 0; }
+  // The device's index for a device backend (what a device-resident step runs on), -1 for the CPU.
+  virtual int device() const { return -1; }
 };
 
 // The CPU rasterizer as a backend (RenderCpu, RenderBackwardAddCpu). A process-wide object.

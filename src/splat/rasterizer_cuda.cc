@@ -182,6 +182,7 @@ class Cuda final : public RasterBackend {
   explicit Cuda(int device) : device_(device) {}
   std::string name() const override { return "cuda:" + std::to_string(device_); }
   bool on_device() const override { return true; }
+  int device() const override { return device_; }
   RenderOutputs<float> Render(const Surfels<float>& surfels, const AffineCamera& camera,
                               const RenderOptions& options, RenderState<float>* state) const override {
     cuda_detail::SelectDevice(device_);

@@ -6,6 +6,7 @@
 #include <string>
 
 #include "compute/parity_probe.h"
+#include "compute/resident.h"
 #include "test_main.h"
 #include "util/error.h"
 
@@ -109,6 +110,21 @@ TEST(ParityProbe, PassesTheCpuAndFailsAFaultyBackend) {
   const ProbeResult thrown = ProbeParity(FaultyBackend(F::kThrow, 0));
   EXPECT_FALSE(thrown.passed);
   EXPECT_NE(thrown.failure.find("device lost"), std::string::npos) << thrown.failure;
+}
+
+// The training step is resident only on a device backend: none for the CPU (or no backend); a device backend
+// that is no CUDA device's (device() -1) cannot be made resident, and says so.
+TEST(ResidentStepFor, TheCpuKeepsTheStepAndAnUnknownDeviceIsAnError) {
+  const optim::OptimiseOptions o;
+  EXPECT_EQ(ResidentStepFor(nullptr, o, 1.0), nullptr);
+  EXPECT_EQ(ResidentStepFor(&splat::CpuBackend(), o, 1.0), nullptr);
+  const FaultyBackend device(FaultyBackend::Fault::kNone, 0);
+  try {
+    ResidentStepFor(&device, o, 1.0);
+    ADD_FAILURE() << "a device backend without a CUDA device was made resident";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("faulty"), std::string::npos) << e.what();
+  }
 }
 
 }  // namespace

@@ -10,6 +10,7 @@
 #include "optim/adam.h"
 #include "optim/model.h"
 #include "optim/patch_scene.h"
+#include "optim/resident_step.h"
 #include "splat/backend.h"
 #include "splat/image_formation.h"
 #include "test_main.h"
@@ -360,6 +361,9 @@ TEST(TrainerBackend, RefusesATileWhosePlanExceedsTheDeviceMemory) {
   EXPECT_EQ(plan.surfels, int(std::ceil(o.densification.max_growth * init.surfels.size())));
   EXPECT_EQ(plan.view_width, 48);
   EXPECT_GT(plan.sun_width, 48);  // the sun view is larger than the main view (sun_margin_factor)
+  // The resident step's buffers are part of it: its surfels' arrays at the planned count, and the images.
+  EXPECT_GT(plan.resident_bytes, ResidentSurfelBytes(plan.surfels, 3));
+  EXPECT_LT(plan.resident_bytes, plan.bytes);
   o.backend = &small_device;
   try {
     Trainer t(views, init, o, 6.0, 0.5);
