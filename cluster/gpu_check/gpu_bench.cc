@@ -12,8 +12,8 @@
 #include <vector>
 
 #include "compute/parity_probe.h"
-#include "optim/resident_step_cuda.h"
 #include "geo/sun.h"
+#include "optim/resident_step_cuda.h"
 #include "optim/trainer.h"
 #include "splat/bench.h"
 #include "splat/image_formation.h"
@@ -105,7 +105,7 @@ int main(int argc, char** argv) {
       step_resident, step_cuda, step_cpu, omp_get_max_threads(), step_cpu / step_resident, step_cpu / step_cuda);
   // A DFC2019-size tile: 2 M surfels, views of 1024^2, the step resident; the paper's 12,000 iterations projected.
   const double step_tile = TrainerStepMs(&cuda, 2000000, 1024, 5, true);
-  std::printf("resident step, 2000000 surfels, 4 views of 1024x1024: %.1f ms; 12000 iterations %.1f min\n", step_tile,
-              step_tile * 12000 / 60000.0);
+  std::printf("resident step, 2000000 surfels, 4 views of 1024x1024: %.1f ms; 12000 iterations %.1f min\n",
+              step_tile, step_tile * 12000 / 60000.0);
   return probe.passed ? 0 : 2;
 }

@@ -6,8 +6,8 @@
 //   auto  (the default) the CPU while the CUDA backend is built but not yet verified on a GPU
 //         (kCudaBackendVerified); once verified, cuda where the build has it, a device is visible and it passes
 //         the probe, else the CPU. The log line says which and why.
-// What runs where on a device backend today: the rasterizer's forward and backward (the main, sun and
-// refinement renders); the image formation's per-pixel work, the losses and Adam stay on the CPU.
+// What runs where on a device backend: every render of the backend interface; the jobs' optimise and refine
+// stages also make the training step resident on the device (compute/resident.h).
 
 #include <string>
 #include <string_view>
