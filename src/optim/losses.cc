@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "splat/image_formation.h"
+#include "splat/image_formation_math.h"
 #include "util/error.h"
 #include "util/options.h"
 #include "util/ordered_sum.h"
@@ -579,8 +580,9 @@ Image<T> SurfaceAltitude(const Image<T>& blend, const Image<T>& alpha) {
   CheckNonEmpty("SurfaceAltitude", "alpha", alpha);
   CheckShape("SurfaceAltitude", "blend", blend, 1, alpha.height, alpha.width);
   Image<T> a = blend;
-  for (std::size_t k = 0; k < a.data.size(); ++k)
-    a.data[k] /= alpha.data[k] + static_cast<T>(splat::kAltitudeAlphaEps);
+  const splat::image_formation_detail::NormaliseByAlphaFn<T> f{a.data.data(), alpha.data.data(), a.data.data(),
+                                                               static_cast<T>(splat::kAltitudeAlphaEps)};
+  for (std::size_t k = 0; k < a.data.size(); ++k) f(static_cast<long long>(k));
   return a;
 }
 
@@ -593,11 +595,10 @@ void SurfaceAltitudeBackward(const Image<T>& surface_altitude, const Image<T>& a
   CheckShape(f, "gradient", grad, 1, alpha.height, alpha.width);
   CheckShape(f, "blend gradient", *grad_blend, 1, alpha.height, alpha.width);
   CheckShape(f, "alpha gradient", *grad_alpha, 1, alpha.height, alpha.width);
-  for (std::size_t k = 0; k < grad.data.size(); ++k) {
-    const T inv = T(1) / (alpha.data[k] + static_cast<T>(splat::kAltitudeAlphaEps));
-    grad_blend->data[k] += grad.data[k] * inv;
-    grad_alpha->data[k] -= grad.data[k] * surface_altitude.data[k] * inv;
-  }
+  const splat::image_formation_detail::NormaliseByAlphaBackwardFn<T, true> add{
+      surface_altitude.data.data(), alpha.data.data(),       grad.data.data(),
+      grad_blend->data.data(),      grad_alpha->data.data(), static_cast<T>(splat::kAltitudeAlphaEps)};
+  for (std::size_t k = 0; k < grad.data.size(); ++k) add(static_cast<long long>(k));
 }
 
 template <typename T>

@@ -12,7 +12,6 @@ namespace satsplat::optim {
 
 namespace {
 
-
 void CheckImage(const char* function, const char* what, const Image<float>& image) {
   if (image.channels <= 0 || image.height <= 0 || image.width <= 0 ||
       image.data.size() != static_cast<std::size_t>(image.channels) * image.plane()) {

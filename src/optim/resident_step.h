@@ -488,7 +488,8 @@ class ResidentStepOn final : public ResidentStep {
       ex_.Launch(npix, step_kernels::WeightedAdd{g_alt, t3, w.depth * c[2]});
     }
     if (opt_.normalise_altitude) {
-      ex_.Launch(npix, step_kernels::SurfaceAltitudeBackwardAdd{altitude, alpha, g_alt, og_depth, og_alpha, eps});
+      ex_.Launch(npix, splat::image_formation_detail::NormaliseByAlphaBackwardFn<float, true>{
+                           altitude, alpha, g_alt, og_depth, og_alpha, eps});
     } else {
       ex_.Launch(npix, splat::image_formation_detail::AddFn{g_alt, og_depth});
     }

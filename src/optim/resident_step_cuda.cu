@@ -2,6 +2,7 @@
 // densify_kernels.h's per-surfel work (the image formation's are splat's, raster_executor_cuda.cu).
 #include "optim/densify_kernels.h"
 #include "optim/step_math.h"
+#include "splat/image_formation_math.h"
 #include "splat/launch_on_device.cuh"
 
 namespace satsplat::splat::cuda_detail {
@@ -14,7 +15,8 @@ template void LaunchOnDevice(long long, const sk::Fill<double>&);
 template void LaunchOnDevice(long long, const sk::Fill<int>&);
 template void LaunchOnDevice(long long, const sk::Scale&);
 template void LaunchOnDevice(long long, const sk::WeightedAdd&);
-template void LaunchOnDevice(long long, const sk::SurfaceAltitudeBackwardAdd&);
+template void LaunchOnDevice(long long,
+                             const splat::image_formation_detail::NormaliseByAlphaBackwardFn<float, true>&);
 template void LaunchOnDevice(long long, const sk::ViewDepth&);
 template void LaunchOnDevice(long long, const sk::SquaredError&);
 template void LaunchOnDevice(long long, const sk::MaskWeight&);

@@ -5,6 +5,7 @@
 // scalar maths only: no Eigen, every compiler reads it.
 
 #include "optim/adam_math.h"
+#include "optim/densify_kernels.h"
 #include "splat/pair_math.h"
 
 namespace satsplat::optim::step_kernels {
@@ -30,22 +31,6 @@ struct WeightedAdd {
   const float* src;
   double w;
   SATSPLAT_HD void operator()(long long k) const { dst[k] += static_cast<float>(w * static_cast<double>(src[k])); }
-};
-
-// SurfaceAltitudeBackward (losses.h) added into the blend's and alpha's gradients: g / (alpha + eps) and
-// -g a / (alpha + eps) for the surface altitude a.
-struct SurfaceAltitudeBackwardAdd {
-  const float* altitude;
-  const float* alpha;
-  const float* grad;
-  float* grad_blend;
-  float* grad_alpha;
-  float eps;
-  SATSPLAT_HD void operator()(long long k) const {
-    const float inv = 1.0f / (alpha[k] + eps);
-    grad_blend[k] += grad[k] * inv;
-    grad_alpha[k] -= grad[k] * altitude[k] * inv;
-  }
 };
 
 // The depth prior's view depth from the altitude map: t = c0 (col - bx) + c1 (row - by) + c2 A, in double.
@@ -86,15 +71,8 @@ struct MaskWeight {
   SATSPLAT_HD void operator()(long long i) const { out[i] = mask[i] > 0 ? static_cast<double>(mask[i]) : 0.0; }
 };
 
-// The surfel gradients of n surfels in splat::Surfels' layout.
-struct GradRows {
-  float* means;           // n x 3
-  float* quats;           // n x 4
-  float* log_scales;      // n x 2
-  float* opacity_logits;  // n
-  float* features;        // n x channels
-  int channels;
-};
+// The surfel gradients of n surfels in splat::Surfels' layout (densify_kernels.h's arrays).
+using GradRows = kernels::SurfelArrays;
 
 // reached[i] = any of surfel i's gradients is non-zero (optim::ReachedSurfels).
 struct Reached {

@@ -342,6 +342,50 @@ splat::Image<float> Trainer::RenderView(int i) const {
   return CorrectedAlbedo(splat::Render<float>(model_.surfels, cam, ro).features, rad);
 }
 
+Trainer::StepView Trainer::BeginStep(StepStats* st) {
+  st->iteration = iteration_;
+  StepView v;
+  v.index = NextView();
+  st->view = v.index;
+  // An extra view (index past the originals) has its own camera and its radiometry held fixed.
+  const int n_original = int(views_.size());
+  v.extra = v.index >= n_original;
+  if (v.extra) {
+    const FixedRadiometryView& e = extra_[std::size_t(v.index - n_original)];
+    v.view = &e.view;
+    v.camera = e.view.camera;
+    v.fixed_radiometry = e.radiometry;
+  } else {
+    v.view = &views_[std::size_t(v.index)];
+    v.camera = CameraOf(v.index);
+    v.model_radiometry = &model_.radiometry[std::size_t(v.index)];
+  }
+  return v;
+}
+
+void Trainer::UpdateImageGroups(StepView& v, const Eigen::Matrix3d& gain, const Eigen::Vector3d& bias,
+                                const Eigen::Vector3d& ambient, const Eigen::Vector2d& offset) {
+  if (v.extra) return;
+  const std::size_t i = std::size_t(v.index);
+  splat::Radiometry& rad = v.radiometry();
+  gains_[i].Update(rad.gain.data(), gain.data(), 9, adam_);
+  biases_[i].Update(rad.bias.data(), bias.data(), 3, adam_);
+  ambients_[i].Update(rad.ambient.data(), ambient.data(), 3, adam_);
+  rad.ambient = rad.ambient.cwiseMax(0.0).cwiseMin(1.0);
+  if (opt_.camera_offsets) offsets_[i].Update(model_.camera_offsets_px[i].data(), offset.data(), 2, adam_);
+}
+
+double Trainer::MeansLearningRate() const {
+  const double progress = opt_.iterations > 0 ? std::min(1.0, double(iteration_) / opt_.iterations) : 0.0;
+  return opt_.lr.means * std::pow(opt_.lr.means_final_ratio, progress);
+}
+
+double Trainer::TotalLoss(const StepStats& st, bool depth_on) const {
+  const LossWeights& w = opt_.weights;
+  return w.img * st.loss_img + w.shadow * st.loss_shadow + w.norm * st.loss_norm + w.dist * st.loss_dist +
+         w.ent * st.loss_ent + (depth_on ? w.depth * st.loss_depth : 0.0);
+}
+
 void Trainer::ApplySurfelStep(const Grads& g, bool geometry_only) {
   Surf& s = model_.surfels;
   if (iteration_ < opt_.appearance_warmup) {
@@ -351,8 +395,7 @@ void Trainer::ApplySurfelStep(const Grads& g, bool geometry_only) {
     }
     return;
   }
-  const double progress = opt_.iterations > 0 ? std::min(1.0, double(iteration_) / opt_.iterations) : 0.0;
-  means_.learning_rate = opt_.lr.means * std::pow(opt_.lr.means_final_ratio, progress);
+  means_.learning_rate = MeansLearningRate();
   const std::size_t n = std::size_t(s.size());
   means_.Update(s.means_in_tile.data(), g.surfels.means_in_tile.data(), n * 3, adam_);
   quats_.Update(s.quats.data(), g.surfels.quats.data(), n * 4, adam_);
@@ -369,17 +412,11 @@ StepStats Trainer::Step() {
   StepStats st;
   StepTimes& time = st.seconds;
   Timer lap;
-  st.iteration = iteration_;
-  const int vi = NextView();
-  st.view = vi;
-  // An extra view (index past the originals) has its own camera and its radiometry held fixed.
-  const int n_original = int(views_.size());
-  const bool extra = vi >= n_original;
-  const TrainingView& view = extra ? extra_[std::size_t(vi - n_original)].view : views_[std::size_t(vi)];
-  const splat::AffineCamera cam = extra ? view.camera : CameraOf(vi);
-  splat::Radiometry fixed_rad;
-  if (extra) fixed_rad = extra_[std::size_t(vi - n_original)].radiometry;
-  splat::Radiometry& rad = extra ? fixed_rad : model_.radiometry[std::size_t(vi)];
+  StepView step_view = BeginStep(&st);
+  const int vi = step_view.index;
+  const TrainingView& view = *step_view.view;
+  const splat::AffineCamera cam = step_view.camera;
+  splat::Radiometry& rad = step_view.radiometry();
   const LossWeights& w = opt_.weights;
   const Image<float>* mask = view.mask.empty() ? nullptr : &view.mask;
   Grads g(model_.surfels.size(), model_.surfels.channels());
@@ -462,8 +499,7 @@ StepStats Trainer::Step() {
                                            &g.surfels.opacity_logits);
   }
   time.geometry += Lap(&lap);
-  st.loss_total = w.img * st.loss_img + w.shadow * st.loss_shadow + w.norm * st.loss_norm + w.dist * st.loss_dist +
-                  w.ent * st.loss_ent + (depth_on ? w.depth * st.loss_depth : 0.0);
+  st.loss_total = TotalLoss(st, depth_on);
 
   // Multi-scale refinement folded into this step (MultiscaleOptions::own_step false): L_refine's gradient on a
   // random novel camera joins the main gradient, and Adam takes one step on the sum.
@@ -477,15 +513,7 @@ StepStats Trainer::Step() {
     time.refine += Lap(&lap);
   }
   ApplySurfelStep(g, false);
-  if (!extra) {
-    gains_[std::size_t(vi)].Update(rad.gain.data(), g.gain.data(), 9, adam_);
-    biases_[std::size_t(vi)].Update(rad.bias.data(), g.bias.data(), 3, adam_);
-    ambients_[std::size_t(vi)].Update(rad.ambient.data(), g.ambient.data(), 3, adam_);
-    rad.ambient = rad.ambient.cwiseMax(0.0).cwiseMin(1.0);
-  }
-  if (opt_.camera_offsets && !extra) {
-    offsets_[std::size_t(vi)].Update(model_.camera_offsets_px[std::size_t(vi)].data(), g.offset.data(), 2, adam_);
-  }
+  UpdateImageGroups(step_view, g.gain, g.bias, g.ambient, g.offset);
   time.update += Lap(&lap);
 
   // Multi-scale geometric refinement: one more step of L_refine on a random novel camera, with its own moments
@@ -647,27 +675,18 @@ StepStats Trainer::ResidentStepOnce() {
   StepStats st;
   StepTimes& time = st.seconds;
   Timer lap;
-  st.iteration = iteration_;
-  const int vi = NextView();
-  st.view = vi;
-  const int n_original = int(views_.size());
-  const bool extra = vi >= n_original;
-  const TrainingView& view = extra ? extra_[std::size_t(vi - n_original)].view : views_[std::size_t(vi)];
-  const splat::AffineCamera cam = extra ? view.camera : CameraOf(vi);
-  splat::Radiometry fixed_rad;
-  if (extra) fixed_rad = extra_[std::size_t(vi - n_original)].radiometry;
-  splat::Radiometry& rad = extra ? fixed_rad : model_.radiometry[std::size_t(vi)];
+  StepView step_view = BeginStep(&st);
   const LossWeights& w = opt_.weights;
   const bool depth_on = opt_.depth_prior && iteration_ < opt_.depth_prior_iterations;
   ResidentViewPlan plan;
-  plan.view = vi;
-  plan.data = &view;
-  plan.camera = cam;
-  plan.sun = opt_.shadows ? SunCameraFor(cam, view.sun_dir_in_tile) : cam;
-  plan.radiometry = rad;
+  plan.view = step_view.index;
+  plan.data = step_view.view;
+  plan.camera = step_view.camera;
+  plan.sun = opt_.shadows ? SunCameraFor(plan.camera, plan.data->sun_dir_in_tile) : plan.camera;
+  plan.radiometry = step_view.radiometry();
   plan.geometry = AnyGeometryTerm({w.norm, w.dist, depth_on ? w.depth : 0.0});
   plan.depth = depth_on;
-  plan.loss_pixels = loss_pixels_[std::size_t(vi)];
+  plan.loss_pixels = loss_pixels_[std::size_t(step_view.index)];
   plan.densify_stats = densify_ != nullptr;
   const ResidentViewResult r = resident_->TrainView(plan);
   time.render += Lap(&lap);  // the view's forward, losses and backward in one phase: they run on resident_
@@ -678,8 +697,7 @@ StepStats Trainer::ResidentStepOnce() {
   st.loss_dist = r.loss_dist;
   st.loss_depth = r.loss_depth;
   st.loss_ent = r.loss_ent;
-  st.loss_total = w.img * st.loss_img + w.shadow * st.loss_shadow + w.norm * st.loss_norm + w.dist * st.loss_dist +
-                  w.ent * st.loss_ent + (depth_on ? w.depth * st.loss_depth : 0.0);
+  st.loss_total = TotalLoss(st, depth_on);
 
   const bool refine = RefinementEnabled(opt_);
   if (refine && !opt_.refine.own_step) {
@@ -693,24 +711,13 @@ StepStats Trainer::ResidentStepOnce() {
   std::array<const AdamStepConstants*, 5> kp{};
   AdamGroup* groups[5] = {&means_, &quats_, &scales_, &opacities_, &features_};
   const bool warmup = iteration_ < opt_.appearance_warmup;
-  if (!warmup) {
-    const double progress = opt_.iterations > 0 ? std::min(1.0, double(iteration_) / opt_.iterations) : 0.0;
-    means_.learning_rate = opt_.lr.means * std::pow(opt_.lr.means_final_ratio, progress);
-  }
+  if (!warmup) means_.learning_rate = MeansLearningRate();
   for (int gi = warmup ? 4 : 0; gi < 5; ++gi) {
     k[std::size_t(gi)] = NextStep(groups[gi], adam_);
     kp[std::size_t(gi)] = &k[std::size_t(gi)];
   }
   resident_->ApplySurfelStep(kp);
-  if (!extra) {
-    gains_[std::size_t(vi)].Update(rad.gain.data(), r.gain.data(), 9, adam_);
-    biases_[std::size_t(vi)].Update(rad.bias.data(), r.bias.data(), 3, adam_);
-    ambients_[std::size_t(vi)].Update(rad.ambient.data(), r.ambient.data(), 3, adam_);
-    rad.ambient = rad.ambient.cwiseMax(0.0).cwiseMin(1.0);
-  }
-  if (opt_.camera_offsets && !extra) {
-    offsets_[std::size_t(vi)].Update(model_.camera_offsets_px[std::size_t(vi)].data(), r.offset.data(), 2, adam_);
-  }
+  UpdateImageGroups(step_view, r.gain, r.bias, r.ambient, r.offset);
   time.update += Lap(&lap);
 
   if (refine && opt_.refine.own_step) {

@@ -278,6 +278,23 @@ class Trainer {
   int NextView();
   splat::AffineCamera CameraOf(int i) const;
   splat::AffineCamera SunCameraFor(const splat::AffineCamera& cam, const Eigen::Vector3d& sun_dir) const;
+  // The view of a step: its epoch index, whether it is an extra view (its radiometry held fixed: a copy), its
+  // data, camera (with its offset) and the radiometry the step renders with.
+  struct StepView {
+    int index = 0;
+    bool extra = false;
+    const TrainingView* view = nullptr;
+    splat::AffineCamera camera;
+    splat::Radiometry fixed_radiometry;             // an extra view's
+    splat::Radiometry* model_radiometry = nullptr;  // an original view's, in the model
+    splat::Radiometry& radiometry() { return model_radiometry != nullptr ? *model_radiometry : fixed_radiometry; }
+  };
+  StepView BeginStep(StepStats* st);
+  // Adam on the view's C, c, L_a (L_a clamped to [0, 1]) and camera offset; nothing for an extra view.
+  void UpdateImageGroups(StepView& v, const Eigen::Matrix3d& gain, const Eigen::Vector3d& bias,
+                         const Eigen::Vector3d& ambient, const Eigen::Vector2d& offset);
+  double MeansLearningRate() const;  // the means' rate at this iteration (LearningRates::means_final_ratio)
+  double TotalLoss(const StepStats& st, bool depth_on) const;
   void ApplySurfelStep(const Grads& g, bool geometry_only);
   StepStats ResidentStepOnce();
   // With a resident step: the surfels and the surfel groups' moments copied back into model_ and the groups

@@ -152,9 +152,9 @@ template <typename T>
 void NormaliseByAlphaBackward(const Image<T>& normalised, const Image<T>& alpha, Image<T>* grad_depth,
                               Image<T>* grad_alpha) {
   *grad_alpha = Image<T>(1, alpha.height, alpha.width);
-  const image_formation_detail::NormaliseByAlphaBackwardFn<T> f{normalised.data.data(), alpha.data.data(),
-                                                                grad_depth->data.data(), grad_alpha->data.data(),
-                                                                static_cast<T>(kAltitudeAlphaEps)};
+  const image_formation_detail::NormaliseByAlphaBackwardFn<T> f{
+      normalised.data.data(),  alpha.data.data(),       grad_depth->data.data(),
+      grad_depth->data.data(), grad_alpha->data.data(), static_cast<T>(kAltitudeAlphaEps)};
   for (std::size_t k = 0; k < grad_depth->data.size(); ++k) f(static_cast<long long>(k));
 }
 

@@ -185,8 +185,8 @@ SatelliteViewSums RenderSatelliteViewBackwardAddOn(E& ex, const SurfelArrays& s,
   } else {
     if (options.normalise_altitude) {
       g_alpha = v.grad_alpha.Get(un);
-      ex.Launch(n,
-                d::NormaliseByAlphaBackwardFn<float>{v.altitude.data(), v.alpha.data(), g_altitude, g_alpha, eps});
+      ex.Launch(n, d::NormaliseByAlphaBackwardFn<float>{v.altitude.data(), v.alpha.data(), g_altitude, g_altitude,
+                                                        g_alpha, eps});
     }
     mg.depth = g_altitude;
     mg.alpha = g_alpha;
@@ -217,7 +217,7 @@ SatelliteViewSums RenderSatelliteViewBackwardAddOn(E& ex, const SurfelArrays& s,
     sg.depth = g_sun;
     if (options.normalise_altitude) {
       float* g_sun_alpha = v.grad_sun_alpha.Get(uns);
-      ex.Launch(ns, d::NormaliseByAlphaBackwardFn<float>{v.sun_altitude.data(), v.sun_alpha.data(), g_sun,
+      ex.Launch(ns, d::NormaliseByAlphaBackwardFn<float>{v.sun_altitude.data(), v.sun_alpha.data(), g_sun, g_sun,
                                                          g_sun_alpha, eps});
       sg.alpha = g_sun_alpha;
     }

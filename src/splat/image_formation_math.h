@@ -19,20 +19,27 @@ struct NormaliseByAlphaFn {
   SATSPLAT_HD void operator()(long long k) const { out[k] = depth[k] / (alpha[k] + eps); }
 };
 
-// Backward of NormaliseByAlphaFn for the normalised map a_n: the gradient g on a_n (in grad_depth) becomes
-// g / (alpha + eps) there and -g a_n / (alpha + eps) in grad_alpha.
-template <typename T>
+// Backward of NormaliseByAlphaFn for the normalised map a_n and the gradient g on it: g / (alpha + eps) on the
+// blend and -g a_n / (alpha + eps) on alpha, written (kAdd false; `grad` may be grad_depth: in place) or added
+// (kAdd true: losses.h's SurfaceAltitudeBackward).
+template <typename T, bool kAdd = false>
 struct NormaliseByAlphaBackwardFn {
   const T* normalised;
   const T* alpha;
+  const T* grad;
   T* grad_depth;
   T* grad_alpha;
   T eps;
   SATSPLAT_HD void operator()(long long k) const {
     const T inv = T(1) / (alpha[k] + eps);
-    const T g = grad_depth[k];
-    grad_depth[k] = g * inv;
-    grad_alpha[k] = -g * normalised[k] * inv;
+    const T g = grad[k];
+    if constexpr (kAdd) {
+      grad_depth[k] += g * inv;
+      grad_alpha[k] -= g * normalised[k] * inv;
+    } else {
+      grad_depth[k] = g * inv;
+      grad_alpha[k] = -g * normalised[k] * inv;
+    }
   }
 };
 

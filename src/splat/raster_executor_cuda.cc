@@ -11,13 +11,7 @@ namespace satsplat::splat::cuda_detail {
 void CudaRasterExecutor::Render(const SurfelArrays& surfels, const AffineCamera& camera,
                                 const RenderOptions& options, const ImagePointers<float>& out,
                                 RasterState* state) {
-  OutputRequest request;
-  request.features = options.features;
-  request.depth = options.depth;
-  request.alpha = options.alpha;
-  request.normal = options.normal;
-  request.distortion = options.distortion;
-  request.median = options.median;
+  const OutputRequest request = raster_host::OutputRequestOf(options);
   Forward(surfels, MakePairCamera<float>(camera, options.depth_measure), camera.width, camera.height, request, out,
           state);
 }

@@ -6,6 +6,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "splat/raster_arrays.h"
 #include "splat/rasterizer.h"
 
 namespace satsplat::splat::raster_host {
@@ -13,6 +14,18 @@ namespace satsplat::splat::raster_host {
 // Surfels per block of the backward's dL/db sum (blocks summed in order: deterministic on any thread count, and
 // the same double sums on either backend).
 inline constexpr int kSumBlock = 4096;
+
+// The outputs `o` requests, as the device rasterizer's flags.
+inline OutputRequest OutputRequestOf(const RenderOptions& o) {
+  OutputRequest r;
+  r.features = o.features;
+  r.depth = o.depth;
+  r.alpha = o.alpha;
+  r.normal = o.normal;
+  r.distortion = o.distortion;
+  r.median = o.median;
+  return r;
+}
 
 // The images of `o`'s requested outputs, zero-filled, into *out.
 template <typename T>

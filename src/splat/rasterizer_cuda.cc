@@ -80,13 +80,7 @@ RenderOutputs<float> RenderCuda(const Surfels<float>& surfels, const AffineCamer
   arrays.log_scales = surfels.log_scales.data();
   arrays.opacity_logits = surfels.opacity_logits.data();
   arrays.features = surfels.features.data();
-  OutputRequest request;
-  request.features = options.features;
-  request.depth = options.depth;
-  request.alpha = options.alpha;
-  request.normal = options.normal;
-  request.distortion = options.distortion;
-  request.median = options.median;
+  const OutputRequest request = raster_host::OutputRequestOf(options);
   ImagePointers<float> planes;
   planes.features = PlaneOrNull(&out.features);
   planes.depth = PlaneOrNull(&out.depth);
