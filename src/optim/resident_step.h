@@ -19,6 +19,7 @@
 #include <array>
 #include <cmath>
 #include <cstddef>
+#include <memory>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -102,6 +103,8 @@ class ResidentStep {
   virtual void DensifyStepEnd(int iteration, bool last_iteration, int initial_surfels, Rng* rng) = 0;
   // Drops the densification statistics (on loading a checkpoint).
   virtual void ResetStats() = 0;
+  // Drops the views' images it keeps (the trainer's views changed: Trainer::SetExtraViews).
+  virtual void ForgetViews() = 0;
 };
 
 template <class E>
@@ -141,7 +144,7 @@ class ResidentStepOn final : public ResidentStep {
       }
     }
     ResetStats();
-    uploaded_view_ = -1;
+    // The views' images stay (they do not depend on the surfels).
   }
 
   void Store(splat::Surfels<float>* s, const std::array<AdamGroup*, kResidentGroups>& groups) const override {
@@ -177,14 +180,17 @@ class ResidentStepOn final : public ResidentStep {
     ex_.Launch(n_, step_kernels::Fill<int>{stats_count_.Get(n), 0});
   }
 
+  void ForgetViews() override { views_.clear(); }
+
   ResidentViewResult TrainView(const ResidentViewPlan& plan) override {
     const LossWeights& w = opt_.weights;
     const splat::AffineCamera& cam = plan.camera;
     const long long npix = static_cast<long long>(cam.width) * cam.height;
     const std::size_t up = std::size_t(npix);
-    UploadView(plan);
-    const float* target = target_.data();
-    const float* mask = plan.data->mask.empty() ? nullptr : mask_.data();
+    const ViewImages& images = ViewImagesOf(plan);
+    const float* target = images.target.data();
+    const float* mask = plan.data->mask.empty() ? nullptr : images.mask.data();
+    const float* mono = plan.depth && !plan.data->mono_depth.empty() ? images.mono.data() : nullptr;
     ZeroGrads();
     ResidentViewResult r;
     const splat::SurfelArrays s = Arrays();
@@ -217,7 +223,7 @@ class ResidentStepOn final : public ResidentStep {
       splat::ImagePointers<const float> og;
       if (plan.geometry) {
         GeometryOn(view_.depth.data(), view_.alpha.data(), view_.normal.data(), view_.distortion.data(), cam, gw,
-                   plan.depth && !plan.data->mono_depth.empty() ? mono_.data() : nullptr, mask, &geometry);
+                   mono, mask, &geometry);
         og = GeometryGrads();
       }
       const splat::SatelliteViewSums sums = splat::RenderSatelliteViewBackwardAddOn(
@@ -248,8 +254,7 @@ class ResidentStepOn final : public ResidentStep {
       r.psnr = PsnrOf(R, target, mask, 3, cam);
       splat::ImagePointers<const float> og;
       if (plan.geometry) {
-        GeometryOn(out.depth, out.alpha, out.normal, out.distortion, cam, gw,
-                   plan.depth && !plan.data->mono_depth.empty() ? mono_.data() : nullptr, mask, &geometry);
+        GeometryOn(out.depth, out.alpha, out.normal, out.distortion, cam, gw, mono, mask, &geometry);
         og = GeometryGrads();
       }
       float* g_features = g_features_.Get(up * std::size_t(c_));
@@ -410,17 +415,25 @@ class ResidentStepOn final : public ResidentStep {
     }
   }
 
-  void UploadView(const ResidentViewPlan& plan) {
-    if (plan.view == uploaded_view_) return;
+  // A view's target, mask and mono depth in E's memory, uploaded at the view's first step and kept: the views
+  // cross to the device once, not every step.
+  struct ViewImages {
+    Buffer<float> target, mask, mono;
+  };
+  const ViewImages& ViewImagesOf(const ResidentViewPlan& plan) {
+    const std::size_t k = std::size_t(plan.view);
+    if (views_.size() <= k) views_.resize(k + 1);
+    if (views_[k] != nullptr) return *views_[k];
+    auto images = std::make_unique<ViewImages>();
     const TrainingView& v = *plan.data;
-    ex_.Copy(target_.Get(v.target.data.size()), v.target.data.data(), v.target.data.size() * sizeof(float));
-    if (!v.mask.empty())
-      ex_.Copy(mask_.Get(v.mask.data.size()), v.mask.data.data(), v.mask.data.size() * sizeof(float));
-    if (!v.mono_depth.empty()) {
-      ex_.Copy(mono_.Get(v.mono_depth.data.size()), v.mono_depth.data.data(),
-               v.mono_depth.data.size() * sizeof(float));
-    }
-    uploaded_view_ = plan.view;
+    const auto upload = [&](Buffer<float>* b, const splat::Image<float>& img) {
+      if (!img.empty()) ex_.Copy(b->Get(img.data.size()), img.data.data(), img.data.size() * sizeof(float));
+    };
+    upload(&images->target, v.target);
+    upload(&images->mask, v.mask);
+    upload(&images->mono, v.mono_depth);
+    views_[k] = std::move(images);
+    return *views_[k];
   }
 
   // Psnr (trainer.h) of `planes` planes of the camera's pixels, its squared errors summed per image row.
@@ -560,7 +573,7 @@ class ResidentStepOn final : public ResidentStep {
   double depth_unit_m_;
   mutable E ex_;
   int n_ = 0, c_ = 0, cur_ = 0;
-  int uploaded_view_ = -1;
+  std::vector<std::unique_ptr<ViewImages>> views_;  // by the trainer's epoch index
   Buffer<float> surfels_[2];
   Buffer<double> moments_[2][kResidentGroups][2];
   Buffer<float> grads_, refine_grads_;
@@ -569,9 +582,8 @@ class ResidentStepOn final : public ResidentStep {
   Buffer<long long> positions_;
   Buffer<signed char> choice_;
   Buffer<char> reached_;
-  Buffer<float> target_, mask_, mono_, dR_, dV_, features_, depth_, alpha_, normal_, distortion_, corrected_,
-      g_features_, og_depth_, og_alpha_, og_normal_, og_dist_, g_alt_, surface_alt_, tmp1_, tmp2_, tmp3_,
-      tmp_logits_;
+  Buffer<float> dR_, dV_, features_, depth_, alpha_, normal_, distortion_, corrected_, g_features_, og_depth_,
+      og_alpha_, og_normal_, og_dist_, g_alt_, surface_alt_, tmp1_, tmp2_, tmp3_, tmp_logits_;
   typename E::RasterState state_;
   splat::SatelliteViewOn<E> view_;
 };

@@ -93,6 +93,10 @@ class CudaResidentStep final : public ResidentStep {
     Select();
     step_.ResetStats();
   }
+  void ForgetViews() override {
+    Select();
+    step_.ForgetViews();
+  }
 
  private:
   void Select() const { splat::cuda_detail::SelectDevice(device_); }

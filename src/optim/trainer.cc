@@ -311,6 +311,7 @@ void Trainer::SetExtraViews(std::vector<FixedRadiometryView> extra, double origi
   original_weight_ = original_weight;
   order_.clear();
   order_pos_ = 0;
+  if (resident_ != nullptr) resident_->ForgetViews();
   CheckDeviceMemory();
 }
 

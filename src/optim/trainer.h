@@ -212,12 +212,12 @@ splat::ImageFormationOptions ImageFormationOptionsOf(const OptimiseOptions& opti
 // main and sun renders' states together plus the larger of their backwards (splat::PlanRenderMemory), at the
 // surfel count densification may reach (max_growth x the initial count) and kPlannedEntriesPerSurfel, over
 // every view (training, pseudo, and the multi-scale refinement's novel view); plus the resident step's buffers
-// (ResidentSurfelBytes, kResidentFloatsPerPixel per pixel of the largest view and the refinement render's state),
-// as a device backend runs the step resident (compute/resident.h).
-// Floats per main-view pixel the resident step keeps besides its renders' states, plus the surfels' channels:
-// the target, mask and mono depth (5), the image formation's planes and their gradients (about 25: A, S's
-// share, q, D_sun, V, R, the gradients of R, V, A, alpha), the geometry terms' output gradients and scratch (13)
-// and the losses' scratch (the SSIM filters' moments and their gradients, 20). Ours, counted from the buffers.
+// (ResidentSurfelBytes, every view's target, mask and mono depth, kResidentFloatsPerPixel per pixel of the largest
+// view and the refinement render's state), as a device backend runs the step resident (compute/resident.h).
+// Floats per main-view pixel the resident step keeps besides its renders' states and the views' images, plus the
+// surfels' channels: the image formation's planes and their gradients (about 25: A, S's share, q, D_sun, V, R, the
+// gradients of R, V, A, alpha), the geometry terms' output gradients and scratch (13) and the losses' scratch (the
+// SSIM filters' moments and their gradients, 20), with room. Ours, counted from the buffers.
 inline constexpr int kResidentFloatsPerPixel = 64;
 struct DeviceMemoryPlan {
   std::size_t bytes = 0;

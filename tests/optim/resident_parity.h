@@ -12,6 +12,7 @@
 #include <functional>
 #include <memory>
 #include <utility>
+#include <vector>
 
 #include "optim/patch_scene.h"
 #include "optim/resident_step.h"
@@ -135,6 +136,24 @@ inline void ExpectARunWithDensificationFollowsTheCpus(const ResidentFactory& mak
   EXPECT_EQ(a.features, b.features);
   // Both go on alike: the resident trainer's next step is the resumed CPU trainer's.
   ExpectSameStep(resident.Step(), resumed.Step(), tol.step_losses);
+}
+
+// Extra views with fixed radiometry (the refine stage's pseudo views), replaced between two runs of steps: the
+// resident step renders each step against the view the trainer holds now.
+inline void ExpectExtraViewsAreTheCpus(const ResidentFactory& make, const ResidentTolerance& tol) {
+  const OptimiseOptions o = FastOptions();
+  auto [cpu, resident] = MakeTrainers(o, make);
+  const std::vector<TrainingView> views = Views(Patch(true, 1));
+  for (int round = 0; round < 2; ++round) {
+    SCOPED_TRACE(round);
+    FixedRadiometryView extra;
+    extra.view = views[std::size_t(round)];
+    extra.view.target = views[std::size_t(3 - round)].target;  // another image under the same camera
+    extra.radiometry.ambient = Eigen::Vector3d::Constant(0.3 + 0.1 * round);
+    cpu.SetExtraViews({extra}, 1.0);
+    resident.SetExtraViews({extra}, 1.0);
+    for (int it = 0; it < 5; ++it) ExpectSameStep(resident.Step(), cpu.Step(), tol.step_losses);
+  }
 }
 
 }  // namespace satsplat::optim::testing

@@ -30,6 +30,10 @@ TEST(ResidentStepCuda, TheOtherBranchesAreTheCpus) {
   if (!splat::CudaDeviceAvailable()) GTEST_SKIP() << "no CUDA device";
   testing::ExpectTheOtherBranchesAreTheCpus(OnDevice, kDevice);
 }
+TEST(ResidentStepCuda, ExtraViewsAreTheCpus) {
+  if (!splat::CudaDeviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  testing::ExpectExtraViewsAreTheCpus(OnDevice, kDevice);
+}
 TEST(ResidentStepCuda, ARunWithDensificationFollowsTheCpus) {
   if (!splat::CudaDeviceAvailable()) GTEST_SKIP() << "no CUDA device";
   testing::ExpectARunWithDensificationFollowsTheCpus(OnDevice, kDevice);

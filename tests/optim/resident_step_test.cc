@@ -28,6 +28,7 @@ std::unique_ptr<ResidentStep> OnHost(const OptimiseOptions& o, double depth_unit
 
 TEST(ResidentStep, TheFirstStepsAreTheCpus) { testing::ExpectTheFirstStepsAreTheCpus(OnHost, {}); }
 TEST(ResidentStep, TheOtherBranchesAreTheCpus) { testing::ExpectTheOtherBranchesAreTheCpus(OnHost, {}); }
+TEST(ResidentStep, ExtraViewsAreTheCpus) { testing::ExpectExtraViewsAreTheCpus(OnHost, {}); }
 TEST(ResidentStep, ARunWithDensificationFollowsTheCpus) {
   testing::ExpectARunWithDensificationFollowsTheCpus(OnHost, {});
 }
