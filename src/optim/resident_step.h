@@ -45,7 +45,9 @@ inline constexpr int kResidentGroups = 9;
 // Device bytes a ResidentStepOn holds for `surfels` surfels of `channels` feature channels, besides its renders'
 // (splat::PlanRenderMemory) and its views' images: the surfels twice (a densification writes the next array
 // beside the current one), the step's and L_refine's gradients, the nine groups' m and v in double twice, the
-// statistics (interval and view) and densification's plan (choice, flags, positions, sources) and reached flags.
+// statistics (interval and view), densification's plan (choice, flags, positions, sources), the reached flags,
+// the entropy's gradient and a double per surfel of sums; and the CUDA executor's backward scratch (a gradient,
+// dL/dx0 and the entry count per surfel).
 inline std::size_t ResidentSurfelBytes(long long surfels, int channels) {
   const std::size_t n = std::size_t(surfels), params = std::size_t(10 + channels);
   const std::size_t moment_values = params + 10;  // the five main groups' values, then the four refine groups'
@@ -53,7 +55,9 @@ inline std::size_t ResidentSurfelBytes(long long surfels, int channels) {
               + 2 * params * sizeof(float)        // the step's and L_refine's gradients
               + 2 * 2 * moment_values * sizeof(double)  // m and v, current and next
               + 2 * (sizeof(double) + sizeof(int))      // statistics: the interval's and the view's
-              + 1 + 3 * sizeof(int) + 3 * sizeof(long long) + 2 * sizeof(int) + 1);  // plan, reached
+              + 1 + 3 * sizeof(int) + 3 * sizeof(long long) + 2 * sizeof(int) + 1  // plan, reached
+              + sizeof(float) + sizeof(double)                                     // entropy gradient, sums
+              + (params + 2) * sizeof(float) + sizeof(int));  // the executor's backward scratch
 }
 
 // What the trainer decides for the training view's part of one step.

@@ -55,6 +55,13 @@ class CudaResidentStep final : public ResidentStep {
  public:
   CudaResidentStep(int device, const OptimiseOptions& options, double depth_unit_m)
       : device_(device), step_("cuda:" + std::to_string(device), options, depth_unit_m) {}
+  // The buffers go back to their own device (the rasterizer's block cache files them under the current one).
+  ~CudaResidentStep() override {
+    try {
+      Select();
+    } catch (...) {  // a destructor does not throw; the device's failure surfaced on the calls before
+    }
+  }
   std::string name() const override { return step_.name(); }
   void Load(const splat::Surfels<float>& s, const std::array<const AdamGroup*, kResidentGroups>& g) override {
     Select();

@@ -214,11 +214,13 @@ splat::ImageFormationOptions ImageFormationOptionsOf(const OptimiseOptions& opti
 // every view (training, pseudo, and the multi-scale refinement's novel view); plus the resident step's buffers
 // (ResidentSurfelBytes, every view's target, mask and mono depth, kResidentFloatsPerPixel per pixel of the largest
 // view and the refinement render's state), as a device backend runs the step resident (compute/resident.h).
-// Floats per main-view pixel the resident step keeps besides its renders' states and the views' images, plus the
-// surfels' channels: the image formation's planes and their gradients (about 25: A, S's share, q, D_sun, V, R, the
-// gradients of R, V, A, alpha), the geometry terms' output gradients and scratch (13) and the losses' scratch (the
-// SSIM filters' moments and their gradients, 20), with room. Ours, counted from the buffers.
-inline constexpr int kResidentFloatsPerPixel = 64;
+// Floats (4-byte values) per main-view pixel the resident step and its device cores hold besides the renders'
+// states and the views' images, plus the surfels' channels: the image formation's planes and their gradients
+// (about 25: A, S's share, q, D_sun, V, R, the gradients of R, V, A, alpha), the geometry terms' output gradients
+// and scratch (13), the losses' scratch (the SSIM filters' moments and their gradients, 20), the shading
+// backward's copies of its inputs (16) and its deterministic scatter's entries (16), the rasterizer backward's
+// copies of the output gradients (6 besides the channels), with room. Ours, counted from the buffers.
+inline constexpr int kResidentFloatsPerPixel = 104;
 struct DeviceMemoryPlan {
   std::size_t bytes = 0;
   int surfels = 0;                      // the count planned for

@@ -18,12 +18,28 @@ inline void CheckCuda(cudaError_t err, const char* who, const char* what) {
   }
 }
 
+void ReleaseCachedBlocks();  // rasterizer_cuda_kernels.h
+
+// `bytes` of device memory on the current device; when the device is out of memory, the rasterizer's cached
+// blocks are freed and the allocation tried once more (the cache keeps blocks of earlier, larger renders).
+inline void* DeviceMalloc(std::size_t bytes, const char* who) {
+  void* ptr = nullptr;
+  cudaError_t err = cudaMalloc(&ptr, bytes);
+  if (err == cudaErrorMemoryAllocation) {
+    cudaGetLastError();  // clear it
+    ReleaseCachedBlocks();
+    err = cudaMalloc(&ptr, bytes);
+  }
+  CheckCuda(err, who, "cudaMalloc");
+  return ptr;
+}
+
 // `count` T on the current device (none for 0), freed with the object; `who` names the caller in errors.
 template <typename T>
 class DeviceArray {
  public:
   DeviceArray(std::size_t count, const char* who) : count_(count), who_(who) {
-    if (count > 0) CheckCuda(cudaMalloc(&ptr_, count * sizeof(T)), who_, "cudaMalloc");
+    if (count > 0) ptr_ = static_cast<T*>(DeviceMalloc(count * sizeof(T), who_));
   }
   // A device copy of `count` values in host or device memory (none when `host` is null).
   DeviceArray(const T* host, std::size_t count, const char* who) : DeviceArray(host != nullptr ? count : 0, who) {

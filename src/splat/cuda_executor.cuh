@@ -33,7 +33,7 @@ class Growing {
       if (ptr_ != nullptr) cudaFree(ptr_);
       ptr_ = nullptr;
       size_ = 0;
-      CheckCuda(cudaMalloc(&ptr_, count * sizeof(T)), kExecutorWho, "cudaMalloc");
+      ptr_ = static_cast<T*>(DeviceMalloc(count * sizeof(T), kExecutorWho));
       size_ = count;
     }
     return ptr_;

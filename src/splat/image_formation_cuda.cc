@@ -86,7 +86,13 @@ CudaSatelliteView::CudaSatelliteView(int device) : impl_(std::make_unique<Impl>(
   impl_->device = device;
 }
 
-CudaSatelliteView::~CudaSatelliteView() = default;
+CudaSatelliteView::~CudaSatelliteView() {
+  // The buffers go back to their own device (the rasterizer's block cache files them under the current one).
+  try {
+    if (impl_ != nullptr) cuda_detail::SelectDevice(impl_->device);
+  } catch (...) {  // a destructor does not throw; the device's failure surfaced on the calls before
+  }
+}
 
 SatelliteView<float> CudaSatelliteView::Render(const Surfels<float>& surfels, const AffineCamera& main,
                                                const AffineCamera& sun, const Radiometry& radiometry,

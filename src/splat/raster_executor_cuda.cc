@@ -1,9 +1,12 @@
 // The host side of the CUDA executor of image_formation_kernels.h (raster_executor_cuda.h).
 #include "splat/raster_executor_cuda.h"
 
+#include <climits>
 #include <stdexcept>
+#include <string>
 
 #include "splat/raster_host.h"
+#include "splat/rasterizer_cuda.h"
 #include "splat/shading_cuda_kernels.h"
 
 namespace satsplat::splat::cuda_detail {
@@ -11,6 +14,12 @@ namespace satsplat::splat::cuda_detail {
 void CudaRasterExecutor::Render(const SurfelArrays& surfels, const AffineCamera& camera,
                                 const RenderOptions& options, const ImagePointers<float>& out,
                                 RasterState* state) {
+  // The kernels index the arrays with int (4 i for the quaternions, C i for the features): RenderCuda's check.
+  if (surfels.count > kMaxCudaSurfels || (surfels.channels > 0 && surfels.count > INT_MAX / surfels.channels)) {
+    throw std::invalid_argument("splat CUDA executor: " + std::to_string(surfels.count) +
+                                " surfels are more than the device rasterizer indexes (" +
+                                std::to_string(kMaxCudaSurfels) + ")");
+  }
   const OutputRequest request = raster_host::OutputRequestOf(options);
   Forward(surfels, MakePairCamera<float>(camera, options.depth_measure), camera.width, camera.height, request, out,
           state);

@@ -85,7 +85,7 @@ T* CudaBuffer<T>::Get(std::size_t count) {
     if (ptr_ != nullptr) cudaFree(ptr_);
     ptr_ = nullptr;
     size_ = 0;
-    Check(cudaMalloc(&ptr_, count * sizeof(T)), "cudaMalloc");
+    ptr_ = static_cast<T*>(DeviceMalloc(count * sizeof(T), kWho));
     size_ = count;
   }
   return ptr_;

@@ -11,8 +11,9 @@
 
 namespace satsplat::splat::raster_host {
 
-// Surfels per block of the backward's dL/db sum (blocks summed in order: deterministic on any thread count, and
-// the same double sums on either backend).
+// Surfels per block of the backward's dL/db sum (blocks summed in order: deterministic on any thread count; the
+// CPU and the CUDA backend's host loop add each block in index order, the CUDA executor's BackwardSumsOnDevice as
+// a fixed tree: the same on every run, the CPU's to rounding).
 inline constexpr int kSumBlock = 4096;
 
 // The outputs `o` requests, as the device rasterizer's flags.

@@ -107,8 +107,6 @@ class BlockPool {
     const std::lock_guard<std::mutex> lock(mutex_);
     return cached_bytes_[device];
   }
-
- private:
   static int CurrentDevice() {
     int device = 0;
     Check(cudaGetDevice(&device), "cudaGetDevice");
@@ -120,6 +118,8 @@ class BlockPool {
     cached_[device].clear();
     cached_bytes_[device] = 0;
   }
+
+ private:
   std::mutex mutex_;
   std::map<int, std::multimap<std::size_t, void*>> cached_;
   std::map<int, std::size_t> cached_bytes_;
@@ -252,6 +252,8 @@ int DeviceCount() {
 }
 
 void SelectDevice(int device) { Check(cudaSetDevice(device), "cudaSetDevice"); }
+
+void ReleaseCachedBlocks() { BlockPool::Get().Release(BlockPool::CurrentDevice()); }
 
 std::size_t FreeDeviceBytes() {
   std::size_t free_bytes = 0, total_bytes = 0;

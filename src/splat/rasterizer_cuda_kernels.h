@@ -19,6 +19,9 @@ bool DeviceAvailable();
 int DeviceCount();
 void SelectDevice(int device);
 std::size_t FreeDeviceBytes();
+// Frees the blocks the rasterizer keeps cached on the current device (what an allocation elsewhere that ran out
+// of memory tries before failing: cuda_array.cuh's DeviceMalloc).
+void ReleaseCachedBlocks();
 
 // Device buffers of one render (rasterizer_cuda.cu): the surfels, their projection, the tile lists and the
 // per-pixel state the backward starts from.
