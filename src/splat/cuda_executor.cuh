@@ -2,8 +2,8 @@
 // For CUDA translation units only: the device executor of the kernels written over an executor (optim's
 // loss_kernels.h and densify_kernels.h). Each Launch runs the functor one thread per element; Sum adds per-row
 // block trees on the host in row order (the same value on every run); ExclusiveScan is CUB's; the scratch buffers
-// grow to the largest size asked and are kept across calls. Works on the device current when it runs. (The image
-// formation's executor, which g++ code drives, is raster_executor_cuda.h.)
+// (CudaBuffer) grow to the largest size asked and are kept across calls. Works on the device current when it runs.
+// (The image formation's executor, which g++ code drives, is raster_executor_cuda.h.)
 #include <cuda_runtime.h>
 
 #include <cstddef>
@@ -12,37 +12,12 @@
 #include <vector>
 
 #include "splat/cuda_array.cuh"
+#include "splat/raster_executor_cuda_kernels.h"
 
 namespace satsplat::splat::cuda_detail {
 
 inline constexpr const char* kExecutorWho = "CUDA executor";
 inline constexpr int kExecutorThreads = 256;  // per block of the element kernels and of the row sums
-
-// A device buffer that grows to the largest size asked of it.
-template <typename T>
-class Growing {
- public:
-  Growing() = default;
-  ~Growing() {
-    if (ptr_ != nullptr) cudaFree(ptr_);
-  }
-  Growing(const Growing&) = delete;
-  Growing& operator=(const Growing&) = delete;
-  T* Get(std::size_t count) {
-    if (count > size_) {
-      if (ptr_ != nullptr) cudaFree(ptr_);
-      ptr_ = nullptr;
-      size_ = 0;
-      ptr_ = static_cast<T*>(DeviceMalloc(count * sizeof(T), kExecutorWho));
-      size_ = count;
-    }
-    return ptr_;
-  }
-
- private:
-  T* ptr_ = nullptr;
-  std::size_t size_ = 0;
-};
 
 template <class F>
 __global__ void ForEachKernel(long long n, F f) {
@@ -123,9 +98,9 @@ class DeviceExecutor {
  private:
   static void Check(cudaError_t err, const char* what) { CheckCuda(err, kExecutorWho, what); }
 
-  Growing<double> values_, row_sums_;
-  Growing<float> planes_, grads_, filter_;
-  Growing<unsigned char> scan_temp_;
+  CudaBuffer<double> values_, row_sums_;
+  CudaBuffer<float> planes_, grads_, filter_;
+  CudaBuffer<unsigned char> scan_temp_;
   std::vector<double> host_row_sums_;
 };
 
