@@ -35,13 +35,12 @@ struct DsmFacts {
 
 DsmFacts ReadDsmFacts(const fs::path& path) {
   io::RasterFile f(path);
+  const int epsg = io::ElevationUtmEpsg(f);  // a WGS 84 UTM zone and ellipsoidal heights, or FileError
   const auto g = f.georeference();
-  if (!g) FailFile(path.string(), "has no georeferencing");
-  if (!IsUtm(g->epsg)) FailFile(path.string(), "is in EPSG:{}; the DSM must be in a UTM zone", g->epsg);
   const auto& gt = g->geotransform;
   if (gt[2] != 0 || gt[4] != 0 || gt[1] <= 0 || gt[5] >= 0) FailFile(path.string(), "is not a north-up grid");
   DsmFacts d;
-  d.epsg = g->epsg;
+  d.epsg = epsg;
   d.extent = {gt[0], gt[3] + gt[5] * f.height(), gt[0] + gt[1] * f.width(), gt[3]};
   // Heights from the DSM, row by row (a city DSM need not fit in memory).
   const auto nodata = f.nodata();

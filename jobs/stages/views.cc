@@ -114,14 +114,9 @@ void ViewsStage::Ready(JobContext& ctx) {
   }
   const fs::path dsm_path = ctx.init_dsm;
   io::RasterFile dsm_file(dsm_path);
+  const int epsg = io::ElevationUtmEpsg(dsm_file);  // a WGS 84 UTM zone and ellipsoidal heights, or FileError
   const auto georef = dsm_file.georeference();
-  if (!georef) FailFile(dsm_path.string(), "has no georeferencing");
-  const int epsg = georef->epsg;
   const std::optional<geo::UtmZone> utm = geo::UtmZoneOfEpsg(epsg);
-  if (!utm) {
-    FailFile(dsm_path.string(), "is in EPSG:{}; the initial DSM must be in a UTM zone (EPSG 326zz or 327zz)",
-             epsg);
-  }
   if (ctx.options.tile_epsg != 0 && ctx.options.tile_epsg != epsg) {
     FailFile(dsm_path.string(), "is in EPSG:{}; the tile is given in EPSG:{}", epsg, ctx.options.tile_epsg);
   }

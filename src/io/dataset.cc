@@ -7,6 +7,7 @@
 #include <regex>
 #include <sstream>
 
+#include "geo/sun.h"
 #include "geo/wgs84.h"
 #include "io/dimap.h"
 #include "io/raster.h"
@@ -44,6 +45,9 @@ const SatImage& Dataset::Find(const std::string& name) const {
 
 namespace {
 
+// The files of a GeoTIFF + RPC folder that are images (GDAL opens each; NITF carries its RPC in the RPC00B TRE).
+const std::initializer_list<const char*> kImageExtensions = {".tif", ".tiff", ".jp2", ".ntf", ".nitf"};
+
 bool HasExtension(const fs::path& p, std::initializer_list<const char*> exts) {
   std::string e = p.extension().string();
   std::transform(e.begin(), e.end(), e.begin(), [](unsigned char c) { return char(std::tolower(c)); });
@@ -57,13 +61,19 @@ std::optional<double> ParseDouble(const std::string& s) {
   return v;
 }
 
-// Metadata keys that carry sun angles and acquisition time in GeoTIFFs (satsplat's own, DigitalGlobe IMD
-// through GDAL, NITF).
-const char* const kSunAzimuthKeys[] = {"SUN_AZIMUTH", "MEANSUNAZ", "IMAGE_1.meanSunAz", "NITF_CSEXRA_SUN_AZIMUTH"};
-const char* const kSunElevationKeys[] = {"SUN_ELEVATION", "MEANSUNEL", "IMAGE_1.meanSunEl",
-                                         "NITF_CSEXRA_SUN_ELEVATION"};
-const char* const kTimeKeys[] = {"ACQUISITION_TIME", "ACQUISITION_DATETIME", "IMAGE_1.firstLineTime",
-                                 "NITF_IDATIM", "TIFFTAG_DATETIME"};
+// Metadata keys that carry sun angles and acquisition time in GeoTIFFs and NITF files, in the order they are
+// tried: satsplat's own, DigitalGlobe / Maxar IMD through GDAL (the .IMD's IMAGE_1 group, or the .XML's IMAGE
+// element when only the XML ships), NITF's CSEXRA and USE00A TREs, and the time GDAL's vendor readers put in the
+// IMAGERY domain (seconds only; last). TIFFTAG_DATETIME is not among them: it is the file's creation time, often
+// local, and a crop or conversion copies it.
+const char* const kSunAzimuthKeys[] = {
+    "SUN_AZIMUTH",       "MEANSUNAZ", "IMAGE_1.meanSunAz", "IMAGE.MEANSUNAZ", "NITF_CSEXRA_SUN_AZIMUTH",
+    "NITF_USE00A_SUN_AZ"};
+const char* const kSunElevationKeys[] = {
+    "SUN_ELEVATION",     "MEANSUNEL", "IMAGE_1.meanSunEl", "IMAGE.MEANSUNEL", "NITF_CSEXRA_SUN_ELEVATION",
+    "NITF_USE00A_SUN_EL"};
+const char* const kTimeKeys[] = {"ACQUISITION_TIME",    "ACQUISITION_DATETIME", "IMAGE_1.firstLineTime",
+                                 "IMAGE.FIRSTLINETIME", "NITF_IDATIM",          "ACQUISITIONDATETIME"};
 
 template <std::size_t N>
 std::optional<std::string> FirstOf(const std::map<std::string, std::string>& md, const char* const (&keys)[N]) {
@@ -95,7 +105,9 @@ SatImage ReadGeoTiffImage(const fs::path& path) {
   f.CheckReadable();
   (void)f.VisibleBands();  // an ambiguous band layout fails here, naming the file, not in a later stage
   auto md = f.Metadata();
-  for (const auto& [k, v] : f.Metadata("IMD")) md.emplace(k, v);
+  for (const char* domain : {"IMD", "IMAGERY"}) {
+    for (const auto& [k, v] : f.Metadata(domain)) md.emplace(k, v);
+  }
   if (auto s = FirstOf(md, kSunAzimuthKeys)) {
     img.sun_azimuth_deg = ParseDouble(*s);
     if (!img.sun_azimuth_deg) FailFile(path.string(), "sun azimuth metadata is not a number: '{}'", *s);
@@ -115,6 +127,18 @@ SatImage ReadGeoTiffImage(const fs::path& path) {
   return img;
 }
 
+// One part file of a tiled product (a DIMAP or .TIL tile): its first and last blocks read, so that an
+// interrupted download of one tile of many fails when the dataset is read, naming the tile and its product,
+// not hours later in the tile job whose window covers it.
+void CheckTileReadable(const fs::path& product, const fs::path& tile) {
+  try {
+    RasterFile(tile).CheckReadable();
+  } catch (const FileError& e) {
+    FailFile(product.string(), "its tile {} cannot be read (a truncated download?): {}", tile.filename().string(),
+             e.problem());
+  }
+}
+
 // One DIMAP v2 product (io/dimap.h): the mosaic of its tiles as GDAL's DIMAP driver opens it, its RPC, the scene
 // centre's time and sun. Every tile and the RPC document must exist.
 SatImage ReadDimapImage(const fs::path& path) {
@@ -126,6 +150,7 @@ SatImage ReadDimapImage(const fs::path& path) {
       FailFile(path.string(), "names the image tile {} which does not exist (an incomplete delivery?)",
                f.string());
     }
+    CheckTileReadable(path, f);
   }
   if (d.rpc_file.empty()) {
     FailFile(path.string(),
@@ -270,6 +295,26 @@ void CheckImageMetadata(const SatImage& im) {
     FailFile(from.string(), "gives {} a sun elevation of {} deg, outside [-90, 90]", im.name,
              *im.sun_elevation_deg);
   }
+  // A sun at or below the horizon is no daylight image's: a wrong angle, or a time that is local or a file's
+  // creation time. It would fail later in the sun camera (shadows) or rank the stereo pairs by a wrong date.
+  if (im.sun_elevation_deg && *im.sun_elevation_deg <= 0.0) {
+    FailFile(from.string(),
+             "gives {} a sun elevation of {} deg, at or below the horizon: no daylight image's (correct it in "
+             "the dataset's {})",
+             im.name, *im.sun_elevation_deg, kMetadataSidecarName);
+  }
+  if (!im.sun_elevation_deg && im.acquisition_time) {
+    const geo::SolarPosition sun =
+        geo::ComputeSolarPosition(*im.acquisition_time, im.rpc.lon_offset, im.rpc.lat_offset);
+    if (sun.elevation_deg <= 0.0) {
+      FailFile(from.string(),
+               "gives {} the acquisition time {}, when the sun is {:.1f} deg below the horizon at the image's "
+               "centre ({:.4f}, {:.4f}): not the UTC time of a daylight image (a local time?); correct it in the "
+               "dataset's {}",
+               im.name, im.acquisition_time->Iso8601(), -sun.elevation_deg, im.rpc.lat_offset, im.rpc.lon_offset,
+               kMetadataSidecarName);
+    }
+  }
   for (const auto& h : {im.min_alt_m, im.max_alt_m}) {
     if (h && !geo::PlausibleHeight(*h)) {
       FailFile(from.string(), "gives {} an altitude bound of {} m, outside the plausible range [{}, {}] m",
@@ -334,7 +379,7 @@ Dataset ReadDataset(const fs::path& dir) {
   std::vector<fs::path> jsons, tifs;
   for (const auto& f : files) {
     if (HasExtension(f, {".json"})) jsons.push_back(f);
-    if (HasExtension(f, {".tif", ".tiff", ".jp2"})) tifs.push_back(f);
+    if (HasExtension(f, kImageExtensions)) tifs.push_back(f);
   }
   // Sat-NeRF JSONs are recognised by their "rpc" field; other JSON files (reports) are ignored, unless they look
   // like a member of the dataset: train.txt or test.txt names them, or an image of their name lies beside them.
@@ -441,6 +486,7 @@ Dataset ReadDataset(const fs::path& dir) {
           FailFile(til.string(), "names the tile {} which does not exist (an incomplete delivery?)",
                    tile.string());
         }
+        CheckTileReadable(til, tile);
         images.erase(std::remove_if(images.begin(), images.end(),
                                     [&](const fs::path& p) { return fs::equivalent(p, tile, ec); }),
                      images.end());
@@ -455,8 +501,8 @@ Dataset ReadDataset(const fs::path& dir) {
   if (fs::exists(dir / "test.txt")) ds.test = ReadNameList(dir / "test.txt");
   if (ds.images.empty()) {
     FailFile(dir.string(),
-             "holds no satellite images (expected *_RGB.tif, *.tif or *.jp2 with RPCs, Sat-NeRF *.json, or DIMAP "
-             "DIM_*.XML)");
+             "holds no satellite images (expected *_RGB.tif, *.tif, *.jp2 or *.ntf with RPCs, Sat-NeRF *.json, or "
+             "DIMAP DIM_*.XML)");
   }
   if (ds.layout == DatasetLayout::kDfc2019 || ds.layout == DatasetLayout::kSatNerf) {
     const std::string prefix = ds.images.front().name;

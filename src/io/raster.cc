@@ -10,6 +10,7 @@
 #include <mutex>
 #include <utility>
 
+#include "geo/frame.h"
 #include "io/dimap.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
@@ -159,6 +160,60 @@ std::optional<GeoReference> RasterFile::georeference() const {
     if (const char* code = copy.GetAuthorityCode(nullptr)) g.epsg = std::atoi(code);
   }
   return g;
+}
+
+CrsParts RasterFile::crs_parts() const {
+  CrsParts p;
+  const OGRSpatialReference* srs = ds_->GetSpatialRef();
+  if (!srs) return p;
+  if (const char* name = srs->GetName()) p.name = name;
+  OGRSpatialReference horizontal(*srs);
+  if (srs->IsCompound()) {
+    if (const char* v = srs->GetAttrValue("VERT_CS")) p.vertical_crs = v;
+    if (p.vertical_crs.empty()) p.vertical_crs = "a vertical CRS";
+    if (const char* code = srs->GetAuthorityCode("VERT_CS")) p.vertical_epsg = std::atoi(code);
+    p.vertical_unit_m = srs->GetTargetLinearUnits("VERT_CS");
+    horizontal.StripVertical();
+  }
+  horizontal.AutoIdentifyEPSG();
+  if (const char* code = horizontal.GetAuthorityCode(nullptr)) p.horizontal_epsg = std::atoi(code);
+  int north = 0;
+  if (const int zone = horizontal.GetUTMZone(&north); zone > 0) p.utm_zone = north ? zone : -zone;
+  return p;
+}
+
+int ElevationUtmEpsg(const RasterFile& file) {
+  const std::string name = file.path().string();
+  const std::optional<GeoReference> georef = file.georeference();
+  if (!georef) FailFile(name, "has no georeferencing (a DSM needs a north-up grid in a WGS 84 UTM zone)");
+  const CrsParts g = file.crs_parts();
+  const auto code = [](int epsg) { return epsg > 0 ? fmt::format("EPSG:{}", epsg) : std::string("no EPSG code"); };
+  const std::string crs = g.name.empty() ? code(georef->epsg) : fmt::format("{} ({})", g.name, code(georef->epsg));
+  const int zone = std::abs(g.utm_zone);
+  const int wgs84_epsg = zone > 0 ? (g.utm_zone > 0 ? 32600 : 32700) + zone : 0;
+  if (!g.vertical_crs.empty()) {
+    const std::string units =
+        std::abs(g.vertical_unit_m - 1.0) > 1e-9 ? fmt::format(" in units of {:.7g} m", g.vertical_unit_m) : "";
+    FailFile(name,
+             "has heights in {} ({}{}), a compound CRS; satsplat needs heights in metres above the WGS 84 "
+             "ellipsoid (the RPCs' heights; a geoid is tens of metres from it): convert them with the geoid model "
+             "(e.g. gdalwarp -vshift -t_srs {} with PROJ's geoid grids), or, if they are ellipsoidal metres "
+             "already, set the plain UTM CRS (gdal_edit.py -a_srs {})",
+             g.vertical_crs, code(g.vertical_epsg), units, wgs84_epsg > 0 ? code(wgs84_epsg) : "EPSG:326zz",
+             wgs84_epsg > 0 ? code(wgs84_epsg) : "EPSG:326zz");
+  }
+  if (geo::UtmZoneOfEpsg(g.horizontal_epsg)) return g.horizontal_epsg;
+  if (zone > 0) {
+    FailFile(
+        name,
+        "is in {}, a UTM zone on another datum than WGS 84 (the RPCs' datum; up to metres apart): reproject it "
+        "(gdalwarp -t_srs EPSG:{} IN OUT)",
+        crs, wgs84_epsg);
+  }
+  FailFile(name,
+           "is in {}; a DSM must be in a WGS 84 UTM zone (EPSG 326zz north, 327zz south): reproject it "
+           "(gdalwarp -t_srs EPSG:326zz IN OUT, zz the zone of the area)",
+           crs);
 }
 
 std::map<std::string, std::string> RasterFile::Metadata(const std::string& domain) const {

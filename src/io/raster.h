@@ -40,8 +40,18 @@ struct Image {
 // Georeferencing of a north-up raster: GDAL geotransform (x0, dx, 0, y0, 0, dy) and the CRS as EPSG code or WKT.
 struct GeoReference {
   std::array<double, 6> geotransform{0, 1, 0, 0, 0, 1};
-  int epsg = 0;     // 0 when only wkt is known
+  int epsg = 0;     // 0 when only wkt is known (or the CRS is compound: CrsParts::horizontal_epsg)
   std::string wkt;  // empty when only epsg is known
+};
+
+// The parts of a raster's CRS that the checks of an elevation raster read (RasterFile::crs_parts).
+struct CrsParts {
+  std::string name;            // e.g. "NAD83 / UTM zone 17N"
+  int horizontal_epsg = 0;     // the EPSG code of the horizontal part (the CRS itself when it is not compound)
+  int utm_zone = 0;            // the UTM zone of its projection on any datum: > 0 north, < 0 south, 0 not UTM
+  std::string vertical_crs;    // the vertical part of a compound CRS (e.g. "EGM96 height"); empty when none
+  int vertical_epsg = 0;       // its EPSG code, 0 when it has none
+  double vertical_unit_m = 1;  // metres per unit of the vertical part
 };
 
 // The largest window side CheckReadable reads at each end of a band (a block of a tiled GeoTIFF is 256-512 px;
@@ -72,6 +82,8 @@ class RasterFile {
   int bits_per_sample() const;
   std::optional<double> nodata() const;  // of band 1
   std::optional<GeoReference> georeference() const;
+  // The parts of its CRS (empty when it has none).
+  CrsParts crs_parts() const;
 
   // Metadata of a domain ("" = default, "RPC", ...), as key -> value.
   std::map<std::string, std::string> Metadata(const std::string& domain = "") const;
@@ -97,6 +109,13 @@ class RasterFile {
   // VisibleBands' answer, found once (a DIMAP product's document is parsed for it).
   mutable std::optional<std::vector<int>> visible_bands_;
 };
+
+// The EPSG code (326zz / 327zz) of the WGS 84 UTM zone an elevation raster is gridded in, where its values are to
+// be heights in metres above the WGS 84 ellipsoid, the RPCs' heights (an initial or planning DSM). FileError
+// naming the file, with how to convert it, when it has no georeferencing, is not in a UTM zone, is in a UTM zone
+// on another datum (NAD83, ETRS89, ...: metres off horizontally), or has a compound CRS's vertical part (a
+// geoid such as EGM96 or NAVD88 is tens of metres from the ellipsoid; feet are not metres).
+int ElevationUtmEpsg(const RasterFile& file);
 
 // Quantile of a window's values taken as its white when the image has more than 8 bits per sample (the brightest
 // 0.1 % saturate): pan-sharpened or raw DNs have no fixed white.

@@ -43,15 +43,11 @@ DsmGrid ReadDsmInTileFrame(const fs::path& path, const geo::TileFrame& frame,
                            const std::optional<Eigen::AlignedBox2d>& box) {
   const std::string name = path.string();
   const io::RasterFile file(path);
+  const int epsg = io::ElevationUtmEpsg(file);  // a WGS 84 UTM zone and ellipsoidal heights, or FileError
   const std::optional<io::GeoReference> geo = file.georeference();
-  if (!geo) FailFile(name, "DSM has no georeference");
   const int frame_epsg = frame.zone().Epsg();
-  if (geo->epsg != frame_epsg) {
-    if (geo->epsg == 0) {
-      FailFile(name, "DSM CRS has no EPSG code, expected EPSG:{} (the tile frame's UTM zone {})", frame_epsg,
-               frame.zone().Name());
-    }
-    FailFile(name, "DSM CRS is EPSG:{}, expected EPSG:{} (the tile frame's UTM zone {})", geo->epsg, frame_epsg,
+  if (epsg != frame_epsg) {
+    FailFile(name, "DSM CRS is EPSG:{}, expected EPSG:{} (the tile frame's UTM zone {})", epsg, frame_epsg,
              frame.zone().Name());
   }
   const auto& gt = geo->geotransform;

@@ -68,13 +68,16 @@ std::optional<UtcTime> ParseUtcTime(const std::string& text) {
   int consumed = 0;
   if (text.size() == 14 && text.find_first_not_of("0123456789") == std::string::npos) {
     int sec = 0;
-    if (std::sscanf(text.c_str(), "%4d%2d%2d%2d%2d%2d", &t.year, &t.month, &t.day, &t.hour, &t.minute, &sec) != 6) {
+    if (std::sscanf(text.c_str(), "%4d%2d%2d%2d%2d%2d", &t.year, &t.month, &t.day, &t.hour, &t.minute, &sec) !=
+        6) {
       return std::nullopt;
     }
     t.second = sec;
   } else if (std::sscanf(text.c_str(), "%4d-%2d-%2dT%2d:%2d:%lf%n", &t.year, &t.month, &t.day, &t.hour, &t.minute,
                          &t.second, &consumed) == 6 ||
              std::sscanf(text.c_str(), "%4d:%2d:%2d %2d:%2d:%lf%n", &t.year, &t.month, &t.day, &t.hour, &t.minute,
+                         &t.second, &consumed) == 6 ||
+             std::sscanf(text.c_str(), "%4d-%2d-%2d %2d:%2d:%lf%n", &t.year, &t.month, &t.day, &t.hour, &t.minute,
                          &t.second, &consumed) == 6) {
     const std::string rest = text.substr(static_cast<std::size_t>(consumed));
     if (!(rest.empty() || rest == "Z" || rest == "+00:00")) return std::nullopt;

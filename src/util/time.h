@@ -17,8 +17,9 @@ struct UtcTime {
   static UtcTime FromPosixSeconds(double seconds);
 };
 
-// Parses "YYYYMMDDhhmmss" (Sat-NeRF acquisition_date), ISO 8601 "YYYY-MM-DDThh:mm:ss[.fff][Z]" and the TIFF
-// "YYYY:MM:DD hh:mm:ss". Returns nullopt when the text is none of these or names an impossible date.
+// Parses "YYYYMMDDhhmmss" (Sat-NeRF acquisition_date), ISO 8601 "YYYY-MM-DDThh:mm:ss[.fff][Z]", the TIFF
+// "YYYY:MM:DD hh:mm:ss" and GDAL's IMAGERY "YYYY-MM-DD hh:mm:ss", each as UTC. Returns nullopt when the text is
+// none of these or names an impossible date.
 std::optional<UtcTime> ParseUtcTime(const std::string& text);
 
 }  // namespace satsplat

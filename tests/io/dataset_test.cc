@@ -1,6 +1,7 @@
 #include "io/dataset.h"
 
 #include <fmt/format.h>
+#include <gdal_priv.h>
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -278,7 +279,12 @@ TEST(Dataset, ADigitalGlobeTiledDeliveryIsOneImage) {
   const Image win = RasterFile(im.image_path).ReadWindow(120, 100, 60, 20);
   for (int r = 0; r < 20; ++r)
     for (int c = 0; c < 60; ++c) ASSERT_EQ(win.at(0, r, c), full.at(0, 100 + r, 120 + c));
-  fs::remove(d / (base + "_R1C2.TIF"));
+  // A tile cut short (an interrupted download) fails when the dataset is read, naming the tile and its .TIL,
+  // even where the mosaic's own first and last blocks lie in other tiles.
+  const fs::path second = d / (base + "_R1C2.TIF");
+  fs::resize_file(second, fs::file_size(second) / 2);
+  ExpectDatasetError(d, d / (base + ".TIL"), base + "_R1C2.TIF cannot be read");
+  fs::remove(second);
   ExpectDatasetError(d, d / (base + ".TIL"), "_R1C2.TIF which does not exist");
 }
 
@@ -361,6 +367,97 @@ TEST(DatasetBadInput, ImpossibleSunAnglesNameTheFile) {
   const fs::path d = FreshDir("bad_sun");
   WriteRpcTiff(d / "a.tif", 20, 20, true, {{"SUN_ELEVATION", "999"}, {"SUN_AZIMUTH", "120"}});
   ExpectDatasetError(d, d / "a.tif", "sun elevation of 999 deg, outside [-90, 90]");
+}
+
+// A sun at or below the horizon, given or computed from the time, is no daylight image's: refused naming the
+// file. The fixture's camera looks at Jacksonville (81.66 W), where 09:12 UTC is before dawn (a local time
+// taken as UTC).
+TEST(DatasetBadInput, ASunBelowTheHorizonNamesTheFile) {
+  const fs::path d = FreshDir("night_sun");
+  WriteRpcTiff(d / "a.tif", 20, 20, true, {{"SUN_ELEVATION", "-5"}, {"SUN_AZIMUTH", "120"}});
+  ExpectDatasetError(d, d / "a.tif", "sun elevation of -5 deg, at or below the horizon");
+  WriteRpcTiff(d / "a.tif", 20, 20, true, {{"ACQUISITION_TIME", "2023-11-05T09:12:00Z"}});
+  ExpectDatasetError(d, d / "a.tif", "when the sun is");
+  ExpectDatasetError(d, d / "a.tif", "below the horizon at the image's centre");
+  WriteRpcTiff(d / "a.tif", 20, 20, true, {{"ACQUISITION_TIME", "2023-11-05T16:12:00Z"}});
+  const Dataset ds = ReadDataset(d);
+  ASSERT_TRUE(ds.images[0].acquisition_time);
+  EXPECT_FALSE(ds.images[0].sun_elevation_deg);
+}
+
+// TIFFTAG_DATETIME is the file's creation time (often local; copied by crops and conversions), never the
+// acquisition time.
+TEST(Dataset, TheTiffDateTimeTagIsNotTheAcquisitionTime) {
+  const fs::path d = FreshDir("tiff_datetime");
+  WriteRpcTiff(d / "a.tif", 20, 20, true, {{"TIFFTAG_DATETIME", "2023:11:05 09:12:00"}});
+  ASSERT_EQ(RasterFile(d / "a.tif").Metadata().count("TIFFTAG_DATETIME"), 1u) << "the tag is written";
+  const Dataset ds = ReadDataset(d);
+  ASSERT_EQ(ds.images.size(), 1u);
+  EXPECT_FALSE(ds.images[0].acquisition_time);
+}
+
+// A Maxar / DigitalGlobe image whose delivery ships the .XML and no .IMD: GDAL reads the XML's IMD element into
+// the IMD domain as IMAGE.MEANSUNAZ, ... and its time into IMAGERY.
+TEST(Dataset, MaxarXmlOnlyMetadataGivesSunAndTime) {
+  const fs::path d = FreshDir("maxar_xml");
+  WriteRpcTiff(d / "img_001.tif", 24, 20);
+  WriteTextAtomically(d / "img_001.XML",
+                      "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<isd>\n<IMD>\n<VERSION>AA</VERSION>\n<IMAGE>\n"
+                      "<SATID>WV03</SATID>\n<FIRSTLINETIME>2016-03-14T15:59:26.123456Z</FIRSTLINETIME>\n"
+                      "<MEANSUNAZ>141.2</MEANSUNAZ>\n<MEANSUNEL>52.5</MEANSUNEL>\n</IMAGE>\n</IMD>\n</isd>\n");
+  const Dataset ds = ReadDataset(d);
+  ASSERT_EQ(ds.images.size(), 1u);
+  const SatImage& im = ds.images[0];
+  ASSERT_TRUE(im.sun_azimuth_deg && im.sun_elevation_deg && im.acquisition_time);
+  EXPECT_DOUBLE_EQ(*im.sun_azimuth_deg, 141.2);
+  EXPECT_DOUBLE_EQ(*im.sun_elevation_deg, 52.5);
+  EXPECT_EQ(im.acquisition_time->Iso8601().substr(0, 19), "2016-03-14T15:59:26");
+}
+
+// NITF images (WorldView's usual format) are images of a GeoTIFF + RPC folder: GDAL reads the RPC from the
+// RPC00B TRE and the sun from the USE00A TRE's fields.
+TEST(Dataset, NitfImagesAreReadWithTheirRpc00b) {
+  const fs::path d = FreshDir("nitf");
+  const fs::path src = d / "src.tif";
+  // RPC00B holds the offsets and scales at fixed precision (whole pixels and metres, 1e-4 deg): the fixture's
+  // camera rounded to it, as a NITF delivery's camera is.
+  geo::RpcModel rpc = ReadSatNerfJson(kFixture).rpc;
+  rpc.row_offset = std::round(rpc.row_offset), rpc.col_offset = std::round(rpc.col_offset);
+  rpc.row_scale = std::round(rpc.row_scale), rpc.col_scale = std::round(rpc.col_scale);
+  rpc.alt_offset = std::round(rpc.alt_offset), rpc.alt_scale = std::round(rpc.alt_scale);
+  for (double* v : {&rpc.lat_offset, &rpc.lon_offset, &rpc.lat_scale, &rpc.lon_scale})
+    *v = std::round(*v * 1e4) / 1e4;
+  {
+    GeoTiffOptions o;
+    o.type = SampleType::kByte;
+    o.rpc = rpc;
+    WriteGeoTiff(src, Image(24, 20, 3, 90.0f), o);
+  }
+  InitGdal();
+  {
+    GDALDataset* in = GDALDataset::Open(src.string().c_str(), GDAL_OF_RASTER | GDAL_OF_READONLY);
+    ASSERT_NE(in, nullptr);
+    GDALDriver* nitf = GetGDALDriverManager()->GetDriverByName("NITF");
+    ASSERT_NE(nitf, nullptr);
+    GDALDataset* out =
+        nitf->CreateCopy((d / "img_001.ntf").string().c_str(), in, FALSE, nullptr, nullptr, nullptr);
+    ASSERT_NE(out, nullptr);
+    GDALClose(out);
+    GDALClose(in);
+  }
+  fs::remove(src);
+  fs::remove(d / "img_001.ntf.aux.xml");  // the RPC from the TRE alone, as a delivery has it
+  const Dataset ds = ReadDataset(d);
+  ASSERT_EQ(ds.images.size(), 1u);
+  EXPECT_EQ(ds.layout, DatasetLayout::kGeoTiffRpc);
+  EXPECT_EQ(ds.images[0].name, "img_001");
+  EXPECT_EQ(ds.images[0].width, 24);
+  // The TRE keeps 7 significant digits of each coefficient (and none below 1e-9).
+  for (const Eigen::Vector3d& llh : {Eigen::Vector3d(rpc.lon_offset, rpc.lat_offset, rpc.alt_offset),
+                                     Eigen::Vector3d(rpc.lon_offset + 0.5 * rpc.lon_scale,
+                                                     rpc.lat_offset - 0.5 * rpc.lat_scale, rpc.alt_offset + 20)}) {
+    EXPECT_LT((ds.images[0].rpc.Project(llh) - rpc.Project(llh)).norm(), 1e-3);
+  }
 }
 
 TEST(DatasetBadInput, MissingRpc) {

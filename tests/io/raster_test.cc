@@ -2,6 +2,7 @@
 
 #include <gdal_priv.h>
 #include <gtest/gtest.h>
+#include <ogr_spatialref.h>
 
 #include <filesystem>
 #include <fstream>
@@ -51,6 +52,59 @@ TEST(Raster, GeoTiffRoundTripWithCrsNodataAndRpc) {
   EXPECT_EQ(f.ReadRpc().col_num, o.rpc->col_num);
   const Image back = f.Read();
   EXPECT_EQ(back.data, img.data);
+}
+
+// The CRS checks of a DSM the pipeline takes heights from: a WGS 84 UTM zone (by EPSG code or a WKT without
+// one) passes; a UTM zone on NAD83, a compound CRS with geoid heights (in metres or in feet), a geographic CRS
+// and no georeferencing are refused naming the file, each with what to do.
+TEST(Raster, ElevationCrsMustBeWgs84UtmWithEllipsoidalHeights) {
+  const fs::path d = FreshDir("elevation_crs");
+  const Image img(8, 6, 1, 10.0f);
+  const auto write = [&](const std::string& name, const std::string& crs) {
+    GeoTiffOptions o;
+    o.georeference = GeoReference{{435000.0, 0.5, 0, 3358000.0, 0, -0.5}, 0, ""};
+    if (!crs.empty()) {
+      OGRSpatialReference srs;
+      EXPECT_EQ(srs.SetFromUserInput(crs.c_str()), OGRERR_NONE) << crs;
+      char* wkt = nullptr;
+      srs.exportToWkt(&wkt);
+      o.georeference->wkt = wkt;
+      CPLFree(wkt);
+    } else {
+      o.georeference.reset();
+    }
+    WriteGeoTiff(d / name, img, o);
+    return d / name;
+  };
+  const auto refused = [](const fs::path& path) {
+    try {
+      ElevationUtmEpsg(RasterFile(path));
+    } catch (const FileError& e) {
+      EXPECT_EQ(e.path(), path.string());
+      return std::string(e.what());
+    }
+    ADD_FAILURE() << path << " accepted";
+    return std::string();
+  };
+  EXPECT_EQ(ElevationUtmEpsg(RasterFile(write("wgs84_utm.tif", "EPSG:32617"))), 32617);
+  EXPECT_EQ(ElevationUtmEpsg(RasterFile(write("south.tif", "EPSG:32733"))), 32733);
+  EXPECT_EQ(ElevationUtmEpsg(RasterFile(write("proj_string.tif", "+proj=utm +zone=17 +datum=WGS84 +units=m"))),
+            32617);
+  std::string m = refused(write("nad83.tif", "EPSG:26917"));
+  EXPECT_NE(m.find("NAD83 / UTM zone 17N"), std::string::npos) << m;
+  EXPECT_NE(m.find("a UTM zone on another datum than WGS 84"), std::string::npos) << m;
+  EXPECT_NE(m.find("gdalwarp -t_srs EPSG:32617"), std::string::npos) << m;
+  m = refused(write("egm96.tif", "EPSG:32617+5773"));
+  EXPECT_NE(m.find("has heights in EGM96 height (EPSG:5773)"), std::string::npos) << m;
+  EXPECT_NE(m.find("above the WGS 84 ellipsoid"), std::string::npos) << m;
+  EXPECT_NE(m.find("EPSG:32617"), std::string::npos) << m;
+  m = refused(write("feet.tif", "EPSG:32617+6360"));
+  EXPECT_NE(m.find("(EPSG:6360 in units of 0.3048006 m)"), std::string::npos) << m;
+  m = refused(write("geographic.tif", "EPSG:4326"));
+  EXPECT_NE(m.find("must be in a WGS 84 UTM zone"), std::string::npos) << m;
+  m = refused(write("none.tif", ""));
+  EXPECT_NE(m.find("has no georeferencing"), std::string::npos) << m;
+  EXPECT_EQ(m.find('\n'), std::string::npos) << m;
 }
 
 TEST(Raster, IntegerTypesAreRoundedAndClamped) {

@@ -625,7 +625,7 @@ TEST(TileJobBadInput, InitDsmInAnotherCrs) {
       << m;
   g.georeference->epsg = 4326;
   io::WriteGeoTiff(moved, f.Read(), g);
-  EXPECT_NE(Message([&] { RunTileJob(o); }).find("must be in a UTM zone"), std::string::npos);
+  EXPECT_NE(Message([&] { RunTileJob(o); }).find("must be in a WGS 84 UTM zone"), std::string::npos);
 }
 
 TEST(TileJobBadInput, InitDsmWithImplausibleHeights) {

@@ -5,8 +5,9 @@
 namespace satsplat {
 namespace {
 
-TEST(UtcTime, ParsesSatNerfIsoAndTiffForms) {
-  for (const char* s : {"20141005160138", "2014-10-05T16:01:38Z", "2014-10-05T16:01:38", "2014:10:05 16:01:38"}) {
+TEST(UtcTime, ParsesSatNerfIsoTiffAndGdalImageryForms) {
+  for (const char* s : {"20141005160138", "2014-10-05T16:01:38Z", "2014-10-05T16:01:38", "2014:10:05 16:01:38",
+                        "2014-10-05 16:01:38"}) {
     const auto t = ParseUtcTime(s);
     ASSERT_TRUE(t) << s;
     EXPECT_EQ(t->Iso8601(), "2014-10-05T16:01:38Z") << s;
