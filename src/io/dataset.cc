@@ -122,8 +122,12 @@ SatImage ReadGeoTiffImage(const fs::path& path) {
     img.acquisition_time = ParseUtcTime(t);
     if (!img.acquisition_time && t.size() > 19) img.acquisition_time = ParseUtcTime(t.substr(0, 19) + "Z");
   }
-  if (auto s = md.find("MIN_ALT"); s != md.end()) img.min_alt_m = ParseDouble(s->second);
-  if (auto s = md.find("MAX_ALT"); s != md.end()) img.max_alt_m = ParseDouble(s->second);
+  for (const auto& [key, bound] : {std::pair{"MIN_ALT", &img.min_alt_m}, std::pair{"MAX_ALT", &img.max_alt_m}}) {
+    const auto s = md.find(key);
+    if (s == md.end()) continue;
+    *bound = ParseDouble(s->second);
+    if (!*bound) FailFile(path.string(), "{} metadata is not a number: '{}'", key, s->second);
+  }
   return img;
 }
 

@@ -453,20 +453,78 @@ Image RasterFile::ReadWindow(int col0, int row0, int w, int h, const std::vector
   return img;
 }
 
-Image ReadVisibleWindow(const RasterFile& file, int col0, int row0, int width, int height) {
+std::vector<unsigned char> RasterFile::ReadValidity(int col0, int row0, int w, int h,
+                                                    const std::vector<int>& band_list) const {
+  std::vector<int> bl = band_list;
+  if (bl.empty()) {
+    for (int b = 1; b <= bands(); ++b) bl.push_back(b);
+  }
+  const std::size_t n = static_cast<std::size_t>(w) * h;
+  std::vector<unsigned char> mask(n), dataset_valid, any_band_valid;
+  int nodata_bands = 0;
+  CPLErrorReset();
+  for (const int b : bl) {
+    SATSPLAT_CHECK(b >= 1 && b <= bands(), "band {} out of range for {}", b, path_.string());
+    GDALRasterBand* band = ds_->GetRasterBand(b);
+    const int flags = band->GetMaskFlags();
+    if (flags & GMF_ALL_VALID) continue;
+    if (band->GetMaskBand()->RasterIO(GF_Read, col0, row0, w, h, mask.data(), w, h, GDT_Byte, 0, 0, nullptr) !=
+        CE_None) {
+      FailFile(path_.string(), "cannot read the mask of band {}: {}", b, LastGdalError());
+    }
+    if (flags & GMF_PER_DATASET) {
+      // One mask for every band (alpha, .msk): no data where it is 0.
+      if (dataset_valid.empty()) dataset_valid.assign(n, 1);
+      for (std::size_t i = 0; i < n; ++i) dataset_valid[i] &= static_cast<unsigned char>(mask[i] != 0);
+    } else {
+      // The band's own nodata value: no data where every such band is nodata.
+      if (any_band_valid.empty()) any_band_valid.assign(n, 0);
+      for (std::size_t i = 0; i < n; ++i) any_band_valid[i] |= static_cast<unsigned char>(mask[i] != 0);
+      ++nodata_bands;
+    }
+  }
+  if (dataset_valid.empty() && nodata_bands == 0) return {};
+  std::vector<unsigned char> valid(n, 1);
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!dataset_valid.empty() && !dataset_valid[i]) valid[i] = 0;
+    if (nodata_bands > 0 && !any_band_valid[i]) valid[i] = 0;
+  }
+  return valid;
+}
+
+Image ReadVisibleWindow(const RasterFile& file, int col0, int row0, int width, int height,
+                        std::vector<unsigned char>* valid) {
   // Only the window is read: deliveries are 40,000 pixels a side and more.
-  const Image win = file.ReadWindow(col0, row0, width, height, file.VisibleBands());
+  const std::vector<int> bands = file.VisibleBands();
+  const Image win = file.ReadWindow(col0, row0, width, height, bands);
+  std::vector<unsigned char> ok = file.ReadValidity(col0, row0, width, height, bands);
+  const std::size_t n = static_cast<std::size_t>(width) * height;
+  if (ok.empty()) ok.assign(n, 1);
+  for (int b = 0; b < win.bands; ++b) {
+    const float* p = win.plane(b);
+    for (std::size_t i = 0; i < n; ++i) {
+      if (!std::isfinite(p[i])) ok[i] = 0;
+    }
+  }
   double white = 255.0;
   if (file.bits_per_sample() > 8) {
-    std::vector<float> v(win.data);
-    white = std::max(1.0, double(QuantileInPlace(v, kVisibleWhiteQuantile)));
+    std::vector<float> v;
+    v.reserve(win.data.size());
+    for (int b = 0; b < win.bands; ++b) {
+      const float* p = win.plane(b);
+      for (std::size_t i = 0; i < n; ++i) {
+        if (ok[i]) v.push_back(p[i]);
+      }
+    }
+    white = v.empty() ? 1.0 : std::max(1.0, double(QuantileInPlace(v, kVisibleWhiteQuantile)));
   }
   Image out(width, height, 3);
   for (int b = 0; b < 3; ++b) {
-    const int band = std::min(b, win.bands - 1);
-    for (int r = 0; r < height; ++r)
-      for (int c = 0; c < width; ++c) out.at(b, r, c) = float(std::clamp(win.at(band, r, c) / white, 0.0, 1.0));
+    const float* p = win.plane(std::min(b, win.bands - 1));
+    float* q = out.plane(b);
+    for (std::size_t i = 0; i < n; ++i) q[i] = ok[i] ? float(std::clamp(p[i] / white, 0.0, 1.0)) : 0.0f;
   }
+  if (valid) *valid = std::move(ok);
   return out;
 }
 

@@ -97,6 +97,12 @@ class RasterFile {
   // Reads the window of `width` x `height` pixels at (col0, row0) of the listed bands (all when empty); the
   // window must lie inside the raster.
   Image ReadWindow(int col0, int row0, int width, int height, const std::vector<int>& bands = {}) const;
+  // Which pixels of the window hold data in the listed bands (all when empty), after GDAL's mask bands (a
+  // nodata value, an alpha band, an internal or .msk mask): 0 where a dataset-wide mask (alpha, .msk) is 0 or
+  // every listed band's own nodata mask is (a fill of (0, 0, 0) with nodata 0 is no data; a pure red pixel is);
+  // 1 elsewhere. Row-major, width x height; empty when no listed band has a mask (every pixel holds data).
+  std::vector<unsigned char> ReadValidity(int col0, int row0, int width, int height,
+                                          const std::vector<int>& bands = {}) const;
   // Reads the first and the last block (at most kReadableCheckMaxWindow pixels a side) of every band: a cheap
   // check that the pixel data is present, whatever the image's size. FileError when it cannot be read.
   void CheckReadable() const;
@@ -122,9 +128,12 @@ int ElevationUtmEpsg(const RasterFile& file);
 inline constexpr double kVisibleWhiteQuantile = 0.999;
 
 // Reads the window of an image's visible picture (VisibleBands) as 3 bands in [0, 1], the colours the views and
-// the workers see: 8-bit over 255, deeper samples over the window's kVisibleWhiteQuantile, a single (panchromatic)
-// band repeated. The window must lie inside the raster.
-Image ReadVisibleWindow(const RasterFile& file, int col0, int row0, int width, int height);
+// the workers see: 8-bit over 255, deeper samples over kVisibleWhiteQuantile of the window's pixels with data, a
+// single (panchromatic) band repeated. Pixels without data (RasterFile::ReadValidity, or a value that is not
+// finite) are 0 in every band and, when `valid` is given, 0 there (1 elsewhere; width x height, row-major). The
+// window must lie inside the raster.
+Image ReadVisibleWindow(const RasterFile& file, int col0, int row0, int width, int height,
+                        std::vector<unsigned char>* valid = nullptr);
 
 struct GeoTiffOptions {
   SampleType type = SampleType::kFloat32;

@@ -3,6 +3,7 @@
 #include <spdlog/spdlog.h>
 
 #include <cmath>
+#include <limits>
 
 #include "io/raster.h"
 #include "util/error.h"
@@ -12,16 +13,21 @@ namespace satsplat::photogrammetry {
 namespace {
 
 // The image's panchromatic band over `where`, or the mean of its red, green and blue (the matcher takes one
-// band; io::RasterFile::VisibleBands).
+// band; io::RasterFile::VisibleBands); NaN (the matcher's no data) where the file holds none
+// (io::RasterFile::ReadValidity: nodata, alpha, a mask).
 io::Image ReadGrey(const io::SatImage& im, const PixelWindow& where) {
   io::RasterFile f(im.image_path);
-  const io::Image w = f.ReadWindow(where.col0, where.row0, where.width, where.height, f.VisibleBands());
+  const std::vector<int> bands = f.VisibleBands();
+  const io::Image w = f.ReadWindow(where.col0, where.row0, where.width, where.height, bands);
+  const std::vector<unsigned char> valid =
+      f.ReadValidity(where.col0, where.row0, where.width, where.height, bands);
   io::Image grey(w.width, w.height, 1);
   for (int r = 0; r < w.height; ++r)
     for (int c = 0; c < w.width; ++c) {
       double s = 0;
       for (int b = 0; b < w.bands; ++b) s += w.at(b, r, c);
-      grey.at(0, r, c) = float(s / w.bands);
+      const bool has_data = valid.empty() || valid[std::size_t(r) * w.width + c] != 0;
+      grey.at(0, r, c) = has_data ? float(s / w.bands) : std::numeric_limits<float>::quiet_NaN();
     }
   return grey;
 }

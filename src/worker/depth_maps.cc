@@ -49,11 +49,20 @@ io::Image DepthOfPicture(WorkerClient& client, const io::Image& picture, const f
   return map;
 }
 
+void CheckDepthPictureSize(const io::SatImage& image) {
+  if (double(image.width) * double(image.height) <= kMaxDepthPicturePixels) return;
+  FailFile(image.image_path.string(),
+           "is {}x{} pixels, more than `depth` sends a worker whole ({:.0f} Mpx): let the tile job ask the depth "
+           "worker for each tile's window instead (--set depth.worker=...)",
+           image.width, image.height, kMaxDepthPicturePixels / 1e6);
+}
+
 DepthMapsResult WriteDepthMaps(const io::Dataset& dataset, WorkerClient& client, const fs::path& out_dir) {
   if (dataset.images.empty()) FailFile(dataset.root.string(), "holds no image");
   for (const io::SatImage& im : dataset.images) {
     if (im.image_path.empty())
       FailFile(im.metadata_path.string(), "has no image file beside it: a depth map is made from the image");
+    CheckDepthPictureSize(im);
   }
   if (!client.handshake().Has(Op::kDepth))
     Fail("worker backend '{}' cannot 'depth'; its capabilities: {}", client.handshake().backend,

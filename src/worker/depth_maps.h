@@ -31,15 +31,24 @@ io::Image ToSatsplatDepth(io::Image map, DepthKind kind);
 io::Image DepthOfPicture(WorkerClient& client, const io::Image& picture, const std::filesystem::path& scratch_dir,
                          const std::string& name, double* worker_seconds = nullptr, DepthKind* kind = nullptr);
 
+// The largest image `satsplat depth` sends a worker whole (8,000 x 8,000 pixels): its picture costs about 20 bytes
+// a pixel in memory and 12 on disk for the worker's input, and a monocular network resizes it to a few hundred
+// pixels anyway. Larger deliveries get their depth per tile: the tile job asks the worker for each view's window
+// (`depth.worker`).
+inline constexpr double kMaxDepthPicturePixels = 64e6;
+
+// FileError naming the image's file when it is larger than kMaxDepthPicturePixels, saying what to do instead.
+void CheckDepthPictureSize(const io::SatImage& image);
+
 struct DepthMapsResult {
   std::vector<std::filesystem::path> written;  // <out>/<name>.tif, in the dataset's order
   double worker_seconds = 0.0;                 // the worker's own time, all images
 };
 
 // Writes the depth map of every image of `dataset` under `out_dir` (created when missing; maps already there
-// are replaced). All maps are made in a staging folder beside out_dir and moved in at the end: on any failure
-// (an image without its file, the worker failing) nothing is added to out_dir. `client` must be started and
-// have the `depth` capability.
+// are replaced); every image is checked first (its file, CheckDepthPictureSize). All maps are made in a staging
+// folder beside out_dir and moved in at the end: on any failure (an image without its file, the worker failing)
+// nothing is added to out_dir. `client` must be started and have the `depth` capability.
 DepthMapsResult WriteDepthMaps(const io::Dataset& dataset, WorkerClient& client,
                                const std::filesystem::path& out_dir);
 

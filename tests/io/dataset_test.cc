@@ -367,6 +367,8 @@ TEST(DatasetBadInput, ImpossibleSunAnglesNameTheFile) {
   const fs::path d = FreshDir("bad_sun");
   WriteRpcTiff(d / "a.tif", 20, 20, true, {{"SUN_ELEVATION", "999"}, {"SUN_AZIMUTH", "120"}});
   ExpectDatasetError(d, d / "a.tif", "sun elevation of 999 deg, outside [-90, 90]");
+  WriteRpcTiff(d / "a.tif", 20, 20, true, {{"MIN_ALT", "low"}, {"MAX_ALT", "40"}});
+  ExpectDatasetError(d, d / "a.tif", "MIN_ALT metadata is not a number: 'low'");
 }
 
 // A sun at or below the horizon, given or computed from the time, is no daylight image's: refused naming the

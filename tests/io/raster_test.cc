@@ -4,8 +4,10 @@
 #include <gtest/gtest.h>
 #include <ogr_spatialref.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -253,6 +255,63 @@ TEST(Raster, VisibleBandsFollowTheColourInterpretationAndRefuseAmbiguousLayouts)
             std::string::npos);
   EXPECT_NE(VisibleBandsError(BandsFile("four", {u, u, u, u})).find("has 4 bands and no red, green and blue"),
             std::string::npos);
+}
+
+// Pixels without data are 0 in the picture and in `valid`: a fill of (0, 0, 0) under nodata 0 (a pure red pixel,
+// 0 in two bands, is data), an alpha of 0, NaN in a float product; the white of a deeper-than-8-bit window comes
+// from its pixels with data alone (NaN and the fill used to enter its quantile).
+TEST(Raster, VisibleWindowsLeaveOutPixelsWithoutData) {
+  const fs::path d = FreshDir("validity");
+  Image rgb(4, 2, 3, 100.0f);
+  for (int r = 0; r < 2; ++r) {
+    for (int b = 0; b < 3; ++b) rgb.at(b, r, 0) = 0.0f;
+    rgb.at(0, r, 1) = 255.0f, rgb.at(1, r, 1) = 0.0f, rgb.at(2, r, 1) = 0.0f;
+  }
+  GeoTiffOptions byte;
+  byte.type = SampleType::kByte;
+  WriteGeoTiff(d / "rgb.tif", rgb, byte);
+  std::vector<unsigned char> valid;
+  EXPECT_TRUE(RasterFile(d / "rgb.tif").ReadValidity(0, 0, 4, 2).empty()) << "no nodata, alpha or mask";
+  ReadVisibleWindow(RasterFile(d / "rgb.tif"), 0, 0, 4, 2, &valid);
+  EXPECT_EQ(valid, std::vector<unsigned char>(8, 1));
+
+  GeoTiffOptions nodata = byte;
+  nodata.nodata = 0.0;
+  WriteGeoTiff(d / "rgb_nodata.tif", rgb, nodata);
+  const std::vector<unsigned char> fill_at_0 = {0, 1, 1, 1, 0, 1, 1, 1};
+  EXPECT_EQ(RasterFile(d / "rgb_nodata.tif").ReadValidity(0, 0, 4, 2), fill_at_0);
+  const Image pic = ReadVisibleWindow(RasterFile(d / "rgb_nodata.tif"), 0, 0, 4, 2, &valid);
+  EXPECT_EQ(valid, fill_at_0);
+  EXPECT_FLOAT_EQ(pic.at(0, 0, 1), 1.0f);
+  EXPECT_FLOAT_EQ(pic.at(1, 0, 1), 0.0f);
+  EXPECT_FLOAT_EQ(pic.at(2, 1, 3), 100.0f / 255.0f);
+
+  Image rgba(4, 2, 4, 200.0f);
+  rgba.at(3, 0, 2) = 0.0f, rgba.at(3, 1, 2) = 0.0f;
+  WriteGeoTiff(d / "rgba.tif", rgba, byte);
+  {
+    GDALDataset* ds = GDALDataset::Open((d / "rgba.tif").c_str(), GDAL_OF_RASTER | GDAL_OF_UPDATE);
+    ASSERT_NE(ds, nullptr);
+    ds->GetRasterBand(4)->SetColorInterpretation(GCI_AlphaBand);
+    GDALClose(ds);
+  }
+  const Image rgba_pic = ReadVisibleWindow(RasterFile(d / "rgba.tif"), 0, 0, 4, 2, &valid);
+  EXPECT_EQ(valid, (std::vector<unsigned char>{1, 1, 0, 1, 1, 1, 0, 1}));
+  EXPECT_FLOAT_EQ(rgba_pic.at(0, 0, 2), 0.0f);
+  EXPECT_FLOAT_EQ(rgba_pic.at(0, 0, 3), 200.0f / 255.0f);
+
+  Image pan(4, 2, 1);
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const float values[8] = {nan, 1000, 2000, 0, 500, 1500, 0, 0};
+  std::copy(values, values + 8, pan.data.begin());
+  GeoTiffOptions float32;
+  float32.nodata = 0.0;
+  WriteGeoTiff(d / "pan.tif", pan, float32);
+  const Image pan_pic = ReadVisibleWindow(RasterFile(d / "pan.tif"), 0, 0, 4, 2, &valid);
+  EXPECT_EQ(valid, (std::vector<unsigned char>{0, 1, 1, 0, 1, 1, 0, 0}));
+  for (float v : pan_pic.data) EXPECT_TRUE(std::isfinite(v));
+  EXPECT_FLOAT_EQ(pan_pic.at(2, 0, 1), 0.5f) << "white: the brightest pixel with data (2000)";
+  EXPECT_FLOAT_EQ(pan_pic.at(0, 1, 0), 0.25f);
 }
 
 }  // namespace

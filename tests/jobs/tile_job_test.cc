@@ -547,6 +547,53 @@ TEST(TileJob, ASidecarGivesTheSunToImagesWithoutIt) {
   }
 }
 
+// Pixels without data (a delivery's black fill under nodata 0, here the left half of one image) are left out of
+// the losses and the scores: that view's mask is 0 wherever the fill lies in it and the same as the unfilled
+// job's mask elsewhere.
+TEST(TileJob, PixelsWithoutDataAreLeftOutOfTheLosses) {
+  const std::string name = "SYN_011_001_RGB";
+  const fs::path copy = CopyTinyScene("satsplat_job_nodata_scene", io::SampleType::kByte, /*keep_metadata=*/true);
+  {
+    io::RasterFile f(copy / (name + ".tif"));
+    io::GeoTiffOptions g;
+    g.type = io::SampleType::kByte;
+    g.rpc = f.ReadRpc();
+    g.georeference = f.georeference();
+    g.metadata = f.Metadata();
+    g.nodata = 0.0;
+    io::Image pixels = f.Read();
+    for (int b = 0; b < pixels.bands; ++b)
+      for (int r = 0; r < pixels.height; ++r)
+        for (int c = 0; c < pixels.width / 2; ++c) pixels.at(b, r, c) = 0.0f;
+    io::WriteGeoTiff(copy / (name + ".tif"), pixels, g);
+  }
+  TileJobOptions filled = Options("satsplat_job_nodata", 5);
+  filled.dataset = copy;
+  TileJobOptions plain = Options("satsplat_job_nodata_plain", 5);
+  plain.dataset = CopyTinyScene("satsplat_job_nodata_plain_scene", io::SampleType::kByte, /*keep_metadata=*/true);
+  ASSERT_TRUE(RunTileJob(filled).complete);
+  ASSERT_TRUE(RunTileJob(plain).complete);
+  const io::Image mask = io::RasterFile(filled.out / "masks" / (name + ".png")).Read();
+  const io::Image plain_mask = io::RasterFile(plain.out / "masks" / (name + ".png")).Read();
+  const io::Image view = io::RasterFile(filled.out / "views" / (name + ".png")).Read();
+  ASSERT_EQ(mask.width, plain_mask.width);
+  ASSERT_EQ(mask.height, plain_mask.height);
+  int left_out = 0, kept = 0;
+  for (int r = 0; r < mask.height; ++r)
+    for (int c = 0; c < mask.width; ++c) {
+      const bool fill = view.at(0, r, c) == 0 && view.at(1, r, c) == 0 && view.at(2, r, c) == 0;
+      if (plain_mask.at(0, r, c) > 0 && mask.at(0, r, c) == 0) {
+        EXPECT_TRUE(fill) << "a pixel with data left out at " << r << ", " << c;
+        ++left_out;
+      } else if (!fill) {
+        EXPECT_EQ(mask.at(0, r, c), plain_mask.at(0, r, c)) << r << ", " << c;
+        kept += mask.at(0, r, c) > 0;
+      }
+    }
+  EXPECT_GT(left_out, mask.width * mask.height / 10) << "the fill covers part of the tile's pixels";
+  EXPECT_GT(kept, mask.width * mask.height / 10);
+}
+
 TEST(TileJobBadInput, AnImageTheDatasetLacks) {
   TileJobOptions o = Options("satsplat_job_missing_image", 5);
   o.config.initialise.dsm.clear();  // the stereo stage runs

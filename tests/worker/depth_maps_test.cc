@@ -17,6 +17,23 @@ io::Image Map(std::vector<float> values) {
   return m;
 }
 
+// A delivery-sized image is refused before any worker call, naming its file and the per-tile way.
+TEST(DepthMaps, ADeliverySizedImageIsRefusedNamingItsFile) {
+  io::SatImage im;
+  im.image_path = "/data/WV3_P001.TIL";
+  im.width = 8000, im.height = 8000;
+  EXPECT_NO_THROW(CheckDepthPictureSize(im));
+  im.width = 40000, im.height = 40000;
+  try {
+    CheckDepthPictureSize(im);
+    ADD_FAILURE() << "accepted";
+  } catch (const FileError& e) {
+    EXPECT_EQ(e.path(), "/data/WV3_P001.TIL");
+    EXPECT_NE(std::string(e.what()).find("is 40000x40000 pixels"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("depth.worker"), std::string::npos) << e.what();
+  }
+}
+
 TEST(ToSatsplatDepth, KeepsDepthAndReversesDisparityFromItsMaximum) {
   EXPECT_EQ(ToSatsplatDepth(Map({3.f, 1.f, 2.f}), DepthKind::kDepth).data, (std::vector<float>{3.f, 1.f, 2.f}));
   // Nearer (larger disparity) becomes smaller depth; the nearest pixel is at depth 0.
