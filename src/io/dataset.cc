@@ -75,6 +75,10 @@ const char* const kSunElevationKeys[] = {
 const char* const kTimeKeys[] = {"ACQUISITION_TIME",    "ACQUISITION_DATETIME", "IMAGE_1.firstLineTime",
                                  "IMAGE.FIRSTLINETIME", "NITF_IDATIM",          "ACQUISITIONDATETIME"};
 
+// The image date and time GDAL's NITF writer puts in IDATIM when it is given none (its placeholder since the
+// driver's first version): a NITF converted by GDAL carries it, and it is no acquisition time.
+constexpr const char* kGdalNitfPlaceholderTime = "20021216151629";
+
 template <std::size_t N>
 std::optional<std::string> FirstOf(const std::map<std::string, std::string>& md, const char* const (&keys)[N]) {
   for (const char* k : keys) {
@@ -108,6 +112,8 @@ SatImage ReadGeoTiffImage(const fs::path& path) {
   for (const char* domain : {"IMD", "IMAGERY"}) {
     for (const auto& [k, v] : f.Metadata(domain)) md.emplace(k, v);
   }
+  if (const auto it = md.find("NITF_IDATIM"); it != md.end() && it->second == kGdalNitfPlaceholderTime)
+    md.erase(it);
   if (auto s = FirstOf(md, kSunAzimuthKeys)) {
     img.sun_azimuth_deg = ParseDouble(*s);
     if (!img.sun_azimuth_deg) FailFile(path.string(), "sun azimuth metadata is not a number: '{}'", *s);

@@ -417,7 +417,8 @@ TEST(Dataset, MaxarXmlOnlyMetadataGivesSunAndTime) {
 }
 
 // NITF images (WorldView's usual format) are images of a GeoTIFF + RPC folder: GDAL reads the RPC from the
-// RPC00B TRE and the sun from the USE00A TRE's fields.
+// RPC00B TRE and the sun from the USE00A TRE's fields. The IDATIM that GDAL's NITF writer puts in a converted
+// file (its placeholder 2002-12-16 15:16:29) is not taken as the acquisition time.
 TEST(Dataset, NitfImagesAreReadWithTheirRpc00b) {
   const fs::path d = FreshDir("nitf");
   const fs::path src = d / "src.tif";
@@ -454,6 +455,8 @@ TEST(Dataset, NitfImagesAreReadWithTheirRpc00b) {
   EXPECT_EQ(ds.layout, DatasetLayout::kGeoTiffRpc);
   EXPECT_EQ(ds.images[0].name, "img_001");
   EXPECT_EQ(ds.images[0].width, 24);
+  ASSERT_EQ(RasterFile(d / "img_001.ntf").Metadata().at("NITF_IDATIM"), "20021216151629");
+  EXPECT_FALSE(ds.images[0].acquisition_time) << "GDAL's placeholder date is no acquisition time";
   // The TRE keeps 7 significant digits of each coefficient (and none below 1e-9).
   for (const Eigen::Vector3d& llh : {Eigen::Vector3d(rpc.lon_offset, rpc.lat_offset, rpc.alt_offset),
                                      Eigen::Vector3d(rpc.lon_offset + 0.5 * rpc.lon_scale,
