@@ -39,17 +39,14 @@ constexpr double kTileEdgeSlackCells = 1e-3;
 constexpr int kMinImages = 2;
 
 // Reads the window of an image as 3 x H x W floats in [0, 1] (io::ReadVisibleWindow), and which of its pixels
-// hold data (`valid`: 1 x H x W, 0 where nodata, alpha, a mask or a non-finite value says none).
-splat::Image<float> ReadTarget(const io::SatImage& im, int c0, int r0, int w, int h, splat::Image<float>* valid) {
-  std::vector<unsigned char> ok;
-  const io::Image win = io::ReadVisibleWindow(io::RasterFile(im.image_path), c0, r0, w, h, &ok);
+// hold data (`valid`: row-major W x H, 0 where nodata, alpha, a mask or a non-finite value says none).
+splat::Image<float> ReadTarget(const io::SatImage& im, int c0, int r0, int w, int h,
+                               std::vector<unsigned char>* valid) {
+  const io::Image win = io::ReadVisibleWindow(io::RasterFile(im.image_path), c0, r0, w, h, valid);
   splat::Image<float> t(3, h, w);
   for (int c = 0; c < 3; ++c)
     for (int r = 0; r < h; ++r)
       for (int col = 0; col < w; ++col) t.at(c, r, col) = win.at(c, r, col);
-  *valid = splat::Image<float>(1, h, w);
-  for (int r = 0; r < h; ++r)
-    for (int col = 0; col < w; ++col) valid->at(0, r, col) = ok[std::size_t(r) * w + col] ? 1.0f : 0.0f;
   return t;
 }
 
@@ -223,7 +220,7 @@ void ViewsStage::Ready(JobContext& ctx) {
       spdlog::warn("{}: no sun angles or acquisition time; not needed with optimise.shadows = false", im.name);
     }
     v.sun_dir_in_tile = geo::SunDirection(az - convergence, el);
-    splat::Image<float> has_data;
+    std::vector<unsigned char> has_data;
     v.target = ReadTarget(im, c0, r0, v.camera.width, v.camera.height, &has_data);
     if (cfg.optimise.depth_prior && !held_out) {
       if (!im.depth_path.empty()) {
@@ -253,7 +250,7 @@ void ViewsStage::Ready(JobContext& ctx) {
       for (int c = 0; c < v.camera.width; ++c) {
         if (v.mask.at(0, r, c) == 0.0f) continue;
         ++in_tile;
-        if (has_data.at(0, r, c) == 0.0f) ++without_data, v.mask.at(0, r, c) = 0.0f;
+        if (!has_data[std::size_t(r) * v.camera.width + c]) ++without_data, v.mask.at(0, r, c) = 0.0f;
       }
     if (without_data == in_tile && in_tile > 0) {
       spdlog::warn("{}: no pixel over the tile holds data (nodata, alpha or mask); left out", im.name);

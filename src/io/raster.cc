@@ -192,6 +192,7 @@ int ElevationUtmEpsg(const RasterFile& file) {
   const int zone = std::abs(g.utm_zone);
   const int wgs84_epsg = zone > 0 ? (g.utm_zone > 0 ? 32600 : 32700) + zone : 0;
   if (!g.vertical_crs.empty()) {
+    const std::string target = wgs84_epsg > 0 ? code(wgs84_epsg) : "EPSG:326zz";
     const std::string units =
         std::abs(g.vertical_unit_m - 1.0) > 1e-9 ? fmt::format(" in units of {:.7g} m", g.vertical_unit_m) : "";
     FailFile(name,
@@ -199,8 +200,7 @@ int ElevationUtmEpsg(const RasterFile& file) {
              "ellipsoid (the RPCs' heights; a geoid is tens of metres from it): convert them with the geoid model "
              "(e.g. gdalwarp -vshift -t_srs {} with PROJ's geoid grids), or, if they are ellipsoidal metres "
              "already, set the plain UTM CRS (gdal_edit.py -a_srs {})",
-             g.vertical_crs, code(g.vertical_epsg), units, wgs84_epsg > 0 ? code(wgs84_epsg) : "EPSG:326zz",
-             wgs84_epsg > 0 ? code(wgs84_epsg) : "EPSG:326zz");
+             g.vertical_crs, code(g.vertical_epsg), units, target, target);
   }
   if (geo::UtmZoneOfEpsg(g.horizontal_epsg)) return g.horizontal_epsg;
   if (zone > 0) {
@@ -461,7 +461,6 @@ std::vector<unsigned char> RasterFile::ReadValidity(int col0, int row0, int w, i
   }
   const std::size_t n = static_cast<std::size_t>(w) * h;
   std::vector<unsigned char> mask(n), dataset_valid, any_band_valid;
-  int nodata_bands = 0;
   CPLErrorReset();
   for (const int b : bl) {
     SATSPLAT_CHECK(b >= 1 && b <= bands(), "band {} out of range for {}", b, path_.string());
@@ -480,16 +479,13 @@ std::vector<unsigned char> RasterFile::ReadValidity(int col0, int row0, int w, i
       // The band's own nodata value: no data where every such band is nodata.
       if (any_band_valid.empty()) any_band_valid.assign(n, 0);
       for (std::size_t i = 0; i < n; ++i) any_band_valid[i] |= static_cast<unsigned char>(mask[i] != 0);
-      ++nodata_bands;
     }
   }
-  if (dataset_valid.empty() && nodata_bands == 0) return {};
-  std::vector<unsigned char> valid(n, 1);
-  for (std::size_t i = 0; i < n; ++i) {
-    if (!dataset_valid.empty() && !dataset_valid[i]) valid[i] = 0;
-    if (nodata_bands > 0 && !any_band_valid[i]) valid[i] = 0;
+  if (dataset_valid.empty()) return any_band_valid;
+  if (!any_band_valid.empty()) {
+    for (std::size_t i = 0; i < n; ++i) dataset_valid[i] &= any_band_valid[i];
   }
-  return valid;
+  return dataset_valid;
 }
 
 Image ReadVisibleWindow(const RasterFile& file, int col0, int row0, int width, int height,
