@@ -488,32 +488,68 @@ std::vector<unsigned char> RasterFile::ReadValidity(int col0, int row0, int w, i
   return dataset_valid;
 }
 
-Image ReadVisibleWindow(const RasterFile& file, int col0, int row0, int width, int height,
-                        std::vector<unsigned char>* valid) {
-  // Only the window is read: deliveries are 40,000 pixels a side and more.
+Image ReadVisibleBands(const RasterFile& file, int col0, int row0, int width, int height,
+                       std::vector<unsigned char>* ok) {
   const std::vector<int> bands = file.VisibleBands();
-  const Image win = file.ReadWindow(col0, row0, width, height, bands);
-  std::vector<unsigned char> ok = file.ReadValidity(col0, row0, width, height, bands);
+  Image win = file.ReadWindow(col0, row0, width, height, bands);
+  *ok = file.ReadValidity(col0, row0, width, height, bands);
   const std::size_t n = static_cast<std::size_t>(width) * height;
-  if (ok.empty()) ok.assign(n, 1);
+  if (ok->empty()) ok->assign(n, 1);
   for (int b = 0; b < win.bands; ++b) {
     const float* p = win.plane(b);
     for (std::size_t i = 0; i < n; ++i) {
-      if (!std::isfinite(p[i])) ok[i] = 0;
+      if (!std::isfinite(p[i])) (*ok)[i] = 0;
     }
   }
+  return win;
+}
+
+namespace {
+
+// The [start, start + length) spans along an axis of `size` pixels that VisibleWhite reads: the whole axis when
+// it is at most kWhiteSampleGrid windows long, else kWhiteSampleGrid windows spread evenly from edge to edge.
+std::vector<std::pair<int, int>> WhiteSampleSpans(int size) {
+  if (size <= kWhiteSampleGrid * kWhiteSampleWindow) return {{0, size}};
+  std::vector<std::pair<int, int>> spans;
+  for (int i = 0; i < kWhiteSampleGrid; ++i) {
+    const long long start = static_cast<long long>(size - kWhiteSampleWindow) * i / (kWhiteSampleGrid - 1);
+    spans.emplace_back(static_cast<int>(start), kWhiteSampleWindow);
+  }
+  return spans;
+}
+
+}  // namespace
+
+double RasterFile::VisibleWhite() const {
+  if (visible_white_) return *visible_white_;
   double white = 255.0;
-  if (file.bits_per_sample() > 8) {
+  if (bits_per_sample() > 8) {
     std::vector<float> v;
-    v.reserve(win.data.size());
-    for (int b = 0; b < win.bands; ++b) {
-      const float* p = win.plane(b);
-      for (std::size_t i = 0; i < n; ++i) {
-        if (ok[i]) v.push_back(p[i]);
+    for (const auto& [r0, h] : WhiteSampleSpans(height())) {
+      for (const auto& [c0, w] : WhiteSampleSpans(width())) {
+        std::vector<unsigned char> ok;
+        const Image win = ReadVisibleBands(*this, c0, r0, w, h, &ok);
+        for (int b = 0; b < win.bands; ++b) {
+          const float* p = win.plane(b);
+          for (std::size_t i = 0; i < ok.size(); ++i) {
+            if (ok[i]) v.push_back(p[i]);
+          }
+        }
       }
     }
-    white = v.empty() ? 1.0 : std::max(1.0, double(QuantileInPlace(v, kVisibleWhiteQuantile)));
+    white = v.empty() ? 1.0 : std::max(1.0, QuantileInPlace(v, kVisibleWhiteQuantile));
   }
+  visible_white_ = white;
+  return white;
+}
+
+Image ReadVisibleWindow(const RasterFile& file, int col0, int row0, int width, int height,
+                        std::vector<unsigned char>* valid) {
+  // Only the window is read: deliveries are 40,000 pixels a side and more.
+  std::vector<unsigned char> ok;
+  const Image win = ReadVisibleBands(file, col0, row0, width, height, &ok);
+  const double white = file.VisibleWhite();
+  const std::size_t n = ok.size();
   Image out(width, height, 3);
   for (int b = 0; b < 3; ++b) {
     const float* p = win.plane(std::min(b, win.bands - 1));

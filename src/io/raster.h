@@ -78,6 +78,13 @@ class RasterFile {
   // {1, 2, 3} when the bands after the third are alpha. FileError for what is ambiguous (2 bands without alpha; 4
   // or more without red, green and blue interpretations: a 4-band Pleiades product is blue, green, red, NIR).
   std::vector<int> VisibleBands() const;
+  // What the visible bands' values are divided by to make the picture's colours on [0, 1], one value for the
+  // whole image, found once: 255 for 8-bit samples; for deeper ones (pan-sharpened or raw DNs have no fixed
+  // white) the kVisibleWhiteQuantile of the visible bands' values with data, over the whole image when it is at
+  // most kWhiteSampleGrid x kWhiteSampleWindow pixels a side, else over that grid of windows spread evenly over
+  // it (a bounded read, whatever the delivery's size); 1 when no pixel holds data. The same in every window, so
+  // a surface has the same colour in every tile of a large area.
+  double VisibleWhite() const;
   SampleType sample_type() const;  // of band 1
   int bits_per_sample() const;
   std::optional<double> nodata() const;  // of band 1
@@ -114,6 +121,7 @@ class RasterFile {
   std::unique_ptr<GDALDataset, void (*)(GDALDataset*)> ds_;
   // VisibleBands' answer, found once (a DIMAP product's document is parsed for it).
   mutable std::optional<std::vector<int>> visible_bands_;
+  mutable std::optional<double> visible_white_;  // VisibleWhite's answer
 };
 
 // The EPSG code (326zz / 327zz) of the WGS 84 UTM zone an elevation raster is gridded in, where its values are to
@@ -123,12 +131,23 @@ class RasterFile {
 // geoid such as EGM96 or NAVD88 is tens of metres from the ellipsoid; feet are not metres).
 int ElevationUtmEpsg(const RasterFile& file);
 
-// Quantile of a window's values taken as its white when the image has more than 8 bits per sample (the brightest
-// 0.1 % saturate): pan-sharpened or raw DNs have no fixed white.
+// Quantile of an image's values taken as its white when it has more than 8 bits per sample (the brightest 0.1 %
+// saturate): pan-sharpened or raw DNs have no fixed white (RasterFile::VisibleWhite).
 inline constexpr double kVisibleWhiteQuantile = 0.999;
+// The white of an image larger than kWhiteSampleGrid x kWhiteSampleWindow pixels a side comes from a grid of
+// kWhiteSampleGrid x kWhiteSampleGrid windows of kWhiteSampleWindow pixels (4.2 Mpx in all; at most 2,048 full
+// rows of a striped image are decoded).
+inline constexpr int kWhiteSampleGrid = 8;
+inline constexpr int kWhiteSampleWindow = 256;
+
+// Reads the window of an image's visible bands (VisibleBands) as stored, and which of its pixels hold data (`ok`:
+// width x height, row-major; 0 where RasterFile::ReadValidity says none or a band's value is not finite). The
+// window must lie inside the raster.
+Image ReadVisibleBands(const RasterFile& file, int col0, int row0, int width, int height,
+                       std::vector<unsigned char>* ok);
 
 // Reads the window of an image's visible picture (VisibleBands) as 3 bands in [0, 1], the colours the views and
-// the workers see: 8-bit over 255, deeper samples over kVisibleWhiteQuantile of the window's pixels with data, a
+// the workers see: the visible bands over the image's white (RasterFile::VisibleWhite), clamped to [0, 1], a
 // single (panchromatic) band repeated. Pixels without data (RasterFile::ReadValidity, or a value that is not
 // finite) are 0 in every band and, when `valid` is given, 0 there (1 elsewhere; width x height, row-major). The
 // window must lie inside the raster.

@@ -14,20 +14,18 @@ namespace {
 
 // The image's panchromatic band over `where`, or the mean of its red, green and blue (the matcher takes one
 // band; io::RasterFile::VisibleBands); NaN (the matcher's no data) where the file holds none
-// (io::RasterFile::ReadValidity: nodata, alpha, a mask).
+// (io::ReadVisibleBands: nodata, alpha, a mask, a value that is not finite).
 io::Image ReadGrey(const io::SatImage& im, const PixelWindow& where) {
-  io::RasterFile f(im.image_path);
-  const std::vector<int> bands = f.VisibleBands();
-  const io::Image w = f.ReadWindow(where.col0, where.row0, where.width, where.height, bands);
-  const std::vector<unsigned char> valid =
-      f.ReadValidity(where.col0, where.row0, where.width, where.height, bands);
+  std::vector<unsigned char> valid;
+  const io::Image w = io::ReadVisibleBands(io::RasterFile(im.image_path), where.col0, where.row0, where.width,
+                                           where.height, &valid);
   io::Image grey(w.width, w.height, 1);
   for (int r = 0; r < w.height; ++r)
     for (int c = 0; c < w.width; ++c) {
       double s = 0;
       for (int b = 0; b < w.bands; ++b) s += w.at(b, r, c);
-      const bool has_data = valid.empty() || valid[std::size_t(r) * w.width + c] != 0;
-      grey.at(0, r, c) = has_data ? float(s / w.bands) : std::numeric_limits<float>::quiet_NaN();
+      grey.at(0, r, c) =
+          valid[std::size_t(r) * w.width + c] ? float(s / w.bands) : std::numeric_limits<float>::quiet_NaN();
     }
   return grey;
 }

@@ -448,8 +448,33 @@ TEST(Dataset, NitfImagesAreReadWithTheirRpc00b) {
     GDALClose(out);
     GDALClose(in);
   }
+  // A second delivery's file, as a WorldView NITF carries its sun and time: the USE00A TRE (107 characters of
+  // fixed-width fields, the sun's elevation and azimuth last) and the image header's IDATIM.
+  const fs::path d2 = FreshDir("nitf_use00a");
+  {
+    const std::string use00a = std::string("123020.5 02047") + std::string(7, ' ') + "12.34+05.67" +
+                               std::string(37, ' ') + "0012345001000001" + std::string(12, ' ') + "+52.5141.2";
+    ASSERT_EQ(use00a.size(), 107u);
+    const std::string tre = "TRE=USE00A=" + use00a;
+    const char* options[] = {tre.c_str(), "IDATIM=20160314155926", nullptr};
+    GDALDataset* in = GDALDataset::Open(src.string().c_str(), GDAL_OF_RASTER | GDAL_OF_READONLY);
+    ASSERT_NE(in, nullptr);
+    GDALDataset* out = GetGDALDriverManager()->GetDriverByName("NITF")->CreateCopy(
+        (d2 / "img_002.ntf").string().c_str(), in, FALSE, const_cast<char**>(options), nullptr, nullptr);
+    ASSERT_NE(out, nullptr);
+    GDALClose(out);
+    GDALClose(in);
+  }
   fs::remove(src);
   fs::remove(d / "img_001.ntf.aux.xml");  // the RPC from the TRE alone, as a delivery has it
+  fs::remove(d2 / "img_002.ntf.aux.xml");
+  const Dataset use00a = ReadDataset(d2);
+  ASSERT_EQ(use00a.images.size(), 1u);
+  const SatImage& im = use00a.images[0];
+  ASSERT_TRUE(im.sun_azimuth_deg && im.sun_elevation_deg && im.acquisition_time);
+  EXPECT_DOUBLE_EQ(*im.sun_azimuth_deg, 141.2);
+  EXPECT_DOUBLE_EQ(*im.sun_elevation_deg, 52.5);
+  EXPECT_EQ(im.acquisition_time->Iso8601().substr(0, 19), "2016-03-14T15:59:26");
   const Dataset ds = ReadDataset(d);
   ASSERT_EQ(ds.images.size(), 1u);
   EXPECT_EQ(ds.layout, DatasetLayout::kGeoTiffRpc);

@@ -5,6 +5,7 @@
 #include <ogr_spatialref.h>
 
 #include <cmath>
+#include <cstdint>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -17,6 +18,7 @@
 #include "util/atomic_file.h"
 #include "util/error.h"
 #include "util/memory.h"
+#include "util/quantile.h"
 
 namespace satsplat::io {
 namespace {
@@ -312,6 +314,54 @@ TEST(Raster, VisibleWindowsLeaveOutPixelsWithoutData) {
   for (float v : pan_pic.data) EXPECT_TRUE(std::isfinite(v));
   EXPECT_FLOAT_EQ(pan_pic.at(2, 0, 1), 0.5f) << "white: the brightest pixel with data (2000)";
   EXPECT_FLOAT_EQ(pan_pic.at(0, 1, 0), 0.25f);
+}
+
+// The white of a 16-bit image is the image's, not the window's: a tile over dark ground and a tile over bright
+// roofs of one image give a surface the same colour (each window's own 99.9th percentile used to stretch a dark
+// tile's pixels twice as bright as the same pixels read with a bright neighbour). The no-data fill is left out of
+// it; an image wider than the sample grid takes it from the grid's windows, close to the whole image's.
+TEST(Raster, TheWhiteOfADeepImageIsTheWholeImagesInEveryWindow) {
+  const fs::path d = FreshDir("white");
+  GeoTiffOptions u16;
+  u16.type = SampleType::kUInt16;
+  u16.nodata = 65535.0;
+  Image pan(300, 200, 1);
+  std::vector<float> with_data;
+  for (int r = 0; r < 200; ++r)
+    for (int c = 0; c < 300; ++c) {
+      const bool fill = r < 20 && c >= 280;
+      const float v = fill ? 65535.0f : float((r * 7 + c * 3) % (c < 150 ? 1000 : 4000));
+      pan.at(0, r, c) = v;
+      if (!fill) with_data.push_back(v);
+    }
+  WriteGeoTiff(d / "pan16.tif", pan, u16);
+  const RasterFile f(d / "pan16.tif");
+  const double exact = QuantileInPlace(with_data, kVisibleWhiteQuantile);
+  EXPECT_DOUBLE_EQ(f.VisibleWhite(), exact);
+  const Image dark = ReadVisibleWindow(f, 10, 30, 100, 100);
+  const Image whole = ReadVisibleWindow(f, 0, 0, 300, 200);
+  for (int r = 0; r < 100; r += 9)
+    for (int c = 0; c < 100; c += 7) {
+      ASSERT_FLOAT_EQ(dark.at(1, r, c), whole.at(1, 30 + r, 10 + c));
+      ASSERT_NEAR(dark.at(0, r, c), pan.at(0, 30 + r, 10 + c) / exact, 1e-6);
+    }
+
+  Image wide(kWhiteSampleGrid * kWhiteSampleWindow + 300, 30, 1);
+  std::vector<float> all;
+  std::uint32_t state = 12345;
+  for (float& v : wide.data) {
+    state = state * 1664525u + 1013904223u;
+    v = float((state >> 8) % 4001);
+    all.push_back(v);
+  }
+  WriteGeoTiff(d / "wide16.tif", wide, u16);
+  const double wide_exact = QuantileInPlace(all, kVisibleWhiteQuantile);
+  EXPECT_NEAR(RasterFile(d / "wide16.tif").VisibleWhite(), wide_exact, 0.005 * wide_exact);
+
+  GeoTiffOptions byte;
+  byte.type = SampleType::kByte;
+  WriteGeoTiff(d / "pan8.tif", Image(8, 8, 1, 40.0f), byte);
+  EXPECT_DOUBLE_EQ(RasterFile(d / "pan8.tif").VisibleWhite(), 255.0) << "8-bit samples have their white";
 }
 
 }  // namespace
