@@ -151,6 +151,16 @@ TEST(DimapBadInput, IncompleteOrWrongDeliveriesNameTheDocument) {
     ExpectDatasetError(root, dim, "IMG_P_MISSING_R2C1.JP2 which does not exist");
   }
   {
+    // A tile cut short (an interrupted download) fails when the dataset is read, naming the tile and its
+    // document, though the mosaic's own first and last blocks lie in other tiles.
+    const fs::path root = testing::FreshDir("dimap", "truncated_tile");
+    const fs::path dim = WriteDimapProduct(root, pic, FixtureRpc(), PanOptions("P_CUT"));
+    const fs::path tile = root / "IMG_P_CUT_R1C2.JP2";
+    ASSERT_TRUE(fs::exists(tile));
+    fs::resize_file(tile, fs::file_size(tile) / 2);
+    ExpectDatasetError(root, dim, "its tile IMG_P_CUT_R1C2.JP2 cannot be read");
+  }
+  {
     const fs::path root = testing::FreshDir("dimap", "missing_rpc");
     const fs::path dim = WriteDimapProduct(root, pic, FixtureRpc(), PanOptions("P_NORPC"));
     fs::remove(root / "RPC_P_NORPC.XML");
