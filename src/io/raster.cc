@@ -430,7 +430,8 @@ void GeoTiffBlockWriter::Commit(bool cloud_optimized) {
   fs::remove(tmp_, ec);
 }
 
-Image RasterFile::ReadWindow(int col0, int row0, int w, int h, const std::vector<int>& band_list) const {
+Image RasterFile::ReadWindow(int col0, int row0, int w, int h, const std::vector<int>& band_list, int out_w,
+                             int out_h) const {
   std::vector<int> bl = band_list;
   if (bl.empty()) {
     for (int b = 1; b <= bands(); ++b) bl.push_back(b);
@@ -439,14 +440,15 @@ Image RasterFile::ReadWindow(int col0, int row0, int w, int h, const std::vector
     FailFile(path_.string(), "window {}x{} at ({}, {}) lies outside the {}x{} raster", w, h, col0, row0, width(),
              height());
   }
-  CheckAllocation(path_.string(), double(w) * h * double(bl.size()) * sizeof(float),
-                  fmt::format("a {}x{} window of {} bands as floats", w, h, bl.size()));
-  Image img(w, h, static_cast<int>(bl.size()));
+  if (out_w <= 0 || out_h <= 0) out_w = w, out_h = h;
+  CheckAllocation(path_.string(), double(out_w) * out_h * double(bl.size()) * sizeof(float),
+                  fmt::format("a {}x{} window of {} bands as floats", out_w, out_h, bl.size()));
+  Image img(out_w, out_h, static_cast<int>(bl.size()));
   CPLErrorReset();
   for (std::size_t i = 0; i < bl.size(); ++i) {
     SATSPLAT_CHECK(bl[i] >= 1 && bl[i] <= bands(), "band {} out of range for {}", bl[i], path_.string());
-    if (ds_->GetRasterBand(bl[i])->RasterIO(GF_Read, col0, row0, w, h, img.plane(static_cast<int>(i)), w, h,
-                                            GDT_Float32, 0, 0, nullptr) != CE_None) {
+    if (ds_->GetRasterBand(bl[i])->RasterIO(GF_Read, col0, row0, w, h, img.plane(static_cast<int>(i)), out_w,
+                                            out_h, GDT_Float32, 0, 0, nullptr) != CE_None) {
       FailFile(path_.string(), "cannot read band {}: {}", bl[i], LastGdalError());
     }
   }
@@ -454,12 +456,14 @@ Image RasterFile::ReadWindow(int col0, int row0, int w, int h, const std::vector
 }
 
 std::vector<unsigned char> RasterFile::ReadValidity(int col0, int row0, int w, int h,
-                                                    const std::vector<int>& band_list) const {
+                                                    const std::vector<int>& band_list, int out_w,
+                                                    int out_h) const {
   std::vector<int> bl = band_list;
   if (bl.empty()) {
     for (int b = 1; b <= bands(); ++b) bl.push_back(b);
   }
-  const std::size_t n = static_cast<std::size_t>(w) * h;
+  if (out_w <= 0 || out_h <= 0) out_w = w, out_h = h;
+  const std::size_t n = static_cast<std::size_t>(out_w) * out_h;
   std::vector<unsigned char> mask(n), dataset_valid, any_band_valid;
   CPLErrorReset();
   for (const int b : bl) {
@@ -467,8 +471,8 @@ std::vector<unsigned char> RasterFile::ReadValidity(int col0, int row0, int w, i
     GDALRasterBand* band = ds_->GetRasterBand(b);
     const int flags = band->GetMaskFlags();
     if (flags & GMF_ALL_VALID) continue;
-    if (band->GetMaskBand()->RasterIO(GF_Read, col0, row0, w, h, mask.data(), w, h, GDT_Byte, 0, 0, nullptr) !=
-        CE_None) {
+    if (band->GetMaskBand()->RasterIO(GF_Read, col0, row0, w, h, mask.data(), out_w, out_h, GDT_Byte, 0, 0,
+                                      nullptr) != CE_None) {
       FailFile(path_.string(), "cannot read the mask of band {}: {}", b, LastGdalError());
     }
     if (flags & GMF_PER_DATASET) {
@@ -489,11 +493,11 @@ std::vector<unsigned char> RasterFile::ReadValidity(int col0, int row0, int w, i
 }
 
 Image ReadVisibleBands(const RasterFile& file, int col0, int row0, int width, int height,
-                       std::vector<unsigned char>* ok) {
+                       std::vector<unsigned char>* ok, int out_width, int out_height) {
   const std::vector<int> bands = file.VisibleBands();
-  Image win = file.ReadWindow(col0, row0, width, height, bands);
-  *ok = file.ReadValidity(col0, row0, width, height, bands);
-  const std::size_t n = static_cast<std::size_t>(width) * height;
+  Image win = file.ReadWindow(col0, row0, width, height, bands, out_width, out_height);
+  *ok = file.ReadValidity(col0, row0, width, height, bands, out_width, out_height);
+  const std::size_t n = static_cast<std::size_t>(win.width) * win.height;
   if (ok->empty()) ok->assign(n, 1);
   for (int b = 0; b < win.bands; ++b) {
     const float* p = win.plane(b);
@@ -506,10 +510,11 @@ Image ReadVisibleBands(const RasterFile& file, int col0, int row0, int width, in
 
 namespace {
 
-// The [start, start + length) spans along an axis of `size` pixels that VisibleWhite reads: the whole axis when
-// it is at most kWhiteSampleGrid windows long, else kWhiteSampleGrid windows spread evenly from edge to edge.
+// The [start, start + length) spans along an axis of `size` pixels that VisibleWhite reads from a file without
+// overviews: the whole axis when it is at most kWhiteSampleSide long, else kWhiteSampleGrid windows spread evenly
+// from edge to edge.
 std::vector<std::pair<int, int>> WhiteSampleSpans(int size) {
-  if (size <= kWhiteSampleGrid * kWhiteSampleWindow) return {{0, size}};
+  if (size <= kWhiteSampleSide) return {{0, size}};
   std::vector<std::pair<int, int>> spans;
   for (int i = 0; i < kWhiteSampleGrid; ++i) {
     const long long start = static_cast<long long>(size - kWhiteSampleWindow) * i / (kWhiteSampleGrid - 1);
@@ -525,16 +530,24 @@ double RasterFile::VisibleWhite() const {
   double white = 255.0;
   if (bits_per_sample() > 8) {
     std::vector<float> v;
-    for (const auto& [r0, h] : WhiteSampleSpans(height())) {
-      for (const auto& [c0, w] : WhiteSampleSpans(width())) {
-        std::vector<unsigned char> ok;
-        const Image win = ReadVisibleBands(*this, c0, r0, w, h, &ok);
-        for (int b = 0; b < win.bands; ++b) {
-          const float* p = win.plane(b);
-          for (std::size_t i = 0; i < ok.size(); ++i) {
-            if (ok[i]) v.push_back(p[i]);
-          }
+    const auto add = [&](int c0, int r0, int w, int h, int out_w, int out_h) {
+      std::vector<unsigned char> ok;
+      const Image win = ReadVisibleBands(*this, c0, r0, w, h, &ok, out_w, out_h);
+      for (int b = 0; b < win.bands; ++b) {
+        const float* p = win.plane(b);
+        for (std::size_t i = 0; i < ok.size(); ++i) {
+          if (ok[i]) v.push_back(p[i]);
         }
+      }
+    };
+    const int long_side = std::max(width(), height());
+    if (long_side > kWhiteSampleSide && ds_->GetRasterBand(VisibleBands()[0])->GetOverviewCount() > 0) {
+      const double scale = double(kWhiteSampleSide) / long_side;
+      add(0, 0, width(), height(), std::max(1, int(std::lround(width() * scale))),
+          std::max(1, int(std::lround(height() * scale))));
+    } else {
+      for (const auto& [r0, h] : WhiteSampleSpans(height())) {
+        for (const auto& [c0, w] : WhiteSampleSpans(width())) add(c0, r0, w, h, 0, 0);
       }
     }
     white = v.empty() ? 1.0 : std::max(1.0, QuantileInPlace(v, kVisibleWhiteQuantile));

@@ -80,10 +80,12 @@ class RasterFile {
   std::vector<int> VisibleBands() const;
   // What the visible bands' values are divided by to make the picture's colours on [0, 1], one value for the
   // whole image, found once: 255 for 8-bit samples; for deeper ones (pan-sharpened or raw DNs have no fixed
-  // white) the kVisibleWhiteQuantile of the visible bands' values with data, over the whole image when it is at
-  // most kWhiteSampleGrid x kWhiteSampleWindow pixels a side, else over that grid of windows spread evenly over
-  // it (a bounded read, whatever the delivery's size); 1 when no pixel holds data. The same in every window, so
-  // a surface has the same colour in every tile of a large area.
+  // white) the kVisibleWhiteQuantile of the visible bands' values with data: over the whole image when it is at
+  // most kWhiteSampleSide pixels a side; else over the whole image read at kWhiteSampleSide pixels on its long
+  // side when the file has overviews (JPEG 2000 always does: its resolution levels), else over a grid of
+  // kWhiteSampleGrid x kWhiteSampleGrid windows of kWhiteSampleWindow pixels spread evenly over it; a bounded
+  // read in each case, whatever the delivery's size. 1 when no pixel holds data. The same in every window, so a
+  // surface has the same colour in every tile of a large area.
   double VisibleWhite() const;
   SampleType sample_type() const;  // of band 1
   int bits_per_sample() const;
@@ -102,14 +104,19 @@ class RasterFile {
   // (a truncated file, for example).
   Image Read(const std::vector<int>& bands = {}) const;
   // Reads the window of `width` x `height` pixels at (col0, row0) of the listed bands (all when empty); the
-  // window must lie inside the raster.
-  Image ReadWindow(int col0, int row0, int width, int height, const std::vector<int>& bands = {}) const;
+  // window must lie inside the raster. With out_width and out_height (> 0) the window is read at that size
+  // instead, by nearest neighbour, from the file's overviews where it has them (a JPEG 2000 file's resolution
+  // levels, a GeoTIFF's overviews): a cheap look at a whole delivery.
+  Image ReadWindow(int col0, int row0, int width, int height, const std::vector<int>& bands = {},
+                   int out_width = 0, int out_height = 0) const;
   // Which pixels of the window hold data in the listed bands (all when empty), after GDAL's mask bands (a
   // nodata value, an alpha band, an internal or .msk mask): 0 where a dataset-wide mask (alpha, .msk) is 0 or
   // every listed band's own nodata mask is (a fill of (0, 0, 0) with nodata 0 is no data; a pure red pixel is);
-  // 1 elsewhere. Row-major, width x height; empty when no listed band has a mask (every pixel holds data).
+  // 1 elsewhere. Row-major, width x height (out_width x out_height when given, as ReadWindow); empty when no
+  // listed band has a mask (every pixel holds data).
   std::vector<unsigned char> ReadValidity(int col0, int row0, int width, int height,
-                                          const std::vector<int>& bands = {}) const;
+                                          const std::vector<int>& bands = {}, int out_width = 0,
+                                          int out_height = 0) const;
   // Reads the first and the last block (at most kReadableCheckMaxWindow pixels a side) of every band: a cheap
   // check that the pixel data is present, whatever the image's size. FileError when it cannot be read.
   void CheckReadable() const;
@@ -134,17 +141,18 @@ int ElevationUtmEpsg(const RasterFile& file);
 // Quantile of an image's values taken as its white when it has more than 8 bits per sample (the brightest 0.1 %
 // saturate): pan-sharpened or raw DNs have no fixed white (RasterFile::VisibleWhite).
 inline constexpr double kVisibleWhiteQuantile = 0.999;
-// The white of an image larger than kWhiteSampleGrid x kWhiteSampleWindow pixels a side comes from a grid of
-// kWhiteSampleGrid x kWhiteSampleGrid windows of kWhiteSampleWindow pixels (4.2 Mpx in all; at most 2,048 full
-// rows of a striped image are decoded).
+// The white of an image larger than kWhiteSampleSide pixels a side comes from its overviews read at that size,
+// or, without overviews, from a grid of kWhiteSampleGrid x kWhiteSampleGrid windows of kWhiteSampleWindow pixels
+// (4.2 Mpx in all; at most 2,048 full rows of a striped image are decoded).
 inline constexpr int kWhiteSampleGrid = 8;
 inline constexpr int kWhiteSampleWindow = 256;
+inline constexpr int kWhiteSampleSide = kWhiteSampleGrid * kWhiteSampleWindow;
 
 // Reads the window of an image's visible bands (VisibleBands) as stored, and which of its pixels hold data (`ok`:
 // width x height, row-major; 0 where RasterFile::ReadValidity says none or a band's value is not finite). The
-// window must lie inside the raster.
+// window must lie inside the raster; out_width and out_height as RasterFile::ReadWindow.
 Image ReadVisibleBands(const RasterFile& file, int col0, int row0, int width, int height,
-                       std::vector<unsigned char>* ok);
+                       std::vector<unsigned char>* ok, int out_width = 0, int out_height = 0);
 
 // Reads the window of an image's visible picture (VisibleBands) as 3 bands in [0, 1], the colours the views and
 // the workers see: the visible bands over the image's white (RasterFile::VisibleWhite), clamped to [0, 1], a

@@ -319,7 +319,8 @@ TEST(Raster, VisibleWindowsLeaveOutPixelsWithoutData) {
 // The white of a 16-bit image is the image's, not the window's: a tile over dark ground and a tile over bright
 // roofs of one image give a surface the same colour (each window's own 99.9th percentile used to stretch a dark
 // tile's pixels twice as bright as the same pixels read with a bright neighbour). The no-data fill is left out of
-// it; an image wider than the sample grid takes it from the grid's windows, close to the whole image's.
+// it; an image wider than kWhiteSampleSide takes it from a grid of windows, close to the whole image's, or from
+// its overviews where it has them.
 TEST(Raster, TheWhiteOfADeepImageIsTheWholeImagesInEveryWindow) {
   const fs::path d = FreshDir("white");
   GeoTiffOptions u16;
@@ -357,6 +358,21 @@ TEST(Raster, TheWhiteOfADeepImageIsTheWholeImagesInEveryWindow) {
   WriteGeoTiff(d / "wide16.tif", wide, u16);
   const double wide_exact = QuantileInPlace(all, kVisibleWhiteQuantile);
   EXPECT_NEAR(RasterFile(d / "wide16.tif").VisibleWhite(), wide_exact, 0.005 * wide_exact);
+
+  // A delivery with overviews (every JPEG 2000 file has them) is looked at through them, whole: here an overview
+  // filled with 1000 stands in for the full resolution the read does not decode.
+  WriteGeoTiff(d / "long16.tif", Image(2 * kWhiteSampleSide + 100, 24, 1, 3000.0f), u16);
+  {
+    GDALDatasetH ds = GDALOpen((d / "long16.tif").c_str(), GA_Update);
+    ASSERT_NE(ds, nullptr);
+    const int factor = 2;
+    ASSERT_EQ(GDALBuildOverviews(ds, "NEAREST", 1, &factor, 0, nullptr, nullptr, nullptr), CE_None);
+    ASSERT_EQ(GDALFillRaster(GDALGetOverview(GDALGetRasterBand(ds, 1), 0), 1000.0, 0.0), CE_None);
+    GDALClose(ds);
+  }
+  EXPECT_DOUBLE_EQ(RasterFile(d / "long16.tif").VisibleWhite(), 1000.0);
+  EXPECT_FLOAT_EQ(ReadVisibleWindow(RasterFile(d / "long16.tif"), 0, 0, 4, 4).at(0, 0, 0), 1.0f)
+      << "windows are read at full resolution";
 
   GeoTiffOptions byte;
   byte.type = SampleType::kByte;
