@@ -24,6 +24,14 @@ const fs::path kFixture = fs::path(SATSPLAT_TEST_DATA_DIR) / "JAX_068_001_RGB.js
 
 fs::path FreshDir(const std::string& name) { return testing::FreshDir("dataset", name); }
 
+// The sun and time the metadata of the delivery-like tests give (WorldView-3, 2016-03-14 15:59:26 UTC).
+void ExpectTheWorldViewSunAndTime(const SatImage& im) {
+  ASSERT_TRUE(im.sun_azimuth_deg && im.sun_elevation_deg && im.acquisition_time);
+  EXPECT_DOUBLE_EQ(*im.sun_azimuth_deg, 141.2);
+  EXPECT_DOUBLE_EQ(*im.sun_elevation_deg, 52.5);
+  EXPECT_EQ(im.acquisition_time->Iso8601().substr(0, 19), "2016-03-14T15:59:26");
+}
+
 // Expects ReadDataset(dir) to throw a FileError naming `file` whose message contains `needle`.
 void ExpectDatasetError(const fs::path& dir, const fs::path& file, const std::string& needle) {
   try {
@@ -269,10 +277,7 @@ TEST(Dataset, ADigitalGlobeTiledDeliveryIsOneImage) {
   EXPECT_EQ(im.name, base);
   EXPECT_EQ(im.width, 300);
   EXPECT_EQ(im.height, 260);
-  ASSERT_TRUE(im.sun_azimuth_deg && im.sun_elevation_deg && im.acquisition_time);
-  EXPECT_DOUBLE_EQ(*im.sun_azimuth_deg, 141.2);
-  EXPECT_DOUBLE_EQ(*im.sun_elevation_deg, 52.5);
-  EXPECT_EQ(im.acquisition_time->Iso8601().substr(0, 19), "2016-03-14T15:59:26");
+  ExpectTheWorldViewSunAndTime(im);
   const geo::RpcModel fixture = ReadSatNerfJson(kFixture).rpc;
   const Eigen::Vector3d llh(fixture.lon_offset, fixture.lat_offset, fixture.alt_offset);
   EXPECT_LT((im.rpc.Project(llh) - fixture.Project(llh)).norm(), 1e-9);
@@ -410,10 +415,7 @@ TEST(Dataset, MaxarXmlOnlyMetadataGivesSunAndTime) {
   const Dataset ds = ReadDataset(d);
   ASSERT_EQ(ds.images.size(), 1u);
   const SatImage& im = ds.images[0];
-  ASSERT_TRUE(im.sun_azimuth_deg && im.sun_elevation_deg && im.acquisition_time);
-  EXPECT_DOUBLE_EQ(*im.sun_azimuth_deg, 141.2);
-  EXPECT_DOUBLE_EQ(*im.sun_elevation_deg, 52.5);
-  EXPECT_EQ(im.acquisition_time->Iso8601().substr(0, 19), "2016-03-14T15:59:26");
+  ExpectTheWorldViewSunAndTime(im);
 }
 
 // NITF images (WorldView's usual format) are images of a GeoTIFF + RPC folder: GDAL reads the RPC from the
@@ -471,10 +473,7 @@ TEST(Dataset, NitfImagesAreReadWithTheirRpc00b) {
   const Dataset use00a = ReadDataset(d2);
   ASSERT_EQ(use00a.images.size(), 1u);
   const SatImage& im = use00a.images[0];
-  ASSERT_TRUE(im.sun_azimuth_deg && im.sun_elevation_deg && im.acquisition_time);
-  EXPECT_DOUBLE_EQ(*im.sun_azimuth_deg, 141.2);
-  EXPECT_DOUBLE_EQ(*im.sun_elevation_deg, 52.5);
-  EXPECT_EQ(im.acquisition_time->Iso8601().substr(0, 19), "2016-03-14T15:59:26");
+  ExpectTheWorldViewSunAndTime(im);
   const Dataset ds = ReadDataset(d);
   ASSERT_EQ(ds.images.size(), 1u);
   EXPECT_EQ(ds.layout, DatasetLayout::kGeoTiffRpc);
