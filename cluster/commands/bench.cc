@@ -1,10 +1,12 @@
 // `satsplat bench raster [--json]`: the rasterizer benchmark of src/splat (splat/bench.h) on its fixed, seeded
 // city workloads; a readable table, or JSON on stdout with the machine it ran on.
+// `satsplat bench read IMAGE [--window N] [--json]`: what reading a delivery's picture costs on this machine.
 #include "splat/bench.h"
 
 #include <omp.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
@@ -13,10 +15,14 @@
 #include <stdexcept>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "cluster/commands/commands.h"
 #include "compute/backend_choice.h"
+#include "io/raster.h"
 #include "util/error.h"
+#include "util/quantile.h"
+#include "util/timer.h"
 
 namespace satsplat::cli {
 
@@ -125,6 +131,65 @@ void RunRaster(bool json, int repeats, bool dense, const std::string& backend) {
   if (dense) std::printf("* dense reference time extrapolated from its measured pair rate\n");
 }
 
+// What reading an image's picture costs, each repeat from a freshly opened file: opening it, its white
+// (io::RasterFile::VisibleWhite: the image-wide read every view of every tile makes once) and a window of the
+// picture at its centre (io::ReadVisibleWindow, as the views stage reads a view). The first repeat is the cold
+// one (GDAL's block cache is empty; the operating system's file cache may not be); the medians are over all.
+void RunRead(const std::string& image, int window, int repeats, bool json) {
+  if (repeats < 1) throw BenchError("bench read: --repeats must be >= 1, got " + std::to_string(repeats));
+  if (window < 1) throw BenchError("bench read: --window must be >= 1 pixel, got " + std::to_string(window));
+  std::vector<double> open_ms, white_ms, window_ms;
+  double white = 0;
+  int width = 0, height = 0, bands = 0, bits = 0, overviews = 0, win_w = 0, win_h = 0;
+  std::pair<int, int> block;
+  for (int i = 0; i < repeats; ++i) {
+    Timer t;
+    const io::RasterFile f(image);
+    open_ms.push_back(1e3 * t.Seconds());
+    t.Restart();
+    white = f.VisibleWhite();
+    white_ms.push_back(1e3 * t.Seconds());
+    win_w = std::min(window, f.width()), win_h = std::min(window, f.height());
+    t.Restart();
+    (void)io::ReadVisibleWindow(f, (f.width() - win_w) / 2, (f.height() - win_h) / 2, win_w, win_h);
+    window_ms.push_back(1e3 * t.Seconds());
+    width = f.width(), height = f.height(), bands = f.bands(), bits = f.bits_per_sample();
+    overviews = f.overview_count(), block = f.block_size();
+  }
+  const auto first_and_median = [](std::vector<double> v) {
+    const double first = v.front();
+    return std::pair{first, QuantileInPlace(v, 0.5)};
+  };
+  const auto [open_first, open_median] = first_and_median(open_ms);
+  const auto [white_first, white_median] = first_and_median(white_ms);
+  const auto [window_first, window_median] = first_and_median(window_ms);
+  if (json) {
+    const nlohmann::json out = {{"image", image},
+                                {"width", width},
+                                {"height", height},
+                                {"bands", bands},
+                                {"bits_per_sample", bits},
+                                {"overviews", overviews},
+                                {"block", {block.first, block.second}},
+                                {"white", white},
+                                {"window", {win_w, win_h}},
+                                {"repeats", repeats},
+                                {"open_ms", {{"first", open_first}, {"median", open_median}}},
+                                {"white_ms", {{"first", white_first}, {"median", white_median}}},
+                                {"window_ms", {{"first", window_first}, {"median", window_median}}},
+                                {"machine", MachineJson()}};
+    std::cout << out.dump(2) << "\n";
+    return;
+  }
+  std::printf("%s: %d x %d, %d bands, %d bits, %d overviews, blocks %d x %d; white %g\n", image.c_str(), width,
+              height, bands, bits, overviews, block.first, block.second, white);
+  std::printf("%-22s %10s %10s\n", "ms (first, median)", "first", "median");
+  std::printf("%-22s %10.1f %10.1f\n", "open", open_first, open_median);
+  std::printf("%-22s %10.1f %10.1f\n", "white", white_first, white_median);
+  const std::string win = "window " + std::to_string(win_w) + " x " + std::to_string(win_h);
+  std::printf("%-22s %10.1f %10.1f\n", win.c_str(), window_first, window_median);
+}
+
 }  // namespace
 
 void RegisterBenchCommand(CLI::App& app) {
@@ -140,6 +205,20 @@ void RegisterBenchCommand(CLI::App& app) {
   auto backend = std::make_shared<std::string>("cpu");
   raster->add_option("--backend", *backend, "Rasterizer to time: cpu (default), cuda, or auto (compute.backend)");
   raster->callback([json, repeats, no_dense, backend]() { RunRaster(*json, *repeats, !*no_dense, *backend); });
+
+  CLI::App* read = bench->add_subcommand("read", "Reading an image's picture: its white and one window");
+  auto image = std::make_shared<std::string>();
+  auto window = std::make_shared<int>(1024);
+  auto read_repeats = std::make_shared<int>(3);
+  auto read_json = std::make_shared<bool>(false);
+  read->add_option("IMAGE", *image,
+                   "The image (any raster GDAL reads: GeoTIFF, JPEG 2000, NITF, a DIMAP document)")
+      ->required();
+  read->add_option("--window", *window, "Side of the centred window read, in pixels (default 1024)");
+  read->add_option("--repeats", *read_repeats, "Repetitions, each from a freshly opened file (default 3)");
+  read->add_flag("--json", *read_json, "Print JSON on stdout instead of a table");
+  read->callback(
+      [image, window, read_repeats, read_json]() { RunRead(*image, *window, *read_repeats, *read_json); });
 }
 
 }  // namespace satsplat::cli

@@ -8,7 +8,7 @@ class App;
 
 namespace satsplat::cli {
 void RegisterDatasetCommand(CLI::App& app);      // satsplat dataset info DIR [--json]
-void RegisterBenchCommand(CLI::App& app);        // satsplat bench raster [--json]
+void RegisterBenchCommand(CLI::App& app);        // satsplat bench raster|read [--json]
 void RegisterEvalCommand(CLI::App& app);         // satsplat eval dsm --pred P.tif --gt G.tif ...
 void RegisterSynthCommand(CLI::App& app);        // satsplat synth --preset P --seed N --out DIR
 void RegisterReconstructCommand(CLI::App& app);  // satsplat reconstruct DATASET --out OUT ...

@@ -77,6 +77,12 @@ RasterFile& RasterFile::operator=(RasterFile&&) noexcept = default;
 int RasterFile::width() const { return ds_->GetRasterXSize(); }
 int RasterFile::height() const { return ds_->GetRasterYSize(); }
 int RasterFile::bands() const { return ds_->GetRasterCount(); }
+int RasterFile::overview_count() const { return ds_->GetRasterBand(1)->GetOverviewCount(); }
+std::pair<int, int> RasterFile::block_size() const {
+  int w = 0, h = 0;
+  ds_->GetRasterBand(1)->GetBlockSize(&w, &h);
+  return {w, h};
+}
 
 std::vector<int> RasterFile::VisibleBands() const {
   if (!visible_bands_) visible_bands_ = FindVisibleBands();

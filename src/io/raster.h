@@ -8,6 +8,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "geo/rpc.h"
@@ -87,7 +88,9 @@ class RasterFile {
   // read in each case, whatever the delivery's size. 1 when no pixel holds data. The same in every window, so a
   // surface has the same colour in every tile of a large area.
   double VisibleWhite() const;
-  SampleType sample_type() const;  // of band 1
+  int overview_count() const;              // of band 1
+  std::pair<int, int> block_size() const;  // of band 1, width and height in pixels
+  SampleType sample_type() const;          // of band 1
   int bits_per_sample() const;
   std::optional<double> nodata() const;  // of band 1
   std::optional<GeoReference> georeference() const;

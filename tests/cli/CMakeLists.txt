@@ -1,4 +1,4 @@
-satsplat_add_test(cli cli SOURCES cli_test.cc DEPS satsplat::util nlohmann_json::nlohmann_json)
+satsplat_add_test(cli cli SOURCES cli_test.cc DEPS satsplat::util satsplat::io nlohmann_json::nlohmann_json)
 target_compile_definitions(cli_cli_test PRIVATE SATSPLAT_EXE="$<TARGET_FILE:satsplat>")
 add_dependencies(cli_cli_test satsplat)
 satsplat_add_test(cli synth_cli SOURCES synth_cli_test.cc DEPS satsplat::util nlohmann_json::nlohmann_json

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "cli_helpers.h"
+#include "io/raster.h"
 #include "util/atomic_file.h"
 
 namespace satsplat::testing {
@@ -109,6 +110,37 @@ TEST(Cli, BenchRasterTimesTheBackendItIsGiven) {
     EXPECT_EQ(cuda.status, 1) << cuda.err;
     EXPECT_NE(cuda.err.find("compute.backend = cuda:"), std::string::npos) << cuda.err;
     EXPECT_EQ(Lines(cuda.err), 1) << cuda.err;
+  }
+}
+
+// `bench read`: a 16-bit image's size, its white (the reader's, RasterFile::VisibleWhite) and the centred
+// window's size, with the times, as JSON; a file that is not there and a window of 0 are one line and exit 1.
+TEST(Cli, BenchReadTimesTheWhiteAndAWindowOfTheImage) {
+  const fs::path d = fs::temp_directory_path() / ("satsplat_cli_bench_read_" + std::to_string(::getpid()));
+  fs::remove_all(d);
+  fs::create_directories(d);
+  io::Image pan(300, 200, 1);
+  for (int r = 0; r < 200; ++r)
+    for (int c = 0; c < 300; ++c) pan.at(0, r, c) = float((r * 7 + c * 3) % 4000);
+  io::GeoTiffOptions o;
+  o.type = io::SampleType::kUInt16;
+  io::WriteGeoTiff(d / "pan.tif", pan, o);
+  const CommandResult r =
+      RunSatsplat("bench read " + (d / "pan.tif").string() + " --window 64 --repeats 2 --json");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j.at("width").get<int>(), 300);
+  EXPECT_EQ(j.at("bits_per_sample").get<int>(), 16);
+  EXPECT_DOUBLE_EQ(j.at("white").get<double>(), io::RasterFile(d / "pan.tif").VisibleWhite());
+  EXPECT_EQ(j.at("window"), nlohmann::json({64, 64}));
+  EXPECT_GE(j.at("white_ms").at("median").get<double>(), 0.0);
+  for (const auto& [args, expect] : std::vector<std::pair<std::string, std::string>>{
+           {"bench read " + (d / "none.tif").string(), (d / "none.tif").string()},
+           {"bench read " + (d / "pan.tif").string() + " --window 0", "--window must be >= 1 pixel"}}) {
+    const CommandResult bad = RunSatsplat(args);
+    EXPECT_EQ(bad.status, 1) << args << "\n" << bad.err;
+    EXPECT_NE(bad.err.find(expect), std::string::npos) << args << "\n" << bad.err;
+    EXPECT_EQ(Lines(bad.err), 1) << bad.err;
   }
 }
 
