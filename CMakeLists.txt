@@ -40,7 +40,8 @@ set(SATSPLAT_HAVE_CUDA OFF)
 if(NOT SATSPLAT_CUDA STREQUAL "OFF")
   include(CheckLanguage)
   if(NOT DEFINED CMAKE_CUDA_ARCHITECTURES)
-    # CUDA 13 dropped architectures below sm_75; Ampere and Hopper are what the clusters run.
+    # CUDA 13 dropped architectures below sm_75; Ampere and Hopper are what the clusters run. A T4 (sm_75) needs
+    # -DCMAKE_CUDA_ARCHITECTURES=75;80;90; without its code the parity probe refuses the device (auto: the CPU).
     set(CMAKE_CUDA_ARCHITECTURES "80;90")
   endif()
   check_language(CUDA)

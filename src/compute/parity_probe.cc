@@ -99,6 +99,9 @@ ProbeResult ProbeParity(const splat::RasterBackend& backend) {
       splat::RenderOptions cpu;
       cpu.depth = cpu.alpha = cpu.normal = cpu.distortion = cpu.median = true;
       cpu.depth_measure = m;
+      // The portable CPU kernels, whose every product and sum is rounded as the device's (built with
+      // --fmad=false); the AVX2 ones may fuse multiply-adds (the parity tests compare against these too).
+      cpu.kernels = splat::RenderOptions::Kernels::kBaseline;
       splat::RenderOptions dev = cpu;
       dev.backend = &backend;
       splat::RenderState<float> cpu_state, dev_state;

@@ -24,7 +24,8 @@ class Cpu final : public RasterBackend {
   }
 };
 
-constexpr std::size_t kFloat = sizeof(float), kInt = sizeof(int), kKey = sizeof(std::uint64_t);
+constexpr std::size_t kFloat = sizeof(float), kInt = sizeof(int), kKey = sizeof(std::uint64_t),
+                      kOffset = sizeof(long long);
 
 // CUB's scratch for a radix sort of `items` (key, value) pairs of `pair_bytes` through separate input and output
 // arrays (DeviceRadixSort::SortPairs without DoubleBuffer): a spare copy of keys and values, a look-back record
@@ -53,8 +54,9 @@ RenderMemoryPlan PlanRenderMemory(int surfels, int channels, int width, int heig
   const std::size_t stride = static_cast<std::size_t>(kProjectedGradSize) + c;
   RenderMemoryPlan plan;
   // Surfels (means 3, quats 4, log-scales 2, logit 1, features C), projection, pixel rect (4 ints), tile counts
-  // and their offsets (n + 1 each).
-  plan.forward_bytes += n * ((10 + c) * kFloat + sizeof(ProjectedSurfel<float>) + 4 * kInt + 2 * kInt) + 2 * kInt;
+  // (int) and their 64-bit offsets (n + 1 each).
+  plan.forward_bytes +=
+      n * ((10 + c) * kFloat + sizeof(ProjectedSurfel<float>) + 4 * kInt + kInt + kOffset) + kInt + kOffset;
   // Sort keys in and out, values in and out (the entries' surfels), and the one scratch of the scan and the sort.
   plan.forward_bytes += e * (2 * kKey + 2 * kInt) + CubScratchBound(e, kKey + kInt) + n;
   plan.forward_bytes += tiles * 2 * kInt;

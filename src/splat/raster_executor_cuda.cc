@@ -36,6 +36,13 @@ Eigen::Vector2d CudaRasterExecutor::RenderBackwardAdd(const SurfelArrays& surfel
     throw std::invalid_argument(
         "splat CUDA executor: the state is not a finished forward of these surfels and camera");
   }
+  // The CPU refuses these too (RenderBackward); on the device they would read arrays the forward did not make.
+  if (output_grads.distortion != nullptr && !info.distortion) {
+    throw std::invalid_argument("splat CUDA executor: a distortion gradient without a distortion forward");
+  }
+  if (output_grads.features != nullptr && !info.features) {
+    throw std::invalid_argument("splat CUDA executor: a feature gradient without a features forward");
+  }
   const long long n = surfels.count, c = surfels.channels;
   float* g = grads_.Get(static_cast<std::size_t>(n * (10 + c)));
   GradArrays out;

@@ -4,10 +4,12 @@
 #include <cuda_runtime.h>
 
 #include <algorithm>
+#include <climits>
 #include <cstddef>
 #include <cstdint>
 #include <cub/device/device_radix_sort.cuh>
 #include <cub/device/device_scan.cuh>
+#include <cuda/std/functional>
 #include <map>
 #include <mutex>
 #include <stdexcept>
@@ -67,9 +69,10 @@ class BlockPool {
     static BlockPool* pool = new BlockPool();  // leaked on purpose: see above
     return *pool;
   }
-  // A block of at least `bytes`; its size in *capacity.
-  void* Take(std::size_t bytes, std::size_t* capacity) {
+  // A block of at least `bytes` on the current device; its size in *capacity, the device in *device.
+  void* Take(std::size_t bytes, std::size_t* capacity, int* owner) {
     const int device = CurrentDevice();
+    *owner = device;
     {
       const std::lock_guard<std::mutex> lock(mutex_);
       auto& cache = cached_[device];
@@ -94,10 +97,10 @@ class BlockPool {
     *capacity = size;
     return ptr;
   }
-  // Back to the cache of the current device (blocks are used on the device they came from).
-  void Give(void* ptr, std::size_t capacity) {
+  // Back to the cache of the device it came from (`device`, Take's *owner), whichever device is current now: a
+  // render state may be destroyed after another call switched devices.
+  void Give(void* ptr, std::size_t capacity, int device) {
     if (ptr == nullptr) return;
-    const int device = CurrentDevice();
     const std::lock_guard<std::mutex> lock(mutex_);
     cached_[device].emplace(capacity, ptr);
     cached_bytes_[device] += capacity;
@@ -133,7 +136,7 @@ class DeviceBuffer {
   ~DeviceBuffer() {
     if (ptr_ == nullptr) return;
     try {
-      BlockPool::Get().Give(ptr_, capacity_);
+      BlockPool::Get().Give(ptr_, capacity_, device_);
     } catch (...) {  // no throw from a destructor; a block lost here leaks at worst
     }
   }
@@ -143,10 +146,10 @@ class DeviceBuffer {
   // At least `bytes` (contents undefined after a growth).
   void Reserve(std::size_t bytes) {
     if (bytes <= capacity_) return;
-    if (ptr_ != nullptr) BlockPool::Get().Give(ptr_, capacity_);
+    if (ptr_ != nullptr) BlockPool::Get().Give(ptr_, capacity_, device_);
     ptr_ = nullptr;
     capacity_ = 0;
-    ptr_ = BlockPool::Get().Take(bytes, &capacity_);
+    ptr_ = BlockPool::Get().Take(bytes, &capacity_, &device_);
   }
   template <typename T>
   T* Reserve(std::size_t count) {
@@ -165,6 +168,7 @@ class DeviceBuffer {
  private:
   void* ptr_ = nullptr;
   std::size_t capacity_ = 0;
+  int device_ = 0;  // the device ptr_ lives on
 };
 
 // The copies into and out of the device buffers: `src` of Upload and `dst` of Download may be host or device
@@ -264,7 +268,8 @@ std::size_t FreeDeviceBytes() {
 namespace {
 
 // The largest value over the warp's 32 lanes (every lane active): the sm_80 warp reduction where there is one, a
-// butterfly of shuffles on sm_75 (CUDA 13's oldest target, e.g. the T4).
+// butterfly of shuffles below it (sm_75, CUDA 13's oldest target, e.g. the T4: built only when asked,
+// -DCMAKE_CUDA_ARCHITECTURES=75;80;90; the default is 80;90).
 __device__ int WarpMax(int v) {
 #if defined(__CUDA_ARCH__) && __CUDA_ARCH__ >= 800
   return __reduce_max_sync(kFullWarpMask, v);
@@ -307,10 +312,10 @@ __global__ void ProjectKernel(int n, const float* means, const float* quats, con
 // tiles in ascending order. The keys are laid out in surfel-index order, so the stable sort that follows leaves
 // equal depths within a tile in index order: the CPU's (centre depth, index) order.
 __global__ void EmitKeysKernel(int n, const ProjectedSurfel<float>* projected, const DeviceRect* rects,
-                               const int* entry_begin, int tiles_x, std::uint64_t* keys, int* values) {
+                               const long long* entry_begin, int tiles_x, std::uint64_t* keys, int* values) {
   const int i = blockIdx.x * blockDim.x + threadIdx.x;
   if (i >= n) return;
-  int j = entry_begin[i];
+  int j = static_cast<int>(entry_begin[i]);  // the total is checked to fit an int
   if (j == entry_begin[i + 1]) return;
   const DeviceRect r = rects[i];
   const std::uint64_t depth = OrderedBits(projected[i].sort_depth);
@@ -673,11 +678,11 @@ __global__ void IotaKernel(int count, int* out) {
 }
 
 // One thread per surfel: its records summed in entry order (RenderBackwardAdd's deterministic reduction).
-__global__ void ReduceRecordsKernel(int n, int stride, const int* entry_begin, const int* surfel_entries,
+__global__ void ReduceRecordsKernel(int n, int stride, const long long* entry_begin, const int* surfel_entries,
                                     const float* records, float* surfel_acc) {
   const int i = blockIdx.x * blockDim.x + threadIdx.x;
   if (i >= n) return;
-  const int begin = entry_begin[i], end = entry_begin[i + 1];
+  const int begin = static_cast<int>(entry_begin[i]), end = static_cast<int>(entry_begin[i + 1]);
   if (begin == end) return;
   float* a = surfel_acc + static_cast<std::size_t>(i) * stride;
   for (int c = 0; c < stride; ++c) {
@@ -689,7 +694,7 @@ __global__ void ReduceRecordsKernel(int n, int stride, const int* entry_begin, c
 
 // One thread per surfel: the backward of its projection into zero-filled gradients (RenderBackwardAdd's loop),
 // and its dL/dx0 for dL/db and the densification statistics.
-__global__ void BackwardProjectionKernel(int n, int channels, int stride, const int* entry_begin,
+__global__ void BackwardProjectionKernel(int n, int channels, int stride, const long long* entry_begin,
                                          const float* surfel_acc, const ProjectedSurfel<float>* projected,
                                          const float* quats, const float* log_scales, PairCamera<float> camera,
                                          float* g_means, float* g_quats, float* g_log_scales, float* g_logits,
@@ -775,7 +780,7 @@ void Forward(const SurfelArrays& surfels, const PairCamera<float>& camera, int w
   auto* projected = st.projected.Reserve<ProjectedSurfel<float>>(un);
   auto* rects = st.rects.Reserve<DeviceRect>(un);
   int* tile_count = st.tile_count.Reserve<int>(un + 1);
-  int* entry_begin = st.entry_begin.Reserve<int>(un + 1);
+  auto* entry_begin = st.entry_begin.Reserve<long long>(un + 1);
   st.tile_count.Zero((un + 1) * sizeof(int));
   if (n > 0) {
     ProjectKernel<<<Blocks(n), kLinearBlock>>>(n, st.means.Get<float>(), st.quats.Get<float>(),
@@ -783,15 +788,20 @@ void Forward(const SurfelArrays& surfels, const PairCamera<float>& camera, int w
                                                height, projected, rects, tile_count);
     CheckLaunch("ProjectKernel");
   }
+  // The running sum is 64-bit (a long long initial value; ExclusiveSum's would be the counts' int), so that a
+  // total past 2^31 is seen, not wrapped; the entries themselves are int-indexed (the CPU rasterizer's limit too).
   std::size_t temp_bytes = 0;
-  Check(cub::DeviceScan::ExclusiveSum(nullptr, temp_bytes, tile_count, entry_begin, n + 1), "DeviceScan size");
+  const ::cuda::std::plus<long long> plus;
+  Check(cub::DeviceScan::ExclusiveScan(nullptr, temp_bytes, tile_count, entry_begin, plus, 0LL, n + 1),
+        "DeviceScan size");
   st.temp.Reserve(std::max<std::size_t>(temp_bytes, 1));  // a null temporary would make CUB only size it
-  Check(cub::DeviceScan::ExclusiveSum(st.temp.Get<void>(), temp_bytes, tile_count, entry_begin, n + 1),
+  Check(cub::DeviceScan::ExclusiveScan(st.temp.Get<void>(), temp_bytes, tile_count, entry_begin, plus, 0LL, n + 1),
         "DeviceScan");
-  int entries = 0;
-  Download(&entries, entry_begin + n, sizeof(int));
-  // The scan is over ints: a count past 2^31 comes back negative (the CPU rasterizer has the same int limit).
-  if (entries < 0) throw std::runtime_error("splat CUDA rasterizer: more than 2^31 (surfel, tile) entries");
+  long long total = 0;
+  Download(&total, entry_begin + n, sizeof(long long));
+  if (total > INT_MAX)
+    throw std::runtime_error("splat CUDA rasterizer: more than 2^31 - 1 (surfel, tile) entries");
+  const int entries = static_cast<int>(total);
   st.entries = entries;
   const std::size_t ne = static_cast<std::size_t>(entries);
 
@@ -954,8 +964,8 @@ void Backward(const DeviceState& st, const ImagePointers<const float>& og, bool 
     Check(cub::DeviceRadixSort::SortPairs(temp.Get<void>(), temp_bytes, st.entry_surfel.Get<int>(), sorted_surfel,
                                           iota, by_surfel, st.entries, 0, surfel_bits),
           "DeviceRadixSort");
-    ReduceRecordsKernel<<<Blocks(n), kLinearBlock>>>(n, stride, st.entry_begin.Get<int>(), by_surfel, bp.records,
-                                                     acc);
+    ReduceRecordsKernel<<<Blocks(n), kLinearBlock>>>(n, stride, st.entry_begin.Get<long long>(), by_surfel,
+                                                     bp.records, acc);
     CheckLaunch("ReduceRecordsKernel");
   }
 
@@ -972,7 +982,7 @@ void Backward(const DeviceState& st, const ImagePointers<const float>& og, bool 
   float* g_x0 = g_feats + un * channels;
   if (n > 0) {
     BackwardProjectionKernel<<<Blocks(n), kLinearBlock>>>(
-        n, channels, stride, st.entry_begin.Get<int>(), acc, st.projected.Get<ProjectedSurfel<float>>(),
+        n, channels, stride, st.entry_begin.Get<long long>(), acc, st.projected.Get<ProjectedSurfel<float>>(),
         st.quats.Get<float>(), st.log_scales.Get<float>(), st.camera, g_means, g_quats, g_log_scales, g_logits,
         g_feats, g_x0);
     CheckLaunch("BackwardProjectionKernel");
