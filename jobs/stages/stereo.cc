@@ -56,7 +56,7 @@ StageStatus StereoStage::Run(JobContext& ctx) {
     const auto& only = ctx.options.images;
     if (!only.empty() && std::find(only.begin(), only.end(), im.name) == only.end()) continue;
     if (ds.IsHeldOut(im.name)) continue;  // a held-out image informs nothing, the initial DSM included
-    if (im.image_path.empty()) FailFile(im.metadata_path.string(), "has no image file beside it");
+    io::RequireImageFile(im);
     images.push_back(im);
   }
   if (images.size() < 2) {

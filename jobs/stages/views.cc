@@ -97,7 +97,7 @@ void ViewsStage::Ready(JobContext& ctx) {
              ctx.dataset.images.size(), kMinImages);
   }
   for (const auto& im : ctx.dataset.images) {
-    if (im.image_path.empty()) FailFile(im.metadata_path.string(), "has no image file beside it");
+    io::RequireImageFile(im);
   }
   // The images the job was told to use are all in the dataset: RunTileJob checked them before any stage.
   if (ctx.init_dsm.empty()) ctx.init_dsm = cfg.initialise.dsm;

@@ -370,6 +370,15 @@ DsmGridInfo ReadDsmTxt(const fs::path& path) {
   return g;
 }
 
+void RequireImageFile(const SatImage& image, const std::string& why) {
+  if (!image.image_path.empty()) return;
+  FailFile(
+      image.metadata_path.string(),
+      "has no image file beside it: the image it names ({}) is not in {} (Sat-NeRF keeps its images in a folder "
+      "of their own: copy or link them beside the JSONs){}",
+      image.name, image.metadata_path.parent_path().string(), why.empty() ? "" : "; " + why);
+}
+
 Dataset ReadDataset(const fs::path& dir) {
   std::error_code ec;
   if (!fs::exists(dir, ec)) FailFile(dir.string(), "no such folder");

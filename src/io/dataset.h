@@ -101,6 +101,11 @@ struct HeightRange {
 // stage match and plan in when the user gives none.
 HeightRange HeightRangeOf(const std::vector<SatImage>& images);
 
+// FileError naming the image's metadata file (a Sat-NeRF JSON) when the dataset holds no pixels for it (its
+// image is not beside it: Sat-NeRF keeps its images in a folder of their own), saying where the image was looked
+// for and how to bring it; `why` (e.g. "a depth map is made from the image") ends the message when given.
+void RequireImageFile(const SatImage& image, const std::string& why = "");
+
 // Reads a dataset folder, detecting its layout, then applies its metadata sidecar when it has one. Throws
 // FileError naming the file and the problem (empty or unreadable folder, missing RPC, bad JSON field, truncated
 // image, a depth map of another size, a sun elevation outside [-90, 90], a bad sidecar, ...).

@@ -60,8 +60,7 @@ void CheckDepthPictureSize(const io::SatImage& image) {
 DepthMapsResult WriteDepthMaps(const io::Dataset& dataset, WorkerClient& client, const fs::path& out_dir) {
   if (dataset.images.empty()) FailFile(dataset.root.string(), "holds no image");
   for (const io::SatImage& im : dataset.images) {
-    if (im.image_path.empty())
-      FailFile(im.metadata_path.string(), "has no image file beside it: a depth map is made from the image");
+    io::RequireImageFile(im, "a depth map is made from the image");
     CheckDepthPictureSize(im);
   }
   if (!client.handshake().Has(Op::kDepth))

@@ -168,6 +168,20 @@ TEST(Dataset, MetadataOnlySatNerfFolderAndItsReport) {
   const std::string text = ToText(r);
   EXPECT_NE(text.find("warning: only 2 image(s)"), std::string::npos) << text;
   EXPECT_NE(text.find("JAX_068_001_RGB"), std::string::npos);
+  // A stage that reads pixels refuses the metadata-only image, saying where its image was looked for and how to
+  // bring it (Sat-NeRF keeps its images in a folder of their own).
+  try {
+    RequireImageFile(ds.images[1], "a depth map is made from the image");
+    ADD_FAILURE() << "no error for an image without pixels";
+  } catch (const FileError& e) {
+    EXPECT_EQ(e.path(), (d / "JAX_068_002_RGB.json").string());
+    for (const std::string& part :
+         std::vector<std::string>{"the image it names (JAX_068_002_RGB) is not in " + d.string(),
+                                  "copy or link them beside the JSONs", "; a depth map is made from the image"})
+      EXPECT_NE(std::string(e.what()).find(part), std::string::npos) << e.what();
+  }
+  WriteRpcTiff(d / "JAX_068_002_RGB.tif", 746, 815);
+  EXPECT_NO_THROW(RequireImageFile(ReadDataset(d).images[1])) << "the image beside its JSON";
 }
 
 TEST(Dataset, Dfc2019FolderWithTruth) {
