@@ -75,9 +75,12 @@ const char* const kSunElevationKeys[] = {
 const char* const kTimeKeys[] = {"ACQUISITION_TIME",    "ACQUISITION_DATETIME", "IMAGE_1.firstLineTime",
                                  "IMAGE.FIRSTLINETIME", "NITF_IDATIM",          "ACQUISITIONDATETIME"};
 
-// The image date and time GDAL's NITF writer puts in IDATIM when it is given none (its placeholder since the
-// driver's first version): a NITF converted by GDAL carries it, and it is no acquisition time.
-constexpr const char* kGdalNitfPlaceholderTime = "20021216151629";
+// Times GDAL writes where it has none, which are no acquisition times: the IDATIM its NITF writer puts in a file
+// given none (its placeholder since the driver's first version: a NITF converted by GDAL carries it), and the
+// epoch its vendor readers put in IMAGERY when they cannot parse the vendor's time (GDAL 3.6 on a Landsat MTL's
+// quoted SCENE_CENTER_TIME).
+constexpr std::pair<const char*, const char*> kGdalPlaceholderTimes[] = {
+    {"NITF_IDATIM", "20021216151629"}, {"ACQUISITIONDATETIME", "1970-01-01 00:00:00"}};
 
 template <std::size_t N>
 std::optional<std::string> FirstOf(const std::map<std::string, std::string>& md, const char* const (&keys)[N]) {
@@ -112,8 +115,9 @@ SatImage ReadGeoTiffImage(const fs::path& path) {
   for (const char* domain : {"IMD", "IMAGERY"}) {
     for (const auto& [k, v] : f.Metadata(domain)) md.emplace(k, v);
   }
-  if (const auto it = md.find("NITF_IDATIM"); it != md.end() && it->second == kGdalNitfPlaceholderTime)
-    md.erase(it);
+  for (const auto& [key, placeholder] : kGdalPlaceholderTimes) {
+    if (const auto it = md.find(key); it != md.end() && it->second == placeholder) md.erase(it);
+  }
   if (auto s = FirstOf(md, kSunAzimuthKeys)) {
     img.sun_azimuth_deg = ParseDouble(*s);
     if (!img.sun_azimuth_deg) FailFile(path.string(), "sun azimuth metadata is not a number: '{}'", *s);

@@ -417,6 +417,33 @@ TEST(Dataset, TheTiffDateTimeTagIsNotTheAcquisitionTime) {
   EXPECT_FALSE(ds.images[0].acquisition_time);
 }
 
+// The time GDAL's vendor readers put in the IMAGERY domain is read where nothing else gives one (here GDAL's
+// Landsat reader on an MTL file beside the band); the epoch they put there when the vendor's time does not parse
+// (GDAL 3.6 on the quoted SCENE_CENTER_TIME real MTL files have) is no acquisition time.
+TEST(Dataset, TheImageryDomainsTimeIsReadAndItsEpochPlaceholderIsNot) {
+  for (const bool quoted : {false, true}) {
+    const fs::path d = FreshDir(quoted ? "imagery_epoch" : "imagery_time");
+    const std::string base = "LC08_L1TP_017039_20160314";
+    WriteRpcTiff(d / (base + "_B1.TIF"), 20, 20);
+    const std::string time = quoted ? "\"15:59:26.1234560Z\"" : "15:59:26.1234560Z";
+    WriteTextAtomically(d / (base + "_MTL.txt"),
+                        "GROUP = L1_METADATA_FILE\n  GROUP = PRODUCT_METADATA\n    SPACECRAFT_ID = \"LANDSAT_8\"\n"
+                        "    DATE_ACQUIRED = 2016-03-14\n    SCENE_CENTER_TIME = " +
+                            time + "\n  END_GROUP = PRODUCT_METADATA\nEND_GROUP = L1_METADATA_FILE\nEND\n");
+    const std::map<std::string, std::string> imagery = RasterFile(d / (base + "_B1.TIF")).Metadata("IMAGERY");
+    ASSERT_EQ(imagery.count("ACQUISITIONDATETIME"), 1u) << "GDAL's Landsat reader fills IMAGERY";
+    EXPECT_EQ(imagery.at("ACQUISITIONDATETIME"), quoted ? "1970-01-01 00:00:00" : "2016-03-14 15:59:26");
+    const Dataset ds = ReadDataset(d);
+    ASSERT_EQ(ds.images.size(), 1u);
+    if (quoted) {
+      EXPECT_FALSE(ds.images[0].acquisition_time) << ds.images[0].acquisition_time->Iso8601();
+    } else {
+      ASSERT_TRUE(ds.images[0].acquisition_time);
+      EXPECT_EQ(ds.images[0].acquisition_time->Iso8601().substr(0, 19), "2016-03-14T15:59:26");
+    }
+  }
+}
+
 // A Maxar / DigitalGlobe image whose delivery ships the .XML and no .IMD: GDAL reads the XML's IMD element into
 // the IMD domain as IMAGE.MEANSUNAZ, ... and its time into IMAGERY.
 TEST(Dataset, MaxarXmlOnlyMetadataGivesSunAndTime) {
